@@ -1,0 +1,185 @@
+//! Worlds for SAP and the one API every other crate uses to drive them.
+//!
+//! Only this crate advances a world. The trainer replays stored states through
+//! [`ContingentView`], the planner's "perfect dynamics" wraps an [`Env`], and the
+//! server and tests call the same trait, so world logic exists exactly once.
+//!
+//! The API is Gymnasium-shaped: [`Env::reset`] takes the seed and owns the
+//! episode's randomness; [`Env::step`] separates *terminated* (a terminal state,
+//! where SAP's sparse reward is paid) from *truncated* (a time limit). Beyond
+//! Gymnasium, every world exposes a compact, serialisable [`Env::State`] that
+//! can be restored and re-rendered exactly, which is what the trajectory store
+//! keeps instead of images, and the agent's position, from which the
+//! contingency-aware (agent-centred) view is cut.
+
+pub mod conformance;
+pub mod geometry;
+pub mod gridworld;
+pub mod seed;
+
+use image::RgbImage;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::fmt::Debug;
+
+/// A dense observation: row-major `data` with the given `shape`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    pub shape: Vec<usize>,
+    pub data: Vec<f32>,
+}
+
+/// What a world declares about itself, so that generic code can check and size
+/// buffers without knowing the world.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EnvSpec {
+    /// Short name used on the command line and in reports (`gridworld`, ...).
+    pub name: String,
+    /// One name per discrete action; the action index is the position here.
+    pub action_names: Vec<String>,
+    /// Shape of every [`Observation`] this world returns.
+    pub observation_shape: Vec<usize>,
+}
+
+impl EnvSpec {
+    pub fn action_count(&self) -> usize {
+        self.action_names.len()
+    }
+}
+
+/// The agent's position in the world's own integer frame: grid cells for the
+/// gridworld (`x` = column, `y` = row), pixels or voxels for the other worlds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
+pub struct AgentPosition {
+    pub x: i32,
+    pub y: i32,
+    pub z: i32,
+}
+
+/// Extra per-step facts (Gymnasium's `info` dict).
+pub type Info = serde_json::Map<String, serde_json::Value>;
+
+/// The cheap part of a step: what planners need, without an observation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Outcome {
+    /// The world's per-step reward. SAP never learns from it; evaluation sums it.
+    pub reward: f32,
+    pub terminated: bool,
+    pub truncated: bool,
+}
+
+impl Outcome {
+    pub fn done(&self) -> bool {
+        self.terminated || self.truncated
+    }
+}
+
+/// A full Gymnasium step.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Step {
+    pub observation: Observation,
+    pub reward: f32,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub info: Info,
+}
+
+/// Misuse of a world: reported, never a panic.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum EnvError {
+    #[error("step called before reset")]
+    NotReset,
+    #[error("the episode is over (terminated or truncated); call reset")]
+    EpisodeOver,
+    #[error("action {action} is out of range: this world has {count} actions")]
+    InvalidAction { action: usize, count: usize },
+    #[error("state does not belong to this world: {0}")]
+    ForeignState(String),
+}
+
+/// One world, one level, one episode at a time.
+pub trait Env {
+    /// Everything that changes during an episode, compactly. Together with the
+    /// level it determines observations, renders and the future exactly.
+    type State: Clone + Debug + PartialEq + Serialize + DeserializeOwned + Send + Sync;
+
+    fn spec(&self) -> &EnvSpec;
+
+    /// Starts an episode; the seed fixes all of its randomness.
+    fn reset(&mut self, seed: u64) -> (Observation, Info);
+
+    /// Advances one step without building an observation.
+    fn advance(&mut self, action: usize) -> Result<Outcome, EnvError>;
+
+    /// The current episode's state, or `None` before the first reset.
+    fn state(&self) -> Option<&Self::State>;
+
+    /// Continues from `state` (for planning with the world itself, or replay).
+    fn set_state(&mut self, state: &Self::State) -> Result<(), EnvError>;
+
+    /// The observation an agent would see in `state`.
+    fn observe(&self, state: &Self::State) -> Observation;
+
+    /// Facts about `state` for `info`.
+    fn info(&self, state: &Self::State) -> Info;
+
+    fn agent_position(&self, state: &Self::State) -> AgentPosition;
+
+    /// Whether `state` is terminal (true) or past the time limit (truncated).
+    fn status(&self, state: &Self::State) -> (bool, bool);
+
+    /// A colour picture of `state` for people (the web page, reports).
+    fn render_state(&self, state: &Self::State) -> RgbImage;
+
+    /// Gymnasium's `step`: [`Env::advance`] plus the observation and info.
+    fn step(&mut self, action: usize) -> Result<Step, EnvError> {
+        let outcome = self.advance(action)?;
+        let state = self.state().ok_or(EnvError::NotReset)?;
+        Ok(Step {
+            observation: self.observe(state),
+            reward: outcome.reward,
+            terminated: outcome.terminated,
+            truncated: outcome.truncated,
+            info: self.info(state),
+        })
+    }
+
+    /// Renders the current state; `None` before the first reset.
+    fn render(&self) -> Option<RgbImage> {
+        self.state().map(|s| self.render_state(s))
+    }
+}
+
+/// Shape of a contingency-aware view: `regions` sub-regions of `region_dim`
+/// numbers each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+pub struct ViewShape {
+    pub regions: usize,
+    pub region_dim: usize,
+}
+
+impl ViewShape {
+    pub fn len(&self) -> usize {
+        self.regions * self.region_dim
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// A world whose observation can be cut around the agent into sub-regions
+/// `W_l(s)`, the input of SAP's scoring function.
+pub trait ContingentView: Env {
+    fn view_shape(&self) -> ViewShape;
+
+    /// Writes the agent-centred view of `state` into `out`
+    /// (`view_shape().len()` numbers, sub-region after sub-region).
+    fn write_view(&self, state: &Self::State, out: &mut [f32]);
+
+    fn view(&self, state: &Self::State) -> Vec<f32> {
+        let mut out = vec![0.0; self.view_shape().len()];
+        self.write_view(state, &mut out);
+        out
+    }
+}
