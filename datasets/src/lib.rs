@@ -1,1 +1,13 @@
+//! Exploration data for SAP: the noisy policies that explore a training level,
+//! and the versioned on-disk store of their trajectories.
+//!
+//! A trajectory keeps the world's compact states (not images), the actions and
+//! one terminal reward; the trainer re-cuts any view from the states through
+//! the world's own [`sap_envs::ContingentView`], so nothing about a world is
+//! re-implemented here. See [`store`] for the file format.
 
+pub mod explore;
+pub mod store;
+
+pub use explore::{BiasedRandomWalk, ExploreConfig, Policy, UniformRandom, collect};
+pub use store::{Dataset, DatasetHeader, StoreError, Trajectory};

@@ -1,0 +1,214 @@
+//! Policies that act in a world, and collection of exploration trajectories.
+//!
+//! The exploration policy is a *biased random walk*: each trajectory draws its
+//! own preferred action distribution and a habit of repeating its last action,
+//! so trajectories range from aimless jitter to long purposeful-looking runs,
+//! and their terminal rewards vary widely, which SAP needs to attribute reward.
+
+use crate::store::Trajectory;
+use sap_envs::seed::{self, Rng};
+use sap_envs::{Env, EnvError};
+use rand::Rng as _;
+use serde::{Deserialize, Serialize};
+
+/// Something that picks actions in a world.
+pub trait Policy<E: Env> {
+    /// Called after each reset, before the first action of an episode.
+    fn begin_episode(&mut self, _env: &E, _rng: &mut Rng) {}
+
+    fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize;
+}
+
+/// Uniformly random actions (the evaluation's `random` baseline).
+#[derive(Debug, Clone, Default)]
+pub struct UniformRandom;
+
+impl<E: Env> Policy<E> for UniformRandom {
+    fn act(&mut self, env: &E, _state: &E::State, rng: &mut Rng) -> usize {
+        rng.random_range(0..env.spec().action_count())
+    }
+}
+
+/// Knobs of the exploration data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExploreConfig {
+    /// Number of trajectories to collect.
+    pub trajectories: usize,
+    /// Weight of the trajectory's own preferred-action distribution against
+    /// the uniform one, in [0, 1]: 0 is a plain random walk.
+    pub bias: f32,
+    /// Probability of repeating the previous action, in [0, 1).
+    pub repeat: f32,
+}
+
+impl Default for ExploreConfig {
+    fn default() -> Self {
+        Self { trajectories: 2000, bias: 0.6, repeat: 0.3 }
+    }
+}
+
+/// Upper bound on trajectories per collection (keeps files and memory bounded).
+pub const MAX_TRAJECTORIES: usize = 1_000_000;
+
+impl ExploreConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=MAX_TRAJECTORIES).contains(&self.trajectories) {
+            return Err(format!("trajectories = {} is outside 1..={MAX_TRAJECTORIES}", self.trajectories));
+        }
+        if !(0.0..=1.0).contains(&self.bias) {
+            return Err(format!("bias = {} is outside [0, 1]", self.bias));
+        }
+        if !(0.0..1.0).contains(&self.repeat) {
+            return Err(format!("repeat = {} is outside [0, 1)", self.repeat));
+        }
+        Ok(())
+    }
+}
+
+/// The biased random walk described in the module docs.
+#[derive(Debug, Clone)]
+pub struct BiasedRandomWalk {
+    config: ExploreConfig,
+    /// This episode's action distribution (cumulative).
+    cumulative: Vec<f32>,
+    last: Option<usize>,
+}
+
+impl BiasedRandomWalk {
+    pub fn new(config: ExploreConfig) -> Self {
+        Self { config, cumulative: vec![], last: None }
+    }
+}
+
+impl<E: Env> Policy<E> for BiasedRandomWalk {
+    fn begin_episode(&mut self, env: &E, rng: &mut Rng) {
+        let n = env.spec().action_count();
+        // A random point on the simplex (normalised exponentials = Dirichlet(1)).
+        let raw: Vec<f32> = (0..n).map(|_| -(1.0 - rng.random::<f32>()).ln()).collect();
+        let total: f32 = raw.iter().sum::<f32>().max(f32::MIN_POSITIVE);
+        let b = self.config.bias;
+        let mut acc = 0.0;
+        self.cumulative = raw
+            .iter()
+            .map(|w| {
+                acc += b * w / total + (1.0 - b) / n as f32;
+                acc
+            })
+            .collect();
+        self.last = None;
+    }
+
+    fn act(&mut self, env: &E, _state: &E::State, rng: &mut Rng) -> usize {
+        let n = env.spec().action_count();
+        if let Some(last) = self.last
+            && rng.random::<f32>() < self.config.repeat
+        {
+            return last;
+        }
+        let u = rng.random::<f32>() * self.cumulative.last().copied().unwrap_or(1.0);
+        let a = self.cumulative.iter().position(|&c| u < c).unwrap_or(n - 1);
+        self.last = Some(a);
+        a
+    }
+}
+
+/// Runs one episode of `policy` from `env.reset(seed)`, recording states and
+/// actions. Returns the trajectory; its terminal reward is the sum of the
+/// world's per-step rewards (how each world defines its terminal reward).
+pub fn run_episode<E: Env, P: Policy<E> + ?Sized>(
+    env: &mut E,
+    policy: &mut P,
+    seed: u64,
+) -> Result<Trajectory<E::State>, EnvError> {
+    let mut rng = seed::rng(seed::derive(seed, "policy"));
+    env.reset(seed);
+    policy.begin_episode(env, &mut rng);
+    let mut states = vec![env.state().cloned().ok_or(EnvError::NotReset)?];
+    let mut actions = Vec::new();
+    let mut total = 0.0;
+    loop {
+        let state = states.last().ok_or(EnvError::NotReset)?;
+        let action = policy.act(env, state, &mut rng);
+        let out = env.advance(action)?;
+        total += out.reward;
+        actions.push(u16::try_from(action).map_err(|_| EnvError::InvalidAction { action, count: u16::MAX.into() })?);
+        states.push(env.state().cloned().ok_or(EnvError::NotReset)?);
+        if out.done() {
+            return Ok(Trajectory { states, actions, terminal_reward: total, terminated: out.terminated });
+        }
+    }
+}
+
+/// Collects `n` trajectories, episode `i` seeded by `seed::nth(seed, i)`.
+/// `progress` is told after each trajectory (for a progress bar).
+pub fn collect<E: Env, P: Policy<E>>(
+    env: &mut E,
+    policy: &mut P,
+    n: usize,
+    seed: u64,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Vec<Trajectory<E::State>>, EnvError> {
+    (0..n)
+        .map(|i| {
+            let t = run_episode(env, policy, seed::nth(seed, i as u64));
+            progress(i + 1);
+            t
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sap_envs::gridworld::{Gridworld, GridworldConfig, LayoutId};
+
+    fn world() -> Gridworld {
+        Gridworld::new(&GridworldConfig::default(), LayoutId::Train).expect("valid")
+    }
+
+    #[test]
+    fn collection_is_seeded_and_varied() {
+        let mut env = world();
+        let mut p = BiasedRandomWalk::new(ExploreConfig::default());
+        let a = collect(&mut env, &mut p, 50, 7, &mut |_| {}).expect("collects");
+        let b = collect(&mut env, &mut p, 50, 7, &mut |_| {}).expect("collects");
+        assert_eq!(a, b);
+        let c = collect(&mut env, &mut p, 50, 8, &mut |_| {}).expect("collects");
+        assert_ne!(a, c);
+        // Terminal rewards spread out: exploration data of very different quality.
+        let r: Vec<f32> = a.iter().map(|t| t.terminal_reward).collect();
+        let (lo, hi) = r.iter().fold((f32::MAX, f32::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+        assert!(hi - lo > 3.0, "rewards span only {lo}..{hi}");
+        for t in &a {
+            assert_eq!(t.states.len(), t.actions.len() + 1);
+            assert_eq!(t.actions.len(), 20);
+            assert!((t.states[20].collected - t.terminal_reward).abs() < 1e-5);
+        }
+    }
+
+    #[test]
+    fn bias_makes_trajectories_prefer_an_action() {
+        let mut env = world();
+        let mut p = BiasedRandomWalk::new(ExploreConfig { bias: 1.0, repeat: 0.0, ..Default::default() });
+        let ts = collect(&mut env, &mut p, 200, 1, &mut |_| {}).expect("collects");
+        // The most frequent action of a trajectory, on average, is well above 1/4.
+        let mean_top: f32 = ts
+            .iter()
+            .map(|t| {
+                let mut c = [0usize; 4];
+                t.actions.iter().for_each(|&a| c[a as usize] += 1);
+                *c.iter().max().unwrap_or(&0) as f32 / t.actions.len() as f32
+            })
+            .sum::<f32>()
+            / ts.len() as f32;
+        assert!(mean_top > 0.45, "mean top-action share {mean_top}");
+    }
+
+    #[test]
+    fn config_validation_names_the_field() {
+        let bad = ExploreConfig { repeat: 1.0, ..Default::default() };
+        assert!(bad.validate().expect_err("repeat 1").contains("repeat"));
+        assert!(ExploreConfig::default().validate().is_ok());
+    }
+}
