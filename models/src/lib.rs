@@ -1,1 +1,10 @@
+//! SAP's learning and planning: the scoring networks and their trainer, the
+//! MPC planner, baselines, evaluation reports and checkpoints.
 
+pub mod checkpoint;
+pub mod eval;
+pub mod gridworld;
+pub mod mlp;
+pub mod plan;
+pub mod scorer;
+pub mod train;

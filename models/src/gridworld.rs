@@ -1,0 +1,336 @@
+//! The gridworld experiment end to end: collect exploration data on the
+//! training layout, train SAP and its no-spatial ablation, evaluate them
+//! zero-shot on unseen layouts against a random policy and an oracle that
+//! plans with the hidden reward. The command line and the tests call these
+//! functions; nothing here re-implements the world.
+
+use crate::checkpoint::ScorerCheckpoint;
+use crate::eval::{MpcPolicy, Report, ReportRow, Split, episode_returns, summarise};
+use crate::plan::{EnvDynamics, PlannerConfig, TrueReward};
+use crate::scorer::{ScorerConfig, ScoringNet, ViewScorer};
+use crate::train::{TrainConfig, TrainReport, ViewDataset, train_scorer};
+use sap_datasets::{BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, UniformRandom, collect};
+use sap_envs::gridworld::{GridState, Gridworld, GridworldConfig, LayoutId, MOVES, action_region};
+use sap_envs::{ContingentView, Env, seed};
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+pub const ENV: &str = "gridworld";
+/// Methods this world evaluates, in report order.
+pub const METHODS: [&str; 5] = ["sap", "sap-nospatial", "random", "oracle", "explore"];
+
+/// Evaluation knobs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Number of unseen layouts (`test-1` ..).
+    pub test_layouts: usize,
+    /// Episodes per method and layout.
+    pub episodes: usize,
+    /// Methods to evaluate (see [`METHODS`]).
+    pub methods: Vec<String>,
+    /// Also evaluate on the training layout.
+    pub train_layout: bool,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            test_layouts: 5,
+            episodes: 20,
+            methods: ["sap", "sap-nospatial", "random", "oracle"].map(String::from).to_vec(),
+            train_layout: true,
+        }
+    }
+}
+
+pub const MAX_TEST_LAYOUTS: usize = 1000;
+pub const MAX_EPISODES: usize = 100_000;
+
+/// Everything one gridworld run needs; each section defaults to the paper's values.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GridworldExperiment {
+    pub env: GridworldConfig,
+    pub explore: ExploreConfig,
+    pub scorer: ScorerConfig,
+    pub train: TrainConfig,
+    pub plan: PlannerConfig,
+    pub eval: EvalConfig,
+}
+
+impl GridworldExperiment {
+    pub fn validate(&self) -> Result<(), String> {
+        let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
+        section("env", self.env.validate())?;
+        section("explore", self.explore.validate())?;
+        section("train", self.train.validate())?;
+        section("plan", self.plan.validate())?;
+        if self.scorer.hidden.iter().any(|&h| h == 0 || h > 4096) {
+            return Err("[scorer] hidden widths must be in 1..=4096".into());
+        }
+        let e = &self.eval;
+        if !(1..=MAX_TEST_LAYOUTS).contains(&e.test_layouts) {
+            return Err(format!("[eval] test_layouts = {} is outside 1..={MAX_TEST_LAYOUTS}", e.test_layouts));
+        }
+        if !(1..=MAX_EPISODES).contains(&e.episodes) {
+            return Err(format!("[eval] episodes = {} is outside 1..={MAX_EPISODES}", e.episodes));
+        }
+        if let Some(m) = e.methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
+            return Err(format!("[eval] unknown method `{m}`; this world has {}", METHODS.join(", ")));
+        }
+        Ok(())
+    }
+
+    pub fn world(&self, layout: LayoutId) -> Result<Gridworld, String> {
+        Gridworld::new(&self.env, layout)
+    }
+}
+
+/// Collects the exploration data on the training layout.
+pub fn collect_data(exp: &GridworldExperiment, seed: u64, progress: &mut dyn FnMut(usize)) -> Result<Dataset<GridState>, String> {
+    exp.validate()?;
+    let mut env = exp.world(LayoutId::Train)?;
+    let mut policy = BiasedRandomWalk::new(exp.explore.clone());
+    let trajectories = collect(&mut env, &mut policy, exp.explore.trajectories, seed::derive(seed, "explore"), progress)
+        .map_err(|e| e.to_string())?;
+    let header = DatasetHeader {
+        env: ENV.into(),
+        level: LayoutId::Train.name(),
+        env_config: serde_json::to_value(&exp.env).map_err(|e| e.to_string())?,
+        policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
+        seed,
+    };
+    Ok(Dataset { header, trajectories })
+}
+
+/// Rebuilds the world a dataset was collected in, from its header.
+pub fn dataset_world(data: &Dataset<GridState>) -> Result<Gridworld, String> {
+    let cfg: GridworldConfig =
+        serde_json::from_value(data.header.env_config.clone()).map_err(|e| format!("dataset header: env_config: {e}"))?;
+    let layout = LayoutId::parse(&data.header.level)?;
+    let env = Gridworld::new(&cfg, layout)?;
+    for (i, t) in data.trajectories.iter().enumerate() {
+        if let Some(bad) = t.states.iter().find(|s| env.clone().set_state(s).is_err()) {
+            return Err(format!("trajectory {i}: state {bad:?} does not fit the dataset's world"));
+        }
+        if t.actions.iter().any(|&a| usize::from(a) >= MOVES.len()) {
+            return Err(format!("trajectory {i}: action out of range"));
+        }
+    }
+    Ok(env)
+}
+
+/// Trains one scorer (`spatial` chooses SAP or the ablation) on a dataset.
+pub fn train_method(
+    data: &Dataset<GridState>,
+    scorer: &ScorerConfig,
+    train: &TrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<ScorerCheckpoint, String> {
+    let env = dataset_world(data)?;
+    let views = ViewDataset::from_trajectories(&env, &data.trajectories);
+    let method = if scorer.spatial { "sap" } else { "sap-nospatial" };
+    let (net, report): (ScoringNet, TrainReport) =
+        train_scorer(&views, scorer, train, seed::derive(seed, method), progress)?;
+    ScorerCheckpoint::new(method, ENV, data.header.env_config.clone(), &net, train, seed, report)
+}
+
+/// Learned score of each object category: the score of stepping onto a cell
+/// of that (noise-free) category, minus that of stepping onto an empty cell,
+/// with every other sub-region empty, averaged over the four moves.
+pub fn category_scores(net: &ScoringNet, env: &Gridworld) -> Vec<f32> {
+    let cats = env.categories();
+    let (l, f) = (env.view_shape().regions, env.config().feature_dim);
+    let empty_view: Vec<f32> = (0..l).flat_map(|_| cats.feature(cats.empty()).to_vec()).collect();
+    let actions = MOVES.len();
+    let mut views = empty_view.clone();
+    for c in 0..cats.objects() {
+        for a in 0..actions {
+            let mut v = empty_view.clone();
+            let r = action_region(env.config(), a);
+            v[r * f..(r + 1) * f].copy_from_slice(cats.feature(c));
+            views.extend(v);
+        }
+    }
+    let s = net.step_scores(&views);
+    (0..cats.objects())
+        .map(|c| (0..actions).map(|a| s[(1 + c * actions + a) * actions + a] - s[a]).sum::<f32>() / actions as f32)
+        .collect()
+}
+
+/// Per-category mean of the learned step score over every real move into a
+/// cell of that category in `env`'s layout (real, noisy views), for the
+/// categories that occur there; paired with their hidden rewards.
+pub fn layout_category_scores(net: &ScoringNet, env: &Gridworld) -> (Vec<f32>, Vec<f32>) {
+    let n = env.config().size;
+    let r = env.config().view_radius;
+    let cats = env.categories().clone();
+    let fresh = GridState { row: 0, col: 0, step: 0, collected: 0.0, consumed: vec![0; (n * n).div_ceil(64)] };
+    let mut states = vec![];
+    let mut targets = vec![];
+    for row in 0..n {
+        for col in 0..n {
+            for (a, (dr, dc)) in MOVES.iter().enumerate() {
+                let (tr, tc) = (row as i32 + dr, col as i32 + dc);
+                if (0..n as i32).contains(&tr) && (0..n as i32).contains(&tc) {
+                    let s = GridState { row: row as u16, col: col as u16, ..fresh.clone() };
+                    let cat = env.category_at(&s, tr as usize + r, tc as usize + r);
+                    states.push((s, a));
+                    targets.push(cat);
+                }
+            }
+        }
+    }
+    let views: Vec<f32> = states.iter().flat_map(|(s, _)| env.view(s)).collect();
+    let scores = net.step_scores(&views);
+    let mut sum = vec![0.0f32; cats.objects()];
+    let mut count = vec![0usize; cats.objects()];
+    for (i, ((_, a), &c)) in states.iter().zip(&targets).enumerate() {
+        sum[c] += scores[i * MOVES.len() + a];
+        count[c] += 1;
+    }
+    (0..cats.objects())
+        .filter(|&c| count[c] > 0)
+        .map(|c| (sum[c] / count[c] as f32, cats.hidden_reward(c)))
+        .unzip()
+}
+
+/// Spearman rank correlation (average ranks for ties).
+pub fn spearman(a: &[f32], b: &[f32]) -> f64 {
+    fn ranks(x: &[f32]) -> Vec<f64> {
+        let mut idx: Vec<usize> = (0..x.len()).collect();
+        idx.sort_by(|&i, &j| x[i].total_cmp(&x[j]));
+        let mut r = vec![0.0; x.len()];
+        let mut i = 0;
+        while i < idx.len() {
+            let mut j = i;
+            while j + 1 < idx.len() && x[idx[j + 1]] == x[idx[i]] {
+                j += 1;
+            }
+            for &k in &idx[i..=j] {
+                r[k] = (i + j) as f64 / 2.0;
+            }
+            i = j + 1;
+        }
+        r
+    }
+    let (ra, rb) = (ranks(a), ranks(b));
+    let n = ra.len() as f64;
+    let (ma, mb) = (ra.iter().sum::<f64>() / n, rb.iter().sum::<f64>() / n);
+    let cov: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
+    let va: f64 = ra.iter().map(|x| (x - ma).powi(2)).sum();
+    let vb: f64 = rb.iter().map(|y| (y - mb).powi(2)).sum();
+    if va == 0.0 || vb == 0.0 { 0.0 } else { cov / (va * vb).sqrt() }
+}
+
+/// The trained scorers an evaluation can use.
+#[derive(Debug, Clone, Default)]
+pub struct Models {
+    pub sap: Option<ScoringNet>,
+    pub sap_nospatial: Option<ScoringNet>,
+}
+
+fn policy_for(
+    method: &str,
+    exp: &GridworldExperiment,
+    env: &Gridworld,
+    models: &Models,
+) -> Result<Box<dyn Policy<Gridworld>>, String> {
+    let mpc = |scorer: Box<dyn crate::plan::Scorer<GridState>>| -> Box<dyn Policy<Gridworld>> {
+        Box::new(MpcPolicy::new(exp.plan.clone(), scorer, Box::new(EnvDynamics::new(env.clone()))))
+    };
+    let learned = |net: &Option<ScoringNet>| -> Result<Box<dyn Policy<Gridworld>>, String> {
+        let net = net.clone().ok_or_else(|| format!("no trained model for `{method}`"))?;
+        Ok(mpc(Box::new(ViewScorer::new(env.clone(), net)?)))
+    };
+    match method {
+        "sap" => learned(&models.sap),
+        "sap-nospatial" => learned(&models.sap_nospatial),
+        "oracle" => Ok(mpc(Box::new(TrueReward::new(env.clone())))),
+        "random" => Ok(Box::new(UniformRandom)),
+        "explore" => Ok(Box::new(BiasedRandomWalk::new(exp.explore.clone()))),
+        other => Err(format!("unknown method `{other}`")),
+    }
+}
+
+/// Evaluates every configured method on the training layout (if asked) and on
+/// `test_layouts` unseen layouts. Episodes share start states across methods
+/// (seeded by layout and episode index), so methods are compared on equal terms.
+/// Besides one row per layout, rows with level `all-test` pool the unseen layouts.
+pub fn evaluate(
+    exp: &GridworldExperiment,
+    models: &Models,
+    seed: u64,
+    progress: &mut dyn FnMut(&str, &str),
+) -> Result<Report, String> {
+    exp.validate()?;
+    let cfg = &exp.eval;
+    let categories = Arc::new(sap_envs::gridworld::Categories::new(&exp.env));
+    let mut layouts: Vec<(LayoutId, Split)> = vec![];
+    if cfg.train_layout {
+        layouts.push((LayoutId::Train, Split::Train));
+    }
+    layouts.extend((1..=cfg.test_layouts as u32).map(|k| (LayoutId::Test(k), Split::Test)));
+    let mut report = Report::default();
+    for method in &cfg.methods {
+        let mut pooled = vec![];
+        for &(layout, split) in &layouts {
+            let name = layout.name();
+            progress(method, &name);
+            let mut env = Gridworld::with_categories(&exp.env, layout, categories.clone())?;
+            let mut policy = policy_for(method, exp, &env, models)?;
+            let returns = episode_returns(&mut env, policy.as_mut(), cfg.episodes, seed::derive(seed, &format!("eval/{name}")))
+                .map_err(|e| e.to_string())?;
+            report.rows.push(ReportRow::new(ENV, method, &name, split, "return", summarise(&returns)));
+            if split == Split::Test {
+                pooled.extend(returns);
+            }
+        }
+        if !pooled.is_empty() {
+            report.rows.push(ReportRow::new(ENV, method, "all-test", Split::Test, "return", summarise(&pooled)));
+        }
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn spearman_of_known_orders() {
+        assert!((spearman(&[1.0, 2.0, 3.0], &[10.0, 20.0, 30.0]) - 1.0).abs() < 1e-12);
+        assert!((spearman(&[1.0, 2.0, 3.0], &[3.0, 2.0, 1.0]) + 1.0).abs() < 1e-12);
+        assert!((spearman(&[1.0, 1.0, 2.0], &[1.0, 2.0, 3.0]) - 0.866_025).abs() < 1e-5);
+    }
+
+    #[test]
+    fn experiment_validation_names_section_and_field() {
+        let mut e = GridworldExperiment::default();
+        e.eval.methods.push("magic".into());
+        assert!(e.validate().expect_err("bad method").contains("[eval] unknown method `magic`"));
+        let e = GridworldExperiment { plan: PlannerConfig { horizon: 0, ..Default::default() }, ..Default::default() };
+        assert!(e.validate().expect_err("bad horizon").starts_with("[plan] horizon"));
+    }
+
+    /// A small but real run: exploration data, SAP training, category ranking.
+    #[test]
+    fn sap_learns_the_hidden_reward_ranking() {
+        let mut exp = GridworldExperiment::default();
+        exp.explore.trajectories = 600;
+        exp.train.iterations = 3000;
+        exp.train.lr_decay_at = 2500;
+        let data = collect_data(&exp, 1, &mut |_| {}).expect("collects");
+        let ckpt = train_method(&data, &exp.scorer, &exp.train, 1, &mut |_, _| {}).expect("trains");
+        let net = ckpt.net();
+        let env = exp.world(LayoutId::Train).expect("valid");
+        let rho = spearman(&category_scores(&net, &env), env.categories().hidden_rewards());
+        assert!(rho >= 0.9, "category Spearman {rho}");
+        let unseen = exp.world(LayoutId::Test(1)).expect("valid");
+        let (learned, hidden) = layout_category_scores(&net, &unseen);
+        let rho = spearman(&learned, &hidden);
+        assert!(rho >= 0.9, "unseen-layout Spearman {rho}");
+    }
+}

@@ -1,0 +1,305 @@
+//! One MPC planner for every world, generic over a [`Scorer`] and a [`Dynamics`].
+//!
+//! The planner knows nothing about networks or worlds: it samples action
+//! sequences (all of them when `actions^horizon <= samples`, otherwise
+//! `samples` uniformly random ones), unrolls each through the dynamics from the
+//! current state, sums the discounted step scores, masking the steps after a
+//! predicted end of episode, and returns the first action of the best sequence.
+//! A learned model, the world itself ([`EnvDynamics`]) or a baseline's scores
+//! plug in through the two traits.
+
+use rand::Rng as _;
+use sap_envs::seed::Rng;
+use sap_envs::{Env, EnvError};
+use serde::{Deserialize, Serialize};
+
+/// Scores of taking `actions[i]` in `states[i]`, written to `out[i]`.
+pub trait Scorer<S> {
+    fn score(&mut self, states: &[S], actions: &[usize], out: &mut [f32]);
+}
+
+/// Predicts the next state of each `(state, action)` pair and the probability
+/// that the episode ended with that step.
+pub trait Dynamics<S> {
+    fn predict(&mut self, states: &[S], actions: &[usize]) -> Vec<(S, f32)>;
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Look-ahead in steps (gridworld appendix: 4; Mario: 10; reacher: 8).
+    pub horizon: usize,
+    /// Number of random action sequences (Mario appendix: 128); when every
+    /// sequence fits in this budget, all of them are scored instead.
+    pub samples: usize,
+    /// Discount of later steps' scores (Mario appendix: 0.95).
+    pub discount: f32,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self { horizon: 4, samples: 256, discount: 1.0 }
+    }
+}
+
+pub const MAX_HORIZON: usize = 64;
+pub const MAX_SAMPLES: usize = 65_536;
+
+impl PlannerConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=MAX_HORIZON).contains(&self.horizon) {
+            return Err(format!("horizon = {} is outside 1..={MAX_HORIZON}", self.horizon));
+        }
+        if !(1..=MAX_SAMPLES).contains(&self.samples) {
+            return Err(format!("samples = {} is outside 1..={MAX_SAMPLES}", self.samples));
+        }
+        if !(self.discount.is_finite() && (0.0..=1.0).contains(&self.discount)) {
+            return Err(format!("discount = {} is outside [0, 1]", self.discount));
+        }
+        Ok(())
+    }
+
+    /// `actions^horizon` when it fits the sample budget: then planning is exhaustive.
+    pub fn exhaustive_count(&self, actions: usize) -> Option<usize> {
+        let mut n = 1usize;
+        for _ in 0..self.horizon {
+            n = n.checked_mul(actions).filter(|&n| n <= self.samples)?;
+        }
+        Some(n)
+    }
+}
+
+/// One planning decision, with what the explorer shows about it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Plan {
+    /// The action to execute: the first of `best`.
+    pub action: usize,
+    pub best: Vec<usize>,
+    pub best_value: f32,
+    /// Every candidate sequence and its value.
+    pub sequences: Vec<Vec<usize>>,
+    pub values: Vec<f32>,
+}
+
+/// Plans from `start`. Ties between equally good sequences are broken by `rng`.
+pub fn plan<S: Clone>(
+    config: &PlannerConfig,
+    actions: usize,
+    scorer: &mut dyn Scorer<S>,
+    dynamics: &mut dyn Dynamics<S>,
+    start: &S,
+    rng: &mut Rng,
+) -> Plan {
+    let h = config.horizon;
+    let sequences: Vec<Vec<usize>> = match config.exhaustive_count(actions) {
+        Some(n) => (0..n)
+            .map(|mut code| {
+                let mut seq = vec![0; h];
+                for slot in seq.iter_mut().rev() {
+                    *slot = code % actions;
+                    code /= actions;
+                }
+                seq
+            })
+            .collect(),
+        None => (0..config.samples).map(|_| (0..h).map(|_| rng.random_range(0..actions)).collect()).collect(),
+    };
+    let n = sequences.len();
+    let mut states = vec![start.clone(); n];
+    let mut alive = vec![1.0f32; n];
+    let mut values = vec![0.0f32; n];
+    let mut step_scores = vec![0.0f32; n];
+    let mut step_actions = vec![0usize; n];
+    let mut weight = 1.0f32;
+    for t in 0..h {
+        for (a, seq) in step_actions.iter_mut().zip(&sequences) {
+            *a = seq[t];
+        }
+        scorer.score(&states, &step_actions, &mut step_scores);
+        for i in 0..n {
+            values[i] += weight * alive[i] * step_scores[i];
+        }
+        if t + 1 < h {
+            for (i, (next, done)) in dynamics.predict(&states, &step_actions).into_iter().enumerate() {
+                states[i] = next;
+                alive[i] *= 1.0 - done.clamp(0.0, 1.0);
+            }
+        }
+        weight *= config.discount;
+    }
+    let best_value = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let ties: Vec<usize> = (0..n).filter(|&i| values[i] == best_value).collect();
+    let pick = if ties.len() > 1 { ties[rng.random_range(0..ties.len())] } else { ties.first().copied().unwrap_or(0) };
+    Plan { action: sequences[pick][0], best: sequences[pick].clone(), best_value, sequences, values }
+}
+
+/// The world itself as the dynamics ("perfect dynamics"): only `envs` advances a world.
+#[derive(Debug, Clone)]
+pub struct EnvDynamics<E> {
+    env: E,
+}
+
+impl<E: Env> EnvDynamics<E> {
+    pub fn new(env: E) -> Self {
+        Self { env }
+    }
+
+    /// Steps a copy of the world from `state`; a finished state stays put.
+    fn step(&mut self, state: &E::State, action: usize) -> Result<(E::State, f32), EnvError> {
+        let (terminated, truncated) = self.env.status(state);
+        if terminated || truncated {
+            return Ok((state.clone(), 1.0));
+        }
+        self.env.set_state(state)?;
+        let out = self.env.advance(action)?;
+        let next = self.env.state().cloned().ok_or(EnvError::NotReset)?;
+        Ok((next, if out.done() { 1.0 } else { 0.0 }))
+    }
+
+    /// The world's true reward for each pair (the oracle's scores).
+    fn rewards(&mut self, states: &[E::State], actions: &[usize], out: &mut [f32]) {
+        for ((s, &a), o) in states.iter().zip(actions).zip(out.iter_mut()) {
+            let done = self.env.status(s);
+            *o = if done.0 || done.1 {
+                0.0
+            } else {
+                self.env.set_state(s).and_then(|_| self.env.advance(a)).map(|x| x.reward).unwrap_or(0.0)
+            };
+        }
+    }
+}
+
+impl<E: Env> Dynamics<E::State> for EnvDynamics<E> {
+    fn predict(&mut self, states: &[E::State], actions: &[usize]) -> Vec<(E::State, f32)> {
+        states
+            .iter()
+            .zip(actions)
+            // A state the world refuses cannot continue: treat it as ended.
+            .map(|(s, &a)| self.step(s, a).unwrap_or_else(|_| (s.clone(), 1.0)))
+            .collect()
+    }
+}
+
+/// The world's own hidden reward as a scorer: the oracle that sees the reward.
+#[derive(Debug, Clone)]
+pub struct TrueReward<E>(pub EnvDynamics<E>);
+
+impl<E: Env> TrueReward<E> {
+    pub fn new(env: E) -> Self {
+        Self(EnvDynamics::new(env))
+    }
+}
+
+impl<E: Env> Scorer<E::State> for TrueReward<E> {
+    fn score(&mut self, states: &[E::State], actions: &[usize], out: &mut [f32]) {
+        self.0.rewards(states, actions, out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sap_envs::seed;
+
+    /// A point on a line: action 0 moves -1, 1 stays, 2 moves +1.
+    struct Line;
+    impl Dynamics<i32> for Line {
+        fn predict(&mut self, states: &[i32], actions: &[usize]) -> Vec<(i32, f32)> {
+            states.iter().zip(actions).map(|(&s, &a)| (s + a as i32 - 1, 0.0)).collect()
+        }
+    }
+
+    /// Linear reward `w * position` of the state an action leads to.
+    struct Linear(f32);
+    impl Scorer<i32> for Linear {
+        fn score(&mut self, states: &[i32], actions: &[usize], out: &mut [f32]) {
+            for ((&s, &a), o) in states.iter().zip(actions).zip(out.iter_mut()) {
+                *o = self.0 * (s + a as i32 - 1) as f32;
+            }
+        }
+    }
+
+    #[test]
+    fn exhaustive_planning_finds_the_analytic_optimum() {
+        let cfg = PlannerConfig { horizon: 3, samples: 27, discount: 1.0 };
+        let mut rng = seed::rng(0);
+        let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut rng);
+        assert_eq!(p.sequences.len(), 27);
+        assert_eq!(p.best, vec![2, 2, 2]);
+        // Positions 1, 2, 3: value 6.
+        assert_eq!(p.best_value, 6.0);
+        let p = plan(&cfg, 3, &mut Linear(-2.0), &mut Line, &5, &mut rng);
+        assert_eq!(p.best, vec![0, 0, 0]);
+        assert_eq!(p.best_value, -2.0 * (4.0 + 3.0 + 2.0));
+    }
+
+    #[test]
+    fn discount_weights_later_steps() {
+        let cfg = PlannerConfig { horizon: 2, samples: 9, discount: 0.5 };
+        let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(0));
+        assert_eq!(p.best_value, 1.0 + 0.5 * 2.0);
+    }
+
+    #[test]
+    fn random_shooting_with_enough_samples_finds_the_optimum() {
+        // 3^8 = 6561 sequences > 4000 samples: random shooting.
+        let cfg = PlannerConfig { horizon: 8, samples: 4000, discount: 1.0 };
+        assert_eq!(cfg.exhaustive_count(3), None);
+        let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(1));
+        assert_eq!(p.sequences.len(), 4000);
+        // It returns the best of what it sampled, which is near the optimum 36 ...
+        let best = p.values.iter().copied().fold(f32::MIN, f32::max);
+        assert_eq!(p.best_value, best);
+        assert!(best >= 30.0, "best sampled value {best}");
+        // ... and it starts with the optimal action.
+        assert_eq!(p.action, 2);
+    }
+
+    /// Ends the episode when the point reaches 2.
+    struct Wall;
+    impl Dynamics<i32> for Wall {
+        fn predict(&mut self, states: &[i32], actions: &[usize]) -> Vec<(i32, f32)> {
+            states.iter().zip(actions).map(|(&s, &a)| (s + a as i32 - 1, if s + a as i32 - 1 >= 2 { 1.0 } else { 0.0 })).collect()
+        }
+    }
+
+    #[test]
+    fn scores_after_a_predicted_end_are_masked() {
+        // Reward 1 per step only while alive; running into the wall at 2 ends it.
+        struct One;
+        impl Scorer<i32> for One {
+            fn score(&mut self, _: &[i32], _: &[usize], out: &mut [f32]) {
+                out.fill(1.0);
+            }
+        }
+        let cfg = PlannerConfig { horizon: 4, samples: 81, discount: 1.0 };
+        let p = plan(&cfg, 3, &mut One, &mut Wall, &0, &mut seed::rng(0));
+        let value = |seq: &[usize]| p.values[p.sequences.iter().position(|s| s == seq).expect("enumerated")];
+        assert_eq!(value(&[2, 2, 2, 2]), 2.0);
+        assert_eq!(value(&[1, 1, 1, 1]), 4.0);
+        assert_eq!(p.best_value, 4.0);
+    }
+
+    #[test]
+    fn ties_are_broken_by_the_seed() {
+        struct Zero;
+        impl Scorer<i32> for Zero {
+            fn score(&mut self, _: &[i32], _: &[usize], out: &mut [f32]) {
+                out.fill(0.0);
+            }
+        }
+        let cfg = PlannerConfig { horizon: 1, samples: 3, discount: 1.0 };
+        let firsts: std::collections::BTreeSet<usize> =
+            (0..40).map(|s| plan(&cfg, 3, &mut Zero, &mut Line, &0, &mut seed::rng(s)).action).collect();
+        assert_eq!(firsts.len(), 3);
+        let again = |s| plan(&cfg, 3, &mut Zero, &mut Line, &0, &mut seed::rng(s)).action;
+        assert_eq!(again(5), again(5));
+    }
+
+    #[test]
+    fn config_bounds_are_checked() {
+        assert!(PlannerConfig { horizon: 0, ..Default::default() }.validate().is_err());
+        assert!(PlannerConfig { discount: 1.5, ..Default::default() }.validate().is_err());
+        assert_eq!(PlannerConfig::default().exhaustive_count(4), Some(256));
+    }
+}

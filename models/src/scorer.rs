@@ -1,0 +1,162 @@
+//! SAP's scoring function `S(W_l(s), a)` and its no-spatial ablation, as one
+//! network type.
+//!
+//! With `spatial = true` (SAP) one MLP is applied to every sub-region of the
+//! agent-centred view and outputs an `actions x regions` score matrix; the
+//! step's score is the sum over sub-regions `l` of entry `(a, l)`: the row of
+//! the agent's action and the column of the sub-region's relative position.
+//! With `spatial = false` (`sap-nospatial`) one MLP reads the whole view and
+//! outputs one score per action. Training, planning and the explorer only see
+//! the step scores and per-region contributions this module returns.
+
+use crate::mlp::{LayerParams, Mlp};
+use burn::prelude::*;
+use sap_envs::ViewShape;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScorerConfig {
+    /// Score each sub-region separately (SAP), or the whole view (`sap-nospatial`).
+    pub spatial: bool,
+    /// Hidden layer widths (gridworld appendix: 32 then 16, ReLU).
+    pub hidden: Vec<usize>,
+}
+
+impl Default for ScorerConfig {
+    fn default() -> Self {
+        Self { spatial: true, hidden: vec![32, 16] }
+    }
+}
+
+/// How a view is laid out as network input, shared by training and inference.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ScoreLayout {
+    pub view: ViewShape,
+    pub actions: usize,
+    pub spatial: bool,
+}
+
+impl ScoreLayout {
+    /// Network input rows per step: one per sub-region, or one for the whole view.
+    pub fn rows_per_step(&self) -> usize {
+        if self.spatial { self.view.regions } else { 1 }
+    }
+
+    pub fn row_dim(&self) -> usize {
+        if self.spatial { self.view.region_dim } else { self.view.len() }
+    }
+
+    pub fn outputs(&self) -> usize {
+        if self.spatial { self.actions * self.view.regions } else { self.actions }
+    }
+
+    /// Output column read for input row `k` of a step taken with action `a`.
+    pub fn column(&self, k: usize, a: usize) -> usize {
+        if self.spatial { a * self.view.regions + k } else { a }
+    }
+
+    pub fn dims(&self, hidden: &[usize]) -> Vec<usize> {
+        let mut d = vec![self.row_dim()];
+        d.extend_from_slice(hidden);
+        d.push(self.outputs());
+        d
+    }
+}
+
+/// A trained (or freshly initialised) scorer, ready for inference.
+#[derive(Debug, Clone)]
+pub struct ScoringNet {
+    pub config: ScorerConfig,
+    pub layout: ScoreLayout,
+    /// Scores are learned on labels divided by this; outputs are multiplied back.
+    pub label_scale: f32,
+    mlp: Mlp,
+    device: Device,
+}
+
+impl ScoringNet {
+    pub fn new(config: ScorerConfig, layout: ScoreLayout, label_scale: f32, mlp: Mlp) -> Self {
+        Self { config, layout, label_scale, mlp: mlp.valid(), device: Device::flex() }
+    }
+
+    pub fn from_params(config: ScorerConfig, layout: ScoreLayout, label_scale: f32, params: &[LayerParams]) -> Self {
+        let device = Device::flex();
+        let mlp = Mlp::from_params(params, &device);
+        Self { config, layout, label_scale, mlp, device }
+    }
+
+    pub fn params(&self) -> Result<Vec<LayerParams>, String> {
+        self.mlp.to_params()
+    }
+
+    /// Per-region, per-action contributions for `n` views (`views.len() = n * view.len()`):
+    /// `[n, rows_per_step, actions]`, in label units. For the no-spatial net
+    /// there is one "region", the whole view.
+    pub fn region_scores(&self, views: &[f32]) -> Vec<f32> {
+        let l = self.layout;
+        let n = views.len() / l.view.len().max(1);
+        if n == 0 {
+            return vec![];
+        }
+        let k = l.rows_per_step();
+        // The network runs once per distinct row (see `RowTable`).
+        let table = crate::train::RowTable::build(views, l.row_dim());
+        let distinct = table.distinct();
+        let x = Tensor::<2>::from_data(TensorData::new(table.rows, [distinct, l.row_dim()]), &self.device);
+        let out = self.mlp.forward(x).into_data().try_into_vec::<f32>().unwrap_or_default();
+        let cols = l.outputs();
+        let mut scores = Vec::with_capacity(n * k * l.actions);
+        for (row, &id) in table.ids.iter().enumerate() {
+            for a in 0..l.actions {
+                scores.push(out[id as usize * cols + l.column(row % k, a)] * self.label_scale);
+            }
+        }
+        scores
+    }
+
+    /// Step scores for every action: `[n, actions]`.
+    pub fn step_scores(&self, views: &[f32]) -> Vec<f32> {
+        let l = self.layout;
+        let k = l.rows_per_step();
+        let per_region = self.region_scores(views);
+        per_region
+            .chunks(k * l.actions)
+            .flat_map(|step| (0..l.actions).map(move |a| (0..k).map(|r| step[r * l.actions + a]).sum::<f32>()))
+            .collect()
+    }
+}
+
+/// A scoring net bound to a world: scores states by cutting their views with
+/// the world's own geometry. This is SAP's `Scorer` for the planner.
+#[derive(Debug, Clone)]
+pub struct ViewScorer<E> {
+    env: E,
+    net: ScoringNet,
+    views: Vec<f32>,
+}
+
+impl<E: sap_envs::ContingentView> ViewScorer<E> {
+    pub fn new(env: E, net: ScoringNet) -> Result<Self, String> {
+        let want = ScoreLayout { view: env.view_shape(), actions: env.spec().action_count(), spatial: net.layout.spatial };
+        if want != net.layout {
+            return Err(format!("scorer was trained for {:?}, this world has {:?}", net.layout, want));
+        }
+        Ok(Self { env, net, views: vec![] })
+    }
+}
+
+impl<E: sap_envs::ContingentView> crate::plan::Scorer<E::State> for ViewScorer<E> {
+    fn score(&mut self, states: &[E::State], actions: &[usize], out: &mut [f32]) {
+        let v = self.net.layout.view.len();
+        let a = self.net.layout.actions;
+        self.views.resize(states.len() * v, 0.0);
+        for (s, chunk) in states.iter().zip(self.views.chunks_mut(v)) {
+            self.env.write_view(s, chunk);
+        }
+        let scores = self.net.step_scores(&self.views);
+        for (i, (&act, o)) in actions.iter().zip(out.iter_mut()).enumerate() {
+            *o = scores[i * a + act];
+        }
+    }
+}

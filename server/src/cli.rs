@@ -1,0 +1,275 @@
+//! `sap collect | train | eval`, with the common flags of ARCHITECTURE.md.
+
+use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use sap_datasets::Dataset;
+use sap_envs::gridworld::{GridState, LayoutId};
+use sap_models::checkpoint::ScorerCheckpoint;
+use sap_models::gridworld::{self as grid, GridworldExperiment, Models};
+use sap_models::scorer::ScorerConfig;
+use serde_json::json;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
+use tracing::info;
+
+/// File names inside run folders.
+pub const DATA_FILE: &str = "trajectories.sapt";
+pub const SAP_FILE: &str = "sap.json";
+pub const NOSPATIAL_FILE: &str = "sap-nospatial.json";
+
+#[derive(Debug, Parser)]
+#[command(name = "sap", version, about = "SAP: zero-shot policies from exploration data by spatial-temporal reward decomposition")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum World {
+    Gridworld,
+}
+
+/// Flags every command shares, so scripts drive every world the same way.
+#[derive(Debug, Args)]
+pub struct Common {
+    /// Which world.
+    #[arg(long, value_enum, default_value = "gridworld")]
+    pub env: World,
+    /// TOML experiment config; missing sections and fields take the paper's defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Master seed of every random process in the run.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Collect exploration trajectories on the training level.
+    Collect {
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Train SAP and the no-spatial ablation on collected trajectories.
+    Train {
+        #[command(flatten)]
+        common: Common,
+        /// A `sap collect` output folder, or a trajectory file.
+        #[arg(long)]
+        data: PathBuf,
+    },
+    /// Evaluate methods on the training level and unseen levels; writes report.md and report.json.
+    Eval {
+        #[command(flatten)]
+        common: Common,
+        /// A `sap train` output folder; the shipped weights when omitted.
+        #[arg(long)]
+        models: Option<PathBuf>,
+        /// Comma-separated methods (default: the config's).
+        #[arg(long, value_delimiter = ',')]
+        methods: Option<Vec<String>>,
+        /// Episodes per method and level.
+        #[arg(long)]
+        episodes: Option<usize>,
+    },
+}
+
+pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
+    let cli = match Cli::try_parse_from(args) {
+        Ok(c) => c,
+        Err(e) if !e.use_stderr() => {
+            // --help and --version.
+            print!("{e}");
+            return Ok(());
+        }
+        Err(e) => bail!("{}", e.to_string().lines().next().unwrap_or("invalid arguments")),
+    };
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .try_init();
+    match cli.command {
+        Command::Collect { common } => collect(&common),
+        Command::Train { common, data } => train(&common, &data),
+        Command::Eval { common, models, methods, episodes } => eval(&common, models.as_deref(), methods, episodes),
+    }
+}
+
+fn experiment(common: &Common) -> Result<GridworldExperiment> {
+    let exp: GridworldExperiment = read_config(common.config.as_deref())?;
+    let name = common.config.as_deref().map_or("default config".into(), |p| p.display().to_string());
+    exp.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    Ok(exp)
+}
+
+fn bar(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template("{msg:>14} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+pub fn collect(common: &Common) -> Result<()> {
+    let exp = experiment(common)?;
+    let out = create_out(&common.out)?;
+    let data = collect_into(&exp, common.seed, &out)?;
+    let rewards: Vec<f32> = data.trajectories.iter().map(|t| t.terminal_reward).collect();
+    let s = sap_models::eval::summarise(&rewards);
+    info!(trajectories = rewards.len(), mean_terminal_reward = s.mean, "collected");
+    let metrics = json!({ "trajectories": rewards.len(), "mean_terminal_reward": s.mean });
+    write_run(&out, &RunRecord { command: "collect", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })
+}
+
+fn collect_into(exp: &GridworldExperiment, seed: u64, out: &Path) -> Result<Dataset<GridState>> {
+    let pb = bar(exp.explore.trajectories as u64, "collect");
+    let data = grid::collect_data(exp, seed, &mut |i| pb.set_position(i as u64)).map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    let path = out.join(DATA_FILE);
+    data.write(&path)?;
+    info!(path = %path.display(), "wrote trajectories");
+    Ok(data)
+}
+
+fn data_path(data: &Path) -> PathBuf {
+    if data.is_dir() { data.join(DATA_FILE) } else { data.to_path_buf() }
+}
+
+pub fn train(common: &Common, data: &Path) -> Result<()> {
+    let exp = experiment(common)?;
+    let path = data_path(data);
+    let dataset = Dataset::<GridState>::read(&path, grid::ENV)?;
+    grid::dataset_world(&dataset).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let out = create_out(&common.out)?;
+    let metrics = train_into(&exp, &dataset, common.seed, &out)?;
+    write_run(&out, &RunRecord { command: "train", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })
+}
+
+/// Trains both scorers, saves them into `out`, returns their metrics.
+fn train_into(exp: &GridworldExperiment, data: &Dataset<GridState>, seed: u64, out: &Path) -> Result<serde_json::Value> {
+    let train_env = grid::dataset_world(data).map_err(anyhow::Error::msg)?;
+    let unseen = exp.world(LayoutId::Test(1)).map_err(anyhow::Error::msg)?;
+    let mut metrics = serde_json::Map::new();
+    for (spatial, file) in [(true, SAP_FILE), (false, NOSPATIAL_FILE)] {
+        let scorer = ScorerConfig { spatial, ..exp.scorer.clone() };
+        let method = if spatial { "sap" } else { "sap-nospatial" };
+        let pb = bar(exp.train.iterations as u64, method);
+        let ckpt = grid::train_method(data, &scorer, &exp.train, seed, &mut |it, loss| {
+            pb.set_position(it as u64);
+            pb.set_message(format!("{method} {loss:.4}"));
+        })
+        .map_err(anyhow::Error::msg)?;
+        pb.finish_and_clear();
+        let net = ckpt.net();
+        let rho_train = grid::spearman(&grid::category_scores(&net, &train_env), train_env.categories().hidden_rewards());
+        let (learned, hidden) = grid::layout_category_scores(&net, &unseen);
+        let rho_unseen = grid::spearman(&learned, &hidden);
+        info!(method, final_loss = ckpt.report.final_loss, fit_rmse = ckpt.report.fit_rmse, spearman_train = rho_train, spearman_unseen = rho_unseen, seconds = ckpt.report.seconds, "trained");
+        metrics.insert(
+            method.into(),
+            json!({
+                "final_loss": ckpt.report.final_loss,
+                "fit_rmse": ckpt.report.fit_rmse,
+                "category_spearman_train": rho_train,
+                "category_spearman_test_1": rho_unseen,
+                "seconds": ckpt.report.seconds,
+            }),
+        );
+        ckpt.save(&out.join(file))?;
+    }
+    Ok(serde_json::Value::Object(metrics))
+}
+
+/// Where shipped weights live in the source tree.
+pub fn shipped_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights").join(grid::ENV)
+}
+
+fn load_models(dir: &Path, exp: &GridworldExperiment) -> Result<Models> {
+    let mut models = Models::default();
+    for file in [SAP_FILE, NOSPATIAL_FILE] {
+        let path = dir.join(file);
+        if !path.exists() {
+            continue;
+        }
+        let ckpt = ScorerCheckpoint::load(&path)?;
+        let env_config: sap_envs::gridworld::GridworldConfig = serde_json::from_value(ckpt.env_config.clone())
+            .with_context(|| format!("{}: env_config", path.display()))?;
+        if ckpt.env != grid::ENV || env_config != exp.env {
+            bail!("{}: trained for another world configuration than this run's [env]", path.display());
+        }
+        let net = ckpt.net();
+        if ckpt.scorer.spatial { models.sap = Some(net) } else { models.sap_nospatial = Some(net) }
+    }
+    Ok(models)
+}
+
+fn needs(exp: &GridworldExperiment, m: &Models) -> bool {
+    exp.eval.methods.iter().any(|x| (x == "sap" && m.sap.is_none()) || (x == "sap-nospatial" && m.sap_nospatial.is_none()))
+}
+
+pub fn eval(common: &Common, models_dir: Option<&Path>, methods: Option<Vec<String>>, episodes: Option<usize>) -> Result<()> {
+    let mut exp = experiment(common)?;
+    if let Some(m) = methods {
+        exp.eval.methods = m;
+    }
+    if let Some(n) = episodes {
+        exp.eval.episodes = n;
+    }
+    exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
+    let out = create_out(&common.out)?;
+    let (mut models, source) = match models_dir {
+        Some(dir) => {
+            if !dir.is_dir() {
+                bail!("{}: no such models folder", dir.display());
+            }
+            let m = load_models(dir, &exp)?;
+            if needs(&exp, &m) {
+                bail!("{}: has no checkpoint for a requested method ({SAP_FILE}, {NOSPATIAL_FILE})", dir.display());
+            }
+            (m, dir.display().to_string())
+        }
+        None => {
+            // Shipped weights fit only the default world; otherwise train here.
+            let m = load_models(&shipped_dir(), &exp).unwrap_or_default();
+            (m, "shipped".to_string())
+        }
+    };
+    let mut source = source;
+    if needs(&exp, &models) {
+        let train_dir = create_out(&out.join("train"))?;
+        info!(dir = %train_dir.display(), "no suitable weights: collecting and training on the fly");
+        let data = collect_into(&exp, common.seed, &train_dir)?;
+        let metrics = train_into(&exp, &data, common.seed, &train_dir)?;
+        write_run(&train_dir, &RunRecord { command: "train", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })?;
+        models = load_models(&train_dir, &exp)?;
+        source = train_dir.display().to_string();
+    }
+    let layouts = exp.eval.test_layouts + usize::from(exp.eval.train_layout);
+    let pb = bar((exp.eval.methods.len() * layouts) as u64, "eval");
+    let report = grid::evaluate(&exp, &models, common.seed, &mut |m, l| {
+        pb.inc(1);
+        pb.set_message(format!("{m} {l}"));
+    })
+    .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    let notes = format!(
+        "World `gridworld`, seed {}, models: {source}. Metric: the episode's return (sum of hidden rewards collected). \
+         Rows `all-test` pool the {} unseen layouts. Regenerate: `sap eval --env gridworld --seed {} --out DIR`.",
+        common.seed, exp.eval.test_layouts, common.seed
+    );
+    report.write(&out, "Gridworld evaluation", &notes).with_context(|| format!("{}: cannot write report", out.display()))?;
+    for r in report.rows.iter().filter(|r| r.level == "all-test" || r.level == "train") {
+        info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
+    }
+    let metrics = json!({ "models": source, "rows": report.rows.len() });
+    write_run(&out, &RunRecord { command: "eval", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })
+}
