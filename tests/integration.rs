@@ -1,1 +1,6 @@
+//! End-to-end tests of the real `sap` binary: one integration-test binary,
+//! its modules named after what they guard.
 
+mod bad_input;
+mod common;
+mod gridworld;

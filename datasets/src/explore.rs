@@ -6,9 +6,9 @@
 //! and their terminal rewards vary widely, which SAP needs to attribute reward.
 
 use crate::store::Trajectory;
+use rand::Rng as _;
 use sap_envs::seed::{self, Rng};
 use sap_envs::{Env, EnvError};
-use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 
 /// Something that picks actions in a world.
@@ -44,7 +44,11 @@ pub struct ExploreConfig {
 
 impl Default for ExploreConfig {
     fn default() -> Self {
-        Self { trajectories: 2000, bias: 0.6, repeat: 0.3 }
+        Self {
+            trajectories: 2000,
+            bias: 0.6,
+            repeat: 0.3,
+        }
     }
 }
 
@@ -54,7 +58,10 @@ pub const MAX_TRAJECTORIES: usize = 1_000_000;
 impl ExploreConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=MAX_TRAJECTORIES).contains(&self.trajectories) {
-            return Err(format!("trajectories = {} is outside 1..={MAX_TRAJECTORIES}", self.trajectories));
+            return Err(format!(
+                "trajectories = {} is outside 1..={MAX_TRAJECTORIES}",
+                self.trajectories
+            ));
         }
         if !(0.0..=1.0).contains(&self.bias) {
             return Err(format!("bias = {} is outside [0, 1]", self.bias));
@@ -77,7 +84,11 @@ pub struct BiasedRandomWalk {
 
 impl BiasedRandomWalk {
     pub fn new(config: ExploreConfig) -> Self {
-        Self { config, cumulative: vec![], last: None }
+        Self {
+            config,
+            cumulative: vec![],
+            last: None,
+        }
     }
 }
 
@@ -132,10 +143,18 @@ pub fn run_episode<E: Env, P: Policy<E> + ?Sized>(
         let action = policy.act(env, state, &mut rng);
         let out = env.advance(action)?;
         total += out.reward;
-        actions.push(u16::try_from(action).map_err(|_| EnvError::InvalidAction { action, count: u16::MAX.into() })?);
+        actions.push(u16::try_from(action).map_err(|_| EnvError::InvalidAction {
+            action,
+            count: u16::MAX.into(),
+        })?);
         states.push(env.state().cloned().ok_or(EnvError::NotReset)?);
         if out.done() {
-            return Ok(Trajectory { states, actions, terminal_reward: total, terminated: out.terminated });
+            return Ok(Trajectory {
+                states,
+                actions,
+                terminal_reward: total,
+                terminated: out.terminated,
+            });
         }
     }
 }
@@ -178,7 +197,9 @@ mod tests {
         assert_ne!(a, c);
         // Terminal rewards spread out: exploration data of very different quality.
         let r: Vec<f32> = a.iter().map(|t| t.terminal_reward).collect();
-        let (lo, hi) = r.iter().fold((f32::MAX, f32::MIN), |(l, h), &x| (l.min(x), h.max(x)));
+        let (lo, hi) = r
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(l, h), &x| (l.min(x), h.max(x)));
         assert!(hi - lo > 3.0, "rewards span only {lo}..{hi}");
         for t in &a {
             assert_eq!(t.states.len(), t.actions.len() + 1);
@@ -190,7 +211,11 @@ mod tests {
     #[test]
     fn bias_makes_trajectories_prefer_an_action() {
         let mut env = world();
-        let mut p = BiasedRandomWalk::new(ExploreConfig { bias: 1.0, repeat: 0.0, ..Default::default() });
+        let mut p = BiasedRandomWalk::new(ExploreConfig {
+            bias: 1.0,
+            repeat: 0.0,
+            ..Default::default()
+        });
         let ts = collect(&mut env, &mut p, 200, 1, &mut |_| {}).expect("collects");
         // The most frequent action of a trajectory, on average, is well above 1/4.
         let mean_top: f32 = ts
@@ -207,7 +232,10 @@ mod tests {
 
     #[test]
     fn config_validation_names_the_field() {
-        let bad = ExploreConfig { repeat: 1.0, ..Default::default() };
+        let bad = ExploreConfig {
+            repeat: 1.0,
+            ..Default::default()
+        };
         assert!(bad.validate().expect_err("repeat 1").contains("repeat"));
         assert!(ExploreConfig::default().validate().is_ok());
     }

@@ -78,23 +78,38 @@ pub struct Dataset<S> {
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a SAP trajectory file (bad magic bytes)")]
     BadMagic { path: PathBuf },
     #[error("{path}: dataset format version {found}, but this build reads version {expected}")]
-    Version { path: PathBuf, found: u32, expected: u32 },
+    Version {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
     #[error("{path}: file is truncated ({what})")]
     Truncated { path: PathBuf, what: &'static str },
     #[error("{path}: corrupt {what}: {detail}")]
-    Corrupt { path: PathBuf, what: &'static str, detail: String },
+    Corrupt {
+        path: PathBuf,
+        what: &'static str,
+        detail: String,
+    },
     #[error("{path}: dataset was collected in world `{found}`, expected `{expected}`")]
-    WrongEnv { path: PathBuf, found: String, expected: String },
+    WrongEnv {
+        path: PathBuf,
+        found: String,
+        expected: String,
+    },
 }
 
 fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes
-        .iter()
-        .fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3))
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
+    })
 }
 
 impl<S: Serialize + DeserializeOwned> Dataset<S> {
@@ -116,10 +131,15 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
 
     /// Writes atomically: temporary file, fsync, rename.
     pub fn write(&self, path: &Path) -> Result<(), StoreError> {
-        let io = |source| StoreError::Io { path: path.to_path_buf(), source };
-        let bytes = self
-            .to_bytes()
-            .map_err(|detail| StoreError::Corrupt { path: path.to_path_buf(), what: "dataset", detail })?;
+        let io = |source| StoreError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let bytes = self.to_bytes().map_err(|detail| StoreError::Corrupt {
+            path: path.to_path_buf(),
+            what: "dataset",
+            detail,
+        })?;
         let tmp = path.with_extension("tmp");
         {
             let mut f = std::fs::File::create(&tmp).map_err(io)?;
@@ -131,7 +151,10 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
 
     /// Reads a dataset written by any world, checking it came from `expected_env`.
     pub fn read(path: &Path, expected_env: &str) -> Result<Self, StoreError> {
-        let bytes = std::fs::read(path).map_err(|source| StoreError::Io { path: path.to_path_buf(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| StoreError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_bytes(&bytes, path, expected_env)
     }
 
@@ -143,42 +166,81 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
         }
         let version = u32::from_le_bytes(r.array("version")?);
         if version != FORMAT_VERSION {
-            return Err(StoreError::Version { path: p(), found: version, expected: FORMAT_VERSION });
+            return Err(StoreError::Version {
+                path: p(),
+                found: version,
+                expected: FORMAT_VERSION,
+            });
         }
         let header_len = u32::from_le_bytes(r.array("header length")?);
         if header_len > MAX_HEADER_BYTES {
-            return Err(StoreError::Corrupt { path: p(), what: "header", detail: format!("length {header_len}") });
+            return Err(StoreError::Corrupt {
+                path: p(),
+                what: "header",
+                detail: format!("length {header_len}"),
+            });
         }
         let header: DatasetHeader = serde_json::from_slice(r.take(header_len as usize, "header")?)
-            .map_err(|e| StoreError::Corrupt { path: p(), what: "header", detail: e.to_string() })?;
+            .map_err(|e| StoreError::Corrupt {
+                path: p(),
+                what: "header",
+                detail: e.to_string(),
+            })?;
         if header.env != expected_env {
-            return Err(StoreError::WrongEnv { path: p(), found: header.env, expected: expected_env.to_string() });
+            return Err(StoreError::WrongEnv {
+                path: p(),
+                found: header.env,
+                expected: expected_env.to_string(),
+            });
         }
         let body_len = u64::from_le_bytes(r.array("body length")?);
         let body_len = usize::try_from(body_len)
             .ok()
             .filter(|&n| n <= bytes.len())
-            .ok_or(StoreError::Truncated { path: p(), what: "body" })?;
+            .ok_or(StoreError::Truncated {
+                path: p(),
+                what: "body",
+            })?;
         let body = r.take(body_len, "body")?;
         let hash = u64::from_le_bytes(r.array("checksum")?);
         if hash != fnv1a(body) {
-            return Err(StoreError::Corrupt { path: p(), what: "body", detail: "checksum mismatch".into() });
+            return Err(StoreError::Corrupt {
+                path: p(),
+                what: "body",
+                detail: "checksum mismatch".into(),
+            });
         }
         if r.at != bytes.len() {
-            return Err(StoreError::Corrupt { path: p(), what: "file", detail: "trailing bytes".into() });
+            return Err(StoreError::Corrupt {
+                path: p(),
+                what: "file",
+                detail: "trailing bytes".into(),
+            });
         }
-        let trajectories: Vec<Trajectory<S>> = postcard::from_bytes(body)
-            .map_err(|e| StoreError::Corrupt { path: p(), what: "body", detail: e.to_string() })?;
+        let trajectories: Vec<Trajectory<S>> =
+            postcard::from_bytes(body).map_err(|e| StoreError::Corrupt {
+                path: p(),
+                what: "body",
+                detail: e.to_string(),
+            })?;
         for (i, t) in trajectories.iter().enumerate() {
             if t.states.len() != t.actions.len() + 1 || !t.terminal_reward.is_finite() {
                 return Err(StoreError::Corrupt {
                     path: p(),
                     what: "trajectory",
-                    detail: format!("#{i}: {} states for {} actions, reward {}", t.states.len(), t.actions.len(), t.terminal_reward),
+                    detail: format!(
+                        "#{i}: {} states for {} actions, reward {}",
+                        t.states.len(),
+                        t.actions.len(),
+                        t.terminal_reward
+                    ),
                 });
             }
         }
-        Ok(Self { header, trajectories })
+        Ok(Self {
+            header,
+            trajectories,
+        })
     }
 }
 
@@ -191,7 +253,10 @@ struct Reader<'a> {
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize, what: &'static str) -> Result<&'a [u8], StoreError> {
         let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
-        let end = end.ok_or_else(|| StoreError::Truncated { path: self.path.to_path_buf(), what })?;
+        let end = end.ok_or_else(|| StoreError::Truncated {
+            path: self.path.to_path_buf(),
+            what,
+        })?;
         let out = &self.bytes[self.at..end];
         self.at = end;
         Ok(out)
@@ -223,7 +288,10 @@ mod tests {
             policy: serde_json::to_value(ExploreConfig::default()).expect("serialises"),
             seed: 3,
         };
-        Dataset { header, trajectories }
+        Dataset {
+            header,
+            trajectories,
+        }
     }
 
     #[test]
@@ -237,18 +305,29 @@ mod tests {
         for (a, b) in back.trajectories.iter().zip(&d.trajectories) {
             assert_eq!(a.terminal_reward.to_bits(), b.terminal_reward.to_bits());
         }
-        assert_eq!(back.to_bytes().expect("encodes"), std::fs::read(&path).expect("file"));
+        assert_eq!(
+            back.to_bytes().expect("encodes"),
+            std::fs::read(&path).expect("file")
+        );
     }
 
     #[test]
     fn damaged_files_get_errors_naming_the_file() {
         let bytes = dataset().to_bytes().expect("encodes");
         let path = Path::new("x.sapt");
-        let read = |b: &[u8]| Dataset::<GridState>::from_bytes(b, path, "gridworld").map(|_| ()).expect_err("refused").to_string();
+        let read = |b: &[u8]| {
+            Dataset::<GridState>::from_bytes(b, path, "gridworld")
+                .map(|_| ())
+                .expect_err("refused")
+                .to_string()
+        };
 
         let mut v2 = bytes.clone();
         v2[8..12].copy_from_slice(&2u32.to_le_bytes());
-        assert_eq!(read(&v2), "x.sapt: dataset format version 2, but this build reads version 1");
+        assert_eq!(
+            read(&v2),
+            "x.sapt: dataset format version 2, but this build reads version 1"
+        );
 
         assert!(read(b"hello world, not a dataset").contains("bad magic"));
         assert!(read(&bytes[..bytes.len() - 3]).contains("truncated"));
@@ -256,8 +335,14 @@ mod tests {
         let n = flipped.len();
         flipped[n - 20] ^= 0xff;
         assert!(read(&flipped).contains("checksum"));
-        let other = Dataset::<GridState>::from_bytes(&bytes, path, "platformer").map(|_| ()).expect_err("wrong env");
-        assert!(other.to_string().contains("world `gridworld`, expected `platformer`"));
+        let other = Dataset::<GridState>::from_bytes(&bytes, path, "platformer")
+            .map(|_| ())
+            .expect_err("wrong env");
+        assert!(
+            other
+                .to_string()
+                .contains("world `gridworld`, expected `platformer`")
+        );
         // Every prefix is refused without a panic.
         for cut in 0..bytes.len().min(400) {
             assert!(Dataset::<GridState>::from_bytes(&bytes[..cut], path, "gridworld").is_err());
@@ -266,7 +351,8 @@ mod tests {
 
     #[test]
     fn missing_file_names_the_path() {
-        let e = Dataset::<GridState>::read(Path::new("/nonexistent/d.sapt"), "gridworld").expect_err("missing");
+        let e = Dataset::<GridState>::read(Path::new("/nonexistent/d.sapt"), "gridworld")
+            .expect_err("missing");
         assert!(e.to_string().starts_with("/nonexistent/d.sapt: "));
     }
 }

@@ -38,18 +38,40 @@ fn run_episode<E: Env>(env: &mut E, seed: u64) -> Result<Record<E::State>, Confo
         return fail("the world declares no actions");
     }
     let (obs, _info) = env.reset(seed);
-    if obs.shape != spec.observation_shape || obs.data.len() != spec.observation_shape.iter().product::<usize>() {
-        return fail(format!("reset observation has shape {:?}, declared {:?}", obs.shape, spec.observation_shape));
+    if obs.shape != spec.observation_shape
+        || obs.data.len() != spec.observation_shape.iter().product::<usize>()
+    {
+        return fail(format!(
+            "reset observation has shape {:?}, declared {:?}",
+            obs.shape, spec.observation_shape
+        ));
     }
     let mut rng = seed::rng(seed::derive(seed, "conformance/actions"));
-    let mut rec = Record { observations: vec![obs.data], rewards: vec![], flags: vec![], states: vec![] };
-    rec.states.push(env.state().cloned().ok_or_else(|| ConformanceError("no state after reset".into()))?);
+    let mut rec = Record {
+        observations: vec![obs.data],
+        rewards: vec![],
+        flags: vec![],
+        states: vec![],
+    };
+    rec.states.push(
+        env.state()
+            .cloned()
+            .ok_or_else(|| ConformanceError("no state after reset".into()))?,
+    );
     for _ in 0..MAX_CHECK_STEPS {
-        let step = env.step(rng.random_range(0..n_actions)).map_err(|e| ConformanceError(format!("step failed: {e}")))?;
+        let step = env
+            .step(rng.random_range(0..n_actions))
+            .map_err(|e| ConformanceError(format!("step failed: {e}")))?;
         if step.observation.shape != spec.observation_shape {
-            return fail(format!("step observation has shape {:?}, declared {:?}", step.observation.shape, spec.observation_shape));
+            return fail(format!(
+                "step observation has shape {:?}, declared {:?}",
+                step.observation.shape, spec.observation_shape
+            ));
         }
-        let state = env.state().cloned().ok_or_else(|| ConformanceError("no state after step".into()))?;
+        let state = env
+            .state()
+            .cloned()
+            .ok_or_else(|| ConformanceError("no state after step".into()))?;
         if env.status(&state) != (step.terminated, step.truncated) {
             return fail("status(state) disagrees with the step's terminated/truncated flags");
         }
@@ -61,7 +83,9 @@ fn run_episode<E: Env>(env: &mut E, seed: u64) -> Result<Record<E::State>, Confo
             return Ok(rec);
         }
     }
-    fail(format!("episode did not end within {MAX_CHECK_STEPS} random steps"))
+    fail(format!(
+        "episode did not end within {MAX_CHECK_STEPS} random steps"
+    ))
 }
 
 /// Runs the check on fresh worlds from `make`, one episode per seed.
@@ -93,11 +117,16 @@ pub fn check<E: Env>(make: impl Fn() -> E, seeds: &[u64]) -> Result<(), Conforma
         // Restoring a mid-episode state continues exactly as the original did.
         let mid = first.states.len() / 2;
         let mut rng = seed::rng(seed::derive(seed, "conformance/actions"));
-        let actions: Vec<usize> = (0..first.rewards.len()).map(|_| rng.random_range(0..n_actions)).collect();
+        let actions: Vec<usize> = (0..first.rewards.len())
+            .map(|_| rng.random_range(0..n_actions))
+            .collect();
         env.reset(seed);
-        env.set_state(&first.states[mid]).map_err(|e| ConformanceError(format!("set_state refused its own state: {e}")))?;
+        env.set_state(&first.states[mid])
+            .map_err(|e| ConformanceError(format!("set_state refused its own state: {e}")))?;
         for (t, &a) in actions.iter().enumerate().skip(mid) {
-            let out = env.advance(a).map_err(|e| ConformanceError(format!("advance after set_state: {e}")))?;
+            let out = env
+                .advance(a)
+                .map_err(|e| ConformanceError(format!("advance after set_state: {e}")))?;
             if out.reward != first.rewards[t] || env.state() != Some(&first.states[t + 1]) {
                 return fail(format!("restored state diverged at step {t}"));
             }
@@ -110,8 +139,13 @@ pub fn check<E: Env>(make: impl Fn() -> E, seeds: &[u64]) -> Result<(), Conforma
         if !matches!(env.step(n_actions), Err(EnvError::InvalidAction { .. })) {
             return fail("an out-of-range action must be Err(InvalidAction)");
         }
-        let img = env.render().ok_or_else(|| ConformanceError("render after reset returned None".into()))?;
-        if img.width() == 0 || img.height() == 0 || *size.get_or_insert(img.dimensions()) != img.dimensions() {
+        let img = env
+            .render()
+            .ok_or_else(|| ConformanceError("render after reset returned None".into()))?;
+        if img.width() == 0
+            || img.height() == 0
+            || *size.get_or_insert(img.dimensions()) != img.dimensions()
+        {
             return fail("renders must be non-empty and of one size");
         }
     }

@@ -103,7 +103,11 @@ mod tests {
 
     #[test]
     fn three_by_three_of_single_cells_reads_the_neighbourhood() {
-        let win = Window2d { blocks: 3, block: 1, skip_centre: false };
+        let win = Window2d {
+            blocks: 3,
+            block: 1,
+            skip_centre: false,
+        };
         assert_eq!(win.regions(), 9);
         let p = plane(4, 5);
         let mut out = vec![0.0; 9];
@@ -115,7 +119,11 @@ mod tests {
 
     #[test]
     fn crops_at_the_edge_are_filled() {
-        let win = Window2d { blocks: 3, block: 1, skip_centre: false };
+        let win = Window2d {
+            blocks: 3,
+            block: 1,
+            skip_centre: false,
+        };
         let p = plane(3, 3);
         let mut out = vec![0.0; 9];
         win.write_hwc(&p, 3, 3, 1, 0, 0, &[-1.0], &mut out);
@@ -124,7 +132,11 @@ mod tests {
 
     #[test]
     fn skipping_the_centre_leaves_eight_blocks_of_pixels() {
-        let win = Window2d { blocks: 3, block: 2, skip_centre: true };
+        let win = Window2d {
+            blocks: 3,
+            block: 2,
+            skip_centre: true,
+        };
         assert_eq!(win.regions(), 8);
         assert_eq!(win.region_at(0, 0), None);
         let p = plane(6, 6);
@@ -141,7 +153,11 @@ mod tests {
 
     #[test]
     fn channels_stay_together() {
-        let win = Window2d { blocks: 1, block: 1, skip_centre: false };
+        let win = Window2d {
+            blocks: 1,
+            block: 1,
+            skip_centre: false,
+        };
         let p: Vec<f32> = (0..2 * 2 * 3).map(|i| i as f32).collect();
         let mut out = vec![0.0; 3];
         win.write_hwc(&p, 2, 2, 3, 1, 0, &[9.0; 3], &mut out);

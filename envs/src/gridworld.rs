@@ -21,7 +21,9 @@
 
 use crate::geometry::Window2d;
 use crate::seed::{self, Rng};
-use crate::{AgentPosition, ContingentView, Env, EnvError, EnvSpec, Info, Observation, Outcome, ViewShape};
+use crate::{
+    AgentPosition, ContingentView, Env, EnvError, EnvSpec, Info, Observation, Outcome, ViewShape,
+};
 use image::{Rgb, RgbImage};
 use rand::Rng as _;
 use rand::seq::SliceRandom;
@@ -95,9 +97,15 @@ impl GridworldConfig {
         range("view_radius", self.view_radius, 1, MAX_VIEW_RADIUS)?;
         range("episode_steps", self.episode_steps, 1, MAX_EPISODE_STEPS)?;
         if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
-            return Err(format!("noise_std = {} must be finite and >= 0", self.noise_std));
+            return Err(format!(
+                "noise_std = {} must be finite and >= 0",
+                self.noise_std
+            ));
         }
-        if !(self.reward_low.is_finite() && self.reward_high.is_finite() && self.reward_low <= self.reward_high) {
+        if !(self.reward_low.is_finite()
+            && self.reward_high.is_finite()
+            && self.reward_low <= self.reward_high)
+        {
             return Err(format!(
                 "reward_low = {} and reward_high = {} must be finite with reward_low <= reward_high",
                 self.reward_low, self.reward_high
@@ -108,7 +116,11 @@ impl GridworldConfig {
 
     /// The sub-region geometry of the agent-centred view.
     pub fn window(&self) -> Window2d {
-        Window2d { blocks: 2 * self.view_radius + 1, block: 1, skip_centre: false }
+        Window2d {
+            blocks: 2 * self.view_radius + 1,
+            block: 1,
+            skip_centre: false,
+        }
     }
 
     /// Side of the padded plane.
@@ -131,12 +143,18 @@ impl Categories {
     pub fn new(config: &GridworldConfig) -> Self {
         let mut rng = seed::rng(seed::derive(config.world_seed, "gridworld/categories"));
         let n = config.categories + 2;
-        let features = (0..n * config.feature_dim).map(|_| rng.random::<f32>()).collect();
+        let features = (0..n * config.feature_dim)
+            .map(|_| rng.random::<f32>())
+            .collect();
         let mut rewards: Vec<f32> = (0..config.categories)
             .map(|_| rng.random_range(config.reward_low..=config.reward_high))
             .collect();
         rewards.extend([0.0, 0.0]);
-        Self { feature_dim: config.feature_dim, features, rewards }
+        Self {
+            feature_dim: config.feature_dim,
+            features,
+            rewards,
+        }
     }
 
     /// Number of object categories (without empty and padding).
@@ -185,9 +203,14 @@ impl LayoutId {
         if name == "train" {
             return Ok(LayoutId::Train);
         }
-        match name.strip_prefix("test-").and_then(|k| k.parse::<u32>().ok()) {
+        match name
+            .strip_prefix("test-")
+            .and_then(|k| k.parse::<u32>().ok())
+        {
             Some(k) if k >= 1 => Ok(LayoutId::Test(k)),
-            _ => Err(format!("unknown gridworld layout `{name}`: expected `train` or `test-K` with K >= 1")),
+            _ => Err(format!(
+                "unknown gridworld layout `{name}`: expected `train` or `test-K` with K >= 1"
+            )),
         }
     }
 }
@@ -245,12 +268,16 @@ impl Gridworld {
         categories: Arc<Categories>,
     ) -> Result<Self, String> {
         config.validate()?;
-        if categories.objects() != config.categories || categories.feature_dim != config.feature_dim {
+        if categories.objects() != config.categories || categories.feature_dim != config.feature_dim
+        {
             return Err("categories were drawn for another configuration".to_string());
         }
         let (n, r, f) = (config.size, config.view_radius, config.feature_dim);
         let side = config.padded_side();
-        let mut rng: Rng = seed::rng(seed::derive(config.world_seed, &format!("gridworld/layout/{}", layout.name())));
+        let mut rng: Rng = seed::rng(seed::derive(
+            config.world_seed,
+            &format!("gridworld/layout/{}", layout.name()),
+        ));
         // Every category appears at least once when the grid is large enough,
         // so the training layout shows the scorer all of them.
         let mut objects: Vec<u16> = (0..n * n).map(|i| (i % config.categories) as u16).collect();
@@ -265,13 +292,23 @@ impl Gridworld {
             }
         }
         let normal = Normal::new(0.0, config.noise_std).map_err(|e| format!("noise_std: {e}"))?;
-        let noise = (0..side * side * f).map(|_| normal.sample(&mut rng)).collect();
+        let noise = (0..side * side * f)
+            .map(|_| normal.sample(&mut rng))
+            .collect();
         let spec = EnvSpec {
             name: "gridworld".to_string(),
             action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
             observation_shape: vec![side, side, f],
         };
-        Ok(Self { config: config.clone(), spec, layout, categories, cells, noise, state: None })
+        Ok(Self {
+            config: config.clone(),
+            spec,
+            layout,
+            categories,
+            cells,
+            noise,
+            state: None,
+        })
     }
 
     pub fn config(&self) -> &GridworldConfig {
@@ -313,7 +350,8 @@ impl Gridworld {
         match self.target(state, action) {
             Some((row, col)) => {
                 let r = self.config.view_radius;
-                self.categories.hidden_reward(self.category_at(state, row + r, col + r))
+                self.categories
+                    .hidden_reward(self.category_at(state, row + r, col + r))
             }
             None => 0.0,
         }
@@ -330,7 +368,10 @@ impl Gridworld {
 
     fn check_state(&self, s: &GridState) -> Result<(), EnvError> {
         let n = self.config.size;
-        if usize::from(s.row) >= n || usize::from(s.col) >= n || s.consumed.len() != (n * n).div_ceil(64) {
+        if usize::from(s.row) >= n
+            || usize::from(s.col) >= n
+            || s.consumed.len() != (n * n).div_ceil(64)
+        {
             return Err(EnvError::ForeignState(format!(
                 "agent ({}, {}) or {} consumed words do not fit a {n}x{n} grid",
                 s.row,
@@ -366,7 +407,10 @@ impl Env for Gridworld {
 
     fn advance(&mut self, action: usize) -> Result<Outcome, EnvError> {
         if action >= MOVES.len() {
-            return Err(EnvError::InvalidAction { action, count: MOVES.len() });
+            return Err(EnvError::InvalidAction {
+                action,
+                count: MOVES.len(),
+            });
         }
         let target = {
             let state = self.state.as_ref().ok_or(EnvError::NotReset)?;
@@ -380,7 +424,9 @@ impl Env for Gridworld {
         let reward = match target {
             Some((row, col)) => {
                 let state = self.state.as_ref().ok_or(EnvError::NotReset)?;
-                let reward = self.categories.hidden_reward(self.category_at(state, row + r, col + r));
+                let reward =
+                    self.categories
+                        .hidden_reward(self.category_at(state, row + r, col + r));
                 let state = self.state.as_mut().ok_or(EnvError::NotReset)?;
                 state.row = row as u16;
                 state.col = col as u16;
@@ -393,7 +439,11 @@ impl Env for Gridworld {
         let state = self.state.as_mut().ok_or(EnvError::NotReset)?;
         state.step += 1;
         state.collected += reward;
-        Ok(Outcome { reward, terminated: false, truncated: state.step as usize >= steps })
+        Ok(Outcome {
+            reward,
+            terminated: false,
+            truncated: state.step as usize >= steps,
+        })
     }
 
     fn state(&self) -> Option<&GridState> {
@@ -416,7 +466,10 @@ impl Env for Gridworld {
                 self.write_cell(state, pr, pc, &mut data[i..i + f]);
             }
         }
-        Observation { shape: self.spec.observation_shape.clone(), data }
+        Observation {
+            shape: self.spec.observation_shape.clone(),
+            data,
+        }
     }
 
     fn info(&self, state: &GridState) -> Info {
@@ -429,7 +482,11 @@ impl Env for Gridworld {
     }
 
     fn agent_position(&self, state: &GridState) -> AgentPosition {
-        AgentPosition { x: i32::from(state.col), y: i32::from(state.row), z: 0 }
+        AgentPosition {
+            x: i32::from(state.col),
+            y: i32::from(state.row),
+            z: 0,
+        }
     }
 
     fn status(&self, state: &GridState) -> (bool, bool) {
@@ -455,12 +512,19 @@ impl Env for Gridworld {
             }
         }
         // The agent: a dark disc in its cell.
-        let (ay, ax) = ((usize::from(state.row) + r) as u32, (usize::from(state.col) + r) as u32);
+        let (ay, ax) = (
+            (usize::from(state.row) + r) as u32,
+            (usize::from(state.col) + r) as u32,
+        );
         let c = CELL as i32 / 2;
         for y in 0..CELL as i32 {
             for x in 0..CELL as i32 {
                 if (x - c).pow(2) + (y - c).pow(2) <= (CELL as i32 / 3).pow(2) {
-                    img.put_pixel(ax * CELL + x as u32, ay * CELL + y as u32, Rgb([15, 15, 15]));
+                    img.put_pixel(
+                        ax * CELL + x as u32,
+                        ay * CELL + y as u32,
+                        Rgb([15, 15, 15]),
+                    );
                 }
             }
         }
@@ -495,7 +559,10 @@ fn category_colour(c: usize, cats: &Categories) -> Rgb<u8> {
 
 impl ContingentView for Gridworld {
     fn view_shape(&self) -> ViewShape {
-        ViewShape { regions: self.config.window().regions(), region_dim: self.config.feature_dim }
+        ViewShape {
+            regions: self.config.window().regions(),
+            region_dim: self.config.feature_dim,
+        }
     }
 
     fn write_view(&self, state: &GridState, out: &mut [f32]) {
@@ -522,7 +589,8 @@ mod tests {
     use crate::conformance;
 
     fn world() -> Gridworld {
-        Gridworld::new(&GridworldConfig::default(), LayoutId::Train).expect("default config is valid")
+        Gridworld::new(&GridworldConfig::default(), LayoutId::Train)
+            .expect("default config is valid")
     }
 
     #[test]
@@ -533,7 +601,13 @@ mod tests {
     #[test]
     fn training_layout_shows_every_category() {
         let w = world();
-        let s = GridState { row: 0, col: 0, step: 0, collected: 0.0, consumed: vec![0] };
+        let s = GridState {
+            row: 0,
+            col: 0,
+            step: 0,
+            collected: 0.0,
+            consumed: vec![0],
+        };
         let mut seen = vec![false; 16];
         for pr in 1..9 {
             for pc in 1..9 {
@@ -556,7 +630,13 @@ mod tests {
     fn moves_off_the_grid_are_ignored_and_pay_nothing() {
         let mut w = world();
         w.reset(0);
-        let s = GridState { row: 0, col: 3, step: 0, collected: 0.0, consumed: vec![0] };
+        let s = GridState {
+            row: 0,
+            col: 3,
+            step: 0,
+            collected: 0.0,
+            consumed: vec![0],
+        };
         w.set_state(&s).expect("valid state");
         let out = w.advance(0).expect("in episode");
         assert_eq!(out.reward, 0.0);
@@ -568,7 +648,13 @@ mod tests {
     fn entering_a_cell_pays_its_hidden_reward_once() {
         let mut w = world();
         w.reset(0);
-        let s = GridState { row: 4, col: 4, step: 0, collected: 0.0, consumed: vec![0] };
+        let s = GridState {
+            row: 4,
+            col: 4,
+            step: 0,
+            collected: 0.0,
+            consumed: vec![0],
+        };
         w.set_state(&s).expect("valid state");
         let cats = w.categories().clone();
         let hidden = |c| cats.hidden_reward(c);
@@ -603,9 +689,19 @@ mod tests {
 
     #[test]
     fn invalid_configs_name_the_field() {
-        let cfg = GridworldConfig { size: 0, ..Default::default() };
-        assert!(Gridworld::new(&cfg, LayoutId::Train).expect_err("size 0").contains("size"));
-        let cfg = GridworldConfig { noise_std: f32::NAN, ..Default::default() };
+        let cfg = GridworldConfig {
+            size: 0,
+            ..Default::default()
+        };
+        assert!(
+            Gridworld::new(&cfg, LayoutId::Train)
+                .expect_err("size 0")
+                .contains("size")
+        );
+        let cfg = GridworldConfig {
+            noise_std: f32::NAN,
+            ..Default::default()
+        };
         assert!(cfg.validate().expect_err("nan").contains("noise_std"));
         assert!(LayoutId::parse("test-0").is_err());
         assert_eq!(LayoutId::parse("test-12"), Ok(LayoutId::Test(12)));

@@ -35,7 +35,10 @@ pub struct ScorerCheckpoint {
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: not a scorer checkpoint: {detail}")]
     Parse { path: PathBuf, detail: String },
     #[error("{path}: {detail}")]
@@ -70,35 +73,59 @@ impl ScorerCheckpoint {
     }
 
     pub fn net(&self) -> ScoringNet {
-        ScoringNet::from_params(self.scorer.clone(), self.layout, self.label_scale, &self.layers)
+        ScoringNet::from_params(
+            self.scorer.clone(),
+            self.layout,
+            self.label_scale,
+            &self.layers,
+        )
     }
 
     pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        let io = |source| CheckpointError::Io { path: path.to_path_buf(), source };
-        let text = serde_json::to_string(self)
-            .map_err(|e| CheckpointError::Invalid { path: path.to_path_buf(), detail: e.to_string() })?;
+        let io = |source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let text = serde_json::to_string(self).map_err(|e| CheckpointError::Invalid {
+            path: path.to_path_buf(),
+            detail: e.to_string(),
+        })?;
         let tmp = path.with_extension("tmp");
         std::fs::write(&tmp, text + "\n").map_err(io)?;
         std::fs::rename(&tmp, path).map_err(io)
     }
 
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::parse(&text, path)
     }
 
     /// Parses and validates checkpoint text (`path` names it in errors).
     pub fn parse(text: &str, path: &Path) -> Result<Self, CheckpointError> {
         let p = || path.to_path_buf();
-        let c: Self = serde_json::from_str(text).map_err(|e| CheckpointError::Parse { path: p(), detail: e.to_string() })?;
+        let c: Self = serde_json::from_str(text).map_err(|e| CheckpointError::Parse {
+            path: p(),
+            detail: e.to_string(),
+        })?;
         if c.format != FORMAT || c.version != FORMAT_VERSION {
             return Err(CheckpointError::Invalid {
                 path: p(),
-                detail: format!("format `{}` version {}, this build reads `{FORMAT}` version {FORMAT_VERSION}", c.format, c.version),
+                detail: format!(
+                    "format `{}` version {}, this build reads `{FORMAT}` version {FORMAT_VERSION}",
+                    c.format, c.version
+                ),
             });
         }
-        if c.layout.spatial != c.scorer.spatial || !(c.label_scale.is_finite() && c.label_scale > 0.0) {
-            return Err(CheckpointError::Invalid { path: p(), detail: "inconsistent layout or label scale".into() });
+        if c.layout.spatial != c.scorer.spatial
+            || !(c.label_scale.is_finite() && c.label_scale > 0.0)
+        {
+            return Err(CheckpointError::Invalid {
+                path: p(),
+                detail: "inconsistent layout or label scale".into(),
+            });
         }
         validate_params(&c.layers, c.layout.row_dim(), c.layout.outputs())
             .map_err(|detail| CheckpointError::Invalid { path: p(), detail })?;

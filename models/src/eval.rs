@@ -32,7 +32,8 @@ pub fn t975(df: usize) -> f64 {
     let z: f64 = 1.959_963_984_540_054;
     let v = df as f64;
     let (z3, z5, z7) = (z.powi(3), z.powi(5), z.powi(7));
-    z + (z3 + z) / (4.0 * v) + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * v * v)
+    z + (z3 + z) / (4.0 * v)
+        + (5.0 * z5 + 16.0 * z3 + 3.0 * z) / (96.0 * v * v)
         + (3.0 * z7 + 19.0 * z5 + 17.0 * z3 - 15.0 * z) / (384.0 * v.powi(3))
 }
 
@@ -40,11 +41,25 @@ pub fn summarise(values: &[f32]) -> Summary {
     let n = values.len();
     let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / n.max(1) as f64;
     if n < 2 {
-        return Summary { n, mean, ci95_low: mean, ci95_high: mean };
+        return Summary {
+            n,
+            mean,
+            ci95_low: mean,
+            ci95_high: mean,
+        };
     }
-    let var = values.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+    let var = values
+        .iter()
+        .map(|&v| (f64::from(v) - mean).powi(2))
+        .sum::<f64>()
+        / (n - 1) as f64;
     let half = t975(n - 1) * (var / n as f64).sqrt();
-    Summary { n, mean, ci95_low: mean - half, ci95_high: mean + half }
+    Summary {
+        n,
+        mean,
+        ci95_low: mean - half,
+        ci95_high: mean + half,
+    }
 }
 
 /// Returns (sums of the world's rewards) of `episodes` episodes of `policy`,
@@ -55,7 +70,9 @@ pub fn episode_returns<E: Env>(
     episodes: usize,
     seed: u64,
 ) -> Result<Vec<f32>, EnvError> {
-    (0..episodes).map(|i| run_episode(env, policy, seed::nth(seed, i as u64)).map(|t| t.terminal_reward)).collect()
+    (0..episodes)
+        .map(|i| run_episode(env, policy, seed::nth(seed, i as u64)).map(|t| t.terminal_reward))
+        .collect()
 }
 
 /// MPC as a policy: plan from the current state, execute the first action.
@@ -69,19 +86,37 @@ pub struct MpcPolicy<S> {
 
 impl<S> std::fmt::Debug for MpcPolicy<S> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("MpcPolicy").field("config", &self.config).finish_non_exhaustive()
+        f.debug_struct("MpcPolicy")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
     }
 }
 
 impl<S> MpcPolicy<S> {
-    pub fn new(config: PlannerConfig, scorer: Box<dyn Scorer<S>>, dynamics: Box<dyn Dynamics<S>>) -> Self {
-        Self { config, scorer, dynamics, last: None }
+    pub fn new(
+        config: PlannerConfig,
+        scorer: Box<dyn Scorer<S>>,
+        dynamics: Box<dyn Dynamics<S>>,
+    ) -> Self {
+        Self {
+            config,
+            scorer,
+            dynamics,
+            last: None,
+        }
     }
 }
 
 impl<E: Env> Policy<E> for MpcPolicy<E::State> {
     fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize {
-        let p = plan(&self.config, env.spec().action_count(), self.scorer.as_mut(), self.dynamics.as_mut(), state, rng);
+        let p = plan(
+            &self.config,
+            env.spec().action_count(),
+            self.scorer.as_mut(),
+            self.dynamics.as_mut(),
+            state,
+            rng,
+        );
         let a = p.action;
         self.last = Some(p);
         a
@@ -110,7 +145,14 @@ pub struct ReportRow {
 }
 
 impl ReportRow {
-    pub fn new(env: &str, method: &str, level: &str, split: Split, metric: &str, s: Summary) -> Self {
+    pub fn new(
+        env: &str,
+        method: &str,
+        level: &str,
+        split: Split,
+        metric: &str,
+        s: Summary,
+    ) -> Self {
         Self {
             env: env.into(),
             method: method.into(),
@@ -149,7 +191,11 @@ impl Report {
                     methods.push(&r.method);
                 }
             }
-            let name = if split == Split::Train { "Training level" } else { "Unseen levels (zero-shot)" };
+            let name = if split == Split::Train {
+                "Training level"
+            } else {
+                "Unseen levels (zero-shot)"
+            };
             let metric = &rows[0].metric;
             let _ = writeln!(md, "\n## {name}: mean {metric} [95% CI]\n");
             let _ = writeln!(md, "| method | {} |", levels.join(" | "));
@@ -157,10 +203,15 @@ impl Report {
             for m in methods {
                 let cells: Vec<String> = levels
                     .iter()
-                    .map(|l| match rows.iter().find(|r| r.method == m && r.level == *l) {
-                        Some(r) => format!("{:.2} [{:.2}, {:.2}] (n={})", r.mean, r.ci95_low, r.ci95_high, r.episodes),
-                        None => "-".into(),
-                    })
+                    .map(
+                        |l| match rows.iter().find(|r| r.method == m && r.level == *l) {
+                            Some(r) => format!(
+                                "{:.2} [{:.2}, {:.2}] (n={})",
+                                r.mean, r.ci95_low, r.ci95_high, r.episodes
+                            ),
+                            None => "-".into(),
+                        },
+                    )
                     .collect();
                 let _ = writeln!(md, "| {m} | {} |", cells.join(" | "));
             }
@@ -176,7 +227,9 @@ impl Report {
     }
 
     pub fn find(&self, method: &str, level: &str) -> Option<&ReportRow> {
-        self.rows.iter().find(|r| r.method == method && r.level == level)
+        self.rows
+            .iter()
+            .find(|r| r.method == method && r.level == level)
     }
 }
 
@@ -186,7 +239,15 @@ mod tests {
 
     #[test]
     fn t_quantiles_match_tables() {
-        for (df, t) in [(1, 12.706), (5, 2.571), (10, 2.228), (19, 2.093), (30, 2.042), (99, 1.984), (1000, 1.962)] {
+        for (df, t) in [
+            (1, 12.706),
+            (5, 2.571),
+            (10, 2.228),
+            (19, 2.093),
+            (30, 2.042),
+            (99, 1.984),
+            (1000, 1.962),
+        ] {
             assert!((t975(df) - t).abs() < 2e-3, "df {df}: {} vs {t}", t975(df));
         }
     }

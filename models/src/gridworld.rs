@@ -9,7 +9,9 @@ use crate::eval::{MpcPolicy, Report, ReportRow, Split, episode_returns, summaris
 use crate::plan::{EnvDynamics, PlannerConfig, TrueReward};
 use crate::scorer::{ScorerConfig, ScoringNet, ViewScorer};
 use crate::train::{TrainConfig, TrainReport, ViewDataset, train_scorer};
-use sap_datasets::{BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, UniformRandom, collect};
+use sap_datasets::{
+    BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, UniformRandom, collect,
+};
 use sap_envs::gridworld::{GridState, Gridworld, GridworldConfig, LayoutId, MOVES, action_region};
 use sap_envs::{ContingentView, Env, seed};
 use serde::{Deserialize, Serialize};
@@ -38,7 +40,9 @@ impl Default for EvalConfig {
         Self {
             test_layouts: 5,
             episodes: 20,
-            methods: ["sap", "sap-nospatial", "random", "oracle"].map(String::from).to_vec(),
+            methods: ["sap", "sap-nospatial", "random", "oracle"]
+                .map(String::from)
+                .to_vec(),
             train_layout: true,
         }
     }
@@ -71,13 +75,22 @@ impl GridworldExperiment {
         }
         let e = &self.eval;
         if !(1..=MAX_TEST_LAYOUTS).contains(&e.test_layouts) {
-            return Err(format!("[eval] test_layouts = {} is outside 1..={MAX_TEST_LAYOUTS}", e.test_layouts));
+            return Err(format!(
+                "[eval] test_layouts = {} is outside 1..={MAX_TEST_LAYOUTS}",
+                e.test_layouts
+            ));
         }
         if !(1..=MAX_EPISODES).contains(&e.episodes) {
-            return Err(format!("[eval] episodes = {} is outside 1..={MAX_EPISODES}", e.episodes));
+            return Err(format!(
+                "[eval] episodes = {} is outside 1..={MAX_EPISODES}",
+                e.episodes
+            ));
         }
         if let Some(m) = e.methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
-            return Err(format!("[eval] unknown method `{m}`; this world has {}", METHODS.join(", ")));
+            return Err(format!(
+                "[eval] unknown method `{m}`; this world has {}",
+                METHODS.join(", ")
+            ));
         }
         Ok(())
     }
@@ -88,12 +101,22 @@ impl GridworldExperiment {
 }
 
 /// Collects the exploration data on the training layout.
-pub fn collect_data(exp: &GridworldExperiment, seed: u64, progress: &mut dyn FnMut(usize)) -> Result<Dataset<GridState>, String> {
+pub fn collect_data(
+    exp: &GridworldExperiment,
+    seed: u64,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Dataset<GridState>, String> {
     exp.validate()?;
     let mut env = exp.world(LayoutId::Train)?;
     let mut policy = BiasedRandomWalk::new(exp.explore.clone());
-    let trajectories = collect(&mut env, &mut policy, exp.explore.trajectories, seed::derive(seed, "explore"), progress)
-        .map_err(|e| e.to_string())?;
+    let trajectories = collect(
+        &mut env,
+        &mut policy,
+        exp.explore.trajectories,
+        seed::derive(seed, "explore"),
+        progress,
+    )
+    .map_err(|e| e.to_string())?;
     let header = DatasetHeader {
         env: ENV.into(),
         level: LayoutId::Train.name(),
@@ -101,18 +124,23 @@ pub fn collect_data(exp: &GridworldExperiment, seed: u64, progress: &mut dyn FnM
         policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
         seed,
     };
-    Ok(Dataset { header, trajectories })
+    Ok(Dataset {
+        header,
+        trajectories,
+    })
 }
 
 /// Rebuilds the world a dataset was collected in, from its header.
 pub fn dataset_world(data: &Dataset<GridState>) -> Result<Gridworld, String> {
-    let cfg: GridworldConfig =
-        serde_json::from_value(data.header.env_config.clone()).map_err(|e| format!("dataset header: env_config: {e}"))?;
+    let cfg: GridworldConfig = serde_json::from_value(data.header.env_config.clone())
+        .map_err(|e| format!("dataset header: env_config: {e}"))?;
     let layout = LayoutId::parse(&data.header.level)?;
     let env = Gridworld::new(&cfg, layout)?;
     for (i, t) in data.trajectories.iter().enumerate() {
         if let Some(bad) = t.states.iter().find(|s| env.clone().set_state(s).is_err()) {
-            return Err(format!("trajectory {i}: state {bad:?} does not fit the dataset's world"));
+            return Err(format!(
+                "trajectory {i}: state {bad:?} does not fit the dataset's world"
+            ));
         }
         if t.actions.iter().any(|&a| usize::from(a) >= MOVES.len()) {
             return Err(format!("trajectory {i}: action out of range"));
@@ -131,10 +159,22 @@ pub fn train_method(
 ) -> Result<ScorerCheckpoint, String> {
     let env = dataset_world(data)?;
     let views = ViewDataset::from_trajectories(&env, &data.trajectories);
-    let method = if scorer.spatial { "sap" } else { "sap-nospatial" };
+    let method = if scorer.spatial {
+        "sap"
+    } else {
+        "sap-nospatial"
+    };
     let (net, report): (ScoringNet, TrainReport) =
         train_scorer(&views, scorer, train, seed::derive(seed, method), progress)?;
-    ScorerCheckpoint::new(method, ENV, data.header.env_config.clone(), &net, train, seed, report)
+    ScorerCheckpoint::new(
+        method,
+        ENV,
+        data.header.env_config.clone(),
+        &net,
+        train,
+        seed,
+        report,
+    )
 }
 
 /// Learned score of each object category: the score of stepping onto a cell
@@ -143,7 +183,9 @@ pub fn train_method(
 pub fn category_scores(net: &ScoringNet, env: &Gridworld) -> Vec<f32> {
     let cats = env.categories();
     let (l, f) = (env.view_shape().regions, env.config().feature_dim);
-    let empty_view: Vec<f32> = (0..l).flat_map(|_| cats.feature(cats.empty()).to_vec()).collect();
+    let empty_view: Vec<f32> = (0..l)
+        .flat_map(|_| cats.feature(cats.empty()).to_vec())
+        .collect();
     let actions = MOVES.len();
     let mut views = empty_view.clone();
     for c in 0..cats.objects() {
@@ -156,7 +198,12 @@ pub fn category_scores(net: &ScoringNet, env: &Gridworld) -> Vec<f32> {
     }
     let s = net.step_scores(&views);
     (0..cats.objects())
-        .map(|c| (0..actions).map(|a| s[(1 + c * actions + a) * actions + a] - s[a]).sum::<f32>() / actions as f32)
+        .map(|c| {
+            (0..actions)
+                .map(|a| s[(1 + c * actions + a) * actions + a] - s[a])
+                .sum::<f32>()
+                / actions as f32
+        })
         .collect()
 }
 
@@ -167,7 +214,13 @@ pub fn layout_category_scores(net: &ScoringNet, env: &Gridworld) -> (Vec<f32>, V
     let n = env.config().size;
     let r = env.config().view_radius;
     let cats = env.categories().clone();
-    let fresh = GridState { row: 0, col: 0, step: 0, collected: 0.0, consumed: vec![0; (n * n).div_ceil(64)] };
+    let fresh = GridState {
+        row: 0,
+        col: 0,
+        step: 0,
+        collected: 0.0,
+        consumed: vec![0; (n * n).div_ceil(64)],
+    };
     let mut states = vec![];
     let mut targets = vec![];
     for row in 0..n {
@@ -175,7 +228,11 @@ pub fn layout_category_scores(net: &ScoringNet, env: &Gridworld) -> (Vec<f32>, V
             for (a, (dr, dc)) in MOVES.iter().enumerate() {
                 let (tr, tc) = (row as i32 + dr, col as i32 + dc);
                 if (0..n as i32).contains(&tr) && (0..n as i32).contains(&tc) {
-                    let s = GridState { row: row as u16, col: col as u16, ..fresh.clone() };
+                    let s = GridState {
+                        row: row as u16,
+                        col: col as u16,
+                        ..fresh.clone()
+                    };
                     let cat = env.category_at(&s, tr as usize + r, tc as usize + r);
                     states.push((s, a));
                     targets.push(cat);
@@ -222,7 +279,11 @@ pub fn spearman(a: &[f32], b: &[f32]) -> f64 {
     let cov: f64 = ra.iter().zip(&rb).map(|(x, y)| (x - ma) * (y - mb)).sum();
     let va: f64 = ra.iter().map(|x| (x - ma).powi(2)).sum();
     let vb: f64 = rb.iter().map(|y| (y - mb).powi(2)).sum();
-    if va == 0.0 || vb == 0.0 { 0.0 } else { cov / (va * vb).sqrt() }
+    if va == 0.0 || vb == 0.0 {
+        0.0
+    } else {
+        cov / (va * vb).sqrt()
+    }
 }
 
 /// The trained scorers an evaluation can use.
@@ -239,10 +300,16 @@ fn policy_for(
     models: &Models,
 ) -> Result<Box<dyn Policy<Gridworld>>, String> {
     let mpc = |scorer: Box<dyn crate::plan::Scorer<GridState>>| -> Box<dyn Policy<Gridworld>> {
-        Box::new(MpcPolicy::new(exp.plan.clone(), scorer, Box::new(EnvDynamics::new(env.clone()))))
+        Box::new(MpcPolicy::new(
+            exp.plan.clone(),
+            scorer,
+            Box::new(EnvDynamics::new(env.clone())),
+        ))
     };
     let learned = |net: &Option<ScoringNet>| -> Result<Box<dyn Policy<Gridworld>>, String> {
-        let net = net.clone().ok_or_else(|| format!("no trained model for `{method}`"))?;
+        let net = net
+            .clone()
+            .ok_or_else(|| format!("no trained model for `{method}`"))?;
         Ok(mpc(Box::new(ViewScorer::new(env.clone(), net)?)))
     };
     match method {
@@ -281,15 +348,34 @@ pub fn evaluate(
             progress(method, &name);
             let mut env = Gridworld::with_categories(&exp.env, layout, categories.clone())?;
             let mut policy = policy_for(method, exp, &env, models)?;
-            let returns = episode_returns(&mut env, policy.as_mut(), cfg.episodes, seed::derive(seed, &format!("eval/{name}")))
-                .map_err(|e| e.to_string())?;
-            report.rows.push(ReportRow::new(ENV, method, &name, split, "return", summarise(&returns)));
+            let returns = episode_returns(
+                &mut env,
+                policy.as_mut(),
+                cfg.episodes,
+                seed::derive(seed, &format!("eval/{name}")),
+            )
+            .map_err(|e| e.to_string())?;
+            report.rows.push(ReportRow::new(
+                ENV,
+                method,
+                &name,
+                split,
+                "return",
+                summarise(&returns),
+            ));
             if split == Split::Test {
                 pooled.extend(returns);
             }
         }
         if !pooled.is_empty() {
-            report.rows.push(ReportRow::new(ENV, method, "all-test", Split::Test, "return", summarise(&pooled)));
+            report.rows.push(ReportRow::new(
+                ENV,
+                method,
+                "all-test",
+                Split::Test,
+                "return",
+                summarise(&pooled),
+            ));
         }
     }
     Ok(report)
@@ -310,9 +396,23 @@ mod tests {
     fn experiment_validation_names_section_and_field() {
         let mut e = GridworldExperiment::default();
         e.eval.methods.push("magic".into());
-        assert!(e.validate().expect_err("bad method").contains("[eval] unknown method `magic`"));
-        let e = GridworldExperiment { plan: PlannerConfig { horizon: 0, ..Default::default() }, ..Default::default() };
-        assert!(e.validate().expect_err("bad horizon").starts_with("[plan] horizon"));
+        assert!(
+            e.validate()
+                .expect_err("bad method")
+                .contains("[eval] unknown method `magic`")
+        );
+        let e = GridworldExperiment {
+            plan: PlannerConfig {
+                horizon: 0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        assert!(
+            e.validate()
+                .expect_err("bad horizon")
+                .starts_with("[plan] horizon")
+        );
     }
 
     /// A small but real run: exploration data, SAP training, category ranking.
@@ -326,7 +426,10 @@ mod tests {
         let ckpt = train_method(&data, &exp.scorer, &exp.train, 1, &mut |_, _| {}).expect("trains");
         let net = ckpt.net();
         let env = exp.world(LayoutId::Train).expect("valid");
-        let rho = spearman(&category_scores(&net, &env), env.categories().hidden_rewards());
+        let rho = spearman(
+            &category_scores(&net, &env),
+            env.categories().hidden_rewards(),
+        );
         assert!(rho >= 0.9, "category Spearman {rho}");
         let unseen = exp.world(LayoutId::Test(1)).expect("valid");
         let (learned, hidden) = layout_category_scores(&net, &unseen);

@@ -26,9 +26,15 @@ pub struct Mlp {
 }
 
 fn linear(p: &LayerParams, device: &Device) -> Linear {
-    let weight = Tensor::<2>::from_data(TensorData::new(p.weight.clone(), [p.d_input, p.d_output]), device);
+    let weight = Tensor::<2>::from_data(
+        TensorData::new(p.weight.clone(), [p.d_input, p.d_output]),
+        device,
+    );
     let bias = Tensor::<1>::from_data(TensorData::new(p.bias.clone(), [p.d_output]), device);
-    Linear { weight: Param::from_tensor(weight), bias: Some(Param::from_tensor(bias)) }
+    Linear {
+        weight: Param::from_tensor(weight),
+        bias: Some(Param::from_tensor(bias)),
+    }
 }
 
 impl Mlp {
@@ -40,17 +46,28 @@ impl Mlp {
             .windows(2)
             .map(|w| {
                 let k = 1.0 / (w[0] as f32).sqrt();
-                let mut draw = |n: usize| (0..n).map(|_| rng.random_range(-k..k)).collect::<Vec<f32>>();
+                let mut draw = |n: usize| {
+                    (0..n)
+                        .map(|_| rng.random_range(-k..k))
+                        .collect::<Vec<f32>>()
+                };
                 let weight = draw(w[0] * w[1]);
                 let bias = draw(w[1]);
-                LayerParams { d_input: w[0], d_output: w[1], weight, bias }
+                LayerParams {
+                    d_input: w[0],
+                    d_output: w[1],
+                    weight,
+                    bias,
+                }
             })
             .collect();
         Self::from_params(&params, device)
     }
 
     pub fn from_params(params: &[LayerParams], device: &Device) -> Self {
-        Self { layers: params.iter().map(|p| linear(p, device)).collect() }
+        Self {
+            layers: params.iter().map(|p| linear(p, device)).collect(),
+        }
     }
 
     pub fn to_params(&self) -> Result<Vec<LayerParams>, String> {
@@ -58,12 +75,26 @@ impl Mlp {
             .iter()
             .map(|l| {
                 let [d_input, d_output] = l.weight.val().dims();
-                let weight = l.weight.val().into_data().try_into_vec::<f32>().map_err(|e| format!("{e:?}"))?;
+                let weight = l
+                    .weight
+                    .val()
+                    .into_data()
+                    .try_into_vec::<f32>()
+                    .map_err(|e| format!("{e:?}"))?;
                 let bias = match &l.bias {
-                    Some(b) => b.val().into_data().try_into_vec::<f32>().map_err(|e| format!("{e:?}"))?,
+                    Some(b) => b
+                        .val()
+                        .into_data()
+                        .try_into_vec::<f32>()
+                        .map_err(|e| format!("{e:?}"))?,
                     None => vec![0.0; d_output],
                 };
-                Ok(LayerParams { d_input, d_output, weight, bias })
+                Ok(LayerParams {
+                    d_input,
+                    d_output,
+                    weight,
+                    bias,
+                })
             })
             .collect()
     }
@@ -82,11 +113,18 @@ impl Mlp {
 }
 
 /// Checks that layer shapes chain and values are finite (for loaded checkpoints).
-pub fn validate_params(params: &[LayerParams], d_input: usize, d_output: usize) -> Result<(), String> {
+pub fn validate_params(
+    params: &[LayerParams],
+    d_input: usize,
+    d_output: usize,
+) -> Result<(), String> {
     let mut d = d_input;
     for (i, p) in params.iter().enumerate() {
-        if p.d_input != d || p.weight.len() != p.d_input * p.d_output || p.bias.len() != p.d_output {
-            return Err(format!("layer {i}: shapes do not chain (expected input {d})"));
+        if p.d_input != d || p.weight.len() != p.d_input * p.d_output || p.bias.len() != p.d_output
+        {
+            return Err(format!(
+                "layer {i}: shapes do not chain (expected input {d})"
+            ));
         }
         if !p.weight.iter().chain(&p.bias).all(|v| v.is_finite()) {
             return Err(format!("layer {i}: non-finite weights"));
@@ -106,10 +144,19 @@ mod tests {
     #[test]
     fn init_is_seeded_and_params_round_trip() {
         let device = Device::flex();
-        let a = Mlp::init(&[3, 5, 2], 1, &device).to_params().expect("params");
-        let b = Mlp::init(&[3, 5, 2], 1, &device).to_params().expect("params");
+        let a = Mlp::init(&[3, 5, 2], 1, &device)
+            .to_params()
+            .expect("params");
+        let b = Mlp::init(&[3, 5, 2], 1, &device)
+            .to_params()
+            .expect("params");
         assert_eq!(a, b);
-        assert_ne!(a, Mlp::init(&[3, 5, 2], 2, &device).to_params().expect("params"));
+        assert_ne!(
+            a,
+            Mlp::init(&[3, 5, 2], 2, &device)
+                .to_params()
+                .expect("params")
+        );
         let back = Mlp::from_params(&a, &device).to_params().expect("params");
         assert_eq!(a, back);
         assert!(validate_params(&a, 3, 2).is_ok());
@@ -120,12 +167,26 @@ mod tests {
     fn forward_matches_hand_computation() {
         let device = Device::flex();
         let params = vec![
-            LayerParams { d_input: 2, d_output: 2, weight: vec![1.0, -1.0, 2.0, 0.5], bias: vec![0.0, -3.0] },
-            LayerParams { d_input: 2, d_output: 1, weight: vec![1.0, 2.0], bias: vec![0.5] },
+            LayerParams {
+                d_input: 2,
+                d_output: 2,
+                weight: vec![1.0, -1.0, 2.0, 0.5],
+                bias: vec![0.0, -3.0],
+            },
+            LayerParams {
+                d_input: 2,
+                d_output: 1,
+                weight: vec![1.0, 2.0],
+                bias: vec![0.5],
+            },
         ];
         let net = Mlp::from_params(&params, &device);
         let x = Tensor::<2>::from_data(TensorData::new(vec![1.0f32, 2.0], [1, 2]), &device);
-        let y = net.forward(x).into_data().try_into_vec::<f32>().expect("f32");
+        let y = net
+            .forward(x)
+            .into_data()
+            .try_into_vec::<f32>()
+            .expect("f32");
         // hidden = relu([1 + 4, -1 + 1 - 3]) = [5, 0]; out = 5 + 0 + 0.5.
         assert_eq!(y, vec![5.5]);
     }

@@ -38,7 +38,11 @@ pub struct PlannerConfig {
 
 impl Default for PlannerConfig {
     fn default() -> Self {
-        Self { horizon: 4, samples: 256, discount: 1.0 }
+        Self {
+            horizon: 4,
+            samples: 256,
+            discount: 1.0,
+        }
     }
 }
 
@@ -48,10 +52,16 @@ pub const MAX_SAMPLES: usize = 65_536;
 impl PlannerConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=MAX_HORIZON).contains(&self.horizon) {
-            return Err(format!("horizon = {} is outside 1..={MAX_HORIZON}", self.horizon));
+            return Err(format!(
+                "horizon = {} is outside 1..={MAX_HORIZON}",
+                self.horizon
+            ));
         }
         if !(1..=MAX_SAMPLES).contains(&self.samples) {
-            return Err(format!("samples = {} is outside 1..={MAX_SAMPLES}", self.samples));
+            return Err(format!(
+                "samples = {} is outside 1..={MAX_SAMPLES}",
+                self.samples
+            ));
         }
         if !(self.discount.is_finite() && (0.0..=1.0).contains(&self.discount)) {
             return Err(format!("discount = {} is outside [0, 1]", self.discount));
@@ -102,7 +112,9 @@ pub fn plan<S: Clone>(
                 seq
             })
             .collect(),
-        None => (0..config.samples).map(|_| (0..h).map(|_| rng.random_range(0..actions)).collect()).collect(),
+        None => (0..config.samples)
+            .map(|_| (0..h).map(|_| rng.random_range(0..actions)).collect())
+            .collect(),
     };
     let n = sequences.len();
     let mut states = vec![start.clone(); n];
@@ -120,7 +132,11 @@ pub fn plan<S: Clone>(
             values[i] += weight * alive[i] * step_scores[i];
         }
         if t + 1 < h {
-            for (i, (next, done)) in dynamics.predict(&states, &step_actions).into_iter().enumerate() {
+            for (i, (next, done)) in dynamics
+                .predict(&states, &step_actions)
+                .into_iter()
+                .enumerate()
+            {
                 states[i] = next;
                 alive[i] *= 1.0 - done.clamp(0.0, 1.0);
             }
@@ -129,8 +145,18 @@ pub fn plan<S: Clone>(
     }
     let best_value = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let ties: Vec<usize> = (0..n).filter(|&i| values[i] == best_value).collect();
-    let pick = if ties.len() > 1 { ties[rng.random_range(0..ties.len())] } else { ties.first().copied().unwrap_or(0) };
-    Plan { action: sequences[pick][0], best: sequences[pick].clone(), best_value, sequences, values }
+    let pick = if ties.len() > 1 {
+        ties[rng.random_range(0..ties.len())]
+    } else {
+        ties.first().copied().unwrap_or(0)
+    };
+    Plan {
+        action: sequences[pick][0],
+        best: sequences[pick].clone(),
+        best_value,
+        sequences,
+        values,
+    }
 }
 
 /// The world itself as the dynamics ("perfect dynamics"): only `envs` advances a world.
@@ -163,7 +189,11 @@ impl<E: Env> EnvDynamics<E> {
             *o = if done.0 || done.1 {
                 0.0
             } else {
-                self.env.set_state(s).and_then(|_| self.env.advance(a)).map(|x| x.reward).unwrap_or(0.0)
+                self.env
+                    .set_state(s)
+                    .and_then(|_| self.env.advance(a))
+                    .map(|x| x.reward)
+                    .unwrap_or(0.0)
             };
         }
     }
@@ -205,7 +235,11 @@ mod tests {
     struct Line;
     impl Dynamics<i32> for Line {
         fn predict(&mut self, states: &[i32], actions: &[usize]) -> Vec<(i32, f32)> {
-            states.iter().zip(actions).map(|(&s, &a)| (s + a as i32 - 1, 0.0)).collect()
+            states
+                .iter()
+                .zip(actions)
+                .map(|(&s, &a)| (s + a as i32 - 1, 0.0))
+                .collect()
         }
     }
 
@@ -221,7 +255,11 @@ mod tests {
 
     #[test]
     fn exhaustive_planning_finds_the_analytic_optimum() {
-        let cfg = PlannerConfig { horizon: 3, samples: 27, discount: 1.0 };
+        let cfg = PlannerConfig {
+            horizon: 3,
+            samples: 27,
+            discount: 1.0,
+        };
         let mut rng = seed::rng(0);
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut rng);
         assert_eq!(p.sequences.len(), 27);
@@ -235,7 +273,11 @@ mod tests {
 
     #[test]
     fn discount_weights_later_steps() {
-        let cfg = PlannerConfig { horizon: 2, samples: 9, discount: 0.5 };
+        let cfg = PlannerConfig {
+            horizon: 2,
+            samples: 9,
+            discount: 0.5,
+        };
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(0));
         assert_eq!(p.best_value, 1.0 + 0.5 * 2.0);
     }
@@ -243,7 +285,11 @@ mod tests {
     #[test]
     fn random_shooting_with_enough_samples_finds_the_optimum() {
         // 3^8 = 6561 sequences > 4000 samples: random shooting.
-        let cfg = PlannerConfig { horizon: 8, samples: 4000, discount: 1.0 };
+        let cfg = PlannerConfig {
+            horizon: 8,
+            samples: 4000,
+            discount: 1.0,
+        };
         assert_eq!(cfg.exhaustive_count(3), None);
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(1));
         assert_eq!(p.sequences.len(), 4000);
@@ -259,7 +305,16 @@ mod tests {
     struct Wall;
     impl Dynamics<i32> for Wall {
         fn predict(&mut self, states: &[i32], actions: &[usize]) -> Vec<(i32, f32)> {
-            states.iter().zip(actions).map(|(&s, &a)| (s + a as i32 - 1, if s + a as i32 - 1 >= 2 { 1.0 } else { 0.0 })).collect()
+            states
+                .iter()
+                .zip(actions)
+                .map(|(&s, &a)| {
+                    (
+                        s + a as i32 - 1,
+                        if s + a as i32 - 1 >= 2 { 1.0 } else { 0.0 },
+                    )
+                })
+                .collect()
         }
     }
 
@@ -272,9 +327,19 @@ mod tests {
                 out.fill(1.0);
             }
         }
-        let cfg = PlannerConfig { horizon: 4, samples: 81, discount: 1.0 };
+        let cfg = PlannerConfig {
+            horizon: 4,
+            samples: 81,
+            discount: 1.0,
+        };
         let p = plan(&cfg, 3, &mut One, &mut Wall, &0, &mut seed::rng(0));
-        let value = |seq: &[usize]| p.values[p.sequences.iter().position(|s| s == seq).expect("enumerated")];
+        let value = |seq: &[usize]| {
+            p.values[p
+                .sequences
+                .iter()
+                .position(|s| s == seq)
+                .expect("enumerated")]
+        };
         assert_eq!(value(&[2, 2, 2, 2]), 2.0);
         assert_eq!(value(&[1, 1, 1, 1]), 4.0);
         assert_eq!(p.best_value, 4.0);
@@ -288,9 +353,14 @@ mod tests {
                 out.fill(0.0);
             }
         }
-        let cfg = PlannerConfig { horizon: 1, samples: 3, discount: 1.0 };
-        let firsts: std::collections::BTreeSet<usize> =
-            (0..40).map(|s| plan(&cfg, 3, &mut Zero, &mut Line, &0, &mut seed::rng(s)).action).collect();
+        let cfg = PlannerConfig {
+            horizon: 1,
+            samples: 3,
+            discount: 1.0,
+        };
+        let firsts: std::collections::BTreeSet<usize> = (0..40)
+            .map(|s| plan(&cfg, 3, &mut Zero, &mut Line, &0, &mut seed::rng(s)).action)
+            .collect();
         assert_eq!(firsts.len(), 3);
         let again = |s| plan(&cfg, 3, &mut Zero, &mut Line, &0, &mut seed::rng(s)).action;
         assert_eq!(again(5), again(5));
@@ -298,8 +368,22 @@ mod tests {
 
     #[test]
     fn config_bounds_are_checked() {
-        assert!(PlannerConfig { horizon: 0, ..Default::default() }.validate().is_err());
-        assert!(PlannerConfig { discount: 1.5, ..Default::default() }.validate().is_err());
+        assert!(
+            PlannerConfig {
+                horizon: 0,
+                ..Default::default()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            PlannerConfig {
+                discount: 1.5,
+                ..Default::default()
+            }
+            .validate()
+            .is_err()
+        );
         assert_eq!(PlannerConfig::default().exhaustive_count(4), Some(256));
     }
 }

@@ -25,7 +25,10 @@ pub struct ScorerConfig {
 
 impl Default for ScorerConfig {
     fn default() -> Self {
-        Self { spatial: true, hidden: vec![32, 16] }
+        Self {
+            spatial: true,
+            hidden: vec![32, 16],
+        }
     }
 }
 
@@ -44,16 +47,28 @@ impl ScoreLayout {
     }
 
     pub fn row_dim(&self) -> usize {
-        if self.spatial { self.view.region_dim } else { self.view.len() }
+        if self.spatial {
+            self.view.region_dim
+        } else {
+            self.view.len()
+        }
     }
 
     pub fn outputs(&self) -> usize {
-        if self.spatial { self.actions * self.view.regions } else { self.actions }
+        if self.spatial {
+            self.actions * self.view.regions
+        } else {
+            self.actions
+        }
     }
 
     /// Output column read for input row `k` of a step taken with action `a`.
     pub fn column(&self, k: usize, a: usize) -> usize {
-        if self.spatial { a * self.view.regions + k } else { a }
+        if self.spatial {
+            a * self.view.regions + k
+        } else {
+            a
+        }
     }
 
     pub fn dims(&self, hidden: &[usize]) -> Vec<usize> {
@@ -77,13 +92,30 @@ pub struct ScoringNet {
 
 impl ScoringNet {
     pub fn new(config: ScorerConfig, layout: ScoreLayout, label_scale: f32, mlp: Mlp) -> Self {
-        Self { config, layout, label_scale, mlp: mlp.valid(), device: Device::flex() }
+        Self {
+            config,
+            layout,
+            label_scale,
+            mlp: mlp.valid(),
+            device: Device::flex(),
+        }
     }
 
-    pub fn from_params(config: ScorerConfig, layout: ScoreLayout, label_scale: f32, params: &[LayerParams]) -> Self {
+    pub fn from_params(
+        config: ScorerConfig,
+        layout: ScoreLayout,
+        label_scale: f32,
+        params: &[LayerParams],
+    ) -> Self {
         let device = Device::flex();
         let mlp = Mlp::from_params(params, &device);
-        Self { config, layout, label_scale, mlp, device }
+        Self {
+            config,
+            layout,
+            label_scale,
+            mlp,
+            device,
+        }
     }
 
     pub fn params(&self) -> Result<Vec<LayerParams>, String> {
@@ -103,8 +135,16 @@ impl ScoringNet {
         // The network runs once per distinct row (see `RowTable`).
         let table = crate::train::RowTable::build(views, l.row_dim());
         let distinct = table.distinct();
-        let x = Tensor::<2>::from_data(TensorData::new(table.rows, [distinct, l.row_dim()]), &self.device);
-        let out = self.mlp.forward(x).into_data().try_into_vec::<f32>().unwrap_or_default();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(table.rows, [distinct, l.row_dim()]),
+            &self.device,
+        );
+        let out = self
+            .mlp
+            .forward(x)
+            .into_data()
+            .try_into_vec::<f32>()
+            .unwrap_or_default();
         let cols = l.outputs();
         let mut scores = Vec::with_capacity(n * k * l.actions);
         for (row, &id) in table.ids.iter().enumerate() {
@@ -122,7 +162,9 @@ impl ScoringNet {
         let per_region = self.region_scores(views);
         per_region
             .chunks(k * l.actions)
-            .flat_map(|step| (0..l.actions).map(move |a| (0..k).map(|r| step[r * l.actions + a]).sum::<f32>()))
+            .flat_map(|step| {
+                (0..l.actions).map(move |a| (0..k).map(|r| step[r * l.actions + a]).sum::<f32>())
+            })
             .collect()
     }
 }
@@ -138,11 +180,22 @@ pub struct ViewScorer<E> {
 
 impl<E: sap_envs::ContingentView> ViewScorer<E> {
     pub fn new(env: E, net: ScoringNet) -> Result<Self, String> {
-        let want = ScoreLayout { view: env.view_shape(), actions: env.spec().action_count(), spatial: net.layout.spatial };
+        let want = ScoreLayout {
+            view: env.view_shape(),
+            actions: env.spec().action_count(),
+            spatial: net.layout.spatial,
+        };
         if want != net.layout {
-            return Err(format!("scorer was trained for {:?}, this world has {:?}", net.layout, want));
+            return Err(format!(
+                "scorer was trained for {:?}, this world has {:?}",
+                net.layout, want
+            ));
         }
-        Ok(Self { env, net, views: vec![] })
+        Ok(Self {
+            env,
+            net,
+            views: vec![],
+        })
     }
 }
 

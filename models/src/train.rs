@@ -36,8 +36,10 @@ pub struct TrainConfig {
     pub lr_decay_at: usize,
     /// Learning rate afterwards (appendix: 1e-4).
     pub lr_after: f64,
-    /// Weight of the L1 penalty on score-matrix entries, summed per trajectory
-    /// (the Mario appendix uses 1e-4; the gridworld appendix gives none).
+    /// Weight of the L1 penalty on score-matrix entries, summed per trajectory.
+    /// The gridworld appendix uses none (0); the Mario appendix adds 1e-4 "for
+    /// stability over long horizons", the reacher's 2e-5. On the gridworld,
+    /// 1e-4 shrinks small rewards towards 0 and costs SAP return (see README).
     pub l1_weight: f32,
     pub loss: FitLoss,
     /// Log the running loss every this many iterations.
@@ -52,7 +54,7 @@ impl Default for TrainConfig {
             lr: 1e-3,
             lr_decay_at: 30_000,
             lr_after: 1e-4,
-            l1_weight: 1e-4,
+            l1_weight: 0.0,
             loss: FitLoss::L2,
             log_every: 1000,
         }
@@ -65,7 +67,10 @@ pub const MAX_BATCH: usize = 65_536;
 impl TrainConfig {
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=MAX_ITERATIONS).contains(&self.iterations) {
-            return Err(format!("iterations = {} is outside 1..={MAX_ITERATIONS}", self.iterations));
+            return Err(format!(
+                "iterations = {} is outside 1..={MAX_ITERATIONS}",
+                self.iterations
+            ));
         }
         if !(1..=MAX_BATCH).contains(&self.batch) {
             return Err(format!("batch = {} is outside 1..={MAX_BATCH}", self.batch));
@@ -76,7 +81,10 @@ impl TrainConfig {
             }
         }
         if !(self.l1_weight.is_finite() && self.l1_weight >= 0.0) {
-            return Err(format!("l1_weight = {} must be finite and >= 0", self.l1_weight));
+            return Err(format!(
+                "l1_weight = {} must be finite and >= 0",
+                self.l1_weight
+            ));
         }
         if self.log_every == 0 {
             return Err("log_every must be >= 1".into());
@@ -85,7 +93,11 @@ impl TrainConfig {
     }
 
     pub fn lr_at(&self, iteration: usize) -> f64 {
-        if iteration < self.lr_decay_at { self.lr } else { self.lr_after }
+        if iteration < self.lr_decay_at {
+            self.lr
+        } else {
+            self.lr_after
+        }
     }
 }
 
@@ -104,13 +116,20 @@ pub struct ViewDataset {
 
 impl ViewDataset {
     /// Views of the state before each action; labels are the terminal rewards.
-    pub fn from_trajectories<E: ContingentView>(env: &E, trajectories: &[Trajectory<E::State>]) -> Self {
+    pub fn from_trajectories<E: ContingentView>(
+        env: &E,
+        trajectories: &[Trajectory<E::State>],
+    ) -> Self {
         let labels = trajectories.iter().map(|t| t.terminal_reward).collect();
         Self::with_labels(env, trajectories, labels)
     }
 
     /// As [`ViewDataset::from_trajectories`] with labels of the caller's (e.g. a relabelling).
-    pub fn with_labels<E: ContingentView>(env: &E, trajectories: &[Trajectory<E::State>], labels: Vec<f32>) -> Self {
+    pub fn with_labels<E: ContingentView>(
+        env: &E,
+        trajectories: &[Trajectory<E::State>],
+        labels: Vec<f32>,
+    ) -> Self {
         let view = env.view_shape();
         let steps: usize = trajectories.iter().map(|t| t.len()).sum();
         let mut views = vec![0.0; steps * view.len()];
@@ -125,7 +144,14 @@ impl ViewDataset {
             }
             offsets.push(s);
         }
-        Self { view, actions: env.spec().action_count(), views, step_actions, offsets, labels }
+        Self {
+            view,
+            actions: env.spec().action_count(),
+            views,
+            step_actions,
+            offsets,
+            labels,
+        }
     }
 
     pub fn trajectories(&self) -> usize {
@@ -142,7 +168,11 @@ impl ViewDataset {
         let mean = self.labels.iter().sum::<f32>() / n;
         let var = self.labels.iter().map(|y| (y - mean).powi(2)).sum::<f32>() / n;
         let std = var.sqrt();
-        if std.is_finite() && std > 1e-6 { std } else { 1.0 }
+        if std.is_finite() && std > 1e-6 {
+            std
+        } else {
+            1.0
+        }
     }
 }
 
@@ -173,9 +203,17 @@ pub fn train_scorer(
         return Err("the dataset has no trajectories".into());
     }
     let start = std::time::Instant::now();
-    let layout = ScoreLayout { view: data.view, actions: data.actions, spatial: scorer.spatial };
+    let layout = ScoreLayout {
+        view: data.view,
+        actions: data.actions,
+        spatial: scorer.spatial,
+    };
     let device = Device::flex().autodiff();
-    let mut model = Mlp::init(&layout.dims(&scorer.hidden), seed::derive(seed, "scorer/init"), &device);
+    let mut model = Mlp::init(
+        &layout.dims(&scorer.hidden),
+        seed::derive(seed, "scorer/init"),
+        &device,
+    );
     let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
     let mut rng = seed::rng(seed::derive(seed, "scorer/batches"));
     let scale = data.label_scale();
@@ -183,7 +221,16 @@ pub fn train_scorer(
     let mut local = Vec::new();
     let (mut running, mut curve) = (0.0f32, Vec::new());
     for it in 0..config.iterations {
-        let batch = Batch::sample(data, &table, &layout, config.batch, scale, &mut rng, &mut local, &device);
+        let batch = Batch::sample(
+            data,
+            &table,
+            &layout,
+            config.batch,
+            scale,
+            &mut rng,
+            &mut local,
+            &device,
+        );
         let loss = batch.loss(&model, config);
         if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
             // Reading the loss back syncs the device, so only when logging.
@@ -196,14 +243,24 @@ pub fn train_scorer(
     }
     let net = ScoringNet::new(scorer.clone(), layout, scale, model);
     let fit_rmse = fit_rmse(&net, data);
-    let report = TrainReport { iterations: config.iterations, final_loss: running, fit_rmse, seconds: start.elapsed().as_secs_f64(), curve };
+    let report = TrainReport {
+        iterations: config.iterations,
+        final_loss: running,
+        fit_rmse,
+        seconds: start.elapsed().as_secs_f64(),
+        curve,
+    };
     Ok((net, report))
 }
 
 /// RMSE of the aggregated score `J(tau)` against the labels.
 pub fn fit_rmse(net: &ScoringNet, data: &ViewDataset) -> f32 {
     let j = trajectory_scores(net, data);
-    let se: f32 = j.iter().zip(&data.labels).map(|(a, b)| (a - b).powi(2)).sum();
+    let se: f32 = j
+        .iter()
+        .zip(&data.labels)
+        .map(|(a, b)| (a - b).powi(2))
+        .sum();
     (se / data.labels.len().max(1) as f32).sqrt()
 }
 
@@ -212,7 +269,11 @@ pub fn trajectory_scores(net: &ScoringNet, data: &ViewDataset) -> Vec<f32> {
     let scores = net.step_scores(&data.views);
     let a = data.actions;
     (0..data.trajectories())
-        .map(|i| data.steps_of(i).map(|s| scores[s * a + data.step_actions[s] as usize]).sum())
+        .map(|i| {
+            data.steps_of(i)
+                .map(|s| scores[s * a + data.step_actions[s] as usize])
+                .sum()
+        })
         .collect()
 }
 
@@ -280,8 +341,15 @@ impl Batch {
         local: &mut Vec<u32>,
         device: &Device,
     ) -> Self {
-        let picks: Vec<usize> = (0..n).map(|_| rng.random_range(0..data.trajectories())).collect();
-        let max_len = picks.iter().map(|&i| data.steps_of(i).len()).max().unwrap_or(0).max(1);
+        let picks: Vec<usize> = (0..n)
+            .map(|_| rng.random_range(0..data.trajectories()))
+            .collect();
+        let max_len = picks
+            .iter()
+            .map(|&i| data.steps_of(i).len())
+            .max()
+            .unwrap_or(0)
+            .max(1);
         let k = layout.rows_per_step();
         let cols = layout.outputs();
         let rows = n * max_len * k;
@@ -299,12 +367,15 @@ impl Batch {
                     let g = table.ids[s * k + r] as usize;
                     if local[g] == u32::MAX {
                         local[g] = counts.len() as u32;
-                        x.extend_from_slice(&table.rows[g * table.row_dim..(g + 1) * table.row_dim]);
+                        x.extend_from_slice(
+                            &table.rows[g * table.row_dim..(g + 1) * table.row_dim],
+                        );
                         counts.push(0.0f32);
                     }
                     let u = local[g] as usize;
                     counts[u] += 1.0;
-                    pick[step * k + r] = (u * cols + layout.column(r, data.step_actions[s] as usize)) as i64;
+                    pick[step * k + r] =
+                        (u * cols + layout.column(r, data.step_actions[s] as usize)) as i64;
                     valid[step * k + r] = 1.0;
                 }
             }
@@ -327,7 +398,8 @@ impl Batch {
         let [distinct, _] = out.dims();
         let flat: Tensor<1> = out.clone().reshape([distinct * self.outputs]);
         let [b, w] = self.valid.dims();
-        let selected: Tensor<2> = flat.select(0, self.pick.clone()).reshape([b, w]) * self.valid.clone();
+        let selected: Tensor<2> =
+            flat.select(0, self.pick.clone()).reshape([b, w]) * self.valid.clone();
         let j = selected.sum_dim(1);
         let err = j - self.y.clone();
         let fit = match config.loss {
@@ -335,7 +407,8 @@ impl Batch {
             FitLoss::L1 => err.abs().mean(),
         };
         // Sum of |entries| over every score matrix of the batch's real steps.
-        let l1 = (out.abs().sum_dim(1) * self.counts.clone()).sum() * (config.l1_weight / self.trajectories as f32);
+        let l1 = (out.abs().sum_dim(1) * self.counts.clone()).sum()
+            * (config.l1_weight / self.trajectories as f32);
         fit + l1
     }
 }

@@ -20,7 +20,11 @@ pub const SAP_FILE: &str = "sap.json";
 pub const NOSPATIAL_FILE: &str = "sap-nospatial.json";
 
 #[derive(Debug, Parser)]
-#[command(name = "sap", version, about = "SAP: zero-shot policies from exploration data by spatial-temporal reward decomposition")]
+#[command(
+    name = "sap",
+    version,
+    about = "SAP: zero-shot policies from exploration data by spatial-temporal reward decomposition"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -87,31 +91,46 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             print!("{e}");
             return Ok(());
         }
-        Err(e) => bail!("{}", e.to_string().lines().next().unwrap_or("invalid arguments")),
+        Err(e) => bail!(
+            "{}",
+            e.to_string().lines().next().unwrap_or("invalid arguments")
+        ),
     };
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     match cli.command {
         Command::Collect { common } => collect(&common),
         Command::Train { common, data } => train(&common, &data),
-        Command::Eval { common, models, methods, episodes } => eval(&common, models.as_deref(), methods, episodes),
+        Command::Eval {
+            common,
+            models,
+            methods,
+            episodes,
+        } => eval(&common, models.as_deref(), methods, episodes),
     }
 }
 
 fn experiment(common: &Common) -> Result<GridworldExperiment> {
     let exp: GridworldExperiment = read_config(common.config.as_deref())?;
-    let name = common.config.as_deref().map_or("default config".into(), |p| p.display().to_string());
+    let name = common
+        .config
+        .as_deref()
+        .map_or("default config".into(), |p| p.display().to_string());
     exp.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
     Ok(exp)
 }
 
 fn bar(len: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len);
-    if let Ok(style) = ProgressStyle::with_template("{msg:>14} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}") {
+    if let Ok(style) =
+        ProgressStyle::with_template("{msg:>14} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}")
+    {
         pb.set_style(style.progress_chars("=> "));
     }
     pb.set_message(what.to_string());
@@ -122,16 +141,35 @@ pub fn collect(common: &Common) -> Result<()> {
     let exp = experiment(common)?;
     let out = create_out(&common.out)?;
     let data = collect_into(&exp, common.seed, &out)?;
-    let rewards: Vec<f32> = data.trajectories.iter().map(|t| t.terminal_reward).collect();
+    let rewards: Vec<f32> = data
+        .trajectories
+        .iter()
+        .map(|t| t.terminal_reward)
+        .collect();
     let s = sap_models::eval::summarise(&rewards);
-    info!(trajectories = rewards.len(), mean_terminal_reward = s.mean, "collected");
+    info!(
+        trajectories = rewards.len(),
+        mean_terminal_reward = s.mean,
+        "collected"
+    );
     let metrics = json!({ "trajectories": rewards.len(), "mean_terminal_reward": s.mean });
-    write_run(&out, &RunRecord { command: "collect", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })
+    write_run(
+        &out,
+        &RunRecord {
+            command: "collect",
+            env: grid::ENV,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics,
+        },
+    )
 }
 
 fn collect_into(exp: &GridworldExperiment, seed: u64, out: &Path) -> Result<Dataset<GridState>> {
     let pb = bar(exp.explore.trajectories as u64, "collect");
-    let data = grid::collect_data(exp, seed, &mut |i| pb.set_position(i as u64)).map_err(anyhow::Error::msg)?;
+    let data = grid::collect_data(exp, seed, &mut |i| pb.set_position(i as u64))
+        .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     let path = out.join(DATA_FILE);
     data.write(&path)?;
@@ -140,7 +178,11 @@ fn collect_into(exp: &GridworldExperiment, seed: u64, out: &Path) -> Result<Data
 }
 
 fn data_path(data: &Path) -> PathBuf {
-    if data.is_dir() { data.join(DATA_FILE) } else { data.to_path_buf() }
+    if data.is_dir() {
+        data.join(DATA_FILE)
+    } else {
+        data.to_path_buf()
+    }
 }
 
 pub fn train(common: &Common, data: &Path) -> Result<()> {
@@ -150,16 +192,34 @@ pub fn train(common: &Common, data: &Path) -> Result<()> {
     grid::dataset_world(&dataset).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let out = create_out(&common.out)?;
     let metrics = train_into(&exp, &dataset, common.seed, &out)?;
-    write_run(&out, &RunRecord { command: "train", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })
+    write_run(
+        &out,
+        &RunRecord {
+            command: "train",
+            env: grid::ENV,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics,
+        },
+    )
 }
 
 /// Trains both scorers, saves them into `out`, returns their metrics.
-fn train_into(exp: &GridworldExperiment, data: &Dataset<GridState>, seed: u64, out: &Path) -> Result<serde_json::Value> {
+fn train_into(
+    exp: &GridworldExperiment,
+    data: &Dataset<GridState>,
+    seed: u64,
+    out: &Path,
+) -> Result<serde_json::Value> {
     let train_env = grid::dataset_world(data).map_err(anyhow::Error::msg)?;
     let unseen = exp.world(LayoutId::Test(1)).map_err(anyhow::Error::msg)?;
     let mut metrics = serde_json::Map::new();
     for (spatial, file) in [(true, SAP_FILE), (false, NOSPATIAL_FILE)] {
-        let scorer = ScorerConfig { spatial, ..exp.scorer.clone() };
+        let scorer = ScorerConfig {
+            spatial,
+            ..exp.scorer.clone()
+        };
         let method = if spatial { "sap" } else { "sap-nospatial" };
         let pb = bar(exp.train.iterations as u64, method);
         let ckpt = grid::train_method(data, &scorer, &exp.train, seed, &mut |it, loss| {
@@ -169,10 +229,21 @@ fn train_into(exp: &GridworldExperiment, data: &Dataset<GridState>, seed: u64, o
         .map_err(anyhow::Error::msg)?;
         pb.finish_and_clear();
         let net = ckpt.net();
-        let rho_train = grid::spearman(&grid::category_scores(&net, &train_env), train_env.categories().hidden_rewards());
+        let rho_train = grid::spearman(
+            &grid::category_scores(&net, &train_env),
+            train_env.categories().hidden_rewards(),
+        );
         let (learned, hidden) = grid::layout_category_scores(&net, &unseen);
         let rho_unseen = grid::spearman(&learned, &hidden);
-        info!(method, final_loss = ckpt.report.final_loss, fit_rmse = ckpt.report.fit_rmse, spearman_train = rho_train, spearman_unseen = rho_unseen, seconds = ckpt.report.seconds, "trained");
+        info!(
+            method,
+            final_loss = ckpt.report.final_loss,
+            fit_rmse = ckpt.report.fit_rmse,
+            spearman_train = rho_train,
+            spearman_unseen = rho_unseen,
+            seconds = ckpt.report.seconds,
+            "trained"
+        );
         metrics.insert(
             method.into(),
             json!({
@@ -190,7 +261,9 @@ fn train_into(exp: &GridworldExperiment, data: &Dataset<GridState>, seed: u64, o
 
 /// Where shipped weights live in the source tree.
 pub fn shipped_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights").join(grid::ENV)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models/weights")
+        .join(grid::ENV)
 }
 
 fn load_models(dir: &Path, exp: &GridworldExperiment) -> Result<Models> {
@@ -201,22 +274,37 @@ fn load_models(dir: &Path, exp: &GridworldExperiment) -> Result<Models> {
             continue;
         }
         let ckpt = ScorerCheckpoint::load(&path)?;
-        let env_config: sap_envs::gridworld::GridworldConfig = serde_json::from_value(ckpt.env_config.clone())
-            .with_context(|| format!("{}: env_config", path.display()))?;
+        let env_config: sap_envs::gridworld::GridworldConfig =
+            serde_json::from_value(ckpt.env_config.clone())
+                .with_context(|| format!("{}: env_config", path.display()))?;
         if ckpt.env != grid::ENV || env_config != exp.env {
-            bail!("{}: trained for another world configuration than this run's [env]", path.display());
+            bail!(
+                "{}: trained for another world configuration than this run's [env]",
+                path.display()
+            );
         }
         let net = ckpt.net();
-        if ckpt.scorer.spatial { models.sap = Some(net) } else { models.sap_nospatial = Some(net) }
+        if ckpt.scorer.spatial {
+            models.sap = Some(net)
+        } else {
+            models.sap_nospatial = Some(net)
+        }
     }
     Ok(models)
 }
 
 fn needs(exp: &GridworldExperiment, m: &Models) -> bool {
-    exp.eval.methods.iter().any(|x| (x == "sap" && m.sap.is_none()) || (x == "sap-nospatial" && m.sap_nospatial.is_none()))
+    exp.eval.methods.iter().any(|x| {
+        (x == "sap" && m.sap.is_none()) || (x == "sap-nospatial" && m.sap_nospatial.is_none())
+    })
 }
 
-pub fn eval(common: &Common, models_dir: Option<&Path>, methods: Option<Vec<String>>, episodes: Option<usize>) -> Result<()> {
+pub fn eval(
+    common: &Common,
+    models_dir: Option<&Path>,
+    methods: Option<Vec<String>>,
+    episodes: Option<usize>,
+) -> Result<()> {
     let mut exp = experiment(common)?;
     if let Some(m) = methods {
         exp.eval.methods = m;
@@ -233,7 +321,10 @@ pub fn eval(common: &Common, models_dir: Option<&Path>, methods: Option<Vec<Stri
             }
             let m = load_models(dir, &exp)?;
             if needs(&exp, &m) {
-                bail!("{}: has no checkpoint for a requested method ({SAP_FILE}, {NOSPATIAL_FILE})", dir.display());
+                bail!(
+                    "{}: has no checkpoint for a requested method ({SAP_FILE}, {NOSPATIAL_FILE})",
+                    dir.display()
+                );
             }
             (m, dir.display().to_string())
         }
@@ -249,7 +340,17 @@ pub fn eval(common: &Common, models_dir: Option<&Path>, methods: Option<Vec<Stri
         info!(dir = %train_dir.display(), "no suitable weights: collecting and training on the fly");
         let data = collect_into(&exp, common.seed, &train_dir)?;
         let metrics = train_into(&exp, &data, common.seed, &train_dir)?;
-        write_run(&train_dir, &RunRecord { command: "train", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })?;
+        write_run(
+            &train_dir,
+            &RunRecord {
+                command: "train",
+                env: grid::ENV,
+                seed: common.seed,
+                git_revision: git_revision(),
+                config: &exp,
+                metrics,
+            },
+        )?;
         models = load_models(&train_dir, &exp)?;
         source = train_dir.display().to_string();
     }
@@ -266,10 +367,26 @@ pub fn eval(common: &Common, models_dir: Option<&Path>, methods: Option<Vec<Stri
          Rows `all-test` pool the {} unseen layouts. Regenerate: `sap eval --env gridworld --seed {} --out DIR`.",
         common.seed, exp.eval.test_layouts, common.seed
     );
-    report.write(&out, "Gridworld evaluation", &notes).with_context(|| format!("{}: cannot write report", out.display()))?;
-    for r in report.rows.iter().filter(|r| r.level == "all-test" || r.level == "train") {
+    report
+        .write(&out, "Gridworld evaluation", &notes)
+        .with_context(|| format!("{}: cannot write report", out.display()))?;
+    for r in report
+        .rows
+        .iter()
+        .filter(|r| r.level == "all-test" || r.level == "train")
+    {
         info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
     }
     let metrics = json!({ "models": source, "rows": report.rows.len() });
-    write_run(&out, &RunRecord { command: "eval", env: grid::ENV, seed: common.seed, git_revision: git_revision(), config: &exp, metrics })
+    write_run(
+        &out,
+        &RunRecord {
+            command: "eval",
+            env: grid::ENV,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics,
+        },
+    )
 }

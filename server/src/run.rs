@@ -30,7 +30,8 @@ pub fn git_revision() -> String {
     };
     match git(&["rev-parse", "HEAD"]) {
         Some(rev) if !rev.is_empty() => {
-            let dirty = git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
             if dirty { format!("{rev}-dirty") } else { rev }
         }
         _ => "unknown".into(),
@@ -38,23 +39,29 @@ pub fn git_revision() -> String {
 }
 
 pub fn create_out(dir: &Path) -> Result<PathBuf> {
-    std::fs::create_dir_all(dir).with_context(|| format!("{}: cannot create output folder", dir.display()))?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("{}: cannot create output folder", dir.display()))?;
     Ok(dir.to_path_buf())
 }
 
 /// Writes `run.json` and `config.toml` into `dir`.
 pub fn write_run<C: Serialize, M: Serialize>(dir: &Path, record: &RunRecord<C, M>) -> Result<()> {
     let json = serde_json::to_string_pretty(record)?;
-    std::fs::write(dir.join("run.json"), json + "\n").with_context(|| format!("{}: cannot write run.json", dir.display()))?;
+    std::fs::write(dir.join("run.json"), json + "\n")
+        .with_context(|| format!("{}: cannot write run.json", dir.display()))?;
     let toml = toml::to_string(record.config).context("config does not serialise as TOML")?;
-    std::fs::write(dir.join("config.toml"), toml).with_context(|| format!("{}: cannot write config.toml", dir.display()))?;
+    std::fs::write(dir.join("config.toml"), toml)
+        .with_context(|| format!("{}: cannot write config.toml", dir.display()))?;
     Ok(())
 }
 
 /// Reads a TOML config; errors are one line: `FILE:LINE:COL: message`.
 pub fn read_config<C: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> Result<C> {
-    let Some(path) = path else { return Ok(C::default()) };
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read config", path.display()))?;
+    let Some(path) = path else {
+        return Ok(C::default());
+    };
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read config", path.display()))?;
     toml::from_str(&text).map_err(|e| {
         let (line, col) = e
             .span()
@@ -65,6 +72,10 @@ pub fn read_config<C: serde::de::DeserializeOwned + Default>(path: Option<&Path>
                 (line, col)
             })
             .unwrap_or((1, 1));
-        anyhow::anyhow!("{}:{line}:{col}: {}", path.display(), e.message().trim().replace('\n', " "))
+        anyhow::anyhow!(
+            "{}:{line}:{col}: {}",
+            path.display(),
+            e.message().trim().replace('\n', " ")
+        )
     })
 }

@@ -1,0 +1,85 @@
+//! Bad input gets a one-line error naming the file and the problem, exit 1, no panic.
+
+use crate::common::{Scratch, sap_err, sap_ok};
+
+#[test]
+fn malformed_config_names_file_line_and_column() {
+    let s = Scratch::new("bad-config");
+    let cfg = s.write("broken.toml", "[env]\nsize = 8\nnoise_std = = 3\n");
+    let e = sap_err(&["collect", "--config", &cfg, "--out", &s.path("o")]);
+    assert!(e.contains(&format!("{cfg}:3:")), "{e}");
+}
+
+#[test]
+fn unknown_and_out_of_range_fields_are_named() {
+    let s = Scratch::new("bad-fields");
+    let cfg = s.write("unknown.toml", "[train]\nlearning_rate = 0.1\n");
+    let e = sap_err(&["collect", "--config", &cfg, "--out", &s.path("o")]);
+    assert!(
+        e.contains("unknown.toml:2:1") && e.contains("learning_rate"),
+        "{e}"
+    );
+    let cfg = s.write("range.toml", "[env]\nsize = 0\n");
+    let e = sap_err(&["collect", "--config", &cfg, "--out", &s.path("o")]);
+    assert!(
+        e.contains("range.toml") && e.contains("[env] size = 0"),
+        "{e}"
+    );
+    let e = sap_err(&["eval", "--methods", "sap,magic", "--out", &s.path("o")]);
+    assert!(e.contains("unknown method `magic`"), "{e}");
+}
+
+#[test]
+fn missing_and_damaged_datasets_are_refused() {
+    let s = Scratch::new("bad-data");
+    let missing = s.path("nowhere.sapt");
+    let e = sap_err(&["train", "--data", &missing, "--out", &s.path("t")]);
+    assert!(e.contains(&missing) && e.contains("No such file"), "{e}");
+
+    let garbage = s.write("garbage.sapt", "definitely not trajectories");
+    let e = sap_err(&["train", "--data", &garbage, "--out", &s.path("t")]);
+    assert!(e.contains(&garbage) && e.contains("bad magic"), "{e}");
+
+    // A real dataset from a future format version.
+    let cfg = s.write("small.toml", "[explore]\ntrajectories = 5\n");
+    sap_ok(&["collect", "--config", &cfg, "--out", &s.path("c")]);
+    let mut bytes = std::fs::read(s.0.join("c/trajectories.sapt")).expect("collected");
+    bytes[8..12].copy_from_slice(&9u32.to_le_bytes());
+    let future = s.path("future.sapt");
+    std::fs::write(&future, &bytes).expect("write");
+    let e = sap_err(&["train", "--data", &future, "--out", &s.path("t")]);
+    assert!(
+        e.contains(&future) && e.contains("format version 9, but this build reads version 1"),
+        "{e}"
+    );
+}
+
+#[test]
+fn missing_or_corrupt_models_are_refused() {
+    let s = Scratch::new("bad-models");
+    let e = sap_err(&["eval", "--models", &s.path("none"), "--out", &s.path("e")]);
+    assert!(e.contains("no such models folder"), "{e}");
+    std::fs::create_dir_all(s.0.join("m")).expect("dir");
+    let ckpt = s.write("m/sap.json", "{\"format\": \"sap-scorer\", \"layers\": 3}");
+    let e = sap_err(&[
+        "eval",
+        "--models",
+        &s.path("m"),
+        "--methods",
+        "sap",
+        "--out",
+        &s.path("e"),
+    ]);
+    assert!(
+        e.contains(&ckpt) && e.contains("not a scorer checkpoint"),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_flags_are_one_line_errors() {
+    let e = sap_err(&["collect", "--env", "moon", "--out", "x"]);
+    assert!(e.contains("moon"), "{e}");
+    let e = sap_err(&["eval", "--episodes", "lots", "--out", "x"]);
+    assert!(e.contains("lots"), "{e}");
+}

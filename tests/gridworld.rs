@@ -1,0 +1,156 @@
+//! The gridworld end to end: collect, train, eval through the real binary.
+
+use crate::common::{Scratch, f, json, row, sap_ok};
+
+/// A tiny config: real code paths, seconds of work.
+const TINY: &str = r#"
+[explore]
+trajectories = 200
+[train]
+iterations = 300
+lr_decay_at = 200
+[eval]
+test_layouts = 2
+episodes = 3
+methods = ["sap", "sap-nospatial", "random", "oracle", "explore"]
+"#;
+
+#[test]
+fn tiny_pipeline_writes_every_output_and_repeats_under_the_same_seed() {
+    let s = Scratch::new("tiny");
+    let cfg = s.write("tiny.toml", TINY);
+    for run in ["a", "b"] {
+        sap_ok(&[
+            "collect",
+            "--env",
+            "gridworld",
+            "--config",
+            &cfg,
+            "--seed",
+            "4",
+            "--out",
+            &s.path(&format!("collect-{run}")),
+        ]);
+        sap_ok(&[
+            "train",
+            "--config",
+            &cfg,
+            "--seed",
+            "4",
+            "--data",
+            &s.path(&format!("collect-{run}")),
+            "--out",
+            &s.path(&format!("train-{run}")),
+        ]);
+    }
+    // Same seed: the same data and the same weights.
+    let read = |p: &str| std::fs::read(s.path(p)).expect("output exists");
+    assert_eq!(
+        read("collect-a/trajectories.sapt"),
+        read("collect-b/trajectories.sapt")
+    );
+    assert_eq!(
+        json(&s.path("train-a/sap.json"))["layers"],
+        json(&s.path("train-b/sap.json"))["layers"]
+    );
+    assert_eq!(
+        json(&s.path("train-a/sap-nospatial.json"))["layers"],
+        json(&s.path("train-b/sap-nospatial.json"))["layers"]
+    );
+
+    let eval = s.path("eval");
+    sap_ok(&[
+        "eval",
+        "--config",
+        &cfg,
+        "--seed",
+        "4",
+        "--models",
+        &s.path("train-a"),
+        "--out",
+        &eval,
+    ]);
+    let report = json(&format!("{eval}/report.json"));
+    let rows = report["rows"].as_array().expect("rows");
+    // 5 methods x (train + 2 unseen + pooled).
+    assert_eq!(rows.len(), 20);
+    for r in rows {
+        for key in [
+            "env",
+            "method",
+            "level",
+            "split",
+            "episodes",
+            "metric",
+            "mean",
+            "ci95_low",
+            "ci95_high",
+        ] {
+            assert!(!r[key].is_null(), "row lacks {key}: {r}");
+        }
+        assert_eq!(r["env"], "gridworld");
+        assert_eq!(r["metric"], "return");
+        assert!(f(r, "ci95_low") <= f(r, "mean") && f(r, "mean") <= f(r, "ci95_high"));
+    }
+    assert_eq!(row(&report, "oracle", "test-2")["split"], "test");
+    assert_eq!(row(&report, "sap", "train")["episodes"], 3);
+    assert_eq!(row(&report, "sap", "all-test")["episodes"], 6);
+    let md = std::fs::read_to_string(format!("{eval}/report.md")).expect("report.md");
+    assert!(md.contains("| sap-nospatial |"));
+    // Every run folder records config, seed and revision.
+    for dir in ["collect-a", "train-a", "eval"] {
+        let run = json(&s.path(&format!("{dir}/run.json")));
+        assert_eq!(run["seed"], 4);
+        assert!(run["git_revision"].as_str().is_some_and(|r| !r.is_empty()));
+        assert_eq!(run["config"]["explore"]["trajectories"], 200);
+        assert!(s.0.join(dir).join("config.toml").exists());
+    }
+}
+
+/// The claims of the paper's gridworld on an evaluation report.
+fn assert_claims(report: &serde_json::Value) {
+    let sap = row(report, "sap", "all-test");
+    let oracle = row(report, "oracle", "all-test");
+    let random = row(report, "random", "all-test");
+    let nospatial = row(report, "sap-nospatial", "all-test");
+    assert!(f(sap, "episodes") >= 100.0);
+    assert!(
+        f(sap, "mean") >= 0.9 * f(oracle, "mean"),
+        "SAP {} below 90% of the oracle's {}",
+        f(sap, "mean"),
+        f(oracle, "mean")
+    );
+    assert!(
+        f(sap, "ci95_low") > f(random, "ci95_high"),
+        "SAP's interval overlaps random's"
+    );
+    assert!(
+        f(sap, "ci95_low") > f(nospatial, "ci95_high"),
+        "SAP's interval overlaps sap-nospatial's"
+    );
+}
+
+#[test]
+fn default_eval_on_shipped_weights_meets_the_papers_claims() {
+    let s = Scratch::new("default-eval");
+    let out = s.path("eval");
+    sap_ok(&["eval", "--env", "gridworld", "--out", &out]);
+    let run = json(&format!("{out}/run.json"));
+    assert_eq!(
+        run["metrics"]["models"], "shipped",
+        "the default run should use the shipped weights"
+    );
+    assert_claims(&json(&format!("{out}/report.json")));
+}
+
+#[test]
+fn default_training_from_scratch_meets_the_papers_claims() {
+    let s = Scratch::new("default-train");
+    sap_ok(&["collect", "--out", &s.path("c")]);
+    sap_ok(&["train", "--data", &s.path("c"), "--out", &s.path("t")]);
+    let metrics = &json(&s.path("t/run.json"))["metrics"]["sap"];
+    assert!(f(metrics, "category_spearman_train") >= 0.9, "{metrics}");
+    assert!(f(metrics, "category_spearman_test_1") >= 0.9, "{metrics}");
+    sap_ok(&["eval", "--models", &s.path("t"), "--out", &s.path("e")]);
+    assert_claims(&json(&s.path("e/report.json")));
+}
