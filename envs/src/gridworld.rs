@@ -542,7 +542,7 @@ fn category_colour(c: usize, cats: &Categories) -> Rgb<u8> {
         return Rgb([90, 90, 90]);
     }
     let h = (c as f32 * 0.618_034).fract() * 6.0;
-    let v = if c % 2 == 0 { 0.95 } else { 0.75 };
+    let v = if c.is_multiple_of(2) { 0.95 } else { 0.75 };
     let x = 1.0 - (h % 2.0 - 1.0).abs();
     let (r, g, b) = match h as u32 {
         0 => (1.0, x, 0.0),
@@ -608,7 +608,7 @@ mod tests {
             collected: 0.0,
             consumed: vec![0],
         };
-        let mut seen = vec![false; 16];
+        let mut seen = [false; 16];
         for pr in 1..9 {
             for pc in 1..9 {
                 seen[w.category_at(&s, pr, pc)] = true;

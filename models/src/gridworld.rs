@@ -136,8 +136,9 @@ pub fn dataset_world(data: &Dataset<GridState>) -> Result<Gridworld, String> {
         .map_err(|e| format!("dataset header: env_config: {e}"))?;
     let layout = LayoutId::parse(&data.header.level)?;
     let env = Gridworld::new(&cfg, layout)?;
+    let mut probe = env.clone();
     for (i, t) in data.trajectories.iter().enumerate() {
-        if let Some(bad) = t.states.iter().find(|s| env.clone().set_state(s).is_err()) {
+        if let Some(bad) = t.states.iter().find(|s| probe.set_state(s).is_err()) {
             return Err(format!(
                 "trajectory {i}: state {bad:?} does not fit the dataset's world"
             ));
@@ -149,16 +150,17 @@ pub fn dataset_world(data: &Dataset<GridState>) -> Result<Gridworld, String> {
     Ok(env)
 }
 
-/// Trains one scorer (`spatial` chooses SAP or the ablation) on a dataset.
+/// Trains one scorer (`spatial` chooses SAP or the ablation) on a dataset
+/// collected in `env` (see [`dataset_world`]).
 pub fn train_method(
     data: &Dataset<GridState>,
+    env: &Gridworld,
     scorer: &ScorerConfig,
     train: &TrainConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<ScorerCheckpoint, String> {
-    let env = dataset_world(data)?;
-    let views = ViewDataset::from_trajectories(&env, &data.trajectories);
+    let views = ViewDataset::from_trajectories(env, &data.trajectories);
     let method = if scorer.spatial {
         "sap"
     } else {
@@ -423,9 +425,10 @@ mod tests {
         exp.train.iterations = 3000;
         exp.train.lr_decay_at = 2500;
         let data = collect_data(&exp, 1, &mut |_| {}).expect("collects");
-        let ckpt = train_method(&data, &exp.scorer, &exp.train, 1, &mut |_, _| {}).expect("trains");
+        let env = dataset_world(&data).expect("the data's world");
+        let ckpt =
+            train_method(&data, &env, &exp.scorer, &exp.train, 1, &mut |_, _| {}).expect("trains");
         let net = ckpt.net();
-        let env = exp.world(LayoutId::Train).expect("valid");
         let rho = spearman(
             &category_scores(&net, &env),
             env.categories().hidden_rewards(),

@@ -309,10 +309,8 @@ mod tests {
                 .iter()
                 .zip(actions)
                 .map(|(&s, &a)| {
-                    (
-                        s + a as i32 - 1,
-                        if s + a as i32 - 1 >= 2 { 1.0 } else { 0.0 },
-                    )
+                    let next = s + a as i32 - 1;
+                    (next, if next >= 2 { 1.0 } else { 0.0 })
                 })
                 .collect()
         }

@@ -5,14 +5,14 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use sap_datasets::Dataset;
-use sap_envs::gridworld::{GridState, LayoutId};
+use sap_envs::gridworld::{GridState, Gridworld, LayoutId};
 use sap_models::checkpoint::ScorerCheckpoint;
 use sap_models::gridworld::{self as grid, GridworldExperiment, Models};
 use sap_models::scorer::ScorerConfig;
 use serde_json::json;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
-use tracing::info;
+use tracing::{info, warn};
 
 /// File names inside run folders.
 pub const DATA_FILE: &str = "trajectories.sapt";
@@ -189,9 +189,10 @@ pub fn train(common: &Common, data: &Path) -> Result<()> {
     let exp = experiment(common)?;
     let path = data_path(data);
     let dataset = Dataset::<GridState>::read(&path, grid::ENV)?;
-    grid::dataset_world(&dataset).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let env =
+        grid::dataset_world(&dataset).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let out = create_out(&common.out)?;
-    let metrics = train_into(&exp, &dataset, common.seed, &out)?;
+    let metrics = train_into(&exp, &dataset, &env, common.seed, &out)?;
     write_run(
         &out,
         &RunRecord {
@@ -209,10 +210,10 @@ pub fn train(common: &Common, data: &Path) -> Result<()> {
 fn train_into(
     exp: &GridworldExperiment,
     data: &Dataset<GridState>,
+    train_env: &Gridworld,
     seed: u64,
     out: &Path,
 ) -> Result<serde_json::Value> {
-    let train_env = grid::dataset_world(data).map_err(anyhow::Error::msg)?;
     let unseen = exp.world(LayoutId::Test(1)).map_err(anyhow::Error::msg)?;
     let mut metrics = serde_json::Map::new();
     for (spatial, file) in [(true, SAP_FILE), (false, NOSPATIAL_FILE)] {
@@ -222,15 +223,22 @@ fn train_into(
         };
         let method = if spatial { "sap" } else { "sap-nospatial" };
         let pb = bar(exp.train.iterations as u64, method);
-        let ckpt = grid::train_method(data, &scorer, &exp.train, seed, &mut |it, loss| {
-            pb.set_position(it as u64);
-            pb.set_message(format!("{method} {loss:.4}"));
-        })
+        let ckpt = grid::train_method(
+            data,
+            train_env,
+            &scorer,
+            &exp.train,
+            seed,
+            &mut |it, loss| {
+                pb.set_position(it as u64);
+                pb.set_message(format!("{method} {loss:.4}"));
+            },
+        )
         .map_err(anyhow::Error::msg)?;
         pb.finish_and_clear();
         let net = ckpt.net();
         let rho_train = grid::spearman(
-            &grid::category_scores(&net, &train_env),
+            &grid::category_scores(&net, train_env),
             train_env.categories().hidden_rewards(),
         );
         let (learned, hidden) = grid::layout_category_scores(&net, &unseen);
@@ -330,7 +338,10 @@ pub fn eval(
         }
         None => {
             // Shipped weights fit only the default world; otherwise train here.
-            let m = load_models(&shipped_dir(), &exp).unwrap_or_default();
+            let m = load_models(&shipped_dir(), &exp).unwrap_or_else(|e| {
+                warn!("shipped weights not used: {e:#}");
+                Models::default()
+            });
             (m, "shipped".to_string())
         }
     };
@@ -339,7 +350,8 @@ pub fn eval(
         let train_dir = create_out(&out.join("train"))?;
         info!(dir = %train_dir.display(), "no suitable weights: collecting and training on the fly");
         let data = collect_into(&exp, common.seed, &train_dir)?;
-        let metrics = train_into(&exp, &data, common.seed, &train_dir)?;
+        let env = grid::dataset_world(&data).map_err(anyhow::Error::msg)?;
+        let metrics = train_into(&exp, &data, &env, common.seed, &train_dir)?;
         write_run(
             &train_dir,
             &RunRecord {
@@ -364,8 +376,8 @@ pub fn eval(
     pb.finish_and_clear();
     let notes = format!(
         "World `gridworld`, seed {}, models: {source}. Metric: the episode's return (sum of hidden rewards collected). \
-         Rows `all-test` pool the {} unseen layouts. Regenerate: `sap eval --env gridworld --seed {} --out DIR`.",
-        common.seed, exp.eval.test_layouts, common.seed
+         Rows `all-test` pool the {} unseen layouts. The run's config is in `config.toml` beside this report.",
+        common.seed, exp.eval.test_layouts
     );
     report
         .write(&out, "Gridworld evaluation", &notes)
