@@ -230,6 +230,17 @@ pub struct GridState {
 }
 
 impl GridState {
+    /// The start of an episode with the agent at `(row, col)` of a `size x size` grid.
+    pub fn start(size: usize, row: u16, col: u16) -> Self {
+        Self {
+            row,
+            col,
+            step: 0,
+            collected: 0.0,
+            consumed: vec![0; (size * size).div_ceil(64)],
+        }
+    }
+
     fn is_consumed(&self, size: usize, row: usize, col: usize) -> bool {
         let i = row * size + col;
         self.consumed[i / 64] >> (i % 64) & 1 == 1
@@ -393,13 +404,8 @@ impl Env for Gridworld {
     fn reset(&mut self, seed: u64) -> (Observation, Info) {
         let n = self.config.size;
         let mut rng = seed::rng(seed);
-        let state = GridState {
-            row: rng.random_range(0..n) as u16,
-            col: rng.random_range(0..n) as u16,
-            step: 0,
-            collected: 0.0,
-            consumed: vec![0; (n * n).div_ceil(64)],
-        };
+        let (row, col) = (rng.random_range(0..n) as u16, rng.random_range(0..n) as u16);
+        let state = GridState::start(n, row, col);
         let out = (self.observe(&state), self.info(&state));
         self.state = Some(state);
         out
@@ -601,13 +607,7 @@ mod tests {
     #[test]
     fn training_layout_shows_every_category() {
         let w = world();
-        let s = GridState {
-            row: 0,
-            col: 0,
-            step: 0,
-            collected: 0.0,
-            consumed: vec![0],
-        };
+        let s = GridState::start(8, 0, 0);
         let mut seen = [false; 16];
         for pr in 1..9 {
             for pc in 1..9 {
@@ -630,13 +630,7 @@ mod tests {
     fn moves_off_the_grid_are_ignored_and_pay_nothing() {
         let mut w = world();
         w.reset(0);
-        let s = GridState {
-            row: 0,
-            col: 3,
-            step: 0,
-            collected: 0.0,
-            consumed: vec![0],
-        };
+        let s = GridState::start(8, 0, 3);
         w.set_state(&s).expect("valid state");
         let out = w.advance(0).expect("in episode");
         assert_eq!(out.reward, 0.0);
@@ -648,13 +642,7 @@ mod tests {
     fn entering_a_cell_pays_its_hidden_reward_once() {
         let mut w = world();
         w.reset(0);
-        let s = GridState {
-            row: 4,
-            col: 4,
-            step: 0,
-            collected: 0.0,
-            consumed: vec![0],
-        };
+        let s = GridState::start(8, 4, 4);
         w.set_state(&s).expect("valid state");
         let cats = w.categories().clone();
         let hidden = |c| cats.hidden_reward(c);

@@ -216,13 +216,6 @@ pub fn layout_category_scores(net: &ScoringNet, env: &Gridworld) -> (Vec<f32>, V
     let n = env.config().size;
     let r = env.config().view_radius;
     let cats = env.categories().clone();
-    let fresh = GridState {
-        row: 0,
-        col: 0,
-        step: 0,
-        collected: 0.0,
-        consumed: vec![0; (n * n).div_ceil(64)],
-    };
     let mut states = vec![];
     let mut targets = vec![];
     for row in 0..n {
@@ -230,11 +223,7 @@ pub fn layout_category_scores(net: &ScoringNet, env: &Gridworld) -> (Vec<f32>, V
             for (a, (dr, dc)) in MOVES.iter().enumerate() {
                 let (tr, tc) = (row as i32 + dr, col as i32 + dc);
                 if (0..n as i32).contains(&tr) && (0..n as i32).contains(&tc) {
-                    let s = GridState {
-                        row: row as u16,
-                        col: col as u16,
-                        ..fresh.clone()
-                    };
+                    let s = GridState::start(n, row as u16, col as u16);
                     let cat = env.category_at(&s, tr as usize + r, tc as usize + r);
                     states.push((s, a));
                     targets.push(cat);

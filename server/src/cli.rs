@@ -126,6 +126,28 @@ fn experiment(common: &Common) -> Result<GridworldExperiment> {
     Ok(exp)
 }
 
+/// Writes the run folder's `run.json` and `config.toml` for a gridworld command.
+fn record(
+    out: &Path,
+    command: &str,
+    seed: u64,
+    exp: &GridworldExperiment,
+    metrics: serde_json::Value,
+) -> Result<()> {
+    let git_revision = git_revision();
+    write_run(
+        out,
+        &RunRecord {
+            command,
+            env: grid::ENV,
+            seed,
+            git_revision,
+            config: exp,
+            metrics,
+        },
+    )
+}
+
 fn bar(len: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len);
     if let Ok(style) =
@@ -153,17 +175,7 @@ pub fn collect(common: &Common) -> Result<()> {
         "collected"
     );
     let metrics = json!({ "trajectories": rewards.len(), "mean_terminal_reward": s.mean });
-    write_run(
-        &out,
-        &RunRecord {
-            command: "collect",
-            env: grid::ENV,
-            seed: common.seed,
-            git_revision: git_revision(),
-            config: &exp,
-            metrics,
-        },
-    )
+    record(&out, "collect", common.seed, &exp, metrics)
 }
 
 fn collect_into(exp: &GridworldExperiment, seed: u64, out: &Path) -> Result<Dataset<GridState>> {
@@ -193,17 +205,7 @@ pub fn train(common: &Common, data: &Path) -> Result<()> {
         grid::dataset_world(&dataset).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let out = create_out(&common.out)?;
     let metrics = train_into(&exp, &dataset, &env, common.seed, &out)?;
-    write_run(
-        &out,
-        &RunRecord {
-            command: "train",
-            env: grid::ENV,
-            seed: common.seed,
-            git_revision: git_revision(),
-            config: &exp,
-            metrics,
-        },
-    )
+    record(&out, "train", common.seed, &exp, metrics)
 }
 
 /// Trains both scorers, saves them into `out`, returns their metrics.
@@ -352,17 +354,7 @@ pub fn eval(
         let data = collect_into(&exp, common.seed, &train_dir)?;
         let env = grid::dataset_world(&data).map_err(anyhow::Error::msg)?;
         let metrics = train_into(&exp, &data, &env, common.seed, &train_dir)?;
-        write_run(
-            &train_dir,
-            &RunRecord {
-                command: "train",
-                env: grid::ENV,
-                seed: common.seed,
-                git_revision: git_revision(),
-                config: &exp,
-                metrics,
-            },
-        )?;
+        record(&train_dir, "train", common.seed, &exp, metrics)?;
         models = load_models(&train_dir, &exp)?;
         source = train_dir.display().to_string();
     }
@@ -390,15 +382,5 @@ pub fn eval(
         info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
     }
     let metrics = json!({ "models": source, "rows": report.rows.len() });
-    write_run(
-        &out,
-        &RunRecord {
-            command: "eval",
-            env: grid::ENV,
-            seed: common.seed,
-            git_revision: git_revision(),
-            config: &exp,
-            metrics,
-        },
-    )
+    record(&out, "eval", common.seed, &exp, metrics)
 }
