@@ -83,3 +83,9 @@ fn bad_flags_are_one_line_errors() {
     let e = sap_err(&["eval", "--episodes", "lots", "--out", "x"]);
     assert!(e.contains("lots"), "{e}");
 }
+
+#[test]
+fn bench_bounds_its_repeats() {
+    let e = sap_err(&["bench", "--repeats", "0", "--out", "x"]);
+    assert!(e.contains("--repeats 0 is outside"), "{e}");
+}

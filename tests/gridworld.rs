@@ -154,3 +154,21 @@ fn default_training_from_scratch_meets_the_papers_claims() {
     sap_ok(&["eval", "--models", &s.path("t"), "--out", &s.path("e")]);
     assert_claims(&json(&s.path("e/report.json")));
 }
+
+#[test]
+fn bench_writes_named_figures_and_the_machine() {
+    let s = Scratch::new("bench");
+    let out = s.path("bench");
+    sap_ok(&["bench", "--repeats", "1", "--out", &out]);
+    let b = json(&format!("{out}/bench.json"));
+    for key in [
+        "gridworld_steps_per_s",
+        "gridworld_obs_steps_per_s",
+        "gridworld_mpc_decision_ms",
+        "gridworld_scorer_train_steps_per_s",
+    ] {
+        assert!(f(&b, key) > 0.0, "{key} in {b}");
+    }
+    assert!(b["machine"]["cores"].as_u64().is_some_and(|c| c >= 1));
+    assert!(b["machine"]["cpu_model"].is_string());
+}

@@ -81,7 +81,19 @@ pub enum Command {
         #[arg(long)]
         episodes: Option<usize>,
     },
+    /// Measure speed figures (medians after a warm-up); writes bench.json.
+    Bench {
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Timed runs per figure.
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
 }
+
+/// Most timed runs per figure `sap bench` accepts.
+pub const MAX_REPEATS: usize = 100;
 
 pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
     let cli = match Cli::try_parse_from(args) {
@@ -113,6 +125,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             methods,
             episodes,
         } => eval(&common, models.as_deref(), methods, episodes),
+        Command::Bench { out, repeats } => bench(&out, repeats),
     }
 }
 
@@ -383,4 +396,16 @@ pub fn eval(
     }
     let metrics = json!({ "models": source, "rows": report.rows.len() });
     record(&out, "eval", common.seed, &exp, metrics)
+}
+
+pub fn bench(out: &Path, repeats: usize) -> Result<()> {
+    if !(1..=MAX_REPEATS).contains(&repeats) {
+        bail!("--repeats {repeats} is outside 1..={MAX_REPEATS}");
+    }
+    let exp = GridworldExperiment::default();
+    let models = load_models(&shipped_dir(), &exp)?;
+    let out = create_out(out)?;
+    let report = crate::bench::run(&out, &models, repeats)?;
+    info!(%report, "bench");
+    record(&out, "bench", 0, &exp, report)
 }

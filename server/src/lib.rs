@@ -4,5 +4,6 @@
 //! experiment structs of `sap-models`, call the library, and write run folders
 //! that hold the config, seed and git revision next to their outputs.
 
+pub mod bench;
 pub mod cli;
 pub mod run;
