@@ -89,3 +89,48 @@ fn bench_bounds_its_repeats() {
     let e = sap_err(&["bench", "--repeats", "0", "--out", "x"]);
     assert!(e.contains("--repeats 0 is outside"), "{e}");
 }
+
+#[test]
+fn levels_check_reports_file_line_column_per_problem() {
+    let s = Scratch::new("levels");
+    let good = s.write("good.txt", "----\nXXXX\n");
+    let ragged = s.write("ragged.txt", "----\n--\nXXXX\n");
+    let glyphs = s.write("glyphs.txt", "-&-~\nXXXX\n");
+    let out = crate::common::sap(&["levels", "check", &good, &ragged, &glyphs]);
+    assert_eq!(out.status.code(), Some(1));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<&str> = stdout.lines().collect();
+    assert_eq!(
+        lines,
+        vec![
+            format!("{ragged}:2:3: ragged row: 2 columns, the first row has 4"),
+            format!("{glyphs}:1:2: unknown glyph '&' in VglcProcessed format"),
+            format!("{glyphs}:1:4: unknown glyph '~' in VglcProcessed format"),
+        ]
+    );
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));
+    sap_ok(&["levels", "check", &good]);
+}
+
+#[test]
+fn levels_check_passes_every_shared_layout() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/levels");
+    let mut files = vec![];
+    for dir in [
+        "vglc/Processed",
+        "vglc/Multi-layer/Structural Layer",
+        "mario-ai-framework/original",
+    ] {
+        for e in std::fs::read_dir(root.join(dir)).expect("../shared/levels is present") {
+            files.push(e.expect("entry").path().display().to_string());
+        }
+    }
+    let mut args = vec!["levels", "check"];
+    args.extend(files.iter().map(String::as_str));
+    sap_ok(&args);
+    // A canonical print checks clean too.
+    let s = Scratch::new("canonical");
+    let out = sap_ok(&["levels", "canonical", &files[0]]);
+    let path = s.write("c.txt", &String::from_utf8_lossy(&out.stdout));
+    sap_ok(&["levels", "check", "--format", "canonical", &path]);
+}

@@ -15,6 +15,7 @@
 pub mod conformance;
 pub mod geometry;
 pub mod gridworld;
+pub mod level;
 pub mod seed;
 
 use image::RgbImage;

@@ -6,6 +6,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use sap_datasets::Dataset;
 use sap_envs::gridworld::{GridState, Gridworld, LayoutId};
+use sap_envs::level;
 use sap_models::checkpoint::ScorerCheckpoint;
 use sap_models::gridworld::{self as grid, GridworldExperiment, Models};
 use sap_models::scorer::ScorerConfig;
@@ -81,6 +82,11 @@ pub enum Command {
         #[arg(long)]
         episodes: Option<usize>,
     },
+    /// Validate or convert level layouts (VGLC Processed, VGLC Multi-layer, Mario-AI-Framework, canonical).
+    Levels {
+        #[command(subcommand)]
+        command: LevelsCommand,
+    },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
         /// Output folder.
@@ -90,6 +96,43 @@ pub enum Command {
         #[arg(long, default_value_t = 5)]
         repeats: usize,
     },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum LevelsCommand {
+    /// Check layouts: prints `FILE:LINE:COL: message` per problem; exit 1 if any.
+    Check {
+        /// The format of every file (detected per file when omitted).
+        #[arg(long, value_enum)]
+        format: Option<LevelFormat>,
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+    /// Print a layout in the canonical format.
+    Canonical {
+        #[arg(long, value_enum)]
+        format: Option<LevelFormat>,
+        file: PathBuf,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LevelFormat {
+    Canonical,
+    VglcProcessed,
+    VglcMultiLayer,
+    MarioAi,
+}
+
+impl From<LevelFormat> for level::Format {
+    fn from(f: LevelFormat) -> Self {
+        match f {
+            LevelFormat::Canonical => level::Format::Canonical,
+            LevelFormat::VglcProcessed => level::Format::VglcProcessed,
+            LevelFormat::VglcMultiLayer => level::Format::VglcMultiLayer,
+            LevelFormat::MarioAi => level::Format::MarioAi,
+        }
+    }
 }
 
 /// Most timed runs per figure `sap bench` accepts.
@@ -126,6 +169,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             episodes,
         } => eval(&common, models.as_deref(), methods, episodes),
         Command::Bench { out, repeats } => bench(&out, repeats),
+        Command::Levels { command } => levels(command),
     }
 }
 
@@ -408,4 +452,53 @@ pub fn bench(out: &Path, repeats: usize) -> Result<()> {
     let report = crate::bench::run(&out, &models, repeats)?;
     info!(%report, "bench");
     record(&out, "bench", 0, &exp, report)
+}
+
+/// Reads and parses one layout; problems come back as `FILE:LINE:COL: message` lines.
+fn read_level(
+    path: &Path,
+    format: Option<LevelFormat>,
+) -> std::result::Result<level::Level, Vec<String>> {
+    let name = path
+        .file_stem()
+        .map_or("level".into(), |s| s.to_string_lossy().into_owned());
+    let text = std::fs::read(path).map_err(|e| vec![format!("{}:1:1: {e}", path.display())])?;
+    let text = String::from_utf8(text).map_err(|e| {
+        let at = e.utf8_error().valid_up_to();
+        let before = &e.as_bytes()[..at];
+        let line = before.iter().filter(|&&b| b == b'\n').count() + 1;
+        let col = before.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
+        vec![format!("{}:{line}:{col}: not UTF-8 text", path.display())]
+    })?;
+    level::parse(&text, &name, format.map(Into::into)).map_err(|ps| {
+        ps.iter()
+            .map(|p| format!("{}:{p}", path.display()))
+            .collect()
+    })
+}
+
+pub fn levels(command: LevelsCommand) -> Result<()> {
+    match command {
+        LevelsCommand::Check { format, files } => {
+            let mut bad = 0;
+            for f in &files {
+                if let Err(lines) = read_level(f, format) {
+                    bad += 1;
+                    for l in lines {
+                        println!("{l}");
+                    }
+                }
+            }
+            if bad > 0 {
+                bail!("{bad} of {} layouts have problems", files.len());
+            }
+            Ok(())
+        }
+        LevelsCommand::Canonical { format, file } => {
+            let l = read_level(&file, format)
+                .map_err(|lines| anyhow::anyhow!("{}", lines.join("; ")))?;
+            print!("{}", l.to_canonical());
+            Ok(())
+        }
+    }
 }
