@@ -172,3 +172,16 @@ fn bench_writes_named_figures_and_the_machine() {
     assert!(b["machine"]["cores"].as_u64().is_some_and(|c| c >= 1));
     assert!(b["machine"]["cpu_model"].is_string());
 }
+
+#[test]
+fn eval_trains_on_the_fly_when_shipped_weights_do_not_fit_the_config() {
+    let s = Scratch::new("on-the-fly");
+    let cfg = s.write("tiny.toml", TINY);
+    let out = s.path("eval");
+    sap_ok(&["eval", "--config", &cfg, "--out", &out]);
+    let run = json(&format!("{out}/run.json"));
+    assert_eq!(run["metrics"]["models"], format!("{out}/train"));
+    assert!(s.0.join("eval/train/sap.json").exists());
+    assert!(s.0.join("eval/train/trajectories.sapt").exists());
+    assert_eq!(json(&format!("{out}/train/run.json"))["command"], "train");
+}

@@ -333,7 +333,10 @@ pub fn shipped_dir() -> PathBuf {
         .join(grid::ENV)
 }
 
-fn load_models(dir: &Path, exp: &GridworldExperiment) -> Result<Models> {
+/// Loads the checkpoints in `dir` that fit `exp`'s world. With `same_training`,
+/// they must also have been trained with `exp`'s scorer and training configs
+/// (how shipped weights are matched to a run's config).
+fn load_models(dir: &Path, exp: &GridworldExperiment, same_training: bool) -> Result<Models> {
     let mut models = Models::default();
     for file in [SAP_FILE, NOSPATIAL_FILE] {
         let path = dir.join(file);
@@ -347,6 +350,12 @@ fn load_models(dir: &Path, exp: &GridworldExperiment) -> Result<Models> {
         if ckpt.env != grid::ENV || env_config != exp.env {
             bail!(
                 "{}: trained for another world configuration than this run's [env]",
+                path.display()
+            );
+        }
+        if same_training && (ckpt.train != exp.train || ckpt.scorer.hidden != exp.scorer.hidden) {
+            bail!(
+                "{}: trained with another [train] or [scorer] config than this run's",
                 path.display()
             );
         }
@@ -381,12 +390,12 @@ pub fn eval(
     }
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
     let out = create_out(&common.out)?;
-    let (mut models, source) = match models_dir {
+    let (mut models, mut source) = match models_dir {
         Some(dir) => {
             if !dir.is_dir() {
                 bail!("{}: no such models folder", dir.display());
             }
-            let m = load_models(dir, &exp)?;
+            let m = load_models(dir, &exp, false)?;
             if needs(&exp, &m) {
                 bail!(
                     "{}: has no checkpoint for a requested method ({SAP_FILE}, {NOSPATIAL_FILE})",
@@ -396,15 +405,14 @@ pub fn eval(
             (m, dir.display().to_string())
         }
         None => {
-            // Shipped weights fit only the default world; otherwise train here.
-            let m = load_models(&shipped_dir(), &exp).unwrap_or_else(|e| {
+            // Shipped weights fit only the default world and training; otherwise train here.
+            let m = load_models(&shipped_dir(), &exp, true).unwrap_or_else(|e| {
                 warn!("shipped weights not used: {e:#}");
                 Models::default()
             });
             (m, "shipped".to_string())
         }
     };
-    let mut source = source;
     if needs(&exp, &models) {
         let train_dir = create_out(&out.join("train"))?;
         info!(dir = %train_dir.display(), "no suitable weights: collecting and training on the fly");
@@ -412,7 +420,7 @@ pub fn eval(
         let env = grid::dataset_world(&data).map_err(anyhow::Error::msg)?;
         let metrics = train_into(&exp, &data, &env, common.seed, &train_dir)?;
         record(&train_dir, "train", common.seed, &exp, metrics)?;
-        models = load_models(&train_dir, &exp)?;
+        models = load_models(&train_dir, &exp, false)?;
         source = train_dir.display().to_string();
     }
     let layouts = exp.eval.test_layouts + usize::from(exp.eval.train_layout);
@@ -447,7 +455,7 @@ pub fn bench(out: &Path, repeats: usize) -> Result<()> {
         bail!("--repeats {repeats} is outside 1..={MAX_REPEATS}");
     }
     let exp = GridworldExperiment::default();
-    let models = load_models(&shipped_dir(), &exp)?;
+    let models = load_models(&shipped_dir(), &exp, true)?;
     let out = create_out(out)?;
     let report = crate::bench::run(&out, &models, repeats)?;
     info!(%report, "bench");
