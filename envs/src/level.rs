@@ -196,14 +196,29 @@ fn problem(line: usize, col: usize, message: impl Into<String>) -> Problem {
     }
 }
 
-/// The canonical glyph of every cell, used to print and to read our own format.
-const CANONICAL: &[(char, Cell)] = {
-    use Cell::{Thing as H, Tile as T};
+/// Glyphs that mean the same in the canonical, VGLC Processed and
+/// Mario-AI-Framework legends.
+const SHARED: &[(char, Cell)] = {
+    use Cell::Tile as T;
     &[
         ('-', T(Tile::Empty)),
         ('X', T(Tile::Ground)),
-        ('#', T(Tile::Block)),
         ('S', T(Tile::Brick)),
+        ('o', T(Tile::Coin)),
+        ('<', T(Tile::PipeTopLeft)),
+        ('>', T(Tile::PipeTopRight)),
+        ('[', T(Tile::PipeLeft)),
+        (']', T(Tile::PipeRight)),
+        ('B', T(Tile::CannonTop)),
+        ('b', T(Tile::CannonBody)),
+    ]
+};
+
+/// The canonical glyphs besides [`SHARED`], used to print and to read our own format.
+const CANONICAL: &[(char, Cell)] = {
+    use Cell::{Thing as H, Tile as T};
+    &[
+        ('#', T(Tile::Block)),
         ('C', T(Tile::BrickCoin)),
         ('O', T(Tile::BrickCoins)),
         ('U', T(Tile::BrickPowerup)),
@@ -215,17 +230,10 @@ const CANONICAL: &[(char, Cell)] = {
         ('2', T(Tile::HiddenCoin)),
         ('1', T(Tile::HiddenOneUp)),
         ('D', T(Tile::Used)),
-        ('o', T(Tile::Coin)),
-        ('<', T(Tile::PipeTopLeft)),
-        ('>', T(Tile::PipeTopRight)),
-        ('[', T(Tile::PipeLeft)),
-        (']', T(Tile::PipeRight)),
         ('(', T(Tile::PipeDownMouthLeft)),
         (')', T(Tile::PipeDownMouthRight)),
         ('{', T(Tile::PipeDownLeft)),
         ('}', T(Tile::PipeDownRight)),
-        ('B', T(Tile::CannonTop)),
-        ('b', T(Tile::CannonBody)),
         ('%', T(Tile::Platform)),
         ('|', T(Tile::Background)),
         ('!', T(Tile::Flagpole)),
@@ -253,19 +261,9 @@ const CANONICAL: &[(char, Cell)] = {
 const PROCESSED: &[(char, Cell)] = {
     use Cell::{Thing as H, Tile as T};
     &[
-        ('-', T(Tile::Empty)),
-        ('X', T(Tile::Ground)),
-        ('S', T(Tile::Brick)),
         ('?', T(Tile::QuestionCoin)),
         ('Q', T(Tile::Used)),
         ('E', H(Thing::Goomba)),
-        ('<', T(Tile::PipeTopLeft)),
-        ('>', T(Tile::PipeTopRight)),
-        ('[', T(Tile::PipeLeft)),
-        (']', T(Tile::PipeRight)),
-        ('o', T(Tile::Coin)),
-        ('B', T(Tile::CannonTop)),
-        ('b', T(Tile::CannonBody)),
     ]
 };
 
@@ -313,14 +311,11 @@ const MULTI_LAYER: &[(char, Cell)] = {
 const MARIO_AI: &[(char, Cell)] = {
     use Cell::{Thing as H, Tile as T};
     &[
-        ('-', T(Tile::Empty)),
         ('M', H(Thing::Start)),
         ('F', H(Thing::Exit)),
-        ('X', T(Tile::Ground)),
         ('#', T(Tile::Block)),
         ('%', T(Tile::Platform)),
         ('|', T(Tile::Background)),
-        ('S', T(Tile::Brick)),
         ('C', T(Tile::BrickCoin)),
         ('L', T(Tile::BrickOneUp)),
         ('U', T(Tile::BrickPowerup)),
@@ -331,13 +326,6 @@ const MARIO_AI: &[(char, Cell)] = {
         ('1', T(Tile::HiddenOneUp)),
         ('2', T(Tile::HiddenCoin)),
         ('D', T(Tile::Used)),
-        ('o', T(Tile::Coin)),
-        ('<', T(Tile::PipeTopLeft)),
-        ('>', T(Tile::PipeTopRight)),
-        ('[', T(Tile::PipeLeft)),
-        (']', T(Tile::PipeRight)),
-        ('B', T(Tile::CannonTop)),
-        ('b', T(Tile::CannonBody)),
         ('g', H(Thing::Goomba)),
         ('E', H(Thing::Goomba)),
         ('G', H(Thing::WingedGoomba)),
@@ -355,13 +343,17 @@ const MARIO_AI_PIPE: Cell = Cell::Tile(Tile::PipeLeft);
 const MARIO_AI_FLOWER_PIPE: Cell = Cell::Tile(Tile::PipeRight);
 const MARIO_AI_CANNON: Cell = Cell::Tile(Tile::CannonBody);
 
-fn legend(format: Format) -> &'static [(char, Cell)] {
-    match format {
-        Format::Canonical => CANONICAL,
-        Format::VglcProcessed => PROCESSED,
-        Format::VglcMultiLayer => MULTI_LAYER,
-        Format::MarioAi => MARIO_AI,
-    }
+type Legend = &'static [(char, Cell)];
+
+/// A format's glyph table: its own entries, then the shared ones it uses.
+fn legend(format: Format) -> impl Iterator<Item = &'static (char, Cell)> {
+    let (own, shared): (Legend, Legend) = match format {
+        Format::Canonical => (CANONICAL, SHARED),
+        Format::VglcProcessed => (PROCESSED, SHARED),
+        Format::VglcMultiLayer => (MULTI_LAYER, &[]),
+        Format::MarioAi => (MARIO_AI, SHARED),
+    };
+    own.iter().chain(shared)
 }
 
 /// Guesses the format of `text` (see the module docs).
@@ -434,7 +426,6 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
     if !problems.is_empty() {
         return Err(problems);
     }
-    let table = legend(format);
     let mut cells = Vec::with_capacity(rows.len() * width);
     for &(line_no, row) in &rows {
         let len = row.chars().count();
@@ -455,8 +446,7 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
                 (Format::MarioAi, 't') => Some(MARIO_AI_PIPE),
                 (Format::MarioAi, 'T') => Some(MARIO_AI_FLOWER_PIPE),
                 (Format::MarioAi, '*') => Some(MARIO_AI_CANNON),
-                _ => table
-                    .iter()
+                _ => legend(format)
                     .find(|(g, _)| *g == glyph)
                     .map(|&(_, cell)| cell),
             };
@@ -592,8 +582,7 @@ impl Level {
     /// Prints the canonical format; [`parse`] reads it back to an equal level.
     pub fn to_canonical(&self) -> String {
         let glyph = |cell: Cell| {
-            CANONICAL
-                .iter()
+            legend(Format::Canonical)
                 .find(|(_, c)| *c == cell)
                 .map_or('-', |&(g, _)| g)
         };

@@ -301,6 +301,14 @@ mod tests {
         assert_eq!(p.action, 2);
     }
 
+    /// The same score for every pair.
+    struct Constant(f32);
+    impl Scorer<i32> for Constant {
+        fn score(&mut self, _: &[i32], _: &[usize], out: &mut [f32]) {
+            out.fill(self.0);
+        }
+    }
+
     /// Ends the episode when the point reaches 2.
     struct Wall;
     impl Dynamics<i32> for Wall {
@@ -319,18 +327,19 @@ mod tests {
     #[test]
     fn scores_after_a_predicted_end_are_masked() {
         // Reward 1 per step only while alive; running into the wall at 2 ends it.
-        struct One;
-        impl Scorer<i32> for One {
-            fn score(&mut self, _: &[i32], _: &[usize], out: &mut [f32]) {
-                out.fill(1.0);
-            }
-        }
         let cfg = PlannerConfig {
             horizon: 4,
             samples: 81,
             discount: 1.0,
         };
-        let p = plan(&cfg, 3, &mut One, &mut Wall, &0, &mut seed::rng(0));
+        let p = plan(
+            &cfg,
+            3,
+            &mut Constant(1.0),
+            &mut Wall,
+            &0,
+            &mut seed::rng(0),
+        );
         let value = |seq: &[usize]| {
             p.values[p
                 .sequences
@@ -345,23 +354,25 @@ mod tests {
 
     #[test]
     fn ties_are_broken_by_the_seed() {
-        struct Zero;
-        impl Scorer<i32> for Zero {
-            fn score(&mut self, _: &[i32], _: &[usize], out: &mut [f32]) {
-                out.fill(0.0);
-            }
-        }
         let cfg = PlannerConfig {
             horizon: 1,
             samples: 3,
             discount: 1.0,
         };
-        let firsts: std::collections::BTreeSet<usize> = (0..40)
-            .map(|s| plan(&cfg, 3, &mut Zero, &mut Line, &0, &mut seed::rng(s)).action)
-            .collect();
+        let first = |s| {
+            plan(
+                &cfg,
+                3,
+                &mut Constant(0.0),
+                &mut Line,
+                &0,
+                &mut seed::rng(s),
+            )
+            .action
+        };
+        let firsts: std::collections::BTreeSet<usize> = (0..40).map(first).collect();
         assert_eq!(firsts.len(), 3);
-        let again = |s| plan(&cfg, 3, &mut Zero, &mut Line, &0, &mut seed::rng(s)).action;
-        assert_eq!(again(5), again(5));
+        assert_eq!(first(5), first(5));
     }
 
     #[test]
