@@ -1,0 +1,536 @@
+//! The Mario-like world: a deterministic side-scroller that plays level
+//! layouts written as text ([`crate::level`]), for SAP's main benchmark.
+//!
+//! **Actions** are the paper's five: `NOOP`, `right`, `right+A` (jump), `right+B`
+//! (run), `right+A+B`. An agent step holds its buttons for `frames_per_step`
+//! frames (4); with probability `sticky` (0.2) a step repeats the previous
+//! step's action instead (the draws come from the reset seed, so episodes
+//! repeat exactly). A jump needs A newly pressed, as in the original game: a
+//! held A does not jump again on landing. After `max_steps` steps the episode
+//! is *truncated*; dying or reaching the exit *terminates* it.
+//!
+//! **Observation**: as the Atari wrappers the paper used, each step's frame is
+//! the pixel-wise max over its last two frames, drawn 84x84 in gray, and the
+//! last four steps are stacked: shape `[4, 84, 84]`, oldest first, values in
+//! `[0, 1]`. After a reset the stack repeats the first frame. The agent-centred
+//! view ([`ContingentView`]) is the appendix's: eight 12x12 sub-regions around
+//! the agent in the newest 84x84 frame (3x3 blocks without the centre).
+//!
+//! **Reward**: each step pays the change of `x_pos`, so an episode's return is
+//! its distance (`x_pos` at the end minus at the start), SAP's terminal reward.
+//!
+//! **Positions**, with gym-super-mario-bros' meaning: `x_pos` is the player's
+//! sprite left edge in level pixels (World 1-1 starts at 40); `y_pos` grows
+//! upwards and is 79 standing on the two bottom ground rows of a 14-row layout
+//! (`y_pos = 79 + (16 * (height - 2)) - feet`, feet in level pixels).
+//!
+//! **What each glyph does** (small Mario only: power-ups are not modelled):
+//! - ground, solid blocks, pipes (both halves, up and down), cannons, springs:
+//!   solid. Landing on a spring's top launches the player high (a stand-in for
+//!   the original's timed spring).
+//! - bricks: solid; bumped from below they stay (small Mario cannot break
+//!   them); coin, multi-coin, power-up, 1-up, star and vine bricks become used
+//!   blocks when bumped, coin ones paying one coin (no vine grows, no power-up
+//!   appears). Question blocks likewise; hidden blocks are invisible and
+//!   passable until bumped from below, then used. Bumping a block knocks out
+//!   the walkers standing on it (koopas flip into shells).
+//! - coins: collected on touch. Jump-through platforms `%`: solid from above
+//!   only. Background `|` (Mario-AI): decoration. The flagpole: the exit.
+//! - the exit: the `F` mark, else the flagpole's column, else the last column;
+//!   reaching its middle ends the episode with status `flag`. Pits: falling
+//!   below the level ends it with `dead`.
+//! - goombas (also VGLC Processed's generic `E`) walk left, turn at walls and
+//!   fall off ledges; a stomp defeats them; touching one otherwise kills.
+//!   Green koopas (and the Multi-layer "turtle") walk likewise, red koopas turn
+//!   at ledges; a stomp makes a still shell, which a touch kicks; a sliding
+//!   shell defeats every enemy it meets and kills the player it hits (a short
+//!   grace after a kick spares the kicker); a stomp stops it. Winged goombas,
+//!   koopas and spikies hop; a stomp takes the wings off. Spikies cannot be
+//!   stomped. Piranha plants rise out of their pipe and sink back on a cycle,
+//!   stay in while the player stands next to the pipe, kill on touch and cannot
+//!   be stomped; downward plants hang from ceiling pipes. Cannons fire a bullet
+//!   towards the player every few seconds while on screen and the player is
+//!   not next to them; bullets fly straight, can be stomped and kill on touch.
+//!   Hammer bros (stand-in: no hammers) hop in place; Lakitu (stand-in: no
+//!   spinies) flies after the player at its height; both kill on touch and can
+//!   be stomped. Lifts (`>`/`v` Multi-layer, `=`/`I` canonical) are three-tile
+//!   platforms moving back and forth three tiles horizontally or vertically,
+//!   carrying the player.
+//! - enemies appear when the screen comes within two tiles of them and are
+//!   dropped four tiles behind its left edge; they do not collide with each
+//!   other (shells aside).
+
+mod engine;
+mod physics;
+pub mod reach;
+mod render;
+
+pub use engine::{Creatures, Entity, Kind, Layout, SCREEN_W, Status, TILE, World};
+pub use physics::{Body, Buttons, Physics, SUB};
+pub use render::{SCREEN_H, Snapshot, Sprite};
+
+use crate::geometry::Window2d;
+use crate::level::Level;
+use crate::{
+    AgentPosition, ContingentView, Env, EnvError, EnvSpec, Info, Observation, Outcome, ViewShape,
+};
+use image::RgbImage;
+use render::Sampler;
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
+
+/// The paper's five joypad actions, in order.
+pub const ACTION_NAMES: [&str; 5] = ["NOOP", "right", "right+A", "right+B", "right+A+B"];
+/// Side of the observation frames.
+pub const OBS: usize = 84;
+/// Frames stacked in an observation.
+pub const STACK: usize = 4;
+/// The appendix's sub-regions: 3x3 blocks of 12 pixels, without the centre.
+pub const WINDOW: Window2d = Window2d {
+    blocks: 3,
+    block: 12,
+    skip_centre: true,
+};
+/// `y_pos` standing on the bottom ground (gym-super-mario-bros on World 1-1).
+pub const GROUND_Y_POS: i32 = 79;
+
+/// The buttons of each action.
+pub fn buttons(action: usize) -> Buttons {
+    let right = action > 0;
+    Buttons {
+        right,
+        left: false,
+        a: action == 2 || action == 4,
+        b: action == 3 || action == 4,
+    }
+}
+
+/// Knobs of the world; defaults are the paper's wrappers where it gives them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlatformerConfig {
+    /// Frames an agent step lasts (the Atari wrappers' frame skip: 4).
+    pub frames_per_step: u32,
+    /// Probability that a step repeats the previous action (paper: 0.2).
+    pub sticky: f64,
+    /// Time limit in agent steps (the paper's Mario trajectories run up to 2000).
+    pub max_steps: u32,
+    pub physics: Physics,
+    pub creatures: Creatures,
+}
+
+impl Default for PlatformerConfig {
+    fn default() -> Self {
+        Self {
+            frames_per_step: 4,
+            sticky: 0.2,
+            max_steps: 2000,
+            physics: Physics::default(),
+            creatures: Creatures::default(),
+        }
+    }
+}
+
+impl PlatformerConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=64).contains(&self.frames_per_step) {
+            return Err("frames_per_step must be in 1..=64".into());
+        }
+        if !(0.0..=1.0).contains(&self.sticky) {
+            return Err("sticky must be a probability in [0, 1]".into());
+        }
+        if !(1..=1_000_000).contains(&self.max_steps) {
+            return Err("max_steps must be in 1..=1000000".into());
+        }
+        Ok(())
+    }
+}
+
+/// An episode's state: the world, the step count, the sticky-action stream,
+/// and the snapshots of the seven earlier frames the observation stack shows.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlatformerState {
+    pub world: World,
+    pub step: u32,
+    /// Seed of the sticky-action draws.
+    pub seed: u64,
+    pub last_action: u8,
+    /// Earlier frames, oldest first: the last two frames of each of the three
+    /// previous steps and the second-to-last frame of this one.
+    pub trail: Vec<Snapshot>,
+}
+
+/// Rendered observation frames, remembered by what they show so that stepping
+/// through an episode draws each frame once.
+#[derive(Debug, Default)]
+struct FrameCache {
+    entries: Vec<((Snapshot, Snapshot, Vec<(u32, crate::level::Tile)>), Vec<f32>)>,
+    next: usize,
+}
+
+const CACHE_SLOTS: usize = 8;
+
+#[derive(Debug)]
+pub struct Platformer {
+    config: PlatformerConfig,
+    layout: Arc<Layout>,
+    spec: EnvSpec,
+    state: Option<PlatformerState>,
+    gray: [f32; render::PALETTE],
+    cache: Mutex<FrameCache>,
+}
+
+impl Platformer {
+    pub fn new(level: Level, config: PlatformerConfig) -> Result<Self, String> {
+        config.validate()?;
+        Ok(Self::with_layout(Arc::new(Layout::new(level)), config))
+    }
+
+    /// A world on a shared, prepared level (cheap: many envs can share one).
+    pub fn with_layout(layout: Arc<Layout>, config: PlatformerConfig) -> Self {
+        let gray = render::gray_table(layout.level.theme);
+        Platformer {
+            spec: EnvSpec {
+                name: "platformer".into(),
+                action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
+                observation_shape: vec![STACK, OBS, OBS],
+            },
+            config,
+            layout,
+            state: None,
+            gray,
+            cache: Mutex::new(FrameCache::default()),
+        }
+    }
+
+    pub fn layout(&self) -> &Arc<Layout> {
+        &self.layout
+    }
+
+    pub fn config(&self) -> &PlatformerConfig {
+        &self.config
+    }
+
+    /// The state at the start of the level.
+    pub fn start_state(&self, seed: u64) -> PlatformerState {
+        PlatformerState {
+            world: self.layout.start_world(&self.config.creatures),
+            step: 0,
+            seed,
+            last_action: 0,
+            trail: Vec::new(),
+        }
+    }
+
+    /// One frame with the given buttons, for `sap play` and physics checks
+    /// (no sticky actions, no time limit).
+    pub fn frame(&self, world: &mut World, b: Buttons) {
+        self.layout
+            .frame(world, &self.config.physics, &self.config.creatures, b);
+    }
+
+    pub fn x_pos(state: &PlatformerState) -> i32 {
+        state.world.body.x / SUB
+    }
+
+    pub fn y_pos(&self, world: &World) -> i32 {
+        let feet = world.body.y.div_euclid(SUB) + TILE;
+        GROUND_Y_POS + TILE * (self.layout.level.height as i32 - 2) - feet
+    }
+
+    /// The agent's centre in the 84x84 observation's pixel coordinates (column, row).
+    pub fn obs_position(&self, world: &World) -> (i32, i32) {
+        let b = &world.body;
+        let x = b.x / SUB + TILE / 2 - world.camera;
+        let y = b.y / SUB + TILE / 2 - render::view_top(&self.layout);
+        (
+            x * OBS as i32 / SCREEN_W,
+            (y * OBS as i32).div_euclid(SCREEN_H),
+        )
+    }
+
+    /// What is drawn for `world` now.
+    pub fn snapshot(&self, world: &World) -> Snapshot {
+        let mut s = Snapshot::default();
+        self.snapshot_into(world, &mut s);
+        s
+    }
+
+    fn snapshot_into(&self, world: &World, s: &mut Snapshot) {
+        s.camera = world.camera;
+        s.player = (world.body.x / SUB, world.body.y / SUB);
+        s.facing_left = world.body.facing_left;
+        s.changes = world.changes.len() as u32;
+        s.sprites.clear();
+        let (left, right) = (world.camera - 3 * TILE, world.camera + SCREEN_W);
+        s.sprites.extend(
+            world
+                .entities
+                .iter()
+                .filter(|e| {
+                    let x = e.x / SUB;
+                    x + e.kind.width() >= left && x < right
+                })
+                .map(|e| Sprite {
+                    kind: e.kind,
+                    x: e.x / SUB,
+                    y: e.y / SUB,
+                    winged: e.winged,
+                }),
+        );
+    }
+
+    /// The `i`-th of the eight frames an observation of `state` combines
+    /// (0 oldest; 7 is the current world).
+    fn frame_snapshot<'a>(&self, state: &'a PlatformerState, now: &'a Snapshot, i: usize) -> &'a Snapshot {
+        let missing = 7 - state.trail.len();
+        if i == 7 {
+            now
+        } else if i < missing {
+            state.trail.first().unwrap_or(now)
+        } else {
+            &state.trail[i - missing]
+        }
+    }
+
+    /// One gray 84x84 frame: the max of two snapshots.
+    fn gray_frame(&self, world: &World, a: &Snapshot, b: &Snapshot) -> Vec<f32> {
+        let n = (a.changes.max(b.changes) as usize).min(world.changes.len());
+        let changes = &world.changes[..n];
+        if let Ok(cache) = self.cache.lock()
+            && let Some((_, f)) = cache
+                .entries
+                .iter()
+                .find(|(k, _)| k.0 == *a && k.1 == *b && k.2 == changes)
+        {
+            return f.clone();
+        }
+        let mut out = vec![0.0; OBS * OBS];
+        let mut ia = vec![0u8; OBS * OBS];
+        let mut ib = vec![0u8; OBS * OBS];
+        for (snap, buf) in [(a, &mut ia), (b, &mut ib)] {
+            let s = Sampler::screen(&self.layout, snap.camera, OBS, OBS);
+            render::draw(&self.layout, changes, snap, &s, buf);
+        }
+        for ((o, &x), &y) in out.iter_mut().zip(&ia).zip(&ib) {
+            *o = self.gray[x as usize].max(self.gray[y as usize]);
+        }
+        if let Ok(mut cache) = self.cache.lock() {
+            let slot = cache.next;
+            cache.next = (slot + 1) % CACHE_SLOTS;
+            let entry = ((a.clone(), b.clone(), changes.to_vec()), out.clone());
+            if cache.entries.len() < CACHE_SLOTS {
+                cache.entries.push(entry);
+            } else {
+                cache.entries[slot] = entry;
+            }
+        }
+        out
+    }
+
+    /// The colour picture of the whole level in `state` (for the explorer).
+    pub fn render_level(&self, state: &PlatformerState) -> RgbImage {
+        let (w, h) = (self.layout.width_px(), self.layout.height_px());
+        let s = Sampler::new(0, 0, w, h, w as usize, h as usize);
+        self.draw_rgb(&state.world, &self.snapshot_all(&state.world), &s)
+    }
+
+    fn snapshot_all(&self, world: &World) -> Snapshot {
+        let mut s = self.snapshot(world);
+        s.sprites = world
+            .entities
+            .iter()
+            .map(|e| Sprite {
+                kind: e.kind,
+                x: e.x / SUB,
+                y: e.y / SUB,
+                winged: e.winged,
+            })
+            .collect();
+        s
+    }
+
+    fn draw_rgb(&self, world: &World, snap: &Snapshot, s: &Sampler) -> RgbImage {
+        let (w, h) = (s.xs.len(), s.ys.len());
+        let mut idx = vec![0u8; w * h];
+        render::draw(&self.layout, &world.changes, snap, s, &mut idx);
+        render::to_rgb(&idx, w, h, self.layout.level.theme)
+    }
+
+    fn sticky_repeat(&self, state: &PlatformerState) -> bool {
+        if state.step == 0 || self.config.sticky <= 0.0 {
+            return false;
+        }
+        let draw = crate::seed::nth(state.seed, u64::from(state.step)) >> 11;
+        (draw as f64) < self.config.sticky * (1u64 << 53) as f64
+    }
+
+    /// Advances `state` by one agent step.
+    pub fn advance_state(&self, state: &mut PlatformerState, action: usize) -> Outcome {
+        let action = if self.sticky_repeat(state) {
+            usize::from(state.last_action)
+        } else {
+            action
+        };
+        let x0 = state.world.body.x / SUB;
+        // Keep the trail at seven snapshots, reusing their buffers.
+        if state.trail.len() == 7 {
+            state.trail.rotate_left(2);
+            self.snapshot_into(&state.world, &mut state.trail[5]);
+        } else {
+            let now = self.snapshot(&state.world);
+            state.trail.push(now);
+            state.trail.push(Snapshot::default());
+            if state.trail.len() > 7 {
+                state.trail.remove(0);
+            }
+        }
+        let b = buttons(action);
+        let frames = self.config.frames_per_step;
+        for f in 0..frames {
+            self.frame(&mut state.world, b);
+            if f + 2 == frames {
+                let n = state.trail.len();
+                self.snapshot_into(&state.world, &mut state.trail[n - 1]);
+            }
+        }
+        if frames < 2 || state.world.status != engine::Status::Alive {
+            let n = state.trail.len();
+            self.snapshot_into(&state.world, &mut state.trail[n - 1]);
+        }
+        state.step += 1;
+        state.last_action = action as u8;
+        let (terminated, truncated) = self.status(state);
+        Outcome {
+            reward: (state.world.body.x / SUB - x0) as f32,
+            terminated,
+            truncated,
+        }
+    }
+}
+
+impl Env for Platformer {
+    type State = PlatformerState;
+
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> (Observation, Info) {
+        let state = self.start_state(seed);
+        let out = (self.observe(&state), self.info(&state));
+        self.state = Some(state);
+        out
+    }
+
+    fn advance(&mut self, action: usize) -> Result<Outcome, EnvError> {
+        if action >= ACTION_NAMES.len() {
+            return Err(EnvError::InvalidAction {
+                action,
+                count: ACTION_NAMES.len(),
+            });
+        }
+        let mut state = self.state.take().ok_or(EnvError::NotReset)?;
+        let (t, u) = self.status(&state);
+        if t || u {
+            self.state = Some(state);
+            return Err(EnvError::EpisodeOver);
+        }
+        let out = self.advance_state(&mut state, action);
+        self.state = Some(state);
+        Ok(out)
+    }
+
+    fn state(&self) -> Option<&PlatformerState> {
+        self.state.as_ref()
+    }
+
+    fn set_state(&mut self, state: &PlatformerState) -> Result<(), EnvError> {
+        let w = &state.world;
+        let cells = self.layout.tiles.len() as u32;
+        if w.next_spawn as usize > self.layout.spawns.len()
+            || w.changes.iter().any(|(i, _)| *i >= cells)
+            || state.trail.len() > 7
+            || state.trail.iter().any(|s| s.changes as usize > w.changes.len())
+            || w.riding.is_some_and(|i| i as usize >= w.entities.len())
+        {
+            return Err(EnvError::ForeignState(
+                "it refers to things this level does not have".into(),
+            ));
+        }
+        self.state = Some(state.clone());
+        Ok(())
+    }
+
+    fn observe(&self, state: &PlatformerState) -> Observation {
+        let now = self.snapshot(&state.world);
+        let mut data = Vec::with_capacity(STACK * OBS * OBS);
+        for k in 0..STACK {
+            let a = self.frame_snapshot(state, &now, 2 * k);
+            let b = self.frame_snapshot(state, &now, 2 * k + 1);
+            data.extend(self.gray_frame(&state.world, a, b));
+        }
+        Observation {
+            shape: vec![STACK, OBS, OBS],
+            data,
+        }
+    }
+
+    fn info(&self, state: &PlatformerState) -> Info {
+        let w = &state.world;
+        let mut info = Info::new();
+        info.insert("x_pos".into(), (w.body.x / SUB).into());
+        info.insert("y_pos".into(), self.y_pos(w).into());
+        info.insert("status".into(), w.status.name().into());
+        info.insert("flag_get".into(), (w.status == Status::Flag).into());
+        info.insert("coins".into(), w.coins.into());
+        info.insert("step".into(), state.step.into());
+        info.insert(
+            "distance".into(),
+            (w.body.x / SUB - self.layout.start.0).into(),
+        );
+        info
+    }
+
+    fn agent_position(&self, state: &PlatformerState) -> AgentPosition {
+        let b = &state.world.body;
+        AgentPosition {
+            x: b.x / SUB + TILE / 2,
+            y: b.y / SUB + TILE / 2,
+            z: 0,
+        }
+    }
+
+    fn status(&self, state: &PlatformerState) -> (bool, bool) {
+        let terminated = state.world.status != Status::Alive;
+        (
+            terminated,
+            !terminated && state.step >= self.config.max_steps,
+        )
+    }
+
+    fn render_state(&self, state: &PlatformerState) -> RgbImage {
+        let s = Sampler::screen(&self.layout, state.world.camera, SCREEN_W as usize, SCREEN_H as usize);
+        self.draw_rgb(&state.world, &self.snapshot(&state.world), &s)
+    }
+}
+
+impl ContingentView for Platformer {
+    fn view_shape(&self) -> ViewShape {
+        ViewShape {
+            regions: WINDOW.regions(),
+            region_dim: WINDOW.region_dim(1),
+        }
+    }
+
+    fn write_view(&self, state: &PlatformerState, out: &mut [f32]) {
+        let now = self.snapshot(&state.world);
+        let prev = self.frame_snapshot(state, &now, 6);
+        let frame = self.gray_frame(&state.world, prev, &now);
+        let (cx, cy) = self.obs_position(&state.world);
+        WINDOW.write_hwc(&frame, OBS, OBS, 1, cy, cx, &[0.0], out);
+    }
+}
+
+#[cfg(test)]
+mod tests;

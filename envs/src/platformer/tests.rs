@@ -1,0 +1,317 @@
+use super::*;
+use crate::level::{self, Format};
+use std::path::{Path, PathBuf};
+
+/// A canonical layout from rows (top first).
+fn layout(rows: &[&str]) -> Level {
+    let text = format!("{}\n{}\n", level::CANONICAL_HEADER, rows.join("\n"));
+    level::parse(&text, "test", Some(Format::Canonical)).expect("valid test layout")
+}
+
+/// 14 rows: sky, the given middle rows at the bottom, then two ground rows.
+fn flat(width: usize, above_ground: &[&str]) -> Level {
+    let mut rows: Vec<String> = vec!["-".repeat(width); 12 - above_ground.len()];
+    rows.extend(above_ground.iter().map(|r| format!("{r:-<width$}")));
+    rows.push("X".repeat(width));
+    rows.push("X".repeat(width));
+    let refs: Vec<&str> = rows.iter().map(|s| s.as_str()).collect();
+    layout(&refs)
+}
+
+fn env(level: Level) -> Platformer {
+    let config = PlatformerConfig {
+        sticky: 0.0,
+        ..Default::default()
+    };
+    Platformer::new(level, config).expect("valid config")
+}
+
+/// Runs frames with fixed buttons, returning the world after each.
+fn hold(env: &Platformer, world: &mut World, b: Buttons, frames: usize) -> Vec<World> {
+    (0..frames)
+        .map(|_| {
+            env.frame(world, b);
+            world.clone()
+        })
+        .collect()
+}
+
+#[test]
+fn calibration_matches_the_real_game_within_five_percent() {
+    let env = env(flat(120, &[]));
+    let right = buttons(1);
+    let run = buttons(3);
+    for (b, expected) in [
+        (right, [47, 68, 95, 121, 147, 173]),
+        (run, [51, 87, 132, 177, 222, 267]),
+    ] {
+        let mut w = env.start_state(0).world;
+        // Settle on the ground first, as the measurement started standing.
+        hold(&env, &mut w, Buttons::NONE, 8);
+        assert_eq!(w.body.x / SUB, 40);
+        assert_eq!(env.y_pos(&w), GROUND_Y_POS);
+        let trace = hold(&env, &mut w, b, 90);
+        for (k, &want) in expected.iter().enumerate() {
+            let got = trace[15 * (k + 1) - 1].body.x / SUB;
+            let err = (got - want).abs() as f64 / want as f64;
+            assert!(err <= 0.05, "{b:?} after {} frames: {got} vs {want}", 15 * (k + 1));
+        }
+    }
+}
+
+#[test]
+fn jumps_go_higher_when_a_is_held_longer_and_when_running() {
+    let env = env(flat(200, &[]));
+    let apex = |pre: Buttons, pre_frames: usize, jump: Buttons, hold_a: usize| {
+        let mut w = env.start_state(0).world;
+        hold(&env, &mut w, Buttons::NONE, 4);
+        hold(&env, &mut w, pre, pre_frames);
+        let ground = env.y_pos(&w);
+        let mut top = ground;
+        for f in 0..80 {
+            let b = if f < hold_a { jump } else { Buttons { a: false, ..jump } };
+            env.frame(&mut w, b);
+            top = top.max(env.y_pos(&w));
+        }
+        top - ground
+    };
+    let a = Buttons { a: true, ..Buttons::NONE };
+    let short = apex(Buttons::NONE, 0, a, 3);
+    let full = apex(Buttons::NONE, 0, a, 40);
+    let running = apex(buttons(3), 60, buttons(4), 40);
+    assert!(short < full, "short {short} vs full {full}");
+    assert!((60..=70).contains(&full), "standing full jump {full} px");
+    assert!(running > full + 10, "running {running} vs standing {full}");
+    // A held on landing does not jump again.
+    let mut w = env.start_state(0).world;
+    hold(&env, &mut w, a, 120);
+    assert!(w.body.on_ground && env.y_pos(&w) == GROUND_Y_POS);
+    let trace = hold(&env, &mut w, a, 30);
+    assert!(trace.iter().all(|w| env.y_pos(w) == GROUND_Y_POS));
+}
+
+#[test]
+fn skidding_brakes_harder_than_releasing() {
+    let env = env(flat(200, &[]));
+    let stop_after = |b: Buttons| {
+        let mut w = env.start_state(0).world;
+        hold(&env, &mut w, buttons(1), 60);
+        let x0 = w.body.x;
+        let trace = hold(&env, &mut w, b, 60);
+        let frames = trace.iter().position(|w| w.body.vx <= 0).expect("stops");
+        (frames, (trace[frames].body.x - x0) / SUB)
+    };
+    let left = Buttons { left: true, ..Buttons::NONE };
+    let (skid_frames, skid_dist) = stop_after(left);
+    let (coast_frames, coast_dist) = stop_after(Buttons::NONE);
+    assert!(skid_frames < coast_frames && skid_dist < coast_dist);
+}
+
+#[test]
+fn stomping_a_goomba_kills_it_and_walking_into_one_kills_mario() {
+    // Walking into a goomba.
+    let env = env(flat(60, &["--------g"]));
+    let mut w = env.start_state(0).world;
+    hold(&env, &mut w, buttons(1), 200);
+    assert_eq!(w.status, Status::Dead);
+    // Jumping onto it: the goomba goes, Mario bounces and lives.
+    let (w, stomp_frame) = jump_onto_first_enemy(&env);
+    assert!(w.entities.is_empty(), "stomped at frame {stomp_frame}");
+    assert!(w.body.vy < 0, "bounced up");
+    assert_eq!(w.status, Status::Alive);
+}
+
+/// Walks right and jumps at the first frame from which the landing is on the
+/// enemy ahead; returns the world just after the first enemy is hit from above.
+fn jump_onto_first_enemy(env: &Platformer) -> (World, usize) {
+    for start in 0..120 {
+        let mut w = env.start_state(0).world;
+        let before = w.entities[0].kind;
+        hold(env, &mut w, buttons(1), start);
+        for f in 0..60 {
+            env.frame(&mut w, if f < 30 { buttons(2) } else { buttons(1) });
+            let changed = w.entities.first().is_none_or(|e| e.kind != before);
+            if w.status != Status::Alive {
+                break;
+            }
+            if changed {
+                return (w, start + f);
+            }
+        }
+    }
+    panic!("no jump lands on the enemy");
+}
+
+#[test]
+fn a_kicked_shell_kills_a_goomba() {
+    // A still shell (a stomped koopa) with a goomba walking towards it.
+    let env = env(flat(80, &["----------------g"]));
+    let mut w = env.start_state(0).world;
+    let goomba = w.entities[0];
+    w.entities.push(Entity {
+        kind: Kind::Shell,
+        x: 10 * TILE * SUB,
+        y: 11 * TILE * SUB,
+        vx: 0,
+        vy: 0,
+        winged: false,
+        timer: 0,
+        home: 0,
+        gone: false,
+    });
+    assert_eq!(goomba.kind, Kind::Goomba);
+    let mut kicked = false;
+    for _ in 0..400 {
+        env.frame(&mut w, buttons(1));
+        kicked |= w.entities.iter().any(|e| e.kind == Kind::Shell && e.vx > 0);
+        if !w.entities.iter().any(|e| e.kind == Kind::Goomba) {
+            break;
+        }
+    }
+    assert!(kicked, "Mario kicked the shell");
+    assert!(!w.entities.iter().any(|e| e.kind == Kind::Goomba), "the shell took the goomba");
+}
+
+#[test]
+fn stomping_a_koopa_leaves_a_still_shell() {
+    let env = env(flat(60, &["----------k"]));
+    let (w, _) = jump_onto_first_enemy(&env);
+    let shell = w.entities.iter().find(|e| e.kind == Kind::Shell).expect("a shell");
+    assert_eq!(shell.vx, 0);
+    assert_eq!(w.status, Status::Alive);
+}
+
+#[test]
+fn falling_into_a_pit_terminates() {
+    let mut l = flat(40, &[]);
+    for r in 12..14 {
+        for c in 8..11 {
+            l.cells[r * l.width + c] = level::Cell::EMPTY;
+        }
+    }
+    let mut e = env(l);
+    e.reset(0);
+    let mut last = None;
+    for _ in 0..200 {
+        let o = e.advance(1).expect("alive until the pit");
+        last = Some(o);
+        if o.done() {
+            break;
+        }
+    }
+    let o = last.expect("stepped");
+    assert!(o.terminated && !o.truncated);
+    assert_eq!(e.state().expect("state").world.status, Status::Dead);
+}
+
+#[test]
+fn reaching_the_exit_terminates_with_the_flag_and_time_runs_out() {
+    let mut e = env(flat(30, &[]));
+    e.reset(0);
+    let mut steps = 0;
+    while !e.advance(3).expect("running").done() {
+        steps += 1;
+    }
+    let s = e.state().expect("state");
+    assert_eq!(s.world.status, Status::Flag);
+    assert!(steps < 200);
+    let mut e = Platformer::new(
+        flat(30, &[]),
+        PlatformerConfig {
+            max_steps: 5,
+            ..Default::default()
+        },
+    )
+    .expect("config");
+    e.reset(0);
+    for _ in 0..4 {
+        assert!(!e.advance(0).expect("ok").done());
+    }
+    let o = e.advance(0).expect("ok");
+    assert!(o.truncated && !o.terminated);
+}
+
+#[test]
+fn bumping_a_question_block_pays_a_coin_and_uses_it() {
+    let env = env(flat(40, &["", "", "----?", "", "", ""]));
+    let mut w = env.start_state(0).world;
+    // Under the block (column 4), jump straight up.
+    w.body.x = (4 * TILE) * SUB;
+    hold(&env, &mut w, Buttons::NONE, 4);
+    hold(&env, &mut w, Buttons { a: true, ..Buttons::NONE }, 40);
+    assert_eq!(w.coins, 1);
+    let row = 6 + 2;
+    assert_eq!(env.layout().tile(&w, 4, row as i32), Some(level::Tile::Used));
+}
+
+#[test]
+fn the_world_honours_the_env_contract() {
+    let level = shared("vglc/Processed/mario-1-1.txt");
+    let make = || Platformer::new(level.clone(), PlatformerConfig { max_steps: 300, ..Default::default() }).expect("config");
+    crate::conformance::check(make, &[0, 1, 7]).expect("conformance");
+}
+
+#[test]
+fn observations_stack_four_frames_and_follow_the_theme() {
+    let mut e = env(flat(60, &["-------g"]));
+    let (obs, _) = e.reset(0);
+    assert_eq!(obs.shape, vec![4, 84, 84]);
+    // After a reset the stack repeats the first frame.
+    let n = OBS * OBS;
+    assert_eq!(obs.data[..n], obs.data[3 * n..]);
+    for _ in 0..3 {
+        e.step(3).expect("step");
+    }
+    let obs = e.step(3).expect("step").observation;
+    assert_ne!(obs.data[..n], obs.data[3 * n..], "frames move");
+    assert!(obs.data.iter().all(|v| (0.0..=1.0).contains(v)));
+    // The agent is drawn where obs_position says: its centre differs from the sky.
+    let s = e.state().expect("state").clone();
+    let (cx, cy) = e.obs_position(&s.world);
+    let newest = &obs.data[3 * n..];
+    let sky = newest[0];
+    assert_ne!(newest[cy as usize * OBS + cx as usize], sky);
+    // Another theme draws the same layout differently.
+    let mut castle = flat(60, &["-------g"]);
+    castle.theme = level::Theme::Castle;
+    let mut c = env(castle);
+    let (o2, _) = c.reset(0);
+    let (o1, _) = env(flat(60, &["-------g"])).reset(0);
+    assert_ne!(o1.data, o2.data);
+    // The view is eight 12x12 crops.
+    assert_eq!(e.view_shape(), ViewShape { regions: 8, region_dim: 144 });
+    assert_eq!(e.view(&s).len(), 8 * 144);
+}
+
+fn shared_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/levels")
+}
+
+fn shared(rel: &str) -> Level {
+    let text = std::fs::read_to_string(shared_root().join(rel)).expect("../shared/levels");
+    level::parse(&text, rel, None).expect("valid shared level")
+}
+
+#[test]
+fn every_shared_level_plays_and_its_exit_is_reachable() {
+    let mut files = vec![];
+    for dir in ["vglc/Processed", "vglc/Multi-layer/Structural Layer", "mario-ai-framework/original"] {
+        for e in std::fs::read_dir(shared_root().join(dir)).expect("dir") {
+            files.push(format!("{dir}/{}", e.expect("entry").file_name().to_string_lossy()));
+        }
+    }
+    files.sort();
+    assert_eq!(files.len(), 43);
+    let config = PlatformerConfig { sticky: 0.0, ..Default::default() };
+    let mut unreachable = vec![];
+    for f in &files {
+        let level = shared(f);
+        let layout = Layout::new(level);
+        let r = reach::exit_reachable(&layout, &config, 200_000);
+        if !r.reachable {
+            unreachable.push(format!("{f}: best x {} of {}", r.best_x, layout.exit_column * TILE));
+        }
+    }
+    assert!(unreachable.is_empty(), "{unreachable:#?}");
+}
+
