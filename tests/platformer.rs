@@ -10,12 +10,18 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 pub fn shared_level(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/levels").join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/levels")
+        .join(rel)
 }
 
 /// A layout by path, or relative to `../shared/levels`.
 fn load(rel: &str) -> level::Level {
-    let path = if Path::new(rel).is_absolute() { PathBuf::from(rel) } else { shared_level(rel) };
+    let path = if Path::new(rel).is_absolute() {
+        PathBuf::from(rel)
+    } else {
+        shared_level(rel)
+    };
     let text = std::fs::read_to_string(path).expect("level file is present");
     level::parse(&text, rel, None).expect("valid layout")
 }
@@ -55,7 +61,11 @@ fn plan_through(rel: &str, seed_: u64) -> (Status, i32, usize) {
 #[test]
 fn planner_with_the_true_model_completes_vglc_1_1() {
     let (status, x, steps) = plan_through("vglc/Processed/mario-1-1.txt", 0);
-    assert_eq!(status, Status::Flag, "stopped at x_pos {x} after {steps} steps");
+    assert_eq!(
+        status,
+        Status::Flag,
+        "stopped at x_pos {x} after {steps} steps"
+    );
 }
 
 pub fn shipped_level(name: &str) -> PathBuf {
@@ -73,7 +83,10 @@ fn shipped_levels_have_three_themes_reachable_exits_and_are_plannable() {
         let text = std::fs::read_to_string(&path).expect("shipped level");
         let level = level::parse(&text, name, None).expect("valid");
         themes.push(level.theme);
-        let config = PlatformerConfig { sticky: 0.0, ..Default::default() };
+        let config = PlatformerConfig {
+            sticky: 0.0,
+            ..Default::default()
+        };
         let r = reach::exit_reachable(&Layout::new(level), &config, 200_000);
         assert!(r.reachable, "{name}: best x {}", r.best_x);
         // Random shooting with a 10-step horizon sometimes jumps too late;

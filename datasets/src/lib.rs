@@ -7,6 +7,8 @@
 //! re-implemented here. See [`store`] for the file format.
 
 pub mod explore;
+pub mod levels;
+pub mod platformer;
 pub mod store;
 
 pub use explore::{BiasedRandomWalk, ExploreConfig, Policy, UniformRandom, collect};

@@ -1,6 +1,6 @@
 //! The trajectory store: exploration data on disk, loaded back bit-identical.
 //!
-//! # Format, version 1
+//! # Format, version 2
 //!
 //! All integers little-endian.
 //!
@@ -11,8 +11,15 @@
 //! | 4 | header length `h`, `u32` |
 //! | `h` | header, UTF-8 JSON ([`DatasetHeader`]): world, level, the world's and the policy's config, seed |
 //! | 8 | body length `b`, `u64` |
-//! | `b` | body: the trajectories, [postcard]-encoded `Vec<Trajectory<S>>` where `S` is the world's `Env::State` |
+//! | `b` | body: `u64` length `n` of the encoded trajectories, then those `n` bytes LZ4-block-compressed ([lz4_flex]) |
 //! | 8 | FNV-1a 64 hash of the body, `u64` |
+//!
+//! The encoded trajectories are [postcard]'s encoding of `Vec<Trajectory<S>>`,
+//! where `S` is the world's `Env::State`. Compression matters for worlds whose
+//! states repeat a lot from step to step (the platformer's states carry the
+//! snapshots of the frames its observation stacks). Version 1 files (the same
+//! layout with the encoded trajectories stored uncompressed as the body) are
+//! still read.
 //!
 //! A [`Trajectory`] holds `T + 1` states (the state before each action and the
 //! final one), `T` actions as `u16` and the terminal reward as `f32`; postcard
@@ -28,7 +35,9 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 pub const MAGIC: &[u8; 8] = b"SAPTRAJ\n";
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
+/// LZ4 expands at most about 255-fold; a larger claimed size is corrupt.
+const MAX_EXPANSION: u64 = 255;
 /// Largest header accepted (a header is a few hundred bytes of JSON).
 pub const MAX_HEADER_BYTES: u32 = 1 << 20;
 
@@ -116,7 +125,9 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
     /// Encodes the dataset as the bytes of the file format.
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let header = serde_json::to_vec(&self.header).map_err(|e| e.to_string())?;
-        let body = postcard::to_stdvec(&self.trajectories).map_err(|e| e.to_string())?;
+        let raw = postcard::to_stdvec(&self.trajectories).map_err(|e| e.to_string())?;
+        let mut body = (raw.len() as u64).to_le_bytes().to_vec();
+        body.extend(lz4_flex::block::compress(&raw));
         let header_len = u32::try_from(header.len()).map_err(|_| "header too large".to_string())?;
         let mut out = Vec::with_capacity(32 + header.len() + body.len());
         out.extend_from_slice(MAGIC);
@@ -165,7 +176,7 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
             return Err(StoreError::BadMagic { path: p() });
         }
         let version = u32::from_le_bytes(r.array("version")?);
-        if version != FORMAT_VERSION {
+        if version != FORMAT_VERSION && version != 1 {
             return Err(StoreError::Version {
                 path: p(),
                 found: version,
@@ -217,8 +228,27 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
                 detail: "trailing bytes".into(),
             });
         }
+        let corrupt = |detail: String| StoreError::Corrupt {
+            path: p(),
+            what: "body",
+            detail,
+        };
+        let raw = if version == 1 {
+            std::borrow::Cow::Borrowed(body)
+        } else {
+            let (len, packed) = body
+                .split_first_chunk::<8>()
+                .ok_or_else(|| corrupt("no length".into()))?;
+            let len = u64::from_le_bytes(*len);
+            if len > MAX_EXPANSION.saturating_mul(packed.len() as u64 + 16) {
+                return Err(corrupt(format!("claims {len} bytes from {}", packed.len())));
+            }
+            let raw = lz4_flex::block::decompress(packed, len as usize)
+                .map_err(|e| corrupt(e.to_string()))?;
+            std::borrow::Cow::Owned(raw)
+        };
         let trajectories: Vec<Trajectory<S>> =
-            postcard::from_bytes(body).map_err(|e| StoreError::Corrupt {
+            postcard::from_bytes(&raw).map_err(|e| StoreError::Corrupt {
                 path: p(),
                 what: "body",
                 detail: e.to_string(),
@@ -312,6 +342,22 @@ mod tests {
     }
 
     #[test]
+    fn version_1_files_are_still_read() {
+        let d = dataset();
+        let header = serde_json::to_vec(&d.header).expect("json");
+        let body = postcard::to_stdvec(&d.trajectories).expect("postcard");
+        let mut v1 = MAGIC.to_vec();
+        v1.extend_from_slice(&1u32.to_le_bytes());
+        v1.extend_from_slice(&(header.len() as u32).to_le_bytes());
+        v1.extend_from_slice(&header);
+        v1.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        v1.extend_from_slice(&body);
+        v1.extend_from_slice(&fnv1a(&body).to_le_bytes());
+        let back = Dataset::<GridState>::from_bytes(&v1, Path::new("v1"), "gridworld");
+        assert_eq!(back.expect("reads v1"), d);
+    }
+
+    #[test]
     fn damaged_files_get_errors_naming_the_file() {
         let bytes = dataset().to_bytes().expect("encodes");
         let path = Path::new("x.sapt");
@@ -322,12 +368,20 @@ mod tests {
                 .to_string()
         };
 
-        let mut v2 = bytes.clone();
-        v2[8..12].copy_from_slice(&2u32.to_le_bytes());
+        let mut v3 = bytes.clone();
+        v3[8..12].copy_from_slice(&3u32.to_le_bytes());
         assert_eq!(
-            read(&v2),
-            "x.sapt: dataset format version 2, but this build reads version 1"
+            read(&v3),
+            "x.sapt: dataset format version 3, but this build reads version 2"
         );
+        // A body claiming to inflate far beyond what LZ4 can is refused before allocating.
+        let header_end = 16 + u32::from_le_bytes(bytes[12..16].try_into().expect("4")) as usize;
+        let mut bomb = bytes.clone();
+        bomb[header_end + 8..header_end + 16].copy_from_slice(&u64::MAX.to_le_bytes());
+        let n = bomb.len();
+        let hash = fnv1a(&bomb[header_end + 8..n - 8]);
+        bomb[n - 8..].copy_from_slice(&hash.to_le_bytes());
+        assert!(read(&bomb).contains("claims"), "{}", read(&bomb));
 
         assert!(read(b"hello world, not a dataset").contains("bad magic"));
         assert!(read(&bytes[..bytes.len() - 3]).contains("truncated"));

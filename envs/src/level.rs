@@ -9,7 +9,8 @@
 //!
 //! Format detection (or pass a [`Format`]): text starting with
 //! [`CANONICAL_HEADER`] is canonical; 16 rows is Mario-AI-Framework (its files
-//! have one extra empty row on top and one extra ground row at the bottom);
+//! have one extra empty row on top and one extra ground row at the bottom,
+//! which the parser drops, so a level reads the same in every legend);
 //! otherwise a bottom row with `#` is VGLC Multi-layer, else VGLC Processed.
 //!
 //! Stand-ins where a legend is vaguer than the engine needs, documented here:
@@ -408,6 +409,9 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
     if rows.is_empty() {
         return Err(vec![problem(1, 1, "empty level: no rows of tiles")]);
     }
+    if format == Format::MarioAi {
+        normalise_mario_ai(&mut rows);
+    }
     let width = rows[0].1.chars().count();
     if rows.len() > MAX_HEIGHT {
         problems.push(problem(
@@ -484,6 +488,22 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
     let line_of = |r: usize| rows[r].0;
     validate(&level).map_err(|(r, c, m)| vec![problem(line_of(r), c + 1, m)])?;
     Ok(level)
+}
+
+/// Mario-AI-Framework files are VGLC's 14 rows plus an empty row on top and a
+/// second ground row at the bottom; dropping those (when they are just that)
+/// gives a level the same geometry, and `y_pos`, as its VGLC twin.
+fn normalise_mario_ai(rows: &mut Vec<(usize, &str)>) {
+    if rows.len() != 16 {
+        return;
+    }
+    if rows[0].1.chars().all(|c| c == '-') {
+        rows.remove(0);
+    }
+    let n = rows.len();
+    if rows[n - 1].1 == rows[n - 2].1 {
+        rows.pop();
+    }
 }
 
 /// Gives Mario-AI-Framework pipes and cannons their shape from their neighbours.

@@ -6,5 +6,6 @@ pub mod eval;
 pub mod gridworld;
 pub mod mlp;
 pub mod plan;
+pub mod platformer;
 pub mod scorer;
 pub mod train;

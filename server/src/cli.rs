@@ -34,6 +34,7 @@ pub struct Cli {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum World {
     Gridworld,
+    Platformer,
 }
 
 /// Flags every command shares, so scripts drive every world the same way.
@@ -51,6 +52,9 @@ pub struct Common {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
+    /// Level layout file (platformer; repeatable). Default: the shipped levels.
+    #[arg(long)]
+    pub level: Vec<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -86,6 +90,21 @@ pub enum Command {
     Levels {
         #[command(subcommand)]
         command: LevelsCommand,
+    },
+    /// Run a fixed action sequence in a platformer level, printing one JSON line per frame.
+    Play {
+        #[arg(long, value_enum, default_value = "platformer")]
+        env: World,
+        /// The level layout (any format the level parser reads).
+        #[arg(long)]
+        level: PathBuf,
+        /// `ACTIONxFRAMES,...`, e.g. `3x60,4x60`: action 3 for 60 frames, then 4 for 60
+        /// (0 NOOP, 1 right, 2 right+A, 3 right+B, 4 right+A+B; sticky actions off).
+        #[arg(long)]
+        actions: String,
+        /// TOML config (its [env] section sets the physics).
+        #[arg(long)]
+        config: Option<PathBuf>,
     },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
@@ -160,7 +179,30 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     match cli.command {
-        Command::Collect { common } => collect(&common),
+        Command::Collect { common } => match common.env {
+            World::Gridworld => collect(&common),
+            World::Platformer => crate::platformer::collect(&common),
+        },
+        Command::Train { common, .. } | Command::Eval { common, .. }
+            if common.env == World::Platformer =>
+        {
+            bail!(
+                "training and evaluation on the platformer are not built yet; \
+                 `sap collect --env platformer` and `sap play` are"
+            )
+        }
+        Command::Play {
+            env: World::Gridworld,
+            ..
+        } => {
+            bail!("`sap play` runs the platformer; use --env platformer")
+        }
+        Command::Play {
+            level,
+            actions,
+            config,
+            ..
+        } => crate::platformer::play(&level, &actions, config.as_deref()),
         Command::Train { common, data } => train(&common, &data),
         Command::Eval {
             common,
@@ -174,6 +216,9 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
 }
 
 fn experiment(common: &Common) -> Result<GridworldExperiment> {
+    if !common.level.is_empty() {
+        bail!("--level is for the platformer; gridworld layouts are named by the config");
+    }
     let exp: GridworldExperiment = read_config(common.config.as_deref())?;
     let name = common
         .config
@@ -205,7 +250,7 @@ fn record(
     )
 }
 
-fn bar(len: u64, what: &str) -> ProgressBar {
+pub(crate) fn bar(len: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len);
     if let Ok(style) =
         ProgressStyle::with_template("{msg:>14} [{bar:40}] {pos}/{len} {elapsed_precise} eta {eta}")
@@ -463,7 +508,7 @@ pub fn bench(out: &Path, repeats: usize) -> Result<()> {
 }
 
 /// Reads and parses one layout; problems come back as `FILE:LINE:COL: message` lines.
-fn read_level(
+pub(crate) fn read_level(
     path: &Path,
     format: Option<LevelFormat>,
 ) -> std::result::Result<level::Level, Vec<String>> {

@@ -265,7 +265,14 @@ impl Layout {
             riding: None,
         };
         world.camera = (x - SCROLL_X).clamp(0, self.max_camera());
-        world.body.on_ground = false;
+        // Standing if the start is right on top of something solid.
+        let feet = y + TILE;
+        let cols = [
+            (x + HIT_X0).div_euclid(TILE),
+            (x + HIT_X1 - 1).div_euclid(TILE),
+        ];
+        world.body.on_ground =
+            feet % TILE == 0 && cols.iter().any(|&c| self.solid(&world, c, feet / TILE));
         self.spawn(&mut world, creatures);
         world
     }
@@ -281,8 +288,7 @@ impl Layout {
 
     /// The tile at a cell after the given changes.
     pub fn tile_after(&self, changes: &[(u32, Tile)], col: i32, row: i32) -> Option<Tile> {
-        if col < 0 || row < 0 || col >= self.level.width as i32 || row >= self.level.height as i32
-        {
+        if col < 0 || row < 0 || col >= self.level.width as i32 || row >= self.level.height as i32 {
             return None;
         }
         let i = (row as usize * self.level.width + col as usize) as u32;
@@ -467,7 +473,10 @@ impl Layout {
     fn collect_coins(&self, world: &mut World) {
         let (x, y) = (world.body.x / SUB, world.body.y / SUB);
         for row in [y.div_euclid(TILE), (y + TILE - 1).div_euclid(TILE)] {
-            for col in [(x + HIT_X0).div_euclid(TILE), (x + HIT_X1 - 1).div_euclid(TILE)] {
+            for col in [
+                (x + HIT_X0).div_euclid(TILE),
+                (x + HIT_X1 - 1).div_euclid(TILE),
+            ] {
                 if self.tile(world, col, row) == Some(Tile::Coin) {
                     self.set_tile(world, col, row, Tile::Empty);
                     world.coins += 1;
@@ -576,7 +585,11 @@ impl Layout {
         let ledge = e.kind == Kind::RedKoopa
             && on_ground
             && !e.winged
-            && !self.solid(world, (x + if e.vx > 0 { TILE } else { 0 }).div_euclid(TILE), feet_row);
+            && !self.solid(
+                world,
+                (x + if e.vx > 0 { TILE } else { 0 }).div_euclid(TILE),
+                feet_row,
+            );
         if self.solid(world, col, body_row) || ledge {
             e.vx = -e.vx;
         } else {
@@ -772,7 +785,12 @@ impl Entity {
     /// Hitbox in pixels: `(x0, y0, x1, y1)`, half-open.
     fn hitbox(&self) -> (i32, i32, i32, i32) {
         let (x, y) = (self.x / SUB, self.y / SUB);
-        (x + 2, y + 4, x + self.kind.width() - 2, y + self.kind.height())
+        (
+            x + 2,
+            y + 4,
+            x + self.kind.width() - 2,
+            y + self.kind.height(),
+        )
     }
 
     /// Plants inside their pipe neither show nor hurt.

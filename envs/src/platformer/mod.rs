@@ -21,8 +21,8 @@
 //!
 //! **Positions**, with gym-super-mario-bros' meaning: `x_pos` is the player's
 //! sprite left edge in level pixels (World 1-1 starts at 40); `y_pos` grows
-//! upwards and is 79 standing on the two bottom ground rows of a 14-row layout
-//! (`y_pos = 79 + (16 * (height - 2)) - feet`, feet in level pixels).
+//! upwards and is 79 standing on the bottom row of the layout, the ground row
+//! of the VGLC files (`y_pos = 79 + 16 * (height - 1) - feet`, feet in level pixels).
 //!
 //! **What each glyph does** (small Mario only: power-ups are not modelled):
 //! - ground, solid blocks, pipes (both halves, up and down), cannons, springs:
@@ -65,7 +65,7 @@ mod physics;
 pub mod reach;
 mod render;
 
-pub use engine::{Creatures, Entity, Kind, Layout, SCREEN_W, Status, TILE, World};
+pub use engine::{Creatures, Entity, Kind, Layout, SCREEN_W, Status, TILE, World, is_solid};
 pub use physics::{Body, Buttons, Physics, SUB};
 pub use render::{SCREEN_H, Snapshot, Sprite};
 
@@ -160,11 +160,14 @@ pub struct PlatformerState {
     pub trail: Vec<Snapshot>,
 }
 
+/// What one observation frame shows: two snapshots and the tile changes they see.
+type FrameKey = (Snapshot, Snapshot, Vec<(u32, crate::level::Tile)>);
+
 /// Rendered observation frames, remembered by what they show so that stepping
 /// through an episode draws each frame once.
 #[derive(Debug, Default)]
 struct FrameCache {
-    entries: Vec<((Snapshot, Snapshot, Vec<(u32, crate::level::Tile)>), Vec<f32>)>,
+    entries: Vec<(FrameKey, Vec<f32>)>,
     next: usize,
 }
 
@@ -235,7 +238,7 @@ impl Platformer {
 
     pub fn y_pos(&self, world: &World) -> i32 {
         let feet = world.body.y.div_euclid(SUB) + TILE;
-        GROUND_Y_POS + TILE * (self.layout.level.height as i32 - 2) - feet
+        GROUND_Y_POS + TILE * (self.layout.level.height as i32 - 1) - feet
     }
 
     /// The agent's centre in the 84x84 observation's pixel coordinates (column, row).
@@ -282,7 +285,12 @@ impl Platformer {
 
     /// The `i`-th of the eight frames an observation of `state` combines
     /// (0 oldest; 7 is the current world).
-    fn frame_snapshot<'a>(&self, state: &'a PlatformerState, now: &'a Snapshot, i: usize) -> &'a Snapshot {
+    fn frame_snapshot<'a>(
+        &self,
+        state: &'a PlatformerState,
+        now: &'a Snapshot,
+        i: usize,
+    ) -> &'a Snapshot {
         let missing = 7 - state.trail.len();
         if i == 7 {
             now
@@ -451,7 +459,10 @@ impl Env for Platformer {
         if w.next_spawn as usize > self.layout.spawns.len()
             || w.changes.iter().any(|(i, _)| *i >= cells)
             || state.trail.len() > 7
-            || state.trail.iter().any(|s| s.changes as usize > w.changes.len())
+            || state
+                .trail
+                .iter()
+                .any(|s| s.changes as usize > w.changes.len())
             || w.riding.is_some_and(|i| i as usize >= w.entities.len())
         {
             return Err(EnvError::ForeignState(
@@ -510,7 +521,12 @@ impl Env for Platformer {
     }
 
     fn render_state(&self, state: &PlatformerState) -> RgbImage {
-        let s = Sampler::screen(&self.layout, state.world.camera, SCREEN_W as usize, SCREEN_H as usize);
+        let s = Sampler::screen(
+            &self.layout,
+            state.world.camera,
+            SCREEN_W as usize,
+            SCREEN_H as usize,
+        );
         self.draw_rgb(&state.world, &self.snapshot(&state.world), &s)
     }
 }

@@ -163,7 +163,11 @@ impl Physics {
             } else if moving != 0 && moving != dir {
                 // Skid: brake hard; turn round once stopped.
                 let s = speed - self.skid_decel;
-                if s > 0 { moving * s } else { dir * self.min_walk }
+                if s > 0 {
+                    moving * s
+                } else {
+                    dir * self.min_walk
+                }
             } else {
                 let (accel, max) = if buttons.b {
                     (self.run_accel, self.run_max)

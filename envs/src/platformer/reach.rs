@@ -43,9 +43,12 @@ fn key(w: &World, lift_phase: u32) -> Key {
 /// Searches for a way from the start to the exit of `layout`.
 pub fn exit_reachable(layout: &Layout, config: &PlatformerConfig, budget: usize) -> Reach {
     let mut layout = layout.clone();
-    layout
-        .spawns
-        .retain(|&(_, _, t)| matches!(t, crate::level::Thing::LiftHorizontal | crate::level::Thing::LiftVertical));
+    layout.spawns.retain(|&(_, _, t)| {
+        matches!(
+            t,
+            crate::level::Thing::LiftHorizontal | crate::level::Thing::LiftVertical
+        )
+    });
     layout.cannons.clear();
     let has_lifts = !layout.spawns.is_empty();
     let period = config.creatures.lift_period.max(1);

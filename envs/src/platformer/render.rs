@@ -77,7 +77,13 @@ pub fn view_top(layout: &Layout) -> i32 {
 }
 
 /// Draws `snap` as palette indices into `out` (`xs.len() * ys.len()`).
-pub fn draw(layout: &Layout, changes: &[(u32, Tile)], snap: &Snapshot, s: &Sampler, out: &mut [u8]) {
+pub fn draw(
+    layout: &Layout,
+    changes: &[(u32, Tile)],
+    snap: &Snapshot,
+    s: &Sampler,
+    out: &mut [u8],
+) {
     let w = s.xs.len();
     let atlas = atlas();
     let n = (snap.changes as usize).min(changes.len());
@@ -101,13 +107,13 @@ pub fn draw(layout: &Layout, changes: &[(u32, Tile)], snap: &Snapshot, s: &Sampl
     let plants = |k: Kind| matches!(k, Kind::Piranha | Kind::PiranhaDown);
     // Plants are drawn under the pipe: only over sky.
     for sp in snap.sprites.iter().filter(|sp| plants(sp.kind)) {
-        blit(&atlas.sprite(sp.kind), sp.x, sp.y, false, s, out, true);
+        blit(atlas.sprite(sp.kind), sp.x, sp.y, false, s, out, true);
     }
     for sp in snap.sprites.iter().filter(|sp| !plants(sp.kind)) {
         if sp.kind.is_lift() {
             fill(sp.x, sp.y, sp.kind.width(), sp.kind.height(), LIFT, s, out);
         } else {
-            blit(&atlas.sprite(sp.kind), sp.x, sp.y, false, s, out, false);
+            blit(atlas.sprite(sp.kind), sp.x, sp.y, false, s, out, false);
             if sp.winged {
                 blit(&atlas.wing, sp.x - 4, sp.y, false, s, out, false);
             }
@@ -291,7 +297,9 @@ struct Pattern {
 
 impl Pattern {
     fn new(w: i32, h: i32, f: impl Fn(i32, i32) -> u8) -> Self {
-        let data = (0..h).flat_map(|y| (0..w).map(move |x| (x, y))).map(|(x, y)| f(x, y));
+        let data = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| f(x, y));
         Pattern {
             w,
             h,
@@ -364,14 +372,22 @@ fn tile_pattern(t: Tile) -> [u8; 256] {
             | Tile::BrickStar
             | Tile::BrickVine => {
                 let seam = if (y / 4) % 2 == 0 { 7 } else { 15 };
-                if y % 4 == 3 || x == seam { MORTAR } else { BRICK }
+                if y % 4 == 3 || x == seam {
+                    MORTAR
+                } else {
+                    BRICK
+                }
             }
             Tile::QuestionCoin | Tile::QuestionPowerup => {
                 let (mx, my) = (x - 5, y - 4);
                 let mark = (0..6).contains(&mx)
                     && (0..8).contains(&my)
                     && QUESTION_MARK[my as usize].as_bytes()[mx as usize] == b'#';
-                if mark { MARK } else { bevel(x, y, QUESTION, COIN, MARK) }
+                if mark {
+                    MARK
+                } else {
+                    bevel(x, y, QUESTION, COIN, MARK)
+                }
             }
             Tile::Used => {
                 if (x == 2 || x == 13) && (y == 2 || y == 13) {
@@ -381,14 +397,14 @@ fn tile_pattern(t: Tile) -> [u8; 256] {
                 }
             }
             Tile::Coin => {
-                if ellipse(x, y, 16, 16, 8, 12) { COIN } else { SKY }
+                if ellipse(x, y, 16, 16, 8, 12) {
+                    COIN
+                } else {
+                    SKY
+                }
             }
-            Tile::PipeTopLeft | Tile::PipeDownMouthLeft => {
-                pipe(x, true, y == 0 || y == 15)
-            }
-            Tile::PipeTopRight | Tile::PipeDownMouthRight => {
-                pipe(x, false, y == 0 || y == 15)
-            }
+            Tile::PipeTopLeft | Tile::PipeDownMouthLeft => pipe(x, true, y == 0 || y == 15),
+            Tile::PipeTopRight | Tile::PipeDownMouthRight => pipe(x, false, y == 0 || y == 15),
             Tile::PipeLeft | Tile::PipeDownLeft => pipe(x, true, false),
             Tile::PipeRight | Tile::PipeDownRight => pipe(x, false, false),
             Tile::CannonTop => {
@@ -399,7 +415,11 @@ fn tile_pattern(t: Tile) -> [u8; 256] {
                 }
             }
             Tile::CannonBody => {
-                if x % 5 == 2 { CANNON_DARK } else { CANNON }
+                if x % 5 == 2 {
+                    CANNON_DARK
+                } else {
+                    CANNON
+                }
             }
             Tile::Platform => match y {
                 0..=4 => PLATFORM,
@@ -407,13 +427,27 @@ fn tile_pattern(t: Tile) -> [u8; 256] {
                 _ => SKY,
             },
             Tile::Background => {
-                if x % 8 == 0 { DECOR } else { SKY }
+                if x % 8 == 0 {
+                    DECOR
+                } else {
+                    SKY
+                }
             }
             Tile::Flagpole => {
-                if (7..9).contains(&x) { POLE } else { SKY }
+                if (7..9).contains(&x) {
+                    POLE
+                } else {
+                    SKY
+                }
             }
             Tile::SpringTop | Tile::SpringBottom => {
-                if y % 4 < 2 && (2..14).contains(&x) { SPRING } else if (5..11).contains(&x) { DARK } else { SKY }
+                if y % 4 < 2 && (2..14).contains(&x) {
+                    SPRING
+                } else if (5..11).contains(&x) {
+                    DARK
+                } else {
+                    SKY
+                }
             }
         }
     };
@@ -437,15 +471,28 @@ fn pipe(x: i32, left: bool, lip: bool) -> u8 {
     }
 }
 
+/// A plant's two leaves either side of its stem.
+fn leaf(x: i32, y: i32) -> bool {
+    (15..18).contains(&y) && (2..14).contains(&x) && !(7..=8).contains(&x)
+}
+
 fn build_atlas() -> Atlas {
     let tiles = ALL_TILES.iter().map(|&t| tile_pattern(t)).collect();
     let player = Pattern::new(16, 16, |x, y| match y {
         0..=3 if (3..13).contains(&x) => RED,
         4..=7 if (3..12).contains(&x) => {
-            if x == 9 && y == 5 { DARK } else { SKIN }
+            if x == 9 && y == 5 {
+                DARK
+            } else {
+                SKIN
+            }
         }
         8..=12 if (2..14).contains(&x) => {
-            if (5..11).contains(&x) { BLUE } else { RED }
+            if (5..11).contains(&x) {
+                BLUE
+            } else {
+                RED
+            }
         }
         13..=15 if (2..7).contains(&x) || (9..14).contains(&x) => BROWN,
         _ => CLEAR,
@@ -498,9 +545,7 @@ fn build_atlas() -> Atlas {
     let plant = Pattern::new(16, 24, |x, y| {
         if y < 12 && ellipse(x, y, 16, 12, 14, 12) {
             if (x + y) % 5 == 0 { WHITE } else { PLANT }
-        } else if y >= 12 && (7..9).contains(&x) {
-            GREEN
-        } else if (15..18).contains(&y) && (2..14).contains(&x) && (x < 7 || x > 8) {
+        } else if y >= 12 && ((7..9).contains(&x) || leaf(x, y)) {
             GREEN
         } else {
             CLEAR
@@ -509,7 +554,11 @@ fn build_atlas() -> Atlas {
     let plant_down = Pattern::new(16, 24, |x, y| plant.data[((23 - y) * 16 + x) as usize]);
     let bullet = Pattern::new(16, 16, |x, y| {
         if ellipse(x, y, 16, 16, 15, 12) {
-            if (5..7).contains(&x) && (5..8).contains(&y) { WHITE } else { BLACK }
+            if (5..7).contains(&x) && (5..8).contains(&y) {
+                WHITE
+            } else {
+                BLACK
+            }
         } else {
             CLEAR
         }
@@ -605,7 +654,10 @@ mod tests {
             let g = gray_table(theme);
             // The player and a goomba stand out from the sky.
             assert!((g[RED as usize] - g[SKY as usize]).abs() > 0.1, "{theme:?}");
-            assert!((g[BROWN as usize] - g[SKY as usize]).abs() > 0.1, "{theme:?}");
+            assert!(
+                (g[BROWN as usize] - g[SKY as usize]).abs() > 0.1,
+                "{theme:?}"
+            );
         }
     }
 

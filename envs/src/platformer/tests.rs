@@ -8,11 +8,10 @@ fn layout(rows: &[&str]) -> Level {
     level::parse(&text, "test", Some(Format::Canonical)).expect("valid test layout")
 }
 
-/// 14 rows: sky, the given middle rows at the bottom, then two ground rows.
+/// 14 rows: sky, the given rows just above the ground, then one ground row (as VGLC).
 fn flat(width: usize, above_ground: &[&str]) -> Level {
-    let mut rows: Vec<String> = vec!["-".repeat(width); 12 - above_ground.len()];
+    let mut rows: Vec<String> = vec!["-".repeat(width); 13 - above_ground.len()];
     rows.extend(above_ground.iter().map(|r| format!("{r:-<width$}")));
-    rows.push("X".repeat(width));
     rows.push("X".repeat(width));
     let refs: Vec<&str> = rows.iter().map(|s| s.as_str()).collect();
     layout(&refs)
@@ -45,16 +44,20 @@ fn calibration_matches_the_real_game_within_five_percent() {
         (right, [47, 68, 95, 121, 147, 173]),
         (run, [51, 87, 132, 177, 222, 267]),
     ] {
+        // Straight from the start, as the measurement: standing at x_pos 40.
         let mut w = env.start_state(0).world;
-        // Settle on the ground first, as the measurement started standing.
-        hold(&env, &mut w, Buttons::NONE, 8);
+        assert!(w.body.on_ground);
         assert_eq!(w.body.x / SUB, 40);
         assert_eq!(env.y_pos(&w), GROUND_Y_POS);
         let trace = hold(&env, &mut w, b, 90);
         for (k, &want) in expected.iter().enumerate() {
             let got = trace[15 * (k + 1) - 1].body.x / SUB;
             let err = (got - want).abs() as f64 / want as f64;
-            assert!(err <= 0.05, "{b:?} after {} frames: {got} vs {want}", 15 * (k + 1));
+            assert!(
+                err <= 0.05,
+                "{b:?} after {} frames: {got} vs {want}",
+                15 * (k + 1)
+            );
         }
     }
 }
@@ -69,13 +72,20 @@ fn jumps_go_higher_when_a_is_held_longer_and_when_running() {
         let ground = env.y_pos(&w);
         let mut top = ground;
         for f in 0..80 {
-            let b = if f < hold_a { jump } else { Buttons { a: false, ..jump } };
+            let b = if f < hold_a {
+                jump
+            } else {
+                Buttons { a: false, ..jump }
+            };
             env.frame(&mut w, b);
             top = top.max(env.y_pos(&w));
         }
         top - ground
     };
-    let a = Buttons { a: true, ..Buttons::NONE };
+    let a = Buttons {
+        a: true,
+        ..Buttons::NONE
+    };
     let short = apex(Buttons::NONE, 0, a, 3);
     let full = apex(Buttons::NONE, 0, a, 40);
     let running = apex(buttons(3), 60, buttons(4), 40);
@@ -101,7 +111,10 @@ fn skidding_brakes_harder_than_releasing() {
         let frames = trace.iter().position(|w| w.body.vx <= 0).expect("stops");
         (frames, (trace[frames].body.x - x0) / SUB)
     };
-    let left = Buttons { left: true, ..Buttons::NONE };
+    let left = Buttons {
+        left: true,
+        ..Buttons::NONE
+    };
     let (skid_frames, skid_dist) = stop_after(left);
     let (coast_frames, coast_dist) = stop_after(Buttons::NONE);
     assert!(skid_frames < coast_frames && skid_dist < coast_dist);
@@ -151,7 +164,7 @@ fn a_kicked_shell_kills_a_goomba() {
     w.entities.push(Entity {
         kind: Kind::Shell,
         x: 10 * TILE * SUB,
-        y: 11 * TILE * SUB,
+        y: 12 * TILE * SUB,
         vx: 0,
         vy: 0,
         winged: false,
@@ -169,14 +182,21 @@ fn a_kicked_shell_kills_a_goomba() {
         }
     }
     assert!(kicked, "Mario kicked the shell");
-    assert!(!w.entities.iter().any(|e| e.kind == Kind::Goomba), "the shell took the goomba");
+    assert!(
+        !w.entities.iter().any(|e| e.kind == Kind::Goomba),
+        "the shell took the goomba"
+    );
 }
 
 #[test]
 fn stomping_a_koopa_leaves_a_still_shell() {
     let env = env(flat(60, &["----------k"]));
     let (w, _) = jump_onto_first_enemy(&env);
-    let shell = w.entities.iter().find(|e| e.kind == Kind::Shell).expect("a shell");
+    let shell = w
+        .entities
+        .iter()
+        .find(|e| e.kind == Kind::Shell)
+        .expect("a shell");
     assert_eq!(shell.vx, 0);
     assert_eq!(w.status, Status::Alive);
 }
@@ -184,7 +204,7 @@ fn stomping_a_koopa_leaves_a_still_shell() {
 #[test]
 fn falling_into_a_pit_terminates() {
     let mut l = flat(40, &[]);
-    for r in 12..14 {
+    for r in 13..14 {
         for c in 8..11 {
             l.cells[r * l.width + c] = level::Cell::EMPTY;
         }
@@ -238,16 +258,33 @@ fn bumping_a_question_block_pays_a_coin_and_uses_it() {
     // Under the block (column 4), jump straight up.
     w.body.x = (4 * TILE) * SUB;
     hold(&env, &mut w, Buttons::NONE, 4);
-    hold(&env, &mut w, Buttons { a: true, ..Buttons::NONE }, 40);
+    hold(
+        &env,
+        &mut w,
+        Buttons {
+            a: true,
+            ..Buttons::NONE
+        },
+        40,
+    );
     assert_eq!(w.coins, 1);
-    let row = 6 + 2;
-    assert_eq!(env.layout().tile(&w, 4, row as i32), Some(level::Tile::Used));
+    let row = 7 + 2;
+    assert_eq!(env.layout().tile(&w, 4, row), Some(level::Tile::Used));
 }
 
 #[test]
 fn the_world_honours_the_env_contract() {
     let level = shared("vglc/Processed/mario-1-1.txt");
-    let make = || Platformer::new(level.clone(), PlatformerConfig { max_steps: 300, ..Default::default() }).expect("config");
+    let make = || {
+        Platformer::new(
+            level.clone(),
+            PlatformerConfig {
+                max_steps: 300,
+                ..Default::default()
+            },
+        )
+        .expect("config")
+    };
     crate::conformance::check(make, &[0, 1, 7]).expect("conformance");
 }
 
@@ -279,7 +316,13 @@ fn observations_stack_four_frames_and_follow_the_theme() {
     let (o1, _) = env(flat(60, &["-------g"])).reset(0);
     assert_ne!(o1.data, o2.data);
     // The view is eight 12x12 crops.
-    assert_eq!(e.view_shape(), ViewShape { regions: 8, region_dim: 144 });
+    assert_eq!(
+        e.view_shape(),
+        ViewShape {
+            regions: 8,
+            region_dim: 144
+        }
+    );
     assert_eq!(e.view(&s).len(), 8 * 144);
 }
 
@@ -295,23 +338,36 @@ fn shared(rel: &str) -> Level {
 #[test]
 fn every_shared_level_plays_and_its_exit_is_reachable() {
     let mut files = vec![];
-    for dir in ["vglc/Processed", "vglc/Multi-layer/Structural Layer", "mario-ai-framework/original"] {
+    for dir in [
+        "vglc/Processed",
+        "vglc/Multi-layer/Structural Layer",
+        "mario-ai-framework/original",
+    ] {
         for e in std::fs::read_dir(shared_root().join(dir)).expect("dir") {
-            files.push(format!("{dir}/{}", e.expect("entry").file_name().to_string_lossy()));
+            files.push(format!(
+                "{dir}/{}",
+                e.expect("entry").file_name().to_string_lossy()
+            ));
         }
     }
     files.sort();
     assert_eq!(files.len(), 43);
-    let config = PlatformerConfig { sticky: 0.0, ..Default::default() };
+    let config = PlatformerConfig {
+        sticky: 0.0,
+        ..Default::default()
+    };
     let mut unreachable = vec![];
     for f in &files {
         let level = shared(f);
         let layout = Layout::new(level);
         let r = reach::exit_reachable(&layout, &config, 200_000);
         if !r.reachable {
-            unreachable.push(format!("{f}: best x {} of {}", r.best_x, layout.exit_column * TILE));
+            unreachable.push(format!(
+                "{f}: best x {} of {}",
+                r.best_x,
+                layout.exit_column * TILE
+            ));
         }
     }
     assert!(unreachable.is_empty(), "{unreachable:#?}");
 }
-

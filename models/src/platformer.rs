@@ -1,0 +1,112 @@
+//! The Mario-like world's experiment: its config sections and the collection
+//! of exploration data on a training level. (Training and evaluation on this
+//! world build on these.)
+
+use sap_datasets::platformer::{Runner, RunnerConfig};
+use sap_datasets::{Dataset, DatasetHeader, collect};
+use sap_envs::level::{self, Format, Level};
+use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState};
+use sap_envs::seed;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+pub const ENV: &str = "platformer";
+
+/// Everything one platformer run needs; each section defaults to the paper's values.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlatformerExperiment {
+    pub env: PlatformerConfig,
+    pub explore: RunnerConfig,
+}
+
+impl PlatformerExperiment {
+    pub fn validate(&self) -> Result<(), String> {
+        let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
+        section("env", self.env.validate())?;
+        section("explore", self.explore.validate())
+    }
+
+    pub fn world(&self, level: Level) -> Result<Platformer, String> {
+        Platformer::new(level, self.env.clone())
+    }
+}
+
+/// Collects the exploration data on `level`. The header keeps the level's
+/// canonical text, so the dataset rebuilds its world without the file.
+pub fn collect_data(
+    exp: &PlatformerExperiment,
+    level: Level,
+    seed: u64,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Dataset<PlatformerState>, String> {
+    exp.validate()?;
+    let name = level.name.clone();
+    let layout = level.to_canonical();
+    let mut env = exp.world(level)?;
+    let mut policy = Runner::new(exp.explore.clone());
+    let trajectories = collect(
+        &mut env,
+        &mut policy,
+        exp.explore.trajectories,
+        seed::derive(seed, "explore"),
+        progress,
+    )
+    .map_err(|e| e.to_string())?;
+    let header = DatasetHeader {
+        env: ENV.into(),
+        level: name,
+        env_config: json!({ "env": exp.env, "layout": layout }),
+        policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
+        seed,
+    };
+    Ok(Dataset {
+        header,
+        trajectories,
+    })
+}
+
+/// Rebuilds the world a dataset was collected in, from its header.
+pub fn dataset_world(data: &Dataset<PlatformerState>) -> Result<Platformer, String> {
+    let c = &data.header.env_config;
+    let config: PlatformerConfig = serde_json::from_value(c["env"].clone())
+        .map_err(|e| format!("dataset header: env config: {e}"))?;
+    let text = c["layout"]
+        .as_str()
+        .ok_or("dataset header: no level layout")?;
+    let level = level::parse(text, &data.header.level, Some(Format::Canonical))
+        .map_err(|p| format!("dataset header: level layout: {}", p[0]))?;
+    Platformer::new(level, config)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sap_envs::Env;
+
+    #[test]
+    fn collected_data_replays_in_the_world_its_header_rebuilds() {
+        let exp = PlatformerExperiment {
+            explore: RunnerConfig {
+                trajectories: 4,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let level = sap_datasets::levels::shipped("train").expect("shipped");
+        let data = collect_data(&exp, level, 5, &mut |_| {}).expect("collects");
+        let bytes = data.to_bytes().expect("encodes");
+        let back =
+            Dataset::<PlatformerState>::from_bytes(&bytes, "mem".as_ref(), ENV).expect("decodes");
+        assert_eq!(back, data);
+        let mut env = dataset_world(&back).expect("world");
+        // Every stored step replays exactly from the stored state before it.
+        for t in &back.trajectories {
+            for (i, &a) in t.actions.iter().enumerate() {
+                env.set_state(&t.states[i]).expect("own state");
+                env.advance(usize::from(a)).expect("steps");
+                assert_eq!(env.state(), Some(&t.states[i + 1]));
+            }
+        }
+    }
+}
