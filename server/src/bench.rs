@@ -6,7 +6,9 @@
 use anyhow::{Context, Result};
 use rand::Rng as _;
 use sap_datasets::{BiasedRandomWalk, ExploreConfig, collect};
-use sap_envs::gridworld::{Gridworld, LayoutId};
+use sap_datasets::levels;
+use sap_envs::gridworld::LayoutId;
+use sap_envs::platformer::{Platformer, PlatformerConfig};
 use sap_envs::{Env, seed};
 use sap_models::gridworld::{GridworldExperiment, Models};
 use sap_models::plan::{EnvDynamics, plan};
@@ -45,9 +47,10 @@ pub fn machine() -> Value {
     json!({ "cores": cores, "cpu_model": cpu })
 }
 
-/// Steps per second of `advance` with random actions, resetting at episode ends.
-fn env_steps_per_s(
-    env: &mut Gridworld,
+/// Steps per second of `advance` (or `step`, with observations) with random
+/// actions, resetting at episode ends.
+fn env_steps_per_s<E: Env>(
+    env: &mut E,
     steps: usize,
     with_observation: bool,
     repeats: usize,
@@ -83,6 +86,19 @@ pub fn run(out: &Path, models: &Models, repeats: usize) -> Result<Value> {
     figures.insert(
         "gridworld_obs_steps_per_s".into(),
         json!(env_steps_per_s(&mut env, 20_000, true, repeats)),
+    );
+
+    // The platformer on the shipped training level (a full-length layout).
+    let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
+    let mut platformer =
+        Platformer::new(level, PlatformerConfig::default()).map_err(anyhow::Error::msg)?;
+    figures.insert(
+        "platformer_steps_per_s".into(),
+        json!(env_steps_per_s(&mut platformer, 200_000, false, repeats)),
+    );
+    figures.insert(
+        "platformer_obs_steps_per_s".into(),
+        json!(env_steps_per_s(&mut platformer, 20_000, true, repeats)),
     );
 
     // One SAP decision: exhaustive 4^4 sequences through the world itself.

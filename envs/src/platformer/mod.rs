@@ -167,7 +167,8 @@ type FrameKey = (Snapshot, Snapshot, Vec<(u32, crate::level::Tile)>);
 /// through an episode draws each frame once.
 #[derive(Debug, Default)]
 struct FrameCache {
-    entries: Vec<(FrameKey, Vec<f32>)>,
+    /// Gray levels of each remembered frame.
+    entries: Vec<(FrameKey, Vec<u8>)>,
     next: usize,
 }
 
@@ -179,7 +180,7 @@ pub struct Platformer {
     layout: Arc<Layout>,
     spec: EnvSpec,
     state: Option<PlatformerState>,
-    gray: [f32; render::PALETTE],
+    gray: [u8; 256],
     cache: Mutex<FrameCache>,
 }
 
@@ -301,39 +302,42 @@ impl Platformer {
         }
     }
 
-    /// One gray 84x84 frame: the max of two snapshots.
-    fn gray_frame(&self, world: &World, a: &Snapshot, b: &Snapshot) -> Vec<f32> {
+    /// One gray 84x84 frame, the max of two snapshots, appended to `out` in `[0, 1]`.
+    fn gray_frame(&self, world: &World, a: &Snapshot, b: &Snapshot, out: &mut Vec<f32>) {
         let n = (a.changes.max(b.changes) as usize).min(world.changes.len());
         let changes = &world.changes[..n];
+        let to_unit = |levels: &[u8], out: &mut Vec<f32>| {
+            out.extend(levels.iter().map(|&g| f32::from(g) / 255.0));
+        };
         if let Ok(cache) = self.cache.lock()
             && let Some((_, f)) = cache
                 .entries
                 .iter()
                 .find(|(k, _)| k.0 == *a && k.1 == *b && k.2 == changes)
         {
-            return f.clone();
+            to_unit(f, out);
+            return;
         }
-        let mut out = vec![0.0; OBS * OBS];
         let mut ia = vec![0u8; OBS * OBS];
         let mut ib = vec![0u8; OBS * OBS];
         for (snap, buf) in [(a, &mut ia), (b, &mut ib)] {
             let s = Sampler::screen(&self.layout, snap.camera, OBS, OBS);
             render::draw(&self.layout, changes, snap, &s, buf);
         }
-        for ((o, &x), &y) in out.iter_mut().zip(&ia).zip(&ib) {
-            *o = self.gray[x as usize].max(self.gray[y as usize]);
+        for (x, &y) in ia.iter_mut().zip(&ib) {
+            *x = self.gray[usize::from(*x)].max(self.gray[usize::from(y)]);
         }
+        to_unit(&ia, out);
         if let Ok(mut cache) = self.cache.lock() {
             let slot = cache.next;
             cache.next = (slot + 1) % CACHE_SLOTS;
-            let entry = ((a.clone(), b.clone(), changes.to_vec()), out.clone());
+            let entry = ((a.clone(), b.clone(), changes.to_vec()), ia);
             if cache.entries.len() < CACHE_SLOTS {
                 cache.entries.push(entry);
             } else {
                 cache.entries[slot] = entry;
             }
         }
-        out
     }
 
     /// The colour picture of the whole level in `state` (for the explorer).
@@ -479,7 +483,7 @@ impl Env for Platformer {
         for k in 0..STACK {
             let a = self.frame_snapshot(state, &now, 2 * k);
             let b = self.frame_snapshot(state, &now, 2 * k + 1);
-            data.extend(self.gray_frame(&state.world, a, b));
+            self.gray_frame(&state.world, a, b, &mut data);
         }
         Observation {
             shape: vec![STACK, OBS, OBS],
@@ -542,7 +546,8 @@ impl ContingentView for Platformer {
     fn write_view(&self, state: &PlatformerState, out: &mut [f32]) {
         let now = self.snapshot(&state.world);
         let prev = self.frame_snapshot(state, &now, 6);
-        let frame = self.gray_frame(&state.world, prev, &now);
+        let mut frame = Vec::with_capacity(OBS * OBS);
+        self.gray_frame(&state.world, prev, &now, &mut frame);
         let (cx, cy) = self.obs_position(&state.world);
         WINDOW.write_hwc(&frame, OBS, OBS, 1, cy, cx, &[0.0], out);
     }

@@ -88,20 +88,29 @@ pub fn draw(
     let atlas = atlas();
     let n = (snap.changes as usize).min(changes.len());
     let changes = &changes[..n];
-    // Plants first, so their pipes hide them.
+    // Which tile column and pixel each output column shows, once per frame.
+    let first_col = s.xs.first().map_or(0, |x| x.div_euclid(TILE));
+    let cols: Vec<(usize, usize)> = s
+        .xs
+        .iter()
+        .map(|&x| ((x.div_euclid(TILE) - first_col) as usize, x.rem_euclid(TILE) as usize))
+        .collect();
+    let span = cols.last().map_or(0, |c| c.0 + 1);
+    let mut row_tiles: Vec<&[u8; 256]> = Vec::with_capacity(span);
+    let mut last_row = i32::MIN;
     for (j, &y) in s.ys.iter().enumerate() {
         let (row, py) = (y.div_euclid(TILE), y.rem_euclid(TILE) as usize);
+        if row != last_row {
+            last_row = row;
+            row_tiles.clear();
+            row_tiles.extend((0..span as i32).map(|c| {
+                let tile = layout.tile_after(changes, first_col + c, row);
+                &atlas.tiles[tile.unwrap_or(Tile::Empty) as usize]
+            }));
+        }
         let line = &mut out[j * w..(j + 1) * w];
-        let mut last_col = i32::MIN;
-        let mut pattern: &[u8; 256] = &atlas.tiles[0];
-        for (i, &x) in s.xs.iter().enumerate() {
-            let col = x.div_euclid(TILE);
-            if col != last_col {
-                last_col = col;
-                let tile = layout.tile_after(changes, col, row).unwrap_or(Tile::Empty);
-                pattern = &atlas.tiles[tile as usize];
-            }
-            line[i] = pattern[py * 16 + x.rem_euclid(TILE) as usize];
+        for (o, &(c, px)) in line.iter_mut().zip(&cols) {
+            *o = row_tiles[c][py * 16 + px];
         }
     }
     let plants = |k: Kind| matches!(k, Kind::Piranha | Kind::PiranhaDown);
@@ -161,14 +170,14 @@ pub fn to_rgb(indices: &[u8], w: usize, h: usize, theme: Theme) -> RgbImage {
     img
 }
 
-/// Gray levels in `[0, 1]` of palette indices (ITU-R 601 luma, as OpenCV's
-/// RGB-to-gray conversion in the Atari wrappers).
-pub fn gray_table(theme: Theme) -> [f32; PALETTE] {
+/// Gray level (0..=255) of every palette index, ITU-R 601 luma as OpenCV's
+/// RGB-to-gray conversion in the Atari wrappers. Indices past the palette are 0.
+pub fn gray_table(theme: Theme) -> [u8; 256] {
     let pal = palette(theme);
-    let mut out = [0.0; PALETTE];
+    let mut out = [0; 256];
     for (o, [r, g, b]) in out.iter_mut().zip(pal) {
         let y = 0.299 * f32::from(r) + 0.587 * f32::from(g) + 0.114 * f32::from(b);
-        *o = y.round() / 255.0;
+        *o = y.round().clamp(0.0, 255.0) as u8;
     }
     out
 }
@@ -647,17 +656,12 @@ mod tests {
 
     #[test]
     fn themes_differ_in_gray_and_sprites_stay_visible() {
-        let over = gray_table(Theme::Overground);
-        let under = gray_table(Theme::Underground);
-        assert!((over[SKY as usize] - under[SKY as usize]).abs() > 0.3);
+        let gray = |t: Theme, c: u8| i32::from(gray_table(t)[c as usize]);
+        assert!((gray(Theme::Overground, SKY) - gray(Theme::Underground, SKY)).abs() > 70);
         for theme in [Theme::Overground, Theme::Underground, Theme::Castle] {
-            let g = gray_table(theme);
             // The player and a goomba stand out from the sky.
-            assert!((g[RED as usize] - g[SKY as usize]).abs() > 0.1, "{theme:?}");
-            assert!(
-                (g[BROWN as usize] - g[SKY as usize]).abs() > 0.1,
-                "{theme:?}"
-            );
+            assert!((gray(theme, RED) - gray(theme, SKY)).abs() > 25, "{theme:?}");
+            assert!((gray(theme, BROWN) - gray(theme, SKY)).abs() > 25, "{theme:?}");
         }
     }
 
