@@ -1,6 +1,7 @@
 //! The Mario-like world end to end: real layouts, the planner with the true
 //! model, and the `sap play` / `sap collect` commands.
 
+use crate::common;
 use sap_envs::Env;
 use sap_envs::level;
 use sap_envs::platformer::{Platformer, PlatformerConfig, Status};
@@ -99,4 +100,167 @@ fn shipped_levels_have_three_themes_reachable_exits_and_are_plannable() {
     }
     themes.dedup();
     assert_eq!(themes.len(), 3, "{themes:?}");
+}
+
+/// `sap play` output as (frame, x_pos, y_pos, status) per line.
+fn play(level: &Path, actions: &str) -> Vec<(u64, i64, i64, String)> {
+    let out = common::sap_ok(&[
+        "play",
+        "--env",
+        "platformer",
+        "--level",
+        level.to_str().expect("utf-8"),
+        "--actions",
+        actions,
+    ]);
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| {
+            let v: serde_json::Value = serde_json::from_str(l).expect("one JSON object per line");
+            let i = |k: &str| v[k].as_i64().unwrap_or_else(|| panic!("{k} in {l}"));
+            (
+                i("frame") as u64,
+                i("x_pos"),
+                i("y_pos"),
+                v["status"].as_str().expect("status").to_string(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn play_reproduces_the_real_game_calibration_on_world_1_1() {
+    let level = shared_level("vglc/Processed/mario-1-1.txt");
+    for (actions, expected) in [
+        ("1x90", [47, 68, 95, 121, 147, 173]),
+        ("3x90", [51, 87, 132, 177, 222, 267]),
+    ] {
+        let lines = play(&level, actions);
+        assert_eq!(lines.len(), 90);
+        assert!(
+            lines.iter().all(|l| l.2 == 79 && l.3 == "alive"),
+            "flat ground at y_pos 79"
+        );
+        for (k, want) in expected.into_iter().enumerate() {
+            let (frame, x, _, _) = &lines[15 * (k + 1) - 1];
+            assert_eq!(*frame, 15 * (k as u64 + 1));
+            assert!(
+                (x - want).abs() * 20 <= want,
+                "{actions}: frame {frame}: {x} vs {want}"
+            );
+        }
+    }
+    // The same level in the Mario-AI legend (which marks its start a tile
+    // further right) moves the same from its start, at the same height.
+    let moved = |lines: Vec<(u64, i64, i64, String)>| -> Vec<(i64, i64)> {
+        let x0 = lines[0].1;
+        lines.iter().map(|l| (l.1 - x0, l.2)).collect()
+    };
+    let ai = play(
+        &shared_level("mario-ai-framework/original/lvl-1.txt"),
+        "1x90",
+    );
+    assert_eq!(moved(ai), moved(play(&level, "1x90")));
+}
+
+#[test]
+fn play_stops_at_death_and_at_the_flag() {
+    let level = shared_level("vglc/Processed/mario-1-1.txt");
+    // Running right into the first goomba.
+    let lines = play(&level, "3x2000");
+    let last = lines.last().expect("lines");
+    assert_eq!(last.3, "dead");
+    assert!(lines.len() < 2000);
+    // A flat strip ends at its exit.
+    let s = common::Scratch::new("play-flag");
+    let flat = s.write(
+        "flat.txt",
+        &format!("{}\n{}\n", "-".repeat(30), "X".repeat(30)),
+    );
+    let lines = play(Path::new(&flat), "3x600");
+    assert_eq!(lines.last().expect("lines").3, "flag");
+}
+
+#[test]
+fn play_and_collect_refuse_bad_input_with_one_line() {
+    let s = common::Scratch::new("play-bad");
+    let ragged = s.write("ragged.txt", "----\n---\nXXXX\n");
+    let e = common::sap_err(&["play", "--level", &ragged, "--actions", "1x5"]);
+    assert!(e.contains("ragged.txt:2:4: ragged row"), "{e}");
+    let level = shipped_level("train.txt");
+    let level = level.to_str().expect("utf-8");
+    for (actions, want) in [
+        ("7x3", "action 7 is not one of 0..=4"),
+        ("1x", "expected ACTION or ACTIONxFRAMES"),
+        ("1x99999999", "more than 1000000 frames"),
+    ] {
+        let e = common::sap_err(&["play", "--level", level, "--actions", actions]);
+        assert!(e.contains(want), "{actions}: {e}");
+    }
+    let e = common::sap_err(&[
+        "play",
+        "--env",
+        "gridworld",
+        "--level",
+        level,
+        "--actions",
+        "1",
+    ]);
+    assert!(e.contains("--env platformer"), "{e}");
+    let out = s.path("out");
+    let e = common::sap_err(&[
+        "collect",
+        "--env",
+        "platformer",
+        "--level",
+        &ragged,
+        "--out",
+        &out,
+    ]);
+    assert!(e.contains("ragged row"), "{e}");
+    let e = common::sap_err(&["collect", "--level", level, "--out", &out]);
+    assert!(e.contains("--level is for the platformer"), "{e}");
+    let e = common::sap_err(&[
+        "train",
+        "--env",
+        "platformer",
+        "--data",
+        &out,
+        "--out",
+        &out,
+    ]);
+    assert!(e.contains("not built yet"), "{e}");
+}
+
+#[test]
+fn collect_writes_seeded_trajectories_with_a_run_record() {
+    let s = common::Scratch::new("collect-platformer");
+    let config = s.write("tiny.toml", "[explore]\ntrajectories = 12\n");
+    let run = |dir: &str, seed: &str| {
+        let out = s.path(dir);
+        common::sap_ok(&[
+            "collect",
+            "--env",
+            "platformer",
+            "--config",
+            &config,
+            "--seed",
+            seed,
+            "--out",
+            &out,
+        ]);
+        out
+    };
+    let (a, b, c) = (run("a", "3"), run("b", "3"), run("c", "4"));
+    let bytes = |d: &str| std::fs::read(Path::new(d).join("trajectories.sapt")).expect("data");
+    assert_eq!(bytes(&a), bytes(&b), "same seed, same file");
+    assert_ne!(bytes(&a), bytes(&c));
+    let record = common::json(&format!("{a}/run.json"));
+    assert_eq!(record["env"], "platformer");
+    assert_eq!(record["metrics"]["trajectories"], 12);
+    assert_eq!(record["metrics"]["level"], "train");
+    let dead = record["metrics"]["deaths"].as_u64().expect("deaths");
+    assert!(dead > 0 && dead <= 12);
+    assert!(common::f(&record["metrics"], "mean_distance") > 100.0);
+    assert!(Path::new(&a).join("config.toml").exists());
 }

@@ -5,8 +5,8 @@
 
 use anyhow::{Context, Result};
 use rand::Rng as _;
-use sap_datasets::{BiasedRandomWalk, ExploreConfig, collect};
 use sap_datasets::levels;
+use sap_datasets::{BiasedRandomWalk, ExploreConfig, collect};
 use sap_envs::gridworld::LayoutId;
 use sap_envs::platformer::{Platformer, PlatformerConfig};
 use sap_envs::{Env, seed};

@@ -127,6 +127,15 @@ pub enum LevelsCommand {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
+    /// Draw a whole layout at its start as a PNG (the colour frames the explorer shows).
+    Render {
+        #[arg(long, value_enum)]
+        format: Option<LevelFormat>,
+        file: PathBuf,
+        /// The PNG to write.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Print a layout in the canonical format.
     Canonical {
         #[arg(long, value_enum)]
@@ -545,6 +554,16 @@ pub fn levels(command: LevelsCommand) -> Result<()> {
             if bad > 0 {
                 bail!("{bad} of {} layouts have problems", files.len());
             }
+            Ok(())
+        }
+        LevelsCommand::Render { format, file, out } => {
+            let l = read_level(&file, format)
+                .map_err(|lines| anyhow::anyhow!("{}", lines.join("; ")))?;
+            let env = sap_envs::platformer::Platformer::new(l, Default::default())
+                .map_err(anyhow::Error::msg)?;
+            env.render_level(&env.start_state(0))
+                .save(&out)
+                .with_context(|| format!("{}: cannot write PNG", out.display()))?;
             Ok(())
         }
         LevelsCommand::Canonical { format, file } => {

@@ -680,6 +680,14 @@ impl Layout {
         }
     }
 
+    /// The active things and, where they will appear, those not spawned yet
+    /// (to draw a whole level).
+    pub fn all_things(&self, world: &World, c: &Creatures) -> Vec<Entity> {
+        let pending = self.spawns.iter().skip(world.next_spawn as usize);
+        let later = pending.filter_map(|&(col, row, t)| Entity::spawned(t, col, row, c));
+        world.entities.iter().copied().chain(later).collect()
+    }
+
     /// Brings in the things whose column the screen has come near.
     fn spawn(&self, world: &mut World, c: &Creatures) {
         let reach = world.camera + SCREEN_W + SPAWN_AHEAD;

@@ -340,7 +340,8 @@ impl Platformer {
         }
     }
 
-    /// The colour picture of the whole level in `state` (for the explorer).
+    /// The colour picture of the whole level in `state`, with every thing
+    /// still to come drawn where it will appear (for the explorer).
     pub fn render_level(&self, state: &PlatformerState) -> RgbImage {
         let (w, h) = (self.layout.width_px(), self.layout.height_px());
         let s = Sampler::new(0, 0, w, h, w as usize, h as usize);
@@ -349,8 +350,9 @@ impl Platformer {
 
     fn snapshot_all(&self, world: &World) -> Snapshot {
         let mut s = self.snapshot(world);
-        s.sprites = world
-            .entities
+        s.sprites = self
+            .layout
+            .all_things(world, &self.config.creatures)
             .iter()
             .map(|e| Sprite {
                 kind: e.kind,

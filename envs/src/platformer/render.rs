@@ -90,11 +90,15 @@ pub fn draw(
     let changes = &changes[..n];
     // Which tile column and pixel each output column shows, once per frame.
     let first_col = s.xs.first().map_or(0, |x| x.div_euclid(TILE));
-    let cols: Vec<(usize, usize)> = s
-        .xs
-        .iter()
-        .map(|&x| ((x.div_euclid(TILE) - first_col) as usize, x.rem_euclid(TILE) as usize))
-        .collect();
+    let cols: Vec<(usize, usize)> =
+        s.xs.iter()
+            .map(|&x| {
+                (
+                    (x.div_euclid(TILE) - first_col) as usize,
+                    x.rem_euclid(TILE) as usize,
+                )
+            })
+            .collect();
     let span = cols.last().map_or(0, |c| c.0 + 1);
     let mut row_tiles: Vec<&[u8; 256]> = Vec::with_capacity(span);
     let mut last_row = i32::MIN;
@@ -660,8 +664,14 @@ mod tests {
         assert!((gray(Theme::Overground, SKY) - gray(Theme::Underground, SKY)).abs() > 70);
         for theme in [Theme::Overground, Theme::Underground, Theme::Castle] {
             // The player and a goomba stand out from the sky.
-            assert!((gray(theme, RED) - gray(theme, SKY)).abs() > 25, "{theme:?}");
-            assert!((gray(theme, BROWN) - gray(theme, SKY)).abs() > 25, "{theme:?}");
+            assert!(
+                (gray(theme, RED) - gray(theme, SKY)).abs() > 25,
+                "{theme:?}"
+            );
+            assert!(
+                (gray(theme, BROWN) - gray(theme, SKY)).abs() > 25,
+                "{theme:?}"
+            );
         }
     }
 
