@@ -161,7 +161,7 @@ impl Default for Creatures {
             hop_speed: 0x3000,
             plant_hidden: 90,
             plant_shown: 90,
-            plant_shy: 24,
+            plant_shy: 40,
             cannon_period: 180,
             cannon_shy: 3 * TILE,
             lift_period: 192,

@@ -371,3 +371,156 @@ fn every_shared_level_plays_and_its_exit_is_reachable() {
     }
     assert!(unreachable.is_empty(), "{unreachable:#?}");
 }
+
+#[test]
+fn piranha_plants_rise_unless_the_player_is_next_to_their_pipe() {
+    // A plant on a pipe at columns 12-13; the player far away, then close.
+    let env = env(flat(
+        40,
+        &["------------p", "------------<>", "------------[]"],
+    ));
+    let mut far = env.start_state(0).world;
+    let plant = |w: &World| {
+        *w.entities
+            .iter()
+            .find(|e| e.kind == Kind::Piranha)
+            .expect("plant")
+    };
+    let home = plant(&far).y;
+    let trace = hold(&env, &mut far, Buttons::NONE, 300);
+    let highest = trace.iter().map(|w| plant(w).y).min().expect("frames");
+    assert_eq!(highest, home - 24 * SUB, "rises its full height");
+    let mut near = env.start_state(0).world;
+    near.body.x = (11 * TILE) * SUB; // standing right next to the pipe
+    let trace = hold(&env, &mut near, Buttons::NONE, 300);
+    assert!(
+        trace.iter().all(|w| plant(w).y == home),
+        "stays in its pipe"
+    );
+}
+
+#[test]
+fn cannons_fire_bullets_towards_the_player_and_bullets_kill() {
+    // A one-tile cannon fires at the height of a standing (small) player.
+    let env = env(flat(40, &["------------B"]));
+    let mut w = env.start_state(0).world;
+    let mut fired = None;
+    for _ in 0..400 {
+        env.frame(&mut w, Buttons::NONE);
+        if let Some(b) = w.entities.iter().find(|e| e.kind == Kind::Bullet) {
+            fired = Some(*b);
+            break;
+        }
+    }
+    let bullet = fired.expect("the cannon fires within its period");
+    assert!(bullet.vx < 0, "towards the player on its left");
+    // Standing still in its path, the player is hit.
+    hold(&env, &mut w, Buttons::NONE, 200);
+    assert_eq!(w.status, Status::Dead);
+}
+
+#[test]
+fn lifts_carry_the_player() {
+    // A horizontal lift over a pit, the player dropped onto it.
+    let mut l = flat(40, &["", "", "", "-------=", "", "", ""]);
+    for c in 5..20 {
+        l.cells[13 * l.width + c] = level::Cell::EMPTY;
+    }
+    let env = env(l);
+    let mut w = env.start_state(0).world;
+    let lift = *w.entities.iter().find(|e| e.kind.is_lift()).expect("lift");
+    w.body.x = lift.x + 16 * SUB;
+    w.body.y = lift.y - 40 * SUB;
+    w.body.on_ground = false;
+    let trace = hold(&env, &mut w, Buttons::NONE, 120);
+    assert!(trace.iter().all(|w| w.status == Status::Alive));
+    let xs: Vec<i32> = trace[20..].iter().map(|w| w.body.x / SUB).collect();
+    assert!(xs.iter().max() > xs.iter().min(), "moved with the lift");
+    assert!(trace[119].riding.is_some());
+}
+
+#[test]
+fn hidden_blocks_and_springs() {
+    // A hidden coin block right above the start: passable, revealed by a head bump.
+    let env = env(flat(40, &["", "", "--2", "", "", ""]));
+    let mut w = env.start_state(0).world;
+    w.body.x = 2 * TILE * SUB;
+    assert_eq!(env.layout().tile(&w, 2, 9), Some(level::Tile::HiddenCoin));
+    hold(
+        &env,
+        &mut w,
+        Buttons {
+            a: true,
+            ..Buttons::NONE
+        },
+        40,
+    );
+    assert_eq!(env.layout().tile(&w, 2, 9), Some(level::Tile::Used));
+    assert_eq!(w.coins, 1);
+    // A spring throws the player far higher than a jump.
+    let env = env_spring();
+    let mut w = env.start_state(0).world;
+    // Dropped onto the spring (rows 11-12 at column 5).
+    (w.body.x, w.body.y, w.body.on_ground) = (5 * TILE * SUB, 9 * TILE * SUB, false);
+    let trace = hold(
+        &env,
+        &mut w,
+        Buttons {
+            a: true,
+            ..Buttons::NONE
+        },
+        120,
+    );
+    let top = trace.iter().map(|w| env.y_pos(w)).max().expect("frames");
+    assert!(
+        top > GROUND_Y_POS + 120,
+        "spring launch reached y_pos {top}"
+    );
+}
+
+fn env_spring() -> Platformer {
+    env(flat(40, &["-----J", "-----j"]))
+}
+
+#[test]
+fn random_layouts_and_actions_never_panic() {
+    use rand::Rng as _;
+    let glyphs: Vec<char> = "----------XX#S?@o2!%|<>[](){}BbJjgGkKrRyYhlpP=I"
+        .chars()
+        .collect();
+    let mut rng = crate::seed::rng(11);
+    let mut played = 0;
+    for case in 0..300 {
+        let (w, h) = (rng.random_range(1..40), rng.random_range(2..20));
+        let mut rows: Vec<String> = (0..h - 1)
+            .map(|_| {
+                (0..w)
+                    .map(|_| glyphs[rng.random_range(0..glyphs.len())])
+                    .collect()
+            })
+            .collect();
+        rows.push("X".repeat(w));
+        let refs: Vec<&str> = rows.iter().map(String::as_str).collect();
+        let text = format!("{}\n{}\n", level::CANONICAL_HEADER, refs.join("\n"));
+        let Ok(l) = level::parse(&text, "fuzz", None) else {
+            continue;
+        };
+        let mut e = env(l);
+        e.reset(case);
+        for _ in 0..300 {
+            match e.step(rng.random_range(0..5)) {
+                Ok(s) if s.terminated || s.truncated => break,
+                Ok(_) => {}
+                Err(err) => panic!("case {case}: {err}"),
+            }
+        }
+        let s = e.state().expect("state").clone();
+        assert_eq!(
+            e.render_level(&s).height() as usize,
+            e.layout().level.height * 16
+        );
+        assert_eq!(e.view(&s).len(), 8 * 144);
+        played += 1;
+    }
+    assert!(played > 100, "only {played} layouts parsed");
+}
