@@ -422,6 +422,7 @@ impl Layout {
         if !landed {
             physics.leave_ground(&mut body);
         }
+        physics.gravity(&mut body, b.a);
         world.body = body;
         let target = body.x / SUB - SCROLL_X;
         world.camera = world.camera.max(target.min(self.max_camera()));

@@ -152,7 +152,7 @@ impl Physics {
         }
     }
 
-    /// Updates the velocities for one frame of input (before moving).
+    /// Updates the velocities for one frame of input (before moving; gravity comes after).
     pub fn control(&self, body: &mut Body, buttons: Buttons) {
         let dir = buttons.direction();
         let speed = body.vx.abs();
@@ -212,7 +212,14 @@ impl Physics {
                 body.vx = moving * (speed - self.release_decel).max(0);
             }
         }
-        let gravity = if body.jumping && body.vy < 0 && buttons.a {
+        body.a_before = buttons.a;
+    }
+
+    /// Gravity, applied after the frame's move (so a jump's first frame rises
+    /// at the full take-off speed). It pulls a standing body too, which is how
+    /// the ground is found again on the next frame.
+    pub fn gravity(&self, body: &mut Body, a_held: bool) {
+        let gravity = if body.jumping && body.vy < 0 && a_held {
             self.hold_gravity[usize::from(body.class)]
         } else {
             self.fall_gravity[usize::from(body.class)]
@@ -221,7 +228,6 @@ impl Physics {
         if body.vy > self.max_fall {
             body.vy = self.max_fall_reset;
         }
-        body.a_before = buttons.a;
     }
 
     /// Marks the body as having left the ground without jumping (walked off a ledge).
