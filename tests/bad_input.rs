@@ -49,7 +49,7 @@ fn missing_and_damaged_datasets_are_refused() {
     std::fs::write(&future, &bytes).expect("write");
     let e = sap_err(&["train", "--data", &future, "--out", &s.path("t")]);
     assert!(
-        e.contains(&future) && e.contains("format version 9, but this build reads version 1"),
+        e.contains(&future) && e.contains("format version 9, but this build reads version 2"),
         "{e}"
     );
 }
