@@ -14,7 +14,7 @@
 //! last four steps are stacked: shape `[4, 84, 84]`, oldest first, values in
 //! `[0, 1]`. After a reset the stack repeats the first frame. The agent-centred
 //! view ([`ContingentView`]) is the appendix's: eight 12x12 sub-regions around
-//! the agent in the newest 84x84 frame (3x3 blocks without the centre).
+//! the agent (3x3 blocks without the centre), each with the four stacked frames.
 //!
 //! **Reward**: each step pays the change of `x_pos`, so an episode's return is
 //! its distance (`x_pos` at the end minus at the start), SAP's terminal reward.
@@ -541,17 +541,43 @@ impl ContingentView for Platformer {
     fn view_shape(&self) -> ViewShape {
         ViewShape {
             regions: WINDOW.regions(),
-            region_dim: WINDOW.region_dim(1),
+            region_dim: REGION_DIM,
         }
     }
 
     fn write_view(&self, state: &PlatformerState, out: &mut [f32]) {
-        let now = self.snapshot(&state.world);
-        let prev = self.frame_snapshot(state, &now, 6);
-        let mut frame = Vec::with_capacity(OBS * OBS);
-        self.gray_frame(&state.world, prev, &now, &mut frame);
+        let obs = self.observe(state);
         let (cx, cy) = self.obs_position(&state.world);
-        WINDOW.write_hwc(&frame, OBS, OBS, 1, cy, cx, &[0.0], out);
+        cut_view(&obs.data, cx, cy, out);
+    }
+}
+
+/// Numbers in one sub-region of the view: the four stacked frames of a 12x12 square.
+pub const REGION_DIM: usize = STACK * 12 * 12;
+
+/// Cuts the agent-centred view centred at pixel `(cx, cy)` out of an
+/// observation (`[4, 84, 84]`): sub-region after sub-region, each `[4, 12, 12]`
+/// (channels first, as the scoring CNN reads it). Pixels outside the frame read 0.
+/// Planning re-cuts the frozen current observation at predicted positions with it.
+pub fn cut_view(obs: &[f32], cx: i32, cy: i32, out: &mut [f32]) {
+    let plane = OBS * OBS;
+    let per_channel = WINDOW.region_dim(1);
+    let mut crop = [0.0f32; 8 * 144];
+    for c in 0..STACK {
+        WINDOW.write_hwc(
+            &obs[c * plane..(c + 1) * plane],
+            OBS,
+            OBS,
+            1,
+            cy,
+            cx,
+            &[0.0],
+            &mut crop,
+        );
+        for (r, region) in crop.chunks(per_channel).enumerate() {
+            let at = r * REGION_DIM + c * per_channel;
+            out[at..at + per_channel].copy_from_slice(region);
+        }
     }
 }
 

@@ -315,15 +315,23 @@ fn observations_stack_four_frames_and_follow_the_theme() {
     let (o2, _) = c.reset(0);
     let (o1, _) = env(flat(60, &["-------g"])).reset(0);
     assert_ne!(o1.data, o2.data);
-    // The view is eight 12x12 crops.
+    // The view is eight 4x12x12 crops of the observation, around the agent.
     assert_eq!(
         e.view_shape(),
         ViewShape {
             regions: 8,
-            region_dim: 144
+            region_dim: 4 * 144
         }
     );
-    assert_eq!(e.view(&s).len(), 8 * 144);
+    let view = e.view(&s);
+    // Region 3 is left of the agent: its newest-frame pixel (11, 11) is the one
+    // just up-left of the centre block, at (cx - 7, cy - 7).
+    let at = |x: i32, y: i32| newest[(y as usize) * OBS + x as usize];
+    assert_eq!(view[3 * 576 + 3 * 144 + 11 * 12 + 11], at(cx - 7, cy + 5));
+    assert_eq!(
+        view[0],
+        obs.data[(cy as usize - 18) * OBS + cx as usize - 18]
+    );
 }
 
 fn shared_root() -> PathBuf {
@@ -519,7 +527,7 @@ fn random_layouts_and_actions_never_panic() {
             e.render_level(&s).height() as usize,
             e.layout().level.height * 16
         );
-        assert_eq!(e.view(&s).len(), 8 * 144);
+        assert_eq!(e.view(&s).len(), 8 * 576);
         played += 1;
     }
     assert!(played > 100, "only {played} layouts parsed");
