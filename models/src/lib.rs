@@ -2,7 +2,9 @@
 //! MPC planner, baselines, evaluation reports and checkpoints.
 
 pub mod checkpoint;
+pub mod cnn;
 pub mod eval;
+pub mod fast;
 pub mod gridworld;
 pub mod mlp;
 pub mod plan;

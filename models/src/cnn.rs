@@ -1,0 +1,449 @@
+//! The appendix's Mario networks in burn: the scoring CNN on one 4x12x12
+//! sub-region and the dynamics CNN on a 4x30x30 crop plus history vectors.
+//!
+//! Weights are drawn by us from a seed (PyTorch's default `U(-k, k)`,
+//! `k = 1/sqrt(fan_in)`) and exported as plain arrays ([`ScoreCnnParams`],
+//! [`DynamicsCnnParams`]), which is what checkpoints store and what the fast
+//! inference path ([`crate::fast`]) loads.
+
+use crate::mlp::LayerParams;
+use burn::module::Param;
+use burn::nn::conv::Conv2d;
+use burn::nn::{Linear, PaddingConfig2d};
+use burn::prelude::*;
+use burn::tensor::activation::relu;
+use rand::Rng as _;
+use sap_envs::seed::{self, Rng};
+use serde::{Deserialize, Serialize};
+
+/// One 3x3, stride-2, padding-1 convolution: `weight` is `[c_out, c_in, 3, 3]`, row-major.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConvParams {
+    pub c_in: usize,
+    pub c_out: usize,
+    pub weight: Vec<f32>,
+    pub bias: Vec<f32>,
+}
+
+/// Output side of a 3x3, stride-2, padding-1 convolution.
+pub fn conv_out(side: usize) -> usize {
+    (side + 2 - 3) / 2 + 1
+}
+
+fn uniform(rng: &mut Rng, n: usize, fan_in: usize) -> Vec<f32> {
+    let k = 1.0 / (fan_in as f32).sqrt();
+    (0..n).map(|_| rng.random_range(-k..k)).collect()
+}
+
+impl ConvParams {
+    fn init(rng: &mut Rng, c_in: usize, c_out: usize) -> Self {
+        let fan_in = c_in * 9;
+        ConvParams {
+            c_in,
+            c_out,
+            weight: uniform(rng, c_out * fan_in, fan_in),
+            bias: uniform(rng, c_out, fan_in),
+        }
+    }
+
+    fn module(&self, device: &Device) -> Conv2d {
+        let w = TensorData::new(self.weight.clone(), [self.c_out, self.c_in, 3, 3]);
+        let b = TensorData::new(self.bias.clone(), [self.c_out]);
+        Conv2d {
+            weight: Param::from_tensor(Tensor::from_data(w, device)),
+            bias: Some(Param::from_tensor(Tensor::from_data(b, device))),
+            stride: [2, 2],
+            kernel_size: [3, 3],
+            dilation: [1, 1],
+            groups: 1,
+            padding: PaddingConfig2d::Explicit(1, 1, 1, 1),
+        }
+    }
+
+    fn export(conv: &Conv2d) -> Result<Self, String> {
+        let [c_out, c_in, _, _] = conv.weight.val().dims();
+        Ok(ConvParams {
+            c_in,
+            c_out,
+            weight: to_vec(conv.weight.val())?,
+            bias: match &conv.bias {
+                Some(b) => to_vec(b.val())?,
+                None => vec![0.0; c_out],
+            },
+        })
+    }
+
+    fn check(&self, c_in: usize, what: &str) -> Result<(), String> {
+        if self.c_in != c_in
+            || self.weight.len() != self.c_out * c_in * 9
+            || self.bias.len() != self.c_out
+        {
+            return Err(format!("{what}: shape does not chain"));
+        }
+        finite(&self.weight, what)?;
+        finite(&self.bias, what)
+    }
+}
+
+fn finite(v: &[f32], what: &str) -> Result<(), String> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(format!("{what}: non-finite weight"))
+    }
+}
+
+fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, String> {
+    t.into_data()
+        .try_into_vec::<f32>()
+        .map_err(|e| format!("{e:?}"))
+}
+
+fn linear_init(rng: &mut Rng, d_input: usize, d_output: usize) -> LayerParams {
+    LayerParams {
+        d_input,
+        d_output,
+        weight: uniform(rng, d_input * d_output, d_input),
+        bias: uniform(rng, d_output, d_input),
+    }
+}
+
+fn linear_module(p: &LayerParams, device: &Device) -> Linear {
+    let w = TensorData::new(p.weight.clone(), [p.d_input, p.d_output]);
+    let b = TensorData::new(p.bias.clone(), [p.d_output]);
+    Linear {
+        weight: Param::from_tensor(Tensor::from_data(w, device)),
+        bias: Some(Param::from_tensor(Tensor::from_data(b, device))),
+    }
+}
+
+fn linear_export(l: &Linear) -> Result<LayerParams, String> {
+    let [d_input, d_output] = l.weight.val().dims();
+    Ok(LayerParams {
+        d_input,
+        d_output,
+        weight: to_vec(l.weight.val())?,
+        bias: match &l.bias {
+            Some(b) => to_vec(b.val())?,
+            None => vec![0.0; d_output],
+        },
+    })
+}
+
+fn check_linear(
+    p: &LayerParams,
+    d_input: usize,
+    d_output: usize,
+    what: &str,
+) -> Result<(), String> {
+    if p.d_input != d_input
+        || p.d_output != d_output
+        || p.weight.len() != d_input * d_output
+        || p.bias.len() != d_output
+    {
+        return Err(format!("{what}: expected {d_input} -> {d_output}"));
+    }
+    finite(&p.weight, what)?;
+    finite(&p.bias, what)
+}
+
+/// The scoring CNN's shape (appendix: 4x12x12 in, convs of 8 and 16 channels,
+/// FC 128, out 5 actions x 8 relative positions).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScoreCnnConfig {
+    pub in_channels: usize,
+    pub side: usize,
+    pub channels: [usize; 2],
+    pub hidden: usize,
+    pub actions: usize,
+    pub positions: usize,
+}
+
+impl Default for ScoreCnnConfig {
+    fn default() -> Self {
+        Self {
+            in_channels: 4,
+            side: 12,
+            channels: [8, 16],
+            hidden: 128,
+            actions: 5,
+            positions: 8,
+        }
+    }
+}
+
+impl ScoreCnnConfig {
+    pub fn input_len(&self) -> usize {
+        self.in_channels * self.side * self.side
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.actions * self.positions
+    }
+
+    fn flat(&self) -> usize {
+        let s = conv_out(conv_out(self.side));
+        self.channels[1] * s * s
+    }
+}
+
+/// The scoring CNN's weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScoreCnnParams {
+    pub config: ScoreCnnConfig,
+    pub c1: ConvParams,
+    pub c2: ConvParams,
+    pub fc: LayerParams,
+    pub out: LayerParams,
+}
+
+impl ScoreCnnParams {
+    pub fn init(config: &ScoreCnnConfig, seed: u64) -> Self {
+        let mut rng = seed::rng(seed);
+        let [a, b] = config.channels;
+        ScoreCnnParams {
+            c1: ConvParams::init(&mut rng, config.in_channels, a),
+            c2: ConvParams::init(&mut rng, a, b),
+            fc: linear_init(&mut rng, config.flat(), config.hidden),
+            out: linear_init(&mut rng, config.hidden, config.outputs()),
+            config: config.clone(),
+        }
+    }
+
+    /// Shapes chain and every weight is finite (for loaded checkpoints).
+    pub fn validate(&self) -> Result<(), String> {
+        let c = &self.config;
+        self.c1.check(c.in_channels, "c1")?;
+        self.c2.check(c.channels[0], "c2")?;
+        if self.c2.c_out != c.channels[1] || self.c1.c_out != c.channels[0] {
+            return Err("conv channels differ from the config".into());
+        }
+        check_linear(&self.fc, c.flat(), c.hidden, "fc")?;
+        check_linear(&self.out, c.hidden, c.outputs(), "out")
+    }
+}
+
+/// `[n, 4, 12, 12] -> [n, actions * positions]` (row `a * positions + l`).
+#[derive(Module, Debug)]
+pub struct ScoreCnn {
+    c1: Conv2d,
+    c2: Conv2d,
+    fc: Linear,
+    out: Linear,
+}
+
+impl ScoreCnn {
+    pub fn new(p: &ScoreCnnParams, device: &Device) -> Self {
+        ScoreCnn {
+            c1: p.c1.module(device),
+            c2: p.c2.module(device),
+            fc: linear_module(&p.fc, device),
+            out: linear_module(&p.out, device),
+        }
+    }
+
+    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+        let x = relu(self.c1.forward(x));
+        let x = relu(self.c2.forward(x));
+        let x: Tensor<2> = x.flatten(1, 3);
+        self.out.forward(relu(self.fc.forward(x)))
+    }
+
+    pub fn export(&self, config: &ScoreCnnConfig) -> Result<ScoreCnnParams, String> {
+        Ok(ScoreCnnParams {
+            config: config.clone(),
+            c1: ConvParams::export(&self.c1)?,
+            c2: ConvParams::export(&self.c2)?,
+            fc: linear_export(&self.fc)?,
+            out: linear_export(&self.out)?,
+        })
+    }
+}
+
+/// The dynamics CNN's shape (appendix: a 4x30x30 crop through four convs of
+/// 8, 16, 32, 64 channels and a global max pool; the current and 3 previous
+/// actions one-hot, the 3 last position shifts and the planning step one-hot,
+/// each through a 64-unit encoder; FC 128; a position-shift head and a done head).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicsCnnConfig {
+    pub in_channels: usize,
+    pub side: usize,
+    pub channels: [usize; 4],
+    pub encoder: usize,
+    pub hidden: usize,
+    pub actions: usize,
+    /// Previous actions and position shifts fed back.
+    pub history: usize,
+    /// Planning steps (the one-hot's length).
+    pub horizon: usize,
+}
+
+impl Default for DynamicsCnnConfig {
+    fn default() -> Self {
+        Self {
+            in_channels: 4,
+            side: 30,
+            channels: [8, 16, 32, 64],
+            encoder: 64,
+            hidden: 128,
+            actions: 5,
+            history: 3,
+            horizon: 10,
+        }
+    }
+}
+
+impl DynamicsCnnConfig {
+    pub fn crop_len(&self) -> usize {
+        self.in_channels * self.side * self.side
+    }
+
+    /// One-hot of the current and previous actions.
+    pub fn actions_len(&self) -> usize {
+        (self.history + 1) * self.actions
+    }
+
+    /// The previous position shifts, `(dx, dy)` each.
+    pub fn shifts_len(&self) -> usize {
+        2 * self.history
+    }
+}
+
+/// The dynamics CNN's weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DynamicsCnnParams {
+    pub config: DynamicsCnnConfig,
+    pub convs: Vec<ConvParams>,
+    pub enc_actions: LayerParams,
+    pub enc_shifts: LayerParams,
+    pub enc_step: LayerParams,
+    pub fc: LayerParams,
+    /// `(dx, dy)` of the next position.
+    pub shift: LayerParams,
+    /// Logit of the episode ending with this step.
+    pub done: LayerParams,
+}
+
+impl DynamicsCnnParams {
+    pub fn init(config: &DynamicsCnnConfig, seed: u64) -> Self {
+        let mut rng = seed::rng(seed);
+        let mut c_in = config.in_channels;
+        let convs = config
+            .channels
+            .iter()
+            .map(|&c| {
+                let p = ConvParams::init(&mut rng, c_in, c);
+                c_in = c;
+                p
+            })
+            .collect();
+        let e = config.encoder;
+        DynamicsCnnParams {
+            convs,
+            enc_actions: linear_init(&mut rng, config.actions_len(), e),
+            enc_shifts: linear_init(&mut rng, config.shifts_len(), e),
+            enc_step: linear_init(&mut rng, config.horizon, e),
+            fc: linear_init(&mut rng, config.channels[3] + 3 * e, config.hidden),
+            shift: linear_init(&mut rng, config.hidden, 2),
+            done: linear_init(&mut rng, config.hidden, 1),
+            config: config.clone(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let c = &self.config;
+        if self.convs.len() != 4 {
+            return Err("expected four convolutions".into());
+        }
+        let mut c_in = c.in_channels;
+        for (i, (p, &want)) in self.convs.iter().zip(&c.channels).enumerate() {
+            p.check(c_in, &format!("conv {i}"))?;
+            if p.c_out != want {
+                return Err(format!("conv {i}: channels differ from the config"));
+            }
+            c_in = want;
+        }
+        let e = c.encoder;
+        check_linear(&self.enc_actions, c.actions_len(), e, "enc_actions")?;
+        check_linear(&self.enc_shifts, c.shifts_len(), e, "enc_shifts")?;
+        check_linear(&self.enc_step, c.horizon, e, "enc_step")?;
+        check_linear(&self.fc, c.channels[3] + 3 * e, c.hidden, "fc")?;
+        check_linear(&self.shift, c.hidden, 2, "shift")?;
+        check_linear(&self.done, c.hidden, 1, "done")
+    }
+}
+
+#[derive(Module, Debug)]
+pub struct DynamicsCnn {
+    convs: Vec<Conv2d>,
+    enc_actions: Linear,
+    enc_shifts: Linear,
+    enc_step: Linear,
+    fc: Linear,
+    shift: Linear,
+    done: Linear,
+}
+
+impl DynamicsCnn {
+    pub fn new(p: &DynamicsCnnParams, device: &Device) -> Self {
+        DynamicsCnn {
+            convs: p.convs.iter().map(|c| c.module(device)).collect(),
+            enc_actions: linear_module(&p.enc_actions, device),
+            enc_shifts: linear_module(&p.enc_shifts, device),
+            enc_step: linear_module(&p.enc_step, device),
+            fc: linear_module(&p.fc, device),
+            shift: linear_module(&p.shift, device),
+            done: linear_module(&p.done, device),
+        }
+    }
+
+    /// The conv trunk: `[n, 4, 30, 30] -> [n, 64]` (global max pool).
+    pub fn trunk(&self, crops: Tensor<4>) -> Tensor<2> {
+        let mut x = crops;
+        for c in &self.convs {
+            x = relu(c.forward(x));
+        }
+        let x: Tensor<3> = x.flatten(2, 3);
+        x.max_dim(2).flatten(1, 2)
+    }
+
+    /// `(shift [n, 2], done logit [n, 1])`.
+    pub fn forward(
+        &self,
+        crops: Tensor<4>,
+        actions: Tensor<2>,
+        shifts: Tensor<2>,
+        step: Tensor<2>,
+    ) -> (Tensor<2>, Tensor<2>) {
+        let h = Tensor::cat(
+            vec![
+                self.trunk(crops),
+                relu(self.enc_actions.forward(actions)),
+                relu(self.enc_shifts.forward(shifts)),
+                relu(self.enc_step.forward(step)),
+            ],
+            1,
+        );
+        let h = relu(self.fc.forward(h));
+        (self.shift.forward(h.clone()), self.done.forward(h))
+    }
+
+    pub fn export(&self, config: &DynamicsCnnConfig) -> Result<DynamicsCnnParams, String> {
+        Ok(DynamicsCnnParams {
+            config: config.clone(),
+            convs: self
+                .convs
+                .iter()
+                .map(ConvParams::export)
+                .collect::<Result<_, _>>()?,
+            enc_actions: linear_export(&self.enc_actions)?,
+            enc_shifts: linear_export(&self.enc_shifts)?,
+            enc_step: linear_export(&self.enc_step)?,
+            fc: linear_export(&self.fc)?,
+            shift: linear_export(&self.shift)?,
+            done: linear_export(&self.done)?,
+        })
+    }
+}

@@ -1,0 +1,386 @@
+//! Inference of the Mario networks without a tensor library: im2col and one
+//! GEMM per layer (ndarray's `general_mat_mul`, i.e. matrixmultiply), into
+//! buffers that are reused call after call.
+//!
+//! burn trains and stores the weights; planning calls these small networks
+//! thousands of times per decision on a few hundred inputs each, where a
+//! tensor library's per-operation overhead dominates the arithmetic. Loaded
+//! from the same [`ScoreCnnParams`]/[`DynamicsCnnParams`], the results equal
+//! burn's forward pass to rounding (tests below).
+
+use crate::cnn::{ConvParams, DynamicsCnnParams, ScoreCnnParams, conv_out};
+use crate::mlp::LayerParams;
+use ndarray::linalg::general_mat_mul;
+use ndarray::{ArrayView2, ArrayViewMut2};
+
+/// A 3x3, stride-2, padding-1 convolution with weights as `[c_in * 9, c_out]`.
+#[derive(Debug, Clone)]
+struct Conv {
+    c_in: usize,
+    c_out: usize,
+    w: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl Conv {
+    fn new(p: &ConvParams) -> Self {
+        let k = p.c_in * 9;
+        let mut w = vec![0.0; k * p.c_out];
+        for o in 0..p.c_out {
+            for i in 0..k {
+                w[i * p.c_out + o] = p.weight[o * k + i];
+            }
+        }
+        Conv {
+            c_in: p.c_in,
+            c_out: p.c_out,
+            w,
+            bias: p.bias.clone(),
+        }
+    }
+
+    /// `n` images of `side x side`, channels first (`chw`) or last, to `n`
+    /// channels-last outputs of `conv_out(side)` squared, with ReLU.
+    fn forward(
+        &self,
+        input: &[f32],
+        n: usize,
+        side: usize,
+        chw: bool,
+        cols: &mut Vec<f32>,
+        out: &mut Vec<f32>,
+    ) {
+        let (c_in, so) = (self.c_in, conv_out(side));
+        let k = c_in * 9;
+        let rows = n * so * so;
+        cols.clear();
+        cols.resize(rows * k, 0.0);
+        let plane = side * side;
+        for img in 0..n {
+            let base = img * plane * c_in;
+            for i in 0..so {
+                for j in 0..so {
+                    let row = &mut cols[((img * so + i) * so + j) * k..][..k];
+                    for ky in 0..3 {
+                        let y = (2 * i + ky) as isize - 1;
+                        if y < 0 || y >= side as isize {
+                            continue;
+                        }
+                        for kx in 0..3 {
+                            let x = (2 * j + kx) as isize - 1;
+                            if x < 0 || x >= side as isize {
+                                continue;
+                            }
+                            let (y, x) = (y as usize, x as usize);
+                            for c in 0..c_in {
+                                row[c * 9 + ky * 3 + kx] = if chw {
+                                    input[base + c * plane + y * side + x]
+                                } else {
+                                    input[base + (y * side + x) * c_in + c]
+                                };
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        matmul_bias_relu(cols, rows, k, &self.w, self.c_out, &self.bias, true, out);
+    }
+}
+
+/// `out = relu?(a [m, k] * b [k, n] + bias)`.
+#[allow(clippy::too_many_arguments)]
+fn matmul_bias_relu(
+    a: &[f32],
+    m: usize,
+    k: usize,
+    b: &[f32],
+    n: usize,
+    bias: &[f32],
+    relu: bool,
+    out: &mut Vec<f32>,
+) {
+    out.clear();
+    out.resize(m * n, 0.0);
+    for row in out.chunks_mut(n) {
+        row.copy_from_slice(bias);
+    }
+    if m == 0 {
+        return;
+    }
+    let (Ok(a), Ok(b), Ok(mut c)) = (
+        ArrayView2::from_shape((m, k), &a[..m * k]),
+        ArrayView2::from_shape((k, n), &b[..k * n]),
+        ArrayViewMut2::from_shape((m, n), &mut out[..]),
+    ) else {
+        return;
+    };
+    general_mat_mul(1.0, &a, &b, 1.0, &mut c);
+    if relu {
+        for v in out.iter_mut() {
+            *v = v.max(0.0);
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Dense {
+    d_in: usize,
+    d_out: usize,
+    w: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl Dense {
+    fn new(p: &LayerParams) -> Self {
+        Dense {
+            d_in: p.d_input,
+            d_out: p.d_output,
+            w: p.weight.clone(),
+            bias: p.bias.clone(),
+        }
+    }
+
+    /// Reorders the input rows from channels-first flattening (`c, y, x`) to
+    /// channels-last (`y, x, c`), as the convs here leave their outputs.
+    fn from_chw(p: &LayerParams, channels: usize, side: usize) -> Self {
+        let mut d = Self::new(p);
+        let plane = side * side;
+        for c in 0..channels {
+            for s in 0..plane {
+                let (from, to) = (c * plane + s, s * channels + c);
+                d.w[to * d.d_out..(to + 1) * d.d_out]
+                    .copy_from_slice(&p.weight[from * d.d_out..(from + 1) * d.d_out]);
+            }
+        }
+        d
+    }
+
+    fn forward(&self, x: &[f32], n: usize, relu: bool, out: &mut Vec<f32>) {
+        matmul_bias_relu(x, n, self.d_in, &self.w, self.d_out, &self.bias, relu, out);
+    }
+}
+
+/// The scoring CNN for inference.
+#[derive(Debug, Clone)]
+pub struct FastScorer {
+    c1: Conv,
+    c2: Conv,
+    fc: Dense,
+    out: Dense,
+    side: usize,
+    buf: [Vec<f32>; 3],
+}
+
+impl FastScorer {
+    pub fn new(p: &ScoreCnnParams) -> Self {
+        let s2 = conv_out(conv_out(p.config.side));
+        FastScorer {
+            c1: Conv::new(&p.c1),
+            c2: Conv::new(&p.c2),
+            fc: Dense::from_chw(&p.fc, p.c2.c_out, s2),
+            out: Dense::new(&p.out),
+            side: p.config.side,
+            buf: Default::default(),
+        }
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.out.d_out
+    }
+
+    /// `n` sub-regions `[4, 12, 12]` (channels first) to `n x outputs` scores in `out`.
+    pub fn forward(&mut self, x: &[f32], n: usize, out: &mut Vec<f32>) {
+        let [cols, a, b] = &mut self.buf;
+        self.c1.forward(x, n, self.side, true, cols, a);
+        self.c2.forward(a, n, conv_out(self.side), false, cols, b);
+        self.fc.forward(b, n, true, a);
+        self.out.forward(a, n, false, out);
+    }
+}
+
+/// The dynamics CNN for inference, split so that the conv trunk (which
+/// depends only on the crop) can be computed once per distinct position.
+#[derive(Debug, Clone)]
+pub struct FastDynamics {
+    convs: Vec<Conv>,
+    enc_actions: Dense,
+    enc_shifts: Dense,
+    enc_step: Dense,
+    fc: Dense,
+    shift: Dense,
+    done: Dense,
+    side: usize,
+    buf: [Vec<f32>; 4],
+}
+
+impl FastDynamics {
+    pub fn new(p: &DynamicsCnnParams) -> Self {
+        FastDynamics {
+            convs: p.convs.iter().map(Conv::new).collect(),
+            enc_actions: Dense::new(&p.enc_actions),
+            enc_shifts: Dense::new(&p.enc_shifts),
+            enc_step: Dense::new(&p.enc_step),
+            fc: Dense::new(&p.fc),
+            shift: Dense::new(&p.shift),
+            done: Dense::new(&p.done),
+            side: p.config.side,
+            buf: Default::default(),
+        }
+    }
+
+    pub fn trunk_len(&self) -> usize {
+        self.convs.last().map_or(0, |c| c.c_out)
+    }
+
+    /// `n` crops `[4, 30, 30]` (channels first) to `n x 64` pooled features.
+    pub fn trunk(&mut self, crops: &[f32], n: usize, out: &mut Vec<f32>) {
+        let c = self.trunk_len();
+        let [cols, a, b, _] = &mut self.buf;
+        let (mut cur, mut next) = (std::mem::take(a), std::mem::take(b));
+        let mut side = self.side;
+        for (i, conv) in self.convs.iter().enumerate() {
+            if i == 0 {
+                conv.forward(crops, n, side, true, cols, &mut cur);
+            } else {
+                conv.forward(&cur, n, side, false, cols, &mut next);
+                std::mem::swap(&mut cur, &mut next);
+            }
+            side = conv_out(side);
+        }
+        // Global max pool over the final `side x side` positions.
+        out.clear();
+        out.resize(n * c, f32::NEG_INFINITY);
+        for img in 0..n {
+            let o = &mut out[img * c..(img + 1) * c];
+            for s in 0..side * side {
+                let v = &cur[(img * side * side + s) * c..][..c];
+                for (o, &v) in o.iter_mut().zip(v) {
+                    *o = o.max(v);
+                }
+            }
+        }
+        (*a, *b) = (cur, next);
+    }
+
+    /// The heads on `n` pooled features and history vectors: writes
+    /// `n x 2` shifts and `n` done logits.
+    pub fn heads(
+        &mut self,
+        trunk: &[f32],
+        actions: &[f32],
+        shifts: &[f32],
+        step: &[f32],
+        n: usize,
+        shift_out: &mut Vec<f32>,
+        done_out: &mut Vec<f32>,
+    ) {
+        let t = self.trunk_len();
+        let [h, e, f, _] = &mut self.buf;
+        let enc = self.enc_actions.d_out;
+        let width = t + 3 * enc;
+        h.clear();
+        h.resize(n * width, 0.0);
+        for i in 0..n {
+            h[i * width..i * width + t].copy_from_slice(&trunk[i * t..(i + 1) * t]);
+        }
+        for (k, (dense, x)) in [
+            (&self.enc_actions, actions),
+            (&self.enc_shifts, shifts),
+            (&self.enc_step, step),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            dense.forward(x, n, true, e);
+            let at = t + k * enc;
+            for i in 0..n {
+                h[i * width + at..i * width + at + enc].copy_from_slice(&e[i * enc..(i + 1) * enc]);
+            }
+        }
+        self.fc.forward(h, n, true, f);
+        self.shift.forward(f, n, false, shift_out);
+        self.done.forward(f, n, false, done_out);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cnn::{DynamicsCnn, DynamicsCnnConfig, ScoreCnn, ScoreCnnConfig};
+    use burn::prelude::*;
+    use rand::Rng as _;
+
+    fn random(n: usize, seed: u64) -> Vec<f32> {
+        let mut rng = sap_envs::seed::rng(seed);
+        (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+    }
+
+    fn close(a: &[f32], b: &[f32]) {
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-3);
+        for (i, (x, y)) in a.iter().zip(b).enumerate() {
+            assert!((x - y).abs() <= 1e-4 * scale, "#{i}: fast {x} vs burn {y}");
+        }
+    }
+
+    fn tensor4(v: &[f32], shape: [usize; 4], d: &Device) -> Tensor<4> {
+        Tensor::from_data(TensorData::new(v.to_vec(), shape), d)
+    }
+
+    fn tensor2(v: &[f32], shape: [usize; 2], d: &Device) -> Tensor<2> {
+        Tensor::from_data(TensorData::new(v.to_vec(), shape), d)
+    }
+
+    fn data(t: Tensor<2>) -> Vec<f32> {
+        t.into_data().try_into_vec::<f32>().expect("f32")
+    }
+
+    #[test]
+    fn fast_scorer_equals_burn() {
+        let d = Device::flex();
+        let config = ScoreCnnConfig::default();
+        let p = ScoreCnnParams::init(&config, 3);
+        p.validate().expect("valid");
+        let n = 37;
+        let x = random(n * config.input_len(), 4);
+        let burn = data(ScoreCnn::new(&p, &d).forward(tensor4(&x, [n, 4, 12, 12], &d)));
+        let mut fast = FastScorer::new(&p);
+        let mut out = vec![];
+        fast.forward(&x, n, &mut out);
+        close(&out, &burn);
+        // Exported weights round-trip.
+        assert_eq!(ScoreCnn::new(&p, &d).export(&config).expect("export"), p);
+    }
+
+    #[test]
+    fn fast_dynamics_equals_burn() {
+        let d = Device::flex();
+        let c = DynamicsCnnConfig::default();
+        let p = DynamicsCnnParams::init(&c, 5);
+        p.validate().expect("valid");
+        let n = 9;
+        let crops = random(n * c.crop_len(), 6);
+        let acts = random(n * c.actions_len(), 7);
+        let shifts = random(n * c.shifts_len(), 8);
+        let step = random(n * c.horizon, 9);
+        let net = DynamicsCnn::new(&p, &d);
+        let (s, done) = net.forward(
+            tensor4(&crops, [n, 4, 30, 30], &d),
+            tensor2(&acts, [n, c.actions_len()], &d),
+            tensor2(&shifts, [n, c.shifts_len()], &d),
+            tensor2(&step, [n, c.horizon], &d),
+        );
+        let mut fast = FastDynamics::new(&p);
+        let (mut trunk, mut fs, mut fd) = (vec![], vec![], vec![]);
+        fast.trunk(&crops, n, &mut trunk);
+        close(
+            &trunk,
+            &data(net.trunk(tensor4(&crops, [n, 4, 30, 30], &d))),
+        );
+        fast.heads(&trunk, &acts, &shifts, &step, n, &mut fs, &mut fd);
+        close(&fs, &data(s));
+        close(&fd, &data(done));
+        assert_eq!(net.export(&c).expect("export"), p);
+    }
+}
