@@ -199,6 +199,15 @@ impl FastScorer {
     }
 }
 
+/// The dynamics network's inputs besides the crop, `n` rows each: the
+/// actions one-hot, the previous position shifts, the planning step one-hot.
+#[derive(Debug, Clone, Copy)]
+pub struct DynamicsInputs<'a> {
+    pub actions: &'a [f32],
+    pub shifts: &'a [f32],
+    pub step: &'a [f32],
+}
+
 /// The dynamics CNN for inference, split so that the conv trunk (which
 /// depends only on the crop) can be computed once per distinct position.
 #[derive(Debug, Clone)]
@@ -268,9 +277,7 @@ impl FastDynamics {
     pub fn heads(
         &mut self,
         trunk: &[f32],
-        actions: &[f32],
-        shifts: &[f32],
-        step: &[f32],
+        inputs: &DynamicsInputs,
         n: usize,
         shift_out: &mut Vec<f32>,
         done_out: &mut Vec<f32>,
@@ -285,9 +292,9 @@ impl FastDynamics {
             h[i * width..i * width + t].copy_from_slice(&trunk[i * t..(i + 1) * t]);
         }
         for (k, (dense, x)) in [
-            (&self.enc_actions, actions),
-            (&self.enc_shifts, shifts),
-            (&self.enc_step, step),
+            (&self.enc_actions, inputs.actions),
+            (&self.enc_shifts, inputs.shifts),
+            (&self.enc_step, inputs.step),
         ]
         .into_iter()
         .enumerate()
@@ -378,7 +385,12 @@ mod tests {
             &trunk,
             &data(net.trunk(tensor4(&crops, [n, 4, 30, 30], &d))),
         );
-        fast.heads(&trunk, &acts, &shifts, &step, n, &mut fs, &mut fd);
+        let inputs = DynamicsInputs {
+            actions: &acts,
+            shifts: &shifts,
+            step: &step,
+        };
+        fast.heads(&trunk, &inputs, n, &mut fs, &mut fd);
         close(&fs, &data(s));
         close(&fd, &data(done));
         assert_eq!(net.export(&c).expect("export"), p);
