@@ -13,6 +13,9 @@ use crate::mlp::LayerParams;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
 
+/// Inputs per batch through the layers: small enough that im2col buffers stay in cache.
+const CHUNK: usize = 64;
+
 /// A 3x3, stride-2, padding-1 convolution with weights as `[c_in * 9, c_out]`.
 #[derive(Debug, Clone)]
 struct Conv {
@@ -169,7 +172,7 @@ pub struct FastScorer {
     fc: Dense,
     out: Dense,
     side: usize,
-    buf: [Vec<f32>; 3],
+    buf: [Vec<f32>; 4],
 }
 
 impl FastScorer {
@@ -191,11 +194,21 @@ impl FastScorer {
 
     /// `n` sub-regions `[4, 12, 12]` (channels first) to `n x outputs` scores in `out`.
     pub fn forward(&mut self, x: &[f32], n: usize, out: &mut Vec<f32>) {
-        let [cols, a, b] = &mut self.buf;
-        self.c1.forward(x, n, self.side, true, cols, a);
-        self.c2.forward(a, n, conv_out(self.side), false, cols, b);
-        self.fc.forward(b, n, true, a);
-        self.out.forward(a, n, false, out);
+        let len = self.c1.c_in * self.side * self.side;
+        let w = self.outputs();
+        out.clear();
+        out.reserve(n * w);
+        let [cols, a, b, o] = &mut self.buf;
+        // In chunks, so each layer's buffers stay in cache.
+        for start in (0..n).step_by(CHUNK) {
+            let m = CHUNK.min(n - start);
+            let x = &x[start * len..(start + m) * len];
+            self.c1.forward(x, m, self.side, true, cols, a);
+            self.c2.forward(a, m, conv_out(self.side), false, cols, b);
+            self.fc.forward(b, m, true, a);
+            self.out.forward(a, m, false, o);
+            out.extend_from_slice(o);
+        }
     }
 }
 
@@ -245,27 +258,32 @@ impl FastDynamics {
     /// `n` crops `[4, 30, 30]` (channels first) to `n x 64` pooled features.
     pub fn trunk(&mut self, crops: &[f32], n: usize, out: &mut Vec<f32>) {
         let c = self.trunk_len();
+        let len = self.convs.first().map_or(0, |c| c.c_in) * self.side * self.side;
         let [cols, a, b, _] = &mut self.buf;
         let (mut cur, mut next) = (std::mem::take(a), std::mem::take(b));
-        let mut side = self.side;
-        for (i, conv) in self.convs.iter().enumerate() {
-            if i == 0 {
-                conv.forward(crops, n, side, true, cols, &mut cur);
-            } else {
-                conv.forward(&cur, n, side, false, cols, &mut next);
-                std::mem::swap(&mut cur, &mut next);
-            }
-            side = conv_out(side);
-        }
-        // Global max pool over the final `side x side` positions.
         out.clear();
         out.resize(n * c, f32::NEG_INFINITY);
-        for img in 0..n {
-            let o = &mut out[img * c..(img + 1) * c];
-            for s in 0..side * side {
-                let v = &cur[(img * side * side + s) * c..][..c];
-                for (o, &v) in o.iter_mut().zip(v) {
-                    *o = o.max(v);
+        for start in (0..n).step_by(CHUNK) {
+            let m = CHUNK.min(n - start);
+            let mut side = self.side;
+            for (i, conv) in self.convs.iter().enumerate() {
+                if i == 0 {
+                    let x = &crops[start * len..(start + m) * len];
+                    conv.forward(x, m, side, true, cols, &mut cur);
+                } else {
+                    conv.forward(&cur, m, side, false, cols, &mut next);
+                    std::mem::swap(&mut cur, &mut next);
+                }
+                side = conv_out(side);
+            }
+            // Global max pool over the final `side x side` positions.
+            for img in 0..m {
+                let o = &mut out[(start + img) * c..(start + img + 1) * c];
+                for s in 0..side * side {
+                    let v = &cur[(img * side * side + s) * c..][..c];
+                    for (o, &v) in o.iter_mut().zip(v) {
+                        *o = o.max(v);
+                    }
                 }
             }
         }

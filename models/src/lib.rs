@@ -5,6 +5,7 @@ pub mod checkpoint;
 pub mod cnn;
 pub mod eval;
 pub mod fast;
+pub mod frozen;
 pub mod gridworld;
 pub mod mlp;
 pub mod plan;

@@ -10,8 +10,10 @@ use sap_datasets::{BiasedRandomWalk, ExploreConfig, collect};
 use sap_envs::gridworld::LayoutId;
 use sap_envs::platformer::{Platformer, PlatformerConfig};
 use sap_envs::{Env, seed};
+use sap_models::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
+use sap_models::frozen::{FrozenDynamics, FrozenScorer, Imagined, greedy_actions, reference};
 use sap_models::gridworld::{GridworldExperiment, Models};
-use sap_models::plan::{EnvDynamics, plan};
+use sap_models::plan::{EnvDynamics, PlannerConfig, plan};
 use sap_models::scorer::ViewScorer;
 use sap_models::train::{TrainConfig, ViewDataset, train_scorer};
 use serde_json::{Map, Value, json};
@@ -74,6 +76,75 @@ fn env_steps_per_s<E: Env>(
     steps as f64 / secs
 }
 
+/// The Mario networks' planning figures on a real frame of the shipped level,
+/// with seeded random weights (the speed does not depend on the values):
+/// one MPC decision in the appendix's configuration (128 sequences, horizon
+/// 10) on the fast path and on the straightforward burn path, and one
+/// greedy-action map of the whole 84x84 frame.
+fn mario_planning(
+    env: &mut Platformer,
+    figures: &mut Map<String, Value>,
+    repeats: usize,
+) -> Result<()> {
+    let scorer_params = ScoreCnnParams::init(&ScoreCnnConfig::default(), 1);
+    let dynamics_params = DynamicsCnnParams::init(&DynamicsCnnConfig::default(), 2);
+    let (mut obs, _) = env.reset(0);
+    for _ in 0..30 {
+        match env.step(1) {
+            Ok(s) if !s.terminated && !s.truncated => obs = s.observation,
+            _ => break,
+        }
+    }
+    let state = env.state().cloned().context("reset gives a state")?;
+    let (cx, cy) = env.obs_position(&state.world);
+    let start = Imagined::new(cx as f32, cy as f32, [1; 3], [[0.0; 2]; 3]);
+    let planner = PlannerConfig {
+        horizon: 10,
+        samples: 128,
+        discount: 0.95,
+    };
+    let mut rng = seed::rng(0);
+    let mut scorer = FrozenScorer::new(&scorer_params);
+    let mut dynamics = FrozenDynamics::new(&dynamics_params);
+    let decisions = 10;
+    let secs = median_seconds(repeats, || {
+        for _ in 0..decisions {
+            scorer.set_frame(&obs.data);
+            dynamics.set_frame(&obs.data);
+            std::hint::black_box(plan(
+                &planner,
+                5,
+                &mut scorer,
+                &mut dynamics,
+                &start,
+                &mut rng,
+            ));
+        }
+    });
+    let fast_ms = secs * 1e3 / decisions as f64;
+    figures.insert("mpc_decision_ms".into(), json!(fast_ms));
+    let mut burn_scorer = reference::BurnScorer::new(&scorer_params, &obs.data);
+    let mut burn_dynamics = reference::BurnDynamics::new(&dynamics_params, &obs.data);
+    let secs = median_seconds(repeats.min(3), || {
+        std::hint::black_box(plan(
+            &planner,
+            5,
+            &mut burn_scorer,
+            &mut burn_dynamics,
+            &start,
+            &mut rng,
+        ));
+    });
+    figures.insert("mpc_decision_burn_ms".into(), json!(secs * 1e3));
+    figures.insert("mpc_decision_speedup".into(), json!(secs * 1e3 / fast_ms));
+    let secs = median_seconds(repeats, || {
+        scorer.set_frame(&obs.data);
+        std::hint::black_box(greedy_actions(&scorer.score_map(5), 5));
+    });
+    figures.insert("greedy_map_ms".into(), json!(secs * 1e3));
+    Ok(())
+}
+
 /// Runs the gridworld figures with the shipped SAP weights and writes `out/bench.json`.
 pub fn run(out: &Path, models: &Models, repeats: usize) -> Result<Value> {
     let exp = GridworldExperiment::default();
@@ -100,6 +171,8 @@ pub fn run(out: &Path, models: &Models, repeats: usize) -> Result<Value> {
         "platformer_obs_steps_per_s".into(),
         json!(env_steps_per_s(&mut platformer, 20_000, true, repeats)),
     );
+
+    mario_planning(&mut platformer, &mut figures, repeats)?;
 
     // One SAP decision: exhaustive 4^4 sequences through the world itself.
     let net = models

@@ -160,6 +160,17 @@ pub struct PlatformerState {
     pub trail: Vec<Snapshot>,
 }
 
+/// Gray levels as observation values: `g / 255`, looked up.
+static UNIT: [f32; 256] = {
+    let mut t = [0.0; 256];
+    let mut g = 0;
+    while g < 256 {
+        t[g] = g as f32 / 255.0;
+        g += 1;
+    }
+    t
+};
+
 /// What one observation frame shows: two snapshots and the tile changes they see.
 type FrameKey = (Snapshot, Snapshot, Vec<(u32, crate::level::Tile)>);
 
@@ -167,8 +178,8 @@ type FrameKey = (Snapshot, Snapshot, Vec<(u32, crate::level::Tile)>);
 /// through an episode draws each frame once.
 #[derive(Debug, Default)]
 struct FrameCache {
-    /// Gray levels of each remembered frame.
-    entries: Vec<(FrameKey, Vec<u8>)>,
+    /// Each remembered frame, as observation values.
+    entries: Vec<(FrameKey, Vec<f32>)>,
     next: usize,
 }
 
@@ -306,16 +317,13 @@ impl Platformer {
     fn gray_frame(&self, world: &World, a: &Snapshot, b: &Snapshot, out: &mut Vec<f32>) {
         let n = (a.changes.max(b.changes) as usize).min(world.changes.len());
         let changes = &world.changes[..n];
-        let to_unit = |levels: &[u8], out: &mut Vec<f32>| {
-            out.extend(levels.iter().map(|&g| f32::from(g) / 255.0));
-        };
         if let Ok(cache) = self.cache.lock()
             && let Some((_, f)) = cache
                 .entries
                 .iter()
                 .find(|(k, _)| k.0 == *a && k.1 == *b && k.2 == changes)
         {
-            to_unit(f, out);
+            out.extend_from_slice(f);
             return;
         }
         let mut ia = vec![0u8; OBS * OBS];
@@ -324,14 +332,17 @@ impl Platformer {
             let s = Sampler::screen(&self.layout, snap.camera, OBS, OBS);
             render::draw(&self.layout, changes, snap, &s, buf);
         }
-        for (x, &y) in ia.iter_mut().zip(&ib) {
-            *x = self.gray[usize::from(*x)].max(self.gray[usize::from(y)]);
-        }
-        to_unit(&ia, out);
+        let start = out.len();
+        out.extend(ia.iter().zip(&ib).map(|(&x, &y)| {
+            UNIT[usize::from(self.gray[usize::from(x)].max(self.gray[usize::from(y)]))]
+        }));
         if let Ok(mut cache) = self.cache.lock() {
             let slot = cache.next;
             cache.next = (slot + 1) % CACHE_SLOTS;
-            let entry = ((a.clone(), b.clone(), changes.to_vec()), ia);
+            let entry = (
+                (a.clone(), b.clone(), changes.to_vec()),
+                out[start..].to_vec(),
+            );
             if cache.entries.len() < CACHE_SLOTS {
                 cache.entries.push(entry);
             } else {
@@ -558,25 +569,53 @@ pub const REGION_DIM: usize = STACK * 12 * 12;
 /// Cuts the agent-centred view centred at pixel `(cx, cy)` out of an
 /// observation (`[4, 84, 84]`): sub-region after sub-region, each `[4, 12, 12]`
 /// (channels first, as the scoring CNN reads it). Pixels outside the frame read 0.
-/// Planning re-cuts the frozen current observation at predicted positions with it.
 pub fn cut_view(obs: &[f32], cx: i32, cy: i32, out: &mut [f32]) {
-    let plane = OBS * OBS;
-    let per_channel = WINDOW.region_dim(1);
-    let mut crop = [0.0f32; 8 * 144];
-    for c in 0..STACK {
-        WINDOW.write_hwc(
-            &obs[c * plane..(c + 1) * plane],
-            OBS,
-            OBS,
-            1,
-            cy,
-            cx,
-            &[0.0],
-            &mut crop,
+    for (r, (x0, y0)) in region_corners(cx, cy).into_iter().enumerate() {
+        crop(
+            obs,
+            x0,
+            y0,
+            WINDOW.block,
+            &mut out[r * REGION_DIM..(r + 1) * REGION_DIM],
         );
-        for (r, region) in crop.chunks(per_channel).enumerate() {
-            let at = r * REGION_DIM + c * per_channel;
-            out[at..at + per_channel].copy_from_slice(region);
+    }
+}
+
+/// Top-left pixels of the eight sub-regions around an agent centred at
+/// `(cx, cy)`, in the view's order (row by row, without the centre).
+pub fn region_corners(cx: i32, cy: i32) -> [(i32, i32); 8] {
+    let b = WINDOW.block as i32;
+    let half = (WINDOW.side() / 2) as i32;
+    let mut out = [(0, 0); 8];
+    for (o, (dy, dx)) in out.iter_mut().zip(WINDOW.offsets()) {
+        *o = (cx - half + (dx + 1) * b, cy - half + (dy + 1) * b);
+    }
+    out
+}
+
+/// The `side x side` square with top-left pixel `(x0, y0)` of every frame of an
+/// observation, channels first; outside the frame reads 0. Planning re-cuts the
+/// frozen current observation at predicted positions with it.
+pub fn crop(obs: &[f32], x0: i32, y0: i32, side: usize, out: &mut [f32]) {
+    let plane = OBS * OBS;
+    for c in 0..STACK {
+        let frame = &obs[c * plane..(c + 1) * plane];
+        let dst = &mut out[c * side * side..(c + 1) * side * side];
+        for (dy, row) in dst.chunks_mut(side).enumerate() {
+            let y = y0 + dy as i32;
+            if !(0..OBS as i32).contains(&y) {
+                row.fill(0.0);
+                continue;
+            }
+            let line = &frame[y as usize * OBS..(y as usize + 1) * OBS];
+            for (dx, v) in row.iter_mut().enumerate() {
+                let x = x0 + dx as i32;
+                *v = if (0..OBS as i32).contains(&x) {
+                    line[x as usize]
+                } else {
+                    0.0
+                };
+            }
         }
     }
 }

@@ -101,6 +101,8 @@ pub fn draw(
             .collect();
     let span = cols.last().map_or(0, |c| c.0 + 1);
     let mut row_tiles: Vec<&[u8; 256]> = Vec::with_capacity(span);
+    // The pixel row `py` of each tile in `row_tiles`.
+    let mut lines: Vec<&[u8]> = Vec::with_capacity(span);
     let mut last_row = i32::MIN;
     for (j, &y) in s.ys.iter().enumerate() {
         let (row, py) = (y.div_euclid(TILE), y.rem_euclid(TILE) as usize);
@@ -112,9 +114,11 @@ pub fn draw(
                 &atlas.tiles[tile.unwrap_or(Tile::Empty) as usize]
             }));
         }
+        lines.clear();
+        lines.extend(row_tiles.iter().map(|t| &t[py * 16..py * 16 + 16]));
         let line = &mut out[j * w..(j + 1) * w];
         for (o, &(c, px)) in line.iter_mut().zip(&cols) {
-            *o = row_tiles[c][py * 16 + px];
+            *o = lines[c][px & 15];
         }
     }
     let plants = |k: Kind| matches!(k, Kind::Piranha | Kind::PiranhaDown);

@@ -1,0 +1,564 @@
+//! Planning over a frozen frame, the appendix's MPC for the Mario-like world:
+//! the current observation stays fixed while imagined rollouts move the agent
+//! by the dynamics network's predicted shifts, and the sub-regions (and the
+//! dynamics crop) are re-cut at each predicted position.
+//!
+//! Because the frame is frozen, a sub-region's scores depend only on where it
+//! is cut, so each distinct crop is scored once per decision and looked up by
+//! every rollout; the dynamics trunk likewise runs once per distinct position.
+//! Both run on the fast inference path ([`crate::fast`]), batched.
+
+use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
+use crate::fast::{DynamicsInputs, FastDynamics, FastScorer};
+use crate::plan::{Dynamics, Scorer};
+use sap_envs::platformer::{OBS, STACK, crop, region_corners};
+
+/// Position shifts are fed to and read from the dynamics network in units of
+/// this many pixels (of the 84x84 frame), keeping its inputs near 1.
+pub const SHIFT_SCALE: f32 = 4.0;
+/// Previous actions and shifts a rollout remembers (the appendix's 3).
+pub const HISTORY: usize = 3;
+const SUB: usize = 12;
+const DYN: usize = 30;
+
+/// A rollout's state: the agent's centre in frame pixels, what it did last,
+/// and how many steps into the plan it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Imagined {
+    pub x: f32,
+    pub y: f32,
+    /// Previous actions, newest first.
+    pub actions: [u8; HISTORY],
+    /// Previous position shifts `(dx, dy)`, newest first.
+    pub shifts: [[f32; 2]; HISTORY],
+    pub step: u32,
+}
+
+impl Imagined {
+    /// The agent at `(x, y)` with the given recent history, at plan step 0.
+    pub fn new(x: f32, y: f32, actions: [u8; HISTORY], shifts: [[f32; 2]; HISTORY]) -> Self {
+        Imagined {
+            x,
+            y,
+            actions,
+            shifts,
+            step: 0,
+        }
+    }
+
+    fn pixel(&self) -> (i32, i32) {
+        (self.x.round() as i32, self.y.round() as i32)
+    }
+}
+
+/// A network run on `n` crops, writing its outputs.
+type BatchFn<'a> = dyn FnMut(&[f32], usize, &mut Vec<f32>) + 'a;
+
+/// Distinct crops of one frame, keyed by their top-left pixel on a dense grid.
+/// Crops entirely outside the frame are all zeros, so corners are clamped to
+/// the band where a crop still touches the frame: exact, and the grid stays small.
+#[derive(Debug, Clone)]
+struct CropTable {
+    side: usize,
+    lo: i32,
+    span: usize,
+    /// Row in `values` + 1 for each grid cell (0: not computed yet).
+    slot: Vec<u32>,
+    values: Vec<f32>,
+    width: usize,
+    pending: Vec<(i32, i32)>,
+    crops: Vec<f32>,
+    out: Vec<f32>,
+}
+
+impl CropTable {
+    fn new(side: usize, width: usize) -> Self {
+        let lo = -(side as i32);
+        let span = OBS + side + 1;
+        CropTable {
+            side,
+            lo,
+            span,
+            slot: vec![0; span * span],
+            values: Vec::new(),
+            width,
+            pending: Vec::new(),
+            crops: Vec::new(),
+            out: Vec::new(),
+        }
+    }
+
+    fn clear(&mut self) {
+        self.slot.fill(0);
+        self.values.clear();
+    }
+
+    fn cell(&self, (x, y): (i32, i32)) -> usize {
+        let hi = OBS as i32;
+        let (x, y) = (x.clamp(self.lo, hi), y.clamp(self.lo, hi));
+        (y - self.lo) as usize * self.span + (x - self.lo) as usize
+    }
+
+    /// Computes, with `run` on a batch of crops, every corner not computed yet.
+    fn ensure(
+        &mut self,
+        obs: &[f32],
+        corners: impl Iterator<Item = (i32, i32)>,
+        run: &mut BatchFn,
+    ) {
+        self.pending.clear();
+        let first = (self.values.len() / self.width) as u32;
+        for q in corners {
+            let c = self.cell(q);
+            if self.slot[c] == 0 {
+                self.slot[c] = first + self.pending.len() as u32 + 1;
+                self.pending.push(q);
+            }
+        }
+        if self.pending.is_empty() {
+            return;
+        }
+        let len = STACK * self.side * self.side;
+        self.crops.resize(self.pending.len() * len, 0.0);
+        for (q, dst) in self.pending.iter().zip(self.crops.chunks_mut(len)) {
+            crop(obs, q.0, q.1, self.side, dst);
+        }
+        run(&self.crops, self.pending.len(), &mut self.out);
+        self.values.extend_from_slice(&self.out);
+    }
+
+    fn get(&self, q: (i32, i32)) -> &[f32] {
+        let row = self.slot[self.cell(q)] as usize - 1;
+        &self.values[row * self.width..(row + 1) * self.width]
+    }
+}
+
+/// SAP's learned scores on a frozen observation.
+#[derive(Debug, Clone)]
+pub struct FrozenScorer {
+    net: FastScorer,
+    positions: usize,
+    obs: Vec<f32>,
+    table: CropTable,
+}
+
+impl FrozenScorer {
+    pub fn new(params: &ScoreCnnParams) -> Self {
+        let net = FastScorer::new(params);
+        let width = net.outputs();
+        FrozenScorer {
+            net,
+            positions: params.config.positions,
+            obs: Vec::new(),
+            table: CropTable::new(SUB, width),
+        }
+    }
+
+    /// Freezes a new observation (`[4, 84, 84]`); forgets the old one's scores.
+    pub fn set_frame(&mut self, obs: &[f32]) {
+        self.obs.clear();
+        self.obs.extend_from_slice(obs);
+        self.table.clear();
+    }
+
+    fn ensure(&mut self, centres: impl Iterator<Item = (i32, i32)>) {
+        let net = &mut self.net;
+        let corners = centres.flat_map(|(x, y)| region_corners(x, y));
+        self.table
+            .ensure(&self.obs, corners, &mut |c, n, out| net.forward(c, n, out));
+    }
+
+    /// The step score of `action` with the agent centred at pixel `(x, y)`:
+    /// the sum over the eight sub-regions of their score for this action and position.
+    fn step_score(&self, (x, y): (i32, i32), action: usize) -> f32 {
+        region_corners(x, y)
+            .iter()
+            .enumerate()
+            .map(|(l, &q)| self.table.get(q)[action * self.positions + l])
+            .sum()
+    }
+
+    /// The eight sub-region scores per action at `(x, y)`: `[action][region]`.
+    pub fn region_scores(&mut self, x: i32, y: i32, actions: usize) -> Vec<Vec<f32>> {
+        self.ensure(std::iter::once((x, y)));
+        let corners = region_corners(x, y);
+        (0..actions)
+            .map(|a| {
+                corners
+                    .iter()
+                    .enumerate()
+                    .map(|(l, &q)| self.table.get(q)[a * self.positions + l])
+                    .collect()
+            })
+            .collect()
+    }
+
+    /// For every pixel of the frame as the agent's centre, the one-step score
+    /// of each action: `[y][x][action]`, row-major (the paper's Fig. 3c takes
+    /// the argmax; the heatmaps show one action).
+    pub fn score_map(&mut self, actions: usize) -> Vec<f32> {
+        let all = (0..OBS as i32).flat_map(|y| (0..OBS as i32).map(move |x| (x, y)));
+        self.ensure(all.clone());
+        let mut out = Vec::with_capacity(OBS * OBS * actions);
+        for p in all {
+            out.extend((0..actions).map(|a| self.step_score(p, a)));
+        }
+        out
+    }
+}
+
+/// The best action at every pixel of a score map (`[y][x][action]`); ties go
+/// to the lower action.
+pub fn greedy_actions(map: &[f32], actions: usize) -> Vec<u8> {
+    map.chunks(actions)
+        .map(|s| {
+            let mut best = 0;
+            for (a, &v) in s.iter().enumerate() {
+                if v > s[best] {
+                    best = a;
+                }
+            }
+            best as u8
+        })
+        .collect()
+}
+
+impl Scorer<Imagined> for FrozenScorer {
+    fn score(&mut self, states: &[Imagined], actions: &[usize], out: &mut [f32]) {
+        self.ensure(states.iter().map(Imagined::pixel));
+        for ((s, &a), o) in states.iter().zip(actions).zip(out.iter_mut()) {
+            *o = self.step_score(s.pixel(), a);
+        }
+    }
+}
+
+/// The learned dynamics on a frozen observation.
+#[derive(Debug, Clone)]
+pub struct FrozenDynamics {
+    net: FastDynamics,
+    actions: usize,
+    horizon: usize,
+    obs: Vec<f32>,
+    trunks: CropTable,
+    inputs: [Vec<f32>; 4],
+    outs: [Vec<f32>; 2],
+}
+
+impl FrozenDynamics {
+    pub fn new(params: &DynamicsCnnParams) -> Self {
+        let net = FastDynamics::new(params);
+        let width = net.trunk_len();
+        FrozenDynamics {
+            net,
+            actions: params.config.actions,
+            horizon: params.config.horizon,
+            obs: Vec::new(),
+            trunks: CropTable::new(DYN, width),
+            inputs: Default::default(),
+            outs: Default::default(),
+        }
+    }
+
+    pub fn set_frame(&mut self, obs: &[f32]) {
+        self.obs.clear();
+        self.obs.extend_from_slice(obs);
+        self.trunks.clear();
+    }
+
+    fn corner((x, y): (i32, i32)) -> (i32, i32) {
+        (x - DYN as i32 / 2, y - DYN as i32 / 2)
+    }
+}
+
+/// The dynamics network's history inputs for one rollout taking `action`.
+pub fn history_inputs(
+    s: &Imagined,
+    action: usize,
+    actions: usize,
+    horizon: usize,
+    one_hot: &mut [f32],
+    shifts: &mut [f32],
+    step: &mut [f32],
+) {
+    one_hot.fill(0.0);
+    one_hot[action.min(actions - 1)] = 1.0;
+    for (k, &a) in s.actions.iter().enumerate() {
+        one_hot[(k + 1) * actions + usize::from(a).min(actions - 1)] = 1.0;
+    }
+    for (k, d) in s.shifts.iter().enumerate() {
+        shifts[2 * k] = d[0] / SHIFT_SCALE;
+        shifts[2 * k + 1] = d[1] / SHIFT_SCALE;
+    }
+    step.fill(0.0);
+    step[(s.step as usize).min(horizon - 1)] = 1.0;
+}
+
+/// Moves each rollout by its predicted shift (network units) and pushes the
+/// action and shift into its history; pairs it with its done probability.
+fn advance(
+    states: &[Imagined],
+    actions: &[usize],
+    shifts: &[f32],
+    done_logits: &[f32],
+) -> Vec<(Imagined, f32)> {
+    states
+        .iter()
+        .zip(actions)
+        .enumerate()
+        .map(|(i, (s, &a))| {
+            let d = [
+                shifts.get(2 * i).copied().unwrap_or(0.0) * SHIFT_SCALE,
+                shifts.get(2 * i + 1).copied().unwrap_or(0.0) * SHIFT_SCALE,
+            ];
+            let logit = done_logits.get(i).copied().unwrap_or(0.0);
+            let mut next = *s;
+            next.x += d[0];
+            next.y += d[1];
+            next.actions.rotate_right(1);
+            next.actions[0] = a as u8;
+            next.shifts.rotate_right(1);
+            next.shifts[0] = d;
+            next.step += 1;
+            (next, 1.0 / (1.0 + (-logit).exp()))
+        })
+        .collect()
+}
+
+impl Dynamics<Imagined> for FrozenDynamics {
+    fn predict(&mut self, states: &[Imagined], actions: &[usize]) -> Vec<(Imagined, f32)> {
+        let n = states.len();
+        let net = &mut self.net;
+        self.trunks.ensure(
+            &self.obs,
+            states.iter().map(|s| Self::corner(s.pixel())),
+            &mut |c, n, out| net.trunk(c, n, out),
+        );
+        let (na, ns, nh) = ((HISTORY + 1) * self.actions, 2 * HISTORY, self.horizon);
+        let [trunk, one_hot, shifts, step] = &mut self.inputs;
+        let t = self.trunks.width;
+        trunk.resize(n * t, 0.0);
+        one_hot.resize(n * na, 0.0);
+        shifts.resize(n * ns, 0.0);
+        step.resize(n * nh, 0.0);
+        for (i, (s, &a)) in states.iter().zip(actions).enumerate() {
+            trunk[i * t..(i + 1) * t].copy_from_slice(self.trunks.get(Self::corner(s.pixel())));
+            history_inputs(
+                s,
+                a,
+                self.actions,
+                self.horizon,
+                &mut one_hot[i * na..(i + 1) * na],
+                &mut shifts[i * ns..(i + 1) * ns],
+                &mut step[i * nh..(i + 1) * nh],
+            );
+        }
+        let inputs = DynamicsInputs {
+            actions: one_hot,
+            shifts,
+            step,
+        };
+        let [shift_out, done_out] = &mut self.outs;
+        self.net.heads(trunk, &inputs, n, shift_out, done_out);
+        advance(states, actions, shift_out, done_out)
+    }
+}
+
+/// The straightforward reference: burn's forward pass on every sub-region of
+/// every rollout, every step, with no caching. What [`FrozenScorer`] and
+/// [`FrozenDynamics`] must agree with, and the "before" of the benchmark.
+pub mod reference {
+    use super::*;
+    use crate::cnn::{DynamicsCnn, ScoreCnn};
+    use burn::prelude::*;
+    use sap_envs::platformer::{REGION_DIM, cut_view};
+
+    #[derive(Debug)]
+    pub struct BurnScorer {
+        pub net: ScoreCnn,
+        pub positions: usize,
+        pub obs: Vec<f32>,
+        device: Device,
+    }
+
+    impl BurnScorer {
+        pub fn new(p: &ScoreCnnParams, obs: &[f32]) -> Self {
+            let device = Device::flex();
+            BurnScorer {
+                net: ScoreCnn::new(p, &device),
+                positions: p.config.positions,
+                obs: obs.to_vec(),
+                device,
+            }
+        }
+    }
+
+    impl Scorer<Imagined> for BurnScorer {
+        fn score(&mut self, states: &[Imagined], actions: &[usize], out: &mut [f32]) {
+            let n = states.len();
+            let mut views = vec![0.0; n * 8 * REGION_DIM];
+            for (s, v) in states.iter().zip(views.chunks_mut(8 * REGION_DIM)) {
+                let (x, y) = s.pixel();
+                cut_view(&self.obs, x, y, v);
+            }
+            let t =
+                Tensor::<4>::from_data(TensorData::new(views, [n * 8, 4, 12, 12]), &self.device);
+            let scores: Vec<f32> = self
+                .net
+                .forward(t)
+                .into_data()
+                .try_into_vec()
+                .unwrap_or_default();
+            let w = scores.len() / (n * 8).max(1);
+            for (i, (&a, o)) in actions.iter().zip(out.iter_mut()).enumerate() {
+                *o = (0..8)
+                    .map(|l| {
+                        scores
+                            .get((i * 8 + l) * w + a * self.positions + l)
+                            .copied()
+                            .unwrap_or(0.0)
+                    })
+                    .sum();
+            }
+        }
+    }
+
+    #[derive(Debug)]
+    pub struct BurnDynamics {
+        pub net: DynamicsCnn,
+        pub actions: usize,
+        pub horizon: usize,
+        pub obs: Vec<f32>,
+        device: Device,
+    }
+
+    impl BurnDynamics {
+        pub fn new(p: &DynamicsCnnParams, obs: &[f32]) -> Self {
+            let device = Device::flex();
+            BurnDynamics {
+                net: DynamicsCnn::new(p, &device),
+                actions: p.config.actions,
+                horizon: p.config.horizon,
+                obs: obs.to_vec(),
+                device,
+            }
+        }
+    }
+
+    impl Dynamics<Imagined> for BurnDynamics {
+        fn predict(&mut self, states: &[Imagined], actions: &[usize]) -> Vec<(Imagined, f32)> {
+            let n = states.len();
+            let (na, ns, nh) = ((HISTORY + 1) * self.actions, 2 * HISTORY, self.horizon);
+            let len = STACK * DYN * DYN;
+            let (mut crops, mut one_hot) = (vec![0.0; n * len], vec![0.0; n * na]);
+            let (mut shifts, mut step) = (vec![0.0; n * ns], vec![0.0; n * nh]);
+            for (i, (s, &a)) in states.iter().zip(actions).enumerate() {
+                let (x, y) = FrozenDynamics::corner(s.pixel());
+                crop(&self.obs, x, y, DYN, &mut crops[i * len..(i + 1) * len]);
+                history_inputs(
+                    s,
+                    a,
+                    self.actions,
+                    self.horizon,
+                    &mut one_hot[i * na..(i + 1) * na],
+                    &mut shifts[i * ns..(i + 1) * ns],
+                    &mut step[i * nh..(i + 1) * nh],
+                );
+            }
+            let d = &self.device;
+            let t2 = |v: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(v, [n, w]), d);
+            let crops = Tensor::<4>::from_data(TensorData::new(crops, [n, 4, DYN, DYN]), d);
+            let (sh, done) = self
+                .net
+                .forward(crops, t2(one_hot, na), t2(shifts, ns), t2(step, nh));
+            let sh: Vec<f32> = sh.into_data().try_into_vec().unwrap_or_default();
+            let done: Vec<f32> = done.into_data().try_into_vec().unwrap_or_default();
+            advance(states, actions, &sh, &done)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cnn::{ScoreCnn, ScoreCnnConfig};
+    use burn::prelude::*;
+    use rand::Rng as _;
+    use sap_envs::platformer::{REGION_DIM, cut_view};
+
+    fn frame(seed: u64) -> Vec<f32> {
+        let mut rng = sap_envs::seed::rng(seed);
+        (0..STACK * OBS * OBS)
+            .map(|_| rng.random_range(0.0..1.0))
+            .collect()
+    }
+
+    #[test]
+    fn frozen_scores_equal_burn_on_the_cut_view_at_the_edges_too() {
+        let config = ScoreCnnConfig::default();
+        let p = ScoreCnnParams::init(&config, 1);
+        let obs = frame(2);
+        let net = ScoreCnn::new(&p, &Device::flex());
+        let mut frozen = FrozenScorer::new(&p);
+        frozen.set_frame(&obs);
+        for (x, y) in [(40, 40), (0, 0), (83, 5), (-30, 90), (200, -7)] {
+            let mut view = vec![0.0; 8 * REGION_DIM];
+            cut_view(&obs, x, y, &mut view);
+            let t = Tensor::<4>::from_data(TensorData::new(view, [8, 4, 12, 12]), &Device::flex());
+            let out: Vec<f32> = net.forward(t).into_data().try_into_vec().expect("f32");
+            let scores = frozen.region_scores(x, y, 5);
+            for a in 0..5 {
+                let want: f32 = (0..8).map(|l| out[l * 40 + a * 8 + l]).sum();
+                let got: f32 = scores[a].iter().sum();
+                assert!(
+                    (got - want).abs() <= 1e-4 * want.abs().max(1.0),
+                    "({x},{y}) a{a}: {got} vs {want}"
+                );
+                let mut s = [0.0];
+                let st = Imagined::new(x as f32, y as f32, [0; 3], [[0.0; 2]; 3]);
+                frozen.score(&[st], &[a], &mut s);
+                assert!((s[0] - got).abs() < 1e-5);
+            }
+        }
+        // A whole decision agrees with the straightforward burn path.
+        let dp = DynamicsCnnParams::init(&Default::default(), 4);
+        let mut fd = FrozenDynamics::new(&dp);
+        fd.set_frame(&obs);
+        let mut bs = reference::BurnScorer::new(&p, &obs);
+        let mut bd = reference::BurnDynamics::new(&dp, &obs);
+        let cfg = crate::plan::PlannerConfig {
+            horizon: 10,
+            samples: 128,
+            discount: 0.95,
+        };
+        let start = Imagined::new(40.0, 60.0, [1, 1, 3], [[1.0, 0.0]; 3]);
+        let fast = crate::plan::plan(
+            &cfg,
+            5,
+            &mut frozen,
+            &mut fd,
+            &start,
+            &mut sap_envs::seed::rng(9),
+        );
+        let slow = crate::plan::plan(
+            &cfg,
+            5,
+            &mut bs,
+            &mut bd,
+            &start,
+            &mut sap_envs::seed::rng(9),
+        );
+        assert_eq!(fast.action, slow.action);
+        assert_eq!(fast.sequences, slow.sequences);
+        for (f, s) in fast.values.iter().zip(&slow.values) {
+            assert!((f - s).abs() <= 1e-4 * s.abs().max(1.0), "{f} vs {s}");
+        }
+
+        let map = frozen.score_map(5);
+        assert_eq!(map.len(), OBS * OBS * 5);
+        let best = greedy_actions(&map, 5);
+        assert_eq!(best.len(), OBS * OBS);
+        let s = &map[(40 * OBS + 40) * 5..][..5];
+        let top = s.iter().cloned().fold(f32::MIN, f32::max);
+        assert_eq!(s[usize::from(best[40 * OBS + 40])], top);
+    }
+}
