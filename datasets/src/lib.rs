@@ -7,6 +7,7 @@
 //! re-implemented here. See [`store`] for the file format.
 
 pub mod explore;
+pub mod label;
 pub mod levels;
 pub mod platformer;
 pub mod store;
