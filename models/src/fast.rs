@@ -212,6 +212,169 @@ impl FastScorer {
     }
 }
 
+impl FastScorer {
+    /// The scores of every crop whose top-left corner lies in the square
+    /// `[lo, lo + n)^2` of a frame stack (`[c, side, side]`, zero outside),
+    /// row-major by corner: the numbers [`FastScorer::forward`] gives on those
+    /// crops. Neighbouring crops share most of their first convolution, so it
+    /// runs once over the frame; each crop then takes its own outputs from it,
+    /// less the taps that fall on its zero padding (its top row and left column).
+    pub fn forward_grid(
+        &mut self,
+        frame: &[f32],
+        side: usize,
+        lo: i32,
+        n: usize,
+        out: &mut Vec<f32>,
+    ) {
+        let (c_in, c1) = (self.c1.c_in, self.c1.c_out);
+        let so = conv_out(self.side);
+        // Centres of first-layer outputs: corner + 2i for i < so.
+        let span = n + 2 * (so - 1);
+        let plane = side * side;
+        let px = |c: usize, y: i32, x: i32| -> f32 {
+            if y < 0 || x < 0 || y >= side as i32 || x >= side as i32 {
+                0.0
+            } else {
+                frame[c * plane + y as usize * side + x as usize]
+            }
+        };
+        // Full 3x3 responses at every centre, and the parts from the tap row
+        // above (r), the tap column left (l) and their corner (k).
+        let k9 = c_in * 9;
+        let [cols, g, rlk, _] = &mut self.buf;
+        cols.clear();
+        cols.resize(span * span * k9, 0.0);
+        rlk.clear();
+        rlk.resize(span * span * 3 * c1, 0.0);
+        for cy in 0..span {
+            for cx in 0..span {
+                let (y, x) = (lo + cy as i32, lo + cx as i32);
+                let row = &mut cols[(cy * span + cx) * k9..][..k9];
+                for c in 0..c_in {
+                    for ky in 0..3 {
+                        for kx in 0..3 {
+                            row[c * 9 + ky * 3 + kx] = px(c, y + ky as i32 - 1, x + kx as i32 - 1);
+                        }
+                    }
+                }
+                let parts = &mut rlk[(cy * span + cx) * 3 * c1..][..3 * c1];
+                for oc in 0..c1 {
+                    let (mut r, mut l, mut k) = (0.0, 0.0, 0.0);
+                    for c in 0..c_in {
+                        let w = |i: usize| self.c1.w[(c * 9 + i) * c1 + oc];
+                        let t = |i: usize| row[c * 9 + i];
+                        r += w(0) * t(0) + w(1) * t(1) + w(2) * t(2);
+                        l += w(0) * t(0) + w(3) * t(3) + w(6) * t(6);
+                        k += w(0) * t(0);
+                    }
+                    parts[oc] = r;
+                    parts[c1 + oc] = l;
+                    parts[2 * c1 + oc] = k;
+                }
+            }
+        }
+        matmul_bias_relu(
+            cols,
+            span * span,
+            k9,
+            &self.c1.w,
+            c1,
+            &self.c1.bias,
+            false,
+            g,
+        );
+        let (g, rlk) = (std::mem::take(g), std::mem::take(rlk));
+        let maps = FirstLayer {
+            g: &g,
+            rlk: &rlk,
+            span,
+            n,
+            c1,
+            so,
+        };
+        // The rest per crop, on two threads when there is enough of it.
+        let total = n * n;
+        let half = if total >= 2 * PARALLEL_MIN {
+            total / 2
+        } else {
+            total
+        };
+        let layers = (&self.c2, &self.fc, &self.out);
+        let (first, second) = std::thread::scope(|s| {
+            let second = (half < total).then(|| s.spawn(|| maps.rest(layers, half..total)));
+            let first = maps.rest(layers, 0..half);
+            (first, second.map(|h| h.join().unwrap_or_default()))
+        });
+        out.clear();
+        out.extend_from_slice(&first);
+        out.extend_from_slice(&second.unwrap_or_default());
+        self.buf[1] = g;
+        self.buf[2] = rlk;
+    }
+}
+
+/// Fewest crops per thread worth a second thread.
+const PARALLEL_MIN: usize = 1024;
+
+/// The first layer's shared maps over a frame grid (see [`FastScorer::forward_grid`]).
+struct FirstLayer<'a> {
+    g: &'a [f32],
+    rlk: &'a [f32],
+    span: usize,
+    n: usize,
+    c1: usize,
+    so: usize,
+}
+
+impl FirstLayer<'_> {
+    /// Scores of the grid's crops `range` (row-major corners), through the remaining layers.
+    fn rest(
+        &self,
+        (c2, fc, out_layer): (&Conv, &Dense, &Dense),
+        range: std::ops::Range<usize>,
+    ) -> Vec<f32> {
+        let (span, n, c1, so) = (self.span, self.n, self.c1, self.so);
+        let (mut a, mut b, mut cols, mut o) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut out = Vec::with_capacity(range.len() * out_layer.d_out);
+        for start in range.clone().step_by(CHUNK) {
+            let m = CHUNK.min(range.end - start);
+            // This chunk's first-layer outputs, channels last, from the shared maps.
+            a.clear();
+            a.resize(m * so * so * c1, 0.0);
+            for (k, dst) in a.chunks_mut(so * so * c1).enumerate() {
+                let (qy, qx) = ((start + k) / n, (start + k) % n);
+                for i in 0..so {
+                    for j in 0..so {
+                        let at = (qy + 2 * i) * span + qx + 2 * j;
+                        let (gv, p) =
+                            (&self.g[at * c1..][..c1], &self.rlk[at * 3 * c1..][..3 * c1]);
+                        let d = &mut dst[(i * so + j) * c1..][..c1];
+                        for oc in 0..c1 {
+                            let mut v = gv[oc];
+                            if i == 0 {
+                                v -= p[oc];
+                            }
+                            if j == 0 {
+                                v -= p[c1 + oc];
+                            }
+                            if i == 0 && j == 0 {
+                                v += p[2 * c1 + oc];
+                            }
+                            d[oc] = v.max(0.0);
+                        }
+                    }
+                }
+            }
+            c2.forward(&a, m, so, false, &mut cols, &mut b);
+            fc.forward(&b, m, true, &mut a);
+            out_layer.forward(&a, m, false, &mut o);
+            out.extend_from_slice(&o);
+        }
+        out
+    }
+}
+
 /// The dynamics network's inputs besides the crop, `n` rows each: the
 /// actions one-hot, the previous position shifts, the planning step one-hot.
 #[derive(Debug, Clone, Copy)]
@@ -376,6 +539,40 @@ mod tests {
         close(&out, &burn);
         // Exported weights round-trip.
         assert_eq!(ScoreCnn::new(&p, &d).export(&config).expect("export"), p);
+    }
+
+    #[test]
+    fn the_frame_grid_equals_scoring_each_crop() {
+        let p = ScoreCnnParams::init(&ScoreCnnConfig::default(), 8);
+        let side = 20;
+        let frame = random(4 * side * side, 10);
+        let (lo, n) = (-12, 33);
+        let mut fast = FastScorer::new(&p);
+        let mut grid = vec![];
+        fast.forward_grid(&frame, side, lo, n, &mut grid);
+        // Each crop cut by hand (zero outside the frame) and scored alone.
+        let mut crops = vec![];
+        for qy in 0..n as i32 {
+            for qx in 0..n as i32 {
+                for c in 0..4 {
+                    for y in 0..12 {
+                        for x in 0..12 {
+                            let (fy, fx) = (lo + qy + y, lo + qx + x);
+                            let inside =
+                                (0..side as i32).contains(&fy) && (0..side as i32).contains(&fx);
+                            crops.push(if inside {
+                                frame[c * side * side + fy as usize * side + fx as usize]
+                            } else {
+                                0.0
+                            });
+                        }
+                    }
+                }
+            }
+        }
+        let mut each = vec![];
+        fast.forward(&crops, n * n, &mut each);
+        close(&grid, &each);
     }
 
     #[test]

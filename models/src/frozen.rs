@@ -127,6 +127,14 @@ impl CropTable {
         self.values.extend_from_slice(&self.out);
     }
 
+    /// Takes the values of every corner of the grid, row-major.
+    fn fill(&mut self, values: Vec<f32>) {
+        for (i, s) in self.slot.iter_mut().enumerate() {
+            *s = i as u32 + 1;
+        }
+        self.values = values;
+    }
+
     fn get(&self, q: (i32, i32)) -> &[f32] {
         let row = self.slot[self.cell(q)] as usize - 1;
         &self.values[row * self.width..(row + 1) * self.width]
@@ -197,11 +205,24 @@ impl FrozenScorer {
     /// of each action: `[y][x][action]`, row-major (the paper's Fig. 3c takes
     /// the argmax; the heatmaps show one action).
     pub fn score_map(&mut self, actions: usize) -> Vec<f32> {
-        let all = (0..OBS as i32).flat_map(|y| (0..OBS as i32).map(move |x| (x, y)));
-        self.ensure(all.clone());
+        // Every crop that touches the frame, at once.
+        let t = &mut self.table;
+        let n = t.span;
+        let mut grid = Vec::new();
+        self.net.forward_grid(&self.obs, OBS, t.lo, n, &mut grid);
+        t.fill(grid);
         let mut out = Vec::with_capacity(OBS * OBS * actions);
-        for p in all {
-            out.extend((0..actions).map(|a| self.step_score(p, a)));
+        for y in 0..OBS as i32 {
+            for x in 0..OBS as i32 {
+                let rows = region_corners(x, y).map(|q| self.table.get(q));
+                out.extend((0..actions).map(|a| {
+                    let col = a * self.positions;
+                    rows.iter()
+                        .enumerate()
+                        .map(|(l, r)| r[col + l])
+                        .sum::<f32>()
+                }));
+            }
         }
         out
     }

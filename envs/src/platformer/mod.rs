@@ -584,13 +584,20 @@ pub fn cut_view(obs: &[f32], cx: i32, cy: i32, out: &mut [f32]) {
 /// Top-left pixels of the eight sub-regions around an agent centred at
 /// `(cx, cy)`, in the view's order (row by row, without the centre).
 pub fn region_corners(cx: i32, cy: i32) -> [(i32, i32); 8] {
+    // WINDOW's sub-regions in its order, as block offsets (dy, dx).
+    const OFFSETS: [(i32, i32); 8] = [
+        (-1, -1),
+        (-1, 0),
+        (-1, 1),
+        (0, -1),
+        (0, 1),
+        (1, -1),
+        (1, 0),
+        (1, 1),
+    ];
     let b = WINDOW.block as i32;
     let half = (WINDOW.side() / 2) as i32;
-    let mut out = [(0, 0); 8];
-    for (o, (dy, dx)) in out.iter_mut().zip(WINDOW.offsets()) {
-        *o = (cx - half + (dx + 1) * b, cy - half + (dy + 1) * b);
-    }
-    out
+    OFFSETS.map(|(dy, dx)| (cx - half + (dx + 1) * b, cy - half + (dy + 1) * b))
 }
 
 /// The `side x side` square with top-left pixel `(x0, y0)` of every frame of an

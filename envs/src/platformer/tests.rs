@@ -315,6 +315,11 @@ fn observations_stack_four_frames_and_follow_the_theme() {
     let (o2, _) = c.reset(0);
     let (o1, _) = env(flat(60, &["-------g"])).reset(0);
     assert_ne!(o1.data, o2.data);
+    // The corners follow the window's own order.
+    let b = WINDOW.block as i32;
+    for ((dy, dx), (x, y)) in WINDOW.offsets().into_iter().zip(region_corners(50, 40)) {
+        assert_eq!((x, y), (50 - 18 + (dx + 1) * b, 40 - 18 + (dy + 1) * b));
+    }
     // The view is eight 4x12x12 crops of the observation, around the agent.
     assert_eq!(
         e.view_shape(),
