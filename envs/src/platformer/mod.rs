@@ -328,9 +328,19 @@ impl Platformer {
         }
         let mut ia = vec![0u8; OBS * OBS];
         let mut ib = vec![0u8; OBS * OBS];
-        for (snap, buf) in [(a, &mut ia), (b, &mut ib)] {
-            let s = Sampler::screen(&self.layout, snap.camera, OBS, OBS);
-            render::draw(&self.layout, changes, snap, &s, buf);
+        if a.camera == b.camera && a.changes == b.changes {
+            // The same background under both: draw it once.
+            let s = Sampler::screen(&self.layout, a.camera, OBS, OBS);
+            let seen = &changes[..(a.changes as usize).min(changes.len())];
+            render::draw_tiles(&self.layout, seen, &s, &mut ia);
+            ib.copy_from_slice(&ia);
+            render::draw_sprites(a, &s, &mut ia);
+            render::draw_sprites(b, &s, &mut ib);
+        } else {
+            for (snap, buf) in [(a, &mut ia), (b, &mut ib)] {
+                let s = Sampler::screen(&self.layout, snap.camera, OBS, OBS);
+                render::draw(&self.layout, changes, snap, &s, buf);
+            }
         }
         let start = out.len();
         out.extend(ia.iter().zip(&ib).map(|(&x, &y)| {

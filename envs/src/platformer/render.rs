@@ -84,10 +84,15 @@ pub fn draw(
     s: &Sampler,
     out: &mut [u8],
 ) {
+    let n = (snap.changes as usize).min(changes.len());
+    draw_tiles(layout, &changes[..n], s, out);
+    draw_sprites(snap, s, out);
+}
+
+/// Draws the level's tiles after `changes` (the background of a frame).
+pub fn draw_tiles(layout: &Layout, changes: &[(u32, Tile)], s: &Sampler, out: &mut [u8]) {
     let w = s.xs.len();
     let atlas = atlas();
-    let n = (snap.changes as usize).min(changes.len());
-    let changes = &changes[..n];
     // Which tile column and pixel each output column shows, once per frame.
     let first_col = s.xs.first().map_or(0, |x| x.div_euclid(TILE));
     let cols: Vec<(usize, usize)> =
@@ -100,9 +105,11 @@ pub fn draw(
             })
             .collect();
     let span = cols.last().map_or(0, |c| c.0 + 1);
+    // Where each output column reads in a row of `span` tiles' pixels.
+    let offsets: Vec<usize> = cols.iter().map(|&(c, px)| c * 16 + px).collect();
     let mut row_tiles: Vec<&[u8; 256]> = Vec::with_capacity(span);
-    // The pixel row `py` of each tile in `row_tiles`.
-    let mut lines: Vec<&[u8]> = Vec::with_capacity(span);
+    // One pixel row across all of `row_tiles`.
+    let mut pixels = vec![SKY; span * 16];
     let mut last_row = i32::MIN;
     for (j, &y) in s.ys.iter().enumerate() {
         let (row, py) = (y.div_euclid(TILE), y.rem_euclid(TILE) as usize);
@@ -114,13 +121,19 @@ pub fn draw(
                 &atlas.tiles[tile.unwrap_or(Tile::Empty) as usize]
             }));
         }
-        lines.clear();
-        lines.extend(row_tiles.iter().map(|t| &t[py * 16..py * 16 + 16]));
+        for (dst, t) in pixels.chunks_exact_mut(16).zip(&row_tiles) {
+            dst.copy_from_slice(&t[py * 16..py * 16 + 16]);
+        }
         let line = &mut out[j * w..(j + 1) * w];
-        for (o, &(c, px)) in line.iter_mut().zip(&cols) {
-            *o = lines[c][px & 15];
+        for (o, &at) in line.iter_mut().zip(&offsets) {
+            *o = pixels[at];
         }
     }
+}
+
+/// Draws the snapshot's sprites and the player over a drawn background.
+pub fn draw_sprites(snap: &Snapshot, s: &Sampler, out: &mut [u8]) {
+    let atlas = atlas();
     let plants = |k: Kind| matches!(k, Kind::Piranha | Kind::PiranhaDown);
     // Plants are drawn under the pipe: only over sky.
     for sp in snap.sprites.iter().filter(|sp| plants(sp.kind)) {
