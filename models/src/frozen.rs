@@ -51,6 +51,17 @@ impl Imagined {
     }
 }
 
+/// Numbers in one observation.
+const FRAME: usize = STACK * OBS * OBS;
+
+/// Copies an observation into a frozen frame of exactly [`FRAME`] numbers.
+fn freeze(frame: &mut Vec<f32>, obs: &[f32]) {
+    let n = obs.len().min(FRAME);
+    frame.clear();
+    frame.extend_from_slice(&obs[..n]);
+    frame.resize(FRAME, 0.0);
+}
+
 /// A network run on `n` crops, writing its outputs.
 type BatchFn<'a> = dyn FnMut(&[f32], usize, &mut Vec<f32>) + 'a;
 
@@ -157,15 +168,15 @@ impl FrozenScorer {
         FrozenScorer {
             net,
             positions: params.config.positions,
-            obs: Vec::new(),
+            obs: vec![0.0; FRAME],
             table: CropTable::new(SUB, width),
         }
     }
 
-    /// Freezes a new observation (`[4, 84, 84]`); forgets the old one's scores.
+    /// Freezes a new observation (`[4, 84, 84]`; a shorter slice reads as
+    /// zeros beyond its end); forgets the old one's scores.
     pub fn set_frame(&mut self, obs: &[f32]) {
-        self.obs.clear();
-        self.obs.extend_from_slice(obs);
+        freeze(&mut self.obs, obs);
         self.table.clear();
     }
 
@@ -273,16 +284,16 @@ impl FrozenDynamics {
             net,
             actions: params.config.actions,
             horizon: params.config.horizon,
-            obs: Vec::new(),
+            obs: vec![0.0; FRAME],
             trunks: CropTable::new(DYN, width),
             inputs: Default::default(),
             outs: Default::default(),
         }
     }
 
+    /// As [`FrozenScorer::set_frame`].
     pub fn set_frame(&mut self, obs: &[f32]) {
-        self.obs.clear();
-        self.obs.extend_from_slice(obs);
+        freeze(&mut self.obs, obs);
         self.trunks.clear();
     }
 
@@ -393,6 +404,12 @@ pub mod reference {
     use burn::prelude::*;
     use sap_envs::platformer::{REGION_DIM, cut_view};
 
+    fn frozen(obs: &[f32]) -> Vec<f32> {
+        let mut f = Vec::new();
+        freeze(&mut f, obs);
+        f
+    }
+
     #[derive(Debug)]
     pub struct BurnScorer {
         pub net: ScoreCnn,
@@ -407,7 +424,7 @@ pub mod reference {
             BurnScorer {
                 net: ScoreCnn::new(p, &device),
                 positions: p.config.positions,
-                obs: obs.to_vec(),
+                obs: frozen(obs),
                 device,
             }
         }
@@ -459,7 +476,7 @@ pub mod reference {
                 net: DynamicsCnn::new(p, &device),
                 actions: p.config.actions,
                 horizon: p.config.horizon,
-                obs: obs.to_vec(),
+                obs: frozen(obs),
                 device,
             }
         }
@@ -576,6 +593,11 @@ mod tests {
 
         let map = frozen.score_map(5);
         assert_eq!(map.len(), OBS * OBS * 5);
+        // A short or missing frame reads as zeros instead of failing.
+        let mut blank = FrozenScorer::new(&p);
+        assert_eq!(blank.score_map(5).len(), OBS * OBS * 5);
+        blank.set_frame(&obs[..10]);
+        assert_eq!(blank.region_scores(3, 3, 5).len(), 5);
         let best = greedy_actions(&map, 5);
         assert_eq!(best.len(), OBS * OBS);
         let s = &map[(40 * OBS + 40) * 5..][..5];
