@@ -561,8 +561,9 @@ impl Layout {
         }
         // Keep the ridden lift's index valid across removals.
         if let Some(i) = world.riding {
-            let removed = entities[..i as usize].iter().filter(|e| !keep(e)).count();
-            world.riding = Some(i - removed as u32);
+            let before = entities.get(..i as usize).unwrap_or(&[]);
+            let removed = before.iter().filter(|e| !keep(e)).count();
+            world.riding = Some(i.saturating_sub(removed as u32));
         }
         entities.retain(keep);
         world.entities = entities;

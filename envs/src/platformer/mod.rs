@@ -303,13 +303,15 @@ impl Platformer {
         now: &'a Snapshot,
         i: usize,
     ) -> &'a Snapshot {
-        let missing = 7 - state.trail.len();
+        // The seven newest (a longer trail is foreign; it still draws).
+        let trail = &state.trail[state.trail.len().saturating_sub(7)..];
+        let missing = 7 - trail.len();
         if i == 7 {
             now
         } else if i < missing {
-            state.trail.first().unwrap_or(now)
+            trail.first().unwrap_or(now)
         } else {
-            &state.trail[i - missing]
+            &trail[i - missing]
         }
     }
 

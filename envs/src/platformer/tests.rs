@@ -537,3 +537,21 @@ fn random_layouts_and_actions_never_panic() {
     }
     assert!(played > 100, "only {played} layouts parsed");
 }
+
+#[test]
+fn foreign_states_are_refused_or_drawn_but_never_panic() {
+    let mut e = env(flat(40, &["-------="]));
+    e.reset(0);
+    let mut s = e.state().expect("state").clone();
+    s.world.riding = Some(99);
+    assert!(e.set_state(&s).is_err());
+    s.trail = vec![Snapshot::default(); 12];
+    s.trail[0].changes = 1_000;
+    assert!(e.set_state(&s).is_err());
+    // Observing and stepping the world directly still works.
+    assert_eq!(e.observe(&s).data.len(), 4 * OBS * OBS);
+    let mut w = s.world.clone();
+    for _ in 0..10 {
+        e.frame(&mut w, buttons(1));
+    }
+}
