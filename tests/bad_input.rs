@@ -1,6 +1,6 @@
 //! Bad input gets a one-line error naming the file and the problem, exit 1, no panic.
 
-use crate::common::{Scratch, sap_err, sap_ok};
+use crate::common::{Scratch, sap, sap_err, sap_ok};
 
 #[test]
 fn malformed_config_names_file_line_and_column() {
@@ -125,9 +125,28 @@ fn levels_check_passes_every_shared_layout() {
             files.push(e.expect("entry").path().display().to_string());
         }
     }
-    let mut args = vec!["levels", "check"];
+    let mut args = vec!["levels", "check", "--reachable"];
     args.extend(files.iter().map(String::as_str));
     sap_ok(&args);
+    // A wall no jump clears: valid, but its exit cannot be reached.
+    let s = Scratch::new("unreachable");
+    let mut rows = vec!["-".repeat(30); 3];
+    rows.extend((0..10).map(|_| format!("{}#{}", "-".repeat(15), "-".repeat(14))));
+    rows.push("X".repeat(30));
+    let walled = s.write(
+        "walled.txt",
+        &format!("; sap-level 1\n{}\n", rows.join("\n")),
+    );
+    sap_ok(&["levels", "check", &walled]);
+    let out = sap(&["levels", "check", "--reachable", &walled]);
+    assert_eq!(out.status.code(), Some(1));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.starts_with(&format!(
+            "{walled}:1:30: the exit (column 30) is not reachable"
+        )),
+        "{stdout}"
+    );
     // A canonical print checks clean too.
     let s = Scratch::new("canonical");
     let out = sap_ok(&["levels", "canonical", &files[0]]);

@@ -124,6 +124,9 @@ pub enum LevelsCommand {
         /// The format of every file (detected per file when omitted).
         #[arg(long, value_enum)]
         format: Option<LevelFormat>,
+        /// Also search the platformer's movement (enemies removed) for a way to the exit.
+        #[arg(long)]
+        reachable: bool,
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
@@ -539,14 +542,44 @@ pub(crate) fn read_level(
     })
 }
 
+/// Expansions the reachability search may spend on one layout.
+const REACH_BUDGET: usize = 200_000;
+
+/// A `FILE:LINE:COL` line when the search finds no way to the layout's exit.
+fn unreachable_exit(path: &Path, level: level::Level) -> Option<String> {
+    use sap_envs::platformer::{Layout, PlatformerConfig, reach};
+    let layout = Layout::new(level);
+    let r = reach::exit_reachable(&layout, &PlatformerConfig::default(), REACH_BUDGET);
+    (!r.reachable).then(|| {
+        format!(
+            "{}:1:{}: the exit (column {}) is not reachable: the furthest a search of the \
+             movement got is x_pos {} (after {} states)",
+            path.display(),
+            layout.exit_column + 1,
+            layout.exit_column + 1,
+            r.best_x,
+            r.expanded
+        )
+    })
+}
+
 pub fn levels(command: LevelsCommand) -> Result<()> {
     match command {
-        LevelsCommand::Check { format, files } => {
+        LevelsCommand::Check {
+            format,
+            reachable,
+            files,
+        } => {
             let mut bad = 0;
             for f in &files {
-                if let Err(lines) = read_level(f, format) {
+                let problems = match read_level(f, format) {
+                    Err(lines) => lines,
+                    Ok(l) if reachable => unreachable_exit(f, l).into_iter().collect(),
+                    Ok(_) => vec![],
+                };
+                if !problems.is_empty() {
                     bad += 1;
-                    for l in lines {
+                    for l in problems {
                         println!("{l}");
                     }
                 }
