@@ -5,7 +5,7 @@
 //! so trajectories range from aimless jitter to long purposeful-looking runs,
 //! and their terminal rewards vary widely, which SAP needs to attribute reward.
 
-use crate::store::Trajectory;
+use crate::store::{Dataset, DatasetHeader, Trajectory};
 use rand::Rng as _;
 use sap_envs::seed::{self, Rng};
 use sap_envs::{Env, EnvError};
@@ -175,6 +175,23 @@ pub fn collect<E: Env, P: Policy<E>>(
             t
         })
         .collect()
+}
+
+/// Collects `n` trajectories, seeded from `header.seed` (under the tag
+/// `explore`), into a dataset described by `header`.
+pub fn collect_dataset<E: Env, P: Policy<E>>(
+    env: &mut E,
+    policy: &mut P,
+    n: usize,
+    header: DatasetHeader,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Dataset<E::State>, String> {
+    let seed = seed::derive(header.seed, "explore");
+    let trajectories = collect(env, policy, n, seed, progress).map_err(|e| e.to_string())?;
+    Ok(Dataset {
+        header,
+        trajectories,
+    })
 }
 
 #[cfg(test)]

@@ -12,5 +12,7 @@ pub mod levels;
 pub mod platformer;
 pub mod store;
 
-pub use explore::{BiasedRandomWalk, ExploreConfig, Policy, UniformRandom, collect};
+pub use explore::{
+    BiasedRandomWalk, ExploreConfig, Policy, UniformRandom, collect, collect_dataset,
+};
 pub use store::{Dataset, DatasetHeader, StoreError, Trajectory};

@@ -10,7 +10,7 @@ use crate::plan::{EnvDynamics, PlannerConfig, TrueReward};
 use crate::scorer::{ScorerConfig, ScoringNet, ViewScorer};
 use crate::train::{TrainConfig, TrainReport, ViewDataset, train_scorer};
 use sap_datasets::{
-    BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, UniformRandom, collect,
+    BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, UniformRandom, collect_dataset,
 };
 use sap_envs::gridworld::{GridState, Gridworld, GridworldConfig, LayoutId, MOVES, action_region};
 use sap_envs::{ContingentView, Env, seed};
@@ -109,14 +109,6 @@ pub fn collect_data(
     exp.validate()?;
     let mut env = exp.world(LayoutId::Train)?;
     let mut policy = BiasedRandomWalk::new(exp.explore.clone());
-    let trajectories = collect(
-        &mut env,
-        &mut policy,
-        exp.explore.trajectories,
-        seed::derive(seed, "explore"),
-        progress,
-    )
-    .map_err(|e| e.to_string())?;
     let header = DatasetHeader {
         env: ENV.into(),
         level: LayoutId::Train.name(),
@@ -124,10 +116,8 @@ pub fn collect_data(
         policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
         seed,
     };
-    Ok(Dataset {
-        header,
-        trajectories,
-    })
+    let n = exp.explore.trajectories;
+    collect_dataset(&mut env, &mut policy, n, header, progress)
 }
 
 /// Rebuilds the world a dataset was collected in, from its header.

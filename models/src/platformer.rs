@@ -3,10 +3,9 @@
 //! world build on these.)
 
 use sap_datasets::platformer::{Runner, RunnerConfig};
-use sap_datasets::{Dataset, DatasetHeader, collect};
+use sap_datasets::{Dataset, DatasetHeader, collect_dataset};
 use sap_envs::level::{self, Format, Level};
 use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState};
-use sap_envs::seed;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -45,14 +44,6 @@ pub fn collect_data(
     let layout = level.to_canonical();
     let mut env = exp.world(level)?;
     let mut policy = Runner::new(exp.explore.clone());
-    let trajectories = collect(
-        &mut env,
-        &mut policy,
-        exp.explore.trajectories,
-        seed::derive(seed, "explore"),
-        progress,
-    )
-    .map_err(|e| e.to_string())?;
     let header = DatasetHeader {
         env: ENV.into(),
         level: name,
@@ -60,10 +51,8 @@ pub fn collect_data(
         policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
         seed,
     };
-    Ok(Dataset {
-        header,
-        trajectories,
-    })
+    let n = exp.explore.trajectories;
+    collect_dataset(&mut env, &mut policy, n, header, progress)
 }
 
 /// Rebuilds the world a dataset was collected in, from its header.

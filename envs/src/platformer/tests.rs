@@ -17,6 +17,12 @@ fn flat(width: usize, above_ground: &[&str]) -> Level {
     layout(&refs)
 }
 
+/// A alone: jump straight up.
+const A: Buttons = Buttons {
+    a: true,
+    ..Buttons::NONE
+};
+
 fn env(level: Level) -> Platformer {
     let config = PlatformerConfig {
         sticky: 0.0,
@@ -82,10 +88,7 @@ fn jumps_go_higher_when_a_is_held_longer_and_when_running() {
         }
         top - ground
     };
-    let a = Buttons {
-        a: true,
-        ..Buttons::NONE
-    };
+    let a = A;
     let short = apex(Buttons::NONE, 0, a, 3);
     let full = apex(Buttons::NONE, 0, a, 40);
     let running = apex(buttons(3), 60, buttons(4), 40);
@@ -258,15 +261,7 @@ fn bumping_a_question_block_pays_a_coin_and_uses_it() {
     // Under the block (column 4), jump straight up.
     w.body.x = (4 * TILE) * SUB;
     hold(&env, &mut w, Buttons::NONE, 4);
-    hold(
-        &env,
-        &mut w,
-        Buttons {
-            a: true,
-            ..Buttons::NONE
-        },
-        40,
-    );
+    hold(&env, &mut w, A, 40);
     assert_eq!(w.coins, 1);
     let row = 7 + 2;
     assert_eq!(env.layout().tile(&w, 4, row), Some(level::Tile::Used));
@@ -459,15 +454,7 @@ fn hidden_blocks_and_springs() {
     let mut w = env.start_state(0).world;
     w.body.x = 2 * TILE * SUB;
     assert_eq!(env.layout().tile(&w, 2, 9), Some(level::Tile::HiddenCoin));
-    hold(
-        &env,
-        &mut w,
-        Buttons {
-            a: true,
-            ..Buttons::NONE
-        },
-        40,
-    );
+    hold(&env, &mut w, A, 40);
     assert_eq!(env.layout().tile(&w, 2, 9), Some(level::Tile::Used));
     assert_eq!(w.coins, 1);
     // A spring throws the player far higher than a jump.
@@ -475,15 +462,7 @@ fn hidden_blocks_and_springs() {
     let mut w = env.start_state(0).world;
     // Dropped onto the spring (rows 11-12 at column 5).
     (w.body.x, w.body.y, w.body.on_ground) = (5 * TILE * SUB, 9 * TILE * SUB, false);
-    let trace = hold(
-        &env,
-        &mut w,
-        Buttons {
-            a: true,
-            ..Buttons::NONE
-        },
-        120,
-    );
+    let trace = hold(&env, &mut w, A, 120);
     let top = trace.iter().map(|w| env.y_pos(w)).max().expect("frames");
     assert!(
         top > GROUND_Y_POS + 120,
