@@ -229,7 +229,100 @@ fn play_and_collect_refuse_bad_input_with_one_line() {
         "--out",
         &out,
     ]);
-    assert!(e.contains("not built yet"), "{e}");
+    assert!(e.contains("out: No such file"), "{e}");
+    assert_eq!(e.matches("No such file").count(), 1, "said once: {e}");
+}
+
+#[test]
+fn train_then_eval_writes_checkpoints_and_a_distance_report() {
+    let s = common::Scratch::new("train-eval-platformer");
+    let config = s.write(
+        "tiny.toml",
+        "[explore]\ntrajectories = 16\n\n[scorer]\niterations = 4\nbatch = 4\n\n\
+         [dynamics]\niterations = 4\nsamples = 300\n\n[bc]\niterations = 4\nsamples = 300\n\n\
+         [env]\nmax_steps = 60\n",
+    );
+    let (data, models, eval) = (s.path("data"), s.path("models"), s.path("eval"));
+    let run = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.extend(["--env", "platformer", "--config", &config]);
+        common::sap_ok(&a)
+    };
+    run(&["collect", "--out", &data]);
+    run(&["train", "--data", &data, "--out", &models]);
+    for net in ["sap", "sap-nospatial", "dynamics", "bc"] {
+        let c = common::json(&format!("{models}/{net}.json"));
+        assert_eq!(c["net"], net);
+        assert_eq!(c["level"], "train");
+    }
+    let record = common::json(&format!("{models}/run.json"));
+    assert_eq!(record["command"], "train");
+    assert_eq!(
+        common::json(&format!("{models}/exploration.json"))["level"],
+        "train"
+    );
+    assert!(record["metrics"]["dynamics"]["holdout"]["shift_rmse_px"].is_number());
+    let level = shipped_level("caves.txt");
+    run(&[
+        "eval",
+        "--models",
+        &models,
+        "--level",
+        level.to_str().expect("utf-8"),
+        "--methods",
+        "sap,mbhp,sap-perfect-h4,bc,explore",
+        "--episodes",
+        "2",
+        "--out",
+        &eval,
+    ]);
+    let report = common::json(&format!("{eval}/report.json"));
+    let rows = report["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 5);
+    for r in rows {
+        assert_eq!(r["env"], "platformer");
+        assert_eq!(r["level"], "caves");
+        assert_eq!(r["split"], "test");
+        assert_eq!(r["metric"], "distance");
+        assert_eq!(r["episodes"], 2);
+    }
+    let md = std::fs::read_to_string(format!("{eval}/report.md")).expect("report.md");
+    assert!(md.contains("sap-perfect-h4"), "{md}");
+    // A models folder without the requested network, and unknown methods, are clear errors.
+    let e = common::sap_err(&[
+        "eval",
+        "--env",
+        "platformer",
+        "--models",
+        &data,
+        "--out",
+        &eval,
+    ]);
+    assert!(e.contains("no platformer checkpoints"), "{e}");
+    let e = common::sap_err(&[
+        "eval",
+        "--env",
+        "platformer",
+        "--models",
+        &models,
+        "--methods",
+        "magic",
+        "--out",
+        &eval,
+    ]);
+    assert!(e.contains("unknown method `magic`"), "{e}");
+    let e = common::sap_err(&[
+        "train",
+        "--env",
+        "platformer",
+        "--data",
+        &data,
+        "--nets",
+        "sap,nope",
+        "--out",
+        &eval,
+    ]);
+    assert!(e.contains("unknown network `nope`"), "{e}");
 }
 
 #[test]

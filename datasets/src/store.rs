@@ -86,10 +86,11 @@ pub struct Dataset<S> {
 /// Why a dataset could not be read or written; the message starts with the path.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("{path}: {source}")]
+    /// (Not a `source`: the message already says it, and error chains would repeat it.)
+    #[error("{path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error("{path}: not a SAP trajectory file (bad magic bytes)")]
     BadMagic { path: PathBuf },
@@ -142,9 +143,9 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
 
     /// Writes atomically: temporary file, fsync, rename.
     pub fn write(&self, path: &Path) -> Result<(), StoreError> {
-        let io = |source| StoreError::Io {
+        let io = |error| StoreError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         };
         let bytes = self.to_bytes().map_err(|detail| StoreError::Corrupt {
             path: path.to_path_buf(),
@@ -162,9 +163,9 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
 
     /// Reads a dataset written by any world, checking it came from `expected_env`.
     pub fn read(path: &Path, expected_env: &str) -> Result<Self, StoreError> {
-        let bytes = std::fs::read(path).map_err(|source| StoreError::Io {
+        let bytes = std::fs::read(path).map_err(|error| StoreError::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         Self::from_bytes(&bytes, path, expected_env)
     }

@@ -250,6 +250,12 @@ impl ScoreCnn {
         self.out.forward(relu(self.fc.forward(x)))
     }
 
+    /// The input's channels and side, read from the weights.
+    fn input_shape(&self, row_dim: usize) -> [usize; 2] {
+        let c = self.c1.weight.val().dims()[1];
+        [c, ((row_dim / c.max(1)) as f64).sqrt().round() as usize]
+    }
+
     pub fn export(&self, config: &ScoreCnnConfig) -> Result<ScoreCnnParams, String> {
         Ok(ScoreCnnParams {
             config: config.clone(),
@@ -258,6 +264,24 @@ impl ScoreCnn {
             fc: linear_export(&self.fc)?,
             out: linear_export(&self.out)?,
         })
+    }
+}
+
+impl crate::train::RowNet for ScoreCnn {
+    fn forward_rows(&self, x: Tensor<2>) -> Tensor<2> {
+        let [n, d] = x.dims();
+        let [c, side] = self.input_shape(d);
+        self.forward(x.reshape([n, c, side, side]))
+    }
+}
+
+impl ScoreCnnParams {
+    /// The same network with its outputs multiplied by `k`, e.g. to fold the
+    /// label scale of training into the weights so inference needs none.
+    pub fn scaled(mut self, k: f32) -> Self {
+        self.out.weight.iter_mut().for_each(|w| *w *= k);
+        self.out.bias.iter_mut().for_each(|b| *b *= k);
+        self
     }
 }
 

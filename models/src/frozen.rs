@@ -18,7 +18,6 @@ use sap_envs::platformer::{OBS, STACK, crop, region_corners};
 pub const SHIFT_SCALE: f32 = 4.0;
 /// Previous actions and shifts a rollout remembers (the appendix's 3).
 pub const HISTORY: usize = 3;
-const SUB: usize = 12;
 const DYN: usize = 30;
 
 /// A rollout's state: the agent's centre in frame pixels, what it did last,
@@ -46,7 +45,7 @@ impl Imagined {
         }
     }
 
-    fn pixel(&self) -> (i32, i32) {
+    pub fn pixel(&self) -> (i32, i32) {
         (self.x.round() as i32, self.y.round() as i32)
     }
 }
@@ -152,11 +151,23 @@ impl CropTable {
     }
 }
 
+/// Up to eight crop corners, without allocating (the planner's hot path).
+#[derive(Debug, Clone, Copy)]
+struct Corners([(i32, i32); 8], usize);
+
+impl std::ops::Deref for Corners {
+    type Target = [(i32, i32)];
+    fn deref(&self) -> &[(i32, i32)] {
+        &self.0[..self.1]
+    }
+}
+
 /// SAP's learned scores on a frozen observation.
 #[derive(Debug, Clone)]
 pub struct FrozenScorer {
     net: FastScorer,
     positions: usize,
+    side: usize,
     obs: Vec<f32>,
     table: CropTable,
 }
@@ -165,11 +176,27 @@ impl FrozenScorer {
     pub fn new(params: &ScoreCnnParams) -> Self {
         let net = FastScorer::new(params);
         let width = net.outputs();
+        let side = params.config.side;
         FrozenScorer {
             net,
             positions: params.config.positions,
+            side,
             obs: vec![0.0; FRAME],
-            table: CropTable::new(SUB, width),
+            table: CropTable::new(side, width),
+        }
+    }
+
+    /// The crops scored for an agent centred at `(x, y)`: the eight
+    /// sub-regions, or (a net with one position, the no-spatial ablation)
+    /// the whole square around the agent.
+    fn corners(&self, x: i32, y: i32) -> Corners {
+        if self.positions == 1 {
+            let h = self.side as i32 / 2;
+            let mut c = [(0, 0); 8];
+            c[0] = (x - h, y - h);
+            Corners(c, 1)
+        } else {
+            Corners(region_corners(x, y), 8)
         }
     }
 
@@ -181,8 +208,14 @@ impl FrozenScorer {
     }
 
     fn ensure(&mut self, centres: impl Iterator<Item = (i32, i32)>) {
+        let corners: Vec<(i32, i32)> = centres
+            .flat_map(|(x, y)| {
+                let c = self.corners(x, y);
+                (0..c.1).map(move |i| c.0[i])
+            })
+            .collect();
         let net = &mut self.net;
-        let corners = centres.flat_map(|(x, y)| region_corners(x, y));
+        let corners = corners.into_iter();
         self.table
             .ensure(&self.obs, corners, &mut |c, n, out| net.forward(c, n, out));
     }
@@ -190,7 +223,7 @@ impl FrozenScorer {
     /// The step score of `action` with the agent centred at pixel `(x, y)`:
     /// the sum over the eight sub-regions of their score for this action and position.
     fn step_score(&self, (x, y): (i32, i32), action: usize) -> f32 {
-        region_corners(x, y)
+        self.corners(x, y)
             .iter()
             .enumerate()
             .map(|(l, &q)| self.table.get(q)[action * self.positions + l])
@@ -200,7 +233,7 @@ impl FrozenScorer {
     /// The eight sub-region scores per action at `(x, y)`: `[action][region]`.
     pub fn region_scores(&mut self, x: i32, y: i32, actions: usize) -> Vec<Vec<f32>> {
         self.ensure(std::iter::once((x, y)));
-        let corners = region_corners(x, y);
+        let corners = self.corners(x, y);
         (0..actions)
             .map(|a| {
                 corners
@@ -216,6 +249,17 @@ impl FrozenScorer {
     /// of each action: `[y][x][action]`, row-major (the paper's Fig. 3c takes
     /// the argmax; the heatmaps show one action).
     pub fn score_map(&mut self, actions: usize) -> Vec<f32> {
+        if self.positions == 1 {
+            let all: Vec<(i32, i32)> = (0..OBS as i32)
+                .flat_map(|y| (0..OBS as i32).map(move |x| (x, y)))
+                .collect();
+            self.ensure(all.iter().copied());
+            return all
+                .iter()
+                .flat_map(|&p| (0..actions).map(move |a| (p, a)))
+                .map(|(p, a)| self.step_score(p, a))
+                .collect();
+        }
         // Every crop that touches the frame, at once.
         let t = &mut self.table;
         let n = t.span;
@@ -297,7 +341,7 @@ impl FrozenDynamics {
         self.trunks.clear();
     }
 
-    fn corner((x, y): (i32, i32)) -> (i32, i32) {
+    pub fn corner((x, y): (i32, i32)) -> (i32, i32) {
         (x - DYN as i32 / 2, y - DYN as i32 / 2)
     }
 }

@@ -6,6 +6,7 @@ pub mod cnn;
 pub mod eval;
 pub mod fast;
 pub mod frozen;
+pub mod gemm;
 pub mod gridworld;
 pub mod mlp;
 pub mod plan;

@@ -154,24 +154,15 @@ impl ViewDataset {
         }
     }
 
-    pub fn trajectories(&self) -> usize {
-        self.labels.len()
-    }
-
-    fn steps_of(&self, i: usize) -> std::ops::Range<usize> {
-        self.offsets[i]..self.offsets[i + 1]
-    }
-
-    /// Spread of the labels, used to scale them to unit size for training.
-    pub fn label_scale(&self) -> f32 {
-        let n = self.labels.len().max(1) as f32;
-        let mean = self.labels.iter().sum::<f32>() / n;
-        let var = self.labels.iter().map(|y| (y - mean).powi(2)).sum::<f32>() / n;
-        let std = var.sqrt();
-        if std.is_finite() && std > 1e-6 {
-            std
-        } else {
-            1.0
+    /// The aggregation problem for a scorer of `layout`.
+    pub fn aggregation(&self, layout: &ScoreLayout) -> AggregationData {
+        AggregationData {
+            table: RowTable::build(&self.views, layout.row_dim()),
+            rows_per_step: layout.rows_per_step(),
+            actions: self.actions,
+            step_actions: self.step_actions.clone(),
+            offsets: self.offsets.clone(),
+            labels: self.labels.clone(),
         }
     }
 }
@@ -189,8 +180,8 @@ pub struct TrainReport {
     pub curve: Vec<(usize, f32)>,
 }
 
-/// Trains a scorer on `data`. `progress(iteration, running loss)` is called every
-/// `log_every` iterations (for logs and progress bars).
+/// Trains an MLP scorer on `data`. `progress(iteration, running loss)` is
+/// called every `log_every` iterations (for logs and progress bars).
 pub fn train_scorer(
     data: &ViewDataset,
     scorer: &ScorerConfig,
@@ -198,40 +189,305 @@ pub fn train_scorer(
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(ScoringNet, TrainReport), String> {
-    config.validate()?;
-    if data.trajectories() == 0 {
-        return Err("the dataset has no trajectories".into());
-    }
-    let start = std::time::Instant::now();
     let layout = ScoreLayout {
         view: data.view,
         actions: data.actions,
         spatial: scorer.spatial,
     };
-    let device = Device::flex().autodiff();
-    let mut model = Mlp::init(
+    let model = Mlp::init(
         &layout.dims(&scorer.hidden),
         seed::derive(seed, "scorer/init"),
-        &device,
+        &Device::flex().autodiff(),
     );
+    let agg = data.aggregation(&layout);
+    let (mlp, scale, report) = fit_aggregation(model, &agg, config, seed, progress)?;
+    Ok((ScoringNet::new(scorer.clone(), layout, scale, mlp), report))
+}
+
+/// A network input value: stored compactly, compared exactly, read as `f32`.
+pub trait RowValue: Copy {
+    type Key: Eq + std::hash::Hash;
+    fn key(self) -> Self::Key;
+    fn value(self) -> f32;
+}
+
+impl RowValue for f32 {
+    type Key = u32;
+    fn key(self) -> u32 {
+        self.to_bits()
+    }
+    fn value(self) -> f32 {
+        self
+    }
+}
+
+/// A gray pixel: the platformer's observations are 8-bit luma over 255, so
+/// storing the byte loses nothing and takes a quarter of the memory.
+impl RowValue for u8 {
+    type Key = u8;
+    fn key(self) -> u8 {
+        self
+    }
+    fn value(self) -> f32 {
+        f32::from(self) / 255.0
+    }
+}
+
+/// The distinct network input rows of a dataset and, per step row, which one
+/// it is. Sub-regions repeat a lot (the same object seen from many places), so
+/// the network runs once per distinct row and the batch gathers its outputs:
+/// the same loss and gradients as running every row, for a fraction of the work.
+#[derive(Debug, Clone)]
+pub struct RowTable<T = f32> {
+    pub row_dim: usize,
+    /// `distinct x row_dim`.
+    pub rows: Vec<T>,
+    /// Per step row (step-major, `rows_per_step` per step): index into `rows`.
+    pub ids: Vec<u32>,
+}
+
+impl<T: RowValue> RowTable<T> {
+    pub fn build(values: &[T], row_dim: usize) -> Self {
+        let mut b = RowTableBuilder::new(row_dim);
+        for r in values.chunks(row_dim) {
+            b.push(r);
+        }
+        b.finish()
+    }
+
+    pub fn distinct(&self) -> usize {
+        self.rows.len() / self.row_dim.max(1)
+    }
+
+    pub fn row(&self, id: usize) -> &[T] {
+        &self.rows[id * self.row_dim..(id + 1) * self.row_dim]
+    }
+}
+
+/// Builds a [`RowTable`] row by row, so a large dataset never holds its repeated rows.
+#[derive(Debug)]
+pub struct RowTableBuilder<T: RowValue> {
+    table: RowTable<T>,
+    seen: std::collections::HashMap<Vec<T::Key>, u32>,
+}
+
+impl<T: RowValue> RowTableBuilder<T> {
+    pub fn new(row_dim: usize) -> Self {
+        Self {
+            table: RowTable {
+                row_dim,
+                rows: Vec::new(),
+                ids: Vec::new(),
+            },
+            seen: Default::default(),
+        }
+    }
+
+    /// Appends one step row.
+    pub fn push(&mut self, row: &[T]) {
+        let t = &mut self.table;
+        let key: Vec<T::Key> = row.iter().map(|v| v.key()).collect();
+        let id = *self.seen.entry(key).or_insert_with(|| {
+            t.rows.extend_from_slice(row);
+            (t.rows.len() / t.row_dim - 1) as u32
+        });
+        t.ids.push(id);
+    }
+
+    pub fn finish(self) -> RowTable<T> {
+        self.table
+    }
+}
+
+/// What the aggregation loss needs of a dataset: each step's network rows
+/// (deduplicated), the action taken, which trajectory owns which steps, and
+/// the trajectories' labels. Step `s` reads output column
+/// `action * rows_per_step + r` for its row `r`: the score matrix entry of its
+/// action and the row's relative position (one column per action when
+/// `rows_per_step` is 1, the no-spatial ablation).
+#[derive(Debug, Clone)]
+pub struct AggregationData<T = f32> {
+    pub table: RowTable<T>,
+    pub rows_per_step: usize,
+    pub actions: usize,
+    pub step_actions: Vec<u16>,
+    /// Trajectory `i` owns steps `offsets[i]..offsets[i + 1]`.
+    pub offsets: Vec<usize>,
+    pub labels: Vec<f32>,
+}
+
+impl<T: RowValue> AggregationData<T> {
+    pub fn trajectories(&self) -> usize {
+        self.labels.len()
+    }
+
+    pub fn outputs(&self) -> usize {
+        self.actions * self.rows_per_step
+    }
+
+    fn steps_of(&self, i: usize) -> std::ops::Range<usize> {
+        self.offsets[i]..self.offsets[i + 1]
+    }
+
+    fn column(&self, r: usize, a: usize) -> usize {
+        a * self.rows_per_step + r
+    }
+
+    /// Checks the parts agree, so a bad dataset fails here and not in a tensor op.
+    pub fn validate(&self) -> Result<(), String> {
+        let steps = self.step_actions.len();
+        if self.offsets.first() != Some(&0)
+            || self.offsets.last() != Some(&steps)
+            || self.offsets.windows(2).any(|w| w[0] > w[1])
+            || self.offsets.len() != self.labels.len() + 1
+        {
+            return Err("trajectory offsets do not match the steps and labels".into());
+        }
+        if self.table.ids.len() != steps * self.rows_per_step {
+            return Err("row ids do not match the steps".into());
+        }
+        if self
+            .step_actions
+            .iter()
+            .any(|&a| usize::from(a) >= self.actions)
+        {
+            return Err("a step's action is out of range".into());
+        }
+        if self.labels.iter().any(|y| !y.is_finite()) {
+            return Err("a label is not finite".into());
+        }
+        Ok(())
+    }
+
+    /// Spread of the labels, used to scale them to unit size for training.
+    pub fn label_scale(&self) -> f32 {
+        let n = self.labels.len().max(1) as f32;
+        let mean = self.labels.iter().sum::<f32>() / n;
+        let var = self.labels.iter().map(|y| (y - mean).powi(2)).sum::<f32>() / n;
+        let std = var.sqrt();
+        if std.is_finite() && std > 1e-6 {
+            std
+        } else {
+            1.0
+        }
+    }
+
+    /// `J(tau)` of every trajectory from the network's outputs for every distinct row.
+    pub fn trajectory_scores(&self, outputs: &[f32]) -> Vec<f32> {
+        let (k, cols) = (self.rows_per_step, self.outputs());
+        (0..self.trajectories())
+            .map(|i| {
+                self.steps_of(i)
+                    .map(|s| {
+                        let a = usize::from(self.step_actions[s]);
+                        (0..k)
+                            .map(|r| {
+                                let id = self.table.ids[s * k + r] as usize;
+                                outputs[id * cols + self.column(r, a)]
+                            })
+                            .sum::<f32>()
+                    })
+                    .sum()
+            })
+            .collect()
+    }
+
+    /// RMSE of `J(tau)` against the labels, from the outputs for every distinct row.
+    pub fn fit_rmse(&self, outputs: &[f32]) -> f32 {
+        let j = self.trajectory_scores(outputs);
+        let se: f32 = j
+            .iter()
+            .zip(&self.labels)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum();
+        (se / self.labels.len().max(1) as f32).sqrt()
+    }
+}
+
+/// A network that maps `[n, row_dim]` input rows to `[n, outputs]` scores.
+/// A network that maps input rows to `[n, outputs]` scores. A row may be
+/// prepared (e.g. its first-layer patches gathered) as it is copied into a
+/// batch; `forward_rows` reads prepared rows.
+pub trait RowNet: Module {
+    fn prepared_len(&self, row_dim: usize) -> usize {
+        row_dim
+    }
+
+    fn prepare(&self, row: &[f32], out: &mut Vec<f32>) {
+        out.extend_from_slice(row);
+    }
+
+    fn forward_rows(&self, x: Tensor<2>) -> Tensor<2>;
+}
+
+impl RowNet for Mlp {
+    fn forward_rows(&self, x: Tensor<2>) -> Tensor<2> {
+        self.forward(x)
+    }
+}
+
+/// Runs `net` (inference) on every distinct row of `table`, in chunks.
+pub fn row_outputs<T: RowValue, M: RowNet>(
+    net: &M,
+    table: &RowTable<T>,
+    device: &Device,
+) -> Vec<f32> {
+    const CHUNK: usize = 4096;
+    let mut out = Vec::new();
+    let (mut x, mut row) = (Vec::new(), Vec::new());
+    let d = net.prepared_len(table.row_dim);
+    for start in (0..table.distinct()).step_by(CHUNK) {
+        let n = CHUNK.min(table.distinct() - start);
+        x.clear();
+        for g in start..start + n {
+            row.clear();
+            row.extend(table.row(g).iter().map(|v| v.value()));
+            net.prepare(&row, &mut x);
+        }
+        let t = Tensor::<2>::from_data(TensorData::new(x.clone(), [n, d]), device);
+        out.extend(
+            net.forward_rows(t)
+                .into_data()
+                .try_into_vec::<f32>()
+                .unwrap_or_default(),
+        );
+    }
+    out
+}
+
+/// Fits `model` (on an autodiff device) to `data` with the aggregation loss;
+/// returns the trained network for inference and what training measured.
+/// `progress(iteration, running loss)` is called every `log_every` iterations.
+pub fn fit_aggregation<T: RowValue, M: RowNet>(
+    mut model: M,
+    data: &AggregationData<T>,
+    config: &TrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(M, f32, TrainReport), String> {
+    config.validate()?;
+    data.validate()?;
+    if data.trajectories() == 0 {
+        return Err("the dataset has no trajectories".into());
+    }
+    let start = std::time::Instant::now();
+    let device = Device::flex().autodiff();
     let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
     let mut rng = seed::rng(seed::derive(seed, "scorer/batches"));
     let scale = data.label_scale();
-    let table = RowTable::build(&data.views, layout.row_dim());
     let mut local = Vec::new();
     let (mut running, mut curve) = (0.0f32, Vec::new());
     for it in 0..config.iterations {
         let batch = Batch::sample(
             data,
-            &table,
-            &layout,
+            &model,
             config.batch,
             scale,
             &mut rng,
             &mut local,
             &device,
         );
-        let loss = batch.loss(&model, config);
+        let loss = batch.loss(model.forward_rows(batch.x.clone()), config);
         if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
             // Reading the loss back syncs the device, so only when logging.
             running = loss.clone().into_scalar::<f32>();
@@ -241,75 +497,19 @@ pub fn train_scorer(
         let grads = GradientsParams::from_grads(loss.backward(), &model);
         model = optim.step(config.lr_at(it), model, grads);
     }
-    let net = ScoringNet::new(scorer.clone(), layout, scale, model);
-    let fit_rmse = fit_rmse(&net, data);
+    let net = model.valid();
+    let outputs: Vec<f32> = row_outputs(&net, &data.table, &Device::flex())
+        .into_iter()
+        .map(|v| v * scale)
+        .collect();
     let report = TrainReport {
         iterations: config.iterations,
         final_loss: running,
-        fit_rmse,
+        fit_rmse: data.fit_rmse(&outputs),
         seconds: start.elapsed().as_secs_f64(),
         curve,
     };
-    Ok((net, report))
-}
-
-/// RMSE of the aggregated score `J(tau)` against the labels.
-pub fn fit_rmse(net: &ScoringNet, data: &ViewDataset) -> f32 {
-    let j = trajectory_scores(net, data);
-    let se: f32 = j
-        .iter()
-        .zip(&data.labels)
-        .map(|(a, b)| (a - b).powi(2))
-        .sum();
-    (se / data.labels.len().max(1) as f32).sqrt()
-}
-
-/// `J(tau)` for every trajectory: the sum of its step scores.
-pub fn trajectory_scores(net: &ScoringNet, data: &ViewDataset) -> Vec<f32> {
-    let scores = net.step_scores(&data.views);
-    let a = data.actions;
-    (0..data.trajectories())
-        .map(|i| {
-            data.steps_of(i)
-                .map(|s| scores[s * a + data.step_actions[s] as usize])
-                .sum()
-        })
-        .collect()
-}
-
-/// The distinct network input rows of a dataset and, per step row, which one
-/// it is. Sub-regions repeat a lot (the same object seen from many places), so
-/// the network runs once per distinct row and the batch gathers its outputs:
-/// the same loss and gradients as running every row, for a fraction of the work.
-#[derive(Debug, Clone)]
-pub struct RowTable {
-    pub row_dim: usize,
-    /// `distinct x row_dim`.
-    pub rows: Vec<f32>,
-    /// Per step row (step-major, `rows_per_step` per step): index into `rows`.
-    pub ids: Vec<u32>,
-}
-
-impl RowTable {
-    pub fn build(values: &[f32], row_dim: usize) -> Self {
-        let mut seen: std::collections::HashMap<Vec<u32>, u32> = std::collections::HashMap::new();
-        let mut rows = Vec::new();
-        let ids = values
-            .chunks(row_dim)
-            .map(|r| {
-                let key: Vec<u32> = r.iter().map(|v| v.to_bits()).collect();
-                *seen.entry(key).or_insert_with(|| {
-                    rows.extend_from_slice(r);
-                    (rows.len() / row_dim - 1) as u32
-                })
-            })
-            .collect();
-        Self { row_dim, rows, ids }
-    }
-
-    pub fn distinct(&self) -> usize {
-        self.rows.len() / self.row_dim.max(1)
-    }
+    Ok((net, scale, report))
 }
 
 /// One training batch: trajectories padded to the longest, as tensors over the
@@ -331,16 +531,16 @@ struct Batch {
 
 impl Batch {
     #[allow(clippy::too_many_arguments)]
-    fn sample(
-        data: &ViewDataset,
-        table: &RowTable,
-        layout: &ScoreLayout,
+    fn sample<T: RowValue, M: RowNet>(
+        data: &AggregationData<T>,
+        net: &M,
         n: usize,
         scale: f32,
         rng: &mut seed::Rng,
         local: &mut Vec<u32>,
         device: &Device,
     ) -> Self {
+        let table = &data.table;
         let picks: Vec<usize> = (0..n)
             .map(|_| rng.random_range(0..data.trajectories()))
             .collect();
@@ -350,13 +550,14 @@ impl Batch {
             .max()
             .unwrap_or(0)
             .max(1);
-        let k = layout.rows_per_step();
-        let cols = layout.outputs();
+        let k = data.rows_per_step;
+        let cols = data.outputs();
         let rows = n * max_len * k;
         // `local[global]` is the row's index in this batch, or u32::MAX.
         local.clear();
         local.resize(table.distinct(), u32::MAX);
-        let mut x = Vec::new();
+        let (mut x, mut row) = (Vec::new(), Vec::new());
+        let d = net.prepared_len(table.row_dim);
         let mut counts = Vec::new();
         let mut pick = vec![0i64; rows];
         let mut valid = vec![0.0f32; rows];
@@ -367,15 +568,15 @@ impl Batch {
                     let g = table.ids[s * k + r] as usize;
                     if local[g] == u32::MAX {
                         local[g] = counts.len() as u32;
-                        x.extend_from_slice(
-                            &table.rows[g * table.row_dim..(g + 1) * table.row_dim],
-                        );
+                        row.clear();
+                        row.extend(table.row(g).iter().map(|v| v.value()));
+                        net.prepare(&row, &mut x);
                         counts.push(0.0f32);
                     }
                     let u = local[g] as usize;
                     counts[u] += 1.0;
                     pick[step * k + r] =
-                        (u * cols + layout.column(r, data.step_actions[s] as usize)) as i64;
+                        (u * cols + data.column(r, usize::from(data.step_actions[s]))) as i64;
                     valid[step * k + r] = 1.0;
                 }
             }
@@ -383,7 +584,7 @@ impl Batch {
         let distinct = counts.len();
         let y: Vec<f32> = picks.iter().map(|&i| data.labels[i] / scale).collect();
         Self {
-            x: Tensor::from_data(TensorData::new(x, [distinct, table.row_dim]), device),
+            x: Tensor::from_data(TensorData::new(x, [distinct, d]), device),
             pick: Tensor::from_data(TensorData::new(pick, [rows]), device),
             valid: Tensor::from_data(TensorData::new(valid, [n, max_len * k]), device),
             counts: Tensor::from_data(TensorData::new(counts, [distinct, 1]), device),
@@ -393,8 +594,8 @@ impl Batch {
         }
     }
 
-    fn loss(&self, model: &Mlp, config: &TrainConfig) -> Tensor<1> {
-        let out = model.forward(self.x.clone());
+    /// The aggregation loss of the network's outputs `[distinct, outputs]` for this batch.
+    fn loss(&self, out: Tensor<2>, config: &TrainConfig) -> Tensor<1> {
         let [distinct, _] = out.dims();
         let flat: Tensor<1> = out.clone().reshape([distinct * self.outputs]);
         let [b, w] = self.valid.dims();

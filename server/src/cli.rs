@@ -64,13 +64,17 @@ pub enum Command {
         #[command(flatten)]
         common: Common,
     },
-    /// Train SAP and the no-spatial ablation on collected trajectories.
+    /// Train SAP and the no-spatial ablation (and, on the platformer, the
+    /// dynamics model and behaviour cloning) on collected trajectories.
     Train {
         #[command(flatten)]
         common: Common,
         /// A `sap collect` output folder, or a trajectory file.
         #[arg(long)]
         data: PathBuf,
+        /// Platformer: comma-separated networks to train (default: sap,sap-nospatial,dynamics,bc).
+        #[arg(long, value_delimiter = ',')]
+        nets: Option<Vec<String>>,
     },
     /// Evaluate methods on the training level and unseen levels; writes report.md and report.json.
     Eval {
@@ -195,13 +199,16 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             World::Gridworld => collect(&common),
             World::Platformer => crate::platformer::collect(&common),
         },
-        Command::Train { common, .. } | Command::Eval { common, .. }
-            if common.env == World::Platformer =>
-        {
-            bail!(
-                "training and evaluation on the platformer are not built yet; \
-                 `sap collect --env platformer` and `sap play` are"
-            )
+        Command::Train { common, data, nets } if common.env == World::Platformer => {
+            crate::platformer::train(&common, &data, nets)
+        }
+        Command::Eval {
+            common,
+            models,
+            methods,
+            episodes,
+        } if common.env == World::Platformer => {
+            crate::platformer::eval(&common, models.as_deref(), methods, episodes)
         }
         Command::Play {
             env: World::Gridworld,
@@ -215,7 +222,8 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             config,
             ..
         } => crate::platformer::play(&level, &actions, config.as_deref()),
-        Command::Train { common, data } => train(&common, &data),
+        Command::Train { nets: Some(_), .. } => bail!("--nets is for the platformer"),
+        Command::Train { common, data, .. } => train(&common, &data),
         Command::Eval {
             common,
             models,
@@ -303,7 +311,7 @@ fn collect_into(exp: &GridworldExperiment, seed: u64, out: &Path) -> Result<Data
     Ok(data)
 }
 
-fn data_path(data: &Path) -> PathBuf {
+pub(crate) fn data_path(data: &Path) -> PathBuf {
     if data.is_dir() {
         data.join(DATA_FILE)
     } else {

@@ -1,11 +1,14 @@
 //! `sap collect --env platformer` and `sap play`: the Mario-like world's commands.
 
-use crate::cli::{Common, DATA_FILE, bar, read_level};
+use crate::cli::{Common, DATA_FILE, bar, data_path, read_level};
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
-use anyhow::{Result, bail};
+use anyhow::{Context as _, Result, bail};
+use sap_datasets::Dataset;
 use sap_datasets::levels;
 use sap_envs::level::Level;
+use sap_envs::platformer::PlatformerState;
 use sap_envs::platformer::{Platformer, Status, buttons};
+use sap_models::platformer::experiment::{Models, NETS, evaluate, train_models};
 use sap_models::platformer::{self as plat, PlatformerExperiment};
 use serde_json::json;
 use std::io::Write;
@@ -83,6 +86,153 @@ pub fn collect(common: &Common) -> Result<()> {
             git_revision: git_revision(),
             config: &exp,
             metrics,
+        },
+    )
+}
+
+/// Where the shipped platformer weights live (trained on the shipped training level).
+pub fn shipped_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights/platformer")
+}
+
+pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<()> {
+    let exp = experiment(common.config.as_deref())?;
+    if !common.level.is_empty() {
+        bail!("--level is not used by `sap train`: the data's header holds its level");
+    }
+    let path = data_path(data);
+    let dataset = Dataset::<PlatformerState>::read(&path, plat::ENV)?;
+    let nets = nets.unwrap_or_else(|| NETS.map(String::from).to_vec());
+    let out = create_out(&common.out)?;
+    let pb = bar(1, "train");
+    let mut current = String::new();
+    let models = train_models(
+        &exp,
+        &dataset,
+        &nets,
+        common.seed,
+        &mut |net, i, total, loss| {
+            if current != net {
+                current = net.to_string();
+                pb.set_length(total as u64);
+                pb.set_message(net.to_string());
+            }
+            pb.set_position(i as u64);
+            if i == total {
+                info!(net, loss, "trained");
+            }
+        },
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    pb.finish_and_clear();
+    models.save(&out).map_err(anyhow::Error::msg)?;
+    let mut metrics = serde_json::Map::new();
+    for (n, r) in [
+        ("sap", models.sap.as_ref().map(|c| &c.report)),
+        (
+            "sap-nospatial",
+            models.sap_nospatial.as_ref().map(|c| &c.report),
+        ),
+        ("dynamics", models.dynamics.as_ref().map(|c| &c.report)),
+        ("bc", models.bc.as_ref().map(|c| &c.report)),
+    ] {
+        if let Some(r) = r {
+            let mut r = r.clone();
+            if let Some(o) = r.as_object_mut() {
+                o.remove("curve");
+            }
+            info!(net = n, report = %r, "trained");
+            metrics.insert(n.into(), r);
+        }
+    }
+    write_run(
+        &out,
+        &RunRecord {
+            command: "train",
+            env: plat::ENV,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics: serde_json::Value::Object(metrics),
+        },
+    )
+}
+
+pub fn eval(
+    common: &Common,
+    models_dir: Option<&Path>,
+    methods: Option<Vec<String>>,
+    episodes: Option<usize>,
+) -> Result<()> {
+    let mut exp = experiment(common.config.as_deref())?;
+    if let Some(m) = methods {
+        exp.eval.methods = m;
+    }
+    if let Some(n) = episodes {
+        exp.eval.episodes = n;
+    }
+    exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
+    let dir = models_dir.map_or_else(shipped_dir, Path::to_path_buf);
+    let models = Models::load(&dir).map_err(anyhow::Error::msg)?;
+    let train_level = [&models.sap, &models.sap_nospatial, &models.bc]
+        .into_iter()
+        .flatten()
+        .map(|c| c.level.clone())
+        .chain(models.dynamics.iter().map(|c| c.level.clone()))
+        .next()
+        .unwrap_or_default();
+    let levels: Vec<Level> = if common.level.is_empty() {
+        levels::SHIPPED
+            .iter()
+            .filter_map(|(n, _)| levels::shipped(n))
+            .collect()
+    } else {
+        common
+            .level
+            .iter()
+            .map(|p| load_level(p))
+            .collect::<Result<_>>()?
+    };
+    let out = create_out(&common.out)?;
+    let pb = bar((levels.len() * exp.eval.methods.len()) as u64, "eval");
+    let report = evaluate(
+        &exp,
+        &models,
+        &levels,
+        &train_level,
+        None,
+        common.seed,
+        &mut |m, l, _| {
+            pb.inc(1);
+            pb.set_message(format!("{m} {l}"));
+        },
+    )
+    .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    let notes = format!(
+        "World `platformer`, seed {}, models: {} (trained on `{train_level}`). Metric: distance \
+         (x_pos at the episode's end minus at its start), {} episodes per row, sticky actions p = {}. \
+         The run's config is in `config.toml` beside this report.",
+        common.seed,
+        dir.display(),
+        exp.eval.episodes,
+        exp.env.sticky
+    );
+    report
+        .write(&out, "Platformer evaluation", &notes)
+        .with_context(|| format!("{}: cannot write report", out.display()))?;
+    for r in &report.rows {
+        info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
+    }
+    write_run(
+        &out,
+        &RunRecord {
+            command: "eval",
+            env: plat::ENV,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics: json!({ "models": dir.display().to_string(), "rows": report.rows.len() }),
         },
     )
 }

@@ -256,12 +256,45 @@ impl Platformer {
     /// The agent's centre in the 84x84 observation's pixel coordinates (column, row).
     pub fn obs_position(&self, world: &World) -> (i32, i32) {
         let b = &world.body;
-        let x = b.x / SUB + TILE / 2 - world.camera;
-        let y = b.y / SUB + TILE / 2 - render::view_top(&self.layout);
+        self.obs_point(world, b.x / SUB + TILE / 2, b.y / SUB + TILE / 2)
+    }
+
+    /// A level pixel `(x, y)` in the 84x84 observation's pixel coordinates
+    /// while the camera is where `world` has it.
+    pub fn obs_point(&self, world: &World, x: i32, y: i32) -> (i32, i32) {
+        let x = x - world.camera;
+        let y = y - render::view_top(&self.layout);
         (
             x * OBS as i32 / SCREEN_W,
             (y * OBS as i32).div_euclid(SCREEN_H),
         )
+    }
+
+    /// The observation of `world` as a still scene without the player: its
+    /// current frame four times. The explorer and the object grid place an
+    /// imagined agent on it.
+    pub fn scene_observation(&self, world: &World) -> Observation {
+        let mut snap = self.snapshot(world);
+        snap.player = (world.camera - 10 * SCREEN_W, 0);
+        let mut frame = Vec::with_capacity(OBS * OBS);
+        self.gray_frame(world, &snap, &snap, &mut frame);
+        Observation {
+            shape: vec![STACK, OBS, OBS],
+            data: frame.repeat(STACK),
+        }
+    }
+
+    /// How far the agent moved from `a` to `b`, in the 84x84 observation's
+    /// pixels `(dx, dy)`, in level coordinates (not the screen's: the camera's
+    /// scrolling is left out). Planning moves an imagined agent across a
+    /// frozen frame by such shifts, and the dynamics model learns to predict them.
+    pub fn frame_shift(a: &World, b: &World) -> [f32; 2] {
+        let d =
+            |p: i32, q: i32, screen: i32| (q - p) as f32 / SUB as f32 * OBS as f32 / screen as f32;
+        [
+            d(a.body.x, b.body.x, SCREEN_W),
+            d(a.body.y, b.body.y, SCREEN_H),
+        ]
     }
 
     /// What is drawn for `world` now.

@@ -534,3 +534,27 @@ fn foreign_states_are_refused_or_drawn_but_never_panic() {
         e.frame(&mut w, buttons(1));
     }
 }
+
+#[test]
+fn sub_regions_at_the_frame_edge_read_zeros_outside_it() {
+    // An observation whose every pixel says where it is (never 0 inside).
+    let obs: Vec<f32> = (0..STACK * OBS * OBS).map(|i| 1.0 + i as f32).collect();
+    let value = |c: usize, x: i32, y: i32| obs[c * OBS * OBS + y as usize * OBS + x as usize];
+    for (cx, cy) in [(0, 0), (3, 80), (83, 41), (90, -5)] {
+        let mut view = vec![-1.0; 8 * REGION_DIM];
+        cut_view(&obs, cx, cy, &mut view);
+        for (r, (x0, y0)) in region_corners(cx, cy).into_iter().enumerate() {
+            for c in 0..STACK {
+                for dy in 0..12 {
+                    for dx in 0..12 {
+                        let (x, y) = (x0 + dx, y0 + dy);
+                        let got = view[r * REGION_DIM + c * 144 + dy as usize * 12 + dx as usize];
+                        let inside = (0..OBS as i32).contains(&x) && (0..OBS as i32).contains(&y);
+                        let want = if inside { value(c, x, y) } else { 0.0 };
+                        assert_eq!(got, want, "agent ({cx},{cy}) region {r} pixel ({x},{y})");
+                    }
+                }
+            }
+        }
+    }
+}

@@ -2,6 +2,9 @@
 //! of exploration data on a training level. (Training and evaluation on this
 //! world build on these.)
 
+use crate::cnn::DynamicsCnnConfig;
+use crate::plan::PlannerConfig;
+use sap_datasets::label::LabelConfig;
 use sap_datasets::platformer::{Runner, RunnerConfig};
 use sap_datasets::{Dataset, DatasetHeader, collect_dataset};
 use sap_envs::level::{self, Format, Level};
@@ -9,21 +12,73 @@ use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+pub mod data;
+pub mod experiment;
+pub mod policy;
+pub mod train;
+pub mod visual;
+
 pub const ENV: &str = "platformer";
 
 /// Everything one platformer run needs; each section defaults to the paper's values.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlatformerExperiment {
     pub env: PlatformerConfig,
     pub explore: RunnerConfig,
+    pub label: LabelConfig,
+    pub scorer: experiment::ScorerTrainConfig,
+    pub dynamics_net: DynamicsCnnConfig,
+    pub dynamics: train::DynamicsTrainConfig,
+    pub bc: train::CloneTrainConfig,
+    #[serde(default = "mario_plan")]
+    pub plan: PlannerConfig,
+    pub eval: experiment::EvalConfig,
+}
+
+impl Default for PlatformerExperiment {
+    fn default() -> Self {
+        Self {
+            env: Default::default(),
+            explore: Default::default(),
+            label: Default::default(),
+            scorer: Default::default(),
+            dynamics_net: Default::default(),
+            dynamics: Default::default(),
+            bc: Default::default(),
+            plan: mario_plan(),
+            eval: Default::default(),
+        }
+    }
+}
+
+/// The Mario appendix's MPC: 128 random sequences, horizon 10, discount 0.95.
+pub fn mario_plan() -> PlannerConfig {
+    PlannerConfig {
+        horizon: 10,
+        samples: 128,
+        discount: 0.95,
+    }
 }
 
 impl PlatformerExperiment {
     pub fn validate(&self) -> Result<(), String> {
         let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
         section("env", self.env.validate())?;
-        section("explore", self.explore.validate())
+        section("explore", self.explore.validate())?;
+        section("label", self.label.validate())?;
+        section("scorer", self.scorer.train_config().validate())?;
+        section("dynamics", self.dynamics.validate())?;
+        section("bc", self.bc.validate())?;
+        section("plan", self.plan.validate())?;
+        section("eval", self.eval.validate())?;
+        if self.plan.horizon > self.dynamics_net.horizon {
+            return Err(format!(
+                "[plan] horizon {} is longer than [dynamics_net] horizon {}",
+                self.plan.horizon, self.dynamics_net.horizon
+            ));
+        }
+        Ok(())
     }
 
     pub fn world(&self, level: Level) -> Result<Platformer, String> {

@@ -1,0 +1,370 @@
+//! Training data for the platformer's networks, cut from stored exploration
+//! trajectories by the world's own observation and geometry.
+//!
+//! Every step's observation is rendered once from its stored state; what the
+//! networks read is cut from it and kept as bytes (the frames are 8-bit gray),
+//! so a full default dataset fits in memory. Steps are rendered on all cores.
+
+use crate::cnn::DynamicsCnnConfig;
+use crate::frozen::{FrozenDynamics, HISTORY, Imagined, SHIFT_SCALE, history_inputs};
+use crate::train::{AggregationData, RowTableBuilder};
+use rand::Rng as _;
+use sap_datasets::Trajectory;
+use sap_datasets::label::{LabelConfig, label};
+use sap_envs::platformer::{Platformer, PlatformerState, REGION_DIM, crop, cut_view};
+use sap_envs::{Env as _, seed};
+
+/// Side of the whole agent-centred view (the 3x3 sub-regions, centre
+/// included) that the no-spatial ablation and behaviour cloning read.
+pub const WHOLE: usize = 36;
+/// Numbers in the whole view: four stacked frames of `WHOLE x WHOLE`.
+pub const WHOLE_DIM: usize = sap_envs::platformer::STACK * WHOLE * WHOLE;
+
+/// What a scorer reads of one step: the eight sub-regions (SAP) or the whole view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewKind {
+    Regions,
+    Whole,
+}
+
+impl ViewKind {
+    pub fn rows_per_step(self) -> usize {
+        match self {
+            ViewKind::Regions => 8,
+            ViewKind::Whole => 1,
+        }
+    }
+
+    pub fn row_dim(self) -> usize {
+        match self {
+            ViewKind::Regions => REGION_DIM,
+            ViewKind::Whole => WHOLE_DIM,
+        }
+    }
+
+    /// Cuts this view of `obs` with the agent centred at `(cx, cy)`.
+    pub fn cut(self, obs: &[f32], (cx, cy): (i32, i32), out: &mut [f32]) {
+        match self {
+            ViewKind::Regions => cut_view(obs, cx, cy, out),
+            ViewKind::Whole => {
+                let h = WHOLE as i32 / 2;
+                crop(obs, cx - h, cy - h, WHOLE, out)
+            }
+        }
+    }
+}
+
+/// The action the world applied at step `j` (after sticky repeats), which is
+/// what the data shows happening, rather than the one the explorer asked for.
+pub fn applied_action(t: &Trajectory<PlatformerState>, j: usize) -> usize {
+    usize::from(t.states[j + 1].last_action)
+}
+
+/// A gray value in `[0, 1]` as the byte it was made from.
+fn byte(v: f32) -> u8 {
+    (v * 255.0).round().clamp(0.0, 255.0) as u8
+}
+
+/// `f(item, out)` for every item, on all cores, each writing `width` bytes;
+/// the results in item order.
+fn render_all<T: Sync>(items: &[T], width: usize, f: &(dyn Fn(&T, &mut [u8]) + Sync)) -> Vec<u8> {
+    let mut out = vec![0u8; items.len() * width];
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let per = items.len().div_ceil(threads.max(1)).max(1);
+    std::thread::scope(|s| {
+        for (chunk, dst) in items.chunks(per).zip(out.chunks_mut(per * width)) {
+            s.spawn(move || {
+                for (item, o) in chunk.iter().zip(dst.chunks_mut(width)) {
+                    f(item, o);
+                }
+            });
+        }
+    });
+    out
+}
+
+/// Renders `state` and cuts `kind`'s view of it, as bytes.
+fn view_bytes(env: &Platformer, state: &PlatformerState, kind: ViewKind, out: &mut [u8]) {
+    let obs = env.observe(state);
+    let mut v = vec![0.0; kind.row_dim() * kind.rows_per_step()];
+    kind.cut(&obs.data, env.obs_position(&state.world), &mut v);
+    for (o, x) in out.iter_mut().zip(v) {
+        *o = byte(x);
+    }
+}
+
+/// Distance of `b` from `a` along the level, the platformer's progress.
+pub fn progress(a: &PlatformerState, b: &PlatformerState) -> f32 {
+    (Platformer::x_pos(b) - Platformer::x_pos(a)) as f32
+}
+
+/// The aggregation problem of the appendix: one labelled, down-sampled sample
+/// per trajectory (see [`sap_datasets::label`]), its steps' views as rows.
+pub fn score_data(
+    env: &Platformer,
+    trajectories: &[Trajectory<PlatformerState>],
+    labels: &LabelConfig,
+    kind: ViewKind,
+    seed: u64,
+) -> Result<AggregationData<u8>, String> {
+    labels.validate()?;
+    let samples = label(trajectories, progress, labels, seed);
+    let steps: Vec<(usize, usize)> = samples
+        .iter()
+        .flat_map(|s| s.steps.iter().map(move |&j| (s.trajectory, j)))
+        .collect();
+    let width = kind.row_dim() * kind.rows_per_step();
+    let mut builder = RowTableBuilder::new(kind.row_dim());
+    // In blocks, so only one block's repeated rows are ever held.
+    const BLOCK: usize = 8192;
+    for block in steps.chunks(BLOCK) {
+        let bytes = render_all(block, width, &|&(i, j), out| {
+            view_bytes(env, &trajectories[i].states[j], kind, out)
+        });
+        for row in bytes.chunks(kind.row_dim()) {
+            builder.push(row);
+        }
+    }
+    let mut offsets = vec![0];
+    for s in &samples {
+        offsets.push(offsets.last().copied().unwrap_or(0) + s.steps.len());
+    }
+    Ok(AggregationData {
+        table: builder.finish(),
+        rows_per_step: kind.rows_per_step(),
+        actions: env.spec().action_count(),
+        step_actions: steps
+            .iter()
+            .map(|&(i, j)| applied_action(&trajectories[i], j) as u16)
+            .collect(),
+        offsets,
+        labels: samples.iter().map(|s| s.label).collect(),
+    })
+}
+
+/// Supervised examples for the dynamics network: the frame of step `t` stays
+/// frozen while the agent moves on for `k` more steps, as in planning; the
+/// network sees the crop cut at the agent's position after those `k` steps
+/// (in frame-`t` coordinates), its recent history and `k`, and must predict
+/// the next shift and whether the episode ends.
+#[derive(Debug, Clone, Default)]
+pub struct DynamicsData {
+    pub crop_len: usize,
+    /// `n x crop_len` bytes.
+    pub crops: Vec<u8>,
+    pub actions: Vec<f32>,
+    pub shifts: Vec<f32>,
+    pub step: Vec<f32>,
+    /// Next shift in network units, `n x 2`.
+    pub target: Vec<f32>,
+    /// 1 when the episode ended with this step.
+    pub done: Vec<f32>,
+}
+
+impl DynamicsData {
+    pub fn len(&self) -> usize {
+        self.done.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.done.is_empty()
+    }
+}
+
+/// The imagined state of trajectory step `t + k` over the frame of step `t`,
+/// built exactly as the planner builds its own.
+fn imagined_at(env: &Platformer, t: &Trajectory<PlatformerState>, at: usize, k: usize) -> Imagined {
+    let (x, y) = env.obs_position(&t.states[at].world);
+    let shift = |j: usize| Platformer::frame_shift(&t.states[j].world, &t.states[j + 1].world);
+    let (mut px, mut py) = (x as f32, y as f32);
+    for j in at..at + k {
+        let d = shift(j);
+        px += d[0];
+        py += d[1];
+    }
+    let now = at + k;
+    let mut actions = [0u8; HISTORY];
+    let mut shifts = [[0.0f32; 2]; HISTORY];
+    for i in 0..HISTORY {
+        if let Some(j) = now.checked_sub(i + 1) {
+            actions[i] = applied_action(t, j) as u8;
+            shifts[i] = shift(j);
+        }
+    }
+    let mut s = Imagined::new(px, py, actions, shifts);
+    s.step = k as u32;
+    s
+}
+
+/// `samples` examples drawn uniformly over steps and look-ahead `k < horizon`.
+pub fn dynamics_data(
+    env: &Platformer,
+    trajectories: &[Trajectory<PlatformerState>],
+    config: &DynamicsCnnConfig,
+    samples: usize,
+    seed: u64,
+) -> Result<DynamicsData, String> {
+    let total: usize = trajectories.iter().map(|t| t.len()).sum();
+    if total == 0 {
+        return Err("the dataset has no steps".into());
+    }
+    let mut starts = Vec::with_capacity(trajectories.len() + 1);
+    starts.push(0);
+    for t in trajectories {
+        starts.push(starts.last().copied().unwrap_or(0) + t.len());
+    }
+    let mut rng = seed::rng(seed::derive(seed, "dynamics/data"));
+    let mut picks = Vec::with_capacity(samples);
+    while picks.len() < samples {
+        let g = rng.random_range(0..total);
+        let i = starts.partition_point(|&s| s <= g) - 1;
+        let at = g - starts[i];
+        let k = rng.random_range(0..config.horizon);
+        if at + k < trajectories[i].len() {
+            picks.push((i, at, k));
+        }
+    }
+    let (na, ns, nh) = (config.actions_len(), config.shifts_len(), config.horizon);
+    let mut d = DynamicsData {
+        crop_len: config.crop_len(),
+        ..Default::default()
+    };
+    for &(i, at, k) in &picks {
+        let t = &trajectories[i];
+        let s = imagined_at(env, t, at, k);
+        let now = at + k;
+        let a = applied_action(t, now);
+        let base = d.actions.len();
+        d.actions.resize(base + na, 0.0);
+        d.shifts.resize(d.shifts.len() + ns, 0.0);
+        d.step.resize(d.step.len() + nh, 0.0);
+        let n = d.done.len();
+        history_inputs(
+            &s,
+            a,
+            config.actions,
+            config.horizon,
+            &mut d.actions[base..],
+            &mut d.shifts[n * ns..],
+            &mut d.step[n * nh..],
+        );
+        let next = Platformer::frame_shift(&t.states[now].world, &t.states[now + 1].world);
+        d.target
+            .extend([next[0] / SHIFT_SCALE, next[1] / SHIFT_SCALE]);
+        d.done
+            .push(f32::from(u8::from(now + 1 == t.len() && t.terminated)));
+    }
+    let side = config.side;
+    d.crops = render_all(&picks, d.crop_len, &|&(i, at, k), out| {
+        let t = &trajectories[i];
+        let obs = env.observe(&t.states[at]);
+        let (x0, y0) = FrozenDynamics::corner(imagined_at(env, t, at, k).pixel());
+        let mut v = vec![0.0; out.len()];
+        crop(&obs.data, x0, y0, side, &mut v);
+        for (o, x) in out.iter_mut().zip(v) {
+            *o = byte(x);
+        }
+    });
+    Ok(d)
+}
+
+/// Behaviour cloning's examples: the whole agent-centred view of a step and
+/// the action applied there.
+#[derive(Debug, Clone, Default)]
+pub struct CloneData {
+    /// `n x WHOLE_DIM` bytes.
+    pub views: Vec<u8>,
+    pub actions: Vec<u8>,
+}
+
+/// `samples` steps drawn uniformly from the trajectories (all of them when
+/// there are fewer).
+pub fn clone_data(
+    env: &Platformer,
+    trajectories: &[Trajectory<PlatformerState>],
+    samples: usize,
+    seed: u64,
+) -> CloneData {
+    let mut all: Vec<(usize, usize)> = trajectories
+        .iter()
+        .enumerate()
+        .flat_map(|(i, t)| (0..t.len()).map(move |j| (i, j)))
+        .collect();
+    if all.len() > samples {
+        let mut rng = seed::rng(seed::derive(seed, "bc/data"));
+        // A partial Fisher-Yates shuffle: the first `samples` are a uniform draw.
+        for k in 0..samples {
+            let r = rng.random_range(k..all.len());
+            all.swap(k, r);
+        }
+        all.truncate(samples);
+    }
+    CloneData {
+        views: render_all(&all, WHOLE_DIM, &|&(i, j), out| {
+            view_bytes(env, &trajectories[i].states[j], ViewKind::Whole, out)
+        }),
+        actions: all
+            .iter()
+            .map(|&(i, j)| applied_action(&trajectories[i], j) as u8)
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::platformer::{PlatformerExperiment, collect_data, dataset_world};
+    use sap_datasets::platformer::RunnerConfig;
+
+    #[test]
+    fn dynamics_examples_follow_the_agent_across_the_frozen_frame() {
+        let exp = PlatformerExperiment {
+            explore: RunnerConfig {
+                trajectories: 6,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let level = sap_datasets::levels::shipped("train").expect("shipped");
+        let data = collect_data(&exp, level, 2, &mut |_| {}).expect("collects");
+        let env = dataset_world(&data).expect("world");
+        let t = &data.trajectories[0];
+        assert!(t.len() > 12);
+        // With k = 0 the imagined agent is where the observation draws it.
+        let (x, y) = env.obs_position(&t.states[5].world);
+        let s = imagined_at(&env, t, 5, 0);
+        assert_eq!((s.x, s.y), (x as f32, y as f32));
+        assert_eq!(s.actions[0] as usize, applied_action(t, 4));
+        // After k steps on the frozen frame it has moved by the level shifts,
+        // which match the screen positions up to the camera's scrolling.
+        let s3 = imagined_at(&env, t, 5, 3);
+        let scroll = (t.states[8].world.camera - t.states[5].world.camera) as f32 * 84.0 / 256.0;
+        let (x8, _) = env.obs_position(&t.states[8].world);
+        assert!(
+            (s3.x - (x8 as f32 + scroll)).abs() <= 1.5,
+            "{} vs {}",
+            s3.x,
+            x8 as f32 + scroll
+        );
+        assert_eq!(s3.step, 3);
+        let config = DynamicsCnnConfig::default();
+        let d = dynamics_data(&env, &data.trajectories, &config, 300, 4).expect("examples");
+        assert_eq!(d.len(), 300);
+        assert_eq!(d.crops.len(), 300 * config.crop_len());
+        assert_eq!(d.actions.len(), 300 * config.actions_len());
+        // Each example's step one-hot and current action one-hot have one 1.
+        for i in 0..300 {
+            assert_eq!(d.step[i * 10..(i + 1) * 10].iter().sum::<f32>(), 1.0);
+            assert_eq!(d.actions[i * 20..i * 20 + 5].iter().sum::<f32>(), 1.0);
+        }
+        let ends = d.done.iter().filter(|&&x| x > 0.5).count();
+        assert!(ends < 300, "done is rare");
+        assert_eq!(
+            dynamics_data(&env, &data.trajectories, &config, 300, 4)
+                .expect("again")
+                .crops,
+            d.crops,
+            "seeded"
+        );
+    }
+}

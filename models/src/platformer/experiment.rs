@@ -1,0 +1,704 @@
+//! The platformer's experiment end to end: training every network from one
+//! dataset, their checkpoints, and the evaluation of every method on levels.
+
+use super::data::{self, ViewKind};
+use super::policy::{ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
+use super::train::{self as fit, SupervisedReport};
+use super::{ENV, PlatformerExperiment};
+use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
+use crate::eval::{Report, ReportRow, Split, episode_returns, summarise};
+use crate::plan::PlannerConfig;
+use crate::train::{TrainConfig, TrainReport};
+use sap_datasets::platformer::Runner;
+use sap_datasets::{Dataset, Policy};
+use sap_envs::level::Level;
+use sap_envs::platformer::{Platformer, PlatformerState};
+use sap_envs::seed;
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
+use std::path::Path;
+
+pub const FORMAT: &str = "sap-platformer-net";
+pub const FORMAT_VERSION: u32 = 1;
+
+/// One trained network: its weights, what trained it and what training measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetCheckpoint<P> {
+    pub format: String,
+    pub version: u32,
+    /// `sap`, `sap-nospatial`, `dynamics` or `bc`.
+    pub net: String,
+    pub env: String,
+    /// The level the data came from.
+    pub level: String,
+    pub seed: u64,
+    pub train: serde_json::Value,
+    pub report: serde_json::Value,
+    pub params: P,
+}
+
+/// Weights that can check themselves after loading.
+pub trait Checked {
+    fn check(&self) -> Result<(), String>;
+}
+
+impl Checked for ScoreCnnParams {
+    fn check(&self) -> Result<(), String> {
+        self.validate()
+    }
+}
+
+impl Checked for DynamicsCnnParams {
+    fn check(&self) -> Result<(), String> {
+        self.validate()
+    }
+}
+
+impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        let text = serde_json::to_string(self).map_err(|e| e.to_string())?;
+        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn load(path: &Path, net: &str) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::parse(&text, net).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Parses and validates a checkpoint of network kind `net`.
+    pub fn parse(text: &str, net: &str) -> Result<Self, String> {
+        let c: Self = serde_json::from_str(text).map_err(|e| format!("not a checkpoint: {e}"))?;
+        if c.format != FORMAT || c.version != FORMAT_VERSION {
+            return Err(format!(
+                "format `{} v{}`, expected `{FORMAT} v{FORMAT_VERSION}`",
+                c.format, c.version
+            ));
+        }
+        if c.net != net || c.env != ENV {
+            return Err(format!(
+                "a `{}` network for `{}`, expected `{net}` for `{ENV}`",
+                c.net, c.env
+            ));
+        }
+        c.params.check().map_err(|e| format!("bad weights: {e}"))?;
+        Ok(c)
+    }
+}
+
+/// The networks trained from one dataset, and that dataset's own distances
+/// (the "exploration data" row of the training level).
+#[derive(Debug, Clone, Default)]
+pub struct Models {
+    pub sap: Option<NetCheckpoint<ScoreCnnParams>>,
+    pub sap_nospatial: Option<NetCheckpoint<ScoreCnnParams>>,
+    pub dynamics: Option<NetCheckpoint<DynamicsCnnParams>>,
+    pub bc: Option<NetCheckpoint<ScoreCnnParams>>,
+    pub exploration: Option<Exploration>,
+}
+
+/// The training data's level and per-trajectory distances (`exploration.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Exploration {
+    pub level: String,
+    pub distances: Vec<f32>,
+}
+
+impl Exploration {
+    pub fn of(data: &Dataset<PlatformerState>) -> Self {
+        Self {
+            level: data.header.level.clone(),
+            distances: data
+                .trajectories
+                .iter()
+                .map(|t| t.terminal_reward)
+                .collect(),
+        }
+    }
+}
+
+/// Checkpoint file names in a models folder.
+pub const NETS: [&str; 4] = ["sap", "sap-nospatial", "dynamics", "bc"];
+
+impl Models {
+    /// Loads whichever of the four checkpoints `dir` holds; at least one.
+    pub fn load(dir: &Path) -> Result<Self, String> {
+        let path = |n: &str| dir.join(format!("{n}.json"));
+        let maybe = |n: &str| path(n).exists();
+        let m = Models {
+            sap: maybe("sap")
+                .then(|| NetCheckpoint::load(&path("sap"), "sap"))
+                .transpose()?,
+            sap_nospatial: maybe("sap-nospatial")
+                .then(|| NetCheckpoint::load(&path("sap-nospatial"), "sap-nospatial"))
+                .transpose()?,
+            dynamics: maybe("dynamics")
+                .then(|| NetCheckpoint::load(&path("dynamics"), "dynamics"))
+                .transpose()?,
+            bc: maybe("bc")
+                .then(|| NetCheckpoint::load(&path("bc"), "bc"))
+                .transpose()?,
+            exploration: maybe("exploration")
+                .then(|| -> Result<Exploration, String> {
+                    let p = path("exploration");
+                    let text =
+                        std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+                    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))
+                })
+                .transpose()?,
+        };
+        if m.sap.is_none() && m.sap_nospatial.is_none() && m.dynamics.is_none() && m.bc.is_none() {
+            return Err(format!(
+                "{}: no platformer checkpoints ({NETS:?}.json)",
+                dir.display()
+            ));
+        }
+        Ok(m)
+    }
+
+    pub fn save(&self, dir: &Path) -> Result<(), String> {
+        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+        let path = |n: &str| dir.join(format!("{n}.json"));
+        if let Some(c) = &self.sap {
+            c.save(&path("sap"))?;
+        }
+        if let Some(c) = &self.sap_nospatial {
+            c.save(&path("sap-nospatial"))?;
+        }
+        if let Some(c) = &self.dynamics {
+            c.save(&path("dynamics"))?;
+        }
+        if let Some(c) = &self.bc {
+            c.save(&path("bc"))?;
+        }
+        if let Some(e) = &self.exploration {
+            let p = path("exploration");
+            let text = serde_json::to_string(e).map_err(|e| e.to_string())?;
+            std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
+        }
+        Ok(())
+    }
+}
+
+fn checkpoint<P>(
+    net: &str,
+    data: &Dataset<PlatformerState>,
+    seed: u64,
+    train: impl Serialize,
+    report: impl Serialize,
+    params: P,
+) -> NetCheckpoint<P> {
+    NetCheckpoint {
+        format: FORMAT.into(),
+        version: FORMAT_VERSION,
+        net: net.into(),
+        env: ENV.into(),
+        level: data.header.level.clone(),
+        seed,
+        train: serde_json::to_value(train).unwrap_or_default(),
+        report: serde_json::to_value(report).unwrap_or_default(),
+        params,
+    }
+}
+
+/// Progress of a training run: `(network, iteration, total, running loss)`.
+pub type TrainProgress<'a> = dyn FnMut(&str, usize, usize, f32) + 'a;
+
+/// Trains the networks named in `nets` (of [`NETS`]) on `data`.
+pub fn train_models(
+    exp: &PlatformerExperiment,
+    data: &Dataset<PlatformerState>,
+    nets: &[String],
+    seed: u64,
+    progress: &mut TrainProgress,
+) -> Result<Models, String> {
+    exp.validate()?;
+    for n in nets {
+        if !NETS.contains(&n.as_str()) {
+            return Err(format!("unknown network `{n}` (expected one of {NETS:?})"));
+        }
+    }
+    let env = super::dataset_world(data)?;
+    let trajs = &data.trajectories;
+    let mut m = Models {
+        exploration: Some(Exploration::of(data)),
+        ..Default::default()
+    };
+    for (net, kind) in [
+        ("sap", ViewKind::Regions),
+        ("sap-nospatial", ViewKind::Whole),
+    ] {
+        if !nets.iter().any(|n| n == net) {
+            continue;
+        }
+        let s = seed::derive(seed, net);
+        let agg = data::score_data(&env, trajs, &exp.label, kind, s)?;
+        let total = exp.scorer.iterations;
+        let (params, report): (ScoreCnnParams, TrainReport) =
+            fit::train_score_cnn(&agg, kind, &exp.scorer.train_config(), s, &mut |i, l| {
+                progress(net, i, total, l)
+            })?;
+        let c = checkpoint(net, data, seed, &exp.scorer, report, params);
+        if kind == ViewKind::Regions {
+            m.sap = Some(c);
+        } else {
+            m.sap_nospatial = Some(c);
+        }
+    }
+    if nets.iter().any(|n| n == "dynamics") {
+        let s = seed::derive(seed, "dynamics");
+        let d = data::dynamics_data(&env, trajs, &exp.dynamics_net, exp.dynamics.samples, s)?;
+        let total = exp.dynamics.iterations;
+        let (params, report): (DynamicsCnnParams, SupervisedReport) =
+            fit::train_dynamics(&d, &exp.dynamics_net, &exp.dynamics, s, &mut |i, l| {
+                progress("dynamics", i, total, l)
+            })?;
+        m.dynamics = Some(checkpoint(
+            "dynamics",
+            data,
+            seed,
+            &exp.dynamics,
+            report,
+            params,
+        ));
+    }
+    if nets.iter().any(|n| n == "bc") {
+        let s = seed::derive(seed, "bc");
+        let d = data::clone_data(&env, trajs, exp.bc.samples, s);
+        let total = exp.bc.iterations;
+        let (params, report) =
+            fit::train_clone(&d, &exp.bc, s, &mut |i, l| progress("bc", i, total, l))?;
+        m.bc = Some(checkpoint("bc", data, seed, &exp.bc, report, params));
+    }
+    Ok(m)
+}
+
+/// A method name parsed: `sap`, `sap-nospatial` or `mbhp` planned with the
+/// learned dynamics, `-perfect` for the engine's, `-hN` for horizon `N`; or
+/// `bc`, `explore`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Method {
+    Mpc {
+        score: &'static str,
+        perfect: bool,
+        horizon: Option<usize>,
+    },
+    Clone,
+    Explore,
+}
+
+impl Method {
+    pub fn parse(name: &str) -> Result<Self, String> {
+        match name {
+            "bc" => return Ok(Method::Clone),
+            "explore" => return Ok(Method::Explore),
+            _ => {}
+        }
+        let mut rest = name;
+        let mut horizon = None;
+        if let Some(i) = rest.rfind("-h")
+            && let Ok(h) = rest[i + 2..].parse::<usize>()
+        {
+            horizon = Some(h);
+            rest = &rest[..i];
+        }
+        let (base, perfect) = match rest.strip_suffix("-perfect") {
+            Some(b) => (b, true),
+            None => (rest, false),
+        };
+        let score = ["sap", "sap-nospatial", "mbhp"]
+            .into_iter()
+            .find(|s| *s == base)
+            .ok_or_else(|| {
+                format!(
+                    "unknown method `{name}` (sap, sap-nospatial, mbhp with optional \
+                     -perfect and -hN; bc; explore)"
+                )
+            })?;
+        Ok(Method::Mpc {
+            score,
+            perfect,
+            horizon,
+        })
+    }
+}
+
+/// The evaluation's settings (`[eval]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    pub methods: Vec<String>,
+    /// Episodes per method and level (issue: at least 30).
+    pub episodes: usize,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            methods: ["sap", "mbhp", "sap-nospatial", "bc", "explore"]
+                .map(String::from)
+                .to_vec(),
+            episodes: 30,
+        }
+    }
+}
+
+pub const MAX_EPISODES: usize = 100_000;
+
+impl EvalConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        for m in &self.methods {
+            Method::parse(m)?;
+        }
+        if !(1..=MAX_EPISODES).contains(&self.episodes) {
+            return Err(format!(
+                "episodes = {} is outside 1..={MAX_EPISODES}",
+                self.episodes
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn policy_for(
+    method: &Method,
+    exp: &PlatformerExperiment,
+    env: &Platformer,
+    models: &Models,
+) -> Result<Box<dyn Policy<Platformer>>, String> {
+    let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, n: &str| {
+        c.as_ref()
+            .map(|c| c.params.clone())
+            .ok_or_else(|| format!("no trained `{n}` network"))
+    };
+    match method {
+        Method::Explore => Ok(Box::new(Runner::new(exp.explore.clone()))),
+        Method::Clone => Ok(Box::new(ClonePolicy::new(&need(&models.bc, "bc")?)?)),
+        Method::Mpc {
+            score,
+            perfect,
+            horizon,
+        } => {
+            let scores = match *score {
+                "sap" => ScoreSource::Learned(Box::new(need(&models.sap, "sap")?)),
+                "sap-nospatial" => {
+                    ScoreSource::Learned(Box::new(need(&models.sap_nospatial, "sap-nospatial")?))
+                }
+                _ => ScoreSource::Prior,
+            };
+            let dynamics = if *perfect {
+                DynamicsSource::Perfect
+            } else {
+                let d = models
+                    .dynamics
+                    .as_ref()
+                    .ok_or("no trained `dynamics` network")?;
+                DynamicsSource::Learned(Box::new(d.params.clone()))
+            };
+            let config = PlannerConfig {
+                horizon: horizon.unwrap_or(exp.plan.horizon),
+                ..exp.plan.clone()
+            };
+            if let DynamicsSource::Learned(d) = &dynamics
+                && config.horizon > d.config.horizon
+            {
+                return Err(format!(
+                    "horizon {} is longer than the dynamics model's {}",
+                    config.horizon, d.config.horizon
+                ));
+            }
+            Ok(Box::new(PlatformerMpc::new(
+                config, &scores, &dynamics, env,
+            )?))
+        }
+    }
+}
+
+/// Evaluates every method on every level, `episodes` each with paired
+/// seeds; the level named `train_level` is the training split. The
+/// exploration data's own mean distance is a row on the training level.
+pub fn evaluate(
+    exp: &PlatformerExperiment,
+    models: &Models,
+    levels: &[Level],
+    train_level: &str,
+    data_distance: Option<&[f32]>,
+    seed: u64,
+    progress: &mut dyn FnMut(&str, &str, usize),
+) -> Result<Report, String> {
+    exp.validate()?;
+    let mut report = Report::default();
+    for level in levels {
+        let name = level.name.clone();
+        let split = if name == train_level {
+            Split::Train
+        } else {
+            Split::Test
+        };
+        let mut env = exp.world(level.clone())?;
+        for m in &exp.eval.methods {
+            progress(m, &name, exp.eval.episodes);
+            let method = Method::parse(m)?;
+            let mut policy = policy_for(&method, exp, &env, models)?;
+            let returns = episode_returns(
+                &mut env,
+                policy.as_mut(),
+                exp.eval.episodes,
+                seed::derive(seed, &format!("eval/{name}")),
+            )
+            .map_err(|e| e.to_string())?;
+            report.rows.push(ReportRow::new(
+                ENV,
+                m,
+                &name,
+                split,
+                "distance",
+                summarise(&returns),
+            ));
+        }
+        if split == Split::Train
+            && let Some(d) = data_distance
+        {
+            report.rows.push(ReportRow::new(
+                ENV,
+                "exploration-data",
+                &name,
+                split,
+                "distance",
+                summarise(d),
+            ));
+        }
+    }
+    Ok(report)
+}
+
+/// The scorer's training on this world (`[scorer]`; the Mario appendix):
+/// Adam at 3e-4 without decay, batch 256 trajectories, L1 weight 1e-4.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScorerTrainConfig {
+    pub iterations: usize,
+    pub batch: usize,
+    pub lr: f64,
+    pub l1_weight: f32,
+    pub loss: crate::train::FitLoss,
+    pub log_every: usize,
+}
+
+impl Default for ScorerTrainConfig {
+    fn default() -> Self {
+        Self {
+            iterations: 1500,
+            batch: 256,
+            lr: 3e-4,
+            l1_weight: 1e-4,
+            loss: crate::train::FitLoss::L2,
+            log_every: 50,
+        }
+    }
+}
+
+impl ScorerTrainConfig {
+    /// As the shared trainer's config (a constant learning rate).
+    pub fn train_config(&self) -> TrainConfig {
+        TrainConfig {
+            iterations: self.iterations,
+            batch: self.batch,
+            lr: self.lr,
+            lr_decay_at: crate::train::MAX_ITERATIONS,
+            lr_after: self.lr,
+            l1_weight: self.l1_weight,
+            loss: self.loss,
+            log_every: self.log_every,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cnn::{DynamicsCnnConfig, ScoreCnnConfig};
+    use sap_datasets::platformer::RunnerConfig;
+
+    #[test]
+    fn method_names_parse_into_scorer_dynamics_and_horizon() {
+        assert_eq!(
+            Method::parse("sap").expect("ok"),
+            Method::Mpc {
+                score: "sap",
+                perfect: false,
+                horizon: None
+            }
+        );
+        assert_eq!(
+            Method::parse("mbhp-perfect-h8").expect("ok"),
+            Method::Mpc {
+                score: "mbhp",
+                perfect: true,
+                horizon: Some(8)
+            }
+        );
+        assert_eq!(
+            Method::parse("sap-nospatial-h12").expect("ok"),
+            Method::Mpc {
+                score: "sap-nospatial",
+                perfect: false,
+                horizon: Some(12)
+            }
+        );
+        assert_eq!(Method::parse("bc").expect("ok"), Method::Clone);
+        for bad in ["", "sap-", "sap-h", "magic", "sap-perfect-perfect", "bc-h8"] {
+            assert!(Method::parse(bad).is_err(), "{bad}");
+        }
+    }
+
+    fn no_data() -> Dataset<PlatformerState> {
+        Dataset {
+            header: sap_datasets::DatasetHeader {
+                env: ENV.into(),
+                level: "train".into(),
+                env_config: serde_json::Value::Null,
+                policy: serde_json::Value::Null,
+                seed: 0,
+            },
+            trajectories: vec![],
+        }
+    }
+
+    #[test]
+    fn checkpoints_round_trip_and_refuse_the_wrong_kind_or_bad_weights() {
+        let p = ScoreCnnParams::init(&ScoreCnnConfig::default(), 1);
+        let data = no_data();
+        let c = checkpoint("sap", &data, 3, "cfg", "report", p.clone());
+        let text = serde_json::to_string(&c).expect("json");
+        assert_eq!(
+            NetCheckpoint::<ScoreCnnParams>::parse(&text, "sap").expect("parses"),
+            c
+        );
+        let e = NetCheckpoint::<ScoreCnnParams>::parse(&text, "bc").expect_err("kind");
+        assert!(e.contains("a `sap` network"), "{e}");
+        let mut bad = c.clone();
+        bad.params.out.weight[0] = f32::NAN;
+        let text = serde_json::to_string(&bad)
+            .expect("json")
+            .replace("NaN", "1e999");
+        assert!(NetCheckpoint::<ScoreCnnParams>::parse(&text, "sap").is_err());
+        let mut short = c;
+        short.params.fc.weight.pop();
+        let e = NetCheckpoint::<ScoreCnnParams>::parse(
+            &serde_json::to_string(&short).expect("json"),
+            "sap",
+        )
+        .expect_err("shape");
+        assert!(e.contains("bad weights"), "{e}");
+        assert!(NetCheckpoint::<ScoreCnnParams>::parse("{}", "sap").is_err());
+        assert!(NetCheckpoint::<ScoreCnnParams>::parse("not json", "sap").is_err());
+    }
+
+    #[test]
+    fn mbhp_with_the_engine_runs_right_and_learned_nets_plan_valid_actions() {
+        let mut exp = PlatformerExperiment::default();
+        exp.eval.episodes = 1;
+        exp.env.max_steps = 150;
+        let level = sap_datasets::levels::shipped("train").expect("shipped");
+        let models = Models {
+            sap: Some(checkpoint(
+                "sap",
+                &no_data(),
+                0,
+                (),
+                (),
+                ScoreCnnParams::init(&ScoreCnnConfig::default(), 4),
+            )),
+            dynamics: Some(checkpoint(
+                "dynamics",
+                &no_data(),
+                0,
+                (),
+                (),
+                DynamicsCnnParams::init(&DynamicsCnnConfig::default(), 5),
+            )),
+            ..Default::default()
+        };
+        exp.eval.methods = vec!["mbhp-perfect".into(), "sap".into(), "explore".into()];
+        let report = evaluate(
+            &exp,
+            &models,
+            std::slice::from_ref(&level),
+            "train",
+            Some(&[10.0, 20.0]),
+            1,
+            &mut |_, _, _| {},
+        )
+        .expect("evaluates");
+        let mbhp = report.find("mbhp-perfect", "train").expect("row");
+        assert!(
+            mbhp.mean > 300.0,
+            "MBHP with the engine runs right: {}",
+            mbhp.mean
+        );
+        assert!(report.find("sap", "train").is_some());
+        assert_eq!(
+            report.find("exploration-data", "train").expect("row").mean,
+            15.0
+        );
+        // Paired seeds: the same evaluation gives the same numbers.
+        let again = evaluate(&exp, &models, &[level], "train", None, 1, &mut |_, _, _| {})
+            .expect("evaluates");
+        assert_eq!(
+            again.find("sap", "train").expect("row").mean,
+            report.find("sap", "train").expect("row").mean
+        );
+        // A method without its network is a clear error.
+        exp.eval.methods = vec!["bc".into()];
+        let e = evaluate(
+            &exp,
+            &models,
+            &[sap_datasets::levels::shipped("train").expect("l")],
+            "train",
+            None,
+            1,
+            &mut |_, _, _| {},
+        )
+        .expect_err("no bc");
+        assert!(e.contains("no trained `bc`"), "{e}");
+    }
+
+    #[test]
+    fn a_short_training_run_produces_every_network() {
+        let mut exp = PlatformerExperiment {
+            explore: RunnerConfig {
+                trajectories: 12,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        exp.scorer.iterations = 3;
+        exp.scorer.batch = 4;
+        exp.dynamics.iterations = 3;
+        exp.dynamics.samples = 200;
+        exp.bc.iterations = 3;
+        exp.bc.samples = 200;
+        let level = sap_datasets::levels::shipped("train").expect("shipped");
+        let data = super::super::collect_data(&exp, level, 1, &mut |_| {}).expect("collects");
+        let mut calls = 0;
+        let nets: Vec<String> = NETS.map(String::from).to_vec();
+        let m = train_models(&exp, &data, &nets, 2, &mut |_, _, _, _| calls += 1).expect("trains");
+        assert!(calls >= 4);
+        let dir = tempfile::tempdir().expect("tmp");
+        m.save(dir.path()).expect("saves");
+        let back = Models::load(dir.path()).expect("loads");
+        assert_eq!(back.sap, m.sap);
+        assert_eq!(back.bc, m.bc);
+        assert_eq!(back.dynamics, m.dynamics);
+        assert_eq!(back.exploration.expect("distances").distances.len(), 12);
+        assert_eq!(
+            back.sap_nospatial.expect("nospatial").params.config.side,
+            36
+        );
+        let e = train_models(&exp, &data, &["magic".into()], 2, &mut |_, _, _, _| {})
+            .expect_err("bad net");
+        assert!(e.contains("unknown network"), "{e}");
+        assert!(Models::load(&dir.path().join("nothing")).is_err());
+    }
+}

@@ -1,0 +1,254 @@
+//! The platformer's policies: MPC over a frozen frame with a learned or a
+//! hand-written score (SAP, its no-spatial ablation, MBHP) and a learned or
+//! a perfect dynamics model, and behaviour cloning. All plan through
+//! [`crate::plan::plan`]; only the scorer and the dynamics differ.
+
+use super::data::{ViewKind, WHOLE_DIM};
+use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
+use crate::fast::FastScorer;
+use crate::frozen::{FrozenDynamics, FrozenScorer, HISTORY, Imagined};
+use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, plan};
+use rand::Rng as _;
+use sap_datasets::Policy;
+use sap_envs::Env as _;
+use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState, World};
+use sap_envs::seed::Rng;
+
+/// MBHP's human prior: +1 for any action that moves or jumps right, 0 for NOOP.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RightwardPrior;
+
+impl<S> Scorer<S> for RightwardPrior {
+    fn score(&mut self, _: &[S], actions: &[usize], out: &mut [f32]) {
+        for (o, &a) in out.iter_mut().zip(actions) {
+            *o = f32::from(u8::from(a != 0));
+        }
+    }
+}
+
+/// Where scores come from.
+#[derive(Debug, Clone)]
+pub enum ScoreSource {
+    /// A learned scoring CNN (SAP or the no-spatial ablation).
+    Learned(Box<ScoreCnnParams>),
+    /// MBHP's prior.
+    Prior,
+}
+
+/// Where predicted positions come from.
+#[derive(Debug, Clone)]
+pub enum DynamicsSource {
+    Learned(Box<DynamicsCnnParams>),
+    /// The engine itself, without sticky actions (the planner's own actions
+    /// are what it imagines): the paper's "GT dynamics".
+    Perfect,
+}
+
+/// Scores a real engine state as the imagined agent at the same place over
+/// the frozen frame, so a frozen-frame scorer can plan with perfect dynamics.
+struct OnFrozenFrame<'a> {
+    inner: &'a mut dyn Scorer<Imagined>,
+    anchor: World,
+    origin: Imagined,
+    buf: Vec<Imagined>,
+}
+
+impl Scorer<PlatformerState> for OnFrozenFrame<'_> {
+    fn score(&mut self, states: &[PlatformerState], actions: &[usize], out: &mut [f32]) {
+        self.buf.clear();
+        for s in states {
+            let d = Platformer::frame_shift(&self.anchor, &s.world);
+            let mut im = self.origin;
+            im.x += d[0];
+            im.y += d[1];
+            self.buf.push(im);
+        }
+        self.inner.score(&self.buf, actions, out);
+    }
+}
+
+/// The recent history of the real agent that the dynamics model reads.
+#[derive(Debug, Clone, Default)]
+struct History {
+    actions: [u8; HISTORY],
+    shifts: [[f32; 2]; HISTORY],
+    last: Option<(u32, World)>,
+}
+
+impl History {
+    /// Brings the history up to `state` (a new episode when its step is 0 or
+    /// does not follow the last one seen).
+    fn observe(&mut self, state: &PlatformerState) {
+        match &self.last {
+            Some((step, world)) if state.step == step + 1 => {
+                let d = Platformer::frame_shift(world, &state.world);
+                self.actions.rotate_right(1);
+                self.actions[0] = state.last_action;
+                self.shifts.rotate_right(1);
+                self.shifts[0] = d;
+            }
+            _ => {
+                self.actions = [0; HISTORY];
+                self.shifts = [[0.0; 2]; HISTORY];
+            }
+        }
+        self.last = Some((state.step, state.world.clone()));
+    }
+}
+
+/// MPC on the platformer: each step freezes the observation, plans
+/// `config.samples` random sequences over it and executes the first action.
+pub struct PlatformerMpc {
+    pub config: PlannerConfig,
+    scorer: Option<FrozenScorer>,
+    dynamics: Option<FrozenDynamics>,
+    engine: Option<EnvDynamics<Platformer>>,
+    history: History,
+    /// The last decision and the imagined start it planned from, for callers that show plans.
+    pub last: Option<(Imagined, Plan)>,
+}
+
+impl std::fmt::Debug for PlatformerMpc {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PlatformerMpc")
+            .field("config", &self.config)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PlatformerMpc {
+    /// `world` is the level's world (its sticky-free copy is the perfect dynamics).
+    pub fn new(
+        config: PlannerConfig,
+        scores: &ScoreSource,
+        dynamics: &DynamicsSource,
+        world: &Platformer,
+    ) -> Result<Self, String> {
+        config.validate()?;
+        let scorer = match scores {
+            ScoreSource::Learned(p) => {
+                p.validate()?;
+                Some(FrozenScorer::new(p))
+            }
+            ScoreSource::Prior => None,
+        };
+        let (dynamics, engine) = match dynamics {
+            DynamicsSource::Learned(p) => {
+                p.validate()?;
+                (Some(FrozenDynamics::new(p)), None)
+            }
+            DynamicsSource::Perfect => {
+                let cfg = PlatformerConfig {
+                    sticky: 0.0,
+                    ..world.config().clone()
+                };
+                let env = Platformer::with_layout(world.layout().clone(), cfg);
+                (None, Some(EnvDynamics::new(env)))
+            }
+        };
+        Ok(Self {
+            config,
+            scorer,
+            dynamics,
+            engine,
+            history: History::default(),
+            last: None,
+        })
+    }
+
+    /// Plans from `state` (which must follow the previous call's state, or
+    /// start an episode) and returns the decision.
+    pub fn decide(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> Plan {
+        self.history.observe(state);
+        let obs = env.observe(state);
+        let (x, y) = env.obs_position(&state.world);
+        let start = Imagined::new(
+            x as f32,
+            y as f32,
+            self.history.actions,
+            self.history.shifts,
+        );
+        let actions = env.spec().action_count();
+        let mut prior = RightwardPrior;
+        let scorer: &mut dyn Scorer<Imagined> = match &mut self.scorer {
+            Some(s) => {
+                s.set_frame(&obs.data);
+                s
+            }
+            None => &mut prior,
+        };
+        let p = match (&mut self.dynamics, &mut self.engine) {
+            (Some(d), _) => {
+                d.set_frame(&obs.data);
+                plan(&self.config, actions, scorer, d, &start, rng)
+            }
+            (None, Some(engine)) => {
+                let mut on = OnFrozenFrame {
+                    inner: scorer,
+                    anchor: state.world.clone(),
+                    origin: start,
+                    buf: vec![],
+                };
+                let engine: &mut dyn Dynamics<PlatformerState> = engine;
+                plan(&self.config, actions, &mut on, engine, state, rng)
+            }
+            (None, None) => unreachable!("new() sets one dynamics"),
+        };
+        self.last = Some((start, p.clone()));
+        p
+    }
+}
+
+impl Policy<Platformer> for PlatformerMpc {
+    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
+        self.decide(env, state, rng).action
+    }
+}
+
+/// Behaviour cloning: actions sampled from the cloned net's softmax (the
+/// paper: argmax gets stuck at the first pipe of 1-1).
+#[derive(Debug, Clone)]
+pub struct ClonePolicy {
+    net: FastScorer,
+    view: Vec<f32>,
+    out: Vec<f32>,
+}
+
+impl ClonePolicy {
+    pub fn new(params: &ScoreCnnParams) -> Result<Self, String> {
+        params.validate()?;
+        if params.config.input_len() != WHOLE_DIM || params.config.positions != 1 {
+            return Err("behaviour cloning needs the whole-view network".into());
+        }
+        Ok(Self {
+            net: FastScorer::new(params),
+            view: vec![0.0; WHOLE_DIM],
+            out: vec![],
+        })
+    }
+
+    /// The action probabilities at `state`.
+    pub fn probabilities(&mut self, env: &Platformer, state: &PlatformerState) -> Vec<f32> {
+        let obs = env.observe(state);
+        ViewKind::Whole.cut(&obs.data, env.obs_position(&state.world), &mut self.view);
+        self.net.forward(&self.view, 1, &mut self.out);
+        let m = self.out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let e: Vec<f32> = self.out.iter().map(|z| (z - m).exp()).collect();
+        let sum: f32 = e.iter().sum();
+        e.into_iter().map(|v| v / sum).collect()
+    }
+}
+
+impl Policy<Platformer> for ClonePolicy {
+    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
+        let p = self.probabilities(env, state);
+        let mut u: f32 = rng.random_range(0.0..1.0);
+        for (a, &q) in p.iter().enumerate() {
+            if u < q {
+                return a;
+            }
+            u -= q;
+        }
+        p.len() - 1
+    }
+}

@@ -1,0 +1,456 @@
+//! Training the platformer's networks in burn: the scoring CNNs by the
+//! aggregation loss, the dynamics CNN and behaviour cloning by supervised
+//! losses. Each returns plain weights ([`crate::cnn`]) for checkpoints and
+//! the fast inference path.
+
+use super::data::{CloneData, DynamicsData, ViewKind, WHOLE, WHOLE_DIM};
+use crate::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
+use crate::gemm::{DynamicsNet, ScoreNet};
+use crate::train::{AggregationData, TrainConfig, TrainReport, fit_aggregation};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::tensor::activation::log_softmax;
+use rand::Rng as _;
+use sap_envs::seed;
+use serde::{Deserialize, Serialize};
+
+/// The scoring CNN for a view kind: the appendix's net on each sub-region, or
+/// the same layers on the whole 36x36 view with one score per action.
+pub fn score_cnn_config(kind: ViewKind) -> ScoreCnnConfig {
+    match kind {
+        ViewKind::Regions => ScoreCnnConfig::default(),
+        ViewKind::Whole => ScoreCnnConfig {
+            side: WHOLE,
+            positions: 1,
+            ..Default::default()
+        },
+    }
+}
+
+/// Trains a scoring CNN with the aggregation loss; the label scale is folded
+/// into the returned weights, so their outputs are in distance units.
+pub fn train_score_cnn(
+    data: &AggregationData<u8>,
+    kind: ViewKind,
+    config: &TrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(ScoreCnnParams, TrainReport), String> {
+    let cnn = score_cnn_config(kind);
+    if data.rows_per_step != cnn.positions || data.table.row_dim != cnn.input_len() {
+        return Err("the data was cut for another view".into());
+    }
+    let init = ScoreCnnParams::init(&cnn, seed::derive(seed, "scorer/init"));
+    let model = ScoreNet::new(&init, &Device::flex().autodiff());
+    let (net, scale, report) = fit_aggregation(model, data, config, seed, progress)?;
+    Ok((net.export(&cnn)?.scaled(scale), report))
+}
+
+/// A supervised loop's hyperparameters (the appendix gives Adam at 3e-4 and
+/// the batch sizes; the iteration and sample counts are ours). `K` picks the
+/// defaults: [`ForDynamics`] or [`ForCloning`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields, bound = "")]
+pub struct SupervisedConfig<K: Defaults> {
+    pub iterations: usize,
+    pub batch: usize,
+    pub lr: f64,
+    /// Examples cut from the data; the last `holdout` share is kept for measuring.
+    pub samples: usize,
+    pub holdout: f64,
+    pub log_every: usize,
+    #[serde(skip)]
+    pub kind: std::marker::PhantomData<K>,
+}
+
+/// Default `(iterations, batch, samples)` of a supervised loop.
+pub trait Defaults: std::fmt::Debug + Clone + PartialEq {
+    const DEFAULTS: (usize, usize, usize);
+}
+
+/// The dynamics model: the appendix's batch of 64.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForDynamics;
+impl Defaults for ForDynamics {
+    const DEFAULTS: (usize, usize, usize) = (20_000, 64, 200_000);
+}
+
+/// Behaviour cloning: the scorer's batch of 256.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ForCloning;
+impl Defaults for ForCloning {
+    const DEFAULTS: (usize, usize, usize) = (6_000, 256, 150_000);
+}
+
+pub type DynamicsTrainConfig = SupervisedConfig<ForDynamics>;
+pub type CloneTrainConfig = SupervisedConfig<ForCloning>;
+
+impl<K: Defaults> Default for SupervisedConfig<K> {
+    fn default() -> Self {
+        let (iterations, batch, samples) = K::DEFAULTS;
+        Self {
+            iterations,
+            batch,
+            lr: 3e-4,
+            samples,
+            holdout: 0.05,
+            log_every: 500,
+            kind: std::marker::PhantomData,
+        }
+    }
+}
+
+impl<K: Defaults> SupervisedConfig<K> {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=crate::train::MAX_ITERATIONS).contains(&self.iterations) {
+            return Err(format!("iterations = {} is out of range", self.iterations));
+        }
+        if !(1..=crate::train::MAX_BATCH).contains(&self.batch) {
+            return Err(format!("batch = {} is out of range", self.batch));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return Err(format!("lr = {} must be a positive number", self.lr));
+        }
+        if !(2..=10_000_000).contains(&self.samples) {
+            return Err(format!(
+                "samples = {} is outside 2..=10000000",
+                self.samples
+            ));
+        }
+        if !(0.0..0.5).contains(&self.holdout) {
+            return Err(format!("holdout = {} is outside [0, 0.5)", self.holdout));
+        }
+        if self.log_every == 0 {
+            return Err("log_every must be >= 1".into());
+        }
+        Ok(())
+    }
+
+    fn split(&self, n: usize) -> usize {
+        let held = (n as f64 * self.holdout).round() as usize;
+        (n - held).max(1)
+    }
+}
+
+/// What a supervised loop measured; `holdout` is the task's own figure on
+/// the held-out examples (see each trainer).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SupervisedReport {
+    pub iterations: usize,
+    pub final_loss: f32,
+    pub seconds: f64,
+    pub curve: Vec<(usize, f32)>,
+    pub holdout: serde_json::Value,
+}
+
+/// Adam over random minibatches of the first `train` examples.
+fn fit<M: Module, K: Defaults>(
+    mut model: M,
+    train: usize,
+    config: &SupervisedConfig<K>,
+    seed: u64,
+    loss: &dyn Fn(&M, &[usize]) -> Tensor<1>,
+    progress: &mut dyn FnMut(usize, f32),
+) -> (M, f32, Vec<(usize, f32)>) {
+    let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
+    let mut rng = seed::rng(seed);
+    let (mut running, mut curve) = (0.0, vec![]);
+    let mut idx = vec![0; config.batch];
+    for it in 0..config.iterations {
+        idx.iter_mut().for_each(|i| *i = rng.random_range(0..train));
+        let l = loss(&model, &idx);
+        if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
+            running = l.clone().into_scalar::<f32>();
+            curve.push((it + 1, running));
+            progress(it + 1, running);
+        }
+        let grads = GradientsParams::from_grads(l.backward(), &model);
+        model = optim.step(config.lr, model, grads);
+    }
+    (model.valid(), running, curve)
+}
+
+fn gather_bytes(src: &[u8], width: usize, idx: &[usize]) -> Vec<f32> {
+    idx.iter()
+        .flat_map(|&i| {
+            src[i * width..(i + 1) * width]
+                .iter()
+                .map(|&b| f32::from(b) / 255.0)
+        })
+        .collect()
+}
+
+fn gather(src: &[f32], width: usize, idx: &[usize]) -> Vec<f32> {
+    idx.iter()
+        .flat_map(|&i| src[i * width..(i + 1) * width].iter().copied())
+        .collect()
+}
+
+/// `log(1 + e^z) - y z`, the logistic loss of logits `z` for labels `y`, stably.
+fn logistic(z: Tensor<2>, y: Tensor<2>) -> Tensor<2> {
+    z.clone().clamp_min(0.0) + z.clone().abs().neg().exp().add_scalar(1.0).log() - y * z
+}
+
+/// The dynamics network's tensors for examples `idx`.
+fn dynamics_inputs(
+    d: &DynamicsData,
+    c: &DynamicsCnnConfig,
+    idx: &[usize],
+    device: &Device,
+) -> [Tensor<2>; 5] {
+    let n = idx.len();
+    let t = |v: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(v, [n, w]), device);
+    [
+        t(gather_bytes(&d.crops, d.crop_len, idx), d.crop_len),
+        t(gather(&d.actions, c.actions_len(), idx), c.actions_len()),
+        t(gather(&d.shifts, c.shifts_len(), idx), c.shifts_len()),
+        t(gather(&d.step, c.horizon, idx), c.horizon),
+        t(gather(&d.target, 2, idx), 2),
+    ]
+}
+
+/// Trains the dynamics CNN: squared error of the shift plus the logistic
+/// loss of the done head. The held-out figures are the shift's RMSE in frame
+/// pixels and the done head's accuracy.
+pub fn train_dynamics(
+    data: &DynamicsData,
+    cnn: &DynamicsCnnConfig,
+    config: &DynamicsTrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(DynamicsCnnParams, SupervisedReport), String> {
+    config.validate()?;
+    if data.len() < 2 || data.crop_len != cnn.crop_len() {
+        return Err("the dynamics data does not fit the network".into());
+    }
+    let start = std::time::Instant::now();
+    let device = Device::flex().autodiff();
+    let init = DynamicsCnnParams::init(cnn, seed::derive(seed, "dynamics/init"));
+    let run = |m: &DynamicsNet, idx: &[usize], device: &Device| {
+        let [crops, a, s, k, target] = dynamics_inputs(data, cnn, idx, device);
+        let (shift, done) = m.forward(crops, a, s, k);
+        let y = Tensor::<1>::from_data(
+            TensorData::new(idx.iter().map(|&i| data.done[i]).collect(), [idx.len()]),
+            device,
+        )
+        .reshape([idx.len(), 1]);
+        (shift, done, target, y)
+    };
+    let train = config.split(data.len());
+    let loss = |m: &DynamicsNet, idx: &[usize]| {
+        let (shift, done, target, y) = run(m, idx, &device);
+        let se = (shift - target).powi_scalar(2).sum_dim(1).mean();
+        se + logistic(done, y).mean()
+    };
+    let model = DynamicsNet::new(&init, &device);
+    let (net, final_loss, curve) = fit(
+        model,
+        train,
+        config,
+        seed::derive(seed, "dynamics/batches"),
+        &loss,
+        progress,
+    );
+    // Held-out figures, in chunks.
+    let plain = Device::flex();
+    let (mut se, mut right, mut n) = (0.0f64, 0usize, 0usize);
+    // Mean done probability on examples that ended and on those that did not.
+    let (mut p_end, mut n_end, mut p_on) = (0.0f64, 0usize, 0.0f64);
+    let held: Vec<usize> = (train..data.len()).collect();
+    for chunk in held.chunks(1024) {
+        let (shift, done, target, y) = run(&net, chunk, &plain);
+        let v = |t: Tensor<2>| t.into_data().try_into_vec::<f32>().unwrap_or_default();
+        let (shift, done, target, y) = (v(shift), v(done), v(target), v(y));
+        for (p, q) in shift.iter().zip(&target) {
+            se += f64::from((p - q) * crate::frozen::SHIFT_SCALE).powi(2);
+        }
+        right += done
+            .iter()
+            .zip(&y)
+            .filter(|(z, y)| (**z > 0.0) == (**y > 0.5))
+            .count();
+        for (z, y) in done.iter().zip(&y) {
+            let p = 1.0 / (1.0 + f64::from(-z).exp());
+            if *y > 0.5 {
+                p_end += p;
+                n_end += 1;
+            } else {
+                p_on += p;
+            }
+        }
+        n += chunk.len();
+    }
+    let params = net.export(cnn)?;
+    let holdout = serde_json::json!({
+        "examples": n,
+        "shift_rmse_px": if n > 0 { (se / (2 * n) as f64).sqrt() } else { 0.0 },
+        "done_accuracy": if n > 0 { right as f64 / n as f64 } else { 0.0 },
+        "done_share": n_end as f64 / n.max(1) as f64,
+        "done_p_when_ended": p_end / n_end.max(1) as f64,
+        "done_p_otherwise": p_on / (n - n_end).max(1) as f64,
+    });
+    Ok((
+        params,
+        SupervisedReport {
+            iterations: config.iterations,
+            final_loss,
+            seconds: start.elapsed().as_secs_f64(),
+            curve,
+            holdout,
+        },
+    ))
+}
+
+/// Behaviour cloning: the whole-view CNN's five outputs as action logits,
+/// cross-entropy against the applied actions. The held-out figure is the
+/// share of examples whose most likely action is the one taken.
+pub fn train_clone(
+    data: &CloneData,
+    config: &CloneTrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(ScoreCnnParams, SupervisedReport), String> {
+    config.validate()?;
+    let cnn = score_cnn_config(ViewKind::Whole);
+    let n_all = data.actions.len();
+    if n_all < 2 || data.views.len() != n_all * WHOLE_DIM {
+        return Err("behaviour cloning needs at least two examples".into());
+    }
+    let start = std::time::Instant::now();
+    let device = Device::flex().autodiff();
+    let init = ScoreCnnParams::init(&cnn, seed::derive(seed, "bc/init"));
+    let actions = cnn.actions;
+    let run = |m: &ScoreNet, idx: &[usize], device: &Device| {
+        let n = idx.len();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(gather_bytes(&data.views, WHOLE_DIM, idx), [n, WHOLE_DIM]),
+            device,
+        );
+        let mut hot = vec![0.0f32; n * actions];
+        for (r, &i) in idx.iter().enumerate() {
+            hot[r * actions + usize::from(data.actions[i]).min(actions - 1)] = 1.0;
+        }
+        let hot = Tensor::<2>::from_data(TensorData::new(hot, [n, actions]), device);
+        (m.forward(x), hot)
+    };
+    let train = config.split(n_all);
+    let loss = |m: &ScoreNet, idx: &[usize]| {
+        let (logits, hot) = run(m, idx, &device);
+        (log_softmax(logits, 1) * hot).sum_dim(1).mean().neg()
+    };
+    let model = ScoreNet::new(&init, &device);
+    let (net, final_loss, curve) = fit(
+        model,
+        train,
+        config,
+        seed::derive(seed, "bc/batches"),
+        &loss,
+        progress,
+    );
+    let plain = Device::flex();
+    let (mut right, mut n) = (0usize, 0usize);
+    let held: Vec<usize> = (train..n_all).collect();
+    for chunk in held.chunks(1024) {
+        let (logits, _) = run(&net, chunk, &plain);
+        let logits = logits.into_data().try_into_vec::<f32>().unwrap_or_default();
+        for (row, &i) in logits.chunks(actions).zip(chunk) {
+            let best = crate::frozen::greedy_actions(row, actions)[0];
+            right += usize::from(best == data.actions[i]);
+        }
+        n += chunk.len();
+    }
+    Ok((
+        net.export(&cnn)?,
+        SupervisedReport {
+            iterations: config.iterations,
+            final_loss,
+            seconds: start.elapsed().as_secs_f64(),
+            curve,
+            holdout: serde_json::json!({
+                "examples": n,
+                "accuracy": if n > 0 { right as f64 / n as f64 } else { 0.0 },
+            }),
+        },
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fast::FastScorer;
+    use crate::train::RowTableBuilder;
+
+    /// Sub-region `k` of a synthetic world: a bright square at one of four
+    /// places, each with a known reward.
+    fn pattern(k: usize) -> Vec<u8> {
+        let mut img = vec![0u8; 4 * 144];
+        let (x0, y0) = [(0, 0), (6, 0), (0, 6), (6, 6)][k];
+        for c in 0..4 {
+            for y in y0..y0 + 6 {
+                for x in x0..x0 + 6 {
+                    img[c * 144 + y * 12 + x] = 200;
+                }
+            }
+        }
+        img
+    }
+
+    const REWARD: [f32; 4] = [3.0, -2.0, 0.0, 1.0];
+
+    #[test]
+    fn the_aggregation_loss_recovers_a_known_per_region_reward() {
+        let mut rng = seed::rng(11);
+        let mut b = RowTableBuilder::new(4 * 144);
+        let (mut offsets, mut labels, mut actions) = (vec![0], vec![], vec![]);
+        let mut steps = 0;
+        for _ in 0..400 {
+            let len = rng.random_range(3..12);
+            let mut total = 0.0;
+            for _ in 0..len {
+                for _ in 0..8 {
+                    let k = rng.random_range(0..4);
+                    total += REWARD[k];
+                    b.push(&pattern(k));
+                }
+                actions.push(rng.random_range(0..5u16));
+            }
+            steps += len;
+            offsets.push(steps);
+            labels.push(total);
+        }
+        let data = AggregationData {
+            table: b.finish(),
+            rows_per_step: 8,
+            actions: 5,
+            step_actions: actions,
+            offsets,
+            labels,
+        };
+        assert_eq!(data.table.distinct(), 4, "rows are stored once");
+        let config = TrainConfig {
+            iterations: 1500,
+            batch: 32,
+            lr: 3e-3,
+            lr_decay_at: 1000,
+            lr_after: 3e-4,
+            l1_weight: 0.0,
+            log_every: 100,
+            ..Default::default()
+        };
+        let (params, report) =
+            train_score_cnn(&data, ViewKind::Regions, &config, 5, &mut |_, _| {}).expect("trains");
+        assert!(report.fit_rmse < 0.5, "fit RMSE {}", report.fit_rmse);
+        // Every (action, position) entry of every pattern's score matrix is its reward.
+        let mut net = FastScorer::new(&params);
+        let mut out = Vec::new();
+        for (k, &r) in REWARD.iter().enumerate() {
+            let x: Vec<f32> = pattern(k).iter().map(|&v| f32::from(v) / 255.0).collect();
+            net.forward(&x, 1, &mut out);
+            let mean = out.iter().sum::<f32>() / out.len() as f32;
+            assert!(
+                (mean - r).abs() < 0.25,
+                "pattern {k}: learned {mean}, reward {r}"
+            );
+        }
+    }
+}
