@@ -85,11 +85,14 @@ fn prepare(finals: &[f32]) -> (Vec<f32>, Vec<f64>) {
     (sorted, suffix)
 }
 
-/// Labels every trajectory once. `progress(state)` is the distance of a state
-/// from the trajectory's start (for the platformer, `x_pos` minus the start's);
-/// `died(trajectory)` says whether it ended in a death or another terminal
-/// state whose distance is final. Trajectories that did not (the time limit)
-/// are always cut at their end.
+/// Labels every trajectory once. `progress(a, b)` is the distance of state `b`
+/// from the trajectory's start `a` (for the platformer, `x_pos` minus the
+/// start's). A `cut_share` of the trajectories is cut at a random step and
+/// labelled with the distance there plus the mean future score (their future
+/// is unknown to the sample); the others keep every step and their final
+/// distance. An episode that ran out of time is over as surely as one that
+/// died, so its final distance is its label too: adding a mean future to it
+/// would pay a run that stood still until the time limit as if it had gone on.
 pub fn label<S>(
     trajectories: &[Trajectory<S>],
     progress: impl Fn(&S, &S) -> f32,
@@ -112,13 +115,9 @@ pub fn label<S>(
         .filter(|(_, t)| !t.is_empty())
         .map(|(i, t)| {
             let len = t.len();
-            let cut = !t.terminated || rng.random::<f32>() < config.cut_share;
+            let cut = rng.random::<f32>() < config.cut_share;
             // A cut keeps a prefix of 1..=len steps; a full sample all of them.
-            let end = if cut && t.terminated {
-                rng.random_range(1..=len)
-            } else {
-                len
-            };
+            let end = if cut { rng.random_range(1..=len) } else { len };
             let reached = progress(&t.states[0], &t.states[end]);
             let label = if cut {
                 reached + mean_future_sorted(&sorted, &suffix, reached)
@@ -173,10 +172,7 @@ mod tests {
         assert_eq!(samples.len(), 400);
         assert_eq!(samples, label(&ts, |a, b| b - a, &config, 3), "seeded");
         let cut = samples.iter().filter(|s| s.cut).count();
-        assert!(
-            (180..=260).contains(&cut),
-            "about half cut (plus the timed-out): {cut}"
-        );
+        assert!((160..=240).contains(&cut), "about half cut: {cut}");
         for s in &samples {
             let t = &ts[s.trajectory];
             assert!(
@@ -184,9 +180,6 @@ mod tests {
                 "every second step"
             );
             assert_eq!(s.steps[0], 0);
-            if !t.terminated {
-                assert!(s.cut, "a timed-out trajectory is always cut");
-            }
             if s.cut {
                 let end = *s.steps.last().expect("steps");
                 // The label is the distance at the cut plus the mean future.

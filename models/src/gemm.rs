@@ -241,15 +241,10 @@ impl ScoreNet {
 
 /// Rows reach the network as first-layer patches, gathered while the batch is built.
 impl crate::train::RowNet for ScoreNet {
-    fn prepared_len(&self, row_dim: usize) -> usize {
-        let side = ((row_dim / self.c_in) as f64).sqrt().round() as usize;
-        let o = conv_out(side);
-        o * o * 9 * self.c_in
-    }
-
-    fn prepare(&self, row: &[f32], out: &mut Vec<f32>) {
-        let side = ((row.len() / self.c_in) as f64).sqrt().round() as usize;
-        write_patches(row, self.c_in, side, out);
+    fn prepare(&self) -> crate::train::Prepare {
+        crate::train::Prepare::Patches {
+            channels: self.c_in,
+        }
     }
 
     fn forward_rows(&self, x: Tensor<2>) -> Tensor<2> {
@@ -383,10 +378,11 @@ mod tests {
             close(&to_vec(a).expect("v"), &b);
             let net = ScoreNet::new(&p, &device);
             let mut prepared = Vec::new();
+            let prep = crate::train::RowNet::prepare(&net);
             for row in x_rows.chunks(config.input_len()) {
-                crate::train::RowNet::prepare(&net, row, &mut prepared);
+                prep.apply(row, &mut prepared);
             }
-            let d = crate::train::RowNet::prepared_len(&net, config.input_len());
+            let d = prep.len(config.input_len());
             let c = crate::train::RowNet::forward_rows(
                 &net,
                 Tensor::from_data(TensorData::new(prepared, [5, d]), &device),

@@ -205,16 +205,15 @@ pub fn train_scorer(
 }
 
 /// A network input value: stored compactly, compared exactly, read as `f32`.
-pub trait RowValue: Copy {
-    type Key: Eq + std::hash::Hash;
-    fn key(self) -> Self::Key;
+pub trait RowValue: Copy + PartialEq + Send + Sync {
+    /// The value's exact bits, for hashing.
+    fn bits(self) -> u64;
     fn value(self) -> f32;
 }
 
 impl RowValue for f32 {
-    type Key = u32;
-    fn key(self) -> u32 {
-        self.to_bits()
+    fn bits(self) -> u64 {
+        u64::from(self.to_bits())
     }
     fn value(self) -> f32 {
         self
@@ -224,12 +223,38 @@ impl RowValue for f32 {
 /// A gray pixel: the platformer's observations are 8-bit luma over 255, so
 /// storing the byte loses nothing and takes a quarter of the memory.
 impl RowValue for u8 {
-    type Key = u8;
-    fn key(self) -> u8 {
-        self
+    fn bits(self) -> u64 {
+        u64::from(self)
     }
     fn value(self) -> f32 {
         f32::from(self) / 255.0
+    }
+}
+
+/// A fast, non-cryptographic hash of a row (rows are compared in full on a match).
+fn row_hash<T: RowValue>(row: &[T]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for v in row {
+        h = (h.rotate_left(5) ^ v.bits()).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+    h
+}
+
+/// Passes a `u64` hash through unchanged, for maps keyed by [`row_hash`].
+#[derive(Debug, Default, Clone, Copy)]
+struct PassThrough(u64);
+
+impl std::hash::Hasher for PassThrough {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0 << 8) | u64::from(b);
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = v;
     }
 }
 
@@ -268,7 +293,8 @@ impl<T: RowValue> RowTable<T> {
 #[derive(Debug)]
 pub struct RowTableBuilder<T: RowValue> {
     table: RowTable<T>,
-    seen: std::collections::HashMap<Vec<T::Key>, u32>,
+    /// Row hash to the ids of the distinct rows with that hash.
+    seen: std::collections::HashMap<u64, Vec<u32>, std::hash::BuildHasherDefault<PassThrough>>,
 }
 
 impl<T: RowValue> RowTableBuilder<T> {
@@ -286,10 +312,16 @@ impl<T: RowValue> RowTableBuilder<T> {
     /// Appends one step row.
     pub fn push(&mut self, row: &[T]) {
         let t = &mut self.table;
-        let key: Vec<T::Key> = row.iter().map(|v| v.key()).collect();
-        let id = *self.seen.entry(key).or_insert_with(|| {
+        let same = self.seen.entry(row_hash(row)).or_default();
+        let found = same
+            .iter()
+            .copied()
+            .find(|&id| &t.rows[id as usize * t.row_dim..(id as usize + 1) * t.row_dim] == row);
+        let id = found.unwrap_or_else(|| {
             t.rows.extend_from_slice(row);
-            (t.rows.len() / t.row_dim - 1) as u32
+            let id = (t.rows.len() / t.row_dim - 1) as u32;
+            same.push(id);
+            id
         });
         t.ids.push(id);
     }
@@ -405,16 +437,45 @@ impl<T: RowValue> AggregationData<T> {
 }
 
 /// A network that maps `[n, row_dim]` input rows to `[n, outputs]` scores.
-/// A network that maps input rows to `[n, outputs]` scores. A row may be
-/// prepared (e.g. its first-layer patches gathered) as it is copied into a
-/// batch; `forward_rows` reads prepared rows.
-pub trait RowNet: Module {
-    fn prepared_len(&self, row_dim: usize) -> usize {
-        row_dim
+/// How a row is copied into a batch: as it is, or as the first 3x3,
+/// stride-2 convolution's input patches of a `channels`-channel square image
+/// (gathered while the batch is built, off the tensor library).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Prepare {
+    Copy,
+    Patches { channels: usize },
+}
+
+impl Prepare {
+    fn side(channels: usize, row_dim: usize) -> usize {
+        ((row_dim / channels.max(1)) as f64).sqrt().round() as usize
     }
 
-    fn prepare(&self, row: &[f32], out: &mut Vec<f32>) {
-        out.extend_from_slice(row);
+    pub fn len(self, row_dim: usize) -> usize {
+        match self {
+            Prepare::Copy => row_dim,
+            Prepare::Patches { channels } => {
+                let o = crate::cnn::conv_out(Self::side(channels, row_dim));
+                o * o * 9 * channels
+            }
+        }
+    }
+
+    pub fn apply(self, row: &[f32], out: &mut Vec<f32>) {
+        match self {
+            Prepare::Copy => out.extend_from_slice(row),
+            Prepare::Patches { channels } => {
+                crate::gemm::write_patches(row, channels, Self::side(channels, row.len()), out)
+            }
+        }
+    }
+}
+
+/// A network that maps input rows, prepared as [`RowNet::prepare`] says, to
+/// `[n, outputs]` scores.
+pub trait RowNet: Module {
+    fn prepare(&self) -> Prepare {
+        Prepare::Copy
     }
 
     fn forward_rows(&self, x: Tensor<2>) -> Tensor<2>;
@@ -435,14 +496,15 @@ pub fn row_outputs<T: RowValue, M: RowNet>(
     const CHUNK: usize = 4096;
     let mut out = Vec::new();
     let (mut x, mut row) = (Vec::new(), Vec::new());
-    let d = net.prepared_len(table.row_dim);
+    let prep = net.prepare();
+    let d = prep.len(table.row_dim);
     for start in (0..table.distinct()).step_by(CHUNK) {
         let n = CHUNK.min(table.distinct() - start);
         x.clear();
         for g in start..start + n {
             row.clear();
             row.extend(table.row(g).iter().map(|v| v.value()));
-            net.prepare(&row, &mut x);
+            prep.apply(&row, &mut x);
         }
         let t = Tensor::<2>::from_data(TensorData::new(x.clone(), [n, d]), device);
         out.extend(
@@ -473,30 +535,38 @@ pub fn fit_aggregation<T: RowValue, M: RowNet>(
     let start = std::time::Instant::now();
     let device = Device::flex().autodiff();
     let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
-    let mut rng = seed::rng(seed::derive(seed, "scorer/batches"));
     let scale = data.label_scale();
-    let mut local = Vec::new();
+    let prep = model.prepare();
     let (mut running, mut curve) = (0.0f32, Vec::new());
-    for it in 0..config.iterations {
-        let batch = Batch::sample(
-            data,
-            &model,
-            config.batch,
-            scale,
-            &mut rng,
-            &mut local,
-            &device,
-        );
-        let loss = batch.loss(model.forward_rows(batch.x.clone()), config);
-        if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
-            // Reading the loss back syncs the device, so only when logging.
-            running = loss.clone().into_scalar::<f32>();
-            curve.push((it + 1, running));
-            progress(it + 1, running);
+    // Batches are drawn and gathered on another thread while the network
+    // trains on the previous one; one thread draws them all, in order, so the
+    // sequence is the seed's alone.
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<HostBatch>(1);
+        scope.spawn(move || {
+            let mut rng = seed::rng(seed::derive(seed, "scorer/batches"));
+            let mut local = Vec::new();
+            for _ in 0..config.iterations {
+                let b = HostBatch::sample(data, prep, config.batch, scale, &mut rng, &mut local);
+                if tx.send(b).is_err() {
+                    break;
+                }
+            }
+        });
+        for it in 0..config.iterations {
+            let Ok(host) = rx.recv() else { break };
+            let batch = host.into_device(&device);
+            let loss = batch.loss(model.forward_rows(batch.x.clone()), config);
+            if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
+                // Reading the loss back syncs the device, so only when logging.
+                running = loss.clone().into_scalar::<f32>();
+                curve.push((it + 1, running));
+                progress(it + 1, running);
+            }
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optim.step(config.lr_at(it), model.clone(), grads);
         }
-        let grads = GradientsParams::from_grads(loss.backward(), &model);
-        model = optim.step(config.lr_at(it), model, grads);
-    }
+    });
     let net = model.valid();
     let outputs: Vec<f32> = row_outputs(&net, &data.table, &Device::flex())
         .into_iter()
@@ -510,6 +580,18 @@ pub fn fit_aggregation<T: RowValue, M: RowNet>(
         curve,
     };
     Ok((net, scale, report))
+}
+
+/// One training batch as plain arrays, built off the training thread.
+struct HostBatch {
+    x: Vec<f32>,
+    x_dims: [usize; 2],
+    pick: Vec<i64>,
+    valid: Vec<f32>,
+    valid_dims: [usize; 2],
+    counts: Vec<f32>,
+    y: Vec<f32>,
+    outputs: usize,
 }
 
 /// One training batch: trajectories padded to the longest, as tensors over the
@@ -529,16 +611,14 @@ struct Batch {
     outputs: usize,
 }
 
-impl Batch {
-    #[allow(clippy::too_many_arguments)]
-    fn sample<T: RowValue, M: RowNet>(
+impl HostBatch {
+    fn sample<T: RowValue>(
         data: &AggregationData<T>,
-        net: &M,
+        prep: Prepare,
         n: usize,
         scale: f32,
         rng: &mut seed::Rng,
         local: &mut Vec<u32>,
-        device: &Device,
     ) -> Self {
         let table = &data.table;
         let picks: Vec<usize> = (0..n)
@@ -557,7 +637,7 @@ impl Batch {
         local.clear();
         local.resize(table.distinct(), u32::MAX);
         let (mut x, mut row) = (Vec::new(), Vec::new());
-        let d = net.prepared_len(table.row_dim);
+        let d = prep.len(table.row_dim);
         let mut counts = Vec::new();
         let mut pick = vec![0i64; rows];
         let mut valid = vec![0.0f32; rows];
@@ -570,7 +650,7 @@ impl Batch {
                         local[g] = counts.len() as u32;
                         row.clear();
                         row.extend(table.row(g).iter().map(|v| v.value()));
-                        net.prepare(&row, &mut x);
+                        prep.apply(&row, &mut x);
                         counts.push(0.0f32);
                     }
                     let u = local[g] as usize;
@@ -582,18 +662,35 @@ impl Batch {
             }
         }
         let distinct = counts.len();
-        let y: Vec<f32> = picks.iter().map(|&i| data.labels[i] / scale).collect();
         Self {
-            x: Tensor::from_data(TensorData::new(x, [distinct, d]), device),
-            pick: Tensor::from_data(TensorData::new(pick, [rows]), device),
-            valid: Tensor::from_data(TensorData::new(valid, [n, max_len * k]), device),
-            counts: Tensor::from_data(TensorData::new(counts, [distinct, 1]), device),
-            y: Tensor::from_data(TensorData::new(y, [n, 1]), device),
-            trajectories: n,
+            x,
+            x_dims: [distinct, d],
+            pick,
+            valid,
+            valid_dims: [n, max_len * k],
+            counts,
+            y: picks.iter().map(|&i| data.labels[i] / scale).collect(),
             outputs: cols,
         }
     }
 
+    fn into_device(self, device: &Device) -> Batch {
+        let [distinct, _] = self.x_dims;
+        let [n, _] = self.valid_dims;
+        let rows = self.pick.len();
+        Batch {
+            x: Tensor::from_data(TensorData::new(self.x, self.x_dims), device),
+            pick: Tensor::from_data(TensorData::new(self.pick, [rows]), device),
+            valid: Tensor::from_data(TensorData::new(self.valid, self.valid_dims), device),
+            counts: Tensor::from_data(TensorData::new(self.counts, [distinct, 1]), device),
+            y: Tensor::from_data(TensorData::new(self.y, [n, 1]), device),
+            trajectories: n,
+            outputs: self.outputs,
+        }
+    }
+}
+
+impl Batch {
     /// The aggregation loss of the network's outputs `[distinct, outputs]` for this batch.
     fn loss(&self, out: Tensor<2>, config: &TrainConfig) -> Tensor<1> {
         let [distinct, _] = out.dims();
@@ -611,5 +708,32 @@ impl Batch {
         let l1 = (out.abs().sum_dim(1) * self.counts.clone()).sum()
             * (config.l1_weight / self.trajectories as f32);
         fit + l1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn row_tables_store_each_distinct_row_once_and_map_every_row_to_it() {
+        let rows: Vec<u8> = [
+            [1, 2, 3],
+            [4, 5, 6],
+            [1, 2, 3],
+            [0, 0, 0],
+            [4, 5, 6],
+            [3, 2, 1],
+        ]
+        .concat();
+        let t = RowTable::build(&rows, 3);
+        assert_eq!(t.distinct(), 4);
+        assert_eq!(t.ids, vec![0, 1, 0, 2, 1, 3]);
+        for (k, &id) in t.ids.iter().enumerate() {
+            assert_eq!(t.row(id as usize), &rows[k * 3..k * 3 + 3]);
+        }
+        // Floats compare by their bits: 0.0 and -0.0 are different inputs.
+        let f = RowTable::build(&[0.0f32, -0.0, 0.0], 1);
+        assert_eq!(f.ids, vec![0, 1, 0]);
     }
 }

@@ -145,6 +145,74 @@ fn mario_planning(
     Ok(())
 }
 
+/// Training speed of the Mario networks in burn:
+/// - `scorer_train_steps_per_s`: the scoring CNN on 256 random sub-regions
+///   with a squared-error loss and Adam, as `../shared/bench/torch_reference.py`
+///   measures PyTorch (545 steps/s there);
+/// - `scorer_train_trajectory_batches_per_s`: SAP's real step, the aggregation
+///   loss on a batch of 256 labelled trajectories of exploration data;
+/// - `dynamics_train_steps_per_s`: the dynamics CNN at batch 64 on real examples.
+fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()> {
+    use sap_models::platformer::{self as plat, data, train as fit};
+
+    let mut reference = fit::ReferenceStep::new(256, 3);
+    let steps = 50;
+    let secs = median_seconds(repeats, || {
+        std::hint::black_box(reference.run(steps));
+    });
+    figures.insert(
+        "scorer_train_steps_per_s".into(),
+        json!(steps as f64 / secs),
+    );
+
+    let mut exp = plat::PlatformerExperiment::default();
+    exp.explore.trajectories = 300;
+    let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
+    let dataset = plat::collect_data(&exp, level, 0, &mut |_| {}).map_err(anyhow::Error::msg)?;
+    let env = plat::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
+    let agg = data::score_data(
+        &env,
+        &dataset.trajectories,
+        &exp.label,
+        data::ViewKind::Regions,
+        0,
+    )
+    .map_err(anyhow::Error::msg)?;
+    let iterations = 5;
+    let cfg = sap_models::train::TrainConfig {
+        iterations,
+        log_every: iterations,
+        ..exp.scorer.train_config()
+    };
+    let secs = median_seconds(repeats.min(3), || {
+        std::hint::black_box(
+            fit::train_score_cnn(&agg, data::ViewKind::Regions, &cfg, 0, &mut |_, _| {}).ok(),
+        );
+    });
+    figures.insert(
+        "scorer_train_trajectory_batches_per_s".into(),
+        json!(iterations as f64 / secs),
+    );
+    let examples = data::dynamics_data(&env, &dataset.trajectories, &exp.dynamics_net, 5000, 0)
+        .map_err(anyhow::Error::msg)?;
+    let iterations = 200;
+    let cfg = fit::DynamicsTrainConfig {
+        iterations,
+        log_every: iterations,
+        ..Default::default()
+    };
+    let secs = median_seconds(repeats.min(3), || {
+        std::hint::black_box(
+            fit::train_dynamics(&examples, &exp.dynamics_net, &cfg, 0, &mut |_, _| {}).ok(),
+        );
+    });
+    figures.insert(
+        "dynamics_train_steps_per_s".into(),
+        json!(iterations as f64 / secs),
+    );
+    Ok(())
+}
+
 /// Runs the gridworld figures with the shipped SAP weights and writes `out/bench.json`.
 pub fn run(out: &Path, models: &Models, repeats: usize) -> Result<Value> {
     let exp = GridworldExperiment::default();
@@ -173,6 +241,7 @@ pub fn run(out: &Path, models: &Models, repeats: usize) -> Result<Value> {
     );
 
     mario_planning(&mut platformer, &mut figures, repeats)?;
+    mario_training(&mut figures, repeats)?;
 
     // One SAP decision: exhaustive 4^4 sequences through the world itself.
     let net = models

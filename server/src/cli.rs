@@ -110,6 +110,29 @@ pub enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// The paper's Mario experiment on the real layouts: collect and train on
+    /// World 1-1, evaluate zero-shot on unseen levels and the planning
+    /// horizons; writes DIR/{data,models,eval,horizons} and DIR/objects.json.
+    Reproduce {
+        #[command(flatten)]
+        common: Common,
+        /// The shared levels folder (holding `vglc/Processed/mario-*.txt`).
+        #[arg(long)]
+        levels: PathBuf,
+        /// Episodes per method and level.
+        #[arg(long)]
+        episodes: Option<usize>,
+    },
+    /// Score the agent in the 8 positions around objects (koopa, goomba, pipe,
+    /// ground, pit edge) with a trained platformer scorer; prints JSON.
+    Objects {
+        /// A `sap train` output folder; the shipped weights when omitted.
+        #[arg(long)]
+        models: Option<PathBuf>,
+        /// `sap` or `sap-nospatial`.
+        #[arg(long, default_value = "sap")]
+        net: String,
+    },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
         /// Output folder.
@@ -231,6 +254,12 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             episodes,
         } => eval(&common, models.as_deref(), methods, episodes),
         Command::Bench { out, repeats } => bench(&out, repeats),
+        Command::Reproduce {
+            common,
+            levels,
+            episodes,
+        } => crate::platformer::reproduce(&common, &levels, episodes),
+        Command::Objects { models, net } => crate::platformer::objects(models.as_deref(), &net),
         Command::Levels { command } => levels(command),
     }
 }

@@ -104,27 +104,30 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     let dataset = Dataset::<PlatformerState>::read(&path, plat::ENV)?;
     let nets = nets.unwrap_or_else(|| NETS.map(String::from).to_vec());
     let out = create_out(&common.out)?;
-    let pb = bar(1, "train");
-    let mut current = String::new();
+    // One bar per network (two train at a time).
+    let bars = indicatif::MultiProgress::new();
+    let mut shown: Vec<(String, indicatif::ProgressBar)> = vec![];
     let models = train_models(
         &exp,
         &dataset,
         &nets,
         common.seed,
         &mut |net, i, total, loss| {
-            if current != net {
-                current = net.to_string();
-                pb.set_length(total as u64);
-                pb.set_message(net.to_string());
-            }
+            let pb = match shown.iter().position(|(n, _)| n == net) {
+                Some(k) => &shown[k].1,
+                None => {
+                    shown.push((net.to_string(), bars.add(bar(total as u64, net))));
+                    &shown[shown.len() - 1].1
+                }
+            };
             pb.set_position(i as u64);
             if i == total {
+                pb.finish_and_clear();
                 info!(net, loss, "trained");
             }
         },
     )
     .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    pb.finish_and_clear();
     models.save(&out).map_err(anyhow::Error::msg)?;
     let mut metrics = serde_json::Map::new();
     for (n, r) in [
@@ -235,6 +238,113 @@ pub fn eval(
             metrics: json!({ "models": dir.display().to_string(), "rows": report.rows.len() }),
         },
     )
+}
+
+/// The training level and the unseen ones of `sap reproduce` (VGLC Processed names).
+pub const REPRODUCE_TRAIN: &str = "mario-1-1";
+pub const REPRODUCE_TEST: [&str; 5] = [
+    "mario-2-1",
+    "mario-3-1",
+    "mario-4-1",
+    "mario-5-1",
+    "mario-6-1",
+];
+/// The planning-horizon ablation: its methods and levels (the paper's table).
+pub const HORIZON_METHODS: [&str; 6] = ["sap-h8", "sap", "sap-h12", "mbhp-h8", "mbhp", "mbhp-h12"];
+pub const HORIZON_LEVELS: [&str; 2] = ["mario-1-1", "mario-2-1"];
+
+pub fn reproduce(common: &Common, shared: &Path, episodes: Option<usize>) -> Result<()> {
+    if common.env != crate::cli::World::Platformer {
+        bail!("`sap reproduce` runs the platformer experiment; use --env platformer");
+    }
+    if !common.level.is_empty() {
+        bail!("--level is not used by `sap reproduce`: its levels are fixed (see the README)");
+    }
+    let file = |n: &str| shared.join("vglc/Processed").join(format!("{n}.txt"));
+    for n in std::iter::once(REPRODUCE_TRAIN).chain(REPRODUCE_TEST) {
+        if !file(n).is_file() {
+            bail!(
+                "{}: not found (give --levels the shared levels folder)",
+                file(n).display()
+            );
+        }
+    }
+    let out = create_out(&common.out)?;
+    let step = |dir: &str, level: Vec<PathBuf>| Common {
+        env: common.env,
+        config: common.config.clone(),
+        seed: common.seed,
+        out: out.join(dir),
+        level,
+    };
+    info!("collecting on {REPRODUCE_TRAIN}");
+    collect(&step("data", vec![file(REPRODUCE_TRAIN)]))?;
+    info!("training");
+    train(&step("models", vec![]), &out.join("data"), None)?;
+    let models = Some(out.join("models"));
+    let all: Vec<PathBuf> = std::iter::once(REPRODUCE_TRAIN)
+        .chain(REPRODUCE_TEST)
+        .map(file)
+        .collect();
+    info!("evaluating");
+    eval(&step("eval", all), models.as_deref(), None, episodes)?;
+    info!("planning horizons");
+    eval(
+        &step("horizons", HORIZON_LEVELS.map(file).to_vec()),
+        models.as_deref(),
+        Some(HORIZON_METHODS.map(String::from).to_vec()),
+        episodes,
+    )?;
+    let grids = object_grids(&out.join("models"), "sap")?;
+    std::fs::write(
+        out.join("objects.json"),
+        serde_json::to_string_pretty(&grids)? + "\n",
+    )
+    .with_context(|| format!("{}: cannot write objects.json", out.display()))?;
+    info!(out = %out.display(), "reproduced");
+    Ok(())
+}
+
+/// Prints the object grids of a trained scorer as one JSON object: per
+/// object, the scores `[action][position]` (positions as
+/// `sap_models::platformer::visual::AROUND`) and the lowest position of "right".
+pub fn objects(models_dir: Option<&Path>, net: &str) -> Result<()> {
+    let dir = models_dir.map_or_else(shipped_dir, Path::to_path_buf);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&object_grids(&dir, net)?)?
+    );
+    Ok(())
+}
+
+fn object_grids(dir: &Path, net: &str) -> Result<serde_json::Value> {
+    use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
+    let models = Models::load(dir).map_err(anyhow::Error::msg)?;
+    let params = match net {
+        "sap" => models.sap,
+        "sap-nospatial" => models.sap_nospatial,
+        other => bail!("--net {other}: expected sap or sap-nospatial"),
+    }
+    .map(|c| c.params)
+    .ok_or_else(|| anyhow::anyhow!("{}: no `{net}` checkpoint", dir.display()))?;
+    let mut out = serde_json::Map::new();
+    for o in Object::ALL {
+        let g = ObjectGrid::new(&params, o).map_err(anyhow::Error::msg)?;
+        let right = 1;
+        out.insert(
+            o.name().into(),
+            json!({
+                "scores": g.scores,
+                "lowest_right": AROUND[g.lowest(right)],
+                "agent_left_is_lowest_right": g.lowest(right) == 3,
+            }),
+        );
+    }
+    Ok(json!({
+        "positions": AROUND,
+        "actions": sap_envs::platformer::ACTION_NAMES,
+        "objects": out,
+    }))
 }
 
 /// Parses `A` or `AxN` items, comma-separated: action `A` (0..=4) for `N` frames.

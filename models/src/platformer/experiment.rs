@@ -117,8 +117,8 @@ impl Exploration {
     }
 }
 
-/// Checkpoint file names in a models folder.
-pub const NETS: [&str; 4] = ["sap", "sap-nospatial", "dynamics", "bc"];
+/// Checkpoint file names in a models folder, in training order (SAP's own two first).
+pub const NETS: [&str; 4] = ["sap", "dynamics", "sap-nospatial", "bc"];
 
 impl Models {
     /// Loads whichever of the four checkpoints `dir` holds; at least one.
@@ -202,7 +202,7 @@ fn checkpoint<P>(
 }
 
 /// Progress of a training run: `(network, iteration, total, running loss)`.
-pub type TrainProgress<'a> = dyn FnMut(&str, usize, usize, f32) + 'a;
+pub type TrainProgress<'a> = dyn FnMut(&str, usize, usize, f32) + Send + 'a;
 
 /// Trains the networks named in `nets` (of [`NETS`]) on `data`.
 pub fn train_models(
@@ -220,57 +220,108 @@ pub fn train_models(
     }
     let env = super::dataset_world(data)?;
     let trajs = &data.trajectories;
+    let progress = std::sync::Mutex::new(progress);
+    let report = |net: &str, i: usize, total: usize, l: f32| {
+        if let Ok(mut p) = progress.lock() {
+            p(net, i, total, l)
+        }
+    };
+    // One job per network; two workers share them, as burn's CPU backend
+    // trains these small networks on one core each.
+    let job = |net: &str| -> Result<Trained, String> {
+        let s = seed::derive(seed, net);
+        match net {
+            "sap" | "sap-nospatial" => {
+                let kind = if net == "sap" {
+                    ViewKind::Regions
+                } else {
+                    ViewKind::Whole
+                };
+                let agg = data::score_data(&env, trajs, &exp.label, kind, s)?;
+                let total = exp.scorer.iterations;
+                let (params, r): (ScoreCnnParams, TrainReport) = fit::train_score_cnn(
+                    &agg,
+                    kind,
+                    &exp.scorer.train_config(),
+                    s,
+                    &mut |i, l| report(net, i, total, l),
+                )?;
+                Ok(Trained::Score(checkpoint(
+                    net,
+                    data,
+                    seed,
+                    &exp.scorer,
+                    r,
+                    params,
+                )))
+            }
+            "dynamics" => {
+                let d =
+                    data::dynamics_data(&env, trajs, &exp.dynamics_net, exp.dynamics.samples, s)?;
+                let total = exp.dynamics.iterations;
+                let (params, r): (DynamicsCnnParams, SupervisedReport) =
+                    fit::train_dynamics(&d, &exp.dynamics_net, &exp.dynamics, s, &mut |i, l| {
+                        report(net, i, total, l)
+                    })?;
+                Ok(Trained::Dynamics(checkpoint(
+                    net,
+                    data,
+                    seed,
+                    &exp.dynamics,
+                    r,
+                    params,
+                )))
+            }
+            _ => {
+                let d = data::clone_data(&env, trajs, exp.bc.samples, s);
+                let total = exp.bc.iterations;
+                let (params, r) =
+                    fit::train_clone(&d, &exp.bc, s, &mut |i, l| report(net, i, total, l))?;
+                Ok(Trained::Score(checkpoint(
+                    net, data, seed, &exp.bc, r, params,
+                )))
+            }
+        }
+    };
+    let todo: Vec<&str> = NETS
+        .into_iter()
+        .filter(|n| nets.iter().any(|m| m == n))
+        .collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let done = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some(&net) = todo.get(k) else { break };
+                    let r = job(net);
+                    if let Ok(mut d) = done.lock() {
+                        d.push((net, r));
+                    }
+                }
+            });
+        }
+    });
     let mut m = Models {
         exploration: Some(Exploration::of(data)),
         ..Default::default()
     };
-    for (net, kind) in [
-        ("sap", ViewKind::Regions),
-        ("sap-nospatial", ViewKind::Whole),
-    ] {
-        if !nets.iter().any(|n| n == net) {
-            continue;
+    for (net, r) in done.into_inner().map_err(|_| "a training worker failed")? {
+        match (net, r?) {
+            ("sap", Trained::Score(c)) => m.sap = Some(c),
+            ("sap-nospatial", Trained::Score(c)) => m.sap_nospatial = Some(c),
+            ("bc", Trained::Score(c)) => m.bc = Some(c),
+            (_, Trained::Dynamics(c)) => m.dynamics = Some(c),
+            _ => {}
         }
-        let s = seed::derive(seed, net);
-        let agg = data::score_data(&env, trajs, &exp.label, kind, s)?;
-        let total = exp.scorer.iterations;
-        let (params, report): (ScoreCnnParams, TrainReport) =
-            fit::train_score_cnn(&agg, kind, &exp.scorer.train_config(), s, &mut |i, l| {
-                progress(net, i, total, l)
-            })?;
-        let c = checkpoint(net, data, seed, &exp.scorer, report, params);
-        if kind == ViewKind::Regions {
-            m.sap = Some(c);
-        } else {
-            m.sap_nospatial = Some(c);
-        }
-    }
-    if nets.iter().any(|n| n == "dynamics") {
-        let s = seed::derive(seed, "dynamics");
-        let d = data::dynamics_data(&env, trajs, &exp.dynamics_net, exp.dynamics.samples, s)?;
-        let total = exp.dynamics.iterations;
-        let (params, report): (DynamicsCnnParams, SupervisedReport) =
-            fit::train_dynamics(&d, &exp.dynamics_net, &exp.dynamics, s, &mut |i, l| {
-                progress("dynamics", i, total, l)
-            })?;
-        m.dynamics = Some(checkpoint(
-            "dynamics",
-            data,
-            seed,
-            &exp.dynamics,
-            report,
-            params,
-        ));
-    }
-    if nets.iter().any(|n| n == "bc") {
-        let s = seed::derive(seed, "bc");
-        let d = data::clone_data(&env, trajs, exp.bc.samples, s);
-        let total = exp.bc.iterations;
-        let (params, report) =
-            fit::train_clone(&d, &exp.bc, s, &mut |i, l| progress("bc", i, total, l))?;
-        m.bc = Some(checkpoint("bc", data, seed, &exp.bc, report, params));
     }
     Ok(m)
+}
+
+enum Trained {
+    Score(NetCheckpoint<ScoreCnnParams>),
+    Dynamics(NetCheckpoint<DynamicsCnnParams>),
 }
 
 /// A method name parsed: `sap`, `sap-nospatial` or `mbhp` planned with the
@@ -424,29 +475,68 @@ pub fn evaluate(
     train_level: &str,
     data_distance: Option<&[f32]>,
     seed: u64,
-    progress: &mut dyn FnMut(&str, &str, usize),
+    progress: &mut (dyn FnMut(&str, &str, usize) + Send),
 ) -> Result<Report, String> {
     exp.validate()?;
-    let mut report = Report::default();
-    for level in levels {
-        let name = level.name.clone();
-        let split = if name == train_level {
+    let split_of = |name: &str| {
+        if name == train_level {
             Split::Train
         } else {
             Split::Test
-        };
-        let mut env = exp.world(level.clone())?;
-        for m in &exp.eval.methods {
-            progress(m, &name, exp.eval.episodes);
-            let method = Method::parse(m)?;
-            let mut policy = policy_for(&method, exp, &env, models)?;
-            let returns = episode_returns(
-                &mut env,
-                policy.as_mut(),
-                exp.eval.episodes,
-                seed::derive(seed, &format!("eval/{name}")),
-            )
-            .map_err(|e| e.to_string())?;
+        }
+    };
+    // Every (level, method) row is a job; two workers share them. Each job
+    // seeds its own episodes, so the report does not depend on the schedule.
+    let jobs: Vec<(usize, &String)> = (0..levels.len())
+        .flat_map(|l| exp.eval.methods.iter().map(move |m| (l, m)))
+        .collect();
+    let progress = std::sync::Mutex::new(progress);
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(vec![None; jobs.len()]);
+    let run = |(l, m): (usize, &String)| -> Result<Vec<f32>, String> {
+        let name = &levels[l].name;
+        let mut env = exp.world(levels[l].clone())?;
+        let mut policy = policy_for(&Method::parse(m)?, exp, &env, models)?;
+        let returns = episode_returns(
+            &mut env,
+            policy.as_mut(),
+            exp.eval.episodes,
+            seed::derive(seed, &format!("eval/{name}")),
+        )
+        .map_err(|e| e.to_string())?;
+        if let Ok(mut p) = progress.lock() {
+            p(m, name, exp.eval.episodes);
+        }
+        Ok(returns)
+    };
+    std::thread::scope(|scope| {
+        for _ in 0..2 {
+            scope.spawn(|| {
+                loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    let Some(&job) = jobs.get(k) else { break };
+                    let r = run(job);
+                    if let Ok(mut all) = results.lock() {
+                        all[k] = Some(r);
+                    }
+                }
+            });
+        }
+    });
+    let results = results
+        .into_inner()
+        .map_err(|_| "an evaluation worker failed")?;
+    let mut report = Report::default();
+    for (l, level) in levels.iter().enumerate() {
+        let name = level.name.clone();
+        let split = split_of(&name);
+        for (k, &(jl, m)) in jobs.iter().enumerate() {
+            if jl != l {
+                continue;
+            }
+            let returns = results[k]
+                .clone()
+                .ok_or("an evaluation job did not run")??;
             report.rows.push(ReportRow::new(
                 ENV,
                 m,
@@ -486,14 +576,17 @@ pub struct ScorerTrainConfig {
 }
 
 impl Default for ScorerTrainConfig {
+    /// The paper gives no iteration count for Mario; 500 batches of 256
+    /// labelled trajectories (about 40 passes over 3000) fit in the training
+    /// time budget of this machine (see the README's performance section).
     fn default() -> Self {
         Self {
-            iterations: 1500,
+            iterations: 500,
             batch: 256,
             lr: 3e-4,
             l1_weight: 1e-4,
             loss: crate::train::FitLoss::L2,
-            log_every: 50,
+            log_every: 25,
         }
     }
 }

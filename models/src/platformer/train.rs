@@ -40,10 +40,76 @@ pub fn train_score_cnn(
     if data.rows_per_step != cnn.positions || data.table.row_dim != cnn.input_len() {
         return Err("the data was cut for another view".into());
     }
-    let init = ScoreCnnParams::init(&cnn, seed::derive(seed, "scorer/init"));
+    let mut init = ScoreCnnParams::init(&cnn, seed::derive(seed, "scorer/init"));
+    // A zero last layer starts every trajectory's sum at 0 rather than at a
+    // random sum of hundreds of rows, which the fit would first have to undo.
+    init.out.weight.fill(0.0);
+    init.out.bias.fill(0.0);
     let model = ScoreNet::new(&init, &Device::flex().autodiff());
     let (net, scale, report) = fit_aggregation(model, data, config, seed, progress)?;
     Ok((net.export(&cnn)?.scaled(scale), report))
+}
+
+/// The PyTorch reference's training step (`../shared/bench/torch_reference.py`):
+/// the scoring CNN on a fixed batch of random sub-regions, squared error
+/// against random targets, Adam at 1e-3. Only for comparing speeds.
+pub struct ReferenceStep {
+    model: ScoreNet,
+    x: Tensor<2>,
+    y: Tensor<2>,
+    optim: burn::optim::ModuleOptimizer,
+}
+
+impl std::fmt::Debug for ReferenceStep {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ReferenceStep").finish_non_exhaustive()
+    }
+}
+
+impl ReferenceStep {
+    pub fn new(batch: usize, seed_: u64) -> Self {
+        use crate::train::RowNet as _;
+        let config = ScoreCnnConfig::default();
+        let params = ScoreCnnParams::init(&config, seed_);
+        let device = Device::flex().autodiff();
+        let mut rng = seed::rng(seed_);
+        let d_in = config.input_len();
+        let model = ScoreNet::new(&params, &device);
+        let mut prepared = Vec::new();
+        let prep = model.prepare();
+        for _ in 0..batch {
+            let row: Vec<f32> = (0..d_in).map(|_| rng.random_range(0.0..1.0)).collect();
+            prep.apply(&row, &mut prepared);
+        }
+        let d = prep.len(d_in);
+        let x = Tensor::<2>::from_data(TensorData::new(prepared, [batch, d]), &device);
+        let k = config.outputs();
+        let y: Vec<f32> = (0..batch * k)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let y = Tensor::<2>::from_data(TensorData::new(y, [batch, k]), &device);
+        Self {
+            model,
+            x,
+            y,
+            optim: AdamConfig::new().init(),
+        }
+    }
+
+    /// `steps` Adam steps, reading the last loss back (as the reference does each step).
+    pub fn run(&mut self, steps: usize) -> f32 {
+        use crate::train::RowNet as _;
+        let mut last = 0.0;
+        for _ in 0..steps {
+            let loss = (self.model.forward_rows(self.x.clone()) - self.y.clone())
+                .powi_scalar(2)
+                .mean();
+            last = loss.clone().into_scalar::<f32>();
+            let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+            self.model = self.optim.step(1e-3, self.model.clone(), grads);
+        }
+        last
+    }
 }
 
 /// A supervised loop's hyperparameters (the appendix gives Adam at 3e-4 and

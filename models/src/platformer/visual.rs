@@ -90,12 +90,20 @@ impl Object {
     /// Column of the object in its scene (the player starts far to its left).
     const COLUMN: usize = 9;
 
-    /// A short flat canonical level with this object at [`Self::COLUMN`].
+    /// A short canonical level with this object at [`Self::COLUMN`]: the
+    /// object alone on the sky (the appendix's "pre-extracted" objects), or
+    /// for the ground and the pit edge, the ground.
     fn layout(self) -> String {
         let (w, c) = (20, Self::COLUMN);
         let mut rows = vec![vec!['-'; w]; 14];
+        let ground = if matches!(self, Object::Ground | Object::PitEdge) {
+            w
+        } else {
+            // The start needs ground; it stays outside the object's neighbourhood.
+            3
+        };
         for row in rows.iter_mut().skip(12) {
-            row.fill('X');
+            row[..ground].fill('X');
         }
         rows[11][1] = 'M';
         match self {
@@ -123,7 +131,8 @@ impl Object {
     }
 
     /// The object's scene (one frame in, so enemies have appeared) and the
-    /// object's centre in the observation's pixels.
+    /// object's centre in the observation's pixels. Nothing stands on the
+    /// ground the scene may lack: only this one frame is drawn.
     pub fn scene(self) -> Result<(Platformer, PlatformerState, (i32, i32)), String> {
         let lvl = level::parse(&self.layout(), self.name(), Some(Format::Canonical))
             .map_err(|p| p[0].to_string())?;
