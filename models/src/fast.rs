@@ -21,7 +21,11 @@ const CHUNK: usize = 64;
 struct Conv {
     c_in: usize,
     c_out: usize,
+    /// Rows `c * 9 + tap`, for channels-first inputs.
     w: Vec<f32>,
+    /// Rows `tap * c_in + c`, for channels-last inputs: their patches are then
+    /// nine contiguous copies.
+    w_tap: Vec<f32>,
     bias: Vec<f32>,
 }
 
@@ -29,15 +33,21 @@ impl Conv {
     fn new(p: &ConvParams) -> Self {
         let k = p.c_in * 9;
         let mut w = vec![0.0; k * p.c_out];
+        let mut w_tap = vec![0.0; k * p.c_out];
         for o in 0..p.c_out {
-            for i in 0..k {
-                w[i * p.c_out + o] = p.weight[o * k + i];
+            for c in 0..p.c_in {
+                for tap in 0..9 {
+                    let v = p.weight[o * k + c * 9 + tap];
+                    w[(c * 9 + tap) * p.c_out + o] = v;
+                    w_tap[(tap * p.c_in + c) * p.c_out + o] = v;
+                }
             }
         }
         Conv {
             c_in: p.c_in,
             c_out: p.c_out,
             w,
+            w_tap,
             bias: p.bias.clone(),
         }
     }
@@ -75,19 +85,23 @@ impl Conv {
                                 continue;
                             }
                             let (y, x) = (y as usize, x as usize);
-                            for c in 0..c_in {
-                                row[c * 9 + ky * 3 + kx] = if chw {
-                                    input[base + c * plane + y * side + x]
-                                } else {
-                                    input[base + (y * side + x) * c_in + c]
-                                };
+                            if chw {
+                                for c in 0..c_in {
+                                    row[c * 9 + ky * 3 + kx] =
+                                        input[base + c * plane + y * side + x];
+                                }
+                            } else {
+                                let at = base + (y * side + x) * c_in;
+                                row[(ky * 3 + kx) * c_in..][..c_in]
+                                    .copy_from_slice(&input[at..at + c_in]);
                             }
                         }
                     }
                 }
             }
         }
-        matmul_bias_relu(cols, rows, k, &self.w, self.c_out, &self.bias, true, out);
+        let w = if chw { &self.w } else { &self.w_tap };
+        matmul_bias_relu(cols, rows, k, w, self.c_out, &self.bias, true, out);
     }
 }
 
@@ -314,6 +328,10 @@ impl FastScorer {
     }
 }
 
+/// Crops per batch through the grid's remaining layers: larger than
+/// [`CHUNK`], as their inputs are small and the weights are packed once per batch.
+const GRID_CHUNK: usize = 256;
+
 /// Fewest crops per thread worth a second thread.
 const PARALLEL_MIN: usize = 1024;
 
@@ -337,8 +355,8 @@ impl FirstLayer<'_> {
         let (span, n, c1, so) = (self.span, self.n, self.c1, self.so);
         let (mut a, mut b, mut cols, mut o) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut out = Vec::with_capacity(range.len() * out_layer.d_out);
-        for start in range.clone().step_by(CHUNK) {
-            let m = CHUNK.min(range.end - start);
+        for start in range.clone().step_by(GRID_CHUNK) {
+            let m = GRID_CHUNK.min(range.end - start);
             // This chunk's first-layer outputs, channels last, from the shared maps.
             a.clear();
             a.resize(m * so * so * c1, 0.0);

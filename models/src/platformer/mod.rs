@@ -1,6 +1,8 @@
-//! The Mario-like world's experiment: its config sections and the collection
-//! of exploration data on a training level. (Training and evaluation on this
-//! world build on these.)
+//! SAP on the Mario-like world: the experiment's config sections and the
+//! collection of exploration data here; the networks' training data
+//! ([`data`]), their trainers ([`train`]), the planning and cloning policies
+//! ([`policy`]), training and evaluation end to end with checkpoints
+//! ([`experiment`]) and what the explorer shows of a scorer ([`visual`]).
 
 use crate::cnn::DynamicsCnnConfig;
 use crate::plan::PlannerConfig;
@@ -31,7 +33,7 @@ pub struct PlatformerExperiment {
     pub dynamics_net: DynamicsCnnConfig,
     pub dynamics: train::DynamicsTrainConfig,
     pub bc: train::CloneTrainConfig,
-    #[serde(default = "mario_plan")]
+    #[serde(default = "mario_plan", deserialize_with = "plan_over_mario_defaults")]
     pub plan: PlannerConfig,
     pub eval: experiment::EvalConfig,
 }
@@ -59,6 +61,21 @@ pub fn mario_plan() -> PlannerConfig {
         samples: 128,
         discount: 0.95,
     }
+}
+
+/// A `[plan]` section read over [`mario_plan`]'s values, so a partial section
+/// keeps the Mario defaults of the fields it leaves out (not the gridworld's).
+fn plan_over_mario_defaults<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<PlannerConfig, D::Error> {
+    use serde::de::Error;
+    let given = serde_json::Value::deserialize(d)?;
+    let mut merged = serde_json::to_value(mario_plan()).map_err(D::Error::custom)?;
+    match (merged.as_object_mut(), given.as_object()) {
+        (Some(m), Some(g)) => m.extend(g.clone()),
+        _ => return Err(D::Error::custom("[plan] must be a table")),
+    }
+    serde_json::from_value(merged).map_err(D::Error::custom)
 }
 
 impl PlatformerExperiment {
@@ -127,6 +144,28 @@ pub fn dataset_world(data: &Dataset<PlatformerState>) -> Result<Platformer, Stri
 mod tests {
     use super::*;
     use sap_envs::Env;
+
+    #[test]
+    fn a_partial_plan_section_keeps_the_mario_defaults() {
+        let e: PlatformerExperiment = toml_like(r#"{"plan": {"horizon": 8}}"#);
+        assert_eq!(
+            e.plan,
+            PlannerConfig {
+                horizon: 8,
+                ..mario_plan()
+            }
+        );
+        let bad = serde_json::from_str::<PlatformerExperiment>(r#"{"plan": {"horizn": 8}}"#);
+        assert!(
+            bad.expect_err("unknown field")
+                .to_string()
+                .contains("horizn")
+        );
+    }
+
+    fn toml_like(json: &str) -> PlatformerExperiment {
+        serde_json::from_str(json).expect("parses")
+    }
 
     #[test]
     fn collected_data_replays_in_the_world_its_header_rebuilds() {
