@@ -576,17 +576,20 @@ pub struct ScorerTrainConfig {
 }
 
 impl Default for ScorerTrainConfig {
-    /// The paper gives no iteration count for Mario; 500 batches of 256
-    /// labelled trajectories (about 40 passes over 3000) fit in the training
-    /// time budget of this machine (see the README's performance section).
+    /// The paper gives no iteration count for Mario, and a batch of 256
+    /// trajectories. In equal time on this machine (12.5 minutes), 1500
+    /// batches of 64 fitted the 1-1 labels better than 500 of 256 (RMSE 303
+    /// against 364) and only that scorer planned past the first pipe of 1-1
+    /// (README, "SAP on the Mario-like world"), so the default takes more,
+    /// smaller steps; `batch = 256` gives the paper's.
     fn default() -> Self {
         Self {
-            iterations: 500,
-            batch: 256,
+            iterations: 1500,
+            batch: 64,
             lr: 3e-4,
             l1_weight: 1e-4,
             loss: crate::train::FitLoss::L2,
-            log_every: 25,
+            log_every: 50,
         }
     }
 }
