@@ -320,6 +320,36 @@ impl Default for DynamicsCnnConfig {
 }
 
 impl DynamicsCnnConfig {
+    /// Bounds a config file can ask for (the platformer's frames have 4
+    /// channels and 5 actions; crops fit the 84x84 frame).
+    pub fn validate(&self) -> Result<(), String> {
+        if self.in_channels != 4 || self.actions != 5 {
+            return Err("in_channels must be 4 and actions 5 (the platformer's)".into());
+        }
+        if !(4..=84).contains(&self.side) {
+            return Err(format!("side = {} is outside 4..=84", self.side));
+        }
+        if self.channels.iter().any(|&c| !(1..=512).contains(&c))
+            || !(1..=4096).contains(&self.encoder)
+            || !(1..=4096).contains(&self.hidden)
+        {
+            return Err(
+                "channels, encoder and hidden must be in 1..=512, 1..=4096, 1..=4096".into(),
+            );
+        }
+        if self.history != crate::frozen::HISTORY {
+            return Err(format!("history must be {}", crate::frozen::HISTORY));
+        }
+        if !(1..=crate::plan::MAX_HORIZON).contains(&self.horizon) {
+            return Err(format!(
+                "horizon = {} is outside 1..={}",
+                self.horizon,
+                crate::plan::MAX_HORIZON
+            ));
+        }
+        Ok(())
+    }
+
     pub fn crop_len(&self) -> usize {
         self.in_channels * self.side * self.side
     }

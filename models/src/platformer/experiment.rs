@@ -450,14 +450,8 @@ fn policy_for(
                 horizon: horizon.unwrap_or(exp.plan.horizon),
                 ..exp.plan.clone()
             };
-            if let DynamicsSource::Learned(d) = &dynamics
-                && config.horizon > d.config.horizon
-            {
-                return Err(format!(
-                    "horizon {} is longer than the dynamics model's {}",
-                    config.horizon, d.config.horizon
-                ));
-            }
+            // A plan longer than the dynamics model's step one-hot reads its
+            // last step for the steps beyond (see `frozen::history_inputs`).
             Ok(Box::new(PlatformerMpc::new(
                 config, &scores, &dynamics, env,
             )?))
@@ -716,7 +710,12 @@ mod tests {
             )),
             ..Default::default()
         };
-        exp.eval.methods = vec!["mbhp-perfect".into(), "sap".into(), "explore".into()];
+        exp.eval.methods = vec![
+            "mbhp-perfect".into(),
+            "sap".into(),
+            "sap-h12".into(),
+            "explore".into(),
+        ];
         let report = evaluate(
             &exp,
             &models,
@@ -734,6 +733,8 @@ mod tests {
             mbhp.mean
         );
         assert!(report.find("sap", "train").is_some());
+        // Longer than the dynamics model's 10 steps: its last step one-hot is reused.
+        assert!(report.find("sap-h12", "train").is_some());
         assert_eq!(
             report.find("exploration-data", "train").expect("row").mean,
             15.0

@@ -85,17 +85,11 @@ impl PlatformerExperiment {
         section("explore", self.explore.validate())?;
         section("label", self.label.validate())?;
         section("scorer", self.scorer.train_config().validate())?;
+        section("dynamics_net", self.dynamics_net.validate())?;
         section("dynamics", self.dynamics.validate())?;
         section("bc", self.bc.validate())?;
         section("plan", self.plan.validate())?;
-        section("eval", self.eval.validate())?;
-        if self.plan.horizon > self.dynamics_net.horizon {
-            return Err(format!(
-                "[plan] horizon {} is longer than [dynamics_net] horizon {}",
-                self.plan.horizon, self.dynamics_net.horizon
-            ));
-        }
-        Ok(())
+        section("eval", self.eval.validate())
     }
 
     pub fn world(&self, level: Level) -> Result<Platformer, String> {
@@ -144,6 +138,20 @@ pub fn dataset_world(data: &Dataset<PlatformerState>) -> Result<Platformer, Stri
 mod tests {
     use super::*;
     use sap_envs::Env;
+
+    #[test]
+    fn bad_network_shapes_are_config_errors() {
+        let mut e = PlatformerExperiment::default();
+        e.dynamics_net.horizon = 0;
+        assert!(
+            e.validate()
+                .expect_err("horizon")
+                .starts_with("[dynamics_net] horizon")
+        );
+        e.dynamics_net.horizon = 10;
+        e.dynamics_net.history = 7;
+        assert!(e.validate().is_err());
+    }
 
     #[test]
     fn a_partial_plan_section_keeps_the_mario_defaults() {

@@ -96,13 +96,18 @@ impl History {
     }
 }
 
+/// The dynamics a [`PlatformerMpc`] plans with.
+enum Model {
+    Learned(Box<FrozenDynamics>),
+    Engine(Box<EnvDynamics<Platformer>>),
+}
+
 /// MPC on the platformer: each step freezes the observation, plans
 /// `config.samples` random sequences over it and executes the first action.
 pub struct PlatformerMpc {
     pub config: PlannerConfig,
     scorer: Option<FrozenScorer>,
-    dynamics: Option<FrozenDynamics>,
-    engine: Option<EnvDynamics<Platformer>>,
+    model: Model,
     history: History,
     /// The last decision and the imagined start it planned from, for callers that show plans.
     pub last: Option<(Imagined, Plan)>,
@@ -132,10 +137,10 @@ impl PlatformerMpc {
             }
             ScoreSource::Prior => None,
         };
-        let (dynamics, engine) = match dynamics {
+        let model = match dynamics {
             DynamicsSource::Learned(p) => {
                 p.validate()?;
-                (Some(FrozenDynamics::new(p)), None)
+                Model::Learned(Box::new(FrozenDynamics::new(p)))
             }
             DynamicsSource::Perfect => {
                 let cfg = PlatformerConfig {
@@ -143,14 +148,13 @@ impl PlatformerMpc {
                     ..world.config().clone()
                 };
                 let env = Platformer::with_layout(world.layout().clone(), cfg);
-                (None, Some(EnvDynamics::new(env)))
+                Model::Engine(Box::new(EnvDynamics::new(env)))
             }
         };
         Ok(Self {
             config,
             scorer,
-            dynamics,
-            engine,
+            model,
             history: History::default(),
             last: None,
         })
@@ -177,22 +181,21 @@ impl PlatformerMpc {
             }
             None => &mut prior,
         };
-        let p = match (&mut self.dynamics, &mut self.engine) {
-            (Some(d), _) => {
+        let p = match &mut self.model {
+            Model::Learned(d) => {
                 d.set_frame(&obs.data);
-                plan(&self.config, actions, scorer, d, &start, rng)
+                plan(&self.config, actions, scorer, d.as_mut(), &start, rng)
             }
-            (None, Some(engine)) => {
+            Model::Engine(engine) => {
                 let mut on = OnFrozenFrame {
                     inner: scorer,
                     anchor: state.world.clone(),
                     origin: start,
                     buf: vec![],
                 };
-                let engine: &mut dyn Dynamics<PlatformerState> = engine;
+                let engine: &mut dyn Dynamics<PlatformerState> = engine.as_mut();
                 plan(&self.config, actions, &mut on, engine, state, rng)
             }
-            (None, None) => unreachable!("new() sets one dynamics"),
         };
         self.last = Some((start, p.clone()));
         p
