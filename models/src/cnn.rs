@@ -93,7 +93,7 @@ fn finite(v: &[f32], what: &str) -> Result<(), String> {
     }
 }
 
-fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, String> {
+pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, String> {
     t.into_data()
         .try_into_vec::<f32>()
         .map_err(|e| format!("{e:?}"))
@@ -108,7 +108,7 @@ fn linear_init(rng: &mut Rng, d_input: usize, d_output: usize) -> LayerParams {
     }
 }
 
-fn linear_module(p: &LayerParams, device: &Device) -> Linear {
+pub(crate) fn linear_module(p: &LayerParams, device: &Device) -> Linear {
     let w = TensorData::new(p.weight.clone(), [p.d_input, p.d_output]);
     let b = TensorData::new(p.bias.clone(), [p.d_output]);
     Linear {
@@ -117,7 +117,7 @@ fn linear_module(p: &LayerParams, device: &Device) -> Linear {
     }
 }
 
-fn linear_export(l: &Linear) -> Result<LayerParams, String> {
+pub(crate) fn linear_export(l: &Linear) -> Result<LayerParams, String> {
     let [d_input, d_output] = l.weight.val().dims();
     Ok(LayerParams {
         d_input,

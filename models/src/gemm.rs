@@ -7,8 +7,8 @@
 
 use crate::cnn::{
     ConvParams, DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams, conv_out,
+    linear_export, linear_module as linear, to_vec,
 };
-use crate::mlp::LayerParams;
 use burn::module::Param;
 use burn::nn::Linear;
 use burn::prelude::*;
@@ -147,34 +147,6 @@ impl GemmConv {
             bias: to_vec(self.bias.val())?,
         })
     }
-}
-
-fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, String> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .map_err(|e| format!("{e:?}"))
-}
-
-fn linear(p: &LayerParams, device: &Device) -> Linear {
-    let w = TensorData::new(p.weight.clone(), [p.d_input, p.d_output]);
-    let b = TensorData::new(p.bias.clone(), [p.d_output]);
-    Linear {
-        weight: Param::from_tensor(Tensor::from_data(w, device)),
-        bias: Some(Param::from_tensor(Tensor::from_data(b, device))),
-    }
-}
-
-fn linear_export(l: &Linear) -> Result<LayerParams, String> {
-    let [d_input, d_output] = l.weight.val().dims();
-    Ok(LayerParams {
-        d_input,
-        d_output,
-        weight: to_vec(l.weight.val())?,
-        bias: match &l.bias {
-            Some(b) => to_vec(b.val())?,
-            None => vec![0.0; d_output],
-        },
-    })
 }
 
 /// Channels-first images `[n, c * side * side]` as pixel-major maps `[n, side*side, c]`.
