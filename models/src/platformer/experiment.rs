@@ -785,9 +785,16 @@ mod tests {
         let dir = tempfile::tempdir().expect("tmp");
         m.save(dir.path()).expect("saves");
         let back = Models::load(dir.path()).expect("loads");
-        assert_eq!(back.sap, m.sap);
-        assert_eq!(back.bc, m.bc);
-        assert_eq!(back.dynamics, m.dynamics);
+        // Weights round-trip exactly (reports hold f64 timings, which JSON
+        // need not reproduce to the last bit).
+        let params =
+            |c: &Option<NetCheckpoint<ScoreCnnParams>>| c.as_ref().map(|c| c.params.clone());
+        assert_eq!(params(&back.sap), params(&m.sap));
+        assert_eq!(params(&back.bc), params(&m.bc));
+        assert_eq!(
+            back.dynamics.map(|c| c.params),
+            m.dynamics.as_ref().map(|c| c.params.clone())
+        );
         assert_eq!(back.exploration.expect("distances").distances.len(), 12);
         assert_eq!(
             back.sap_nospatial.expect("nospatial").params.config.side,
