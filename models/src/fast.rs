@@ -227,18 +227,19 @@ impl FastScorer {
 }
 
 impl FastScorer {
-    /// The scores of every crop whose top-left corner lies in the square
-    /// `[lo, lo + n)^2` of a frame stack (`[c, side, side]`, zero outside),
-    /// row-major by corner: the numbers [`FastScorer::forward`] gives on those
-    /// crops. Neighbouring crops share most of their first convolution, so it
-    /// runs once over the frame; each crop then takes its own outputs from it,
-    /// less the taps that fall on its zero padding (its top row and left column).
+    /// The scores of crops whose top-left corners lie in the square
+    /// `[lo, lo + n)^2` of a frame stack (`[c, side, side]`, zero outside):
+    /// for each of `cells` (row-major indices into that square, each `< n * n`),
+    /// the numbers [`FastScorer::forward`] gives on its crop. Neighbouring
+    /// crops share most of their first convolution, so it runs once over the
+    /// frame; each crop then takes its own outputs from it, less the taps that
+    /// fall on its zero padding (its top row and left column).
     pub fn forward_grid(
         &mut self,
         frame: &[f32],
         side: usize,
-        lo: i32,
-        n: usize,
+        (lo, n): (i32, usize),
+        cells: &[u32],
         out: &mut Vec<f32>,
     ) {
         let (c_in, c1) = (self.c1.c_in, self.c1.c_out);
@@ -308,7 +309,7 @@ impl FastScorer {
             so,
         };
         // The rest per crop, on two threads when there is enough of it.
-        let total = n * n;
+        let total = cells.len();
         let half = if total >= 2 * PARALLEL_MIN {
             total / 2
         } else {
@@ -316,8 +317,8 @@ impl FastScorer {
         };
         let layers = (&self.c2, &self.fc, &self.out);
         let (first, second) = std::thread::scope(|s| {
-            let second = (half < total).then(|| s.spawn(|| maps.rest(layers, half..total)));
-            let first = maps.rest(layers, 0..half);
+            let second = (half < total).then(|| s.spawn(|| maps.rest(layers, &cells[half..])));
+            let first = maps.rest(layers, &cells[..half]);
             (first, second.map(|h| h.join().unwrap_or_default()))
         });
         out.clear();
@@ -346,22 +347,18 @@ struct FirstLayer<'a> {
 }
 
 impl FirstLayer<'_> {
-    /// Scores of the grid's crops `range` (row-major corners), through the remaining layers.
-    fn rest(
-        &self,
-        (c2, fc, out_layer): (&Conv, &Dense, &Dense),
-        range: std::ops::Range<usize>,
-    ) -> Vec<f32> {
+    /// Scores of the grid's crops at `cells` (row-major corners), through the remaining layers.
+    fn rest(&self, (c2, fc, out_layer): (&Conv, &Dense, &Dense), cells: &[u32]) -> Vec<f32> {
         let (span, n, c1, so) = (self.span, self.n, self.c1, self.so);
         let (mut a, mut b, mut cols, mut o) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let mut out = Vec::with_capacity(range.len() * out_layer.d_out);
-        for start in range.clone().step_by(GRID_CHUNK) {
-            let m = GRID_CHUNK.min(range.end - start);
+        let mut out = Vec::with_capacity(cells.len() * out_layer.d_out);
+        for chunk in cells.chunks(GRID_CHUNK) {
+            let m = chunk.len();
             // This chunk's first-layer outputs, channels last, from the shared maps.
             a.clear();
             a.resize(m * so * so * c1, 0.0);
-            for (k, dst) in a.chunks_mut(so * so * c1).enumerate() {
-                let (qy, qx) = ((start + k) / n, (start + k) % n);
+            for (&cell, dst) in chunk.iter().zip(a.chunks_mut(so * so * c1)) {
+                let (qy, qx) = (cell as usize / n, cell as usize % n);
                 for i in 0..so {
                     for j in 0..so {
                         let at = (qy + 2 * i) * span + qx + 2 * j;
@@ -567,7 +564,8 @@ mod tests {
         let (lo, n) = (-12, 33);
         let mut fast = FastScorer::new(&p);
         let mut grid = vec![];
-        fast.forward_grid(&frame, side, lo, n, &mut grid);
+        let cells: Vec<u32> = (0..(n * n) as u32).collect();
+        fast.forward_grid(&frame, side, (lo, n), &cells, &mut grid);
         // Each crop cut by hand (zero outside the frame) and scored alone.
         let mut crops = vec![];
         for qy in 0..n as i32 {

@@ -11,6 +11,7 @@
 use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
 use crate::fast::{DynamicsInputs, FastDynamics, FastScorer};
 use crate::plan::{Dynamics, Scorer};
+use crate::train::RowTableBuilder;
 use sap_envs::platformer::{OBS, STACK, crop, region_corners};
 
 /// Position shifts are fed to and read from the dynamics network in units of
@@ -137,12 +138,65 @@ impl CropTable {
         self.values.extend_from_slice(&self.out);
     }
 
-    /// Takes the values of every corner of the grid, row-major.
-    fn fill(&mut self, values: Vec<f32>) {
-        for (i, s) in self.slot.iter_mut().enumerate() {
-            *s = i as u32 + 1;
+    /// Takes the values of every corner of the grid: `rows[cell]` indexes `values`.
+    fn fill(&mut self, rows: &[u32], values: Vec<f32>) {
+        for (s, &r) in self.slot.iter_mut().zip(rows) {
+            *s = r + 1;
         }
         self.values = values;
+    }
+
+    /// Which corners of the grid cut identical crops out of `obs`: per cell
+    /// (row-major) the id of its crop's content, and the first cell of each id.
+    /// Frames repeat a lot (sky, ground, pipes; about 3 crops in 10 are
+    /// distinct on a typical one), so scoring each distinct crop once is exact
+    /// and saves most of the work. Built bottom-up, each level comparing the
+    /// previous one's ids exactly: pixels, then runs of `side` pixels in a
+    /// row, then columns of `side` runs.
+    fn distinct(&self, obs: &[f32]) -> (Vec<u32>, Vec<u32>) {
+        let (lo, span, side) = (self.lo, self.span, self.side);
+        let extent = span + side - 1;
+        let plane = OBS * OBS;
+        let mut pixels = RowTableBuilder::<f32>::new(STACK);
+        let mut pixel_ids = Vec::with_capacity(extent * extent);
+        let mut px = [0.0; STACK];
+        for y in 0..extent as i32 {
+            for x in 0..extent as i32 {
+                let (fy, fx) = (lo + y, lo + x);
+                let inside = (0..OBS as i32).contains(&fy) && (0..OBS as i32).contains(&fx);
+                for (c, v) in px.iter_mut().enumerate() {
+                    *v = if inside {
+                        obs[c * plane + fy as usize * OBS + fx as usize]
+                    } else {
+                        0.0
+                    };
+                }
+                pixel_ids.push(pixels.push(&px));
+            }
+        }
+        let mut runs = RowTableBuilder::<u32>::new(side);
+        let mut run_ids = Vec::with_capacity(extent * span);
+        for y in 0..extent {
+            for x in 0..span {
+                run_ids.push(runs.push(&pixel_ids[y * extent + x..][..side]));
+            }
+        }
+        let mut crops = RowTableBuilder::<u32>::new(side);
+        let (mut ids, mut first) = (Vec::with_capacity(span * span), Vec::new());
+        let mut column = vec![0; side];
+        for y in 0..span {
+            for x in 0..span {
+                for (i, r) in column.iter_mut().enumerate() {
+                    *r = run_ids[(y + i) * span + x];
+                }
+                let id = crops.push(&column);
+                if id as usize == first.len() {
+                    first.push((y * span + x) as u32);
+                }
+                ids.push(id);
+            }
+        }
+        (ids, first)
     }
 
     fn get(&self, q: (i32, i32)) -> &[f32] {
@@ -260,12 +314,13 @@ impl FrozenScorer {
                 .map(|(p, a)| self.step_score(p, a))
                 .collect();
         }
-        // Every crop that touches the frame, at once.
+        // Every distinct crop that touches the frame, at once.
+        let (rows, cells) = self.table.distinct(&self.obs);
         let t = &mut self.table;
-        let n = t.span;
         let mut grid = Vec::new();
-        self.net.forward_grid(&self.obs, OBS, t.lo, n, &mut grid);
-        t.fill(grid);
+        self.net
+            .forward_grid(&self.obs, OBS, (t.lo, t.span), &cells, &mut grid);
+        t.fill(&rows, grid);
         let mut out = Vec::with_capacity(OBS * OBS * actions);
         for y in 0..OBS as i32 {
             for x in 0..OBS as i32 {
@@ -647,5 +702,41 @@ mod tests {
         let s = &map[(40 * OBS + 40) * 5..][..5];
         let top = s.iter().cloned().fold(f32::MIN, f32::max);
         assert_eq!(s[usize::from(best[40 * OBS + 40])], top);
+    }
+
+    #[test]
+    fn the_score_map_equals_each_positions_scores_on_a_frame_that_repeats() {
+        // Sky with a few objects, as in a real frame: many crops repeat.
+        let mut rng = sap_envs::seed::rng(3);
+        let tiles: Vec<f32> = (0..21 * 21)
+            .map(|_| {
+                if rng.random_bool(0.1) {
+                    rng.random_range(0.0..1.0)
+                } else {
+                    0.4
+                }
+            })
+            .collect();
+        let obs: Vec<f32> = (0..STACK * OBS * OBS)
+            .map(|i| tiles[(i / OBS % OBS / 4) * 21 + i % OBS / 4])
+            .collect();
+        let p = ScoreCnnParams::init(&ScoreCnnConfig::default(), 5);
+        let mut frozen = FrozenScorer::new(&p);
+        frozen.set_frame(&obs);
+        let (rows, first) = frozen.table.distinct(&obs);
+        assert!(4 * first.len() < 3 * rows.len(), "{} of {}", first.len(), rows.len());
+        let map = frozen.score_map(5);
+        let mut each = FrozenScorer::new(&p);
+        each.set_frame(&obs);
+        for y in (0..OBS as i32).step_by(3) {
+            for x in 0..OBS as i32 {
+                let scores = each.region_scores(x, y, 5);
+                for (a, s) in scores.iter().enumerate() {
+                    let want: f32 = s.iter().sum();
+                    let got = map[(y as usize * OBS + x as usize) * 5 + a];
+                    assert!((got - want).abs() <= 1e-4 * want.abs().max(1.0), "({x},{y}) a{a}");
+                }
+            }
+        }
     }
 }

@@ -231,6 +231,15 @@ impl RowValue for u8 {
     }
 }
 
+impl RowValue for u32 {
+    fn bits(self) -> u64 {
+        u64::from(self)
+    }
+    fn value(self) -> f32 {
+        self as f32
+    }
+}
+
 /// A fast, non-cryptographic hash of a row (rows are compared in full on a match).
 fn row_hash<T: RowValue>(row: &[T]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -309,8 +318,8 @@ impl<T: RowValue> RowTableBuilder<T> {
         }
     }
 
-    /// Appends one step row.
-    pub fn push(&mut self, row: &[T]) {
+    /// Appends one step row; returns its id (a new row gets the next one).
+    pub fn push(&mut self, row: &[T]) -> u32 {
         let t = &mut self.table;
         let same = self.seen.entry(row_hash(row)).or_default();
         let found = same
@@ -324,6 +333,7 @@ impl<T: RowValue> RowTableBuilder<T> {
             id
         });
         t.ids.push(id);
+        id
     }
 
     pub fn finish(self) -> RowTable<T> {
