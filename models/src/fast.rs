@@ -186,14 +186,35 @@ pub struct FastScorer {
     fc: Dense,
     out: Dense,
     side: usize,
+    /// The first layer's weights `[c_in * 9, 4 * c_out]` for [`GridMaps`]:
+    /// all taps, then only the top row's, the left column's, the corner's.
+    parts: Vec<f32>,
+    parts_bias: Vec<f32>,
     buf: [Vec<f32>; 4],
 }
 
 impl FastScorer {
     pub fn new(p: &ScoreCnnParams) -> Self {
         let s2 = conv_out(conv_out(p.config.side));
+        let c1 = Conv::new(&p.c1);
+        let taps: [&[usize]; 4] = [&[0, 1, 2, 3, 4, 5, 6, 7, 8], &[0, 1, 2], &[0, 3, 6], &[0]];
+        let (k9, oc) = (c1.c_in * 9, c1.c_out);
+        let mut parts = vec![0.0; k9 * 4 * oc];
+        for (part, taps) in taps.iter().enumerate() {
+            for c in 0..c1.c_in {
+                for &tap in *taps {
+                    let row = c * 9 + tap;
+                    parts[row * 4 * oc + part * oc..][..oc]
+                        .copy_from_slice(&c1.w[row * oc..(row + 1) * oc]);
+                }
+            }
+        }
+        let mut parts_bias = vec![0.0; 4 * oc];
+        parts_bias[..oc].copy_from_slice(&c1.bias);
         FastScorer {
-            c1: Conv::new(&p.c1),
+            parts,
+            parts_bias,
+            c1,
             c2: Conv::new(&p.c2),
             fc: Dense::from_chw(&p.fc, p.c2.c_out, s2),
             out: Dense::new(&p.out),
@@ -226,89 +247,89 @@ impl FastScorer {
     }
 }
 
+/// The first layer's responses at every centre of a frame grid (see
+/// [`FastScorer::grid_maps`]), shared by all the crops cut from it.
+#[derive(Debug, Clone, Default)]
+pub struct GridMaps {
+    /// Per centre, `4 x c1`: the full 3x3 response plus bias, then the parts
+    /// from the tap row above, the tap column left, and their corner tap.
+    maps: Vec<f32>,
+    span: usize,
+    n: usize,
+}
+
 impl FastScorer {
-    /// The scores of crops whose top-left corners lie in the square
-    /// `[lo, lo + n)^2` of a frame stack (`[c, side, side]`, zero outside):
-    /// for each of `cells` (row-major indices into that square, each `< n * n`),
-    /// the numbers [`FastScorer::forward`] gives on its crop. Neighbouring
-    /// crops share most of their first convolution, so it runs once over the
-    /// frame; each crop then takes its own outputs from it, less the taps that
-    /// fall on its zero padding (its top row and left column).
-    pub fn forward_grid(
-        &mut self,
-        frame: &[f32],
-        side: usize,
-        (lo, n): (i32, usize),
-        cells: &[u32],
-        out: &mut Vec<f32>,
-    ) {
+    /// The first convolution over the frame stack `frame` (`[c, side, side]`,
+    /// zero outside), for every crop whose top-left corner lies in the square
+    /// `[lo, lo + n)^2`. Neighbouring crops share most of their first
+    /// convolution, so it runs once over the frame; each crop then takes its
+    /// own outputs from it, less the taps that fall on its zero padding (its
+    /// top row and left column): hence the partial responses.
+    pub fn grid_maps(&mut self, frame: &[f32], side: usize, (lo, n): (i32, usize)) -> GridMaps {
         let (c_in, c1) = (self.c1.c_in, self.c1.c_out);
         let so = conv_out(self.side);
         // Centres of first-layer outputs: corner + 2i for i < so.
         let span = n + 2 * (so - 1);
-        let plane = side * side;
-        let px = |c: usize, y: i32, x: i32| -> f32 {
-            if y < 0 || x < 0 || y >= side as i32 || x >= side as i32 {
-                0.0
-            } else {
-                frame[c * plane + y as usize * side + x as usize]
-            }
-        };
-        // Full 3x3 responses at every centre, and the parts from the tap row
-        // above (r), the tap column left (l) and their corner (k).
-        let k9 = c_in * 9;
-        let [cols, g, rlk, _] = &mut self.buf;
-        cols.clear();
-        cols.resize(span * span * k9, 0.0);
-        rlk.clear();
-        rlk.resize(span * span * 3 * c1, 0.0);
-        for cy in 0..span {
-            for cx in 0..span {
-                let (y, x) = (lo + cy as i32, lo + cx as i32);
-                let row = &mut cols[(cy * span + cx) * k9..][..k9];
-                for c in 0..c_in {
-                    for ky in 0..3 {
-                        for kx in 0..3 {
-                            row[c * 9 + ky * 3 + kx] = px(c, y + ky as i32 - 1, x + kx as i32 - 1);
-                        }
-                    }
+        // The frame from pixel `lo - 1` on, zero-padded, so taps need no bounds checks.
+        let ext = span + 2;
+        let [pad, cols, ..] = &mut self.buf;
+        pad.clear();
+        pad.resize(c_in * ext * ext, 0.0);
+        for c in 0..c_in {
+            for py in 0..ext {
+                let y = lo - 1 + py as i32;
+                if !(0..side as i32).contains(&y) {
+                    continue;
                 }
-                let parts = &mut rlk[(cy * span + cx) * 3 * c1..][..3 * c1];
-                for oc in 0..c1 {
-                    let (mut r, mut l, mut k) = (0.0, 0.0, 0.0);
-                    for c in 0..c_in {
-                        let w = |i: usize| self.c1.w[(c * 9 + i) * c1 + oc];
-                        let t = |i: usize| row[c * 9 + i];
-                        r += w(0) * t(0) + w(1) * t(1) + w(2) * t(2);
-                        l += w(0) * t(0) + w(3) * t(3) + w(6) * t(6);
-                        k += w(0) * t(0);
+                for px in 0..ext {
+                    let x = lo - 1 + px as i32;
+                    if (0..side as i32).contains(&x) {
+                        pad[(c * ext + py) * ext + px] =
+                            frame[(c * side + y as usize) * side + x as usize];
                     }
-                    parts[oc] = r;
-                    parts[c1 + oc] = l;
-                    parts[2 * c1 + oc] = k;
                 }
             }
         }
+        let k9 = c_in * 9;
+        cols.clear();
+        cols.resize(span * span * k9, 0.0);
+        for cy in 0..span {
+            for cx in 0..span {
+                let row = &mut cols[(cy * span + cx) * k9..][..k9];
+                for c in 0..c_in {
+                    for ky in 0..3 {
+                        let at = (c * ext + cy + ky) * ext + cx;
+                        row[c * 9 + ky * 3..][..3].copy_from_slice(&pad[at..at + 3]);
+                    }
+                }
+            }
+        }
+        let mut maps = Vec::new();
+        let parts = 4 * c1;
         matmul_bias_relu(
             cols,
             span * span,
             k9,
-            &self.c1.w,
-            c1,
-            &self.c1.bias,
+            &self.parts,
+            parts,
+            &self.parts_bias,
             false,
-            g,
+            &mut maps,
         );
-        let (g, rlk) = (std::mem::take(g), std::mem::take(rlk));
+        GridMaps { maps, span, n }
+    }
+
+    /// For each of `cells` (row-major corners of the grid `maps` was made
+    /// for, each `< n * n`), the numbers [`FastScorer::forward`] gives on its
+    /// crop; on two threads when there are enough.
+    pub fn score_grid(&self, maps: &GridMaps, cells: &[u32], out: &mut Vec<f32>) {
         let maps = FirstLayer {
-            g: &g,
-            rlk: &rlk,
-            span,
-            n,
-            c1,
-            so,
+            maps: &maps.maps,
+            span: maps.span,
+            n: maps.n,
+            c1: self.c1.c_out,
+            so: conv_out(self.side),
         };
-        // The rest per crop, on two threads when there is enough of it.
         let total = cells.len();
         let half = if total >= 2 * PARALLEL_MIN {
             total / 2
@@ -319,13 +340,14 @@ impl FastScorer {
         let (first, second) = std::thread::scope(|s| {
             let second = (half < total).then(|| s.spawn(|| maps.rest(layers, &cells[half..])));
             let first = maps.rest(layers, &cells[..half]);
-            (first, second.map(|h| h.join().unwrap_or_default()))
+            (
+                first,
+                second.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
+            )
         });
         out.clear();
         out.extend_from_slice(&first);
         out.extend_from_slice(&second.unwrap_or_default());
-        self.buf[1] = g;
-        self.buf[2] = rlk;
     }
 }
 
@@ -336,10 +358,9 @@ const GRID_CHUNK: usize = 256;
 /// Fewest crops per thread worth a second thread.
 const PARALLEL_MIN: usize = 1024;
 
-/// The first layer's shared maps over a frame grid (see [`FastScorer::forward_grid`]).
+/// The first layer's shared maps over a frame grid, borrowed.
 struct FirstLayer<'a> {
-    g: &'a [f32],
-    rlk: &'a [f32],
+    maps: &'a [f32],
     span: usize,
     n: usize,
     c1: usize,
@@ -362,8 +383,8 @@ impl FirstLayer<'_> {
                 for i in 0..so {
                     for j in 0..so {
                         let at = (qy + 2 * i) * span + qx + 2 * j;
-                        let (gv, p) =
-                            (&self.g[at * c1..][..c1], &self.rlk[at * 3 * c1..][..3 * c1]);
+                        let all = &self.maps[at * 4 * c1..][..4 * c1];
+                        let (gv, p) = all.split_at(c1);
                         let d = &mut dst[(i * so + j) * c1..][..c1];
                         for oc in 0..c1 {
                             let mut v = gv[oc];
@@ -565,7 +586,8 @@ mod tests {
         let mut fast = FastScorer::new(&p);
         let mut grid = vec![];
         let cells: Vec<u32> = (0..(n * n) as u32).collect();
-        fast.forward_grid(&frame, side, (lo, n), &cells, &mut grid);
+        let maps = fast.grid_maps(&frame, side, (lo, n));
+        fast.score_grid(&maps, &cells, &mut grid);
         // Each crop cut by hand (zero outside the frame) and scored alone.
         let mut crops = vec![];
         for qy in 0..n as i32 {

@@ -314,13 +314,23 @@ impl FrozenScorer {
                 .map(|(p, a)| self.step_score(p, a))
                 .collect();
         }
-        // Every distinct crop that touches the frame, at once.
-        let (rows, cells) = self.table.distinct(&self.obs);
-        let t = &mut self.table;
+        // Every distinct crop that touches the frame, at once; which crops
+        // repeat is found while the first layer runs over the frame.
+        let (table, net, obs) = (&mut self.table, &mut self.net, &self.obs);
+        let (lo, span) = (table.lo, table.span);
+        let ((rows, cells), maps) = std::thread::scope(|s| {
+            let distinct = s.spawn(|| table.distinct(obs));
+            let maps = net.grid_maps(obs, OBS, (lo, span));
+            (
+                distinct
+                    .join()
+                    .unwrap_or_else(|e| std::panic::resume_unwind(e)),
+                maps,
+            )
+        });
         let mut grid = Vec::new();
-        self.net
-            .forward_grid(&self.obs, OBS, (t.lo, t.span), &cells, &mut grid);
-        t.fill(&rows, grid);
+        net.score_grid(&maps, &cells, &mut grid);
+        table.fill(&rows, grid);
         let mut out = Vec::with_capacity(OBS * OBS * actions);
         for y in 0..OBS as i32 {
             for x in 0..OBS as i32 {
@@ -724,7 +734,12 @@ mod tests {
         let mut frozen = FrozenScorer::new(&p);
         frozen.set_frame(&obs);
         let (rows, first) = frozen.table.distinct(&obs);
-        assert!(4 * first.len() < 3 * rows.len(), "{} of {}", first.len(), rows.len());
+        assert!(
+            4 * first.len() < 3 * rows.len(),
+            "{} of {}",
+            first.len(),
+            rows.len()
+        );
         let map = frozen.score_map(5);
         let mut each = FrozenScorer::new(&p);
         each.set_frame(&obs);
@@ -734,7 +749,10 @@ mod tests {
                 for (a, s) in scores.iter().enumerate() {
                     let want: f32 = s.iter().sum();
                     let got = map[(y as usize * OBS + x as usize) * 5 + a];
-                    assert!((got - want).abs() <= 1e-4 * want.abs().max(1.0), "({x},{y}) a{a}");
+                    assert!(
+                        (got - want).abs() <= 1e-4 * want.abs().max(1.0),
+                        "({x},{y}) a{a}"
+                    );
                 }
             }
         }

@@ -80,7 +80,8 @@ fn env_steps_per_s<E: Env>(
 /// with seeded random weights (the speed does not depend on the values):
 /// one MPC decision in the appendix's configuration (128 sequences, horizon
 /// 10) on the fast path and on the straightforward burn path, and one
-/// greedy-action map of the whole 84x84 frame.
+/// greedy-action map of the whole 84x84 frame (and of a frame of noise, the
+/// worst case for its sharing of repeated crops).
 fn mario_planning(
     env: &mut Platformer,
     figures: &mut Map<String, Value>,
@@ -142,6 +143,14 @@ fn mario_planning(
         std::hint::black_box(greedy_actions(&scorer.score_map(5), 5));
     });
     figures.insert("greedy_map_ms".into(), json!(secs * 1e3));
+    // The worst case: a frame of noise, where no two crops are the same.
+    let mut rng = seed::rng(1);
+    let noise: Vec<f32> = obs.data.iter().map(|_| rng.random_range(0.0..1.0)).collect();
+    let secs = median_seconds(repeats, || {
+        scorer.set_frame(&noise);
+        std::hint::black_box(greedy_actions(&scorer.score_map(5), 5));
+    });
+    figures.insert("greedy_map_noise_ms".into(), json!(secs * 1e3));
     Ok(())
 }
 
