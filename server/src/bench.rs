@@ -12,8 +12,9 @@ use sap_envs::platformer::{Platformer, PlatformerConfig};
 use sap_envs::{Env, seed};
 use sap_models::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use sap_models::frozen::{FrozenDynamics, FrozenScorer, Imagined, greedy_actions, reference};
-use sap_models::gridworld::{GridworldExperiment, Models};
+use sap_models::gridworld::{GridworldExperiment, Models as GridModels};
 use sap_models::plan::{EnvDynamics, PlannerConfig, plan};
+use sap_models::platformer::experiment::Models;
 use sap_models::scorer::ViewScorer;
 use sap_models::train::{TrainConfig, ViewDataset, train_scorer};
 use serde_json::{Map, Value, json};
@@ -77,7 +78,7 @@ fn env_steps_per_s<E: Env>(
 }
 
 /// The Mario networks' planning figures on a real frame of the shipped level,
-/// with seeded random weights (the speed does not depend on the values):
+/// with the shipped weights (`mario_weights`; seeded random ones if absent):
 /// one MPC decision in the appendix's configuration (128 sequences, horizon
 /// 10) on the fast path and on the straightforward burn path, and one
 /// greedy-action map of the whole 84x84 frame (and of a frame of noise, the
@@ -87,8 +88,24 @@ fn mario_planning(
     figures: &mut Map<String, Value>,
     repeats: usize,
 ) -> Result<()> {
-    let scorer_params = ScoreCnnParams::init(&ScoreCnnConfig::default(), 1);
-    let dynamics_params = DynamicsCnnParams::init(&DynamicsCnnConfig::default(), 2);
+    // The shipped networks when they load, else seeded random ones of the same shape.
+    let shipped = Models::load(&crate::platformer::shipped_dir()).ok();
+    let trained = shipped
+        .as_ref()
+        .and_then(|m| Some((m.sap.clone()?, m.dynamics.clone()?)));
+    let (scorer_params, dynamics_params) = match &trained {
+        Some((s, d)) => (s.params.clone(), d.params.clone()),
+        None => (
+            ScoreCnnParams::init(&ScoreCnnConfig::default(), 1),
+            DynamicsCnnParams::init(&DynamicsCnnConfig::default(), 2),
+        ),
+    };
+    let weights = if trained.is_some() {
+        "shipped"
+    } else {
+        "random"
+    };
+    figures.insert("mario_weights".into(), json!(weights));
     let (mut obs, _) = env.reset(0);
     for _ in 0..30 {
         match env.step(1) {
@@ -145,7 +162,11 @@ fn mario_planning(
     figures.insert("greedy_map_ms".into(), json!(secs * 1e3));
     // The worst case: a frame of noise, where no two crops are the same.
     let mut rng = seed::rng(1);
-    let noise: Vec<f32> = obs.data.iter().map(|_| rng.random_range(0.0..1.0)).collect();
+    let noise: Vec<f32> = obs
+        .data
+        .iter()
+        .map(|_| rng.random_range(0.0..1.0))
+        .collect();
     let secs = median_seconds(repeats, || {
         scorer.set_frame(&noise);
         std::hint::black_box(greedy_actions(&scorer.score_map(5), 5));
@@ -223,7 +244,7 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
 }
 
 /// Runs the gridworld figures with the shipped SAP weights and writes `out/bench.json`.
-pub fn run(out: &Path, models: &Models, repeats: usize) -> Result<Value> {
+pub fn run(out: &Path, models: &GridModels, repeats: usize) -> Result<Value> {
     let exp = GridworldExperiment::default();
     let mut env = exp.world(LayoutId::Train).map_err(anyhow::Error::msg)?;
     let mut figures = Map::new();

@@ -133,6 +133,19 @@ pub enum Command {
         #[arg(long, default_value = "sap")]
         net: String,
     },
+    /// Start the explorer (the browser UI and its JSON API) on the shipped
+    /// weights, or on a `sap train` output; prints the URL.
+    Serve {
+        /// Address to listen on.
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        addr: String,
+        /// Where uploaded layouts are kept (created if missing).
+        #[arg(long, default_value = "runs/explorer-data")]
+        data: PathBuf,
+        /// Platformer networks: a `sap train` output folder; the shipped weights when omitted.
+        #[arg(long)]
+        models: Option<PathBuf>,
+    },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
         /// Output folder.
@@ -254,6 +267,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             episodes,
         } => eval(&common, models.as_deref(), methods, episodes),
         Command::Bench { out, repeats } => bench(&out, repeats),
+        Command::Serve { addr, data, models } => serve(&addr, &data, models.as_deref()),
         Command::Reproduce {
             common,
             levels,
@@ -643,4 +657,22 @@ pub fn levels(command: LevelsCommand) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// Loads the worlds and runs the explorer until SIGTERM or Ctrl-C.
+fn serve(addr: &str, data: &Path, models: Option<&Path>) -> Result<()> {
+    use crate::explorer::{Explorer, platformer::PlatformerView, store::Store, world::Limits};
+    let dir = models.map_or_else(crate::platformer::shipped_dir, Path::to_path_buf);
+    let nets = sap_models::platformer::experiment::Models::load(&dir).unwrap_or_else(|e| {
+        tracing::warn!("no platformer networks ({e}); serving the methods that need none");
+        Default::default()
+    });
+    let store = Store::open(data, "platformer")
+        .with_context(|| format!("cannot use {} for uploads", data.display()))?;
+    let platformer = PlatformerView::new(nets, Some(store)).map_err(anyhow::Error::msg)?;
+    let explorer = Explorer::new(vec![std::sync::Arc::new(platformer)], Limits::default());
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?
+        .block_on(crate::explorer::serve(addr, std::sync::Arc::new(explorer)))
 }

@@ -1,4 +1,4 @@
-//! The `sap` command line (and, later, the explorer's HTTP server).
+//! The `sap` command line and the explorer's HTTP server (`sap serve`).
 //!
 //! Subcommands are thin: they parse flags and a TOML config into the typed
 //! experiment structs of `sap-models`, call the library, and write run folders
@@ -6,5 +6,6 @@
 
 pub mod bench;
 pub mod cli;
+pub mod explorer;
 pub mod platformer;
 pub mod run;

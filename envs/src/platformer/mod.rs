@@ -284,6 +284,42 @@ impl Platformer {
         }
     }
 
+    /// The level as a still scene seen with the camera's left edge at level
+    /// pixel `camera` (clamped to the level): everything drawn where it
+    /// starts, no player, the frame four times. Returns the scene and the
+    /// camera used. The explorer scores such frames of any level.
+    pub fn level_scene(&self, camera: i32) -> (Observation, i32) {
+        let camera = camera.clamp(0, self.max_camera());
+        let mut world = self.start_state(0).world;
+        world.camera = camera;
+        let mut snap = self.snapshot_all(&world);
+        snap.camera = camera;
+        snap.player = (camera - 10 * SCREEN_W, 0);
+        let mut frame = Vec::with_capacity(OBS * OBS);
+        self.gray_frame(&world, &snap, &snap, &mut frame);
+        let obs = Observation {
+            shape: vec![STACK, OBS, OBS],
+            data: frame.repeat(STACK),
+        };
+        (obs, camera)
+    }
+
+    /// The largest camera position: the screen's right edge at the level's end.
+    pub fn max_camera(&self) -> i32 {
+        (self.layout.width_px() - SCREEN_W).max(0)
+    }
+
+    /// The level pixel at the centre of observation pixel `(x, y)` with the
+    /// camera at `camera` (the inverse of [`Platformer::obs_point`]).
+    pub fn level_point(&self, camera: i32, x: f32, y: f32) -> (f32, f32) {
+        let sx = SCREEN_W as f32 / OBS as f32;
+        let sy = SCREEN_H as f32 / OBS as f32;
+        (
+            camera as f32 + (x + 0.5) * sx,
+            render::view_top(&self.layout) as f32 + (y + 0.5) * sy,
+        )
+    }
+
     /// How far the agent moved from `a` to `b`, in the 84x84 observation's
     /// pixels `(dx, dy)`, in level coordinates (not the screen's: the camera's
     /// scrolling is left out). Planning moves an imagined agent across a

@@ -558,3 +558,32 @@ fn sub_regions_at_the_frame_edge_read_zeros_outside_it() {
         }
     }
 }
+
+#[test]
+fn level_scenes_show_the_level_at_any_camera_without_the_player() {
+    let e = env(flat(60, &["", "", "      g         ?"]));
+    let start = e.start_state(0);
+    // At the start's camera: the start's scene, without the player.
+    let (obs, camera) = e.level_scene(start.world.camera);
+    assert_eq!(camera, start.world.camera);
+    let mut world = start.world.clone();
+    assert_eq!(obs.shape, vec![STACK, OBS, OBS]);
+    let scene = e.scene_observation(&start.world);
+    let (px, py) = e.obs_position(&start.world);
+    let at = |o: &Observation, x: i32, y: i32| o.data[y as usize * OBS + x as usize];
+    assert_eq!(at(&obs, px, py), at(&scene, px, py), "no player drawn");
+    // Cameras are clamped to the level, and a scrolled scene shows other tiles.
+    assert_eq!(e.level_scene(-100).1, 0);
+    assert_eq!(e.level_scene(1 << 20).1, e.max_camera());
+    assert_eq!(e.max_camera(), 60 * TILE - SCREEN_W);
+    assert_ne!(
+        e.level_scene(0).0.data,
+        e.level_scene(e.max_camera()).0.data
+    );
+    // level_point inverts obs_point.
+    world.camera = 200;
+    for (x, y) in [(0, 0), (41, 63), (83, 83)] {
+        let (lx, ly) = e.level_point(200, x as f32, y as f32);
+        assert_eq!(e.obs_point(&world, lx as i32, ly as i32), (x, y));
+    }
+}

@@ -2,15 +2,15 @@
 //! dataset, their checkpoints, and the evaluation of every method on levels.
 
 use super::data::{self, ViewKind};
-use super::policy::{ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
+use super::policy::{Agent, ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
 use super::train::{self as fit, SupervisedReport};
 use super::{ENV, PlatformerExperiment};
 use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
 use crate::eval::{Report, ReportRow, Split, episode_returns, summarise};
 use crate::plan::PlannerConfig;
 use crate::train::{TrainConfig, TrainReport};
+use sap_datasets::Dataset;
 use sap_datasets::platformer::Runner;
-use sap_datasets::{Dataset, Policy};
 use sap_envs::level::Level;
 use sap_envs::platformer::{Platformer, PlatformerState};
 use sap_envs::seed;
@@ -411,20 +411,23 @@ impl EvalConfig {
     }
 }
 
-fn policy_for(
+/// The policy a method names, built from the trained networks it needs.
+pub fn agent_for(
     method: &Method,
     exp: &PlatformerExperiment,
     env: &Platformer,
     models: &Models,
-) -> Result<Box<dyn Policy<Platformer>>, String> {
+) -> Result<Agent, String> {
     let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, n: &str| {
         c.as_ref()
             .map(|c| c.params.clone())
             .ok_or_else(|| format!("no trained `{n}` network"))
     };
     match method {
-        Method::Explore => Ok(Box::new(Runner::new(exp.explore.clone()))),
-        Method::Clone => Ok(Box::new(ClonePolicy::new(&need(&models.bc, "bc")?)?)),
+        Method::Explore => Ok(Agent::Explore(Runner::new(exp.explore.clone()))),
+        Method::Clone => Ok(Agent::Clone(Box::new(ClonePolicy::new(&need(
+            &models.bc, "bc",
+        )?)?))),
         Method::Mpc {
             score,
             perfect,
@@ -452,9 +455,9 @@ fn policy_for(
             };
             // A plan longer than the dynamics model's step one-hot reads its
             // last step for the steps beyond (see `frozen::history_inputs`).
-            Ok(Box::new(PlatformerMpc::new(
+            Ok(Agent::Mpc(Box::new(PlatformerMpc::new(
                 config, &scores, &dynamics, env,
-            )?))
+            )?)))
         }
     }
 }
@@ -490,10 +493,10 @@ pub fn evaluate(
     let run = |(l, m): (usize, &String)| -> Result<Vec<f32>, String> {
         let name = &levels[l].name;
         let mut env = exp.world(levels[l].clone())?;
-        let mut policy = policy_for(&Method::parse(m)?, exp, &env, models)?;
+        let mut policy = agent_for(&Method::parse(m)?, exp, &env, models)?;
         let returns = episode_returns(
             &mut env,
-            policy.as_mut(),
+            &mut policy,
             exp.eval.episodes,
             seed::derive(seed, &format!("eval/{name}")),
         )

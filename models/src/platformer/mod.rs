@@ -17,6 +17,7 @@ use serde_json::json;
 pub mod data;
 pub mod experiment;
 pub mod policy;
+pub mod rollout;
 pub mod train;
 pub mod visual;
 

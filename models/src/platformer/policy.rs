@@ -10,6 +10,7 @@ use crate::frozen::{FrozenDynamics, FrozenScorer, HISTORY, Imagined};
 use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, plan};
 use rand::Rng as _;
 use sap_datasets::Policy;
+use sap_datasets::platformer::Runner;
 use sap_envs::Env as _;
 use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState, World};
 use sap_envs::seed::Rng;
@@ -202,9 +203,74 @@ impl PlatformerMpc {
     }
 }
 
+impl PlatformerMpc {
+    /// Where the model imagines the agent (observation pixels of the last
+    /// decision's frozen frame) after each of `actions` from the last
+    /// decision's start, with the predicted probability that the episode
+    /// ended by then: what the explorer draws as a plan. `state` is the
+    /// state that decision was made in. Empty before the first decision.
+    pub fn imagine(&mut self, state: &PlatformerState, actions: &[usize]) -> Vec<([f32; 2], f32)> {
+        let Some((origin, _)) = self.last else {
+            return vec![];
+        };
+        let mut path = Vec::with_capacity(actions.len());
+        match &mut self.model {
+            Model::Learned(d) => {
+                let mut s = origin;
+                for &a in actions {
+                    let Some((next, done)) = d.predict(&[s], &[a]).pop() else {
+                        break;
+                    };
+                    s = next;
+                    path.push(([s.x, s.y], done));
+                }
+            }
+            Model::Engine(engine) => {
+                let mut s = state.clone();
+                for &a in actions {
+                    let Some((next, done)) = engine.predict(&[s], &[a]).pop() else {
+                        break;
+                    };
+                    let d = Platformer::frame_shift(&state.world, &next.world);
+                    path.push(([origin.x + d[0], origin.y + d[1]], done));
+                    s = next;
+                }
+            }
+        }
+        path
+    }
+}
+
 impl Policy<Platformer> for PlatformerMpc {
     fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
         self.decide(env, state, rng).action
+    }
+}
+
+/// Any of the platformer's policies, as evaluation and the explorer build
+/// them from a method name (see [`super::experiment::agent_for`]).
+#[derive(Debug)]
+pub enum Agent {
+    Mpc(Box<PlatformerMpc>),
+    Clone(Box<ClonePolicy>),
+    Explore(Runner),
+}
+
+impl Policy<Platformer> for Agent {
+    fn begin_episode(&mut self, env: &Platformer, rng: &mut Rng) {
+        match self {
+            Agent::Mpc(p) => p.begin_episode(env, rng),
+            Agent::Clone(p) => p.begin_episode(env, rng),
+            Agent::Explore(p) => p.begin_episode(env, rng),
+        }
+    }
+
+    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
+        match self {
+            Agent::Mpc(p) => p.act(env, state, rng),
+            Agent::Clone(p) => p.act(env, state, rng),
+            Agent::Explore(p) => p.act(env, state, rng),
+        }
     }
 }
 

@@ -1,0 +1,91 @@
+//! Every error the API returns: a status and a JSON object with a stable
+//! `code` and a `message` for people (and, for layouts, where each problem is).
+
+use axum::Json;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+/// A problem in an uploaded layout, at a 1-based line and column.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
+pub struct LayoutProblem {
+    pub line: usize,
+    pub col: usize,
+    pub message: String,
+}
+
+/// The body of every error response.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ErrorBody {
+    /// Stable, machine-readable: `not_found`, `bad_request`, `invalid_layout`,
+    /// `payload_too_large`, `busy`, `timeout`, `internal`, ...
+    pub code: String,
+    pub message: String,
+    /// For `invalid_layout`: every problem found in the text.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub problems: Vec<LayoutProblem>,
+}
+
+#[derive(Debug, Clone)]
+pub struct ApiError {
+    pub status: StatusCode,
+    pub body: ErrorBody,
+}
+
+impl ApiError {
+    pub fn new(status: StatusCode, code: &str, message: impl Into<String>) -> Self {
+        Self {
+            status,
+            body: ErrorBody {
+                code: code.into(),
+                message: message.into(),
+                problems: vec![],
+            },
+        }
+    }
+
+    pub fn not_found(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::NOT_FOUND, "not_found", message)
+    }
+
+    /// A well-formed request asking for something invalid (a bad field value).
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", message)
+    }
+
+    pub fn layout(problems: Vec<LayoutProblem>) -> Self {
+        let first = problems
+            .first()
+            .map(|p| format!("{}:{}: {}", p.line, p.col, p.message))
+            .unwrap_or_default();
+        let mut e = Self::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_layout",
+            format!(
+                "the layout has {} problem(s); first: {first}",
+                problems.len()
+            ),
+        );
+        e.body.problems = problems;
+        e
+    }
+
+    pub fn busy() -> Self {
+        Self::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "busy",
+            "every worker is busy; retry shortly",
+        )
+    }
+
+    pub fn internal(message: impl Into<String>) -> Self {
+        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", message)
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.status, Json(self.body)).into_response()
+    }
+}

@@ -1,0 +1,459 @@
+//! The explorer: an axum server over every world's levels, learned scores
+//! and rollouts, and the static page that draws them. [`router`] builds the
+//! whole service, so tests drive it without a socket; [`serve`] runs it.
+//!
+//! CPU-heavy requests run in `spawn_blocking` behind a semaphore with one
+//! permit per worker: when all are taken a request is refused at once with
+//! 503 (load shedding) instead of queueing without bound; each has a
+//! deadline, after which its work is told to stop.
+
+pub mod error;
+pub mod platformer;
+pub mod store;
+pub mod world;
+
+use axum::extract::{FromRequest, FromRequestParts, Path, Request};
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use error::{ApiError, ErrorBody, LayoutProblem};
+use serde::Serialize;
+use serde::de::DeserializeOwned;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+use tokio::sync::Semaphore;
+use utoipa::{OpenApi, ToSchema};
+use world::*;
+
+/// Everything the server holds: the worlds, its limits, its workers.
+pub struct Explorer {
+    worlds: Vec<Arc<dyn WorldView>>,
+    pub limits: Limits,
+    permits: Arc<Semaphore>,
+}
+
+impl std::fmt::Debug for Explorer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Explorer")
+            .field("worlds", &self.worlds.len())
+            .field("limits", &self.limits)
+            .finish()
+    }
+}
+
+impl Explorer {
+    pub fn new(worlds: Vec<Arc<dyn WorldView>>, limits: Limits) -> Self {
+        let permits = Arc::new(Semaphore::new(limits.workers.max(1)));
+        Self {
+            worlds,
+            limits,
+            permits,
+        }
+    }
+
+    fn world(&self, name: &str) -> Result<Arc<dyn WorldView>, ApiError> {
+        self.worlds
+            .iter()
+            .find(|w| w.info().name == name)
+            .cloned()
+            .ok_or_else(|| {
+                let known: Vec<String> = self.worlds.iter().map(|w| w.info().name).collect();
+                ApiError::not_found(format!("no world `{name}` (known: {})", known.join(", ")))
+            })
+    }
+
+    /// Workers free now.
+    pub fn free_workers(&self) -> usize {
+        self.permits.available_permits()
+    }
+
+    /// Runs `work` on a blocking worker if one is free (else 503 at once),
+    /// within the request deadline (after which `work`'s stop flag is set).
+    pub async fn heavy<T: Send + 'static>(
+        &self,
+        work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let permit = self
+            .permits
+            .clone()
+            .try_acquire_owned()
+            .map_err(|_| ApiError::busy())?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let task = tokio::task::spawn_blocking(move || {
+            let _permit = permit;
+            work(&|| flag.load(Ordering::Relaxed))
+        });
+        let deadline = Duration::from_secs(self.limits.timeout_secs);
+        match tokio::time::timeout(deadline, task).await {
+            Ok(Ok(result)) => result,
+            Ok(Err(e)) => Err(ApiError::internal(format!("the worker failed: {e}"))),
+            Err(_) => {
+                stop.store(true, Ordering::Relaxed);
+                Err(ApiError::new(
+                    StatusCode::SERVICE_UNAVAILABLE,
+                    "timeout",
+                    format!("the request took longer than {deadline:?}"),
+                ))
+            }
+        }
+    }
+}
+
+type State = axum::extract::State<Arc<Explorer>>;
+
+/// JSON bodies whose every rejection (bad JSON, too large, wrong type) is an [`ApiError`].
+#[derive(Debug)]
+pub struct ApiJson<T>(pub T);
+
+fn rejection(status: StatusCode, text: String) -> ApiError {
+    let code = match status {
+        StatusCode::PAYLOAD_TOO_LARGE => "payload_too_large",
+        StatusCode::UNSUPPORTED_MEDIA_TYPE => "unsupported_media_type",
+        StatusCode::UNPROCESSABLE_ENTITY => "invalid_request",
+        _ => "bad_request",
+    };
+    ApiError::new(status, code, text)
+}
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
+        Json::<T>::from_request(req, state)
+            .await
+            .map(|Json(v)| ApiJson(v))
+            .map_err(|r| rejection(r.status(), r.body_text()))
+    }
+}
+
+/// Query strings, likewise.
+#[derive(Debug)]
+pub struct ApiQuery<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned> FromRequestParts<S> for ApiQuery<T> {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &S,
+    ) -> Result<Self, ApiError> {
+        axum::extract::Query::<T>::from_request_parts(parts, state)
+            .await
+            .map(|axum::extract::Query(v)| ApiQuery(v))
+            .map_err(|r| rejection(StatusCode::BAD_REQUEST, r.body_text()))
+    }
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Health {
+    pub status: String,
+    pub worlds: Vec<String>,
+}
+
+#[utoipa::path(get, path = "/healthz", responses((status = 200, body = Health)))]
+async fn healthz(state: State) -> Json<Health> {
+    Json(Health {
+        status: "ok".into(),
+        worlds: state.worlds.iter().map(|w| w.info().name).collect(),
+    })
+}
+
+/// Every world with its actions, methods, score models and objects.
+#[utoipa::path(get, path = "/api/worlds", responses((status = 200, body = Vec<WorldInfo>)))]
+async fn worlds(state: State) -> Json<Vec<WorldInfo>> {
+    Json(state.worlds.iter().map(|w| w.info()).collect())
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ModelInfo {
+    pub world: String,
+    pub name: String,
+    /// `scorer` (heatmaps, object grids) or `method` (rollouts).
+    pub kind: String,
+}
+
+/// The loaded score networks and the rollout methods they make possible.
+#[utoipa::path(get, path = "/api/models", responses((status = 200, body = Vec<ModelInfo>)))]
+async fn models(state: State) -> Json<Vec<ModelInfo>> {
+    let mut out = vec![];
+    for w in &state.worlds {
+        let info = w.info();
+        for (kind, names) in [("scorer", &info.models), ("method", &info.methods)] {
+            out.extend(names.iter().map(|n| ModelInfo {
+                world: info.name.clone(),
+                name: n.clone(),
+                kind: kind.into(),
+            }));
+        }
+    }
+    Json(out)
+}
+
+#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+pub struct LevelsQuery {
+    /// Only this world's levels (all worlds when absent).
+    pub world: Option<String>,
+}
+
+#[utoipa::path(get, path = "/api/levels", params(LevelsQuery),
+    responses((status = 200, body = Vec<LevelSummary>), (status = 404, body = ErrorBody)))]
+async fn levels(
+    state: State,
+    ApiQuery(q): ApiQuery<LevelsQuery>,
+) -> Result<Json<Vec<LevelSummary>>, ApiError> {
+    Ok(Json(match q.world {
+        Some(w) => state.world(&w)?.levels(),
+        None => state.worlds.iter().flat_map(|w| w.levels()).collect(),
+    }))
+}
+
+/// Parses a layout (any legend the level parser reads) and keeps it under a
+/// server-made id; problems come back with their line and column (422).
+#[utoipa::path(post, path = "/api/levels", request_body = UploadRequest,
+    responses((status = 201, body = LevelSummary), (status = 422, body = ErrorBody),
+        (status = 413, body = ErrorBody)))]
+async fn upload(
+    state: State,
+    ApiJson(req): ApiJson<UploadRequest>,
+) -> Result<impl IntoResponse, ApiError> {
+    let world = state.world(&req.world)?;
+    let s = state
+        .heavy(move |_| world.upload(&req.name, &req.text))
+        .await?;
+    Ok((StatusCode::CREATED, Json(s)))
+}
+
+#[utoipa::path(get, path = "/api/levels/{id}", params(("id" = String, Path), WorldQuery),
+    responses((status = 200, body = LevelDetail), (status = 404, body = ErrorBody)))]
+async fn level(
+    state: State,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<WorldQuery>,
+) -> Result<Json<LevelDetail>, ApiError> {
+    Ok(Json(state.world(&q.world)?.level(&id)?))
+}
+
+/// The whole level drawn, everything where it starts.
+#[utoipa::path(get, path = "/api/levels/{id}/png", params(("id" = String, Path), WorldQuery),
+    responses((status = 200, content_type = "image/png", body = Vec<u8>),
+        (status = 404, body = ErrorBody)))]
+async fn level_png(
+    state: State,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<WorldQuery>,
+) -> Result<Response, ApiError> {
+    let world = state.world(&q.world)?;
+    let png = state.heavy(move |_| world.level_png(&id)).await?;
+    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+/// One-step scores of every action with the agent at every pixel of a frame.
+#[utoipa::path(post, path = "/api/scores/heatmap", request_body = FrameRequest,
+    responses((status = 200, body = ScoreMap), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn heatmap(
+    state: State,
+    ApiJson(req): ApiJson<FrameRequest>,
+) -> Result<Json<ScoreMap>, ApiError> {
+    let world = state.world(&req.world)?;
+    Ok(Json(state.heavy(move |_| world.score_map(&req)).await?))
+}
+
+/// The paper's greedy-action map (Fig. 3c): the best one-step action at every pixel.
+#[utoipa::path(post, path = "/api/scores/greedy", request_body = FrameRequest,
+    responses((status = 200, body = ScoreMap), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn greedy(
+    state: State,
+    ApiJson(req): ApiJson<FrameRequest>,
+) -> Result<Json<ScoreMap>, ApiError> {
+    let world = state.world(&req.world)?;
+    let mut map = state.heavy(move |_| world.score_map(&req)).await?;
+    map.scores = vec![];
+    Ok(Json(map))
+}
+
+/// The agent placed at a pixel: its eight sub-region scores per action.
+#[utoipa::path(post, path = "/api/scores/regions", request_body = RegionsRequest,
+    responses((status = 200, body = RegionScores), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn regions(
+    state: State,
+    ApiJson(req): ApiJson<RegionsRequest>,
+) -> Result<Json<RegionScores>, ApiError> {
+    let world = state.world(&req.frame.world)?;
+    Ok(Json(state.heavy(move |_| world.regions(&req)).await?))
+}
+
+/// The agent in the 8 positions around an object, scored per action (the appendix figure).
+#[utoipa::path(get, path = "/api/scores/object-grid", params(ObjectGridQuery),
+    responses((status = 200, body = ObjectGrid), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn object_grid(
+    state: State,
+    ApiQuery(q): ApiQuery<ObjectGridQuery>,
+) -> Result<Json<ObjectGrid>, ApiError> {
+    let world = state.world(&q.world)?;
+    Ok(Json(
+        state
+            .heavy(move |_| world.object_grid(&q.object, &q.model))
+            .await?,
+    ))
+}
+
+/// A seeded episode of a method in a level, with each decision's candidates.
+#[utoipa::path(post, path = "/api/rollouts", request_body = RolloutRequest,
+    responses((status = 200, body = RolloutBody), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn rollouts(
+    state: State,
+    ApiJson(req): ApiJson<RolloutRequest>,
+) -> Result<Json<RolloutBody>, ApiError> {
+    let world = state.world(&req.world)?;
+    let limits = state.limits.clone();
+    let rollout = state
+        .heavy(move |stop| world.rollout(&req, &limits, stop))
+        .await?;
+    Ok(Json(RolloutBody { rollout }))
+}
+
+#[utoipa::path(get, path = "/api/limits", responses((status = 200, body = Limits)))]
+async fn limits(state: State) -> Json<Limits> {
+    Json(state.limits.clone())
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "SAP Explorer",
+        description = "Learned scores, greedy maps, object grids and MPC rollouts of SAP."
+    ),
+    paths(
+        healthz,
+        worlds,
+        models,
+        levels,
+        upload,
+        level,
+        level_png,
+        heatmap,
+        greedy,
+        regions,
+        object_grid,
+        rollouts,
+        limits
+    ),
+    components(schemas(ErrorBody, LayoutProblem))
+)]
+struct ApiDoc;
+
+async fn openapi() -> Response {
+    Json(ApiDoc::openapi()).into_response()
+}
+
+async fn not_found() -> ApiError {
+    ApiError::not_found("no such route")
+}
+
+async fn method_not_allowed() -> ApiError {
+    ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        "this route does not take that method",
+    )
+}
+
+fn panic_response(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    ApiError::internal("the request failed inside the server").into_response()
+}
+
+/// The static page (no build step), compiled in so the binary serves it from anywhere.
+const PAGE: [(&str, &str, &str); 3] = [
+    (
+        "/",
+        "text/html; charset=utf-8",
+        include_str!("../../../web/index.html"),
+    ),
+    (
+        "/app.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/app.js"),
+    ),
+    (
+        "/style.css",
+        "text/css; charset=utf-8",
+        include_str!("../../../web/style.css"),
+    ),
+];
+
+/// The whole service.
+pub fn router(explorer: Arc<Explorer>) -> Router {
+    let body_limit = explorer.limits.max_body_bytes;
+    let mut r = Router::new()
+        .route("/healthz", get(healthz))
+        .route("/api/openapi.json", get(openapi))
+        .route("/api/worlds", get(worlds))
+        .route("/api/models", get(models))
+        .route("/api/limits", get(limits))
+        .route("/api/levels", get(levels).post(upload))
+        .route("/api/levels/{id}", get(level))
+        .route("/api/levels/{id}/png", get(level_png))
+        .route("/api/scores/heatmap", post(heatmap))
+        .route("/api/scores/greedy", post(greedy))
+        .route("/api/scores/regions", post(regions))
+        .route("/api/scores/object-grid", get(object_grid))
+        .route("/api/rollouts", post(rollouts));
+    for (path, mime, body) in PAGE {
+        r = r.route(
+            path,
+            get(move || async move { ([(header::CONTENT_TYPE, mime)], body) }),
+        );
+    }
+    r.fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(axum::extract::DefaultBodyLimit::max(body_limit))
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            panic_response,
+        ))
+        .with_state(explorer)
+}
+
+/// Serves `explorer` on `addr` until SIGTERM or Ctrl-C, then finishes the
+/// requests in flight.
+pub async fn serve(addr: &str, explorer: Arc<Explorer>) -> anyhow::Result<()> {
+    let listener = tokio::net::TcpListener::bind(addr)
+        .await
+        .map_err(|e| anyhow::anyhow!("cannot listen on {addr}: {e}"))?;
+    let url = format!("http://{}/", listener.local_addr()?);
+    println!("SAP Explorer at {url}");
+    tracing::info!(%url, "serving");
+    axum::serve(listener, router(explorer))
+        .with_graceful_shutdown(shutdown())
+        .await?;
+    Ok(())
+}
+
+async fn shutdown() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+    tracing::info!("shutting down");
+}

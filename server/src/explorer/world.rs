@@ -1,0 +1,234 @@
+//! What the explorer needs of a world: one trait, so each world plugs into
+//! the same routes (the reacher later implements it too), and the request
+//! and response types of the JSON API.
+
+use super::error::ApiError;
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
+
+/// The server-side caps on what one request may ask for.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Limits {
+    /// Largest request body, bytes.
+    pub max_body_bytes: usize,
+    /// Longest a request may run, seconds.
+    pub timeout_secs: u64,
+    /// CPU-heavy requests running at once (one per core by default); more are refused with 503.
+    pub workers: usize,
+    pub max_episode_steps: u32,
+    pub max_horizon: usize,
+    pub max_samples: usize,
+    pub max_candidates: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_body_bytes: 256 * 1024,
+            timeout_secs: 120,
+            workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            max_episode_steps: 2000,
+            max_horizon: 16,
+            max_samples: 512,
+            max_candidates: 16,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct WorldInfo {
+    pub name: String,
+    pub action_names: Vec<String>,
+    /// Methods a rollout can run here (only those whose networks are loaded).
+    pub methods: Vec<String>,
+    /// Score networks the heatmaps can use.
+    pub models: Vec<String>,
+    /// Objects of the object grid.
+    pub objects: Vec<String>,
+    /// Side of a score map, in observation pixels.
+    pub frame_side: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
+pub struct LevelSummary {
+    pub id: String,
+    pub world: String,
+    pub name: String,
+    /// `shipped` or `upload`.
+    pub source: String,
+    /// In tiles.
+    pub width: usize,
+    pub height: usize,
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct LevelDetail {
+    #[serde(flatten)]
+    pub summary: LevelSummary,
+    /// The layout in the canonical legend, top row first.
+    pub rows: Vec<String>,
+    /// Where the level's picture is (`GET`, `image/png`).
+    pub png: String,
+    /// The picture's size, level pixels.
+    pub pixel_width: i32,
+    pub pixel_height: i32,
+    /// The camera's range (its left edge, level pixels) for score frames.
+    pub max_camera: i32,
+    /// The screen a frame shows, level pixels: its width, height and top.
+    pub screen: [i32; 3],
+}
+
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct UploadRequest {
+    #[serde(default = "default_world")]
+    pub world: String,
+    /// A name for people; the id is made by the server.
+    #[serde(default)]
+    pub name: String,
+    /// The layout, in any legend the level parser reads.
+    pub text: String,
+}
+
+pub fn default_world() -> String {
+    "platformer".into()
+}
+
+pub fn default_model() -> String {
+    "sap".into()
+}
+
+/// Which frame to score: a level seen with the camera at `camera`.
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FrameRequest {
+    #[serde(default = "default_world")]
+    pub world: String,
+    pub level: String,
+    /// The camera's left edge, level pixels (clamped to the level).
+    #[serde(default)]
+    pub camera: i32,
+    /// `sap` or `sap-nospatial`.
+    #[serde(default = "default_model")]
+    pub model: String,
+}
+
+/// One-step scores with the agent centred at every pixel of a frame.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ScoreMap {
+    pub level: String,
+    pub model: String,
+    /// The camera used (after clamping).
+    pub camera: i32,
+    pub width: usize,
+    pub height: usize,
+    pub action_names: Vec<String>,
+    /// `[y][x][action]`, row-major; empty for the greedy map.
+    pub scores: Vec<f32>,
+    /// `[y][x]`: the action with the highest score (ties to the lower).
+    pub greedy: Vec<u8>,
+    pub min: f32,
+    pub max: f32,
+    /// The frame's rectangle in level pixels: left, top, width, height.
+    pub rect: [f32; 4],
+}
+
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RegionsRequest {
+    #[serde(flatten)]
+    pub frame: FrameRequest,
+    /// The agent's centre in the frame, observation pixels.
+    pub x: i32,
+    pub y: i32,
+}
+
+/// The eight sub-region scores around a placed agent, per action.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RegionScores {
+    pub x: i32,
+    pub y: i32,
+    pub action_names: Vec<String>,
+    /// `scores[action][region]`, regions row by row around the agent without the centre.
+    pub scores: Vec<Vec<f32>>,
+    /// Per action, the sum over regions: the step score.
+    pub totals: Vec<f32>,
+    /// The regions' top-left corners, observation pixels; each is `side` pixels square.
+    pub corners: Vec<[i32; 2]>,
+    pub side: usize,
+}
+
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+pub struct ObjectGridQuery {
+    #[serde(default = "default_world")]
+    pub world: String,
+    /// `koopa`, `goomba`, `pipe`, `ground` or `pit-edge`.
+    pub object: String,
+    #[serde(default = "default_model")]
+    pub model: String,
+}
+
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct ObjectGrid {
+    pub object: String,
+    pub model: String,
+    pub action_names: Vec<String>,
+    /// `scores[action][k]` with the agent at offset `offsets[k]` (in sub-regions) from the object.
+    pub scores: Vec<Vec<f32>>,
+    pub offsets: Vec<[i32; 2]>,
+    /// Per action, the index of the lowest-scoring position.
+    pub lowest: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RolloutRequest {
+    #[serde(default = "default_world")]
+    pub world: String,
+    pub level: String,
+    /// `sap`, `mbhp`, `sap-nospatial` (each with `-perfect`), `bc`, `explore`.
+    #[serde(default = "default_model")]
+    pub method: String,
+    #[serde(default)]
+    pub seed: u64,
+    /// Episode length cap (at most the server's).
+    pub max_steps: Option<u32>,
+    pub horizon: Option<usize>,
+    pub samples: Option<usize>,
+    /// Candidates kept per decision, the chosen plan first.
+    pub candidates: Option<usize>,
+}
+
+/// The rollout itself is the world's own record (for the platformer: per
+/// step the agent's position, camera, action and the decision's candidates).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RolloutBody {
+    #[schema(value_type = Object)]
+    pub rollout: serde_json::Value,
+}
+
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+pub struct WorldQuery {
+    #[serde(default = "default_world")]
+    pub world: String,
+}
+
+/// One world in the explorer. Every method validates its input and bounds
+/// its own work by `Limits`; errors are [`ApiError`]s.
+pub trait WorldView: Send + Sync {
+    fn info(&self) -> WorldInfo;
+    fn levels(&self) -> Vec<LevelSummary>;
+    fn level(&self, id: &str) -> Result<LevelDetail, ApiError>;
+    fn level_png(&self, id: &str) -> Result<Vec<u8>, ApiError>;
+    /// Parses, stores and adds a layout; the same text again is the same level.
+    fn upload(&self, name: &str, text: &str) -> Result<LevelSummary, ApiError>;
+    fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError>;
+    fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError>;
+    fn object_grid(&self, object: &str, model: &str) -> Result<ObjectGrid, ApiError>;
+    fn rollout(
+        &self,
+        req: &RolloutRequest,
+        limits: &Limits,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<serde_json::Value, ApiError>;
+}

@@ -1,0 +1,574 @@
+//! The explorer's JSON API through its `Router` (no socket): every endpoint,
+//! every error code, uploads that survive a restart, and load shedding.
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode, header};
+use http_body_util::BodyExt as _;
+use sap_models::cnn::{ScoreCnnConfig, ScoreCnnParams};
+use sap_models::platformer::experiment::{FORMAT, FORMAT_VERSION, Models, NetCheckpoint};
+use sap_server::explorer::platformer::PlatformerView;
+use sap_server::explorer::store::Store;
+use sap_server::explorer::world::Limits;
+use sap_server::explorer::{Explorer, router};
+use serde_json::{Value, json};
+use std::path::Path;
+use std::sync::Arc;
+use tower::ServiceExt as _;
+
+/// A scorer with seeded random weights: the API's job is to serve what the
+/// model says, whatever it learned.
+fn models() -> Models {
+    Models {
+        sap: Some(NetCheckpoint {
+            format: FORMAT.into(),
+            version: FORMAT_VERSION,
+            net: "sap".into(),
+            env: "platformer".into(),
+            level: "train".into(),
+            seed: 0,
+            train: json!({}),
+            report: json!({}),
+            params: ScoreCnnParams::init(&ScoreCnnConfig::default(), 3),
+        }),
+        ..Default::default()
+    }
+}
+
+fn app(data: &Path, limits: Limits) -> axum::Router {
+    let store = Store::open(data, "platformer").expect("store");
+    let view = PlatformerView::new(models(), Some(store)).expect("view");
+    router(Arc::new(Explorer::new(vec![Arc::new(view)], limits)))
+}
+
+async fn call(
+    app: &axum::Router,
+    method: &str,
+    uri: &str,
+    body: Option<Value>,
+) -> (StatusCode, Value) {
+    let (status, bytes, _) = raw(
+        app,
+        method,
+        uri,
+        body.map(|b| b.to_string()),
+        "application/json",
+    )
+    .await;
+    let v = serde_json::from_slice(&bytes).unwrap_or_else(|_| {
+        panic!(
+            "{method} {uri}: not JSON: {}",
+            String::from_utf8_lossy(&bytes)
+        )
+    });
+    (status, v)
+}
+
+async fn raw(
+    app: &axum::Router,
+    method: &str,
+    uri: &str,
+    body: Option<String>,
+    content_type: &str,
+) -> (StatusCode, Vec<u8>, String) {
+    let mut req = Request::builder().method(method).uri(uri);
+    if body.is_some() {
+        req = req.header(header::CONTENT_TYPE, content_type);
+    }
+    let req = req
+        .body(body.map_or_else(Body::empty, Body::from))
+        .expect("request");
+    let resp = app.clone().oneshot(req).await.expect("infallible");
+    let status = resp.status();
+    let mime = resp
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .to_string();
+    let bytes = resp
+        .into_body()
+        .collect()
+        .await
+        .expect("body")
+        .to_bytes()
+        .to_vec();
+    (status, bytes, mime)
+}
+
+fn error_code(v: &Value) -> &str {
+    v["code"].as_str().unwrap_or_else(|| {
+        let text = v.to_string();
+        panic!("not an error object: {}", &text[..text.len().min(300)])
+    })
+}
+
+/// A small playable layout in the canonical legend: ground, a pipe, a pit.
+fn layout() -> String {
+    let w = 40;
+    let mut rows = vec!["-".repeat(w); 14];
+    rows[11].replace_range(20..22, "pp");
+    rows[12].replace_range(20..22, "pp");
+    rows[13] = format!("{}{}{}", "X".repeat(28), "--", "X".repeat(w - 30));
+    format!("; sap-level 1\n{}\n", rows.join("\n"))
+}
+
+#[tokio::test]
+async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let app = app(dir.path(), Limits::default());
+    let (s, v) = call(&app, "GET", "/healthz", None).await;
+    assert_eq!((s, v["status"].as_str()), (StatusCode::OK, Some("ok")));
+
+    let (_, worlds) = call(&app, "GET", "/api/worlds", None).await;
+    let w = &worlds[0];
+    assert_eq!(w["name"], "platformer");
+    assert_eq!(w["models"], json!(["sap"]));
+    let methods: Vec<&str> = w["methods"]
+        .as_array()
+        .expect("methods")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(methods.contains(&"sap-perfect") && methods.contains(&"mbhp-perfect"));
+    assert!(
+        !methods.contains(&"sap"),
+        "no dynamics network is loaded: {methods:?}"
+    );
+    let (_, models) = call(&app, "GET", "/api/models", None).await;
+    assert!(
+        models
+            .as_array()
+            .expect("list")
+            .iter()
+            .any(|m| m["name"] == "sap" && m["kind"] == "scorer")
+    );
+
+    let (_, levels) = call(&app, "GET", "/api/levels?world=platformer", None).await;
+    let ids: Vec<&str> = levels
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter_map(|l| l["id"].as_str())
+        .collect();
+    assert_eq!(ids, ["train", "caves", "keep"]);
+    let (s, d) = call(&app, "GET", "/api/levels/train", None).await;
+    assert_eq!(s, StatusCode::OK);
+    let rows = d["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 14);
+    assert!(rows.iter().all(|r| r.as_str().map(str::len) == Some(200)));
+    let (s, png, mime) = raw(&app, "GET", d["png"].as_str().expect("png url"), None, "").await;
+    assert_eq!((s, mime.as_str()), (StatusCode::OK, "image/png"));
+    let img = image::load_from_memory(&png).expect("a PNG");
+    assert_eq!(
+        (img.width() as i64, img.height() as i64),
+        (
+            d["pixel_width"].as_i64().expect("w"),
+            d["pixel_height"].as_i64().expect("h")
+        )
+    );
+
+    // The heatmap, the greedy map and a placed agent agree with each other.
+    let frame = json!({"level": "train", "camera": 300, "model": "sap"});
+    let (s, map) = call(&app, "POST", "/api/scores/heatmap", Some(frame.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{map}");
+    assert_eq!(map["camera"], 300);
+    let scores: Vec<f64> = map["scores"]
+        .as_array()
+        .expect("scores")
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    let greedy: Vec<u64> = map["greedy"]
+        .as_array()
+        .expect("greedy")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    assert_eq!((scores.len(), greedy.len()), (84 * 84 * 5, 84 * 84));
+    for (i, &g) in greedy.iter().enumerate() {
+        let s = &scores[i * 5..i * 5 + 5];
+        let best = s.iter().cloned().fold(f64::MIN, f64::max);
+        assert_eq!(s[g as usize], best, "greedy at {i}");
+    }
+    let (_, g2) = call(&app, "POST", "/api/scores/greedy", Some(frame.clone())).await;
+    assert_eq!(g2["greedy"], map["greedy"]);
+    assert_eq!(g2["scores"], json!([]));
+    let mut placed = frame.clone();
+    placed["x"] = json!(40);
+    placed["y"] = json!(61);
+    let (s, r) = call(&app, "POST", "/api/scores/regions", Some(placed)).await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    for a in 0..5 {
+        let total = r["totals"][a].as_f64().expect("total");
+        let at = scores[(61 * 84 + 40) * 5 + a];
+        assert!(
+            (total - at).abs() <= 1e-4 * at.abs().max(1.0),
+            "a{a}: {total} vs {at}"
+        );
+    }
+    assert_eq!(r["corners"].as_array().map(Vec::len), Some(8));
+
+    let (s, g) = call(
+        &app,
+        "GET",
+        "/api/scores/object-grid?object=koopa&model=sap",
+        None,
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{g}");
+    let right: Vec<f64> = g["scores"][1]
+        .as_array()
+        .expect("row")
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect();
+    assert_eq!(right.len(), 8);
+    let lowest = g["lowest"][1].as_u64().expect("lowest") as usize;
+    assert!(right.iter().all(|&v| v >= right[lowest]));
+
+    // A seeded rollout, the same twice, with each decision's chosen plan first.
+    let req = json!({"level": "train", "method": "sap-perfect", "seed": 4, "max_steps": 8,
+        "horizon": 3, "samples": 16, "candidates": 2});
+    let (s, a) = call(&app, "POST", "/api/rollouts", Some(req.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{a}");
+    let steps = a["rollout"]["steps"].as_array().expect("steps");
+    assert_eq!(steps.len(), 8);
+    for st in steps {
+        let c = &st["decision"]["candidates"];
+        assert_eq!(c.as_array().map(Vec::len), Some(2));
+        assert_eq!(c[0]["actions"][0], st["action"]);
+        assert_eq!(c[0]["path"].as_array().map(Vec::len), Some(3));
+    }
+    let (_, b) = call(&app, "POST", "/api/rollouts", Some(req)).await;
+    assert_eq!(a, b);
+
+    let (s, doc) = call(&app, "GET", "/api/openapi.json", None).await;
+    assert_eq!(s, StatusCode::OK);
+    for p in [
+        "/healthz",
+        "/api/levels",
+        "/api/levels/{id}",
+        "/api/scores/heatmap",
+        "/api/scores/greedy",
+        "/api/scores/object-grid",
+        "/api/rollouts",
+    ] {
+        assert!(doc["paths"].get(p).is_some(), "{p} is documented");
+    }
+    let (s, page, mime) = raw(&app, "GET", "/", None, "").await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(mime.starts_with("text/html") && String::from_utf8_lossy(&page).contains("app.js"));
+}
+
+#[tokio::test]
+async fn uploads_are_validated_kept_across_restarts_and_plannable() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let app1 = app(dir.path(), Limits::default());
+    let bad = format!("{}\nXXXX\n", layout().trim_end().replace("pp", "p7"));
+    let (s, e) = call(
+        &app1,
+        "POST",
+        "/api/levels",
+        Some(json!({"name": "bad", "text": bad})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(error_code(&e), "invalid_layout");
+    let p = &e["problems"][0];
+    assert!(
+        p["line"].as_u64() > Some(1) && p["col"].as_u64() >= Some(1),
+        "{e}"
+    );
+
+    let text = layout();
+    let (s, up) = call(
+        &app1,
+        "POST",
+        "/api/levels",
+        Some(json!({"name": "mine", "text": text})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{up}");
+    let id = up["id"].as_str().expect("id").to_string();
+    assert_eq!(
+        (up["source"].as_str(), up["width"].as_u64()),
+        (Some("upload"), Some(40))
+    );
+    let (_, again) = call(
+        &app1,
+        "POST",
+        "/api/levels",
+        Some(json!({"name": "mine", "text": text})),
+    )
+    .await;
+    assert_eq!(again["id"], up["id"], "the same text is the same level");
+
+    // A new server on the same data folder still has it, and plans in it zero-shot.
+    let app2 = app(dir.path(), Limits::default());
+    let (_, levels) = call(&app2, "GET", "/api/levels", None).await;
+    assert!(
+        levels
+            .as_array()
+            .expect("list")
+            .iter()
+            .any(|l| l["id"] == id.as_str() && l["name"] == "mine")
+    );
+    let (s, map) = call(
+        &app2,
+        "POST",
+        "/api/scores/heatmap",
+        Some(json!({"level": id})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{map}");
+    let (s, r) = call(
+        &app2,
+        "POST",
+        "/api/rollouts",
+        Some(json!({"level": id, "method": "mbhp-perfect", "max_steps": 5, "samples": 8})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert_eq!(r["rollout"]["level"], "mine");
+}
+
+#[tokio::test]
+async fn every_error_is_a_json_object_with_its_status() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let limits = Limits {
+        max_body_bytes: 4096,
+        ..Limits::default()
+    };
+    let app = app(dir.path(), limits);
+    let cases: Vec<(&str, &str, Option<Value>, StatusCode, &str)> = vec![
+        ("GET", "/nowhere", None, StatusCode::NOT_FOUND, "not_found"),
+        (
+            "DELETE",
+            "/api/levels",
+            None,
+            StatusCode::METHOD_NOT_ALLOWED,
+            "method_not_allowed",
+        ),
+        (
+            "GET",
+            "/api/levels?world=mars",
+            None,
+            StatusCode::NOT_FOUND,
+            "not_found",
+        ),
+        (
+            "GET",
+            "/api/levels/nope",
+            None,
+            StatusCode::NOT_FOUND,
+            "not_found",
+        ),
+        (
+            "GET",
+            "/api/levels/nope/png",
+            None,
+            StatusCode::NOT_FOUND,
+            "not_found",
+        ),
+        (
+            "POST",
+            "/api/scores/heatmap",
+            Some(json!({"level": "nope"})),
+            StatusCode::NOT_FOUND,
+            "not_found",
+        ),
+        (
+            "POST",
+            "/api/scores/heatmap",
+            Some(json!({"level": "train", "model": "x"})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/scores/heatmap",
+            Some(json!({"level": "train", "model": "sap-nospatial"})),
+            StatusCode::NOT_FOUND,
+            "not_found",
+        ),
+        (
+            "POST",
+            "/api/scores/heatmap",
+            Some(json!({"level": "train", "camera": "left"})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/scores/heatmap",
+            Some(json!({"level": "train", "extra": 1})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/scores/regions",
+            Some(json!({"level": "train", "x": 100000, "y": 0})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "GET",
+            "/api/scores/object-grid?object=dragon",
+            None,
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "GET",
+            "/api/scores/object-grid",
+            None,
+            StatusCode::BAD_REQUEST,
+            "bad_request",
+        ),
+        (
+            "POST",
+            "/api/rollouts",
+            Some(json!({"level": "train", "method": "teleport"})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/rollouts",
+            Some(json!({"level": "train", "method": "sap"})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/rollouts",
+            Some(json!({"level": "train", "horizon": 0})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/rollouts",
+            Some(json!({"level": "train", "samples": 100000})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/rollouts",
+            Some(json!({"level": "train", "max_steps": 100000})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+        (
+            "POST",
+            "/api/levels",
+            Some(json!({"text": "x".repeat(5000)})),
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "payload_too_large",
+        ),
+        (
+            "POST",
+            "/api/levels",
+            Some(json!({"name": "a\u{7}b", "text": layout()})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+        ),
+    ];
+    for (method, uri, body, status, code) in cases {
+        let (s, v) = call(&app, method, uri, body).await;
+        assert_eq!((s, error_code(&v)), (status, code), "{method} {uri}: {v}");
+        assert!(!v["message"].as_str().unwrap_or("").is_empty());
+    }
+    let (s, bytes, _) = raw(
+        &app,
+        "POST",
+        "/api/scores/heatmap",
+        Some("{\"level\":".into()),
+        "application/json",
+    )
+    .await;
+    let v: Value = serde_json::from_slice(&bytes).expect("json");
+    assert_eq!(
+        (s, error_code(&v)),
+        (StatusCode::BAD_REQUEST, "bad_request")
+    );
+    let (s, bytes, _) = raw(
+        &app,
+        "POST",
+        "/api/scores/heatmap",
+        Some("level=train".into()),
+        "text/plain",
+    )
+    .await;
+    let v: Value = serde_json::from_slice(&bytes).expect("json");
+    assert_eq!(
+        (s, error_code(&v)),
+        (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
+    );
+}
+
+#[tokio::test]
+async fn busy_workers_shed_load_and_deadlines_stop_work() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let store = Store::open(dir.path(), "platformer").expect("store");
+    let view = PlatformerView::new(models(), Some(store)).expect("view");
+    let limits = Limits {
+        workers: 1,
+        ..Limits::default()
+    };
+    let explorer = Arc::new(Explorer::new(vec![Arc::new(view)], limits));
+    let app1 = router(explorer.clone());
+    // The one worker is held until we let go: a heavy request meanwhile is refused at once.
+    let (release, held) = std::sync::mpsc::channel::<()>();
+    let busy = tokio::spawn({
+        let explorer = explorer.clone();
+        async move { explorer.heavy(move |_| Ok(held.recv().is_ok())).await }
+    });
+    while explorer.free_workers() > 0 {
+        tokio::task::yield_now().await;
+    }
+    let (s, v) = call(
+        &app1,
+        "POST",
+        "/api/scores/heatmap",
+        Some(json!({"level": "train"})),
+    )
+    .await;
+    assert_eq!(
+        (s, error_code(&v)),
+        (StatusCode::SERVICE_UNAVAILABLE, "busy")
+    );
+    let (s, _) = call(&app1, "GET", "/healthz", None).await;
+    assert_eq!(s, StatusCode::OK, "cheap requests still answer");
+    release.send(()).expect("the worker waits");
+    assert!(matches!(busy.await, Ok(Ok(true))));
+    let (s, _) = call(
+        &app1,
+        "POST",
+        "/api/scores/heatmap",
+        Some(json!({"level": "train"})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "the worker is free again");
+    // A zero deadline: the rollout is stopped and reported, not left running.
+    let app2 = app(
+        dir.path(),
+        Limits {
+            timeout_secs: 0,
+            ..Limits::default()
+        },
+    );
+    let (s, v) = call(
+        &app2,
+        "POST",
+        "/api/rollouts",
+        Some(json!({"level": "train", "method": "mbhp-perfect"})),
+    )
+    .await;
+    assert_eq!(
+        (s, error_code(&v)),
+        (StatusCode::SERVICE_UNAVAILABLE, "timeout")
+    );
+}

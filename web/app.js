@@ -1,0 +1,501 @@
+// SAP Explorer page: draws what the JSON API returns, nothing more.
+'use strict';
+
+const WORLD = 'platformer';
+const SCALE = 3; // canvas pixels per level pixel
+// Viridis stops (perceptually uniform, colour-blind safe), low to high.
+const VIRIDIS = [[68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
+  [31, 158, 137], [53, 183, 121], [110, 206, 88], [181, 222, 43], [253, 231, 37]];
+// Okabe-Ito colours for actions (colour-blind safe).
+const ACTION_COLOURS = ['#999999', '#0072B2', '#E69F00', '#009E73', '#CC79A7'];
+
+const $ = (id) => document.getElementById(id);
+const ui = {
+  world: null, levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
+  placed: null, regions: null, timer: null,
+};
+
+function viridis(t) {
+  const x = Math.min(1, Math.max(0, t)) * (VIRIDIS.length - 1);
+  const i = Math.min(VIRIDIS.length - 2, Math.floor(x));
+  const f = x - i;
+  return VIRIDIS[i].map((v, k) => Math.round(v + f * (VIRIDIS[i + 1][k] - v)));
+}
+
+async function api(path, body) {
+  const opts = body === undefined ? {} :
+    { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(body) };
+  const r = await fetch(path, opts);
+  const data = await r.json();
+  if (!r.ok) {
+    const e = new Error(data.message || r.statusText);
+    e.body = data;
+    throw e;
+  }
+  return data;
+}
+
+function status(text) { $('status').textContent = text; }
+
+function option(sel, value, text) {
+  const o = document.createElement('option');
+  o.value = value;
+  o.textContent = text;
+  sel.appendChild(o);
+}
+
+// ---- view state in the URL ----
+function readHash() {
+  const p = new URLSearchParams(location.hash.slice(1));
+  return Object.fromEntries(p.entries());
+}
+function writeHash() {
+  const p = new URLSearchParams({
+    level: $('level').value, model: $('model').value, layer: $('layer').value,
+    camera: $('camera').value, method: $('method').value, seed: $('seed').value,
+  });
+  if (ui.placed) p.set('agent', ui.placed.join(','));
+  history.replaceState(null, '', '#' + p.toString());
+}
+
+// ---- level, frame and scores ----
+async function loadLevels(select) {
+  ui.levels = await api(`/api/levels?world=${WORLD}`);
+  const sel = $('level');
+  sel.innerHTML = '';
+  for (const l of ui.levels) option(sel, l.id, `${l.name}${l.source === 'upload' ? ' (upload)' : ''}`);
+  if (select) sel.value = select;
+}
+
+async function selectLevel() {
+  const id = $('level').value;
+  ui.detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${WORLD}`);
+  ui.levelImg = await new Promise((ok, fail) => {
+    const img = new Image();
+    img.onload = () => ok(img);
+    img.onerror = () => fail(new Error('level picture failed to load'));
+    img.src = ui.detail.png;
+  });
+  const cam = $('camera');
+  cam.max = ui.detail.max_camera;
+  if (+cam.value > ui.detail.max_camera) cam.value = 0;
+  drawOverview();
+  await refreshScores();
+}
+
+async function refreshScores() {
+  $('camera-value').textContent = $('camera').value;
+  writeHash();
+  if (!ui.world.models.length) {
+    ui.map = null;
+    status('No score model is loaded: train one with `sap train --env platformer`.');
+    draw();
+    return;
+  }
+  status('scoring…');
+  const t0 = performance.now();
+  try {
+    ui.map = await api('/api/scores/heatmap', {
+      world: WORLD, level: $('level').value, camera: +$('camera').value, model: $('model').value,
+    });
+    status(`scored ${ui.map.width}×${ui.map.height} positions × ${ui.map.action_names.length} actions in ${Math.round(performance.now() - t0)} ms`);
+  } catch (e) {
+    ui.map = null;
+    status(`error: ${e.message}`);
+  }
+  if (ui.placed) await placeAgent(...ui.placed);
+  draw();
+}
+
+function frameRect() {
+  const d = ui.detail;
+  const camera = ui.map ? ui.map.camera : +$('camera').value;
+  return { x: camera, y: d.screen[2], w: d.screen[0], h: d.screen[1] };
+}
+
+function drawOverview() {
+  const c = $('overview');
+  const d = ui.detail;
+  c.width = Math.min(4096, d.pixel_width);
+  const ctx = c.getContext('2d');
+  ctx.imageSmoothingEnabled = false;
+  const s = c.width / d.pixel_width;
+  c.height = Math.round(d.pixel_height * s);
+  ctx.drawImage(ui.levelImg, 0, 0, c.width, c.height);
+  const r = frameRect();
+  ctx.strokeStyle = '#ff0';
+  ctx.lineWidth = 2;
+  ctx.strokeRect(r.x * s, r.y * s, r.w * s, r.h * s);
+}
+
+function layerValues() {
+  const m = ui.map;
+  const layer = $('layer').value;
+  if (!m || layer === 'greedy') return null;
+  const a = +layer;
+  const n = m.action_names.length;
+  const v = new Float32Array(m.width * m.height);
+  let lo = Infinity, hi = -Infinity;
+  for (let i = 0; i < v.length; i++) {
+    v[i] = m.scores[i * n + a];
+    lo = Math.min(lo, v[i]);
+    hi = Math.max(hi, v[i]);
+  }
+  return { v, lo, hi };
+}
+
+function draw() {
+  const c = $('view');
+  const ctx = c.getContext('2d');
+  ctx.imageSmoothingEnabled = false;
+  ctx.clearRect(0, 0, c.width, c.height);
+  if (!ui.detail) return;
+  const step = currentStep();
+  const r = step ? { x: step.camera, y: ui.detail.screen[2], w: ui.detail.screen[0], h: ui.detail.screen[1] } : frameRect();
+  ctx.drawImage(ui.levelImg, r.x, r.y, r.w, r.h, 0, 0, c.width, c.height);
+  const m = ui.map;
+  if (m && !step) {
+    const off = document.createElement('canvas');
+    off.width = m.width;
+    off.height = m.height;
+    const octx = off.getContext('2d');
+    const img = octx.createImageData(m.width, m.height);
+    const alpha = Math.round(2.55 * +$('opacity').value);
+    const vals = layerValues();
+    for (let i = 0; i < m.width * m.height; i++) {
+      let rgb;
+      if (vals) rgb = viridis((vals.v[i] - vals.lo) / ((vals.hi - vals.lo) || 1));
+      else rgb = hexRgb(ACTION_COLOURS[m.greedy[i]]);
+      img.data.set([rgb[0], rgb[1], rgb[2], alpha], i * 4);
+    }
+    octx.putImageData(img, 0, 0);
+    ctx.drawImage(off, 0, 0, c.width, c.height);
+    if (!vals) drawArrows(ctx, m);
+    drawColourBar(vals);
+  }
+  if (ui.placed && ui.regions && !step) drawRegions(ctx);
+  if (step) drawStep(ctx, step, r);
+}
+
+function hexRgb(h) {
+  return [1, 3, 5].map((i) => parseInt(h.slice(i, i + 2), 16));
+}
+
+// Arrows on a coarse grid: direction right for moves, up-right for jumps, a dot for NOOP.
+function drawArrows(ctx, m) {
+  const cell = $('view').width / m.width;
+  ctx.lineWidth = 1.5;
+  for (let y = 3; y < m.height; y += 7) {
+    for (let x = 3; x < m.width; x += 7) {
+      const a = m.greedy[y * m.width + x];
+      const cx = (x + 0.5) * cell, cy = (y + 0.5) * cell;
+      ctx.strokeStyle = '#000';
+      ctx.fillStyle = '#000';
+      if (a === 0) { ctx.fillRect(cx - 1.5, cy - 1.5, 3, 3); continue; }
+      const jump = a === 2 || a === 4;
+      const len = a >= 3 ? 12 : 8;
+      const dx = jump ? len * 0.7 : len, dy = jump ? -len * 0.7 : 0;
+      ctx.beginPath();
+      ctx.moveTo(cx - dx / 2, cy - dy / 2);
+      ctx.lineTo(cx + dx / 2, cy + dy / 2);
+      ctx.stroke();
+      ctx.beginPath();
+      ctx.arc(cx + dx / 2, cy + dy / 2, 2, 0, 2 * Math.PI);
+      ctx.fill();
+    }
+  }
+}
+
+function drawColourBar(vals) {
+  const bar = $('bar');
+  const ctx = bar.getContext('2d');
+  const legend = $('legend');
+  legend.innerHTML = '';
+  if (!vals) {
+    ctx.clearRect(0, 0, bar.width, bar.height);
+    $('bar-min').textContent = '';
+    $('bar-max').textContent = '';
+    $('bar-label').textContent = 'greedy action per position';
+    ui.map.action_names.forEach((n, a) => {
+      const s = document.createElement('span');
+      s.innerHTML = `<i style="background:${ACTION_COLOURS[a]}"></i>${n}`;
+      legend.appendChild(s);
+    });
+    return;
+  }
+  for (let i = 0; i < bar.width; i++) {
+    const [r, g, b] = viridis(i / (bar.width - 1));
+    ctx.fillStyle = `rgb(${r},${g},${b})`;
+    ctx.fillRect(i, 0, 1, bar.height);
+  }
+  $('bar-min').textContent = vals.lo.toFixed(2);
+  $('bar-max').textContent = vals.hi.toFixed(2);
+  $('bar-label').textContent = `step score of "${ui.map.action_names[+$('layer').value]}" with the agent at each position`;
+}
+
+function toObs(ev) {
+  const c = $('view');
+  const rect = c.getBoundingClientRect();
+  const side = ui.map ? ui.map.width : 84;
+  const x = Math.floor((ev.clientX - rect.left) / rect.width * side);
+  const y = Math.floor((ev.clientY - rect.top) / rect.height * side);
+  return [Math.min(side - 1, Math.max(0, x)), Math.min(side - 1, Math.max(0, y))];
+}
+
+function hover(ev) {
+  const tip = $('tooltip');
+  const m = ui.map;
+  if (!m || currentStep()) { tip.hidden = true; return; }
+  const [x, y] = toObs(ev);
+  const n = m.action_names.length;
+  const i = y * m.width + x;
+  const best = m.greedy[i];
+  const layer = $('layer').value;
+  const a = layer === 'greedy' ? best : +layer;
+  const value = m.scores[i * n + a];
+  tip.textContent = `(${x}, ${y})  ${m.action_names[a]}: ${value.toFixed(4)}\nbest: ${m.action_names[best]}`;
+  tip.dataset.value = value.toFixed(4);
+  tip.dataset.x = x;
+  tip.dataset.y = y;
+  tip.hidden = false;
+  tip.style.left = `${ev.offsetX + 14}px`;
+  tip.style.top = `${ev.offsetY + 14}px`;
+}
+
+async function placeAgent(x, y) {
+  ui.placed = [x, y];
+  writeHash();
+  try {
+    ui.regions = await api('/api/scores/regions', {
+      world: WORLD, level: $('level').value, camera: +$('camera').value, model: $('model').value, x, y,
+    });
+  } catch (e) {
+    ui.regions = null;
+    $('regions').textContent = `error: ${e.message}`;
+    return;
+  }
+  const r = ui.regions;
+  const best = r.totals.indexOf(Math.max(...r.totals));
+  let html = `<p>Agent at (${x}, ${y}). Score per sub-region (row by row around the agent):</p><table><tr><th>action</th>`;
+  for (let k = 0; k < r.corners.length; k++) html += `<th>${k}</th>`;
+  html += '<th>sum</th></tr>';
+  r.scores.forEach((row, a) => {
+    html += `<tr><th>${r.action_names[a]}</th>${row.map((v) => `<td>${v.toFixed(3)}</td>`).join('')}` +
+      `<td class="${a === best ? 'best' : ''}">${r.totals[a].toFixed(3)}</td></tr>`;
+  });
+  $('regions').innerHTML = html + '</table>';
+  draw();
+}
+
+function drawRegions(ctx) {
+  const cell = $('view').width / 84;
+  const r = ui.regions;
+  ctx.strokeStyle = '#fff';
+  ctx.lineWidth = 1;
+  r.corners.forEach(([x, y]) => ctx.strokeRect(x * cell, y * cell, r.side * cell, r.side * cell));
+  const [x, y] = ui.placed;
+  ctx.fillStyle = '#d55e00';
+  ctx.beginPath();
+  ctx.arc((x + 0.5) * cell, (y + 0.5) * cell, 5, 0, 2 * Math.PI);
+  ctx.fill();
+}
+
+// ---- rollouts ----
+function currentStep() {
+  if (!ui.rollout || $('scrub').hidden) return null;
+  return ui.rollout.steps[Math.min(+$('time').value, ui.rollout.steps.length - 1)];
+}
+
+function drawStep(ctx, step, r) {
+  const px = (p) => [(p[0] - r.x) * SCALE, (p[1] - r.y) * SCALE];
+  const d = step.decision;
+  if (d) {
+    d.candidates.forEach((c, k) => {
+      ctx.strokeStyle = k === 0 ? '#ff0' : 'rgba(255,255,255,.55)';
+      ctx.lineWidth = k === 0 ? 3 : 1;
+      ctx.beginPath();
+      ctx.moveTo(...px([step.x, step.y]));
+      c.path.forEach((p) => ctx.lineTo(...px(p)));
+      ctx.stroke();
+    });
+  }
+  const agent = (s, colour) => {
+    ctx.fillStyle = colour;
+    ctx.beginPath();
+    ctx.arc(...px([s.x, s.y]), 7, 0, 2 * Math.PI);
+    ctx.fill();
+  };
+  const t = +$('time').value;
+  if (ui.rollout2) {
+    const s2 = ui.rollout2.steps[Math.min(t, ui.rollout2.steps.length - 1)];
+    if (s2) agent(s2, '#56B4E9');
+  }
+  agent(step, '#d55e00');
+  const action = ui.world.action_names[step.action];
+  $('time-value').textContent = `step ${t}: ${action}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}`;
+}
+
+async function runRollout() {
+  stopPlaying();
+  const body = (method) => ({
+    world: WORLD, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value,
+  });
+  $('rollout-info').textContent = 'planning…';
+  const t0 = performance.now();
+  try {
+    const m2 = $('method2').value;
+    const [a, b] = await Promise.all([api('/api/rollouts', body($('method').value)),
+      m2 ? api('/api/rollouts', body(m2)) : Promise.resolve(null)]);
+    ui.rollout = a.rollout;
+    ui.rollout2 = b && b.rollout;
+  } catch (e) {
+    $('rollout-info').textContent = `error: ${e.message}`;
+    return;
+  }
+  const line = (r) => `${r.method}: distance ${r.distance.toFixed(0)} px in ${r.steps.length} steps (${r.terminated ? 'ended in the level' : 'time limit'})`;
+  $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
+    `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
+  $('time').max = ui.rollout.steps.length - 1;
+  $('time').value = 0;
+  $('scrub').hidden = false;
+  writeHash();
+  draw();
+  play();
+}
+
+function play() {
+  stopPlaying();
+  $('play').innerHTML = '&#10074;&#10074;';
+  ui.timer = setInterval(() => {
+    const t = $('time');
+    if (+t.value >= +t.max) { stopPlaying(); return; }
+    t.value = +t.value + 1;
+    draw();
+  }, 60);
+}
+
+function stopPlaying() {
+  if (ui.timer) clearInterval(ui.timer);
+  ui.timer = null;
+  $('play').innerHTML = '&#9654;';
+}
+
+// ---- object grid ----
+async function objectGrid() {
+  try {
+    const g = await api(`/api/scores/object-grid?world=${WORLD}&object=${$('object').value}&model=${$('model').value}`);
+    let html = '';
+    g.scores.forEach((row, a) => {
+      html += `<p>${g.action_names[a]}</p><table>`;
+      for (let dy = -1; dy <= 1; dy++) {
+        html += '<tr>';
+        for (let dx = -1; dx <= 1; dx++) {
+          const k = g.offsets.findIndex(([x, y]) => x === dx && y === dy);
+          if (k < 0) { html += `<td>${g.object}</td>`; continue; }
+          html += `<td class="${g.lowest[a] === k ? 'low' : ''}">${row[k].toFixed(3)}</td>`;
+        }
+        html += '</tr>';
+      }
+      html += '</table>';
+    });
+    $('grid').innerHTML = html + '<p class="hint">Outlined: the lowest of the 8 positions.</p>';
+  } catch (e) {
+    $('grid').textContent = `error: ${e.message}`;
+  }
+}
+
+// ---- uploads ----
+async function upload() {
+  const list = $('up-errors');
+  list.innerHTML = '';
+  try {
+    const s = await api('/api/levels', { world: WORLD, name: $('up-name').value, text: $('up-text').value });
+    await loadLevels(s.id);
+    const li = document.createElement('li');
+    li.className = 'ok';
+    li.textContent = `uploaded as ${s.id} (${s.width}×${s.height} tiles)`;
+    list.appendChild(li);
+    await selectLevel();
+  } catch (e) {
+    const problems = (e.body && e.body.problems) || [];
+    if (!problems.length) {
+      const li = document.createElement('li');
+      li.textContent = e.message;
+      list.appendChild(li);
+    }
+    for (const p of problems) {
+      const li = document.createElement('li');
+      li.textContent = `line ${p.line}, column ${p.col}: ${p.message}`;
+      list.appendChild(li);
+    }
+  }
+}
+
+// ---- export ----
+function download(name, blob) {
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(blob);
+  a.download = name;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+}
+
+function exportCsv() {
+  const m = ui.map;
+  if (!m) return;
+  const n = m.action_names.length;
+  const rows = [['x', 'y', ...m.action_names, 'greedy'].join(',')];
+  for (let y = 0; y < m.height; y++) {
+    for (let x = 0; x < m.width; x++) {
+      const i = y * m.width + x;
+      rows.push([x, y, ...m.scores.slice(i * n, i * n + n), m.action_names[m.greedy[i]]].join(','));
+    }
+  }
+  download(`scores-${m.level}-${m.camera}.csv`, new Blob([rows.join('\n')], { type: 'text/csv' }));
+}
+
+// ---- start ----
+async function start() {
+  const worlds = await api('/api/worlds');
+  ui.world = worlds.find((w) => w.name === WORLD);
+  const h = readHash();
+  ui.world.models.forEach((m) => option($('model'), m, m));
+  ui.world.action_names.forEach((n, a) => option($('layer'), a, `score: ${n}`));
+  ui.world.methods.forEach((m) => { option($('method'), m, m); option($('method2'), m, m); });
+  ui.world.objects.forEach((o) => option($('object'), o, o));
+  await loadLevels(h.level);
+  for (const k of ['model', 'layer', 'camera', 'method', 'seed']) if (h[k] !== undefined) $(k).value = h[k];
+  if (!$('method').value && ui.world.methods.length) $('method').value = ui.world.methods[0];
+  if (h.agent) ui.placed = h.agent.split(',').map(Number);
+  $('level').onchange = () => { ui.rollout = null; $('scrub').hidden = true; ui.placed = null; selectLevel(); };
+  $('model').onchange = refreshScores;
+  $('camera').onchange = refreshScores;
+  $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
+  $('layer').onchange = () => { writeHash(); draw(); };
+  $('opacity').oninput = draw;
+  $('view').onmousemove = hover;
+  $('view').onmouseleave = () => { $('tooltip').hidden = true; };
+  $('view').onclick = (ev) => { if (!currentStep()) placeAgent(...toObs(ev)); };
+  $('overview').onclick = (ev) => {
+    const rect = $('overview').getBoundingClientRect();
+    const x = (ev.clientX - rect.left) / rect.width * ui.detail.pixel_width - ui.detail.screen[0] / 2;
+    $('camera').value = Math.max(0, Math.min(ui.detail.max_camera, Math.round(x)));
+    $('scrub').hidden = true;
+    refreshScores().then(drawOverview);
+  };
+  $('run').onclick = runRollout;
+  $('play').onclick = () => (ui.timer ? stopPlaying() : play());
+  $('time').oninput = () => { stopPlaying(); draw(); };
+  $('grid-run').onclick = objectGrid;
+  $('up-send').onclick = upload;
+  $('up-file').onchange = async () => {
+    const f = $('up-file').files[0];
+    if (f) { $('up-text').value = await f.text(); $('up-name').value = f.name.replace(/\.[^.]*$/, ''); }
+  };
+  $('export-png').onclick = () => $('view').toBlob((b) => download('view.png', b));
+  $('export-csv').onclick = exportCsv;
+  $('export-json').onclick = () => ui.map && download('scores.json', new Blob([JSON.stringify(ui.map)], { type: 'application/json' }));
+  await selectLevel();
+}
+
+start().catch((e) => status(`error: ${e.message}`));
