@@ -469,7 +469,7 @@ async function start() {
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
   $('level').onchange = () => { ui.rollout = null; $('scrub').hidden = true; ui.placed = null; selectLevel(); };
   $('model').onchange = refreshScores;
-  $('camera').onchange = refreshScores;
+  $('camera').onchange = () => refreshScores().then(drawOverview);
   $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
   $('layer').onchange = () => { writeHash(); draw(); };
   $('opacity').oninput = draw;
