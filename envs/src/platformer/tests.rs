@@ -561,7 +561,7 @@ fn sub_regions_at_the_frame_edge_read_zeros_outside_it() {
 
 #[test]
 fn level_scenes_show_the_level_at_any_camera_without_the_player() {
-    let e = env(flat(60, &["", "", "      g         ?"]));
+    let e = env(flat(60, &["", "", "------g---------?"]));
     let start = e.start_state(0);
     // At the start's camera: the start's scene, without the player.
     let (obs, camera) = e.level_scene(start.world.camera);
