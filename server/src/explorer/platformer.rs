@@ -6,7 +6,7 @@ use super::error::{ApiError, LayoutProblem};
 use super::store::{Store, Stored, upload_id};
 use super::world::*;
 use sap_datasets::levels;
-use sap_envs::level::{self, Level};
+use sap_envs::level;
 use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W, region_corners};
 use sap_models::cnn::ScoreCnnParams;
 use sap_models::frozen::FrozenScorer;
@@ -62,20 +62,25 @@ impl PlatformerView {
         };
         for (name, _) in levels::SHIPPED {
             let level = levels::shipped(name).ok_or(format!("shipped level {name} parses"))?;
-            view.add(name, level, "shipped")?;
+            view.add(name, view.exp.world(level)?, "shipped")?;
         }
+        // A stored upload that no longer loads is skipped: it must not stop the server.
         for s in view.store.as_ref().map(Store::load).unwrap_or_default() {
-            match level::parse(&s.text, &s.name, None) {
-                Ok(l) => {
-                    view.add(&s.id, l, "upload")?;
+            let env = level::parse(&s.text, &s.name, None)
+                .map_err(|p| format!("{} problem(s)", p.len()))
+                .and_then(|l| view.exp.world(l));
+            match env {
+                Ok(env) => {
+                    view.add(&s.id, env, "upload")?;
                 }
-                Err(p) => tracing::warn!(id = s.id, problems = p.len(), "skipping a stored upload"),
+                Err(e) => tracing::warn!(id = s.id, e, "skipping a stored upload"),
             }
         }
         Ok(view)
     }
 
-    fn add(&self, id: &str, level: Level, source: &str) -> Result<LevelSummary, String> {
+    fn add(&self, id: &str, env: Platformer, source: &str) -> Result<LevelSummary, String> {
+        let level = &env.layout().level;
         let summary = LevelSummary {
             id: id.to_string(),
             world: WORLD.into(),
@@ -84,7 +89,7 @@ impl PlatformerView {
             width: level.width,
             height: level.height,
         };
-        let env = Arc::new(self.exp.world(level)?);
+        let env = Arc::new(env);
         let mut levels = self.levels.write().map_err(|_| "level list poisoned")?;
         if !levels.iter().any(|e| e.summary.id == id) {
             levels.push(Arc::new(Entry {
@@ -224,7 +229,7 @@ impl WorldView for PlatformerView {
             return Ok(e.summary.clone());
         }
         // Playable as the planner needs it (the world builds), before it is kept.
-        self.exp.world(level.clone()).map_err(ApiError::invalid)?;
+        let env = self.exp.world(level).map_err(ApiError::invalid)?;
         if let Some(store) = &self.store {
             let stored = Stored {
                 id: id.clone(),
@@ -235,7 +240,7 @@ impl WorldView for PlatformerView {
                 .save(&stored)
                 .map_err(|err| ApiError::internal(format!("storing the upload: {err}")))?;
         }
-        self.add(&id, level, "upload").map_err(ApiError::internal)
+        self.add(&id, env, "upload").map_err(ApiError::internal)
     }
 
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
