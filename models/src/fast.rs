@@ -16,15 +16,49 @@ use ndarray::{ArrayView2, ArrayViewMut2};
 /// Inputs per batch through the layers: small enough that im2col buffers stay in cache.
 const CHUNK: usize = 64;
 
-/// A 3x3, stride-2, padding-1 convolution with weights as `[c_in * 9, c_out]`.
+/// Side of a convolution's input as [`pad`] lays it out: one zero row and
+/// column before the image, and one after when the side is odd, so that every
+/// 3x3 stride-2 patch lies inside and its rows are contiguous.
+pub fn padded(side: usize) -> usize {
+    2 * conv_out(side) + 1
+}
+
+/// Lays out `n` images of `c x side x side` (channels first if `chw`, else
+/// channels last, as the convolutions leave them) padded and channels last,
+/// the input layout of [`Conv::forward`].
+fn pad(input: &[f32], n: usize, c: usize, side: usize, chw: bool, out: &mut Vec<f32>) {
+    let (p, plane) = (padded(side), side * side);
+    out.clear();
+    out.resize(n * p * p * c, 0.0);
+    for (src, dst) in input
+        .chunks(plane * c)
+        .zip(out.chunks_mut(p * p * c))
+        .take(n)
+    {
+        for y in 0..side {
+            let row = &mut dst[((y + 1) * p + 1) * c..][..side * c];
+            if chw {
+                for (x, px) in row.chunks_mut(c).enumerate() {
+                    for (ch, v) in px.iter_mut().enumerate() {
+                        *v = src[ch * plane + y * side + x];
+                    }
+                }
+            } else {
+                row.copy_from_slice(&src[y * side * c..][..side * c]);
+            }
+        }
+    }
+}
+
+/// A 3x3, stride-2, padding-1 convolution with weights as `[9 * c_in, c_out]`.
 #[derive(Debug, Clone)]
 struct Conv {
     c_in: usize,
     c_out: usize,
-    /// Rows `c * 9 + tap`, for channels-first inputs.
+    /// Rows `c * 9 + tap` (channels-first patches, the frame grid's).
     w: Vec<f32>,
-    /// Rows `tap * c_in + c`, for channels-last inputs: their patches are then
-    /// nine contiguous copies.
+    /// Rows `tap * c_in + c`: the patch of a padded channels-last input is
+    /// then three contiguous runs of `3 * c_in` numbers.
     w_tap: Vec<f32>,
     bias: Vec<f32>,
 }
@@ -52,58 +86,81 @@ impl Conv {
         }
     }
 
-    /// `n` images of `side x side`, channels first (`chw`) or last, to `n`
-    /// channels-last outputs of `conv_out(side)` squared, with ReLU.
+    /// `n` [`pad`]ded images of side `side` to `n` channels-last outputs of
+    /// `conv_out(side)` squared, with ReLU.
     fn forward(
         &self,
         input: &[f32],
         n: usize,
         side: usize,
-        chw: bool,
         cols: &mut Vec<f32>,
         out: &mut Vec<f32>,
     ) {
-        let (c_in, so) = (self.c_in, conv_out(side));
-        let k = c_in * 9;
-        let rows = n * so * so;
+        let (c, so) = (self.c_in, conv_out(side));
         cols.clear();
-        cols.resize(rows * k, 0.0);
-        let plane = side * side;
-        for img in 0..n {
-            let base = img * plane * c_in;
-            for i in 0..so {
-                for j in 0..so {
-                    let row = &mut cols[((img * so + i) * so + j) * k..][..k];
-                    for ky in 0..3 {
-                        let y = (2 * i + ky) as isize - 1;
-                        if y < 0 || y >= side as isize {
-                            continue;
-                        }
-                        for kx in 0..3 {
-                            let x = (2 * j + kx) as isize - 1;
-                            if x < 0 || x >= side as isize {
-                                continue;
-                            }
-                            let (y, x) = (y as usize, x as usize);
-                            if chw {
-                                for c in 0..c_in {
-                                    row[c * 9 + ky * 3 + kx] =
-                                        input[base + c * plane + y * side + x];
-                                }
-                            } else {
-                                let at = base + (y * side + x) * c_in;
-                                row[(ky * 3 + kx) * c_in..][..c_in]
-                                    .copy_from_slice(&input[at..at + c_in]);
-                            }
-                        }
+        cols.resize(n * so * so * 9 * c, 0.0);
+        // Copies of a size known when compiling are inlined; these are the
+        // networks' channel counts.
+        match c {
+            4 => patches::<12>(input, n, side, cols),
+            8 => patches::<24>(input, n, side, cols),
+            16 => patches::<48>(input, n, side, cols),
+            32 => patches::<96>(input, n, side, cols),
+            _ => patches_any(input, n, side, c, cols),
+        }
+        let rows = n * so * so;
+        matmul_bias_relu(
+            cols,
+            rows,
+            9 * c,
+            &self.w_tap,
+            self.c_out,
+            &self.bias,
+            true,
+            out,
+        );
+    }
+}
+
+/// The patches of `n` padded images for a 3x3 stride-2 convolution: per
+/// output position, three runs of `RUN = 3 * c_in` numbers (a row of taps each).
+fn patches<const RUN: usize>(input: &[f32], n: usize, side: usize, cols: &mut [f32]) {
+    let (so, p, c) = (conv_out(side), padded(side), RUN / 3);
+    let mut dst = cols.chunks_exact_mut(RUN);
+    for img in input.chunks(p * p * c).take(n) {
+        for i in 0..so {
+            for j in 0..so {
+                for ky in 0..3 {
+                    let at = ((2 * i + ky) * p + 2 * j) * c;
+                    if let (Some(d), Some(s)) = (dst.next(), img[at..].first_chunk::<RUN>()) {
+                        d.copy_from_slice(s);
                     }
                 }
             }
         }
-        let w = if chw { &self.w } else { &self.w_tap };
-        matmul_bias_relu(cols, rows, k, w, self.c_out, &self.bias, true, out);
     }
 }
+
+/// [`patches`] for any channel count.
+fn patches_any(input: &[f32], n: usize, side: usize, c: usize, cols: &mut [f32]) {
+    let (so, p, run) = (conv_out(side), padded(side), 3 * c);
+    let mut dst = cols.chunks_exact_mut(run);
+    for img in input.chunks(p * p * c).take(n) {
+        for i in 0..so {
+            for j in 0..so {
+                for ky in 0..3 {
+                    let at = ((2 * i + ky) * p + 2 * j) * c;
+                    if let Some(d) = dst.next() {
+                        d.copy_from_slice(&img[at..at + run]);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Reusable buffers of one thread's pass through a network.
+pub type Scratch = [Vec<f32>; 5];
 
 /// `out = relu?(a [m, k] * b [k, n] + bias)`.
 #[allow(clippy::too_many_arguments)]
@@ -190,7 +247,7 @@ pub struct FastScorer {
     /// all taps, then only the top row's, the left column's, the corner's.
     parts: Vec<f32>,
     parts_bias: Vec<f32>,
-    buf: [Vec<f32>; 4],
+    buf: Scratch,
 }
 
 impl FastScorer {
@@ -227,21 +284,37 @@ impl FastScorer {
         self.out.d_out
     }
 
+    /// Numbers per input of [`FastScorer::forward_padded`].
+    pub fn padded_len(&self) -> usize {
+        padded(self.side).pow(2) * self.c1.c_in
+    }
+
     /// `n` sub-regions `[4, 12, 12]` (channels first) to `n x outputs` scores in `out`.
     pub fn forward(&mut self, x: &[f32], n: usize, out: &mut Vec<f32>) {
-        let len = self.c1.c_in * self.side * self.side;
-        let w = self.outputs();
+        let mut s = std::mem::take(&mut self.buf);
+        pad(x, n, self.c1.c_in, self.side, true, &mut s[4]);
+        let input = std::mem::take(&mut s[4]);
+        self.forward_padded(&input, n, &mut s, out);
+        s[4] = input;
+        self.buf = s;
+    }
+
+    /// As [`FastScorer::forward`], on sub-regions already [`pad`]ded
+    /// channels last (as [`crop_padded`] cuts them), with the caller's buffers
+    /// so that threads can share one network.
+    pub fn forward_padded(&self, x: &[f32], n: usize, s: &mut Scratch, out: &mut Vec<f32>) {
+        let (len, w, so) = (self.padded_len(), self.outputs(), conv_out(self.side));
         out.clear();
         out.reserve(n * w);
-        let [cols, a, b, o] = &mut self.buf;
+        let [cols, a, b, o, _] = s;
         // In chunks, so each layer's buffers stay in cache.
-        for start in (0..n).step_by(CHUNK) {
+        for (start, x) in (0..n).step_by(CHUNK).zip(x.chunks(CHUNK * len)) {
             let m = CHUNK.min(n - start);
-            let x = &x[start * len..(start + m) * len];
-            self.c1.forward(x, m, self.side, true, cols, a);
-            self.c2.forward(a, m, conv_out(self.side), false, cols, b);
-            self.fc.forward(b, m, true, a);
-            self.out.forward(a, m, false, o);
+            self.c1.forward(x, m, self.side, cols, a);
+            pad(a, m, self.c1.c_out, so, false, b);
+            self.c2.forward(b, m, so, cols, a);
+            self.fc.forward(a, m, true, b);
+            self.out.forward(b, m, false, o);
             out.extend_from_slice(o);
         }
     }
@@ -265,16 +338,14 @@ impl FastScorer {
     /// convolution, so it runs once over the frame; each crop then takes its
     /// own outputs from it, less the taps that fall on its zero padding (its
     /// top row and left column): hence the partial responses.
-    pub fn grid_maps(&mut self, frame: &[f32], side: usize, (lo, n): (i32, usize)) -> GridMaps {
+    pub fn grid_maps(&self, frame: &[f32], side: usize, (lo, n): (i32, usize)) -> GridMaps {
         let (c_in, c1) = (self.c1.c_in, self.c1.c_out);
         let so = conv_out(self.side);
         // Centres of first-layer outputs: corner + 2i for i < so.
         let span = n + 2 * (so - 1);
         // The frame from pixel `lo - 1` on, zero-padded, so taps need no bounds checks.
         let ext = span + 2;
-        let [pad, cols, ..] = &mut self.buf;
-        pad.clear();
-        pad.resize(c_in * ext * ext, 0.0);
+        let mut frame_pad = vec![0.0; c_in * ext * ext];
         for c in 0..c_in {
             for py in 0..ext {
                 let y = lo - 1 + py as i32;
@@ -284,22 +355,21 @@ impl FastScorer {
                 for px in 0..ext {
                     let x = lo - 1 + px as i32;
                     if (0..side as i32).contains(&x) {
-                        pad[(c * ext + py) * ext + px] =
+                        frame_pad[(c * ext + py) * ext + px] =
                             frame[(c * side + y as usize) * side + x as usize];
                     }
                 }
             }
         }
         let k9 = c_in * 9;
-        cols.clear();
-        cols.resize(span * span * k9, 0.0);
+        let mut cols = vec![0.0; span * span * k9];
         for cy in 0..span {
             for cx in 0..span {
                 let row = &mut cols[(cy * span + cx) * k9..][..k9];
                 for c in 0..c_in {
                     for ky in 0..3 {
                         let at = (c * ext + cy + ky) * ext + cx;
-                        row[c * 9 + ky * 3..][..3].copy_from_slice(&pad[at..at + 3]);
+                        row[c * 9 + ky * 3..][..3].copy_from_slice(&frame_pad[at..at + 3]);
                     }
                 }
             }
@@ -307,7 +377,7 @@ impl FastScorer {
         let mut maps = Vec::new();
         let parts = 4 * c1;
         matmul_bias_relu(
-            cols,
+            &cols,
             span * span,
             k9,
             &self.parts,
@@ -375,34 +445,36 @@ impl FirstLayer<'_> {
         let mut out = Vec::with_capacity(cells.len() * out_layer.d_out);
         for chunk in cells.chunks(GRID_CHUNK) {
             let m = chunk.len();
-            // This chunk's first-layer outputs, channels last, from the shared maps.
+            // This chunk's first-layer outputs from the shared maps, laid out
+            // as [`pad`] would (zeros around, channels last).
+            let p = padded(so);
             a.clear();
-            a.resize(m * so * so * c1, 0.0);
-            for (&cell, dst) in chunk.iter().zip(a.chunks_mut(so * so * c1)) {
+            a.resize(m * p * p * c1, 0.0);
+            for (&cell, dst) in chunk.iter().zip(a.chunks_mut(p * p * c1)) {
                 let (qy, qx) = (cell as usize / n, cell as usize % n);
                 for i in 0..so {
                     for j in 0..so {
                         let at = (qy + 2 * i) * span + qx + 2 * j;
                         let all = &self.maps[at * 4 * c1..][..4 * c1];
-                        let (gv, p) = all.split_at(c1);
-                        let d = &mut dst[(i * so + j) * c1..][..c1];
+                        let (gv, parts) = all.split_at(c1);
+                        let d = &mut dst[((i + 1) * p + j + 1) * c1..][..c1];
                         for oc in 0..c1 {
                             let mut v = gv[oc];
                             if i == 0 {
-                                v -= p[oc];
+                                v -= parts[oc];
                             }
                             if j == 0 {
-                                v -= p[c1 + oc];
+                                v -= parts[c1 + oc];
                             }
                             if i == 0 && j == 0 {
-                                v += p[2 * c1 + oc];
+                                v += parts[2 * c1 + oc];
                             }
                             d[oc] = v.max(0.0);
                         }
                     }
                 }
             }
-            c2.forward(&a, m, so, false, &mut cols, &mut b);
+            c2.forward(&a, m, so, &mut cols, &mut b);
             fc.forward(&b, m, true, &mut a);
             out_layer.forward(&a, m, false, &mut o);
             out.extend_from_slice(&o);
@@ -432,7 +504,28 @@ pub struct FastDynamics {
     shift: Dense,
     done: Dense,
     side: usize,
-    buf: [Vec<f32>; 4],
+    split: SplitHidden,
+    buf: Scratch,
+}
+
+/// The dynamics' first hidden layer split by input block. Its weights on
+/// `[trunk | actions | shifts | step]` act on each block alone, so the
+/// trunk's part is worked out once per distinct crop, and the parts of the
+/// one-hot blocks (every action history, every plan step) once per network:
+/// per rollout step only the shifts' part is left to compute.
+#[derive(Debug, Clone)]
+struct SplitHidden {
+    /// The trunk's rows of the hidden layer, without bias.
+    trunk: Dense,
+    /// The shifts' rows, with the layer's bias.
+    shifts: Dense,
+    /// `[code, hidden]`: the actions' part for each history code.
+    actions: Vec<f32>,
+    /// `[step, hidden]`: the plan step's part.
+    steps: Vec<f32>,
+    hidden: usize,
+    /// Actions per one-hot block: the base of the history codes.
+    base: usize,
 }
 
 impl FastDynamics {
@@ -446,47 +539,111 @@ impl FastDynamics {
             shift: Dense::new(&p.shift),
             done: Dense::new(&p.done),
             side: p.config.side,
+            split: SplitHidden::new(p),
             buf: Default::default(),
         }
+    }
+
+    /// The index of an action history (current action first, then the
+    /// previous ones) into the precomputed actions' parts.
+    pub fn action_code(&self, actions: impl Iterator<Item = usize>) -> u32 {
+        let base = self.split.base;
+        actions
+            .fold((0, 1), |(code, scale), a| {
+                (code + a.min(base - 1) * scale, scale * base)
+            })
+            .0 as u32
+    }
+
+    /// Pooled trunk features (`n x 64`) to their part of the hidden layer
+    /// (`n x hidden`), for [`FastDynamics::heads_split`].
+    pub fn trunk_hidden(&self, pooled: &[f32], n: usize, out: &mut Vec<f32>) {
+        self.split.trunk.forward(pooled, n, false, out);
+    }
+
+    pub fn hidden_len(&self) -> usize {
+        self.split.hidden
+    }
+
+    /// [`FastDynamics::heads`] from each rollout's trunk part of the hidden
+    /// layer, action history code and plan step (rows of `trunks`, `codes`,
+    /// `steps`) and its shifts (`n x 2 * history`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn heads_split(
+        &self,
+        trunks: &[&[f32]],
+        codes: &[u32],
+        steps: &[u32],
+        shifts: &[f32],
+        s: &mut Scratch,
+        shift_out: &mut Vec<f32>,
+        done_out: &mut Vec<f32>,
+    ) {
+        let (n, hid) = (trunks.len(), self.split.hidden);
+        let [e, h, ..] = s;
+        self.enc_shifts.forward(shifts, n, true, e);
+        self.split.shifts.forward(e, n, false, h);
+        let last_step = self.split.steps.len() / hid - 1;
+        for (i, row) in h.chunks_mut(hid).enumerate().take(n) {
+            let a = &self.split.actions[codes[i] as usize * hid..][..hid];
+            let k = &self.split.steps[(steps[i] as usize).min(last_step) * hid..][..hid];
+            for (((v, &t), &a), &k) in row.iter_mut().zip(trunks[i]).zip(a).zip(k) {
+                *v = (*v + t + a + k).max(0.0);
+            }
+        }
+        self.shift.forward(h, n, false, shift_out);
+        self.done.forward(h, n, false, done_out);
     }
 
     pub fn trunk_len(&self) -> usize {
         self.convs.last().map_or(0, |c| c.c_out)
     }
 
+    /// Numbers per input of [`FastDynamics::trunk_padded`].
+    pub fn padded_len(&self) -> usize {
+        padded(self.side).pow(2) * self.convs.first().map_or(0, |c| c.c_in)
+    }
+
     /// `n` crops `[4, 30, 30]` (channels first) to `n x 64` pooled features.
     pub fn trunk(&mut self, crops: &[f32], n: usize, out: &mut Vec<f32>) {
-        let c = self.trunk_len();
-        let len = self.convs.first().map_or(0, |c| c.c_in) * self.side * self.side;
-        let [cols, a, b, _] = &mut self.buf;
-        let (mut cur, mut next) = (std::mem::take(a), std::mem::take(b));
+        let mut s = std::mem::take(&mut self.buf);
+        let c = self.convs.first().map_or(0, |c| c.c_in);
+        pad(crops, n, c, self.side, true, &mut s[4]);
+        let input = std::mem::take(&mut s[4]);
+        self.trunk_padded(&input, n, &mut s, out);
+        s[4] = input;
+        self.buf = s;
+    }
+
+    /// As [`FastDynamics::trunk`], on crops already [`pad`]ded channels last
+    /// (as [`crop_padded`] cuts them), with the caller's buffers.
+    pub fn trunk_padded(&self, crops: &[f32], n: usize, s: &mut Scratch, out: &mut Vec<f32>) {
+        let (c, len) = (self.trunk_len(), self.padded_len());
+        let [cols, cur, next, ..] = s;
         out.clear();
         out.resize(n * c, f32::NEG_INFINITY);
-        for start in (0..n).step_by(CHUNK) {
+        for (start, x) in (0..n).step_by(CHUNK).zip(crops.chunks(CHUNK * len)) {
             let m = CHUNK.min(n - start);
             let mut side = self.side;
             for (i, conv) in self.convs.iter().enumerate() {
-                if i == 0 {
-                    let x = &crops[start * len..(start + m) * len];
-                    conv.forward(x, m, side, true, cols, &mut cur);
-                } else {
-                    conv.forward(&cur, m, side, false, cols, &mut next);
-                    std::mem::swap(&mut cur, &mut next);
+                if i > 0 {
+                    pad(cur, m, conv.c_in, side, false, next);
                 }
+                conv.forward(if i == 0 { x } else { next }, m, side, cols, cur);
                 side = conv_out(side);
             }
             // Global max pool over the final `side x side` positions.
-            for img in 0..m {
-                let o = &mut out[(start + img) * c..(start + img + 1) * c];
-                for s in 0..side * side {
-                    let v = &cur[(img * side * side + s) * c..][..c];
+            for (o, img) in out[start * c..]
+                .chunks_mut(c)
+                .zip(cur.chunks(side * side * c))
+            {
+                for v in img.chunks(c) {
                     for (o, &v) in o.iter_mut().zip(v) {
                         *o = o.max(v);
                     }
                 }
             }
         }
-        (*a, *b) = (cur, next);
     }
 
     /// The heads on `n` pooled features and history vectors: writes
@@ -500,7 +657,7 @@ impl FastDynamics {
         done_out: &mut Vec<f32>,
     ) {
         let t = self.trunk_len();
-        let [h, e, f, _] = &mut self.buf;
+        let [h, e, f, ..] = &mut self.buf;
         let enc = self.enc_actions.d_out;
         let width = t + 3 * enc;
         h.clear();
@@ -525,6 +682,56 @@ impl FastDynamics {
         self.fc.forward(h, n, true, f);
         self.shift.forward(f, n, false, shift_out);
         self.done.forward(f, n, false, done_out);
+    }
+}
+
+impl SplitHidden {
+    fn new(p: &DynamicsCnnParams) -> Self {
+        let (fc, hid) = (&p.fc, p.fc.d_output);
+        let t = p.convs.last().map_or(0, |c| c.c_out);
+        let enc = p.enc_actions.d_output;
+        // The hidden layer's rows `from..from + len` as a layer of their own.
+        let rows = |from: usize, len: usize, bias: bool| Dense {
+            d_in: len,
+            d_out: hid,
+            w: fc.weight[from * hid..(from + len) * hid].to_vec(),
+            bias: if bias {
+                fc.bias.clone()
+            } else {
+                vec![0.0; hid]
+            },
+        };
+        // A one-hot block's part for each of its codes: encoder, ReLU, rows.
+        let table = |encoder: &LayerParams, at: usize, one_hot: Vec<f32>, codes: usize| {
+            let mut e = Vec::new();
+            let mut out = Vec::new();
+            Dense::new(encoder).forward(&one_hot, codes, true, &mut e);
+            rows(at, enc, false).forward(&e, codes, false, &mut out);
+            out
+        };
+        let (actions, blocks) = (p.config.actions, p.config.history + 1);
+        let codes = actions.pow(blocks as u32);
+        let mut hot = vec![0.0; codes * blocks * actions];
+        for (code, x) in hot.chunks_mut(blocks * actions).enumerate() {
+            let mut rest = code;
+            for b in 0..blocks {
+                x[b * actions + rest % actions] = 1.0;
+                rest /= actions;
+            }
+        }
+        let horizon = p.config.horizon;
+        let mut eye = vec![0.0; horizon * horizon];
+        for k in 0..horizon {
+            eye[k * horizon + k] = 1.0;
+        }
+        SplitHidden {
+            trunk: rows(0, t, false),
+            shifts: rows(t + enc, enc, true),
+            actions: table(&p.enc_actions, t, hot, codes),
+            steps: table(&p.enc_step, t + 2 * enc, eye, horizon),
+            hidden: hid,
+            base: actions,
+        }
     }
 }
 
@@ -646,6 +853,42 @@ mod tests {
         fast.heads(&trunk, &inputs, n, &mut fs, &mut fd);
         close(&fs, &data(s));
         close(&fd, &data(done));
+        // The split hidden layer gives the same heads on one-hot histories.
+        let mut rng = sap_envs::seed::rng(11);
+        let (mut hot, mut step_hot, mut codes, mut steps) = (vec![], vec![], vec![], vec![]);
+        for _ in 0..n {
+            let acts: Vec<usize> = (0..=c.history)
+                .map(|_| rng.random_range(0..c.actions))
+                .collect();
+            for &a in &acts {
+                hot.extend((0..c.actions).map(|i| f32::from(u8::from(i == a))));
+            }
+            codes.push(fast.action_code(acts.into_iter()));
+            let k = rng.random_range(0..c.horizon + 3);
+            step_hot.extend((0..c.horizon).map(|i| f32::from(u8::from(i == k.min(c.horizon - 1)))));
+            steps.push(k as u32);
+        }
+        let inputs = DynamicsInputs {
+            actions: &hot,
+            shifts: &shifts,
+            step: &step_hot,
+        };
+        fast.heads(&trunk, &inputs, n, &mut fs, &mut fd);
+        let mut hidden = vec![];
+        fast.trunk_hidden(&trunk, n, &mut hidden);
+        let rows: Vec<&[f32]> = hidden.chunks(fast.hidden_len()).collect();
+        let (mut ss, mut sd, mut scratch) = (vec![], vec![], Scratch::default());
+        fast.heads_split(
+            &rows,
+            &codes,
+            &steps,
+            &shifts,
+            &mut scratch,
+            &mut ss,
+            &mut sd,
+        );
+        close(&ss, &fs);
+        close(&sd, &fd);
         assert_eq!(net.export(&c).expect("export"), p);
     }
 }

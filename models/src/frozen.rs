@@ -9,10 +9,12 @@
 //! Both run on the fast inference path ([`crate::fast`]), batched.
 
 use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
-use crate::fast::{DynamicsInputs, FastDynamics, FastScorer};
+use crate::fast::{FastDynamics, FastScorer, Scratch, padded};
+use crate::helper;
 use crate::plan::{Dynamics, Scorer};
 use crate::train::RowTableBuilder;
 use sap_envs::platformer::{OBS, STACK, crop, region_corners};
+use std::sync::Arc;
 
 /// Position shifts are fed to and read from the dynamics network in units of
 /// this many pixels (of the 84x84 frame), keeping its inputs near 1.
@@ -51,6 +53,11 @@ impl Imagined {
     }
 }
 
+/// Fewest new sub-regions (about 3 us each) and dynamics crops (about 25 us
+/// each) in one batch worth a second thread (spawning one costs tens of us).
+const SCORER_SPLIT: usize = 32;
+const TRUNK_SPLIT: usize = 4;
+
 /// Numbers in one observation.
 const FRAME: usize = STACK * OBS * OBS;
 
@@ -62,8 +69,18 @@ fn freeze(frame: &mut Vec<f32>, obs: &[f32]) {
     frame.resize(FRAME, 0.0);
 }
 
-/// A network run on `n` crops, writing its outputs.
-type BatchFn<'a> = dyn FnMut(&[f32], usize, &mut Vec<f32>) + 'a;
+/// A network run on `n` [`crate::fast::padded`] crops, writing its outputs;
+/// shared by the two threads that split a batch.
+#[derive(Clone)]
+struct Network(Arc<BatchFn>);
+
+type BatchFn = dyn Fn(&[f32], usize, &mut Scratch, &mut Vec<f32>) + Send + Sync;
+
+impl std::fmt::Debug for Network {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Network")
+    }
+}
 
 /// Distinct crops of one frame, keyed by their top-left pixel on a dense grid.
 /// Crops entirely outside the frame are all zeros, so corners are clamped to
@@ -77,15 +94,24 @@ struct CropTable {
     slot: Vec<u32>,
     values: Vec<f32>,
     width: usize,
+    /// The frame channels last with `side` zero pixels around it, so any
+    /// clamped corner's crop is a copy of `side` rows.
+    frame: Vec<f32>,
+    /// Fewest new crops in one batch worth a second thread.
+    split_min: usize,
+    net: Network,
     pending: Vec<(i32, i32)>,
-    crops: Vec<f32>,
-    out: Vec<f32>,
+    /// Per half of a batch: its crops, buffers and outputs.
+    crops: [Vec<f32>; 2],
+    scratch: [Scratch; 2],
+    outs: [Vec<f32>; 2],
 }
 
 impl CropTable {
-    fn new(side: usize, width: usize) -> Self {
+    fn new(side: usize, width: usize, split_min: usize, net: Network) -> Self {
         let lo = -(side as i32);
         let span = OBS + side + 1;
+        let framed = OBS + 2 * side;
         CropTable {
             side,
             lo,
@@ -93,30 +119,67 @@ impl CropTable {
             slot: vec![0; span * span],
             values: Vec::new(),
             width,
+            frame: vec![0.0; framed * framed * STACK],
+            split_min,
+            net,
             pending: Vec::new(),
-            crops: Vec::new(),
-            out: Vec::new(),
+            crops: Default::default(),
+            scratch: Default::default(),
+            outs: Default::default(),
         }
     }
 
-    fn clear(&mut self) {
+    /// Takes a new frozen frame (`[STACK, OBS, OBS]`) and forgets the old one's values.
+    fn set_frame(&mut self, obs: &[f32]) {
         self.slot.fill(0);
         self.values.clear();
+        let framed = OBS + 2 * self.side;
+        let plane = OBS * OBS;
+        for y in 0..OBS {
+            let row =
+                &mut self.frame[((y + self.side) * framed + self.side) * STACK..][..OBS * STACK];
+            for (x, px) in row.chunks_mut(STACK).enumerate() {
+                for (c, v) in px.iter_mut().enumerate() {
+                    *v = obs[c * plane + y * OBS + x];
+                }
+            }
+        }
     }
 
-    fn cell(&self, (x, y): (i32, i32)) -> usize {
+    fn clamp(&self, (x, y): (i32, i32)) -> (i32, i32) {
         let hi = OBS as i32;
-        let (x, y) = (x.clamp(self.lo, hi), y.clamp(self.lo, hi));
+        (x.clamp(self.lo, hi), y.clamp(self.lo, hi))
+    }
+
+    fn cell(&self, q: (i32, i32)) -> usize {
+        let (x, y) = self.clamp(q);
         (y - self.lo) as usize * self.span + (x - self.lo) as usize
     }
 
-    /// Computes, with `run` on a batch of crops, every corner not computed yet.
-    fn ensure(
-        &mut self,
-        obs: &[f32],
-        corners: impl Iterator<Item = (i32, i32)>,
-        run: &mut BatchFn,
-    ) {
+    /// The crop at (clamped) corner `q`, laid out as the fast networks'
+    /// padded input: zeros above and left, channels last.
+    fn crop_padded(&self, q: (i32, i32), dst: &mut [f32]) {
+        let (side, framed) = (self.side, OBS + 2 * self.side);
+        let p = padded(side);
+        let (x, y) = self.clamp(q);
+        let (fx, fy) = ((x - self.lo) as usize, (y - self.lo) as usize);
+        for (py, row) in dst.chunks_mut(p * STACK).enumerate() {
+            if py == 0 || py > side {
+                row.fill(0.0);
+                continue;
+            }
+            let (head, rest) = row.split_at_mut(STACK);
+            head.fill(0.0);
+            let (body, tail) = rest.split_at_mut(side * STACK);
+            let at = ((fy + py - 1) * framed + fx) * STACK;
+            body.copy_from_slice(&self.frame[at..at + side * STACK]);
+            tail.fill(0.0);
+        }
+    }
+
+    /// Computes every corner not computed yet, as one batch (split over two
+    /// threads when large enough).
+    fn ensure(&mut self, corners: impl Iterator<Item = (i32, i32)>) {
         self.pending.clear();
         let first = (self.values.len() / self.width) as u32;
         for q in corners {
@@ -126,16 +189,45 @@ impl CropTable {
                 self.pending.push(q);
             }
         }
-        if self.pending.is_empty() {
+        let n = self.pending.len();
+        if n == 0 {
             return;
         }
-        let len = STACK * self.side * self.side;
-        self.crops.resize(self.pending.len() * len, 0.0);
-        for (q, dst) in self.pending.iter().zip(self.crops.chunks_mut(len)) {
-            crop(obs, q.0, q.1, self.side, dst);
+        let half = if n >= 2 * self.split_min { n / 2 } else { n };
+        let len = padded(self.side).pow(2) * STACK;
+        let mut crops = std::mem::take(&mut self.crops);
+        for (part, qs) in crops
+            .iter_mut()
+            .zip([&self.pending[..half], &self.pending[half..]])
+        {
+            part.resize(qs.len() * len, 0.0);
+            for (&q, dst) in qs.iter().zip(part.chunks_mut(len)) {
+                self.crop_padded(q, dst);
+            }
         }
-        run(&self.crops, self.pending.len(), &mut self.out);
-        self.values.extend_from_slice(&self.out);
+        let [c0, c1] = crops;
+        let ([s0, s1], [o0, o1]) = (&mut self.scratch, &mut self.outs);
+        let c1 = if half < n {
+            let (net, (mut s, mut o)) =
+                (self.net.clone(), (std::mem::take(s1), std::mem::take(o1)));
+            let ((), (c1, s, o)) = helper::both(
+                || (self.net.0)(&c0, half, s0, o0),
+                move || {
+                    (net.0)(&c1, n - half, &mut s, &mut o);
+                    (c1, s, o)
+                },
+            );
+            (*s1, *o1) = (s, o);
+            c1
+        } else {
+            (self.net.0)(&c0, n, s0, o0);
+            c1
+        };
+        self.values.extend_from_slice(o0);
+        if half < n {
+            self.values.extend_from_slice(o1);
+        }
+        self.crops = [c0, c1];
     }
 
     /// Takes the values of every corner of the grid: `rows[cell]` indexes `values`.
@@ -219,7 +311,7 @@ impl std::ops::Deref for Corners {
 /// SAP's learned scores on a frozen observation.
 #[derive(Debug, Clone)]
 pub struct FrozenScorer {
-    net: FastScorer,
+    net: Arc<FastScorer>,
     positions: usize,
     side: usize,
     obs: Vec<f32>,
@@ -228,15 +320,19 @@ pub struct FrozenScorer {
 
 impl FrozenScorer {
     pub fn new(params: &ScoreCnnParams) -> Self {
-        let net = FastScorer::new(params);
+        let net = Arc::new(FastScorer::new(params));
         let width = net.outputs();
         let side = params.config.side;
+        let shared = net.clone();
+        let run = Network(Arc::new(move |c, n, s, out| {
+            shared.forward_padded(c, n, s, out)
+        }));
         FrozenScorer {
             net,
             positions: params.config.positions,
             side,
             obs: vec![0.0; FRAME],
-            table: CropTable::new(side, width),
+            table: CropTable::new(side, width, SCORER_SPLIT, run),
         }
     }
 
@@ -258,7 +354,7 @@ impl FrozenScorer {
     /// zeros beyond its end); forgets the old one's scores.
     pub fn set_frame(&mut self, obs: &[f32]) {
         freeze(&mut self.obs, obs);
-        self.table.clear();
+        self.table.set_frame(&self.obs);
     }
 
     fn ensure(&mut self, centres: impl Iterator<Item = (i32, i32)>) {
@@ -268,10 +364,7 @@ impl FrozenScorer {
                 (0..c.1).map(move |i| c.0[i])
             })
             .collect();
-        let net = &mut self.net;
-        let corners = corners.into_iter();
-        self.table
-            .ensure(&self.obs, corners, &mut |c, n, out| net.forward(c, n, out));
+        self.table.ensure(corners.into_iter());
     }
 
     /// The step score of `action` with the agent centred at pixel `(x, y)`:
@@ -316,7 +409,7 @@ impl FrozenScorer {
         }
         // Every distinct crop that touches the frame, at once; which crops
         // repeat is found while the first layer runs over the frame.
-        let (table, net, obs) = (&mut self.table, &mut self.net, &self.obs);
+        let (table, net, obs) = (&mut self.table, &self.net, &self.obs);
         let (lo, span) = (table.lo, table.span);
         let ((rows, cells), maps) = std::thread::scope(|s| {
             let distinct = s.spawn(|| table.distinct(obs));
@@ -376,26 +469,36 @@ impl Scorer<Imagined> for FrozenScorer {
 /// The learned dynamics on a frozen observation.
 #[derive(Debug, Clone)]
 pub struct FrozenDynamics {
-    net: FastDynamics,
-    actions: usize,
-    horizon: usize,
+    net: Arc<FastDynamics>,
     obs: Vec<f32>,
     trunks: CropTable,
-    inputs: [Vec<f32>; 4],
+    codes: Vec<u32>,
+    steps: Vec<u32>,
+    shifts: Vec<f32>,
+    scratch: Scratch,
     outs: [Vec<f32>; 2],
 }
 
 impl FrozenDynamics {
     pub fn new(params: &DynamicsCnnParams) -> Self {
-        let net = FastDynamics::new(params);
-        let width = net.trunk_len();
+        let net = Arc::new(FastDynamics::new(params));
+        let width = net.hidden_len();
+        let shared = net.clone();
+        // Per distinct crop: the trunk, pooled, and its part of the hidden layer.
+        let run = Network(Arc::new(move |c, n, s: &mut Scratch, out| {
+            let mut pooled = std::mem::take(&mut s[3]);
+            shared.trunk_padded(c, n, s, &mut pooled);
+            shared.trunk_hidden(&pooled, n, out);
+            s[3] = pooled;
+        }));
         FrozenDynamics {
             net,
-            actions: params.config.actions,
-            horizon: params.config.horizon,
             obs: vec![0.0; FRAME],
-            trunks: CropTable::new(DYN, width),
-            inputs: Default::default(),
+            trunks: CropTable::new(DYN, width, TRUNK_SPLIT, run),
+            codes: Vec::new(),
+            steps: Vec::new(),
+            shifts: Vec::new(),
+            scratch: Default::default(),
             outs: Default::default(),
         }
     }
@@ -403,7 +506,7 @@ impl FrozenDynamics {
     /// As [`FrozenScorer::set_frame`].
     pub fn set_frame(&mut self, obs: &[f32]) {
         freeze(&mut self.obs, obs);
-        self.trunks.clear();
+        self.trunks.set_frame(&self.obs);
     }
 
     pub fn corner((x, y): (i32, i32)) -> (i32, i32) {
@@ -467,39 +570,26 @@ fn advance(
 
 impl Dynamics<Imagined> for FrozenDynamics {
     fn predict(&mut self, states: &[Imagined], actions: &[usize]) -> Vec<(Imagined, f32)> {
-        let n = states.len();
-        let net = &mut self.net;
-        self.trunks.ensure(
-            &self.obs,
-            states.iter().map(|s| Self::corner(s.pixel())),
-            &mut |c, n, out| net.trunk(c, n, out),
-        );
-        let (na, ns, nh) = ((HISTORY + 1) * self.actions, 2 * HISTORY, self.horizon);
-        let [trunk, one_hot, shifts, step] = &mut self.inputs;
-        let t = self.trunks.width;
-        trunk.resize(n * t, 0.0);
-        one_hot.resize(n * na, 0.0);
-        shifts.resize(n * ns, 0.0);
-        step.resize(n * nh, 0.0);
-        for (i, (s, &a)) in states.iter().zip(actions).enumerate() {
-            trunk[i * t..(i + 1) * t].copy_from_slice(self.trunks.get(Self::corner(s.pixel())));
-            history_inputs(
-                s,
-                a,
-                self.actions,
-                self.horizon,
-                &mut one_hot[i * na..(i + 1) * na],
-                &mut shifts[i * ns..(i + 1) * ns],
-                &mut step[i * nh..(i + 1) * nh],
-            );
+        self.trunks
+            .ensure(states.iter().map(|s| Self::corner(s.pixel())));
+        let net = &self.net;
+        let ns = 2 * HISTORY;
+        let (codes, steps, shifts) = (&mut self.codes, &mut self.steps, &mut self.shifts);
+        codes.clear();
+        steps.clear();
+        shifts.clear();
+        let mut trunks = Vec::with_capacity(states.len());
+        for (s, &a) in states.iter().zip(actions) {
+            trunks.push(self.trunks.get(Self::corner(s.pixel())));
+            let history = s.actions.iter().map(|&h| usize::from(h));
+            codes.push(net.action_code(std::iter::once(a).chain(history)));
+            steps.push(s.step);
+            shifts.extend(s.shifts.iter().flat_map(|d| d.map(|v| v / SHIFT_SCALE)));
         }
-        let inputs = DynamicsInputs {
-            actions: one_hot,
-            shifts,
-            step,
-        };
+        debug_assert_eq!(shifts.len(), states.len() * ns);
         let [shift_out, done_out] = &mut self.outs;
-        self.net.heads(trunk, &inputs, n, shift_out, done_out);
+        let scratch = &mut self.scratch;
+        net.heads_split(&trunks, codes, steps, shifts, scratch, shift_out, done_out);
         advance(states, actions, shift_out, done_out)
     }
 }
@@ -712,6 +802,78 @@ mod tests {
         let s = &map[(40 * OBS + 40) * 5..][..5];
         let top = s.iter().cloned().fold(f32::MIN, f32::max);
         assert_eq!(s[usize::from(best[40 * OBS + 40])], top);
+    }
+
+    /// The shipped (trained) networks spread a decision's rollouts over a
+    /// few hundred positions, so its batches are split between two threads
+    /// and the dynamics' hidden layer is split by input: the whole decision
+    /// must still agree with the straightforward burn path, at a real frame.
+    #[test]
+    fn a_decision_with_the_shipped_networks_equals_burn() {
+        use crate::platformer::experiment::Models;
+        use sap_envs::Env;
+        use sap_envs::platformer::Platformer;
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/platformer");
+        let models = Models::load(&dir).expect("the shipped weights load");
+        let (sap, dynamics) = (models.sap.expect("sap"), models.dynamics.expect("dynamics"));
+        let level = sap_datasets::levels::shipped(sap_datasets::levels::TRAIN).expect("level");
+        let mut env = Platformer::new(level, Default::default()).expect("env");
+        let (mut obs, _) = env.reset(0);
+        for _ in 0..30 {
+            obs = env.step(1).expect("step").observation;
+        }
+        let state = env.state().cloned().expect("state");
+        let (x, y) = env.obs_position(&state.world);
+        let start = Imagined::new(x as f32, y as f32, [1; 3], [[0.0; 2]; 3]);
+        let (mut fs, mut fd) = (
+            FrozenScorer::new(&sap.params),
+            FrozenDynamics::new(&dynamics.params),
+        );
+        fs.set_frame(&obs.data);
+        fd.set_frame(&obs.data);
+        let mut bs = reference::BurnScorer::new(&sap.params, &obs.data);
+        let mut bd = reference::BurnDynamics::new(&dynamics.params, &obs.data);
+        let cfg = crate::plan::PlannerConfig {
+            horizon: 10,
+            samples: 128,
+            discount: 0.95,
+        };
+        let fast = crate::plan::plan(
+            &cfg,
+            5,
+            &mut fs,
+            &mut fd,
+            &start,
+            &mut sap_envs::seed::rng(2),
+        );
+        let slow = crate::plan::plan(
+            &cfg,
+            5,
+            &mut bs,
+            &mut bd,
+            &start,
+            &mut sap_envs::seed::rng(2),
+        );
+        assert_eq!(fast.action, slow.action);
+        let scale = slow.values.iter().fold(1.0f32, |m, v| m.max(v.abs()));
+        for (f, s) in fast.values.iter().zip(&slow.values) {
+            assert!((f - s).abs() <= 1e-4 * scale, "{f} vs {s}");
+        }
+        // The rollouts did spread out (else this test would not split anything).
+        let mut seen: Vec<(i32, i32)> = Vec::new();
+        let mut states = vec![start; 128];
+        for t in 0..9 {
+            let acts: Vec<usize> = fast.sequences.iter().map(|q| q[t]).collect();
+            states = fd
+                .predict(&states, &acts)
+                .into_iter()
+                .map(|p| p.0)
+                .collect();
+            seen.extend(states.iter().map(Imagined::pixel));
+        }
+        seen.sort_unstable();
+        seen.dedup();
+        assert!(seen.len() > 64, "only {} positions", seen.len());
     }
 
     #[test]

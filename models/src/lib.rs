@@ -8,6 +8,7 @@ pub mod fast;
 pub mod frozen;
 pub mod gemm;
 pub mod gridworld;
+pub mod helper;
 pub mod mlp;
 pub mod plan;
 pub mod platformer;
