@@ -12,6 +12,7 @@ use crate::cnn::{ConvParams, DynamicsCnnParams, ScoreCnnParams, conv_out};
 use crate::mlp::LayerParams;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// Inputs per batch through the layers: small enough that im2col buffers stay in cache.
 const CHUNK: usize = 64;
@@ -391,42 +392,37 @@ impl FastScorer {
 
     /// For each of `cells` (row-major corners of the grid `maps` was made
     /// for, each `< n * n`), the numbers [`FastScorer::forward`] gives on its
-    /// crop; on two threads when there are enough.
-    pub fn score_grid(&self, maps: &GridMaps, cells: &[u32], out: &mut Vec<f32>) {
-        let maps = FirstLayer {
-            maps: &maps.maps,
-            span: maps.span,
-            n: maps.n,
-            c1: self.c1.c_out,
-            so: conv_out(self.side),
-        };
+    /// crop; shared with the helper thread a chunk of cells at a time.
+    pub fn score_grid(self: &Arc<Self>, maps: GridMaps, cells: Vec<u32>) -> Vec<f32> {
         let total = cells.len();
-        let half = if total >= 2 * PARALLEL_MIN {
-            total / 2
-        } else {
-            total
-        };
-        let layers = (&self.c2, &self.fc, &self.out);
-        let (first, second) = std::thread::scope(|s| {
-            let second = (half < total).then(|| s.spawn(|| maps.rest(layers, &cells[half..])));
-            let first = maps.rest(layers, &cells[..half]);
-            (
-                first,
-                second.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
-            )
-        });
-        out.clear();
-        out.extend_from_slice(&first);
-        out.extend_from_slice(&second.unwrap_or_default());
+        let width = self.outputs();
+        let out = Arc::new(Mutex::new(vec![0.0; total * width]));
+        let (net, maps, cells, output) =
+            (self.clone(), Arc::new(maps), Arc::new(cells), out.clone());
+        crate::helper::for_each(
+            total.div_ceil(GRID_CHUNK),
+            Arc::new(move |i| {
+                let chunk = &cells[i * GRID_CHUNK..((i + 1) * GRID_CHUNK).min(total)];
+                let first = FirstLayer {
+                    maps: &maps.maps,
+                    span: maps.span,
+                    n: maps.n,
+                    c1: net.c1.c_out,
+                    so: conv_out(net.side),
+                };
+                let v = first.rest((&net.c2, &net.fc, &net.out), chunk);
+                let mut output = output.lock().unwrap_or_else(PoisonError::into_inner);
+                output[i * GRID_CHUNK * width..][..v.len()].copy_from_slice(&v);
+            }),
+        );
+        let mut out = out.lock().unwrap_or_else(PoisonError::into_inner);
+        std::mem::take(&mut *out)
     }
 }
 
 /// Crops per batch through the grid's remaining layers: larger than
 /// [`CHUNK`], as their inputs are small and the weights are packed once per batch.
 const GRID_CHUNK: usize = 256;
-
-/// Fewest crops per thread worth a second thread.
-const PARALLEL_MIN: usize = 1024;
 
 /// The first layer's shared maps over a frame grid, borrowed.
 struct FirstLayer<'a> {
@@ -790,11 +786,11 @@ mod tests {
         let side = 20;
         let frame = random(4 * side * side, 10);
         let (lo, n) = (-12, 33);
-        let mut fast = FastScorer::new(&p);
-        let mut grid = vec![];
+        let fast = Arc::new(FastScorer::new(&p));
         let cells: Vec<u32> = (0..(n * n) as u32).collect();
         let maps = fast.grid_maps(&frame, side, (lo, n));
-        fast.score_grid(&maps, &cells, &mut grid);
+        let grid = fast.score_grid(maps, cells);
+        let mut fast = FastScorer::new(&p);
         // Each crop cut by hand (zero outside the frame) and scored alone.
         let mut crops = vec![];
         for qy in 0..n as i32 {

@@ -14,7 +14,13 @@ use crate::helper;
 use crate::plan::{Dynamics, Scorer};
 use crate::train::RowTableBuilder;
 use sap_envs::platformer::{OBS, STACK, crop, region_corners};
-use std::sync::Arc;
+use std::cell::RefCell;
+use std::sync::{Arc, Mutex, PoisonError};
+
+thread_local! {
+    /// Each thread's buffers for its chunks of a shared batch.
+    static SCRATCH: RefCell<(Scratch, Vec<f32>)> = RefCell::default();
+}
 
 /// Position shifts are fed to and read from the dynamics network in units of
 /// this many pixels (of the 84x84 frame), keeping its inputs near 1.
@@ -53,10 +59,11 @@ impl Imagined {
     }
 }
 
-/// Fewest new sub-regions (about 3 us each) and dynamics crops (about 25 us
-/// each) in one batch worth a second thread (spawning one costs tens of us).
-const SCORER_SPLIT: usize = 32;
-const TRUNK_SPLIT: usize = 4;
+/// Sub-regions (about 3 us each) and dynamics crops (about 25 us each) per
+/// item of a batch shared with the helper thread: long enough to amortise
+/// claiming one, short enough that a late or stalled helper costs little.
+const SCORER_CHUNK: usize = 24;
+const TRUNK_CHUNK: usize = 3;
 
 /// Numbers in one observation.
 const FRAME: usize = STACK * OBS * OBS;
@@ -97,18 +104,17 @@ struct CropTable {
     /// The frame channels last with `side` zero pixels around it, so any
     /// clamped corner's crop is a copy of `side` rows.
     frame: Vec<f32>,
-    /// Fewest new crops in one batch worth a second thread.
-    split_min: usize,
+    /// Crops per item when a batch is shared with the helper thread.
+    chunk: usize,
     net: Network,
     pending: Vec<(i32, i32)>,
-    /// Per half of a batch: its crops, buffers and outputs.
-    crops: [Vec<f32>; 2],
-    scratch: [Scratch; 2],
-    outs: [Vec<f32>; 2],
+    crops: Vec<f32>,
+    scratch: Scratch,
+    out: Vec<f32>,
 }
 
 impl CropTable {
-    fn new(side: usize, width: usize, split_min: usize, net: Network) -> Self {
+    fn new(side: usize, width: usize, chunk: usize, net: Network) -> Self {
         let lo = -(side as i32);
         let span = OBS + side + 1;
         let framed = OBS + 2 * side;
@@ -120,12 +126,12 @@ impl CropTable {
             values: Vec::new(),
             width,
             frame: vec![0.0; framed * framed * STACK],
-            split_min,
+            chunk,
             net,
             pending: Vec::new(),
-            crops: Default::default(),
+            crops: Vec::new(),
             scratch: Default::default(),
-            outs: Default::default(),
+            out: Vec::new(),
         }
     }
 
@@ -193,41 +199,37 @@ impl CropTable {
         if n == 0 {
             return;
         }
-        let half = if n >= 2 * self.split_min { n / 2 } else { n };
         let len = padded(self.side).pow(2) * STACK;
         let mut crops = std::mem::take(&mut self.crops);
-        for (part, qs) in crops
-            .iter_mut()
-            .zip([&self.pending[..half], &self.pending[half..]])
-        {
-            part.resize(qs.len() * len, 0.0);
-            for (&q, dst) in qs.iter().zip(part.chunks_mut(len)) {
-                self.crop_padded(q, dst);
-            }
+        crops.resize(n * len, 0.0);
+        for (&q, dst) in self.pending.iter().zip(crops.chunks_mut(len)) {
+            self.crop_padded(q, dst);
         }
-        let [c0, c1] = crops;
-        let ([s0, s1], [o0, o1]) = (&mut self.scratch, &mut self.outs);
-        let c1 = if half < n {
-            let (net, (mut s, mut o)) =
-                (self.net.clone(), (std::mem::take(s1), std::mem::take(o1)));
-            let ((), (c1, s, o)) = helper::both(
-                || (self.net.0)(&c0, half, s0, o0),
-                move || {
-                    (net.0)(&c1, n - half, &mut s, &mut o);
-                    (c1, s, o)
-                },
-            );
-            (*s1, *o1) = (s, o);
-            c1
-        } else {
-            (self.net.0)(&c0, n, s0, o0);
-            c1
-        };
-        self.values.extend_from_slice(o0);
-        if half < n {
-            self.values.extend_from_slice(o1);
+        let (width, chunk) = (self.width, self.chunk);
+        if n <= chunk {
+            (self.net.0)(&crops, n, &mut self.scratch, &mut self.out);
+            self.values.extend_from_slice(&self.out);
+            self.crops = crops;
+            return;
         }
-        self.crops = [c0, c1];
+        // Shared with the helper thread, a chunk of crops at a time.
+        let crops = Arc::new(crops);
+        let out = Arc::new(Mutex::new(vec![0.0; n * width]));
+        let (net, input, output) = (self.net.clone(), crops.clone(), out.clone());
+        helper::for_each(
+            n.div_ceil(chunk),
+            Arc::new(move |i| {
+                let (from, to) = (i * chunk, ((i + 1) * chunk).min(n));
+                SCRATCH.with_borrow_mut(|(s, buf)| {
+                    (net.0)(&input[from * len..to * len], to - from, s, buf);
+                    let mut output = output.lock().unwrap_or_else(PoisonError::into_inner);
+                    output[from * width..to * width].copy_from_slice(buf);
+                });
+            }),
+        );
+        self.values
+            .extend_from_slice(&out.lock().unwrap_or_else(PoisonError::into_inner));
+        self.crops = Arc::try_unwrap(crops).unwrap_or_default();
     }
 
     /// Takes the values of every corner of the grid: `rows[cell]` indexes `values`.
@@ -332,7 +334,7 @@ impl FrozenScorer {
             positions: params.config.positions,
             side,
             obs: vec![0.0; FRAME],
-            table: CropTable::new(side, width, SCORER_SPLIT, run),
+            table: CropTable::new(side, width, SCORER_CHUNK, run),
         }
     }
 
@@ -421,8 +423,7 @@ impl FrozenScorer {
                 maps,
             )
         });
-        let mut grid = Vec::new();
-        net.score_grid(&maps, &cells, &mut grid);
+        let grid = net.score_grid(maps, cells);
         table.fill(&rows, grid);
         let mut out = Vec::with_capacity(OBS * OBS * actions);
         for y in 0..OBS as i32 {
@@ -494,7 +495,7 @@ impl FrozenDynamics {
         FrozenDynamics {
             net,
             obs: vec![0.0; FRAME],
-            trunks: CropTable::new(DYN, width, TRUNK_SPLIT, run),
+            trunks: CropTable::new(DYN, width, TRUNK_CHUNK, run),
             codes: Vec::new(),
             steps: Vec::new(),
             shifts: Vec::new(),

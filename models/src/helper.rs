@@ -4,9 +4,10 @@
 //! microseconds each, with serial work between them. Starting a thread per
 //! batch, or waking a pool's sleeping worker, costs 50 to 300 us on a
 //! virtual machine whose idle core must be woken by the host: as much as the
-//! half batch it would take over. So one helper thread stays awake (spinning)
-//! for a short while after each task, and a task it has not started yet is
-//! taken back and run by the caller: splitting is never slower than not.
+//! half batch it would take over. So one helper thread stays awake
+//! (yielding to any thread that shares its core) for a short while after each
+//! task, and the two threads claim a batch's items one by one, so a helper
+//! that comes late only takes fewer of them.
 
 use std::any::Any;
 use std::collections::VecDeque;
@@ -19,40 +20,22 @@ use std::time::{Duration, Instant};
 /// longer than the serial gaps inside a decision and between decisions.
 const STAY_AWAKE: Duration = Duration::from_millis(2);
 
-type Outcome<T> = Result<T, Box<dyn Any + Send>>;
-
-/// A task either thread may run, whichever takes it first.
-struct Slot<T> {
-    job: Mutex<Option<Box<dyn FnOnce() -> T + Send>>>,
-    out: Mutex<Option<Outcome<T>>>,
-}
-
-trait Task: Send + Sync {
-    fn run(&self);
-}
+/// A helper's share of a [`for_each`]: it claims items until none is left
+/// (and catches their panics), so running it late or never is harmless.
+type Task = Box<dyn FnOnce() + Send>;
 
 fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
-impl<T: Send> Task for Slot<T> {
-    fn run(&self) {
-        let job = lock(&self.job).take();
-        if let Some(job) = job {
-            let out = catch_unwind(AssertUnwindSafe(job));
-            *lock(&self.out) = Some(out);
-        }
-    }
-}
-
 struct Queue {
-    tasks: Mutex<VecDeque<Arc<dyn Task>>>,
+    tasks: Mutex<VecDeque<Task>>,
     waiting: AtomicUsize,
     wake: Condvar,
 }
 
 impl Queue {
-    fn pop(&self) -> Option<Arc<dyn Task>> {
+    fn pop(&self) -> Option<Task> {
         let task = lock(&self.tasks).pop_front();
         if task.is_some() {
             self.waiting.fetch_sub(1, Ordering::AcqRel);
@@ -64,11 +47,12 @@ impl Queue {
     fn serve(&self) {
         loop {
             let since = Instant::now();
+            // Yielding, not spinning: a thread that shares this core runs first.
             while self.waiting.load(Ordering::Acquire) == 0 && since.elapsed() < STAY_AWAKE {
-                std::hint::spin_loop();
+                std::thread::yield_now();
             }
             if let Some(task) = self.pop() {
-                task.run();
+                task();
                 continue;
             }
             let mut tasks = lock(&self.tasks);
@@ -99,33 +83,53 @@ fn queue() -> Option<&'static Queue> {
     })
 }
 
-/// Runs `second` on the helper while the caller runs `first`, and returns
-/// both results. If the helper has not started `second` by the time `first`
-/// is done, the caller runs it itself. A panic in either is raised here.
-pub fn both<A, B: Send + 'static>(
-    first: impl FnOnce() -> A,
-    second: impl FnOnce() -> B + Send + 'static,
-) -> (A, B) {
-    let Some(queue) = queue() else {
-        return (first(), second());
-    };
-    let slot = Arc::new(Slot {
-        job: Mutex::new(Some(Box::new(second) as Box<dyn FnOnce() -> B + Send>)),
-        out: Mutex::new(None),
-    });
-    queue.waiting.fetch_add(1, Ordering::AcqRel);
-    lock(&queue.tasks).push_back(slot.clone());
-    queue.wake.notify_one();
-    let a = first();
-    let job = lock(&slot.job).take();
-    if let Some(job) = job {
-        return (a, job());
-    }
-    loop {
-        if let Some(out) = lock(&slot.out).take() {
-            return (a, out.unwrap_or_else(|e| resume_unwind(e)));
+/// How far a [`for_each`] has got, shared by the two threads.
+struct Progress {
+    next: AtomicUsize,
+    done: AtomicUsize,
+    panic: Mutex<Option<Box<dyn Any + Send>>>,
+}
+
+impl Progress {
+    /// Claims and runs items until none is left.
+    fn work(&self, count: usize, work: &(dyn Fn(usize) + Send + Sync)) {
+        loop {
+            let i = self.next.fetch_add(1, Ordering::AcqRel);
+            if i >= count {
+                return;
+            }
+            if let Err(e) = catch_unwind(AssertUnwindSafe(|| work(i))) {
+                lock(&self.panic).get_or_insert(e);
+            }
+            self.done.fetch_add(1, Ordering::AcqRel);
         }
-        std::hint::spin_loop();
+    }
+}
+
+/// Runs `work(i)` for every `i < count`, on the caller and the helper at
+/// once, each claiming the next item as it finishes one; returns when all
+/// are done. A helper that wakes late (or is descheduled) costs at most the
+/// item it holds. A panic in any item is raised here, after the others.
+pub fn for_each(count: usize, work: Arc<dyn Fn(usize) + Send + Sync>) {
+    let progress = Arc::new(Progress {
+        next: AtomicUsize::new(0),
+        done: AtomicUsize::new(0),
+        panic: Mutex::new(None),
+    });
+    if count > 1
+        && let Some(queue) = queue()
+    {
+        let (p, w) = (progress.clone(), work.clone());
+        queue.waiting.fetch_add(1, Ordering::AcqRel);
+        lock(&queue.tasks).push_back(Box::new(move || p.work(count, &*w)));
+        queue.wake.notify_one();
+    }
+    progress.work(count, &*work);
+    while progress.done.load(Ordering::Acquire) < count {
+        std::thread::yield_now();
+    }
+    if let Some(e) = lock(&progress.panic).take() {
+        resume_unwind(e);
     }
 }
 
@@ -134,28 +138,40 @@ mod tests {
     use super::*;
 
     #[test]
-    fn both_halves_run_once_and_come_back_in_order() {
-        for i in 0..200u64 {
-            let (a, b) = both(|| i * 2, move || i * 3);
-            assert_eq!((a, b), (i * 2, i * 3));
+    fn every_item_runs_exactly_once() {
+        for count in [0, 1, 2, 7, 300] {
+            let hits: Arc<Vec<AtomicUsize>> =
+                Arc::new((0..count).map(|_| AtomicUsize::new(0)).collect());
+            let h = hits.clone();
+            for_each(
+                count,
+                Arc::new(move |i| {
+                    h[i].fetch_add(1, Ordering::Relaxed);
+                }),
+            );
+            assert!(
+                hits.iter().all(|h| h.load(Ordering::Relaxed) == 1),
+                "count {count}"
+            );
         }
-        // Work moved to the helper comes back with the result.
-        let data: Vec<u64> = (0..1000).collect();
-        let (a, (b, back)) = both(
-            || 7,
-            move || {
-                let s: u64 = data.iter().sum();
-                (s, data)
-            },
-        );
-        assert_eq!((a, b, back.len()), (7, 499_500, 1000));
     }
 
     #[test]
-    fn a_panic_on_either_side_reaches_the_caller() {
-        let r = catch_unwind(|| both(|| 1, || -> u8 { panic!("second half failed") }));
-        assert!(r.is_err());
-        // The helper survives and keeps working.
-        assert_eq!(both(|| 1, || 2), (1, 2));
+    fn a_panic_in_any_item_reaches_the_caller_and_the_helper_survives() {
+        for bad in [0, 5, 63] {
+            let r = catch_unwind(|| {
+                for_each(64, Arc::new(move |i| assert_ne!(i, bad, "item {i} failed")));
+            });
+            assert!(r.is_err());
+        }
+        let sum = Arc::new(AtomicUsize::new(0));
+        let s = sum.clone();
+        for_each(
+            100,
+            Arc::new(move |i| {
+                s.fetch_add(i, Ordering::Relaxed);
+            }),
+        );
+        assert_eq!(sum.load(Ordering::Relaxed), 4950);
     }
 }

@@ -124,22 +124,22 @@ fn mario_planning(
     let mut rng = seed::rng(0);
     let mut scorer = FrozenScorer::new(&scorer_params);
     let mut dynamics = FrozenDynamics::new(&dynamics_params);
-    let decisions = 10;
-    let secs = median_seconds(repeats, || {
-        for _ in 0..decisions {
-            scorer.set_frame(&obs.data);
-            dynamics.set_frame(&obs.data);
-            std::hint::black_box(plan(
-                &planner,
-                5,
-                &mut scorer,
-                &mut dynamics,
-                &start,
-                &mut rng,
-            ));
-        }
+    // Each decision timed on its own and the median taken over many: one
+    // decision is a few milliseconds, shorter than this machine's bursts of noise.
+    let decisions = 20 * repeats.max(1);
+    let secs = median_seconds(decisions, || {
+        scorer.set_frame(&obs.data);
+        dynamics.set_frame(&obs.data);
+        std::hint::black_box(plan(
+            &planner,
+            5,
+            &mut scorer,
+            &mut dynamics,
+            &start,
+            &mut rng,
+        ));
     });
-    let fast_ms = secs * 1e3 / decisions as f64;
+    let fast_ms = secs * 1e3;
     figures.insert("mpc_decision_ms".into(), json!(fast_ms));
     let mut burn_scorer = reference::BurnScorer::new(&scorer_params, &obs.data);
     let mut burn_dynamics = reference::BurnDynamics::new(&dynamics_params, &obs.data);
