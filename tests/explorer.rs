@@ -516,19 +516,35 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
     let view = PlatformerView::new(models(), Some(store)).expect("view");
     let limits = Limits {
         workers: 1,
+        queue_ms: 300,
         ..Limits::default()
     };
     let explorer = Arc::new(Explorer::new(vec![Arc::new(view)], limits));
     let app1 = router(explorer.clone());
-    // The one worker is held until we let go: a heavy request meanwhile is refused at once.
-    let (release, held) = std::sync::mpsc::channel::<()>();
-    let busy = tokio::spawn({
-        let explorer = explorer.clone();
-        async move { explorer.heavy(move |_| Ok(held.recv().is_ok())).await }
-    });
+    // The one worker is held until we let go.
+    let hold = |explorer: Arc<Explorer>| {
+        let (release, held) = std::sync::mpsc::channel::<()>();
+        let job =
+            tokio::spawn(async move { explorer.heavy(move |_| Ok(held.recv().is_ok())).await });
+        (release, job)
+    };
+    let (release, busy) = hold(explorer.clone());
     while explorer.free_workers() > 0 {
         tokio::task::yield_now().await;
     }
+    // Meanwhile a rollout is refused at once, and a score map after its queue wait.
+    let rollout = json!({"level": "train", "method": "mbhp-perfect", "max_steps": 5});
+    let t = std::time::Instant::now();
+    let (s, v) = call(&app1, "POST", "/api/rollouts", Some(rollout.clone())).await;
+    assert_eq!(
+        (s, error_code(&v)),
+        (StatusCode::SERVICE_UNAVAILABLE, "busy")
+    );
+    assert!(
+        t.elapsed() < std::time::Duration::from_millis(250),
+        "{:?}",
+        t.elapsed()
+    );
     let (s, v) = call(
         &app1,
         "POST",
@@ -540,17 +556,38 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
         (s, error_code(&v)),
         (StatusCode::SERVICE_UNAVAILABLE, "busy")
     );
+    assert!(
+        t.elapsed() >= std::time::Duration::from_millis(300),
+        "{:?}",
+        t.elapsed()
+    );
     let (s, _) = call(&app1, "GET", "/healthz", None).await;
     assert_eq!(s, StatusCode::OK, "cheap requests still answer");
     release.send(()).expect("the worker waits");
     assert!(matches!(busy.await, Ok(Ok(true))));
-    let (s, _) = call(
-        &app1,
-        "POST",
-        "/api/scores/heatmap",
-        Some(json!({"level": "train"})),
-    )
-    .await;
+    // A score map queued behind a worker that frees up within the wait is served.
+    let (release, busy) = hold(explorer.clone());
+    while explorer.free_workers() > 0 {
+        tokio::task::yield_now().await;
+    }
+    let queued = tokio::spawn({
+        let app = app1.clone();
+        async move {
+            call(
+                &app,
+                "POST",
+                "/api/scores/heatmap",
+                Some(json!({"level": "train"})),
+            )
+            .await
+        }
+    });
+    tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    release.send(()).expect("the worker waits");
+    assert!(matches!(busy.await, Ok(Ok(true))));
+    let (s, _) = queued.await.expect("the queued request finishes");
+    assert_eq!(s, StatusCode::OK, "served once the worker was free");
+    let (s, _) = call(&app1, "POST", "/api/rollouts", Some(rollout)).await;
     assert_eq!(s, StatusCode::OK, "the worker is free again");
     // A zero deadline: the rollout is stopped and reported, not left running.
     let app2 = app(

@@ -2,6 +2,7 @@
 //! its modules named after what they guard.
 
 mod bad_input;
+mod browser;
 mod common;
 mod explorer;
 mod gridworld;

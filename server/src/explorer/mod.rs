@@ -71,6 +71,7 @@ impl Explorer {
 
     /// Runs `work` on a blocking worker if one is free (else 503 at once),
     /// within the request deadline (after which `work`'s stop flag is set).
+    /// For rollouts: seconds of work each, so a queue would only grow.
     pub async fn heavy<T: Send + 'static>(
         &self,
         work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
@@ -80,6 +81,29 @@ impl Explorer {
             .clone()
             .try_acquire_owned()
             .map_err(|_| ApiError::busy())?;
+        self.run(permit, work).await
+    }
+
+    /// As [`Explorer::heavy`], but waits up to `limits.queue_ms` for a free
+    /// worker: score maps take milliseconds, so a burst of them queues briefly
+    /// instead of being refused.
+    pub async fn queued<T: Send + 'static>(
+        &self,
+        work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
+    ) -> Result<T, ApiError> {
+        let wait = Duration::from_millis(self.limits.queue_ms);
+        let permit = tokio::time::timeout(wait, self.permits.clone().acquire_owned())
+            .await
+            .map_err(|_| ApiError::busy())?
+            .map_err(|_| ApiError::busy())?;
+        self.run(permit, work).await
+    }
+
+    async fn run<T: Send + 'static>(
+        &self,
+        permit: tokio::sync::OwnedSemaphorePermit,
+        work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
+    ) -> Result<T, ApiError> {
         let stop = Arc::new(AtomicBool::new(false));
         let flag = stop.clone();
         let task = tokio::task::spawn_blocking(move || {
@@ -221,7 +245,7 @@ async fn upload(
 ) -> Result<impl IntoResponse, ApiError> {
     let world = state.world(&req.world)?;
     let s = state
-        .heavy(move |_| world.upload(&req.name, &req.text))
+        .queued(move |_| world.upload(&req.name, &req.text))
         .await?;
     Ok((StatusCode::CREATED, Json(s)))
 }
@@ -246,7 +270,7 @@ async fn level_png(
     ApiQuery(q): ApiQuery<WorldQuery>,
 ) -> Result<Response, ApiError> {
     let world = state.world(&q.world)?;
-    let png = state.heavy(move |_| world.level_png(&id)).await?;
+    let png = state.queued(move |_| world.level_png(&id)).await?;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
@@ -259,7 +283,7 @@ async fn heatmap(
     ApiJson(req): ApiJson<FrameRequest>,
 ) -> Result<Json<ScoreMap>, ApiError> {
     let world = state.world(&req.world)?;
-    Ok(Json(state.heavy(move |_| world.score_map(&req)).await?))
+    Ok(Json(state.queued(move |_| world.score_map(&req)).await?))
 }
 
 /// The paper's greedy-action map (Fig. 3c): the best one-step action at every pixel.
@@ -271,7 +295,7 @@ async fn greedy(
     ApiJson(req): ApiJson<FrameRequest>,
 ) -> Result<Json<ScoreMap>, ApiError> {
     let world = state.world(&req.world)?;
-    let mut map = state.heavy(move |_| world.score_map(&req)).await?;
+    let mut map = state.queued(move |_| world.score_map(&req)).await?;
     map.scores = vec![];
     Ok(Json(map))
 }
@@ -285,7 +309,7 @@ async fn regions(
     ApiJson(req): ApiJson<RegionsRequest>,
 ) -> Result<Json<RegionScores>, ApiError> {
     let world = state.world(&req.frame.world)?;
-    Ok(Json(state.heavy(move |_| world.regions(&req)).await?))
+    Ok(Json(state.queued(move |_| world.regions(&req)).await?))
 }
 
 /// The agent in the 8 positions around an object, scored per action (the appendix figure).
@@ -299,7 +323,7 @@ async fn object_grid(
     let world = state.world(&q.world)?;
     Ok(Json(
         state
-            .heavy(move |_| world.object_grid(&q.object, &q.model))
+            .queued(move |_| world.object_grid(&q.object, &q.model))
             .await?,
     ))
 }

@@ -15,6 +15,9 @@ pub struct Limits {
     pub timeout_secs: u64,
     /// CPU-heavy requests running at once (one per core by default); more are refused with 503.
     pub workers: usize,
+    /// How long a score, picture or upload request waits for a free worker
+    /// before it is refused (rollouts never wait), milliseconds.
+    pub queue_ms: u64,
     pub max_episode_steps: u32,
     pub max_horizon: usize,
     pub max_samples: usize,
@@ -27,6 +30,7 @@ impl Default for Limits {
             max_body_bytes: 256 * 1024,
             timeout_secs: 120,
             workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            queue_ms: 5_000,
             max_episode_steps: 2000,
             max_horizon: 16,
             max_samples: 512,

@@ -1,0 +1,109 @@
+//! The explorer page in real headless Chromium: `web/tests/browser.mjs`
+//! (Playwright) against `sap serve` on the shipped networks.
+//!
+//! It needs Debian's `chromium` and `npm install --prefix web/tests`; `.ci/run`
+//! installs both and sets `SAP_BROWSER_TESTS=1`, which makes their absence a
+//! failure. Without that variable, a machine lacking them prints that the test
+//! did not run. `SAP_SCREENSHOTS=web/screenshots` keeps the screenshots (the
+//! README's pictures); by default they go to a scratch folder.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+struct Server(Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// What is missing for the browser test, if anything.
+fn missing(web: &Path, chromium: &Path) -> Option<String> {
+    if !chromium.exists() {
+        return Some(format!("{} (apt-get install chromium)", chromium.display()));
+    }
+    let node = Command::new("node").arg("--version").output();
+    if !node.is_ok_and(|o| o.status.success()) {
+        return Some("node".into());
+    }
+    let pw = web.join("tests/node_modules/playwright-core");
+    (!pw.exists()).then(|| format!("{} (npm install --prefix web/tests)", pw.display()))
+}
+
+#[test]
+fn the_page_works_in_headless_chromium() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let web = root.join("web");
+    let chromium = std::env::var_os("CHROMIUM").map_or("/usr/bin/chromium".into(), PathBuf::from);
+    if let Some(what) = missing(&web, &chromium) {
+        assert!(
+            std::env::var_os("SAP_BROWSER_TESTS").is_none(),
+            "SAP_BROWSER_TESTS is set but {what} is missing"
+        );
+        eprintln!("NOT RUN: the browser test needs {what}; .ci/run installs it");
+        return;
+    }
+    let scratch = tempfile::tempdir().expect("scratch folder");
+    let shots = std::env::var_os("SAP_SCREENSHOTS")
+        .map_or_else(|| scratch.path().join("shots"), |d| root.join(d));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sap"))
+        .args(["serve", "--addr", "127.0.0.1:0", "--data"])
+        .arg(scratch.path().join("data"))
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("sap serve starts");
+    let stdout = child.stdout.take().expect("its stdout");
+    let server = Server(child);
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("sap serve prints its URL");
+    let url = line
+        .trim()
+        .strip_prefix("SAP Explorer at ")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    // A real level from ../shared/levels that the shipped networks never saw.
+    let level = root.join("../shared/levels/vglc/Processed/mario-1-2.txt");
+    assert!(level.exists(), "{} is present", level.display());
+    let out = Command::new("node")
+        .arg(web.join("tests/browser.mjs"))
+        .arg(&url)
+        .arg(&level)
+        .arg(&shots)
+        .env("CHROMIUM", &chromium)
+        .output()
+        .expect("node runs");
+    drop(server);
+    let (so, se) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    println!("{so}");
+    assert!(out.status.success(), "browser test failed:\n{so}\n{se}");
+    for check in [
+        "tooltip value",
+        "animates",
+        "bad upload",
+        "appears in the level list",
+    ] {
+        assert!(so.contains(check), "no `{check}` check in:\n{so}");
+    }
+    for shot in [
+        "greedy-map",
+        "heatmap-right",
+        "placed-agent",
+        "rollout",
+        "object-grid",
+        "upload-error",
+        "uploaded-level",
+    ] {
+        let png = shots.join(format!("{shot}.png"));
+        let len = std::fs::metadata(&png).map_or(0, |m| m.len());
+        assert!(len > 10_000, "{} is {len} bytes", png.display());
+    }
+}

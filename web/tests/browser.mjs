@@ -1,0 +1,130 @@
+// The explorer page in real headless Chromium (Debian's), driven by Playwright.
+// Usage: node browser.mjs URL LEVEL_FILE SCREENSHOT_DIR
+// Checks what a person does: the page loads without console errors, the hover
+// tooltip shows the value the API returns, a rollout animates, a bad upload
+// shows its error in place, a good upload joins the level list and plans.
+// Exits non-zero with a message on the first failure.
+import { chromium } from 'playwright-core';
+import { readFileSync, mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+
+const [url, levelFile, shots] = process.argv.slice(2);
+if (!url || !levelFile || !shots) {
+  console.error('usage: node browser.mjs URL LEVEL_FILE SCREENSHOT_DIR');
+  process.exit(2);
+}
+mkdirSync(shots, { recursive: true });
+
+const check = (ok, what) => {
+  if (!ok) throw new Error(`failed: ${what}`);
+  console.log(`ok: ${what}`);
+};
+
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
+    '--disable-component-update', '--disable-sync'],
+});
+const errors = [];
+// The bad upload below is refused with 422 on purpose.
+const expected = (r) => r.status() === 422 && r.url().endsWith('/api/levels');
+try {
+  const page = await browser.newPage({ viewport: { width: 1360, height: 1000 } });
+  // Failed loads are checked by their responses below, with their URLs.
+  const loadError = (m) => m.text().startsWith('Failed to load resource');
+  page.on('console', (m) => { if (m.type() === 'error' && !loadError(m)) errors.push(m.text()); });
+  page.on('pageerror', (e) => errors.push(String(e)));
+  // Name what failed to load (the console only says that something did).
+  page.on('response', (r) => { if (r.status() >= 400 && !expected(r)) errors.push(`${r.status()} ${r.url()}`); });
+  page.setDefaultTimeout(60_000);
+  const shot = async (name) => {
+    await page.evaluate(() => window.scrollTo(0, 0));
+    await page.screenshot({ path: join(shots, `${name}.png`) });
+  };
+
+  // 1. The page loads and draws the greedy-action map of the first level.
+  await page.goto(url);
+  await page.waitForFunction(() => typeof ui !== 'undefined' && ui.map && ui.map.greedy.length > 0);
+  check(errors.length === 0, `page loads without console errors (${errors.join('; ')})`);
+  await shot('greedy-map');
+
+  // 2. Hovering a pixel shows the value the API returns for it.
+  const view = await page.locator('#view').boundingBox();
+  const [ox, oy] = [40, 50];
+  await page.mouse.move(view.x + (ox + 0.5) / 84 * view.width, view.y + (oy + 0.5) / 84 * view.height);
+  const tip = page.locator('#tooltip');
+  await tip.waitFor({ state: 'visible' });
+  const shown = await tip.evaluate((t) => ({ ...t.dataset }));
+  const state = await page.evaluate(() => ({
+    level: document.getElementById('level').value,
+    camera: +document.getElementById('camera').value,
+    model: document.getElementById('model').value,
+  }));
+  const res = await fetch(new URL('/api/scores/heatmap', url), {
+    method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ world: 'platformer', ...state }),
+  });
+  const map = await res.json();
+  const i = oy * map.width + ox;
+  const n = map.action_names.length;
+  const want = map.scores[i * n + map.greedy[i]].toFixed(4);
+  check(+shown.x === ox && +shown.y === oy, `tooltip at the hovered pixel (${shown.x}, ${shown.y})`);
+  check(shown.value === want, `tooltip value ${shown.value} equals the API's ${want}`);
+
+  // 3. One action's heatmap; then place the agent and see its sub-region scores.
+  await page.selectOption('#layer', '1');
+  await page.waitForFunction(() => document.getElementById('bar-label').textContent.includes('right'));
+  await shot('heatmap-right');
+  await page.mouse.click(view.x + 0.45 * view.width, view.y + 0.6 * view.height);
+  await page.locator('#regions table').waitFor();
+  const rows = await page.locator('#regions table tr').count();
+  check(rows === 1 + n, `placed agent shows sub-region scores for every action (${rows - 1} rows)`);
+  await shot('placed-agent');
+
+  // 4. A rollout runs and animates: the time slider moves by itself.
+  await page.fill('#steps', '60');
+  await page.click('#run');
+  await page.locator('#scrub').waitFor({ state: 'visible' });
+  const t0 = +(await page.inputValue('#time'));
+  await page.waitForTimeout(800);
+  const t1 = +(await page.inputValue('#time'));
+  check(t1 > t0, `the rollout animates (time ${t0} -> ${t1})`);
+  check((await page.textContent('#rollout-info')).includes('distance'), 'the rollout reports its distance');
+  await shot('rollout');
+  await page.click('#play');
+
+  // 5. The object grid.
+  await page.click('text=Object grid');
+  await page.click('#grid-run');
+  await page.locator('#grid table').first().waitFor();
+  await shot('object-grid');
+
+  // 6. A bad upload shows its problems in place, with line and column.
+  await page.click('text=Upload a layout');
+  await page.fill('#up-text', '----\n--&-\n####');
+  await page.click('#up-send');
+  await page.locator('#up-errors li').first().waitFor();
+  const bad = await page.textContent('#up-errors');
+  check(/line \d+, column \d+/.test(bad), `a bad upload shows its error in place (${bad.trim().slice(0, 80)})`);
+  await shot('upload-error');
+
+  // 7. A good upload (a real level the agent never saw) joins the list and plans zero-shot.
+  const before = await page.locator('#level option').count();
+  await page.fill('#up-name', 'browser test level');
+  await page.fill('#up-text', readFileSync(levelFile, 'utf8'));
+  await page.click('#up-send');
+  await page.locator('#up-errors li.ok').waitFor();
+  const after = await page.locator('#level option').count();
+  check(after === before + 1, `the upload appears in the level list (${before} -> ${after})`);
+  const selected = await page.$eval('#level', (s) => s.options[s.selectedIndex].textContent);
+  check(selected.includes('browser test level'), `the upload is selected (${selected})`);
+  await page.waitForFunction(() => ui.map && ui.map.level.startsWith('u-'));
+  await page.fill('#steps', '40');
+  await page.click('#run');
+  await page.waitForFunction(() => ui.rollout && ui.rollout.level === 'browser test level');
+  await shot('uploaded-level');
+
+  check(errors.length === 0, `no console errors at the end (${errors.join('; ')})`);
+} finally {
+  await browser.close();
+}
