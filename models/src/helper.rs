@@ -43,7 +43,7 @@ impl Queue {
         task
     }
 
-    /// The helper's loop: run tasks; spin for [`STAY_AWAKE`] after each, then sleep.
+    /// The helper's loop: run tasks; after each, look for more for [`STAY_AWAKE`], then sleep.
     fn serve(&self) {
         loop {
             let since = Instant::now();

@@ -85,8 +85,10 @@ try {
   await page.fill('#steps', '60');
   await page.click('#run');
   await page.locator('#scrub').waitFor({ state: 'visible' });
+  // No timing assumption (CI runs other tests beside this one): the slider
+  // must move on its own, within the default timeout.
   const t0 = +(await page.inputValue('#time'));
-  await page.waitForTimeout(800);
+  await page.waitForFunction((t) => +document.getElementById('time').value > t + 2, t0);
   const t1 = +(await page.inputValue('#time'));
   check(t1 > t0, `the rollout animates (time ${t0} -> ${t1})`);
   check((await page.textContent('#rollout-info')).includes('distance'), 'the rollout reports its distance');
