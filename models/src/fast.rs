@@ -103,11 +103,11 @@ impl Conv {
         // Copies of a size known when compiling are inlined; these are the
         // networks' channel counts.
         match c {
-            4 => patches::<12>(input, n, side, cols),
-            8 => patches::<24>(input, n, side, cols),
-            16 => patches::<48>(input, n, side, cols),
-            32 => patches::<96>(input, n, side, cols),
-            _ => patches_any(input, n, side, c, cols),
+            4 => patches::<12>(input, n, side, c, cols),
+            8 => patches::<24>(input, n, side, c, cols),
+            16 => patches::<48>(input, n, side, c, cols),
+            32 => patches::<96>(input, n, side, c, cols),
+            _ => patches::<0>(input, n, side, c, cols),
         }
         let rows = n * so * so;
         matmul_bias_relu(
@@ -123,28 +123,13 @@ impl Conv {
     }
 }
 
-/// The patches of `n` padded images for a 3x3 stride-2 convolution: per
-/// output position, three runs of `RUN = 3 * c_in` numbers (a row of taps each).
-fn patches<const RUN: usize>(input: &[f32], n: usize, side: usize, cols: &mut [f32]) {
-    let (so, p, c) = (conv_out(side), padded(side), RUN / 3);
-    let mut dst = cols.chunks_exact_mut(RUN);
-    for img in input.chunks(p * p * c).take(n) {
-        for i in 0..so {
-            for j in 0..so {
-                for ky in 0..3 {
-                    let at = ((2 * i + ky) * p + 2 * j) * c;
-                    if let (Some(d), Some(s)) = (dst.next(), img[at..].first_chunk::<RUN>()) {
-                        d.copy_from_slice(s);
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// [`patches`] for any channel count.
-fn patches_any(input: &[f32], n: usize, side: usize, c: usize, cols: &mut [f32]) {
-    let (so, p, run) = (conv_out(side), padded(side), 3 * c);
+/// The patches of `n` padded images of `c` channels for a 3x3 stride-2
+/// convolution: per output position, three runs of `3 * c` numbers (a row of
+/// taps each). `RUN` is `3 * c` when known at compile time (the copies are
+/// then inlined), else 0.
+fn patches<const RUN: usize>(input: &[f32], n: usize, side: usize, c: usize, cols: &mut [f32]) {
+    let (so, p) = (conv_out(side), padded(side));
+    let run = if RUN > 0 { RUN } else { 3 * c };
     let mut dst = cols.chunks_exact_mut(run);
     for img in input.chunks(p * p * c).take(n) {
         for i in 0..so {
