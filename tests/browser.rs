@@ -90,6 +90,9 @@ fn the_page_works_in_headless_chromium() {
         "animates",
         "bad upload",
         "appears in the level list",
+        "gridworld tooltip value",
+        "gridworld rollout reports returns",
+        "uploaded gridworld layout is selected",
     ] {
         assert!(so.contains(check), "no `{check}` check in:\n{so}");
     }
@@ -101,6 +104,8 @@ fn the_page_works_in_headless_chromium() {
         "object-grid",
         "upload-error",
         "uploaded-level",
+        "gridworld-greedy",
+        "gridworld-rollout",
     ] {
         let png = shots.join(format!("{shot}.png"));
         let len = std::fs::metadata(&png).map_or(0, |m| m.len());

@@ -6,6 +6,8 @@ use axum::http::{Request, StatusCode, header};
 use http_body_util::BodyExt as _;
 use sap_models::cnn::{ScoreCnnConfig, ScoreCnnParams};
 use sap_models::platformer::experiment::{FORMAT, FORMAT_VERSION, Models, NetCheckpoint};
+use sap_server::cli::{load_models, shipped_dir};
+use sap_server::explorer::gridworld::GridworldView;
 use sap_server::explorer::platformer::PlatformerView;
 use sap_server::explorer::store::Store;
 use sap_server::explorer::world::Limits;
@@ -34,10 +36,18 @@ fn models() -> Models {
     }
 }
 
+/// Both worlds, as `sap serve` has them: the platformer with [`models`],
+/// the gridworld with its shipped scorers.
 fn app(data: &Path, limits: Limits) -> axum::Router {
-    let store = Store::open(data, "platformer").expect("store");
-    let view = PlatformerView::new(models(), Some(store)).expect("view");
-    router(Arc::new(Explorer::new(vec![Arc::new(view)], limits)))
+    let store = |w: &str| Some(Store::open(data, w).expect("store"));
+    let view = PlatformerView::new(models(), store("platformer")).expect("view");
+    let exp = sap_models::gridworld::GridworldExperiment::default();
+    let scorers = load_models(&shipped_dir(), &exp, true).expect("shipped gridworld weights");
+    let grid = GridworldView::new(scorers, store("gridworld")).expect("gridworld view");
+    router(Arc::new(Explorer::new(
+        vec![Arc::new(view), Arc::new(grid)],
+        limits,
+    )))
 }
 
 async fn call(
@@ -330,6 +340,201 @@ async fn uploads_are_validated_kept_across_restarts_and_plannable() {
     .await;
     assert_eq!(s, StatusCode::OK, "{r}");
     assert_eq!(r["rollout"]["level"], "mine");
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .expect("an array")
+        .iter()
+        .filter_map(Value::as_f64)
+        .collect()
+}
+
+/// The gridworld through the same routes: its layouts, score maps per cell
+/// (the shipped SAP scorer), the agent's nine sub-regions, rollouts whose
+/// imagined paths are where the agent then goes, and an uploaded layout
+/// planned in zero-shot, still there after a restart.
+#[tokio::test]
+async fn the_gridworld_is_served_through_the_same_routes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let one = app(dir.path(), Limits::default());
+    let (_, worlds) = call(&one, "GET", "/api/worlds", None).await;
+    let w = &worlds[1];
+    assert_eq!(w["name"], "gridworld");
+    assert_eq!(w["models"], json!(["sap", "sap-nospatial"]));
+    assert_eq!(
+        w["methods"],
+        json!(["sap", "sap-nospatial", "random", "oracle", "explore"])
+    );
+    assert_eq!(w["arrows"][3], json!([1.0, 0.0]), "right moves along x");
+    assert_eq!(
+        (w["objects"].clone(), w["episode_steps"].clone()),
+        (json!([]), json!(20))
+    );
+
+    let (_, levels) = call(&one, "GET", "/api/levels?world=gridworld", None).await;
+    let ids: Vec<&str> = levels
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter_map(|l| l["id"].as_str())
+        .collect();
+    assert_eq!(
+        ids,
+        ["train", "test-1", "test-2", "test-3", "test-4", "test-5"]
+    );
+    let (s, d) = call(&one, "GET", "/api/levels/test-1?world=gridworld", None).await;
+    assert_eq!(s, StatusCode::OK, "{d}");
+    let rows = d["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 8);
+    assert!(rows.iter().all(|r| r.as_str().map(str::len) == Some(8)));
+    let (s, png, _) = raw(&one, "GET", d["png"].as_str().expect("png"), None, "").await;
+    assert_eq!(s, StatusCode::OK);
+    let img = image::load_from_memory(&png).expect("a PNG");
+    assert_eq!(
+        (img.width(), img.height()),
+        (240, 240),
+        "10 x 10 cells of 24 px"
+    );
+
+    // The score map: every cell, every action; the placed agent's regions sum to it.
+    let frame = json!({"world": "gridworld", "level": "test-1", "model": "sap"});
+    let (s, map) = call(&one, "POST", "/api/scores/heatmap", Some(frame.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{map}");
+    assert_eq!(
+        (map["width"].clone(), map["height"].clone()),
+        (json!(8), json!(8))
+    );
+    assert_eq!(map["rect"], json!([24.0, 24.0, 192.0, 192.0]));
+    let scores = floats(&map["scores"]);
+    assert_eq!(scores.len(), 8 * 8 * 4);
+    let mut placed = frame.clone();
+    placed["x"] = json!(5);
+    placed["y"] = json!(2);
+    let (s, r) = call(&one, "POST", "/api/scores/regions", Some(placed.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert_eq!(r["corners"].as_array().map(Vec::len), Some(9));
+    assert_eq!(
+        (r["corners"][4].clone(), r["side"].clone()),
+        (json!([5, 2]), json!(1))
+    );
+    for a in 0..4 {
+        let total = r["totals"][a].as_f64().expect("total");
+        let at = scores[(2 * 8 + 5) * 4 + a];
+        assert!((total - at).abs() <= 1e-4, "a{a}: {total} vs {at}");
+    }
+    // What SAP learned shows in the map: the score of moving into a cell
+    // ranks that cell's hidden reward (the appendix's claim, on an unseen layout).
+    let exp = sap_models::gridworld::GridworldExperiment::default();
+    let env = exp
+        .world(sap_envs::gridworld::LayoutId::Test(1))
+        .expect("test-1");
+    let (mut learned, mut hidden) = (vec![], vec![]);
+    for row in 0..8u16 {
+        for col in 0..8u16 {
+            let s = sap_envs::gridworld::GridState::start(8, row, col);
+            for a in 0..4 {
+                let into = sap_envs::gridworld::MOVES[a];
+                let (r2, c2) = (i32::from(row) + into.0, i32::from(col) + into.1);
+                if (0..8).contains(&r2) && (0..8).contains(&c2) {
+                    learned.push(scores[(usize::from(row) * 8 + usize::from(col)) * 4 + a] as f32);
+                    hidden.push(env.reward_of(&s, a));
+                }
+            }
+        }
+    }
+    let rho = sap_models::gridworld::spearman(&learned, &hidden);
+    assert!(
+        rho > 0.9,
+        "Spearman of the served scores and hidden rewards: {rho}"
+    );
+
+    // The ablation has no sub-regions; cells outside the grid and object grids are refused.
+    let mut whole = placed.clone();
+    whole["model"] = json!("sap-nospatial");
+    let (s, e) = call(&one, "POST", "/api/scores/regions", Some(whole)).await;
+    assert_eq!(
+        (s, error_code(&e)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_request")
+    );
+    placed["x"] = json!(8);
+    let (s, e) = call(&one, "POST", "/api/scores/regions", Some(placed)).await;
+    assert_eq!(
+        (s, error_code(&e)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_request")
+    );
+    let uri = "/api/scores/object-grid?world=gridworld&object=koopa";
+    let (s, e) = call(&one, "GET", uri, None).await;
+    assert_eq!((s, error_code(&e)), (StatusCode::NOT_FOUND, "not_found"));
+
+    // A rollout: the dynamics are the world, so the chosen plan's first
+    // imagined cell is where the agent is next.
+    let req = json!({"world": "gridworld", "level": "test-1", "method": "sap", "seed": 3,
+        "candidates": 2});
+    let (s, a) = call(&one, "POST", "/api/rollouts", Some(req.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{a}");
+    let r = &a["rollout"];
+    assert_eq!(
+        (r["metric"].clone(), r["level"].clone()),
+        (json!("return"), json!("test-1"))
+    );
+    let steps = r["steps"].as_array().expect("steps");
+    assert_eq!(steps.len(), 20);
+    for (i, st) in steps.iter().enumerate() {
+        let c = &st["decision"]["candidates"];
+        assert_eq!(c[0]["actions"][0], st["action"]);
+        let next = steps
+            .get(i + 1)
+            .map_or(r["end"].clone(), |n| json!([n["x"], n["y"]]));
+        assert_eq!(c[0]["path"][0], next, "step {i}");
+    }
+    let (_, b) = call(&one, "POST", "/api/rollouts", Some(req)).await;
+    assert_eq!(a, b, "the same seed, the same rollout");
+
+    // Upload: problems with their line and column; then a layout never seen,
+    // where SAP collects more than a random walk (4 seeds each).
+    let bad = json!({"world": "gridworld", "name": "bad", "text": "012\n0x1\n012\n"});
+    let (s, e) = call(&one, "POST", "/api/levels", Some(bad)).await;
+    assert_eq!(
+        (s, error_code(&e)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_layout")
+    );
+    assert_eq!(
+        (
+            e["problems"][0]["line"].clone(),
+            e["problems"][0]["col"].clone()
+        ),
+        (json!(2), json!(2))
+    );
+    let text: String = (0..6)
+        .map(|r| format!("{}\n", if r % 2 == 0 { "0123ab" } else { "cdef45" }))
+        .collect();
+    let up = json!({"world": "gridworld", "name": "stripes", "text": text});
+    let (s, up) = call(&one, "POST", "/api/levels", Some(up)).await;
+    assert_eq!(s, StatusCode::CREATED, "{up}");
+    assert_eq!(
+        (up["width"].clone(), up["world"].clone()),
+        (json!(6), json!("gridworld"))
+    );
+    let id = up["id"].as_str().expect("id").to_string();
+    let app2 = app(dir.path(), Limits::default());
+    let total = |method: &'static str| {
+        let (app2, id) = (app2.clone(), id.clone());
+        async move {
+            let mut sum = 0.0;
+            for seed in 0..4 {
+                let req =
+                    json!({"world": "gridworld", "level": id, "method": method, "seed": seed});
+                let (s, r) = call(&app2, "POST", "/api/rollouts", Some(req)).await;
+                assert_eq!(s, StatusCode::OK, "{r}");
+                assert_eq!(r["rollout"]["level"], "stripes");
+                sum += r["rollout"]["result"].as_f64().expect("result");
+            }
+            sum
+        }
+    };
+    let (sap, random) = (total("sap").await, total("random").await);
+    assert!(sap > random + 8.0, "sap {sap} vs random {random}");
 }
 
 #[tokio::test]

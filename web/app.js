@@ -1,8 +1,7 @@
 // SAP Explorer page: draws what the JSON API returns, nothing more.
 'use strict';
 
-const WORLD = 'platformer';
-const SCALE = 3; // canvas pixels per level pixel
+const SCALE = 3; // canvas pixels per picture pixel
 // Viridis stops (perceptually uniform, colour-blind safe), low to high.
 const VIRIDIS = [[68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
   [31, 158, 137], [53, 183, 121], [110, 206, 88], [181, 222, 43], [253, 231, 37]];
@@ -11,7 +10,7 @@ const ACTION_COLOURS = ['#999999', '#0072B2', '#E69F00', '#009E73', '#CC79A7'];
 
 const $ = (id) => document.getElementById(id);
 const ui = {
-  world: null, levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
+  world: null, worlds: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
   placed: null, regions: null, timer: null,
 };
 
@@ -51,7 +50,7 @@ function readHash() {
 }
 function writeHash() {
   const p = new URLSearchParams({
-    level: $('level').value, model: $('model').value, layer: $('layer').value,
+    world: ui.world.name, level: $('level').value, model: $('model').value, layer: $('layer').value,
     camera: $('camera').value, method: $('method').value, seed: $('seed').value,
   });
   if (ui.placed) p.set('agent', ui.placed.join(','));
@@ -60,7 +59,7 @@ function writeHash() {
 
 // ---- level, frame and scores ----
 async function loadLevels(select) {
-  ui.levels = await api(`/api/levels?world=${WORLD}`);
+  ui.levels = await api(`/api/levels?world=${ui.world.name}`);
   const sel = $('level');
   sel.innerHTML = '';
   for (const l of ui.levels) option(sel, l.id, `${l.name}${l.source === 'upload' ? ' (upload)' : ''}`);
@@ -69,7 +68,7 @@ async function loadLevels(select) {
 
 async function selectLevel() {
   const id = $('level').value;
-  ui.detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${WORLD}`);
+  ui.detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`);
   ui.levelImg = await new Promise((ok, fail) => {
     const img = new Image();
     img.onload = () => ok(img);
@@ -79,6 +78,15 @@ async function selectLevel() {
   const cam = $('camera');
   cam.max = ui.detail.max_camera;
   if (+cam.value > ui.detail.max_camera) cam.value = 0;
+  // Worlds without a camera show the whole level in the view.
+  const moving = ui.detail.max_camera > 0;
+  $('camera-label').hidden = !moving;
+  $('overview-wrap').hidden = !moving;
+  const c = $('view');
+  c.width = ui.detail.screen[0] * SCALE;
+  c.height = ui.detail.screen[1] * SCALE;
+  c.style.width = `${c.width}px`;
+  c.style.height = `${c.height}px`;
   drawOverview();
   await refreshScores();
 }
@@ -88,7 +96,7 @@ async function refreshScores() {
   writeHash();
   if (!ui.world.models.length) {
     ui.map = null;
-    status('No score model is loaded: train one with `sap train --env platformer`.');
+    status(`No score model is loaded: train one with \`sap train --env ${ui.world.name}\`.`);
     draw();
     return;
   }
@@ -96,7 +104,7 @@ async function refreshScores() {
   const t0 = performance.now();
   try {
     ui.map = await api('/api/scores/heatmap', {
-      world: WORLD, level: $('level').value, camera: +$('camera').value, model: $('model').value,
+      world: ui.world.name, level: $('level').value, camera: +$('camera').value, model: $('model').value,
     });
     status(`scored ${ui.map.width}×${ui.map.height} positions × ${ui.map.action_names.length} actions in ${Math.round(performance.now() - t0)} ms`);
   } catch (e) {
@@ -169,7 +177,8 @@ function draw() {
       img.data.set([rgb[0], rgb[1], rgb[2], alpha], i * 4);
     }
     octx.putImageData(img, 0, 0);
-    ctx.drawImage(off, 0, 0, c.width, c.height);
+    const [mx, my, mw, mh] = mapRect(r);
+    ctx.drawImage(off, mx, my, mw, mh);
     if (!vals) drawArrows(ctx, m);
     drawColourBar(vals);
   }
@@ -177,30 +186,43 @@ function draw() {
   if (step) drawStep(ctx, step, r);
 }
 
+// The score map's rectangle on the canvas: `rect` is in picture pixels.
+function mapRect(frame) {
+  const [x, y, w, h] = ui.map.rect;
+  return [(x - frame.x) * SCALE, (y - frame.y) * SCALE, w * SCALE, h * SCALE];
+}
+
+// A map position (x, y in map cells, fractional) on the canvas.
+function mapToCanvas(x, y) {
+  const [mx, my, mw, mh] = mapRect(frameRect());
+  return [mx + x / ui.map.width * mw, my + y / ui.map.height * mh];
+}
+
 function hexRgb(h) {
   return [1, 3, 5].map((i) => parseInt(h.slice(i, i + 2), 16));
 }
 
-// Arrows on a coarse grid: direction right for moves, up-right for jumps, a dot for NOOP.
+// Greedy-action arrows: each action's direction from the world (a dot when
+// it stays), on every cell of a small map or a coarse grid of a large one.
 function drawArrows(ctx, m) {
-  const cell = $('view').width / m.width;
-  ctx.lineWidth = 1.5;
-  for (let y = 3; y < m.height; y += 7) {
-    for (let x = 3; x < m.width; x += 7) {
-      const a = m.greedy[y * m.width + x];
-      const cx = (x + 0.5) * cell, cy = (y + 0.5) * cell;
-      ctx.strokeStyle = '#000';
-      ctx.fillStyle = '#000';
-      if (a === 0) { ctx.fillRect(cx - 1.5, cy - 1.5, 3, 3); continue; }
-      const jump = a === 2 || a === 4;
-      const len = a >= 3 ? 12 : 8;
-      const dx = jump ? len * 0.7 : len, dy = jump ? -len * 0.7 : 0;
+  const stride = m.width > 24 ? 7 : 1;
+  const cell = mapRect(frameRect())[2] / m.width;
+  const base = Math.max(8, cell * 0.4);
+  ctx.lineWidth = stride > 1 ? 1.5 : 3;
+  ctx.strokeStyle = '#000';
+  ctx.fillStyle = '#000';
+  for (let y = Math.floor(stride / 2); y < m.height; y += stride) {
+    for (let x = Math.floor(stride / 2); x < m.width; x += stride) {
+      const [dx0, dy0] = ui.world.arrows[m.greedy[y * m.width + x]];
+      const [cx, cy] = mapToCanvas(x + 0.5, y + 0.5);
+      if (dx0 === 0 && dy0 === 0) { ctx.fillRect(cx - 1.5, cy - 1.5, 3, 3); continue; }
+      const dx = dx0 * base, dy = dy0 * base;
       ctx.beginPath();
       ctx.moveTo(cx - dx / 2, cy - dy / 2);
       ctx.lineTo(cx + dx / 2, cy + dy / 2);
       ctx.stroke();
       ctx.beginPath();
-      ctx.arc(cx + dx / 2, cy + dy / 2, 2, 0, 2 * Math.PI);
+      ctx.arc(cx + dx / 2, cy + dy / 2, stride > 1 ? 2 : 4, 0, 2 * Math.PI);
       ctx.fill();
     }
   }
@@ -233,20 +255,26 @@ function drawColourBar(vals) {
   $('bar-label').textContent = `step score of "${ui.map.action_names[+$('layer').value]}" with the agent at each position`;
 }
 
+// The map position under the mouse, or null outside the map.
 function toObs(ev) {
   const c = $('view');
   const rect = c.getBoundingClientRect();
-  const side = ui.map ? ui.map.width : 84;
-  const x = Math.floor((ev.clientX - rect.left) / rect.width * side);
-  const y = Math.floor((ev.clientY - rect.top) / rect.height * side);
-  return [Math.min(side - 1, Math.max(0, x)), Math.min(side - 1, Math.max(0, y))];
+  if (!ui.map) return null;
+  const [mx, my, mw, mh] = mapRect(frameRect());
+  const cx = (ev.clientX - rect.left) / rect.width * c.width;
+  const cy = (ev.clientY - rect.top) / rect.height * c.height;
+  const x = Math.floor((cx - mx) / mw * ui.map.width);
+  const y = Math.floor((cy - my) / mh * ui.map.height);
+  if (x < 0 || y < 0 || x >= ui.map.width || y >= ui.map.height) return null;
+  return [x, y];
 }
 
 function hover(ev) {
   const tip = $('tooltip');
   const m = ui.map;
-  if (!m || currentStep()) { tip.hidden = true; return; }
-  const [x, y] = toObs(ev);
+  const at = m && !currentStep() && toObs(ev);
+  if (!at) { tip.hidden = true; return; }
+  const [x, y] = at;
   const n = m.action_names.length;
   const i = y * m.width + x;
   const best = m.greedy[i];
@@ -267,7 +295,7 @@ async function placeAgent(x, y) {
   writeHash();
   try {
     ui.regions = await api('/api/scores/regions', {
-      world: WORLD, level: $('level').value, camera: +$('camera').value, model: $('model').value, x, y,
+      world: ui.world.name, level: $('level').value, camera: +$('camera').value, model: $('model').value, x, y,
     });
   } catch (e) {
     ui.regions = null;
@@ -288,15 +316,16 @@ async function placeAgent(x, y) {
 }
 
 function drawRegions(ctx) {
-  const cell = $('view').width / 84;
   const r = ui.regions;
+  const [, , mw] = mapRect(frameRect());
+  const side = r.side * mw / ui.map.width;
   ctx.strokeStyle = '#fff';
   ctx.lineWidth = 1;
-  r.corners.forEach(([x, y]) => ctx.strokeRect(x * cell, y * cell, r.side * cell, r.side * cell));
+  r.corners.forEach(([x, y]) => ctx.strokeRect(...mapToCanvas(x, y), side, side));
   const [x, y] = ui.placed;
   ctx.fillStyle = '#d55e00';
   ctx.beginPath();
-  ctx.arc((x + 0.5) * cell, (y + 0.5) * cell, 5, 0, 2 * Math.PI);
+  ctx.arc(...mapToCanvas(x + 0.5, y + 0.5), 5, 0, 2 * Math.PI);
   ctx.fill();
 }
 
@@ -309,6 +338,13 @@ function currentStep() {
 function drawStep(ctx, step, r) {
   const px = (p) => [(p[0] - r.x) * SCALE, (p[1] - r.y) * SCALE];
   const d = step.decision;
+  // Where the agent has been so far (in the gridworld: the cells it collected).
+  const t0 = +$('time').value;
+  ctx.strokeStyle = 'rgba(213,94,0,.7)';
+  ctx.lineWidth = 4;
+  ctx.beginPath();
+  ui.rollout.steps.slice(0, t0 + 1).forEach((s, i) => ctx[i ? 'lineTo' : 'moveTo'](...px([s.x, s.y])));
+  ctx.stroke();
   if (d) {
     d.candidates.forEach((c, k) => {
       ctx.strokeStyle = k === 0 ? '#ff0' : 'rgba(255,255,255,.55)';
@@ -338,7 +374,7 @@ function drawStep(ctx, step, r) {
 async function runRollout() {
   stopPlaying();
   const body = (method) => ({
-    world: WORLD, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value,
+    world: ui.world.name, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value,
   });
   $('rollout-info').textContent = 'planning…';
   const t0 = performance.now();
@@ -352,7 +388,8 @@ async function runRollout() {
     $('rollout-info').textContent = `error: ${e.message}`;
     return;
   }
-  const line = (r) => `${r.method}: distance ${r.distance.toFixed(0)} px in ${r.steps.length} steps (${r.terminated ? 'ended in the level' : 'time limit'})`;
+  const result = (r) => (r.metric === 'distance' ? `${r.result.toFixed(0)} px` : r.result.toFixed(3));
+  const line = (r) => `${r.method}: ${r.metric} ${result(r)} in ${r.steps.length} steps (${r.terminated ? 'ended in the level' : 'time limit'})`;
   $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
     `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
   $('time').max = ui.rollout.steps.length - 1;
@@ -383,7 +420,7 @@ function stopPlaying() {
 // ---- object grid ----
 async function objectGrid() {
   try {
-    const g = await api(`/api/scores/object-grid?world=${WORLD}&object=${$('object').value}&model=${$('model').value}`);
+    const g = await api(`/api/scores/object-grid?world=${ui.world.name}&object=${$('object').value}&model=${$('model').value}`);
     let html = '';
     g.scores.forEach((row, a) => {
       html += `<p>${g.action_names[a]}</p><table>`;
@@ -409,7 +446,7 @@ async function upload() {
   const list = $('up-errors');
   list.innerHTML = '';
   try {
-    const s = await api('/api/levels', { world: WORLD, name: $('up-name').value, text: $('up-text').value });
+    const s = await api('/api/levels', { world: ui.world.name, name: $('up-name').value, text: $('up-text').value });
     await loadLevels(s.id);
     const li = document.createElement('li');
     li.className = 'ok';
@@ -455,19 +492,51 @@ function exportCsv() {
 }
 
 // ---- start ----
-async function start() {
-  const worlds = await api('/api/worlds');
-  ui.world = worlds.find((w) => w.name === WORLD);
-  const h = readHash();
-  ui.world.models.forEach((m) => option($('model'), m, m));
-  ui.world.action_names.forEach((n, a) => option($('layer'), a, `score: ${n}`));
-  ui.world.methods.forEach((m) => { option($('method'), m, m); option($('method2'), m, m); });
-  ui.world.objects.forEach((o) => option($('object'), o, o));
+function fill(sel, values, keep) {
+  sel.innerHTML = '';
+  for (const [v, t] of keep || []) option(sel, v, t);
+  for (const [v, t] of values) option(sel, v, t);
+}
+
+// Everything that depends on the world: its models, actions, methods, objects and levels.
+async function selectWorld(name, h) {
+  ui.world = ui.worlds.find((w) => w.name === name) || ui.worlds[0];
+  $('world').value = ui.world.name;
+  const w = ui.world;
+  fill($('model'), w.models.map((m) => [m, m]));
+  fill($('layer'), w.action_names.map((n, a) => [a, `score: ${n}`]), [['greedy', 'greedy action (Fig. 3c)']]);
+  fill($('method'), w.methods.map((m) => [m, m]));
+  fill($('method2'), w.methods.map((m) => [m, m]), [['', '(none)']]);
+  fill($('object'), w.objects.map((o) => [o, o]));
+  $('objects-panel').hidden = !w.objects.length;
+  $('up-text').placeholder = `Paste a layout. ${w.layout_help}.`;
+  $('steps').value = Math.min(300, w.episode_steps);
+  ui.rollout = null; ui.rollout2 = null; ui.placed = null; ui.regions = null; ui.map = null;
+  $('scrub').hidden = true;
+  $('regions').textContent = '';
+  $('grid').textContent = '';
+  $('rollout-info').textContent = '';
+  $('up-text').value = '';
+  $('up-errors').innerHTML = '';
   await loadLevels(h.level);
   for (const k of ['model', 'layer', 'camera', 'method', 'seed']) if (h[k] !== undefined) $(k).value = h[k];
-  if (!$('method').value && ui.world.methods.length) $('method').value = ui.world.methods[0];
+  if (!$('method').value && w.methods.length) $('method').value = w.methods[0];
+  if (!$('layer').value) $('layer').value = 'greedy';
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
-  $('level').onchange = () => { ui.rollout = null; $('scrub').hidden = true; ui.placed = null; selectLevel(); };
+  await selectLevel();
+}
+
+async function start() {
+  ui.worlds = await api('/api/worlds');
+  ui.worlds.forEach((w) => option($('world'), w.name, w.name));
+  $('world').onchange = () => selectWorld($('world').value, {});
+  $('level').onchange = () => {
+    ui.rollout = null; ui.rollout2 = null; ui.placed = null; ui.regions = null;
+    $('scrub').hidden = true;
+    $('regions').textContent = '';
+    $('rollout-info').textContent = '';
+    selectLevel();
+  };
   $('model').onchange = refreshScores;
   $('camera').onchange = () => refreshScores().then(drawOverview);
   $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
@@ -475,7 +544,10 @@ async function start() {
   $('opacity').oninput = draw;
   $('view').onmousemove = hover;
   $('view').onmouseleave = () => { $('tooltip').hidden = true; };
-  $('view').onclick = (ev) => { if (!currentStep()) placeAgent(...toObs(ev)); };
+  $('view').onclick = (ev) => {
+    const at = !currentStep() && toObs(ev);
+    if (at) placeAgent(...at);
+  };
   $('overview').onclick = (ev) => {
     const rect = $('overview').getBoundingClientRect();
     const x = (ev.clientX - rect.left) / rect.width * ui.detail.pixel_width - ui.detail.screen[0] / 2;
@@ -495,7 +567,8 @@ async function start() {
   $('export-png').onclick = () => $('view').toBlob((b) => download('view.png', b));
   $('export-csv').onclick = exportCsv;
   $('export-json').onclick = () => ui.map && download('scores.json', new Blob([JSON.stringify(ui.map)], { type: 'application/json' }));
-  await selectLevel();
+  const h = readHash();
+  await selectWorld(h.world, h);
 }
 
 start().catch((e) => status(`error: ${e.message}`));

@@ -20,6 +20,7 @@
 //! fixed by its name: `train`, or `test-K` for the unseen layouts.
 
 use crate::geometry::Window2d;
+use crate::level::Problem;
 use crate::seed::{self, Rng};
 use crate::{
     AgentPosition, ContingentView, Env, EnvError, EnvSpec, Info, Observation, Outcome, ViewShape,
@@ -184,11 +185,13 @@ impl Categories {
     }
 }
 
-/// Which layout: the training one or the `k`-th unseen one (k >= 1).
+/// Which layout: the training one, the `k`-th unseen one (k >= 1), or one
+/// written as text ([`parse_layout`]), named by a hash of that text.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LayoutId {
     Train,
     Test(u32),
+    Custom(u64),
 }
 
 impl LayoutId {
@@ -196,6 +199,7 @@ impl LayoutId {
         match self {
             LayoutId::Train => "train".to_string(),
             LayoutId::Test(k) => format!("test-{k}"),
+            LayoutId::Custom(h) => format!("custom-{h:016x}"),
         }
     }
 
@@ -267,28 +271,24 @@ pub struct Gridworld {
 }
 
 impl Gridworld {
+    /// A generated layout (`Train` or `Test`; a `Custom` one needs [`Gridworld::with_cells`]).
     pub fn new(config: &GridworldConfig, layout: LayoutId) -> Result<Self, String> {
         config.validate()?;
         Self::with_categories(config, layout, Arc::new(Categories::new(config)))
     }
 
-    /// Builds a layout sharing already-drawn categories (cheap for many layouts).
+    /// Builds a generated layout sharing already-drawn categories (cheap for many layouts).
     pub fn with_categories(
         config: &GridworldConfig,
         layout: LayoutId,
         categories: Arc<Categories>,
     ) -> Result<Self, String> {
         config.validate()?;
-        if categories.objects() != config.categories || categories.feature_dim != config.feature_dim
-        {
-            return Err("categories were drawn for another configuration".to_string());
+        if let LayoutId::Custom(_) = layout {
+            return Err(format!("{} is built from its text", layout.name()));
         }
-        let (n, r, f) = (config.size, config.view_radius, config.feature_dim);
-        let side = config.padded_side();
-        let mut rng: Rng = seed::rng(seed::derive(
-            config.world_seed,
-            &format!("gridworld/layout/{}", layout.name()),
-        ));
+        let n = config.size;
+        let mut rng = Self::layout_rng(config, layout);
         // Every category appears at least once when the grid is large enough,
         // so the training layout shows the scorer all of them.
         let mut objects: Vec<u16> = (0..n * n).map(|i| (i % config.categories) as u16).collect();
@@ -296,6 +296,50 @@ impl Gridworld {
             *o = rng.random_range(0..config.categories) as u16;
         }
         objects.shuffle(&mut rng);
+        Self::build(config, layout, categories, &objects, &mut rng)
+    }
+
+    /// A layout given cell by cell (`size x size` categories, row by row, as
+    /// [`parse_layout`] reads them); its cell noise is drawn from its name.
+    pub fn with_cells(
+        config: &GridworldConfig,
+        layout: LayoutId,
+        categories: Arc<Categories>,
+        objects: &[u16],
+    ) -> Result<Self, String> {
+        config.validate()?;
+        let n = config.size;
+        let limit = categories.objects() + 1;
+        if objects.len() != n * n || objects.iter().any(|&c| usize::from(c) >= limit) {
+            return Err(format!(
+                "a {n}x{n} layout needs {} cells of categories below {limit}",
+                n * n
+            ));
+        }
+        let mut rng = Self::layout_rng(config, layout);
+        Self::build(config, layout, categories, objects, &mut rng)
+    }
+
+    fn layout_rng(config: &GridworldConfig, layout: LayoutId) -> Rng {
+        seed::rng(seed::derive(
+            config.world_seed,
+            &format!("gridworld/layout/{}", layout.name()),
+        ))
+    }
+
+    fn build(
+        config: &GridworldConfig,
+        layout: LayoutId,
+        categories: Arc<Categories>,
+        objects: &[u16],
+        rng: &mut Rng,
+    ) -> Result<Self, String> {
+        if categories.objects() != config.categories || categories.feature_dim != config.feature_dim
+        {
+            return Err("categories were drawn for another configuration".to_string());
+        }
+        let (n, r, f) = (config.size, config.view_radius, config.feature_dim);
+        let side = config.padded_side();
         let mut cells = vec![categories.padding() as u16; side * side];
         for row in 0..n {
             for col in 0..n {
@@ -303,9 +347,7 @@ impl Gridworld {
             }
         }
         let normal = Normal::new(0.0, config.noise_std).map_err(|e| format!("noise_std: {e}"))?;
-        let noise = (0..side * side * f)
-            .map(|_| normal.sample(&mut rng))
-            .collect();
+        let noise = (0..side * side * f).map(|_| normal.sample(rng)).collect();
         let spec = EnvSpec {
             name: "gridworld".to_string(),
             action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
@@ -326,6 +368,17 @@ impl Gridworld {
         &self.config
     }
 
+    /// Sets the time limit of later episodes (a rollout may ask for its own length).
+    pub fn set_episode_steps(&mut self, steps: usize) -> Result<(), String> {
+        let config = GridworldConfig {
+            episode_steps: steps,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        self.config = config;
+        Ok(())
+    }
+
     pub fn layout(&self) -> LayoutId {
         self.layout
     }
@@ -344,6 +397,51 @@ impl Gridworld {
         } else {
             self.cells[pr * self.config.padded_side() + pc] as usize
         }
+    }
+
+    /// The padded plane as `state` shows it, without the agent:
+    /// [`RENDER_CELL`] pixels per cell.
+    pub fn render_cells(&self, state: &GridState) -> RgbImage {
+        const CELL: u32 = RENDER_CELL as u32;
+        let side = self.config.padded_side() as u32;
+        let mut img = RgbImage::new(side * CELL, side * CELL);
+        for pr in 0..side as usize {
+            for pc in 0..side as usize {
+                let c = self.category_at(state, pr, pc);
+                let colour = category_colour(c, &self.categories);
+                for y in 0..CELL {
+                    for x in 0..CELL {
+                        let edge = x == 0 || y == 0;
+                        let px = if edge { Rgb([40, 40, 40]) } else { colour };
+                        img.put_pixel(pc as u32 * CELL + x, pr as u32 * CELL + y, px);
+                    }
+                }
+            }
+        }
+        img
+    }
+
+    /// Centre of grid cell `(row, col)` in the pictures' pixels.
+    pub fn cell_centre(&self, row: usize, col: usize) -> [f32; 2] {
+        let r = self.config.view_radius;
+        let at = |i: usize| ((i + r) as f32 + 0.5) * RENDER_CELL as f32;
+        [at(col), at(row)]
+    }
+
+    /// The layout as [`parse_layout`] reads it: a row of category glyphs per
+    /// grid row, in the state at the start of an episode.
+    pub fn layout_text(&self) -> String {
+        let (n, r) = (self.config.size, self.config.view_radius);
+        let start = GridState::start(n, 0, 0);
+        let mut text = String::with_capacity(n * (n + 1));
+        for row in 0..n {
+            for col in 0..n {
+                let c = self.category_at(&start, row + r, col + r);
+                text.push(glyph(c, &self.categories));
+            }
+            text.push('\n');
+        }
+        text
     }
 
     /// Feature the agent sees at padded cell `(pr, pc)`: category plus cell noise.
@@ -500,23 +598,9 @@ impl Env for Gridworld {
     }
 
     fn render_state(&self, state: &GridState) -> RgbImage {
-        const CELL: u32 = 24;
-        let side = self.config.padded_side() as u32;
-        let mut img = RgbImage::new(side * CELL, side * CELL);
+        const CELL: u32 = RENDER_CELL as u32;
+        let mut img = self.render_cells(state);
         let r = self.config.view_radius;
-        for pr in 0..side as usize {
-            for pc in 0..side as usize {
-                let c = self.category_at(state, pr, pc);
-                let colour = category_colour(c, &self.categories);
-                for y in 0..CELL {
-                    for x in 0..CELL {
-                        let edge = x == 0 || y == 0;
-                        let px = if edge { Rgb([40, 40, 40]) } else { colour };
-                        img.put_pixel(pc as u32 * CELL + x, pr as u32 * CELL + y, px);
-                    }
-                }
-            }
-        }
         // The agent: a dark disc in its cell.
         let (ay, ax) = (
             (usize::from(state.row) + r) as u32,
@@ -580,6 +664,130 @@ impl ContingentView for Gridworld {
             let (pr, pc) = ((cy + dy) as usize, (cx + dx) as usize);
             self.write_cell(state, pr, pc, &mut out[l * f..(l + 1) * f]);
         }
+    }
+}
+
+/// Pixels per cell in the pictures ([`Gridworld::render_cells`]).
+pub const RENDER_CELL: usize = 24;
+/// Glyphs of object categories in a layout's text, by category; `.` is an empty cell.
+pub const GLYPHS: &str = "0123456789abcdefghijklmnopqrstuvwxyz";
+pub const EMPTY_GLYPH: char = '.';
+
+fn glyph(c: usize, cats: &Categories) -> char {
+    if c == cats.empty() {
+        EMPTY_GLYPH
+    } else {
+        GLYPHS.chars().nth(c).unwrap_or('?')
+    }
+}
+
+/// A layout written as text, read by [`parse_layout`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LayoutText {
+    /// Side of the square grid.
+    pub size: usize,
+    /// Category per cell, row by row; the empty category is `categories`.
+    pub cells: Vec<u16>,
+}
+
+impl LayoutText {
+    /// The layout's id: a hash of its cells, so the same grid written
+    /// differently (comments, case) is the same layout with the same noise.
+    pub fn id(&self) -> LayoutId {
+        let cells: String = self
+            .cells
+            .iter()
+            .map(|&c| GLYPHS.chars().nth(usize::from(c)).unwrap_or(EMPTY_GLYPH))
+            .collect();
+        LayoutId::Custom(seed::derive(self.size as u64, &cells))
+    }
+
+    /// The world of this layout: `config` with its size, sharing `categories`.
+    pub fn world(
+        &self,
+        config: &GridworldConfig,
+        categories: Arc<Categories>,
+    ) -> Result<Gridworld, String> {
+        let config = GridworldConfig {
+            size: self.size,
+            ..config.clone()
+        };
+        Gridworld::with_cells(&config, self.id(), categories, &self.cells)
+    }
+}
+
+/// Reads a layout: one line per grid row, one glyph per cell (`0`-`9`, `a`-`z`
+/// for categories 0..36, `.` for an empty cell), as many rows as columns
+/// (2..=[`MAX_SIZE`]). Blank lines and lines starting with `#` are skipped;
+/// trailing spaces are ignored. Every problem is reported with its line and column.
+pub fn parse_layout(text: &str, categories: usize) -> Result<LayoutText, Vec<Problem>> {
+    let mut problems = vec![];
+    let mut rows: Vec<(usize, Vec<u16>)> = vec![];
+    let max = categories.min(GLYPHS.len());
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim_end();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let mut row = vec![];
+        for (j, ch) in line.chars().enumerate() {
+            let c = if ch == EMPTY_GLYPH {
+                Some(categories)
+            } else {
+                GLYPHS
+                    .find(ch.to_ascii_lowercase())
+                    .filter(|&c| c < max)
+                    .filter(|_| ch.is_ascii())
+            };
+            match c {
+                Some(c) => row.push(c as u16),
+                None => problems.push(Problem {
+                    line: i + 1,
+                    col: j + 1,
+                    message: format!(
+                        "unknown glyph `{ch}`: a cell is a category `0`..`{}` or `.` (empty)",
+                        GLYPHS.chars().nth(max.saturating_sub(1)).unwrap_or('0')
+                    ),
+                }),
+            }
+        }
+        rows.push((i + 1, row));
+    }
+    let n = rows.len();
+    let Some(&(first, _)) = rows.first() else {
+        return Err(vec![Problem {
+            line: 1,
+            col: 1,
+            message: "the layout has no rows".into(),
+        }]);
+    };
+    if !(2..=MAX_SIZE).contains(&n) {
+        problems.push(Problem {
+            line: first,
+            col: 1,
+            message: format!("{n} rows: a layout has 2..={MAX_SIZE}"),
+        });
+    }
+    for (line, row) in &rows {
+        if row.len() != n && problems.iter().all(|p| p.line != *line) {
+            problems.push(Problem {
+                line: *line,
+                col: row.len().min(n) + 1,
+                message: format!(
+                    "{} cells: the grid is square, every row needs {n}",
+                    row.len()
+                ),
+            });
+        }
+    }
+    if problems.is_empty() {
+        Ok(LayoutText {
+            size: n,
+            cells: rows.into_iter().flat_map(|(_, r)| r).collect(),
+        })
+    } else {
+        problems.sort_by_key(|p| (p.line, p.col));
+        Err(problems)
     }
 }
 
@@ -693,6 +901,68 @@ mod tests {
         assert!(cfg.validate().expect_err("nan").contains("noise_std"));
         assert!(LayoutId::parse("test-0").is_err());
         assert_eq!(LayoutId::parse("test-12"), Ok(LayoutId::Test(12)));
+    }
+
+    #[test]
+    fn a_layout_written_as_text_reads_back_as_the_same_grid() {
+        let cfg = GridworldConfig::default();
+        let train = world();
+        let text = train.layout_text();
+        assert_eq!(text.lines().count(), 8);
+        let parsed = parse_layout(
+            &format!("# the training layout\n{}", text.to_uppercase()),
+            16,
+        )
+        .expect("its own text parses");
+        let copy = parsed
+            .world(&cfg, train.categories().clone())
+            .expect("builds");
+        assert_eq!(copy.layout_text(), text);
+        let s = GridState::start(8, 2, 5);
+        for pr in 0..10 {
+            for pc in 0..10 {
+                assert_eq!(copy.category_at(&s, pr, pc), train.category_at(&s, pr, pc));
+            }
+        }
+        // Same cells, same id (and noise); another grid, another id.
+        assert_eq!(parsed.id(), parse_layout(&text, 16).expect("parses").id());
+        let other = parse_layout("01\n.2\n", 16).expect("a 2x2 layout");
+        assert_eq!(other.cells, vec![0, 1, 16, 2]);
+        assert_ne!(other.id(), parsed.id());
+        let small = other.world(&cfg, train.categories().clone()).expect("2x2");
+        assert_eq!(small.config().size, 2);
+        assert_eq!(
+            small.reward_of(&GridState::start(2, 0, 0), 1),
+            0.0,
+            "down is empty"
+        );
+    }
+
+    #[test]
+    fn layout_text_problems_have_line_and_column() {
+        let at = |text: &str| {
+            parse_layout(text, 16)
+                .expect_err("a bad layout")
+                .into_iter()
+                .map(|p| (p.line, p.col))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(at("01\n0g\n"), vec![(2, 2)], "g is category 16 of 16");
+        assert_eq!(
+            at("012\n01\n012\n"),
+            vec![(2, 3)],
+            "rows must be as long as the grid"
+        );
+        assert_eq!(at("0\n"), vec![(1, 1)], "one row is too few");
+        assert_eq!(at("# only a comment\n"), vec![(1, 1)]);
+        assert_eq!(at("0é\n00\n"), vec![(1, 2)]);
+        assert!(
+            parse_layout("0\u{1}\n00\n", 16).expect_err("control")[0]
+                .message
+                .contains("unknown glyph")
+        );
+        // More categories than glyphs: only the first 36 can be written.
+        assert!(parse_layout("0z\nz0\n", 100).is_ok());
     }
 
     #[test]

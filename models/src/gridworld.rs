@@ -7,6 +7,7 @@
 use crate::checkpoint::ScorerCheckpoint;
 use crate::eval::{MpcPolicy, Report, ReportRow, Split, episode_returns, summarise};
 use crate::plan::{EnvDynamics, PlannerConfig, TrueReward};
+use crate::rollout::{Decision, Explained, Rollout, record};
 use crate::scorer::{ScorerConfig, ScoringNet, ViewScorer};
 use crate::train::{TrainConfig, TrainReport, ViewDataset, train_scorer};
 use sap_datasets::{
@@ -274,20 +275,73 @@ pub struct Models {
     pub sap_nospatial: Option<ScoringNet>,
 }
 
-fn policy_for(
+/// A gridworld policy: MPC (whose decisions the explorer shows) or another one.
+pub enum GridAgent {
+    Mpc(Box<MpcPolicy<GridState>>),
+    Other(Box<dyn Policy<Gridworld>>),
+}
+
+impl std::fmt::Debug for GridAgent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GridAgent::Mpc(p) => p.fmt(f),
+            GridAgent::Other(_) => f.write_str("GridAgent::Other"),
+        }
+    }
+}
+
+impl Policy<Gridworld> for GridAgent {
+    fn begin_episode(&mut self, env: &Gridworld, rng: &mut seed::Rng) {
+        match self {
+            GridAgent::Mpc(p) => Policy::<Gridworld>::begin_episode(p.as_mut(), env, rng),
+            GridAgent::Other(p) => p.begin_episode(env, rng),
+        }
+    }
+
+    fn act(&mut self, env: &Gridworld, state: &GridState, rng: &mut seed::Rng) -> usize {
+        match self {
+            GridAgent::Mpc(p) => p.act(env, state, rng),
+            GridAgent::Other(p) => p.act(env, state, rng),
+        }
+    }
+}
+
+impl Explained<Gridworld> for GridAgent {
+    /// The imagined paths come from the planner's own dynamics, as it planned.
+    fn explain(&mut self, env: &Gridworld, state: &GridState, keep: usize) -> Option<Decision> {
+        let GridAgent::Mpc(mpc) = self else {
+            return None;
+        };
+        let plan = mpc.last.clone()?;
+        Some(Decision::from_plan(&plan, keep, |actions| {
+            let mut s = state.clone();
+            actions
+                .iter()
+                .map(|&a| {
+                    let (next, done) = mpc.dynamics.predict(&[s.clone()], &[a]).remove(0);
+                    s = next;
+                    (env.cell_centre(s.row.into(), s.col.into()), done)
+                })
+                .unzip()
+        }))
+    }
+}
+
+/// The agent of `method` in `env` (see [`METHODS`]).
+pub fn agent_for(
     method: &str,
     exp: &GridworldExperiment,
     env: &Gridworld,
     models: &Models,
-) -> Result<Box<dyn Policy<Gridworld>>, String> {
-    let mpc = |scorer: Box<dyn crate::plan::Scorer<GridState>>| -> Box<dyn Policy<Gridworld>> {
-        Box::new(MpcPolicy::new(
+) -> Result<GridAgent, String> {
+    let mpc = |scorer: Box<dyn crate::plan::Scorer<GridState>>| {
+        GridAgent::Mpc(Box::new(MpcPolicy::new(
             exp.plan.clone(),
             scorer,
             Box::new(EnvDynamics::new(env.clone())),
-        ))
+        )))
     };
-    let learned = |net: &Option<ScoringNet>| -> Result<Box<dyn Policy<Gridworld>>, String> {
+    let learned = |net: &Option<ScoringNet>| -> Result<GridAgent, String> {
         let net = net
             .clone()
             .ok_or_else(|| format!("no trained model for `{method}`"))?;
@@ -297,10 +351,64 @@ fn policy_for(
         "sap" => learned(&models.sap),
         "sap-nospatial" => learned(&models.sap_nospatial),
         "oracle" => Ok(mpc(Box::new(TrueReward::new(env.clone())))),
-        "random" => Ok(Box::new(UniformRandom)),
-        "explore" => Ok(Box::new(BiasedRandomWalk::new(exp.explore.clone()))),
-        other => Err(format!("unknown method `{other}`")),
+        "random" => Ok(GridAgent::Other(Box::new(UniformRandom))),
+        "explore" => Ok(GridAgent::Other(Box::new(BiasedRandomWalk::new(
+            exp.explore.clone(),
+        )))),
+        other => Err(format!(
+            "unknown method `{other}` (this world has {})",
+            METHODS.join(", ")
+        )),
     }
+}
+
+/// One recorded episode of `method` in `env` from `seed`, keeping `keep`
+/// candidates per decision; positions are cell centres in the picture's pixels.
+pub fn rollout(
+    exp: &GridworldExperiment,
+    models: &Models,
+    env: &mut Gridworld,
+    method: &str,
+    (seed, keep): (u64, usize),
+    stop: &dyn Fn() -> bool,
+) -> Result<Rollout, String> {
+    let mut agent = agent_for(method, exp, env, models)?;
+    let picture = env.clone();
+    let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &|s| {
+        (picture.cell_centre(s.row.into(), s.col.into()), 0)
+    })?;
+    Ok(Rollout {
+        method: method.to_string(),
+        level: env.layout().name(),
+        seed,
+        steps,
+        end,
+        result: t.terminal_reward,
+        metric: "return".into(),
+        terminated: t.terminated,
+    })
+}
+
+/// One-step scores with the agent at every cell of the grid (nothing
+/// collected yet): `[row][col][action]`.
+pub fn score_grid(net: &ScoringNet, env: &Gridworld) -> Vec<f32> {
+    let n = env.config().size;
+    let views: Vec<f32> = (0..n * n)
+        .flat_map(|i| env.view(&GridState::start(n, (i / n) as u16, (i % n) as u16)))
+        .collect();
+    net.step_scores(&views)
+}
+
+/// Per action, each sub-region's score with the agent at `(row, col)`:
+/// `[action][region]` (regions in the world's window order).
+pub fn cell_region_scores(net: &ScoringNet, env: &Gridworld, row: u16, col: u16) -> Vec<Vec<f32>> {
+    let n = env.config().size;
+    let scores = net.region_scores(&env.view(&GridState::start(n, row, col)));
+    let a = net.layout.actions;
+    let k = net.layout.rows_per_step();
+    (0..a)
+        .map(|action| (0..k).map(|r| scores[r * a + action]).collect())
+        .collect()
 }
 
 /// Evaluates every configured method on the training layout (if asked) and on
@@ -328,10 +436,10 @@ pub fn evaluate(
             let name = layout.name();
             progress(method, &name);
             let mut env = Gridworld::with_categories(&exp.env, layout, categories.clone())?;
-            let mut policy = policy_for(method, exp, &env, models)?;
+            let mut policy = agent_for(method, exp, &env, models)?;
             let returns = episode_returns(
                 &mut env,
-                policy.as_mut(),
+                &mut policy,
                 cfg.episodes,
                 seed::derive(seed, &format!("eval/{name}")),
             )
@@ -417,5 +525,95 @@ mod tests {
         let (learned, hidden) = layout_category_scores(&net, &unseen);
         let rho = spearman(&learned, &hidden);
         assert!(rho >= 0.9, "unseen-layout Spearman {rho}");
+
+        // The explorer's score grid is the planner's scorer at every cell,
+        // and each cell's sub-region scores sum to it.
+        let grid = score_grid(&net, &unseen);
+        assert_eq!(grid.len(), 8 * 8 * 4);
+        let mut scorer = ViewScorer::new(unseen.clone(), net.clone()).expect("fits");
+        for (row, col) in [(0u16, 0u16), (3, 5), (7, 2)] {
+            let s = GridState::start(8, row, col);
+            let mut out = [0.0f32; 4];
+            crate::plan::Scorer::score(
+                &mut scorer,
+                &[s.clone(), s.clone(), s.clone(), s],
+                &[0, 1, 2, 3],
+                &mut out,
+            );
+            let regions = cell_region_scores(&net, &unseen, row, col);
+            for a in 0..4 {
+                let i = (usize::from(row) * 8 + usize::from(col)) * 4 + a;
+                assert!((grid[i] - out[a]).abs() < 1e-4, "{} vs {}", grid[i], out[a]);
+                assert_eq!(regions[a].len(), 9);
+                assert!((regions[a].iter().sum::<f32>() - grid[i]).abs() < 1e-4);
+            }
+        }
+        // SAP's rollout on the unseen layout earns more than a random walk's.
+        let models = Models {
+            sap: Some(net),
+            sap_nospatial: None,
+        };
+        let mut env = unseen.clone();
+        let ret = |m: &str, env: &mut Gridworld| {
+            (0..10)
+                .map(|seed| {
+                    rollout(&exp, &models, env, m, (seed, 1), &|| false)
+                        .expect("runs")
+                        .result
+                })
+                .sum::<f32>()
+        };
+        let (sap, random) = (ret("sap", &mut env), ret("random", &mut env));
+        assert!(
+            sap > random + 2.0,
+            "sap {sap} vs random {random} over 10 episodes"
+        );
+    }
+
+    #[test]
+    fn a_rollout_records_each_decision_and_its_imagined_paths() {
+        let exp = GridworldExperiment::default();
+        let mut env = exp.world(LayoutId::Test(2)).expect("valid");
+        let models = Models::default();
+        let r = rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| false).expect("oracle");
+        assert_eq!((r.steps.len(), r.metric.as_str()), (20, "return"));
+        assert!(!r.terminated, "gridworld episodes end by the time limit");
+        for (i, s) in r.steps.iter().enumerate() {
+            let d = s.decision.as_ref().expect("MPC decides every step");
+            assert_eq!(
+                (d.samples, d.candidates.len()),
+                (256, 3),
+                "4^4 = 256, exhaustive"
+            );
+            let chosen = &d.candidates[0];
+            assert_eq!(chosen.actions[0], s.action, "the chosen plan comes first");
+            assert_eq!(chosen.value, d.value_max, "the oracle picks a best plan");
+            assert_eq!((chosen.path.len(), chosen.done.len()), (4, 4));
+            // The dynamics are the world itself: the first imagined cell is where the agent goes.
+            let next = r.steps.get(i + 1).map_or(r.end, |n| [n.x, n.y]);
+            assert_eq!(chosen.path[0], next);
+        }
+        assert!(
+            r.result > 0.0,
+            "the oracle collects positive rewards: {}",
+            r.result
+        );
+        let again = rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| false);
+        assert_eq!(
+            again.as_ref().ok(),
+            Some(&r),
+            "the same seed, the same rollout"
+        );
+        let random = rollout(&exp, &models, &mut env, "random", (7, 3), &|| false).expect("random");
+        assert!(random.steps.iter().all(|s| s.decision.is_none()));
+        assert!(
+            rollout(&exp, &models, &mut env, "sap", (7, 3), &|| false).is_err(),
+            "no net"
+        );
+        assert!(rollout(&exp, &models, &mut env, "nope", (7, 3), &|| false).is_err());
+        assert!(
+            rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| true).is_err(),
+            "stopped"
+        );
     }
 }

@@ -12,5 +12,6 @@ pub mod helper;
 pub mod mlp;
 pub mod plan;
 pub mod platformer;
+pub mod rollout;
 pub mod scorer;
 pub mod train;

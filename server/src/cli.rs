@@ -142,9 +142,12 @@ pub enum Command {
         /// Where uploaded layouts are kept (created if missing).
         #[arg(long, default_value = "runs/explorer-data")]
         data: PathBuf,
-        /// Platformer networks: a `sap train` output folder; the shipped weights when omitted.
+        /// Platformer networks: a `sap train --env platformer` output folder; the shipped weights when omitted.
         #[arg(long)]
         models: Option<PathBuf>,
+        /// Gridworld scorers: a `sap train --env gridworld` output folder (default world); the shipped weights when omitted.
+        #[arg(long)]
+        gridworld_models: Option<PathBuf>,
     },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
@@ -267,7 +270,12 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             episodes,
         } => eval(&common, models.as_deref(), methods, episodes),
         Command::Bench { out, repeats } => bench(&out, repeats),
-        Command::Serve { addr, data, models } => serve(&addr, &data, models.as_deref()),
+        Command::Serve {
+            addr,
+            data,
+            models,
+            gridworld_models,
+        } => serve(&addr, &data, models.as_deref(), gridworld_models.as_deref()),
         Command::Reproduce {
             common,
             levels,
@@ -444,7 +452,7 @@ pub fn shipped_dir() -> PathBuf {
 /// Loads the checkpoints in `dir` that fit `exp`'s world. With `same_training`,
 /// they must also have been trained with `exp`'s scorer and training configs
 /// (how shipped weights are matched to a run's config).
-fn load_models(dir: &Path, exp: &GridworldExperiment, same_training: bool) -> Result<Models> {
+pub fn load_models(dir: &Path, exp: &GridworldExperiment, same_training: bool) -> Result<Models> {
     let mut models = Models::default();
     for file in [SAP_FILE, NOSPATIAL_FILE] {
         let path = dir.join(file);
@@ -660,17 +668,33 @@ pub fn levels(command: LevelsCommand) -> Result<()> {
 }
 
 /// Loads the worlds and runs the explorer until SIGTERM or Ctrl-C.
-fn serve(addr: &str, data: &Path, models: Option<&Path>) -> Result<()> {
-    use crate::explorer::{Explorer, platformer::PlatformerView, store::Store, world::Limits};
+fn serve(addr: &str, data: &Path, models: Option<&Path>, grid_models: Option<&Path>) -> Result<()> {
+    use crate::explorer::{
+        Explorer, gridworld::GridworldView, platformer::PlatformerView, store::Store, world::Limits,
+    };
+    let store = |world: &str| {
+        Store::open(data, world)
+            .with_context(|| format!("cannot use {} for uploads", data.display()))
+    };
     let dir = models.map_or_else(crate::platformer::shipped_dir, Path::to_path_buf);
     let nets = sap_models::platformer::experiment::Models::load(&dir).unwrap_or_else(|e| {
         tracing::warn!("no platformer networks ({e}); serving the methods that need none");
         Default::default()
     });
-    let store = Store::open(data, "platformer")
-        .with_context(|| format!("cannot use {} for uploads", data.display()))?;
-    let platformer = PlatformerView::new(nets, Some(store)).map_err(anyhow::Error::msg)?;
-    let explorer = Explorer::new(vec![std::sync::Arc::new(platformer)], Limits::default());
+    let platformer =
+        PlatformerView::new(nets, Some(store("platformer")?)).map_err(anyhow::Error::msg)?;
+    let dir = grid_models.map_or_else(shipped_dir, Path::to_path_buf);
+    let scorers = load_models(&dir, &GridworldExperiment::default(), false).unwrap_or_else(|e| {
+        tracing::warn!("no gridworld scorers ({e:#}); serving the methods that need none");
+        Default::default()
+    });
+    let gridworld =
+        GridworldView::new(scorers, Some(store("gridworld")?)).map_err(anyhow::Error::msg)?;
+    let worlds: Vec<std::sync::Arc<dyn crate::explorer::world::WorldView>> = vec![
+        std::sync::Arc::new(platformer),
+        std::sync::Arc::new(gridworld),
+    ];
+    let explorer = Explorer::new(worlds, Limits::default());
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?

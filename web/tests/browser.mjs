@@ -126,6 +126,58 @@ try {
   await page.waitForFunction(() => ui.rollout && ui.rollout.level === 'browser test level');
   await shot('uploaded-level');
 
+  // 8. The gridworld through the same page: its score map per cell, the
+  // hover value the API returns, the agent's nine sub-regions, a rollout.
+  await page.selectOption('#world', 'gridworld');
+  await page.waitForFunction(() => ui.world.name === 'gridworld' && ui.map && ui.map.level === 'train');
+  check(await page.locator('#objects-panel').isHidden(), 'the gridworld has no object grid panel');
+  check(await page.locator('#camera-label').isHidden(), 'nor a camera');
+  const grid = await page.locator('#view').boundingBox();
+  const gmap = await page.evaluate(() => ({ rect: ui.map.rect, w: ui.map.width, cw: document.getElementById('view').width }));
+  const [gx, gy] = [5, 2];
+  // Picture pixels to CSS pixels: the canvas is SCALE (3) per picture pixel, shown 1:1.
+  const at = (x, y) => [grid.x + (gmap.rect[0] + (x + 0.5) / gmap.w * gmap.rect[2]) * 3 * grid.width / gmap.cw,
+    grid.y + (gmap.rect[1] + (y + 0.5) / gmap.w * gmap.rect[3]) * 3 * grid.width / gmap.cw];
+  await page.mouse.move(...at(gx, gy));
+  await page.waitForFunction(([x, y]) => {
+    const t = document.getElementById('tooltip');
+    return !t.hidden && +t.dataset.x === x && +t.dataset.y === y;
+  }, [gx, gy]);
+  const gshown = await tip.evaluate((t) => t.dataset.value);
+  const gres = await fetch(new URL('/api/scores/heatmap', url), {
+    method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ world: 'gridworld', level: 'train', model: 'sap' }),
+  });
+  const gm = await gres.json();
+  const gi = gy * gm.width + gx;
+  const gwant = gm.scores[gi * 4 + gm.greedy[gi]].toFixed(4);
+  check(gshown === gwant, `gridworld tooltip value ${gshown} equals the API's ${gwant}`);
+  await shot('gridworld-greedy');
+  await page.mouse.click(...at(gx, gy));
+  await page.waitForFunction(() => ui.regions && ui.regions.corners.length === 9);
+  const grows = await page.locator('#regions table tr').count();
+  check(grows === 1 + 4, `the placed agent's nine sub-regions, per action (${grows - 1} rows)`);
+  await page.selectOption('#level', 'test-1');
+  await page.waitForFunction(() => ui.map && ui.map.level === 'test-1');
+  await page.selectOption('#method', 'sap');
+  await page.selectOption('#method2', 'random');
+  await page.click('#run');
+  await page.waitForFunction(() => ui.rollout && ui.rollout.metric === 'return' && ui.rollout2);
+  const ginfo = await page.textContent('#rollout-info');
+  check(/sap: return -?\d/.test(ginfo) && ginfo.includes('random: return'), `the gridworld rollout reports returns (${ginfo.slice(0, 70)})`);
+  await page.waitForFunction(() => +document.getElementById('time').value >= 6);
+  await page.click('#play');
+  await shot('gridworld-rollout');
+
+  // 9. A gridworld layout of one's own: it joins the list and is scored zero-shot.
+  await page.fill('#up-name', 'stripes');
+  await page.fill('#up-text', '0123ab\ncdef45\n0123ab\ncdef45\n0123ab\ncdef45\n');
+  await page.click('#up-send');
+  await page.locator('#up-errors li.ok').waitFor();
+  await page.waitForFunction(() => ui.map && ui.map.level.startsWith('u-') && ui.map.width === 6);
+  check((await page.$eval('#level', (s) => s.options[s.selectedIndex].textContent)).includes('stripes'),
+    'the uploaded gridworld layout is selected and scored');
+
   check(errors.length === 0, `no console errors at the end (${errors.join('; ')})`);
 } finally {
   await browser.close();

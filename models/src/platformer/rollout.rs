@@ -1,72 +1,43 @@
-//! One recorded episode of a platformer policy, with what each MPC decision
-//! considered: the explorer's rollouts (states, chosen plans, candidates).
+//! A recorded episode of a platformer policy (the explorer's rollouts):
+//! the shared recorder with the platformer's agent, positions and imagined paths.
 
 use super::PlatformerExperiment;
 use super::experiment::{Method, Models, agent_for};
 use super::policy::Agent;
-use sap_datasets::Policy;
-use sap_datasets::explore::run_episode;
+use crate::rollout::{Decision, Explained, Rollout, record};
 use sap_envs::platformer::{Platformer, PlatformerState, SUB, TILE};
-use sap_envs::seed::Rng;
-use serde::Serialize;
-
-/// A candidate action sequence of one decision and where the model imagined
-/// it would take the agent (level pixels), step by step.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Candidate {
-    pub actions: Vec<usize>,
-    pub value: f32,
-    pub path: Vec<[f32; 2]>,
-    /// Predicted probability that the episode has ended, per step of `path`.
-    pub done: Vec<f32>,
-}
-
-/// What one MPC decision weighed: its best candidates (the chosen plan
-/// first) and a summary of all of them.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Decision {
-    pub candidates: Vec<Candidate>,
-    pub samples: usize,
-    pub value_min: f32,
-    pub value_mean: f32,
-    pub value_max: f32,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct RolloutStep {
-    /// The agent's centre before the step, level pixels.
-    pub x: f32,
-    pub y: f32,
-    /// The camera's left edge, level pixels.
-    pub camera: i32,
-    pub action: usize,
-    /// For planning methods, the decision behind `action`.
-    pub decision: Option<Decision>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Rollout {
-    pub method: String,
-    pub level: String,
-    pub seed: u64,
-    pub steps: Vec<RolloutStep>,
-    /// The agent's final position (the last state, after the last step).
-    pub end: [f32; 2],
-    /// How far right the agent got, in pixels: the world's distance.
-    pub distance: f32,
-    /// Whether the episode ended in the level (death or flag) rather than at the time limit.
-    pub terminated: bool,
-}
 
 fn centre(state: &PlatformerState) -> [f32; 2] {
     let b = &state.world.body;
     [(b.x / SUB + TILE / 2) as f32, (b.y / SUB + TILE / 2) as f32]
 }
 
+impl Explained<Platformer> for Agent {
+    fn explain(
+        &mut self,
+        env: &Platformer,
+        state: &PlatformerState,
+        keep: usize,
+    ) -> Option<Decision> {
+        let Agent::Mpc(mpc) = self else {
+            return None;
+        };
+        let (_, plan) = mpc.last.clone()?;
+        Some(Decision::from_plan(&plan, keep, |actions| {
+            mpc.imagine(state, actions)
+                .into_iter()
+                .map(|([x, y], d)| {
+                    let (lx, ly) = env.level_point(state.world.camera, x, y);
+                    ([lx, ly], d)
+                })
+                .unzip()
+        }))
+    }
+}
+
 /// Runs `method` for one episode of `env` from `seed` (as evaluation does),
-/// keeping up to `keep` candidates per decision (the best first). `stop` is
-/// asked before every step; when it says so, the episode is abandoned with an
-/// error (a server's deadline).
+/// keeping up to `keep` candidates per decision (the best first); positions
+/// in level pixels. A `stop` that says so abandons the episode with an error.
 pub fn rollout(
     exp: &PlatformerExperiment,
     models: &Models,
@@ -75,114 +46,20 @@ pub fn rollout(
     (seed, keep): (u64, usize),
     stop: &dyn Fn() -> bool,
 ) -> Result<Rollout, String> {
-    let agent = agent_for(&Method::parse(method)?, exp, env, models)?;
-    let mut recorder = Recorder {
-        agent,
-        keep,
-        decisions: Vec::new(),
-        stop,
-        stopped: false,
-    };
-    let t = run_episode(env, &mut recorder, seed).map_err(|e| e.to_string())?;
-    if recorder.stopped {
-        return Err("the rollout was stopped before its end".into());
-    }
-    let steps = t
-        .states
-        .iter()
-        .zip(&t.actions)
-        .zip(recorder.decisions)
-        .map(|((s, &a), decision)| {
-            let [x, y] = centre(s);
-            RolloutStep {
-                x,
-                y,
-                camera: s.world.camera,
-                action: usize::from(a),
-                decision,
-            }
-        })
-        .collect();
+    let mut agent = agent_for(&Method::parse(method)?, exp, env, models)?;
+    let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &|s| {
+        (centre(s), s.world.camera)
+    })?;
     Ok(Rollout {
         method: method.to_string(),
         level: env.layout().level.name.clone(),
         seed,
         steps,
-        end: t.states.last().map(centre).unwrap_or_default(),
-        distance: t.terminal_reward,
+        end,
+        result: t.terminal_reward,
+        metric: "distance".into(),
         terminated: t.terminated,
     })
-}
-
-/// Runs the agent and records each decision as it is made. Once `stop`
-/// says so, it stops deciding and repeats NOOP (the episode then runs out).
-struct Recorder<'a> {
-    agent: Agent,
-    keep: usize,
-    decisions: Vec<Option<Decision>>,
-    stop: &'a dyn Fn() -> bool,
-    stopped: bool,
-}
-
-impl Policy<Platformer> for Recorder<'_> {
-    fn begin_episode(&mut self, env: &Platformer, rng: &mut Rng) {
-        self.agent.begin_episode(env, rng);
-    }
-
-    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
-        self.stopped = self.stopped || (self.stop)();
-        if self.stopped {
-            self.decisions.push(None);
-            return 0;
-        }
-        let action = self.agent.act(env, state, rng);
-        let decision = match &mut self.agent {
-            Agent::Mpc(mpc) => mpc.last.clone().map(|(_, plan)| {
-                let mut order: Vec<usize> = (0..plan.values.len()).collect();
-                order.sort_by(|&a, &b| plan.values[b].total_cmp(&plan.values[a]));
-                // The chosen plan first, then the best of the others.
-                let chosen = plan.sequences.iter().position(|s| *s == plan.best);
-                let picks = chosen
-                    .into_iter()
-                    .chain(order.into_iter().filter(|&i| Some(i) != chosen))
-                    .take(self.keep);
-                let candidates = picks
-                    .map(|i| {
-                        let actions = plan.sequences[i].clone();
-                        let (path, done) = mpc
-                            .imagine(state, &actions)
-                            .into_iter()
-                            .map(|([x, y], d)| {
-                                let (lx, ly) = env.level_point(state.world.camera, x, y);
-                                ([lx, ly], d)
-                            })
-                            .unzip();
-                        Candidate {
-                            actions,
-                            value: plan.values[i],
-                            path,
-                            done,
-                        }
-                    })
-                    .collect();
-                let n = plan.values.len().max(1) as f32;
-                Decision {
-                    candidates,
-                    samples: plan.values.len(),
-                    value_min: plan.values.iter().copied().fold(f32::INFINITY, f32::min),
-                    value_mean: plan.values.iter().sum::<f32>() / n,
-                    value_max: plan
-                        .values
-                        .iter()
-                        .copied()
-                        .fold(f32::NEG_INFINITY, f32::max),
-                }
-            }),
-            _ => None,
-        };
-        self.decisions.push(decision);
-        action
-    }
 }
 
 #[cfg(test)]
@@ -208,7 +85,7 @@ mod tests {
         assert_eq!(r.steps.len(), 12);
         assert!(!r.terminated, "12 steps end at the time limit");
         assert!(
-            r.distance > 0.0 && r.end[0] > r.steps[0].x,
+            r.result > 0.0 && r.end[0] > r.steps[0].x,
             "MBHP moves right"
         );
         for s in &r.steps {

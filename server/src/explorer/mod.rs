@@ -7,7 +7,9 @@
 //! 503 (load shedding) instead of queueing without bound; each has a
 //! deadline, after which its work is told to stop.
 
+pub mod catalog;
 pub mod error;
+pub mod gridworld;
 pub mod platformer;
 pub mod store;
 pub mod world;

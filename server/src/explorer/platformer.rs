@@ -2,11 +2,12 @@
 //! score maps of any frame, the object grid, and recorded MPC rollouts, all
 //! through the models crate's own functions.
 
-use super::error::{ApiError, LayoutProblem};
-use super::store::{Store, Stored, upload_id};
+use super::catalog::{Built, Catalog, problems};
+use super::error::ApiError;
+use super::store::Store;
 use super::world::*;
 use sap_datasets::levels;
-use sap_envs::level;
+use sap_envs::level::{self, Level};
 use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W, region_corners};
 use sap_models::cnn::ScoreCnnParams;
 use sap_models::frozen::FrozenScorer;
@@ -14,22 +15,13 @@ use sap_models::platformer::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
 use sap_models::platformer::rollout::rollout;
 use sap_models::platformer::visual::{AROUND, Object, ObjectGrid as Grid, ScoreMaps};
-use std::sync::{Arc, RwLock};
 
 const WORLD: &str = "platformer";
-
-/// One level the explorer can show: its world (built once) and picture.
-struct Entry {
-    summary: LevelSummary,
-    env: Arc<Platformer>,
-    png: std::sync::OnceLock<Vec<u8>>,
-}
 
 pub struct PlatformerView {
     exp: PlatformerExperiment,
     models: Models,
-    levels: RwLock<Vec<Arc<Entry>>>,
-    store: Option<Store>,
+    levels: Catalog<Platformer>,
 }
 
 impl std::fmt::Debug for PlatformerView {
@@ -38,79 +30,34 @@ impl std::fmt::Debug for PlatformerView {
     }
 }
 
-fn problems(p: Vec<level::Problem>) -> ApiError {
-    ApiError::layout(
-        p.into_iter()
-            .map(|p| LayoutProblem {
-                line: p.line,
-                col: p.col,
-                message: p.message,
-            })
-            .collect(),
-    )
-}
-
 impl PlatformerView {
     /// The shipped levels and, from `store`, every earlier upload.
     pub fn new(models: Models, store: Option<Store>) -> Result<Self, String> {
-        let exp = PlatformerExperiment::default();
         let view = Self {
-            exp,
+            exp: PlatformerExperiment::default(),
             models,
-            levels: RwLock::new(vec![]),
-            store,
+            levels: Catalog::new(WORLD, store),
         };
         for (name, _) in levels::SHIPPED {
             let level = levels::shipped(name).ok_or(format!("shipped level {name} parses"))?;
-            view.add(name, view.exp.world(level)?, "shipped")?;
+            view.levels.add(name, view.build(level)?, "shipped")?;
         }
-        // A stored upload that no longer loads is skipped: it must not stop the server.
-        for s in view.store.as_ref().map(Store::load).unwrap_or_default() {
-            let env = level::parse(&s.text, &s.name, None)
-                .map_err(|p| format!("{} problem(s)", p.len()))
-                .and_then(|l| view.exp.world(l));
-            match env {
-                Ok(env) => {
-                    view.add(&s.id, env, "upload")?;
-                }
-                Err(e) => tracing::warn!(id = s.id, e, "skipping a stored upload"),
-            }
-        }
+        view.levels.reload(|s| {
+            let level = level::parse(&s.text, &s.name, None)
+                .map_err(|p| format!("{} problem(s)", p.len()))?;
+            view.build(level)
+        });
         Ok(view)
     }
 
-    fn add(&self, id: &str, env: Platformer, source: &str) -> Result<LevelSummary, String> {
-        let level = &env.layout().level;
-        let summary = LevelSummary {
-            id: id.to_string(),
-            world: WORLD.into(),
-            name: level.name.clone(),
-            source: source.into(),
-            width: level.width,
-            height: level.height,
-        };
-        let env = Arc::new(env);
-        let mut levels = self.levels.write().map_err(|_| "level list poisoned")?;
-        if !levels.iter().any(|e| e.summary.id == id) {
-            levels.push(Arc::new(Entry {
-                summary: summary.clone(),
-                env,
-                png: Default::default(),
-            }));
-        }
-        Ok(summary)
-    }
-
-    fn entry(&self, id: &str) -> Result<Arc<Entry>, ApiError> {
-        let levels = self
-            .levels
-            .read()
-            .map_err(|_| ApiError::internal("level list poisoned"))?;
-        levels
-            .iter()
-            .find(|e| e.summary.id == id)
-            .cloned()
-            .ok_or_else(|| ApiError::not_found(format!("no platformer level `{id}`")))
+    fn build(&self, level: Level) -> Result<Built<Platformer>, String> {
+        let (name, width, height) = (level.name.clone(), level.width, level.height);
+        Ok(Built {
+            env: self.exp.world(level)?,
+            name,
+            width,
+            height,
+        })
     }
 
     fn scorer(&self, model: &str) -> Result<&ScoreCnnParams, ApiError> {
@@ -128,16 +75,13 @@ impl PlatformerView {
             .ok_or_else(|| ApiError::not_found(format!("no trained `{model}` network is loaded")))
     }
 
-    /// The still scene at a camera, and the camera after clamping.
-    fn frame(&self, req: &FrameRequest) -> Result<(Arc<Entry>, Vec<f32>, i32), ApiError> {
-        let e = self.entry(&req.level)?;
+    /// The still scene at a camera, the camera after clamping, and the
+    /// frame's rectangle in level pixels.
+    fn frame(&self, req: &FrameRequest) -> Result<(Vec<f32>, i32, [f32; 4]), ApiError> {
+        let e = self.levels.entry(&req.level)?;
         let (obs, camera) = e.env.level_scene(req.camera);
-        Ok((e, obs.data, camera))
-    }
-
-    fn rect(env: &Platformer, camera: i32) -> [f32; 4] {
-        let (x, y) = env.level_point(camera, -0.5, -0.5);
-        [x, y, SCREEN_W as f32, SCREEN_H as f32]
+        let (x, y) = e.env.level_point(camera, -0.5, -0.5);
+        Ok((obs.data, camera, [x, y, SCREEN_W as f32, SCREEN_H as f32]))
     }
 }
 
@@ -176,18 +120,19 @@ impl WorldView for PlatformerView {
                 .collect(),
             objects: Object::ALL.iter().map(|o| o.name().to_string()).collect(),
             frame_side: OBS,
+            // NOOP, right, right+jump, right+run, right+run+jump.
+            arrows: vec![[0.0, 0.0], [1.0, 0.0], [0.7, -0.7], [1.5, 0.0], [1.05, -1.05]],
+            episode_steps: self.exp.env.max_steps as usize,
+            layout_help: "A level in the VGLC, Mario-AI-Framework or canonical legend, a text row per tile row".into(),
         }
     }
 
     fn levels(&self) -> Vec<LevelSummary> {
-        self.levels
-            .read()
-            .map(|l| l.iter().map(|e| e.summary.clone()).collect())
-            .unwrap_or_default()
+        self.levels.summaries()
     }
 
     fn level(&self, id: &str) -> Result<LevelDetail, ApiError> {
-        let e = self.entry(id)?;
+        let e = self.levels.entry(id)?;
         let layout = e.env.layout();
         let canonical = layout.level.to_canonical();
         let rows: Vec<String> = canonical.lines().map(String::from).collect();
@@ -204,68 +149,31 @@ impl WorldView for PlatformerView {
     }
 
     fn level_png(&self, id: &str) -> Result<Vec<u8>, ApiError> {
-        let e = self.entry(id)?;
-        if let Some(png) = e.png.get() {
-            return Ok(png.clone());
-        }
-        let img = e.env.render_level(&e.env.start_state(0));
-        let mut png = Vec::new();
-        img.write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .map_err(|err| ApiError::internal(format!("PNG encoding: {err}")))?;
-        Ok(e.png.get_or_init(|| png).clone())
+        self.levels
+            .png(id, |env| env.render_level(&env.start_state(0)))
     }
 
     fn upload(&self, name: &str, text: &str) -> Result<LevelSummary, ApiError> {
-        let name = name.trim();
-        let name = if name.is_empty() { "upload" } else { name };
-        if name.len() > 80 || name.chars().any(char::is_control) {
-            return Err(ApiError::invalid(
-                "a level name is at most 80 printable characters",
-            ));
-        }
-        let level = level::parse(text, name, None).map_err(problems)?;
-        let id = upload_id(WORLD, text);
-        if let Ok(e) = self.entry(&id) {
-            return Ok(e.summary.clone());
-        }
-        // Playable as the planner needs it (the world builds), before it is kept.
-        let env = self.exp.world(level).map_err(ApiError::invalid)?;
-        if let Some(store) = &self.store {
-            let stored = Stored {
-                id: id.clone(),
-                name: name.to_string(),
-                text: text.to_string(),
-            };
-            store
-                .save(&stored)
-                .map_err(|err| ApiError::internal(format!("storing the upload: {err}")))?;
-        }
-        self.add(&id, env, "upload").map_err(ApiError::internal)
+        self.levels.upload(name, text, |name| {
+            let level = level::parse(text, name, None).map_err(problems)?;
+            // Playable as the planner needs it (the world builds), before it is kept.
+            self.build(level).map_err(ApiError::invalid)
+        })
     }
 
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let params = self.scorer(&req.model)?;
-        let (e, obs, camera) = self.frame(req)?;
+        let (obs, camera, rect) = self.frame(req)?;
         let maps = ScoreMaps::new(params, &obs).map_err(ApiError::internal)?;
-        let (min, max) = maps
-            .scores
-            .iter()
-            .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
-                (a.min(v), b.max(v))
-            });
-        Ok(ScoreMap {
-            level: req.level.clone(),
-            model: req.model.clone(),
+        Ok(score_map(
+            &req.level,
+            &req.model,
+            (maps.width, maps.height),
+            maps.scores,
             camera,
-            width: maps.width,
-            height: maps.height,
-            action_names: names(),
-            greedy: maps.greedy(),
-            scores: maps.scores,
-            min,
-            max,
-            rect: Self::rect(&e.env, camera),
-        })
+            rect,
+            names(),
+        ))
     }
 
     fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError> {
@@ -281,7 +189,7 @@ impl WorldView for PlatformerView {
                 "the agent's position must be within {range:?} on both axes"
             )));
         }
-        let (_, obs, _) = self.frame(&req.frame)?;
+        let (obs, _, _) = self.frame(&req.frame)?;
         let mut s = FrozenScorer::new(params);
         s.set_frame(&obs);
         let scores = s.region_scores(req.x, req.y, ACTION_NAMES.len());
@@ -324,43 +232,21 @@ impl WorldView for PlatformerView {
         limits: &Limits,
         stop: &dyn Fn() -> bool,
     ) -> Result<serde_json::Value, ApiError> {
-        let e = self.entry(&req.level)?;
+        let e = self.levels.entry(&req.level)?;
         let mut exp = self.exp.clone();
-        let cap = |v: Option<usize>, default: usize, max: usize, what: &str| match v {
-            Some(v) if v == 0 || v > max => Err(ApiError::invalid(format!(
-                "{what} = {v} is outside 1..={max}"
-            ))),
-            Some(v) => Ok(v),
-            None => Ok(default.min(max)),
-        };
-        exp.plan.horizon = cap(req.horizon, exp.plan.horizon, limits.max_horizon, "horizon")?;
-        exp.plan.samples = cap(req.samples, exp.plan.samples, limits.max_samples, "samples")?;
-        let keep = cap(req.candidates, 8, limits.max_candidates, "candidates")?;
-        let steps = cap(
-            req.max_steps.map(|s| s as usize),
-            exp.env.max_steps as usize,
-            limits.max_episode_steps as usize,
-            "max_steps",
-        )?;
+        let (plan, keep, steps) = req.capped(limits, &exp.plan, exp.env.max_steps as usize)?;
+        exp.plan = plan;
         exp.env.max_steps = steps as u32;
         let mut env = exp
             .world(e.env.layout().level.clone())
             .map_err(ApiError::internal)?;
-        let r = rollout(
+        rollout_answer(rollout(
             &exp,
             &self.models,
             &mut env,
             &req.method,
             (req.seed, keep),
             stop,
-        )
-        .map_err(|m| {
-            if m.contains("stopped") {
-                ApiError::new(axum::http::StatusCode::SERVICE_UNAVAILABLE, "timeout", m)
-            } else {
-                ApiError::invalid(m)
-            }
-        })?;
-        serde_json::to_value(r).map_err(|err| ApiError::internal(err.to_string()))
+        ))
     }
 }

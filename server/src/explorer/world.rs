@@ -3,6 +3,9 @@
 //! and response types of the JSON API.
 
 use super::error::ApiError;
+use sap_models::frozen::greedy_actions;
+use sap_models::plan::PlannerConfig;
+use sap_models::rollout::Rollout;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -49,8 +52,15 @@ pub struct WorldInfo {
     pub models: Vec<String>,
     /// Objects of the object grid.
     pub objects: Vec<String>,
-    /// Side of a score map, in observation pixels.
+    /// Side of a score map, in observation pixels (gridworld: cells).
     pub frame_side: usize,
+    /// Per action, the direction it moves the agent (x right, y down; zero
+    /// for staying), for drawing greedy-action arrows.
+    pub arrows: Vec<[f32; 2]>,
+    /// The episode length of a rollout unless asked otherwise.
+    pub episode_steps: usize,
+    /// What an upload's text looks like.
+    pub layout_help: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
@@ -166,7 +176,7 @@ pub struct RegionScores {
 pub struct ObjectGridQuery {
     #[serde(default = "default_world")]
     pub world: String,
-    /// `koopa`, `goomba`, `pipe`, `ground` or `pit-edge`.
+    /// `koopa`, `goomba`, `pipe`, `ground` or `pit-edge` (the platformer's).
     pub object: String,
     #[serde(default = "default_model")]
     pub model: String,
@@ -201,6 +211,83 @@ pub struct RolloutRequest {
     pub samples: Option<usize>,
     /// Candidates kept per decision, the chosen plan first.
     pub candidates: Option<usize>,
+}
+
+impl RolloutRequest {
+    /// The request's planner and episode length within the server's caps,
+    /// each defaulting to the world's (`plan`, `steps`): the planner, the
+    /// candidates kept per decision and the episode's step limit.
+    pub fn capped(
+        &self,
+        limits: &Limits,
+        plan: &PlannerConfig,
+        steps: usize,
+    ) -> Result<(PlannerConfig, usize, usize), ApiError> {
+        let cap = |v: Option<usize>, default: usize, max: usize, what: &str| match v {
+            Some(v) if v == 0 || v > max => Err(ApiError::invalid(format!(
+                "{what} = {v} is outside 1..={max}"
+            ))),
+            Some(v) => Ok(v),
+            None => Ok(default.min(max)),
+        };
+        let plan = PlannerConfig {
+            horizon: cap(self.horizon, plan.horizon, limits.max_horizon, "horizon")?,
+            samples: cap(self.samples, plan.samples, limits.max_samples, "samples")?,
+            ..plan.clone()
+        };
+        let keep = cap(self.candidates, 8, limits.max_candidates, "candidates")?;
+        let steps = cap(
+            self.max_steps.map(|s| s as usize),
+            steps,
+            limits.max_episode_steps as usize,
+            "max_steps",
+        )?;
+        Ok((plan, keep, steps))
+    }
+}
+
+/// A world's rollout as the API's answer: stopped runs are 503 `timeout`,
+/// other failures are the request's (an unknown method, a missing network).
+pub fn rollout_answer(r: Result<Rollout, String>) -> Result<serde_json::Value, ApiError> {
+    let r = r.map_err(|m| {
+        if m.contains("stopped") {
+            ApiError::new(axum::http::StatusCode::SERVICE_UNAVAILABLE, "timeout", m)
+        } else {
+            ApiError::invalid(m)
+        }
+    })?;
+    serde_json::to_value(r).map_err(|err| ApiError::internal(err.to_string()))
+}
+
+/// A score map's answer from its scores (`[y][x][action]`): the greedy
+/// action per position and the scores' range.
+pub fn score_map(
+    level: &str,
+    model: &str,
+    (width, height): (usize, usize),
+    scores: Vec<f32>,
+    camera: i32,
+    rect: [f32; 4],
+    action_names: Vec<String>,
+) -> ScoreMap {
+    let (min, max) = scores
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    ScoreMap {
+        level: level.into(),
+        model: model.into(),
+        camera,
+        width,
+        height,
+        greedy: greedy_actions(&scores, action_names.len()),
+        action_names,
+        scores,
+        min,
+        max,
+        rect,
+    }
 }
 
 /// The rollout itself is the world's own record (for the platformer: per
