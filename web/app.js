@@ -75,6 +75,10 @@ async function selectLevel() {
     img.onerror = () => fail(new Error('level picture failed to load'));
     img.src = ui.detail.png;
   });
+  // Above a level's top the frame shows the level's own background (its top-left pixel).
+  const probe = document.createElement('canvas').getContext('2d');
+  probe.drawImage(ui.levelImg, 0, 0);
+  ui.background = `rgb(${probe.getImageData(0, 0, 1, 1).data.slice(0, 3).join(',')})`;
   const cam = $('camera');
   cam.max = ui.detail.max_camera;
   if (+cam.value > ui.detail.max_camera) cam.value = 0;
@@ -158,6 +162,8 @@ function draw() {
   ctx.imageSmoothingEnabled = false;
   ctx.clearRect(0, 0, c.width, c.height);
   if (!ui.detail) return;
+  ctx.fillStyle = ui.background;
+  ctx.fillRect(0, 0, c.width, c.height);
   const step = currentStep();
   const r = step ? { x: step.camera, y: ui.detail.screen[2], w: ui.detail.screen[0], h: ui.detail.screen[1] } : frameRect();
   ctx.drawImage(ui.levelImg, r.x, r.y, r.w, r.h, 0, 0, c.width, c.height);

@@ -119,7 +119,7 @@ pub struct FrameRequest {
     #[serde(default = "default_world")]
     pub world: String,
     pub level: String,
-    /// The camera's left edge, level pixels (clamped to the level).
+    /// The camera's left edge, level pixels (clamped to the level; the gridworld has none).
     #[serde(default)]
     pub camera: i32,
     /// `sap` or `sap-nospatial`.
@@ -152,7 +152,7 @@ pub struct ScoreMap {
 pub struct RegionsRequest {
     #[serde(flatten)]
     pub frame: FrameRequest,
-    /// The agent's centre in the frame, observation pixels.
+    /// The agent's centre in the frame, observation pixels (gridworld: its column and row).
     pub x: i32,
     pub y: i32,
 }
