@@ -1,7 +1,8 @@
 //! The one sub-region geometry: a square window around the agent, split into
 //! `blocks x blocks` square sub-regions of `block x block` cells each (the
 //! paper's `W_l`). The gridworld uses 3x3 blocks of one cell; the Mario-like
-//! world uses 3x3 blocks of 12 pixels without the centre.
+//! world uses 3x3 blocks of 12 pixels without the centre; the reacher uses
+//! its cube, [`Window3d`]: 3x3x3 blocks of 5x5x5 voxels without the centre.
 
 use serde::{Deserialize, Serialize};
 
@@ -93,9 +94,101 @@ impl Window2d {
     }
 }
 
+/// The window as a cube around the agent's voxel, split into `blocks^3`
+/// cubes of `block^3` voxels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Window3d {
+    /// Sub-regions per axis; odd, so that the agent sits in the middle one.
+    pub blocks: usize,
+    /// Side of one sub-region, in voxels.
+    pub block: usize,
+    /// Leave out the middle sub-region (the one the agent is in).
+    pub skip_centre: bool,
+}
+
+impl Window3d {
+    /// Side of the whole cube.
+    pub fn side(&self) -> usize {
+        self.blocks * self.block
+    }
+
+    pub fn regions(&self) -> usize {
+        self.blocks.pow(3) - usize::from(self.skip_centre)
+    }
+
+    /// Voxels per sub-region.
+    pub fn region_dim(&self) -> usize {
+        self.block.pow(3)
+    }
+
+    /// Offsets `[dx, dy, dz]` in blocks of each sub-region from the middle
+    /// one, in the order sub-regions are numbered (z slowest, x fastest).
+    pub fn offsets(&self) -> Vec<[i32; 3]> {
+        let r = (self.blocks / 2) as i32;
+        let mut out = Vec::with_capacity(self.regions());
+        for dz in -r..=r {
+            for dy in -r..=r {
+                for dx in -r..=r {
+                    if !(self.skip_centre && [dx, dy, dz] == [0, 0, 0]) {
+                        out.push([dx, dy, dz]);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    pub fn region_at(&self, offset: [i32; 3]) -> Option<usize> {
+        self.offsets().iter().position(|&o| o == offset)
+    }
+
+    /// Writes the cube centred on voxel `centre`, sub-region after
+    /// sub-region, each `[z][y][x]`: 1 where `solid` says so, else 0.
+    /// `solid` answers for every voxel, inside the world or not, so the
+    /// cube keeps its shape at the world's edges.
+    pub fn write(&self, solid: impl Fn([i32; 3]) -> bool, centre: [i32; 3], out: &mut [f32]) {
+        debug_assert_eq!(out.len(), self.regions() * self.region_dim());
+        let b = self.block as i32;
+        let half = (self.side() / 2) as i32;
+        let r = (self.blocks / 2) as i32;
+        let mut o = 0;
+        for d in self.offsets() {
+            let lo: [i32; 3] = std::array::from_fn(|k| centre[k] - half + (d[k] + r) * b);
+            for z in lo[2]..lo[2] + b {
+                for y in lo[1]..lo[1] + b {
+                    for x in lo[0]..lo[0] + b {
+                        out[o] = if solid([x, y, z]) { 1.0 } else { 0.0 };
+                        o += 1;
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_cube_is_cut_around_the_centre_voxel() {
+        let win = Window3d {
+            blocks: 3,
+            block: 5,
+            skip_centre: true,
+        };
+        assert_eq!((win.side(), win.regions(), win.region_dim()), (15, 26, 125));
+        // One solid voxel 4 ahead in +y: in the region straight ahead, at its
+        // centre in x and z, in its second row along y.
+        let mut out = vec![0.0; 26 * 125];
+        win.write(|v| v == [10, 14, 10], [10, 10, 10], &mut out);
+        let ahead = win.region_at([0, 1, 0]).expect("a region");
+        let at = ahead * 125 + (2 * 5 + 1) * 5 + 2;
+        assert_eq!(out[at], 1.0);
+        assert_eq!(out.iter().sum::<f32>(), 1.0);
+        assert_eq!(win.region_at([0, 0, 0]), None, "the centre is left out");
+        assert_eq!(win.offsets()[0], [-1, -1, -1]);
+    }
 
     fn plane(h: usize, w: usize) -> Vec<f32> {
         (0..h * w).map(|i| i as f32).collect()

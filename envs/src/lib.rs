@@ -17,6 +17,7 @@ pub mod geometry;
 pub mod gridworld;
 pub mod level;
 pub mod platformer;
+pub mod reacher;
 pub mod seed;
 
 use image::RgbImage;
