@@ -35,6 +35,7 @@ use crate::{
 use image::{Rgb, RgbImage};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Action `a` moves by `SIGNS[a]` steps on x, y, z (bit 0: x, bit 1: y, bit 2: z).
 pub const ACTION_NAMES: [&str; 8] = [
@@ -363,6 +364,9 @@ pub struct Reacher {
     blocks: Vec<VoxelBox>,
     table: i32,
     goal: i32,
+    /// One bit per voxel of the cube (x fastest), set where it is solid:
+    /// views read thousands of voxels per step. Shared by clones.
+    occupancy: Arc<Vec<u64>>,
     state: Option<ReacherState>,
 }
 
@@ -381,19 +385,49 @@ impl Reacher {
             action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
             observation_shape: vec![side, side, side],
         };
+        let blocks: Vec<VoxelBox> = layout
+            .blocks
+            .iter()
+            .map(|b| VoxelBox::of(b, config))
+            .collect();
+        let table = config.voxel(config.table_top_m);
+        let n = config.side as i32;
+        let mut occupancy = vec![0u64; config.side.pow(3).div_ceil(64)];
+        let table_box = VoxelBox {
+            lo: [0, 0, 0],
+            hi: [n, n, table],
+        };
+        for b in blocks.iter().chain([&table_box]) {
+            for z in b.lo[2].max(0)..b.hi[2].min(n) {
+                for y in b.lo[1].max(0)..b.hi[1].min(n) {
+                    for x in b.lo[0].max(0)..b.hi[0].min(n) {
+                        let i = ((z * n + y) * n + x) as usize;
+                        occupancy[i / 64] |= 1 << (i % 64);
+                    }
+                }
+            }
+        }
         Ok(Self {
-            blocks: layout
-                .blocks
-                .iter()
-                .map(|b| VoxelBox::of(b, config))
-                .collect(),
-            table: config.voxel(config.table_top_m),
+            blocks,
+            table,
             goal: config.voxel(config.goal_y_m),
+            occupancy: Arc::new(occupancy),
             config: config.clone(),
             spec,
             layout,
             state: None,
         })
+    }
+
+    /// This world without its goal plane and time limit: what a planner's
+    /// dynamics know (the paper's reacher dynamics predict only the next
+    /// position, no end of episode), so a plan that reaches the goal early
+    /// is not cut short against one that dawdles.
+    pub fn without_goal(&self) -> Self {
+        let mut w = self.clone();
+        w.goal = i32::MAX;
+        w.config.max_steps = usize::MAX;
+        w
     }
 
     /// One of the paper's configurations `A`..`D`.
@@ -427,9 +461,11 @@ impl Reacher {
     /// Whether the hand cannot be at voxel `v`.
     pub fn solid(&self, v: [i32; 3]) -> bool {
         let n = self.config.side as i32;
-        v.iter().any(|&c| c < 0 || c >= n)
-            || v[2] < self.table
-            || self.blocks.iter().any(|b| b.contains(v))
+        if v.iter().any(|&c| c < 0 || c >= n) {
+            return true;
+        }
+        let i = ((v[2] * n + v[1]) * n + v[0]) as usize;
+        self.occupancy[i / 64] >> (i % 64) & 1 == 1
     }
 
     /// Where `action` takes the hand from `hand` (see the module's sliding rule).

@@ -12,6 +12,7 @@ pub mod helper;
 pub mod mlp;
 pub mod plan;
 pub mod platformer;
+pub mod reacher;
 pub mod rollout;
 pub mod scorer;
 pub mod train;

@@ -1,0 +1,376 @@
+//! The blocked-reacher experiment: exploration data on configuration A,
+//! SAP's scorer on the hand's 26 voxel sub-regions, and zero-shot
+//! evaluation on A-D by the steps taken to reach the goal. Planning uses the
+//! shared MPC; `-perfect` methods plan with the world itself.
+
+use crate::eval::{MpcPolicy, Report, ReportRow, Split, summarise};
+use crate::mlp::Mlp;
+use crate::plan::{EnvDynamics, PlannerConfig, Scorer};
+use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet, ViewScorer};
+use crate::train::{AggregationData, RowTableBuilder, TrainConfig, TrainReport, fit_aggregation};
+use burn::prelude::*;
+use sap_datasets::explore::run_episode;
+use sap_datasets::{
+    BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, Trajectory, UniformRandom,
+    collect_dataset,
+};
+use sap_envs::reacher::{CONFIGS, Reacher, ReacherConfig, ReacherState, signs};
+use sap_envs::{ContingentView, Env, seed};
+use serde::{Deserialize, Serialize};
+
+pub const ENV: &str = "reacher";
+/// The configuration the exploration data comes from.
+pub const TRAIN_LEVEL: &str = "A";
+/// Methods this world evaluates, in report order.
+pub const METHODS: [&str; 4] = ["sap-perfect", "mbhp-perfect", "random", "explore"];
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Episodes per method and configuration (the issue asks for >= 50).
+    pub episodes: usize,
+    pub methods: Vec<String>,
+    /// Configurations (`A`..`D`); the first is the training one.
+    pub levels: Vec<String>,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 50,
+            methods: ["sap-perfect", "mbhp-perfect"].map(String::from).to_vec(),
+            levels: CONFIGS.iter().map(|(n, _)| n.to_string()).collect(),
+        }
+    }
+}
+
+/// Everything one reacher run needs; defaults are the appendix's where it gives them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReacherExperiment {
+    pub env: ReacherConfig,
+    pub explore: ExploreConfig,
+    /// Length of an exploration trajectory (the paper does not say).
+    pub explore_steps: usize,
+    /// Appendix: one hidden layer of 128 units.
+    pub scorer: ScorerConfig,
+    /// Appendix: batch 128, entry weight 2e-5 (Adam at 1e-3, not 3e-4: see the default).
+    pub train: TrainConfig,
+    /// Appendix: horizon 8.
+    pub plan: PlannerConfig,
+    pub eval: EvalConfig,
+}
+
+impl Default for ReacherExperiment {
+    fn default() -> Self {
+        Self {
+            env: ReacherConfig::default(),
+            explore: ExploreConfig {
+                trajectories: 2000,
+                ..Default::default()
+            },
+            explore_steps: 200,
+            scorer: ScorerConfig {
+                spatial: true,
+                hidden: vec![128],
+            },
+            // The paper's Adam at 3e-4 fits the labels less than half as
+            // well in the same 6000 iterations (RMSE 0.097 m against 0.043 m
+            // at 1e-3 on the default data); it gives no iteration count.
+            train: TrainConfig {
+                iterations: 6000,
+                batch: 128,
+                lr: 1e-3,
+                lr_decay_at: 6000,
+                lr_after: 1e-3,
+                l1_weight: 2e-5,
+                ..Default::default()
+            },
+            plan: PlannerConfig {
+                horizon: 8,
+                samples: 256,
+                discount: 1.0,
+            },
+            eval: EvalConfig::default(),
+        }
+    }
+}
+
+impl ReacherExperiment {
+    pub fn validate(&self) -> Result<(), String> {
+        let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
+        section("env", self.env.validate())?;
+        section("explore", self.explore.validate())?;
+        section("train", self.train.validate())?;
+        section("plan", self.plan.validate())?;
+        if !(1..=self.env.max_steps).contains(&self.explore_steps) {
+            return Err(format!(
+                "explore_steps = {} is outside 1..={}",
+                self.explore_steps, self.env.max_steps
+            ));
+        }
+        if self.scorer.hidden.iter().any(|&h| h == 0 || h > 4096) {
+            return Err("[scorer] hidden widths must be in 1..=4096".into());
+        }
+        let e = &self.eval;
+        if !(1..=100_000).contains(&e.episodes) {
+            return Err(format!(
+                "[eval] episodes = {} is outside 1..=100000",
+                e.episodes
+            ));
+        }
+        if let Some(m) = e.methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
+            return Err(format!(
+                "[eval] unknown method `{m}`; this world has {}",
+                METHODS.join(", ")
+            ));
+        }
+        if let Some(l) = e
+            .levels
+            .iter()
+            .find(|l| !CONFIGS.iter().any(|(n, _)| n == l))
+        {
+            return Err(format!("[eval] unknown configuration `{l}` (A, B, C, D)"));
+        }
+        Ok(())
+    }
+
+    pub fn world(&self, level: &str) -> Result<Reacher, String> {
+        Reacher::paper(&self.env, level)
+    }
+}
+
+/// Collects the exploration data on configuration A, `explore_steps` per trajectory.
+pub fn collect_data(
+    exp: &ReacherExperiment,
+    seed: u64,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Dataset<ReacherState>, String> {
+    exp.validate()?;
+    let config = ReacherConfig {
+        max_steps: exp.explore_steps,
+        ..exp.env.clone()
+    };
+    let mut env = Reacher::paper(&config, TRAIN_LEVEL)?;
+    let mut policy = BiasedRandomWalk::new(exp.explore.clone());
+    let header = DatasetHeader {
+        env: ENV.into(),
+        level: TRAIN_LEVEL.into(),
+        env_config: serde_json::to_value(&config).map_err(|e| e.to_string())?,
+        policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
+        seed,
+    };
+    collect_dataset(
+        &mut env,
+        &mut policy,
+        exp.explore.trajectories,
+        header,
+        progress,
+    )
+}
+
+/// The aggregation problem of a scorer of `layout` on `trajectories`: the
+/// views are 0/1 voxels, so their sub-regions are kept as bytes and only
+/// the distinct ones (most are empty space or solid table) at all.
+pub fn aggregation(
+    env: &Reacher,
+    trajectories: &[Trajectory<ReacherState>],
+    layout: &ScoreLayout,
+) -> AggregationData<u8> {
+    let mut table = RowTableBuilder::<u8>::new(layout.row_dim());
+    let mut view = vec![0.0; layout.view.len()];
+    let mut bytes = vec![0u8; layout.view.len()];
+    let (mut step_actions, mut offsets) = (vec![], vec![0]);
+    for t in trajectories {
+        for (state, &a) in t.states.iter().zip(&t.actions) {
+            env.write_view(state, &mut view);
+            // A byte reads back as byte / 255 (`RowValue for u8`): solid is 255.
+            for (b, v) in bytes.iter_mut().zip(&view) {
+                *b = if *v > 0.5 { 255 } else { 0 };
+            }
+            for row in bytes.chunks(layout.row_dim()) {
+                table.push(row);
+            }
+            step_actions.push(a);
+        }
+        offsets.push(step_actions.len());
+    }
+    AggregationData {
+        table: table.finish(),
+        rows_per_step: layout.rows_per_step(),
+        actions: layout.actions,
+        step_actions,
+        offsets,
+        labels: trajectories.iter().map(|t| t.terminal_reward).collect(),
+    }
+}
+
+/// Trains SAP's scorer (or, with `spatial = false`, the no-spatial one) on
+/// data collected in `env`.
+pub fn train_scorer(
+    data: &Dataset<ReacherState>,
+    env: &Reacher,
+    exp: &ReacherExperiment,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(ScoringNet, TrainReport), String> {
+    let layout = ScoreLayout {
+        view: env.view_shape(),
+        actions: env.spec().action_count(),
+        spatial: exp.scorer.spatial,
+    };
+    let agg = aggregation(env, &data.trajectories, &layout);
+    let model = Mlp::init(
+        &layout.dims(&exp.scorer.hidden),
+        seed::derive(seed, "reacher/scorer/init"),
+        &Device::flex().autodiff(),
+    );
+    let (mlp, scale, report) = fit_aggregation(model, &agg, &exp.train, seed, progress)?;
+    Ok((
+        ScoringNet::new(exp.scorer.clone(), layout, scale, mlp),
+        report,
+    ))
+}
+
+/// MBHP's prior: each step scores the y component of its action (+-0.5).
+#[derive(Debug, Clone, Copy)]
+pub struct TowardsGoal;
+
+impl Scorer<ReacherState> for TowardsGoal {
+    fn score(&mut self, _states: &[ReacherState], actions: &[usize], out: &mut [f32]) {
+        for (o, &a) in out.iter_mut().zip(actions) {
+            *o = 0.5 * signs(a)[1] as f32;
+        }
+    }
+}
+
+/// The agent of `method` in `env`.
+pub fn agent_for(
+    method: &str,
+    exp: &ReacherExperiment,
+    env: &Reacher,
+    sap: Option<&ScoringNet>,
+) -> Result<Box<dyn Policy<Reacher>>, String> {
+    let mpc = |scorer: Box<dyn Scorer<ReacherState>>| -> Box<dyn Policy<Reacher>> {
+        Box::new(MpcPolicy::new(
+            exp.plan.clone(),
+            scorer,
+            Box::new(EnvDynamics::new(env.without_goal())),
+        ))
+    };
+    match method {
+        "sap-perfect" => {
+            let net = sap.ok_or("no trained SAP scorer for `sap-perfect`")?;
+            Ok(mpc(Box::new(ViewScorer::new(env.clone(), net.clone())?)))
+        }
+        "mbhp-perfect" => Ok(mpc(Box::new(TowardsGoal))),
+        "random" => Ok(Box::new(UniformRandom)),
+        "explore" => Ok(Box::new(BiasedRandomWalk::new(exp.explore.clone()))),
+        other => Err(format!(
+            "unknown method `{other}` (this world has {})",
+            METHODS.join(", ")
+        )),
+    }
+}
+
+/// Steps each episode took to reach the goal (the time limit when it did not).
+pub fn episode_steps(
+    env: &mut Reacher,
+    policy: &mut dyn Policy<Reacher>,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<f32>, String> {
+    (0..episodes)
+        .map(|i| {
+            run_episode(env, policy, seed::nth(seed, i as u64))
+                .map(|t| t.len() as f32)
+                .map_err(|e| e.to_string())
+        })
+        .collect()
+}
+
+/// Evaluates every configured method on every configured level (the same
+/// start states for every method: episodes are seeded by level and index).
+pub fn evaluate(
+    exp: &ReacherExperiment,
+    sap: Option<&ScoringNet>,
+    seed: u64,
+    progress: &mut dyn FnMut(&str, &str),
+) -> Result<Report, String> {
+    exp.validate()?;
+    let mut report = Report::default();
+    for method in &exp.eval.methods {
+        for (i, level) in exp.eval.levels.iter().enumerate() {
+            progress(method, level);
+            let mut env = exp.world(level)?;
+            let mut policy = agent_for(method, exp, &env, sap)?;
+            let steps = episode_steps(
+                &mut env,
+                policy.as_mut(),
+                exp.eval.episodes,
+                seed::derive(seed, &format!("eval/{level}")),
+            )?;
+            let split = if i == 0 && level == TRAIN_LEVEL {
+                Split::Train
+            } else {
+                Split::Test
+            };
+            report.rows.push(ReportRow::new(
+                ENV,
+                method,
+                level,
+                split,
+                "steps",
+                summarise(&steps),
+            ));
+        }
+    }
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_names_the_section_and_field() {
+        let mut e = ReacherExperiment::default();
+        e.eval.levels.push("E".into());
+        assert!(e.validate().expect_err("bad level").contains("`E`"));
+        let e = ReacherExperiment {
+            explore_steps: 0,
+            ..Default::default()
+        };
+        assert!(e.validate().expect_err("zero").contains("explore_steps"));
+    }
+
+    /// The default run at a glance: exploration on A, SAP's scorer, and with
+    /// the world as dynamics SAP reaches the goal in fewer steps than MBHP's
+    /// prior, on A and on the unseen C (6 episodes each, the same starts).
+    #[test]
+    fn sap_reaches_the_goal_in_fewer_steps_than_mbhp() {
+        let mut exp = ReacherExperiment::default();
+        exp.plan.samples = 128;
+        let data = collect_data(&exp, 3, &mut |_| {}).expect("collects");
+        assert!(
+            data.trajectories.iter().any(|t| t.terminated),
+            "some runs reach the goal"
+        );
+        let env = exp.world(TRAIN_LEVEL).expect("A");
+        let (net, report) = train_scorer(&data, &env, &exp, 3, &mut |_, _| {}).expect("trains");
+        let mean = |method: &str, level: &str| {
+            let mut env = exp.world(level).expect("level");
+            let mut p = agent_for(method, &exp, &env, Some(&net)).expect("agent");
+            let s = episode_steps(&mut env, p.as_mut(), 6, 9).expect("runs");
+            s.iter().sum::<f32>() / s.len() as f32
+        };
+        for level in ["A", "C"] {
+            let (sap, mbhp) = (mean("sap-perfect", level), mean("mbhp-perfect", level));
+            eprintln!(
+                "reacher {level}: sap-perfect {sap} steps, mbhp-perfect {mbhp} (fit RMSE {})",
+                report.fit_rmse
+            );
+            assert!(sap < mbhp, "steps on {level}: sap {sap}, mbhp {mbhp}");
+        }
+    }
+}
