@@ -7,3 +7,4 @@ mod common;
 mod explorer;
 mod gridworld;
 mod platformer;
+mod reacher;

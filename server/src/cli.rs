@@ -35,6 +35,7 @@ pub struct Cli {
 pub enum World {
     Gridworld,
     Platformer,
+    Reacher,
 }
 
 /// Flags every command shares, so scripts drive every world the same way.
@@ -237,7 +238,21 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         Command::Collect { common } => match common.env {
             World::Gridworld => collect(&common),
             World::Platformer => crate::platformer::collect(&common),
+            World::Reacher => crate::reacher::collect(&common),
         },
+        Command::Train {
+            nets: None,
+            common,
+            data,
+        } if common.env == World::Reacher => crate::reacher::train(&common, &data),
+        Command::Eval {
+            common,
+            models,
+            methods,
+            episodes,
+        } if common.env == World::Reacher => {
+            crate::reacher::eval(&common, models.as_deref(), methods, episodes)
+        }
         Command::Train { common, data, nets } if common.env == World::Platformer => {
             crate::platformer::train(&common, &data, nets)
         }
@@ -250,7 +265,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             crate::platformer::eval(&common, models.as_deref(), methods, episodes)
         }
         Command::Play {
-            env: World::Gridworld,
+            env: World::Gridworld | World::Reacher,
             ..
         } => {
             bail!("`sap play` runs the platformer; use --env platformer")

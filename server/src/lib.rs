@@ -8,4 +8,5 @@ pub mod bench;
 pub mod cli;
 pub mod explorer;
 pub mod platformer;
+pub mod reacher;
 pub mod run;

@@ -1,0 +1,48 @@
+//! `sap collect|train|eval --env reacher` end to end on a small config, and
+//! its errors.
+
+use crate::common;
+
+#[test]
+fn collect_train_eval_writes_a_steps_report() {
+    let s = common::Scratch::new("reacher-cli");
+    let config = s.write(
+        "small.toml",
+        "explore_steps = 100\n\n[explore]\ntrajectories = 200\n\n[train]\niterations = 200\n\
+         lr_decay_at = 200\n\n[plan]\nsamples = 32\n\n[eval]\nepisodes = 2\n\
+         methods = [\"sap-perfect\", \"mbhp-perfect\"]\n\n[env]\nmax_steps = 300\n",
+    );
+    let (data, models, eval) = (s.path("data"), s.path("models"), s.path("eval"));
+    let run = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.extend(["--env", "reacher", "--config", &config]);
+        common::sap_ok(&a)
+    };
+    run(&["collect", "--out", &data]);
+    let collected = common::json(&format!("{data}/run.json"));
+    assert_eq!(collected["metrics"]["trajectories"], 200);
+    run(&["train", "--data", &data, "--out", &models]);
+    let ckpt = common::json(&format!("{models}/sap.json"));
+    assert_eq!(
+        (ckpt["env"].as_str(), ckpt["method"].as_str()),
+        (Some("reacher"), Some("sap"))
+    );
+    run(&[
+        "eval", "--models", &models, "--level", "A", "--level", "C", "--out", &eval,
+    ]);
+    let report = common::json(&format!("{eval}/report.json"));
+    let rows = report["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 4, "2 methods x 2 configurations");
+    for r in rows {
+        assert_eq!(r["metric"], "steps");
+        let mean = common::f(r, "mean");
+        assert!((80.0..=300.0).contains(&mean), "{r}");
+    }
+    assert_eq!(rows[0]["split"], "train");
+    assert_eq!(rows[1]["split"], "test");
+    // Another world's checkpoint, an unknown configuration, a missing scorer.
+    let e = common::sap_err(&["eval", "--env", "reacher", "--level", "E", "--out", &eval]);
+    assert!(e.contains("`E`"), "{e}");
+    let e = common::sap_err(&["eval", "--env", "reacher", "--out", &eval]);
+    assert!(e.contains("--models"), "{e}");
+}
