@@ -300,7 +300,7 @@ pub fn evaluate(
     exp.validate()?;
     let mut report = Report::default();
     for method in &exp.eval.methods {
-        for (i, level) in exp.eval.levels.iter().enumerate() {
+        for level in &exp.eval.levels {
             progress(method, level);
             let mut env = exp.world(level)?;
             let mut policy = agent_for(method, exp, &env, sap)?;
@@ -310,7 +310,7 @@ pub fn evaluate(
                 exp.eval.episodes,
                 seed::derive(seed, &format!("eval/{level}")),
             )?;
-            let split = if i == 0 && level == TRAIN_LEVEL {
+            let split = if level == TRAIN_LEVEL {
                 Split::Train
             } else {
                 Split::Test

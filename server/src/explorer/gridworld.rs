@@ -75,17 +75,7 @@ impl GridworldView {
     }
 
     fn scorer(&self, model: &str) -> Result<&ScoringNet, ApiError> {
-        let net = match model {
-            "sap" => &self.models.sap,
-            "sap-nospatial" => &self.models.sap_nospatial,
-            other => {
-                return Err(ApiError::invalid(format!(
-                    "unknown score model `{other}` (sap, sap-nospatial)"
-                )));
-            }
-        };
-        net.as_ref()
-            .ok_or_else(|| ApiError::not_found(format!("no trained `{model}` network is loaded")))
+        pick_model(model, &self.models.sap, &self.models.sap_nospatial)
     }
 
     /// The grid's cells inside the picture (the padding border around them).

@@ -61,18 +61,7 @@ impl PlatformerView {
     }
 
     fn scorer(&self, model: &str) -> Result<&ScoreCnnParams, ApiError> {
-        let net = match model {
-            "sap" => &self.models.sap,
-            "sap-nospatial" => &self.models.sap_nospatial,
-            other => {
-                return Err(ApiError::invalid(format!(
-                    "unknown score model `{other}` (sap, sap-nospatial)"
-                )));
-            }
-        };
-        net.as_ref()
-            .map(|c| &c.params)
-            .ok_or_else(|| ApiError::not_found(format!("no trained `{model}` network is loaded")))
+        pick_model(model, &self.models.sap, &self.models.sap_nospatial).map(|c| &c.params)
     }
 
     /// The still scene at a camera, the camera after clamping, and the

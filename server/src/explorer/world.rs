@@ -246,6 +246,26 @@ impl RolloutRequest {
     }
 }
 
+/// The score model a request names: SAP's or the no-spatial ablation's,
+/// a 404 when that network is not loaded.
+pub fn pick_model<'a, T>(
+    model: &str,
+    sap: &'a Option<T>,
+    nospatial: &'a Option<T>,
+) -> Result<&'a T, ApiError> {
+    let net = match model {
+        "sap" => sap,
+        "sap-nospatial" => nospatial,
+        other => {
+            return Err(ApiError::invalid(format!(
+                "unknown score model `{other}` (sap, sap-nospatial)"
+            )));
+        }
+    };
+    net.as_ref()
+        .ok_or_else(|| ApiError::not_found(format!("no trained `{model}` network is loaded")))
+}
+
 /// A world's rollout as the API's answer: stopped runs are 503 `timeout`,
 /// other failures are the request's (an unknown method, a missing network).
 pub fn rollout_answer(r: Result<Rollout, String>) -> Result<serde_json::Value, ApiError> {
