@@ -164,6 +164,24 @@ impl Window3d {
             }
         }
     }
+
+    /// Writes the whole cube centred on `centre` as one `[z][y][x]` block of
+    /// `side()^3` values, the centre included: the learned dynamics' input,
+    /// where a convolution needs the voxels in their places.
+    pub fn write_whole(&self, solid: impl Fn([i32; 3]) -> bool, centre: [i32; 3], out: &mut [f32]) {
+        let side = self.side() as i32;
+        debug_assert_eq!(out.len(), (side * side * side) as usize);
+        let lo = centre.map(|c| c - side / 2);
+        let mut o = 0;
+        for z in lo[2]..lo[2] + side {
+            for y in lo[1]..lo[1] + side {
+                for x in lo[0]..lo[0] + side {
+                    out[o] = if solid([x, y, z]) { 1.0 } else { 0.0 };
+                    o += 1;
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -188,6 +206,11 @@ mod tests {
         assert_eq!(out.iter().sum::<f32>(), 1.0);
         assert_eq!(win.region_at([0, 0, 0]), None, "the centre is left out");
         assert_eq!(win.offsets()[0], [-1, -1, -1]);
+        // The whole cube holds the same voxel at its place, z slowest.
+        let mut whole = vec![0.0; 15 * 15 * 15];
+        win.write_whole(|v| v == [10, 14, 10], [10, 10, 10], &mut whole);
+        assert_eq!(whole[(7 * 15 + 11) * 15 + 7], 1.0);
+        assert_eq!(whole.iter().sum::<f32>(), 1.0);
     }
 
     fn plane(h: usize, w: usize) -> Vec<f32> {

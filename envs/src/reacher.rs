@@ -468,6 +468,16 @@ impl Reacher {
         self.occupancy[i / 64] >> (i % 64) & 1 == 1
     }
 
+    /// The whole agent-centred cube around `hand` (see [`Window3d::write_whole`]).
+    pub fn write_cube(&self, hand: [i32; 3], out: &mut [f32]) {
+        self.config.window.write_whole(|v| self.solid(v), hand, out);
+    }
+
+    /// Values in [`Self::write_cube`]'s output.
+    pub fn cube_len(&self) -> usize {
+        self.config.window.side().pow(3)
+    }
+
     /// Where `action` takes the hand from `hand` (see the module's sliding rule).
     pub fn moved(&self, hand: [i32; 3], action: usize) -> [i32; 3] {
         let s = signs(action);

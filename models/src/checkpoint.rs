@@ -7,7 +7,7 @@
 use crate::mlp::{LayerParams, validate_params};
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet};
 use crate::train::{TrainConfig, TrainReport};
-use serde::{Deserialize, Serialize};
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use std::path::{Path, PathBuf};
 
 pub const FORMAT: &str = "sap-scorer";
@@ -129,6 +129,63 @@ impl ScorerCheckpoint {
         }
         validate_params(&c.layers, c.layout.row_dim(), c.layout.outputs())
             .map_err(|detail| CheckpointError::Invalid { path: p(), detail })?;
+        Ok(c)
+    }
+}
+
+/// The format name of a [`NetCheckpoint`] file.
+pub const NET_FORMAT: &str = "sap-net";
+pub const NET_FORMAT_VERSION: u32 = 1;
+
+/// One trained network: its weights, what trained it and what training measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetCheckpoint<P> {
+    pub format: String,
+    pub version: u32,
+    /// Which network of its world (`sap`, `dynamics`, `bc`, ...).
+    pub net: String,
+    pub env: String,
+    /// The level the data came from.
+    pub level: String,
+    pub seed: u64,
+    pub train: serde_json::Value,
+    pub report: serde_json::Value,
+    pub params: P,
+}
+
+/// Weights that can check themselves after loading.
+pub trait Checked {
+    fn check(&self) -> Result<(), String>;
+}
+
+impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
+    pub fn save(&self, path: &Path) -> Result<(), String> {
+        let text = serde_json::to_string(self).map_err(|e| e.to_string())?;
+        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    pub fn load(env: &str, path: &Path, net: &str) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        Self::parse(&text, env, net).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Parses and validates a checkpoint of network kind `net`.
+    pub fn parse(text: &str, env: &str, net: &str) -> Result<Self, String> {
+        let c: Self = serde_json::from_str(text).map_err(|e| format!("not a checkpoint: {e}"))?;
+        if c.format != NET_FORMAT || c.version != NET_FORMAT_VERSION {
+            return Err(format!(
+                "format `{} v{}`, expected `{NET_FORMAT} v{NET_FORMAT_VERSION}`",
+                c.format, c.version
+            ));
+        }
+        if c.net != net || c.env != env {
+            return Err(format!(
+                "a `{}` network for `{}`, expected `{net}` for `{env}`",
+                c.net, c.env
+            ));
+        }
+        c.params.check().map_err(|e| format!("bad weights: {e}"))?;
         Ok(c)
     }
 }

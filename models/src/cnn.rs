@@ -30,7 +30,7 @@ pub fn conv_out(side: usize) -> usize {
     (side + 2 - 3) / 2 + 1
 }
 
-fn uniform(rng: &mut Rng, n: usize, fan_in: usize) -> Vec<f32> {
+pub(crate) fn uniform(rng: &mut Rng, n: usize, fan_in: usize) -> Vec<f32> {
     let k = 1.0 / (fan_in as f32).sqrt();
     (0..n).map(|_| rng.random_range(-k..k)).collect()
 }
@@ -85,7 +85,7 @@ impl ConvParams {
     }
 }
 
-fn finite(v: &[f32], what: &str) -> Result<(), String> {
+pub(crate) fn finite(v: &[f32], what: &str) -> Result<(), String> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
     } else {
@@ -99,7 +99,7 @@ pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, String> {
         .map_err(|e| format!("{e:?}"))
 }
 
-fn linear_init(rng: &mut Rng, d_input: usize, d_output: usize) -> LayerParams {
+pub(crate) fn linear_init(rng: &mut Rng, d_input: usize, d_output: usize) -> LayerParams {
     LayerParams {
         d_input,
         d_output,
@@ -130,7 +130,7 @@ pub(crate) fn linear_export(l: &Linear) -> Result<LayerParams, String> {
     })
 }
 
-fn check_linear(
+pub(crate) fn check_linear(
     p: &LayerParams,
     d_input: usize,
     d_output: usize,

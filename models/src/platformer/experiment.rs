@@ -5,6 +5,9 @@ use super::data::{self, ViewKind};
 use super::policy::{Agent, ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
 use super::train::{self as fit, SupervisedReport};
 use super::{ENV, PlatformerExperiment};
+pub use crate::checkpoint::{
+    Checked, NET_FORMAT as FORMAT, NET_FORMAT_VERSION as FORMAT_VERSION, NetCheckpoint,
+};
 use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
 use crate::eval::{Report, ReportRow, Split, episode_returns, summarise};
 use crate::plan::PlannerConfig;
@@ -14,33 +17,8 @@ use sap_datasets::platformer::Runner;
 use sap_envs::level::Level;
 use sap_envs::platformer::{Platformer, PlatformerState};
 use sap_envs::seed;
-use serde::{Deserialize, Serialize, de::DeserializeOwned};
+use serde::{Deserialize, Serialize};
 use std::path::Path;
-
-pub const FORMAT: &str = "sap-platformer-net";
-pub const FORMAT_VERSION: u32 = 1;
-
-/// One trained network: its weights, what trained it and what training measured.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NetCheckpoint<P> {
-    pub format: String,
-    pub version: u32,
-    /// `sap`, `sap-nospatial`, `dynamics` or `bc`.
-    pub net: String,
-    pub env: String,
-    /// The level the data came from.
-    pub level: String,
-    pub seed: u64,
-    pub train: serde_json::Value,
-    pub report: serde_json::Value,
-    pub params: P,
-}
-
-/// Weights that can check themselves after loading.
-pub trait Checked {
-    fn check(&self) -> Result<(), String>;
-}
 
 impl Checked for ScoreCnnParams {
     fn check(&self) -> Result<(), String> {
@@ -51,37 +29,6 @@ impl Checked for ScoreCnnParams {
 impl Checked for DynamicsCnnParams {
     fn check(&self) -> Result<(), String> {
         self.validate()
-    }
-}
-
-impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
-    pub fn save(&self, path: &Path) -> Result<(), String> {
-        let text = serde_json::to_string(self).map_err(|e| e.to_string())?;
-        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
-    }
-
-    pub fn load(path: &Path, net: &str) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Self::parse(&text, net).map_err(|e| format!("{}: {e}", path.display()))
-    }
-
-    /// Parses and validates a checkpoint of network kind `net`.
-    pub fn parse(text: &str, net: &str) -> Result<Self, String> {
-        let c: Self = serde_json::from_str(text).map_err(|e| format!("not a checkpoint: {e}"))?;
-        if c.format != FORMAT || c.version != FORMAT_VERSION {
-            return Err(format!(
-                "format `{} v{}`, expected `{FORMAT} v{FORMAT_VERSION}`",
-                c.format, c.version
-            ));
-        }
-        if c.net != net || c.env != ENV {
-            return Err(format!(
-                "a `{}` network for `{}`, expected `{net}` for `{ENV}`",
-                c.net, c.env
-            ));
-        }
-        c.params.check().map_err(|e| format!("bad weights: {e}"))?;
-        Ok(c)
     }
 }
 
@@ -127,16 +74,16 @@ impl Models {
         let maybe = |n: &str| path(n).exists();
         let m = Models {
             sap: maybe("sap")
-                .then(|| NetCheckpoint::load(&path("sap"), "sap"))
+                .then(|| NetCheckpoint::load(ENV, &path("sap"), "sap"))
                 .transpose()?,
             sap_nospatial: maybe("sap-nospatial")
-                .then(|| NetCheckpoint::load(&path("sap-nospatial"), "sap-nospatial"))
+                .then(|| NetCheckpoint::load(ENV, &path("sap-nospatial"), "sap-nospatial"))
                 .transpose()?,
             dynamics: maybe("dynamics")
-                .then(|| NetCheckpoint::load(&path("dynamics"), "dynamics"))
+                .then(|| NetCheckpoint::load(ENV, &path("dynamics"), "dynamics"))
                 .transpose()?,
             bc: maybe("bc")
-                .then(|| NetCheckpoint::load(&path("bc"), "bc"))
+                .then(|| NetCheckpoint::load(ENV, &path("bc"), "bc"))
                 .transpose()?,
             exploration: maybe("exploration")
                 .then(|| -> Result<Exploration, String> {
@@ -665,27 +612,28 @@ mod tests {
         let c = checkpoint("sap", &data, 3, "cfg", "report", p.clone());
         let text = serde_json::to_string(&c).expect("json");
         assert_eq!(
-            NetCheckpoint::<ScoreCnnParams>::parse(&text, "sap").expect("parses"),
+            NetCheckpoint::<ScoreCnnParams>::parse(&text, ENV, "sap").expect("parses"),
             c
         );
-        let e = NetCheckpoint::<ScoreCnnParams>::parse(&text, "bc").expect_err("kind");
+        let e = NetCheckpoint::<ScoreCnnParams>::parse(&text, ENV, "bc").expect_err("kind");
         assert!(e.contains("a `sap` network"), "{e}");
         let mut bad = c.clone();
         bad.params.out.weight[0] = f32::NAN;
         let text = serde_json::to_string(&bad)
             .expect("json")
             .replace("NaN", "1e999");
-        assert!(NetCheckpoint::<ScoreCnnParams>::parse(&text, "sap").is_err());
+        assert!(NetCheckpoint::<ScoreCnnParams>::parse(&text, ENV, "sap").is_err());
         let mut short = c;
         short.params.fc.weight.pop();
         let e = NetCheckpoint::<ScoreCnnParams>::parse(
             &serde_json::to_string(&short).expect("json"),
+            ENV,
             "sap",
         )
         .expect_err("shape");
         assert!(e.contains("bad weights"), "{e}");
-        assert!(NetCheckpoint::<ScoreCnnParams>::parse("{}", "sap").is_err());
-        assert!(NetCheckpoint::<ScoreCnnParams>::parse("not json", "sap").is_err());
+        assert!(NetCheckpoint::<ScoreCnnParams>::parse("{}", ENV, "sap").is_err());
+        assert!(NetCheckpoint::<ScoreCnnParams>::parse("not json", ENV, "sap").is_err());
     }
 
     #[test]

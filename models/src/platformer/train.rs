@@ -192,7 +192,7 @@ impl<K: Defaults> SupervisedConfig<K> {
         Ok(())
     }
 
-    fn split(&self, n: usize) -> usize {
+    pub(crate) fn split(&self, n: usize) -> usize {
         let held = (n as f64 * self.holdout).round() as usize;
         (n - held).max(1)
     }
@@ -210,7 +210,7 @@ pub struct SupervisedReport {
 }
 
 /// Adam over random minibatches of the first `train` examples.
-fn fit<M: Module, K: Defaults>(
+pub(crate) fn fit<M: Module, K: Defaults>(
     mut model: M,
     train: usize,
     config: &SupervisedConfig<K>,

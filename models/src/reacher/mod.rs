@@ -3,6 +3,8 @@
 //! evaluation on A-D by the steps taken to reach the goal. Planning uses the
 //! shared MPC; `-perfect` methods plan with the world itself.
 
+pub mod dynamics;
+
 use crate::eval::{MpcPolicy, Report, ReportRow, Split, summarise};
 use crate::mlp::Mlp;
 use crate::plan::{EnvDynamics, PlannerConfig, Scorer};
