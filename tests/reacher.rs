@@ -9,8 +9,9 @@ fn collect_train_eval_writes_a_steps_report() {
     let config = s.write(
         "small.toml",
         "explore_steps = 100\n\n[explore]\ntrajectories = 200\n\n[train]\niterations = 200\n\
-         lr_decay_at = 200\n\n[plan]\nsamples = 32\n\n[eval]\nepisodes = 2\n\
-         methods = [\"sap-perfect\", \"mbhp-perfect\"]\n\n[env]\nmax_steps = 300\n",
+         lr_decay_at = 200\n\n[dynamics_train]\niterations = 100\n\n[plan]\nsamples = 32\n\n\
+         [eval]\nepisodes = 2\nmethods = [\"sap\", \"sap-perfect\", \"mbhp-perfect\"]\n\n\
+         [env]\nmax_steps = 300\n",
     );
     let (data, models, eval) = (s.path("data"), s.path("models"), s.path("eval"));
     let run = |args: &[&str]| {
@@ -27,12 +28,16 @@ fn collect_train_eval_writes_a_steps_report() {
         (ckpt["env"].as_str(), ckpt["method"].as_str()),
         (Some("reacher"), Some("sap"))
     );
+    let dynamics = common::json(&format!("{models}/dynamics.json"));
+    assert_eq!(dynamics["net"], "dynamics");
+    let accuracy = dynamics["report"]["holdout"]["move_accuracy"].as_f64().expect("measured");
+    assert!(accuracy > 0.5, "held-out move accuracy {accuracy}");
     run(&[
         "eval", "--models", &models, "--level", "A", "--level", "C", "--out", &eval,
     ]);
     let report = common::json(&format!("{eval}/report.json"));
     let rows = report["rows"].as_array().expect("rows");
-    assert_eq!(rows.len(), 4, "2 methods x 2 configurations");
+    assert_eq!(rows.len(), 6, "3 methods x 2 configurations");
     for r in rows {
         assert_eq!(r["metric"], "steps");
         let mean = common::f(r, "mean");
@@ -40,7 +45,8 @@ fn collect_train_eval_writes_a_steps_report() {
     }
     assert_eq!(rows[0]["split"], "train");
     assert_eq!(rows[1]["split"], "test");
-    // Another world's checkpoint, an unknown configuration, a missing scorer.
+    assert_eq!(rows[0]["method"], "sap");
+    // An unknown configuration, missing networks.
     let e = common::sap_err(&["eval", "--env", "reacher", "--level", "E", "--out", &eval]);
     assert!(e.contains("`E`"), "{e}");
     let e = common::sap_err(&["eval", "--env", "reacher", "--out", &eval]);

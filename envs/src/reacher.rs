@@ -35,7 +35,7 @@ use crate::{
 use image::{Rgb, RgbImage};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 /// Action `a` moves by `SIGNS[a]` steps on x, y, z (bit 0: x, bit 1: y, bit 2: z).
 pub const ACTION_NAMES: [&str; 8] = [
@@ -367,6 +367,9 @@ pub struct Reacher {
     /// One bit per voxel of the cube (x fastest), set where it is solid:
     /// views read thousands of voxels per step. Shared by clones.
     occupancy: Arc<Vec<u64>>,
+    /// Solid voxels in every box `[0, x) x [0, y) x [0, z)`, built on first
+    /// use and shared by clones: a box's count is then 8 lookups.
+    prefix: Arc<OnceLock<Vec<u32>>>,
     state: Option<ReacherState>,
 }
 
@@ -412,6 +415,7 @@ impl Reacher {
             table,
             goal: config.voxel(config.goal_y_m),
             occupancy: Arc::new(occupancy),
+            prefix: Arc::default(),
             config: config.clone(),
             spec,
             layout,
@@ -471,6 +475,55 @@ impl Reacher {
     /// The whole agent-centred cube around `hand` (see [`Window3d::write_whole`]).
     pub fn write_cube(&self, hand: [i32; 3], out: &mut [f32]) {
         self.config.window.write_whole(|v| self.solid(v), hand, out);
+    }
+
+    /// The share of solid voxels in each sub-region of the view around
+    /// `hand` (voxels beyond the world's edges are solid, as in the view).
+    pub fn write_region_shares(&self, hand: [i32; 3], out: &mut [f32]) {
+        let w = &self.config.window;
+        let (b, r) = (w.block as i32, (w.blocks / 2) as i32);
+        let half = (w.side() / 2) as i32;
+        let volume = (b * b * b) as f32;
+        for (o, d) in out.iter_mut().zip(w.offsets()) {
+            let lo: [i32; 3] = std::array::from_fn(|k| hand[k] - half + (d[k] + r) * b);
+            *o = self.solid_in(lo, lo.map(|v| v + b)) as f32 / volume;
+        }
+    }
+
+    /// Solid voxels in the box `[lo, hi)`, counting those outside the world.
+    pub fn solid_in(&self, lo: [i32; 3], hi: [i32; 3]) -> u32 {
+        let n = self.config.side as i32;
+        let m = (n + 1) as usize;
+        let prefix = self.prefix.get_or_init(|| {
+            let mut p = vec![0u32; m * m * m];
+            let at = |x: usize, y: usize, z: usize| (z * m + y) * m + x;
+            for z in 1..m {
+                for y in 1..m {
+                    for x in 1..m {
+                        let v = u32::from(self.solid([x as i32 - 1, y as i32 - 1, z as i32 - 1]));
+                        p[at(x, y, z)] = v + p[at(x - 1, y, z)] + p[at(x, y - 1, z)] + p[at(x, y, z - 1)]
+                            - p[at(x - 1, y - 1, z)]
+                            - p[at(x - 1, y, z - 1)]
+                            - p[at(x, y - 1, z - 1)]
+                            + p[at(x - 1, y - 1, z - 1)];
+                    }
+                }
+            }
+            p
+        });
+        let (cl, ch) = (lo.map(|v| v.clamp(0, n) as usize), hi.map(|v| v.clamp(0, n) as usize));
+        let get = |x: usize, y: usize, z: usize| i64::from(prefix[(z * m + y) * m + x]);
+        let inside = get(ch[0], ch[1], ch[2])
+            - get(cl[0], ch[1], ch[2])
+            - get(ch[0], cl[1], ch[2])
+            - get(ch[0], ch[1], cl[2])
+            + get(cl[0], cl[1], ch[2])
+            + get(cl[0], ch[1], cl[2])
+            + get(ch[0], cl[1], cl[2])
+            - get(cl[0], cl[1], cl[2]);
+        let volume = |a: [usize; 3], b: [usize; 3]| (0..3).map(|k| b[k].saturating_sub(a[k]) as i64).product::<i64>();
+        let all = (0..3).map(|k| i64::from((hi[k] - lo[k]).max(0))).product::<i64>();
+        (inside + all - volume(cl, ch)) as u32
     }
 
     /// Values in [`Self::write_cube`]'s output.
@@ -690,6 +743,30 @@ mod tests {
     #[test]
     fn passes_the_conformance_check() {
         conformance::check(|| world("A"), &[0, 1, 7]).expect("reacher conforms");
+    }
+
+    /// The box counts from prefix sums agree with the view's voxels,
+    /// at the table, at a block and beyond the world's edge.
+    #[test]
+    fn region_shares_count_the_views_solid_voxels() {
+        let w = world("C");
+        let shape = w.view_shape();
+        let mut view = vec![0.0; shape.len()];
+        let mut shares = vec![0.0; shape.regions];
+        for hand in [[100, 28, 41], [3, 80, 50], [197, 60, 45], [100, 10, 190]] {
+            let state = ReacherState {
+                hand: hand.map(|v| v as i16),
+                start: hand.map(|v| v as i16),
+                moves: [[0; 3]; 3],
+                step: 0,
+            };
+            w.write_view(&state, &mut view);
+            w.write_region_shares(hand, &mut shares);
+            for (r, chunk) in view.chunks(shape.region_dim).enumerate() {
+                let want = chunk.iter().sum::<f32>() / shape.region_dim as f32;
+                assert!((shares[r] - want).abs() < 1e-6, "{hand:?} region {r}: {} vs {want}", shares[r]);
+            }
+        }
     }
 
     #[test]

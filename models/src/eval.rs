@@ -75,6 +75,34 @@ pub fn episode_returns<E: Env>(
         .collect()
 }
 
+/// Runs `run` on every job with `workers` threads taking jobs in turn; the
+/// results come back in the jobs' order. Evaluation jobs seed their own
+/// episodes, so what they return does not depend on the schedule.
+pub fn run_jobs<J: Sync, R: Send>(jobs: &[J], workers: usize, run: impl Fn(&J) -> R + Sync) -> Vec<R> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..workers.max(1))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = vec![];
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                        let Some(job) = jobs.get(k) else { break };
+                        done.push((k, run(job)));
+                    }
+                    done
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    results.sort_by_key(|(k, _)| *k);
+    results.into_iter().map(|(_, r)| r).collect()
+}
+
 /// MPC as a policy: plan from the current state, execute the first action.
 pub struct MpcPolicy<S> {
     pub config: PlannerConfig,

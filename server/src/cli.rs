@@ -73,7 +73,8 @@ pub enum Command {
         /// A `sap collect` output folder, or a trajectory file.
         #[arg(long)]
         data: PathBuf,
-        /// Platformer: comma-separated networks to train (default: sap,sap-nospatial,dynamics,bc).
+        /// Comma-separated networks to train (platformer: sap,sap-nospatial,dynamics,bc;
+        /// reacher: sap,dynamics,rudder; default: all).
         #[arg(long, value_delimiter = ',')]
         nets: Option<Vec<String>>,
     },
@@ -240,11 +241,9 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             World::Platformer => crate::platformer::collect(&common),
             World::Reacher => crate::reacher::collect(&common),
         },
-        Command::Train {
-            nets: None,
-            common,
-            data,
-        } if common.env == World::Reacher => crate::reacher::train(&common, &data),
+        Command::Train { common, data, nets } if common.env == World::Reacher => {
+            crate::reacher::train(&common, &data, nets)
+        }
         Command::Eval {
             common,
             models,

@@ -9,7 +9,7 @@ pub use crate::checkpoint::{
     Checked, NET_FORMAT as FORMAT, NET_FORMAT_VERSION as FORMAT_VERSION, NetCheckpoint,
 };
 use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
-use crate::eval::{Report, ReportRow, Split, episode_returns, summarise};
+use crate::eval::{Report, ReportRow, Split, episode_returns, run_jobs, summarise};
 use crate::plan::PlannerConfig;
 use crate::train::{TrainConfig, TrainReport};
 use sap_datasets::Dataset;
@@ -435,9 +435,7 @@ pub fn evaluate(
         .flat_map(|l| exp.eval.methods.iter().map(move |m| (l, m)))
         .collect();
     let progress = std::sync::Mutex::new(progress);
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results = std::sync::Mutex::new(vec![None; jobs.len()]);
-    let run = |(l, m): (usize, &String)| -> Result<Vec<f32>, String> {
+    let run = |&(l, m): &(usize, &String)| -> Result<Vec<f32>, String> {
         let name = &levels[l].name;
         let mut env = exp.world(levels[l].clone())?;
         let mut policy = agent_for(&Method::parse(m)?, exp, &env, models)?;
@@ -453,23 +451,7 @@ pub fn evaluate(
         }
         Ok(returns)
     };
-    std::thread::scope(|scope| {
-        for _ in 0..2 {
-            scope.spawn(|| {
-                loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
-                    let Some(&job) = jobs.get(k) else { break };
-                    let r = run(job);
-                    if let Ok(mut all) = results.lock() {
-                        all[k] = Some(r);
-                    }
-                }
-            });
-        }
-    });
-    let results = results
-        .into_inner()
-        .map_err(|_| "an evaluation worker failed")?;
+    let results = run_jobs(&jobs, 2, run);
     let mut report = Report::default();
     for (l, level) in levels.iter().enumerate() {
         let name = level.name.clone();
@@ -478,9 +460,7 @@ pub fn evaluate(
             if jl != l {
                 continue;
             }
-            let returns = results[k]
-                .clone()
-                .ok_or("an evaluation job did not run")??;
+            let returns = results[k].clone()?;
             report.rows.push(ReportRow::new(
                 ENV,
                 m,

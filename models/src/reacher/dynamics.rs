@@ -74,7 +74,7 @@ impl VoxelDynamicsConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ForVoxelDynamics;
 impl Defaults for ForVoxelDynamics {
-    const DEFAULTS: (usize, usize, usize) = (8_000, 64, 400_000);
+    const DEFAULTS: (usize, usize, usize) = (3_000, 64, 400_000);
 }
 pub type VoxelDynamicsTrainConfig = SupervisedConfig<ForVoxelDynamics>;
 

@@ -1,13 +1,18 @@
 //! The blocked-reacher experiment: exploration data on configuration A,
 //! SAP's scorer on the hand's 26 voxel sub-regions, and zero-shot
 //! evaluation on A-D by the steps taken to reach the goal. Planning uses the
-//! shared MPC; `-perfect` methods plan with the world itself.
+//! shared MPC; `-perfect` methods plan with the world itself, the others with
+//! the learned dynamics ([`dynamics`]).
 
 pub mod dynamics;
+pub mod rudder;
 
-use crate::eval::{MpcPolicy, Report, ReportRow, Split, summarise};
+use crate::eval::{MpcPolicy, Report, ReportRow, Split, run_jobs, summarise};
+use dynamics::{FrozenVoxelDynamics, LearnedDynamics, VoxelDynamicsConfig, VoxelDynamicsTrainConfig};
+use rudder::{FrozenRudder, RudderConfig, RudderPolicy, RudderTrainConfig};
+use std::sync::Arc;
 use crate::mlp::Mlp;
-use crate::plan::{EnvDynamics, PlannerConfig, Scorer};
+use crate::plan::{Dynamics, EnvDynamics, PlannerConfig, Scorer};
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet, ViewScorer};
 use crate::train::{AggregationData, RowTableBuilder, TrainConfig, TrainReport, fit_aggregation};
 use burn::prelude::*;
@@ -24,7 +29,18 @@ pub const ENV: &str = "reacher";
 /// The configuration the exploration data comes from.
 pub const TRAIN_LEVEL: &str = "A";
 /// Methods this world evaluates, in report order.
-pub const METHODS: [&str; 4] = ["sap-perfect", "mbhp-perfect", "random", "explore"];
+pub const METHODS: [&str; 8] = [
+    "sap",
+    "mbhp",
+    "rudder",
+    "sap-perfect",
+    "mbhp-perfect",
+    "rudder-perfect",
+    "random",
+    "explore",
+];
+/// The networks `sap train --env reacher` trains, and their files' stems.
+pub const NETS: [&str; 3] = ["sap", "dynamics", "rudder"];
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -40,7 +56,7 @@ impl Default for EvalConfig {
     fn default() -> Self {
         Self {
             episodes: 50,
-            methods: ["sap-perfect", "mbhp-perfect"].map(String::from).to_vec(),
+            methods: METHODS[..6].iter().map(|m| m.to_string()).collect(),
             levels: CONFIGS.iter().map(|(n, _)| n.to_string()).collect(),
         }
     }
@@ -58,6 +74,13 @@ pub struct ReacherExperiment {
     pub scorer: ScorerConfig,
     /// Appendix: batch 128, entry weight 2e-5 (Adam at 1e-3, not 3e-4: see the default).
     pub train: TrainConfig,
+    /// Appendix: three 3D convolutions of 16, 32, 64 channels, FC 64 encoders, FC 128.
+    pub dynamics: VoxelDynamicsConfig,
+    /// Appendix: Adam 3e-4, batch 64.
+    pub dynamics_train: VoxelDynamicsTrainConfig,
+    /// The issue: an LSTM of 64 units.
+    pub rudder: RudderConfig,
+    pub rudder_train: RudderTrainConfig,
     /// Appendix: horizon 8.
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
@@ -88,6 +111,10 @@ impl Default for ReacherExperiment {
                 l1_weight: 2e-5,
                 ..Default::default()
             },
+            dynamics: VoxelDynamicsConfig::default(),
+            dynamics_train: VoxelDynamicsTrainConfig::default(),
+            rudder: RudderConfig::default(),
+            rudder_train: RudderTrainConfig::default(),
             plan: PlannerConfig {
                 horizon: 8,
                 samples: 256,
@@ -104,6 +131,10 @@ impl ReacherExperiment {
         section("env", self.env.validate())?;
         section("explore", self.explore.validate())?;
         section("train", self.train.validate())?;
+        section("dynamics", self.dynamics.validate())?;
+        section("dynamics_train", self.dynamics_train.validate())?;
+        section("rudder", self.rudder.validate())?;
+        section("rudder_train", self.rudder_train.validate())?;
         section("plan", self.plan.validate())?;
         if !(1..=self.env.max_steps).contains(&self.explore_steps) {
             return Err(format!(
@@ -246,26 +277,66 @@ impl Scorer<ReacherState> for TowardsGoal {
     }
 }
 
+/// The trained networks a reacher evaluation can use.
+#[derive(Debug, Clone, Default)]
+pub struct ReacherNets {
+    pub sap: Option<ScoringNet>,
+    pub dynamics: Option<Arc<FrozenVoxelDynamics>>,
+    pub rudder: Option<Arc<FrozenRudder>>,
+}
+
+impl ReacherNets {
+    /// Whether `method` can run with these networks (`Err` names what is missing).
+    pub fn check(&self, method: &str) -> Result<(), String> {
+        let perfect = method.ends_with("-perfect");
+        if method.starts_with("sap") && self.sap.is_none() {
+            return Err(format!("`{method}` needs a trained SAP scorer"));
+        }
+        if method.starts_with("rudder") && self.rudder.is_none() {
+            return Err(format!("`{method}` needs a trained RUDDER network"));
+        }
+        if !perfect && ["sap", "mbhp", "rudder"].contains(&method) && self.dynamics.is_none() {
+            return Err(format!("`{method}` needs a trained dynamics model"));
+        }
+        Ok(())
+    }
+}
+
 /// The agent of `method` in `env`.
 pub fn agent_for(
     method: &str,
     exp: &ReacherExperiment,
     env: &Reacher,
-    sap: Option<&ScoringNet>,
+    nets: &ReacherNets,
 ) -> Result<Box<dyn Policy<Reacher>>, String> {
-    let mpc = |scorer: Box<dyn Scorer<ReacherState>>| -> Box<dyn Policy<Reacher>> {
-        Box::new(MpcPolicy::new(
-            exp.plan.clone(),
-            scorer,
-            Box::new(EnvDynamics::new(env.without_goal())),
-        ))
+    nets.check(method)?;
+    // Planning never stops at the goal plane: plans that cross it early
+    // would be cut short and lose the scores of their later steps.
+    let world = env.without_goal();
+    let dynamics = |perfect: bool| -> Result<Box<dyn Dynamics<ReacherState>>, String> {
+        Ok(match (perfect, &nets.dynamics) {
+            (true, _) => Box::new(EnvDynamics::new(world.clone())),
+            (false, Some(net)) => Box::new(LearnedDynamics::new(world.clone(), net.clone())?),
+            (false, None) => return Err("no trained dynamics model".into()),
+        })
+    };
+    let mpc = |scorer: Box<dyn Scorer<ReacherState>>, perfect: bool| -> Result<Box<dyn Policy<Reacher>>, String> {
+        Ok(Box::new(MpcPolicy::new(exp.plan.clone(), scorer, dynamics(perfect)?)))
+    };
+    let sap = || -> Result<Box<dyn Scorer<ReacherState>>, String> {
+        let net = nets.sap.as_ref().ok_or("no trained SAP scorer")?;
+        Ok(Box::new(ViewScorer::new(env.clone(), net.clone())?))
     };
     match method {
-        "sap-perfect" => {
-            let net = sap.ok_or("no trained SAP scorer for `sap-perfect`")?;
-            Ok(mpc(Box::new(ViewScorer::new(env.clone(), net.clone())?)))
+        "sap" => mpc(sap()?, false),
+        "sap-perfect" => mpc(sap()?, true),
+        "mbhp" => mpc(Box::new(TowardsGoal), false),
+        "mbhp-perfect" => mpc(Box::new(TowardsGoal), true),
+        "rudder" | "rudder-perfect" => {
+            let net = nets.rudder.clone().ok_or("no trained RUDDER network")?;
+            let d = dynamics(method == "rudder-perfect")?;
+            Ok(Box::new(RudderPolicy::new(exp.plan.clone(), env, net, d)?))
         }
-        "mbhp-perfect" => Ok(mpc(Box::new(TowardsGoal))),
         "random" => Ok(Box::new(UniformRandom)),
         "explore" => Ok(Box::new(BiasedRandomWalk::new(exp.explore.clone()))),
         other => Err(format!(
@@ -292,42 +363,83 @@ pub fn episode_steps(
 }
 
 /// Evaluates every configured method on every configured level (the same
-/// start states for every method: episodes are seeded by level and index).
+/// start states for every method: episodes are seeded by level and index),
+/// two (method, level) jobs at a time.
 pub fn evaluate(
     exp: &ReacherExperiment,
-    sap: Option<&ScoringNet>,
+    nets: &ReacherNets,
     seed: u64,
-    progress: &mut dyn FnMut(&str, &str),
+    progress: &(dyn Fn(&str, &str) + Sync),
 ) -> Result<Report, String> {
     exp.validate()?;
+    for m in &exp.eval.methods {
+        nets.check(m)?;
+    }
+    let jobs: Vec<(&String, &String)> = exp
+        .eval
+        .methods
+        .iter()
+        .flat_map(|m| exp.eval.levels.iter().map(move |l| (m, l)))
+        .collect();
+    let results = run_jobs(&jobs, 2, |&(method, level)| -> Result<Vec<f32>, String> {
+        let mut env = exp.world(level)?;
+        let mut policy = agent_for(method, exp, &env, nets)?;
+        let steps = episode_steps(
+            &mut env,
+            policy.as_mut(),
+            exp.eval.episodes,
+            seed::derive(seed, &format!("eval/{level}")),
+        )?;
+        progress(method, level);
+        Ok(steps)
+    });
     let mut report = Report::default();
-    for method in &exp.eval.methods {
-        for level in &exp.eval.levels {
-            progress(method, level);
-            let mut env = exp.world(level)?;
-            let mut policy = agent_for(method, exp, &env, sap)?;
-            let steps = episode_steps(
-                &mut env,
-                policy.as_mut(),
-                exp.eval.episodes,
-                seed::derive(seed, &format!("eval/{level}")),
-            )?;
-            let split = if level == TRAIN_LEVEL {
-                Split::Train
-            } else {
-                Split::Test
-            };
-            report.rows.push(ReportRow::new(
-                ENV,
-                method,
-                level,
-                split,
-                "steps",
-                summarise(&steps),
-            ));
-        }
+    for ((method, level), steps) in jobs.into_iter().zip(results) {
+        let split = if level == TRAIN_LEVEL {
+            Split::Train
+        } else {
+            Split::Test
+        };
+        report.rows.push(ReportRow::new(
+            ENV,
+            method,
+            level,
+            split,
+            "steps",
+            summarise(&steps?),
+        ));
     }
     Ok(report)
+}
+
+/// Trains RUDDER's LSTM on `data` (collected in `env`).
+pub fn train_rudder(
+    data: &Dataset<ReacherState>,
+    env: &Reacher,
+    exp: &ReacherExperiment,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(rudder::RudderParams, crate::platformer::train::SupervisedReport), String> {
+    let sequences = rudder::RudderData::new(env, &data.trajectories);
+    rudder::train_rudder(&sequences, &exp.rudder, &exp.rudder_train, seed, progress)
+}
+
+/// Trains the dynamics model on `data` (collected in `env`).
+pub fn train_dynamics(
+    data: &Dataset<ReacherState>,
+    env: &Reacher,
+    exp: &ReacherExperiment,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(dynamics::VoxelDynamicsParams, crate::platformer::train::SupervisedReport), String> {
+    dynamics::train_dynamics(
+        env,
+        &dynamics::transitions(&data.trajectories),
+        &exp.dynamics,
+        &exp.dynamics_train,
+        seed,
+        progress,
+    )
 }
 
 #[cfg(test)]
@@ -362,7 +474,11 @@ mod tests {
         let (net, report) = train_scorer(&data, &env, &exp, 3, &mut |_, _| {}).expect("trains");
         let mean = |method: &str, level: &str| {
             let mut env = exp.world(level).expect("level");
-            let mut p = agent_for(method, &exp, &env, Some(&net)).expect("agent");
+            let nets = ReacherNets {
+                sap: Some(net.clone()),
+                ..Default::default()
+            };
+            let mut p = agent_for(method, &exp, &env, &nets).expect("agent");
             let s = episode_steps(&mut env, p.as_mut(), 6, 9).expect("runs");
             s.iter().sum::<f32>() / s.len() as f32
         };
