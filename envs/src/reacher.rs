@@ -501,17 +501,21 @@ impl Reacher {
                 for y in 1..m {
                     for x in 1..m {
                         let v = u32::from(self.solid([x as i32 - 1, y as i32 - 1, z as i32 - 1]));
-                        p[at(x, y, z)] = v + p[at(x - 1, y, z)] + p[at(x, y - 1, z)] + p[at(x, y, z - 1)]
-                            - p[at(x - 1, y - 1, z)]
-                            - p[at(x - 1, y, z - 1)]
-                            - p[at(x, y - 1, z - 1)]
-                            + p[at(x - 1, y - 1, z - 1)];
+                        p[at(x, y, z)] =
+                            v + p[at(x - 1, y, z)] + p[at(x, y - 1, z)] + p[at(x, y, z - 1)]
+                                - p[at(x - 1, y - 1, z)]
+                                - p[at(x - 1, y, z - 1)]
+                                - p[at(x, y - 1, z - 1)]
+                                + p[at(x - 1, y - 1, z - 1)];
                     }
                 }
             }
             p
         });
-        let (cl, ch) = (lo.map(|v| v.clamp(0, n) as usize), hi.map(|v| v.clamp(0, n) as usize));
+        let (cl, ch) = (
+            lo.map(|v| v.clamp(0, n) as usize),
+            hi.map(|v| v.clamp(0, n) as usize),
+        );
         let get = |x: usize, y: usize, z: usize| i64::from(prefix[(z * m + y) * m + x]);
         let inside = get(ch[0], ch[1], ch[2])
             - get(cl[0], ch[1], ch[2])
@@ -521,8 +525,14 @@ impl Reacher {
             + get(cl[0], ch[1], cl[2])
             + get(ch[0], cl[1], cl[2])
             - get(cl[0], cl[1], cl[2]);
-        let volume = |a: [usize; 3], b: [usize; 3]| (0..3).map(|k| b[k].saturating_sub(a[k]) as i64).product::<i64>();
-        let all = (0..3).map(|k| i64::from((hi[k] - lo[k]).max(0))).product::<i64>();
+        let volume = |a: [usize; 3], b: [usize; 3]| {
+            (0..3)
+                .map(|k| b[k].saturating_sub(a[k]) as i64)
+                .product::<i64>()
+        };
+        let all = (0..3)
+            .map(|k| i64::from((hi[k] - lo[k]).max(0)))
+            .product::<i64>();
         (inside + all - volume(cl, ch)) as u32
     }
 
@@ -764,7 +774,11 @@ mod tests {
             w.write_region_shares(hand, &mut shares);
             for (r, chunk) in view.chunks(shape.region_dim).enumerate() {
                 let want = chunk.iter().sum::<f32>() / shape.region_dim as f32;
-                assert!((shares[r] - want).abs() < 1e-6, "{hand:?} region {r}: {} vs {want}", shares[r]);
+                assert!(
+                    (shares[r] - want).abs() < 1e-6,
+                    "{hand:?} region {r}: {} vs {want}",
+                    shares[r]
+                );
             }
         }
     }

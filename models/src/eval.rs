@@ -78,7 +78,11 @@ pub fn episode_returns<E: Env>(
 /// Runs `run` on every job with `workers` threads taking jobs in turn; the
 /// results come back in the jobs' order. Evaluation jobs seed their own
 /// episodes, so what they return does not depend on the schedule.
-pub fn run_jobs<J: Sync, R: Send>(jobs: &[J], workers: usize, run: impl Fn(&J) -> R + Sync) -> Vec<R> {
+pub fn run_jobs<J: Sync, R: Send>(
+    jobs: &[J],
+    workers: usize,
+    run: impl Fn(&J) -> R + Sync,
+) -> Vec<R> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let mut results: Vec<(usize, R)> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..workers.max(1))

@@ -15,9 +15,9 @@ use sap_models::platformer::train::SupervisedReport;
 use sap_models::reacher::dynamics::{FrozenVoxelDynamics, VoxelDynamicsParams};
 use sap_models::reacher::rudder::{FrozenRudder, RudderParams};
 use sap_models::reacher::{self as reach, ReacherExperiment, ReacherNets};
-use std::sync::Arc;
 use serde_json::json;
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use tracing::info;
 
 /// The run's config; `--level NAME` (repeatable) picks the configurations to evaluate.
@@ -105,13 +105,20 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         .map_err(anyhow::Error::msg)?;
     let nets = nets.unwrap_or_else(|| reach::NETS.map(String::from).to_vec());
     if let Some(n) = nets.iter().find(|n| !reach::NETS.contains(&n.as_str())) {
-        bail!("unknown network `{n}`; the reacher trains {}", reach::NETS.join(", "));
+        bail!(
+            "unknown network `{n}`; the reacher trains {}",
+            reach::NETS.join(", ")
+        );
     }
     let out = create_out(&common.out)?;
     let mut metrics = serde_json::Map::new();
     let level = dataset.header.level.clone();
     // The dynamics model and RUDDER share one checkpoint format.
-    let save = |name: &str, train: serde_json::Value, report: &SupervisedReport, params: serde_json::Value| -> Result<serde_json::Value> {
+    let save = |name: &str,
+                train: serde_json::Value,
+                report: &SupervisedReport,
+                params: serde_json::Value|
+     -> Result<serde_json::Value> {
         let text = serde_json::to_string(&json!({
             "format": NET_FORMAT, "version": NET_FORMAT_VERSION, "net": name, "env": reach::ENV,
             "level": level, "seed": common.seed, "train": train, "report": report, "params": params,
@@ -119,7 +126,9 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         std::fs::write(out.join(format!("{name}.json")), text)
             .map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
         info!(net = name, holdout = %report.holdout, seconds = report.seconds, "trained");
-        Ok(json!({ "holdout": report.holdout, "final_loss": report.final_loss, "seconds": report.seconds }))
+        Ok(
+            json!({ "holdout": report.holdout, "final_loss": report.final_loss, "seconds": report.seconds }),
+        )
     };
     if nets.iter().any(|n| n == "sap") {
         let pb = bar(exp.train.iterations as u64, "sap");
@@ -130,15 +139,28 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
             })
             .map_err(anyhow::Error::msg)?;
         pb.finish_and_clear();
-        info!(net = "sap", fit_rmse = report.fit_rmse, seconds = report.seconds, "trained");
+        info!(
+            net = "sap",
+            fit_rmse = report.fit_rmse,
+            seconds = report.seconds,
+            "trained"
+        );
         metrics.insert(
             "sap".into(),
             json!({ "fit_rmse": report.fit_rmse, "final_loss": report.final_loss, "seconds": report.seconds }),
         );
         let env_config = serde_json::to_value(&exp.env)?;
-        ScorerCheckpoint::new("sap", reach::ENV, env_config, &net, &exp.train, common.seed, report)
-            .map_err(anyhow::Error::msg)?
-            .save(&out.join(SAP_FILE))?;
+        ScorerCheckpoint::new(
+            "sap",
+            reach::ENV,
+            env_config,
+            &net,
+            &exp.train,
+            common.seed,
+            report,
+        )
+        .map_err(anyhow::Error::msg)?
+        .save(&out.join(SAP_FILE))?;
     }
     if nets.iter().any(|n| n == "dynamics") {
         let pb = bar(exp.dynamics_train.iterations as u64, "dynamics");
@@ -149,7 +171,12 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
             })
             .map_err(anyhow::Error::msg)?;
         pb.finish_and_clear();
-        let m = save("dynamics", serde_json::to_value(&exp.dynamics_train)?, &report, serde_json::to_value(&params)?)?;
+        let m = save(
+            "dynamics",
+            serde_json::to_value(&exp.dynamics_train)?,
+            &report,
+            serde_json::to_value(&params)?,
+        )?;
         metrics.insert("dynamics".into(), m);
     }
     if nets.iter().any(|n| n == "rudder") {
@@ -161,10 +188,26 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
             })
             .map_err(anyhow::Error::msg)?;
         pb.finish_and_clear();
-        let m = save("rudder", serde_json::to_value(&exp.rudder_train)?, &report, serde_json::to_value(&params)?)?;
+        let m = save(
+            "rudder",
+            serde_json::to_value(&exp.rudder_train)?,
+            &report,
+            serde_json::to_value(&params)?,
+        )?;
         metrics.insert("rudder".into(), m);
     }
-    record(&out, "train", common, &exp, serde_json::Value::Object(metrics))
+    record(
+        &out,
+        "train",
+        common,
+        &exp,
+        serde_json::Value::Object(metrics),
+    )
+}
+
+/// The shipped networks of the default run (`models/weights/reacher`).
+pub fn shipped_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights/reacher")
 }
 
 /// The networks in `dir` (any may be absent).
@@ -216,10 +259,8 @@ pub fn eval(
         exp.eval.episodes = n;
     }
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
-    let nets = match models {
-        Some(dir) => load_nets(dir, &exp)?,
-        None => ReacherNets::default(),
-    };
+    let dir = models.map_or_else(shipped_dir, Path::to_path_buf);
+    let nets = load_nets(&dir, &exp)?;
     for m in &exp.eval.methods {
         if let Err(e) = nets.check(m) {
             bail!("{e}: give --models DIR (a `sap train --env reacher` output)");
@@ -244,7 +285,6 @@ pub fn eval(
     for r in &report.rows {
         info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
     }
-    let metrics =
-        json!({ "models": models.map(|d| d.display().to_string()), "rows": report.rows.len() });
+    let metrics = json!({ "models": dir.display().to_string(), "rows": report.rows.len() });
     record(&out, "eval", common, &exp, metrics)
 }

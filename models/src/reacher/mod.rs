@@ -8,14 +8,15 @@ pub mod dynamics;
 pub mod rudder;
 
 use crate::eval::{MpcPolicy, Report, ReportRow, Split, run_jobs, summarise};
-use dynamics::{FrozenVoxelDynamics, LearnedDynamics, VoxelDynamicsConfig, VoxelDynamicsTrainConfig};
-use rudder::{FrozenRudder, RudderConfig, RudderPolicy, RudderTrainConfig};
-use std::sync::Arc;
 use crate::mlp::Mlp;
 use crate::plan::{Dynamics, EnvDynamics, PlannerConfig, Scorer};
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet, ViewScorer};
 use crate::train::{AggregationData, RowTableBuilder, TrainConfig, TrainReport, fit_aggregation};
 use burn::prelude::*;
+use dynamics::{
+    FrozenVoxelDynamics, LearnedDynamics, VoxelDynamicsConfig, VoxelDynamicsTrainConfig,
+};
+use rudder::{FrozenRudder, RudderConfig, RudderPolicy, RudderTrainConfig};
 use sap_datasets::explore::run_episode;
 use sap_datasets::{
     BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, Trajectory, UniformRandom,
@@ -24,6 +25,7 @@ use sap_datasets::{
 use sap_envs::reacher::{CONFIGS, Reacher, ReacherConfig, ReacherState, signs};
 use sap_envs::{ContingentView, Env, seed};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 pub const ENV: &str = "reacher";
 /// The configuration the exploration data comes from.
@@ -320,8 +322,14 @@ pub fn agent_for(
             (false, None) => return Err("no trained dynamics model".into()),
         })
     };
-    let mpc = |scorer: Box<dyn Scorer<ReacherState>>, perfect: bool| -> Result<Box<dyn Policy<Reacher>>, String> {
-        Ok(Box::new(MpcPolicy::new(exp.plan.clone(), scorer, dynamics(perfect)?)))
+    let mpc = |scorer: Box<dyn Scorer<ReacherState>>,
+               perfect: bool|
+     -> Result<Box<dyn Policy<Reacher>>, String> {
+        Ok(Box::new(MpcPolicy::new(
+            exp.plan.clone(),
+            scorer,
+            dynamics(perfect)?,
+        )))
     };
     let sap = || -> Result<Box<dyn Scorer<ReacherState>>, String> {
         let net = nets.sap.as_ref().ok_or("no trained SAP scorer")?;
@@ -419,7 +427,13 @@ pub fn train_rudder(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(rudder::RudderParams, crate::platformer::train::SupervisedReport), String> {
+) -> Result<
+    (
+        rudder::RudderParams,
+        crate::platformer::train::SupervisedReport,
+    ),
+    String,
+> {
     let sequences = rudder::RudderData::new(env, &data.trajectories);
     rudder::train_rudder(&sequences, &exp.rudder, &exp.rudder_train, seed, progress)
 }
@@ -431,7 +445,13 @@ pub fn train_dynamics(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(dynamics::VoxelDynamicsParams, crate::platformer::train::SupervisedReport), String> {
+) -> Result<
+    (
+        dynamics::VoxelDynamicsParams,
+        crate::platformer::train::SupervisedReport,
+    ),
+    String,
+> {
     dynamics::train_dynamics(
         env,
         &dynamics::transitions(&data.trajectories),

@@ -153,18 +153,26 @@ impl RudderNet {
         let [n, steps, f] = x.dims();
         let hidden = self.recurrent.weight.val().dims()[0];
         let device = x.device();
-        let z_in: Tensor<3> = self
-            .input
-            .forward(x.reshape([n * steps, f]))
-            .reshape([n, steps, 4 * hidden]);
+        let z_in: Tensor<3> =
+            self.input
+                .forward(x.reshape([n * steps, f]))
+                .reshape([n, steps, 4 * hidden]);
         let mut h = Tensor::<2>::zeros([n, hidden], &device);
         let mut c = Tensor::<2>::zeros([n, hidden], &device);
         let mut outs = Vec::with_capacity(steps);
         for t in 0..steps {
-            let z = z_in.clone().slice([0..n, t..t + 1, 0..4 * hidden]).reshape([n, 4 * hidden])
+            let z = z_in
+                .clone()
+                .slice([0..n, t..t + 1, 0..4 * hidden])
+                .reshape([n, 4 * hidden])
                 + self.recurrent.forward(h);
             let gate = |k: usize| z.clone().slice([0..n, k * hidden..(k + 1) * hidden]);
-            let (i, fg, g, o) = (sigmoid(gate(0)), sigmoid(gate(1)), tanh(gate(2)), sigmoid(gate(3)));
+            let (i, fg, g, o) = (
+                sigmoid(gate(0)),
+                sigmoid(gate(1)),
+                tanh(gate(2)),
+                sigmoid(gate(3)),
+            );
             c = fg * c + i * g;
             h = o * tanh(c.clone());
             outs.push(self.out.forward(h.clone()));
@@ -214,11 +222,24 @@ impl RudderData {
 
     /// The sequences `idx` padded to the longest (`[n, steps, f]`), a mask of
     /// their real steps, each one's last real step one-hot, and the returns.
-    fn batch(&self, idx: &[usize], device: &Device) -> (Tensor<3>, Tensor<2>, Tensor<2>, Tensor<2>) {
+    fn batch(
+        &self,
+        idx: &[usize],
+        device: &Device,
+    ) -> (Tensor<3>, Tensor<2>, Tensor<2>, Tensor<2>) {
         let f = self.features;
-        let steps = idx.iter().map(|&i| self.sequences[i].len() / f).max().unwrap_or(0).max(1);
+        let steps = idx
+            .iter()
+            .map(|&i| self.sequences[i].len() / f)
+            .max()
+            .unwrap_or(0)
+            .max(1);
         let n = idx.len();
-        let (mut x, mut mask, mut last) = (vec![0.0; n * steps * f], vec![0.0; n * steps], vec![0.0; n * steps]);
+        let (mut x, mut mask, mut last) = (
+            vec![0.0; n * steps * f],
+            vec![0.0; n * steps],
+            vec![0.0; n * steps],
+        );
         for (j, &i) in idx.iter().enumerate() {
             let seq = &self.sequences[i];
             let len = seq.len() / f;
@@ -258,7 +279,11 @@ pub fn train_rudder(
     }
     let start = std::time::Instant::now();
     let device = Device::flex().autodiff();
-    let init = RudderParams::init(config, data.features, seed::derive(seed, "reacher/rudder/init"));
+    let init = RudderParams::init(
+        config,
+        data.features,
+        seed::derive(seed, "reacher/rudder/init"),
+    );
     let split = train.split(n);
     let loss = |m: &RudderNet, idx: &[usize]| {
         let (x, mask, last, y) = data.batch(idx, &device);
@@ -279,7 +304,11 @@ pub fn train_rudder(
     let frozen = FrozenRudder::new(&params)?;
     let (mut se, mut var) = (0.0f64, 0.0f64);
     let held: Vec<usize> = (split..n).collect();
-    let mean = held.iter().map(|&i| f64::from(data.returns[i])).sum::<f64>() / held.len().max(1) as f64;
+    let mean = held
+        .iter()
+        .map(|&i| f64::from(data.returns[i]))
+        .sum::<f64>()
+        / held.len().max(1) as f64;
     for &i in &held {
         let mut m = frozen.start();
         for step in data.sequences[i].chunks(data.features) {
@@ -412,7 +441,11 @@ pub struct RudderScorer {
 }
 
 fn key(s: &Remembered, action: usize) -> StepKey {
-    (Arc::as_ptr(&s.memory.state) as *const f32 as usize, s.state.hand, action)
+    (
+        Arc::as_ptr(&s.memory.state) as *const f32 as usize,
+        s.state.hand,
+        action,
+    )
 }
 
 impl RudderScorer {
@@ -435,7 +468,8 @@ impl RudderScorer {
     }
 
     fn after(&mut self, s: &Remembered, action: usize) -> Memory {
-        self.features.write(&self.env, &s.state, action, &mut self.x);
+        self.features
+            .write(&self.env, &s.state, action, &mut self.x);
         self.net.step(&s.memory, &self.x)
     }
 }
@@ -474,7 +508,11 @@ impl Dynamics<Remembered> for RudderDynamics {
     fn predict(&mut self, states: &[Remembered], actions: &[usize]) -> Vec<(Remembered, f32)> {
         let plain: Vec<ReacherState> = states.iter().map(|s| s.state.clone()).collect();
         let next = self.inner.predict(&plain, actions);
-        let stash = self.stash.lock().map(|mut s| std::mem::take(&mut *s)).unwrap_or_default();
+        let stash = self
+            .stash
+            .lock()
+            .map(|mut s| std::mem::take(&mut *s))
+            .unwrap_or_default();
         states
             .iter()
             .zip(actions)
@@ -578,20 +616,79 @@ mod tests {
         let net = RudderNet::new(&params, &device);
         let mut rng = seed::rng(3);
         let (n, steps, f) = (2, 7, 37);
-        let x: Vec<f32> = (0..n * steps * f).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let want = to_vec(net.forward(Tensor::from_data(TensorData::new(x.clone(), [n, steps, f]), &device)))
-            .expect("floats");
+        let x: Vec<f32> = (0..n * steps * f)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let want = to_vec(net.forward(Tensor::from_data(
+            TensorData::new(x.clone(), [n, steps, f]),
+            &device,
+        )))
+        .expect("floats");
         for b in 0..n {
             let mut m = frozen.start();
             for t in 0..steps {
                 let at = (b * steps + t) * f;
                 m = frozen.step(&m, &x[at..at + f]);
                 let w = want[b * steps + t];
-                assert!((m.prediction - w).abs() < 1e-4, "step {t}: {} vs {w}", m.prediction);
+                assert!(
+                    (m.prediction - w).abs() < 1e-4,
+                    "step {t}: {} vs {w}",
+                    m.prediction
+                );
             }
         }
         let mut bad = params.clone();
         bad.recurrent.bias.pop();
         assert!(bad.validate().expect_err("short").contains("recurrent"));
+    }
+
+    /// Trained on a little exploration data, the LSTM's last prediction
+    /// explains much of the held-out returns' spread, and the MPC on its
+    /// redistributed rewards makes progress towards the goal.
+    #[test]
+    fn rudder_learns_to_predict_returns() {
+        use crate::reacher::{ReacherExperiment, TRAIN_LEVEL, collect_data};
+        let mut exp = ReacherExperiment::default();
+        exp.explore.trajectories = 200;
+        exp.explore_steps = 80;
+        let data = collect_data(&exp, 5, &mut |_| {}).expect("collects");
+        let env = exp.world(TRAIN_LEVEL).expect("A");
+        let seqs = RudderData::new(&env, &data.trajectories);
+        let train = RudderTrainConfig {
+            iterations: 150,
+            batch: 16,
+            holdout: 0.2,
+            ..Default::default()
+        };
+        let (params, report) =
+            train_rudder(&seqs, &RudderConfig::default(), &train, 5, &mut |_, _| {})
+                .expect("trains");
+        let h = &report.holdout;
+        eprintln!("rudder: {h}");
+        let (rmse, std) = (
+            h["final_rmse"].as_f64().expect("rmse"),
+            h["return_std"].as_f64().expect("std"),
+        );
+        assert!(rmse < 0.8 * std, "{h}");
+        // 60 steps of its MPC (perfect dynamics) from the start move the hand forward.
+        let net = Arc::new(FrozenRudder::new(&params).expect("valid"));
+        let mut world = env.clone();
+        let plan = PlannerConfig {
+            samples: 64,
+            ..exp.plan.clone()
+        };
+        let dynamics = Box::new(crate::plan::EnvDynamics::new(world.without_goal()));
+        let mut policy = RudderPolicy::new(plan, &world, net, dynamics).expect("policy");
+        let mut rng = seed::rng(1);
+        world.reset(2);
+        policy.begin_episode(&world, &mut rng);
+        let y0 = world.state().expect("reset").hand[1];
+        for _ in 0..60 {
+            let s = world.state().expect("in episode").clone();
+            let a = policy.act(&world, &s, &mut rng);
+            world.advance(a).expect("steps");
+        }
+        let y = world.state().expect("stepped").hand[1];
+        assert!(y > y0 + 10, "from y {y0} to {y}");
     }
 }
