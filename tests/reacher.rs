@@ -69,3 +69,31 @@ fn collect_train_eval_writes_a_steps_report() {
     ]);
     assert!(e.contains("--models"), "{e}");
 }
+
+/// `sap eval --env reacher` without `--models` plans with the shipped
+/// weights of the default run: all three networks load and plan to the goal.
+#[test]
+fn the_shipped_weights_plan_to_the_goal() {
+    let s = common::Scratch::new("reacher-shipped");
+    let eval = s.path("eval");
+    common::sap_ok(&[
+        "eval",
+        "--env",
+        "reacher",
+        "--methods",
+        "sap-perfect,rudder",
+        "--episodes",
+        "1",
+        "--level",
+        "A",
+        "--out",
+        &eval,
+    ]);
+    let report = common::json(&format!("{eval}/report.json"));
+    let rows = report["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 2);
+    for r in rows {
+        let steps = common::f(r, "mean");
+        assert!((85.0..2000.0).contains(&steps), "reaches the goal: {r}");
+    }
+}

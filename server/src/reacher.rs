@@ -274,6 +274,8 @@ pub fn eval(
     let report = reach::evaluate(&exp, &nets, common.seed, &|m, l| {
         pb.set_message(format!("{m} {l}"));
         pb.inc(1);
+        // Rows take minutes each: say which are done when no bar shows.
+        info!(method = m, level = l, "row done");
     })
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
