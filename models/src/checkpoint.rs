@@ -159,6 +159,32 @@ pub trait Checked {
     fn check(&self) -> Result<(), String>;
 }
 
+impl<P> NetCheckpoint<P> {
+    /// A checkpoint in the current format; `train` and `report` are kept as
+    /// JSON (what trained the network and what training measured).
+    pub fn new(
+        net: &str,
+        env: &str,
+        level: &str,
+        seed: u64,
+        train: impl Serialize,
+        report: impl Serialize,
+        params: P,
+    ) -> Self {
+        Self {
+            format: NET_FORMAT.into(),
+            version: NET_FORMAT_VERSION,
+            net: net.into(),
+            env: env.into(),
+            level: level.into(),
+            seed,
+            train: serde_json::to_value(train).unwrap_or_default(),
+            report: serde_json::to_value(report).unwrap_or_default(),
+            params,
+        }
+    }
+}
+
 impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
     pub fn save(&self, path: &Path) -> Result<(), String> {
         let text = serde_json::to_string(self).map_err(|e| e.to_string())?;

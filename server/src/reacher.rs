@@ -10,11 +10,13 @@ use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Result, bail};
 use sap_datasets::Dataset;
 use sap_envs::reacher::{ReacherConfig, ReacherState};
-use sap_models::checkpoint::{NET_FORMAT, NET_FORMAT_VERSION, NetCheckpoint, ScorerCheckpoint};
-use sap_models::platformer::train::SupervisedReport;
-use sap_models::reacher::dynamics::{FrozenVoxelDynamics, VoxelDynamicsParams};
-use sap_models::reacher::rudder::{FrozenRudder, RudderParams};
+use sap_models::checkpoint::{Checked, NetCheckpoint, ScorerCheckpoint};
+use sap_models::reacher::dynamics::FrozenVoxelDynamics;
+use sap_models::reacher::rudder::FrozenRudder;
 use sap_models::reacher::{self as reach, ReacherExperiment, ReacherNets};
+use sap_models::train::SupervisedReport;
+use serde::Serialize;
+use serde::de::DeserializeOwned;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -112,24 +114,7 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     }
     let out = create_out(&common.out)?;
     let mut metrics = serde_json::Map::new();
-    let level = dataset.header.level.clone();
-    // The dynamics model and RUDDER share one checkpoint format.
-    let save = |name: &str,
-                train: serde_json::Value,
-                report: &SupervisedReport,
-                params: serde_json::Value|
-     -> Result<serde_json::Value> {
-        let text = serde_json::to_string(&json!({
-            "format": NET_FORMAT, "version": NET_FORMAT_VERSION, "net": name, "env": reach::ENV,
-            "level": level, "seed": common.seed, "train": train, "report": report, "params": params,
-        }))?;
-        std::fs::write(out.join(format!("{name}.json")), text)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", out.display()))?;
-        info!(net = name, holdout = %report.holdout, seconds = report.seconds, "trained");
-        Ok(
-            json!({ "holdout": report.holdout, "final_loss": report.final_loss, "seconds": report.seconds }),
-        )
-    };
+    let level = dataset.header.level.as_str();
     if nets.iter().any(|n| n == "sap") {
         let pb = bar(exp.train.iterations as u64, "sap");
         let (net, report) =
@@ -163,37 +148,23 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         .save(&out.join(SAP_FILE))?;
     }
     if nets.iter().any(|n| n == "dynamics") {
-        let pb = bar(exp.dynamics_train.iterations as u64, "dynamics");
-        let (params, report) =
-            reach::train_dynamics(&dataset, &env, &exp, common.seed, &mut |it, loss| {
-                pb.set_position(it as u64);
-                pb.set_message(format!("dynamics {loss:.4}"));
-            })
-            .map_err(anyhow::Error::msg)?;
-        pb.finish_and_clear();
-        let m = save(
+        let m = train_net(
             "dynamics",
-            serde_json::to_value(&exp.dynamics_train)?,
-            &report,
-            serde_json::to_value(&params)?,
-        )?;
+            &exp.dynamics_train,
+            exp.dynamics_train.iterations,
+            |p| reach::train_dynamics(&dataset, &env, &exp, common.seed, p),
+        )?
+        .save(&out, level, common.seed)?;
         metrics.insert("dynamics".into(), m);
     }
     if nets.iter().any(|n| n == "rudder") {
-        let pb = bar(exp.rudder_train.iterations as u64, "rudder");
-        let (params, report) =
-            reach::train_rudder(&dataset, &env, &exp, common.seed, &mut |it, loss| {
-                pb.set_position(it as u64);
-                pb.set_message(format!("rudder {loss:.4}"));
-            })
-            .map_err(anyhow::Error::msg)?;
-        pb.finish_and_clear();
-        let m = save(
+        let m = train_net(
             "rudder",
-            serde_json::to_value(&exp.rudder_train)?,
-            &report,
-            serde_json::to_value(&params)?,
-        )?;
+            &exp.rudder_train,
+            exp.rudder_train.iterations,
+            |p| reach::train_rudder(&dataset, &env, &exp, common.seed, p),
+        )?
+        .save(&out, level, common.seed)?;
         metrics.insert("rudder".into(), m);
     }
     record(
@@ -203,6 +174,79 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         &exp,
         serde_json::Value::Object(metrics),
     )
+}
+
+/// A trained supervised network (the dynamics model or RUDDER) before it is saved.
+struct TrainedNet<'a, P, C> {
+    name: &'a str,
+    config: &'a C,
+    params: P,
+    report: SupervisedReport,
+}
+
+/// Runs `fit` (one of the supervised trainings) behind a progress bar.
+fn train_net<'a, P, C>(
+    name: &'a str,
+    config: &'a C,
+    iterations: usize,
+    fit: impl FnOnce(&mut dyn FnMut(usize, f32)) -> Result<(P, SupervisedReport), String>,
+) -> Result<TrainedNet<'a, P, C>> {
+    let pb = bar(iterations as u64, name);
+    let (params, report) = fit(&mut |it, loss| {
+        pb.set_position(it as u64);
+        pb.set_message(format!("{name} {loss:.4}"));
+    })
+    .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    info!(net = name, holdout = %report.holdout, seconds = report.seconds, "trained");
+    Ok(TrainedNet {
+        name,
+        config,
+        params,
+        report,
+    })
+}
+
+impl<P: Serialize + DeserializeOwned + Checked, C: Serialize> TrainedNet<'_, P, C> {
+    /// Writes `<name>.json` into `out`; returns the run record's metrics.
+    fn save(self, out: &Path, level: &str, seed: u64) -> Result<serde_json::Value> {
+        let metrics = json!({
+            "holdout": self.report.holdout,
+            "final_loss": self.report.final_loss,
+            "seconds": self.report.seconds,
+        });
+        NetCheckpoint::new(
+            self.name,
+            reach::ENV,
+            level,
+            seed,
+            self.config,
+            &self.report,
+            self.params,
+        )
+        .save(&out.join(format!("{}.json", self.name)))
+        .map_err(anyhow::Error::msg)?;
+        Ok(metrics)
+    }
+}
+
+/// The checkpoint `dir/file` of network `net` as its planning form, if present.
+fn load_frozen<P, F>(
+    dir: &Path,
+    file: &str,
+    net: &str,
+    freeze: impl FnOnce(&P) -> Result<F, String>,
+) -> Result<Option<Arc<F>>>
+where
+    P: Serialize + DeserializeOwned + Checked,
+{
+    let path = dir.join(file);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let ckpt = NetCheckpoint::<P>::load(reach::ENV, &path, net).map_err(anyhow::Error::msg)?;
+    let frozen = freeze(&ckpt.params).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(Some(Arc::new(frozen)))
 }
 
 /// The shipped networks of the default run (`models/weights/reacher`).
@@ -226,22 +270,8 @@ fn load_nets(dir: &Path, exp: &ReacherExperiment) -> Result<ReacherNets> {
         }
         nets.sap = Some(ckpt.net());
     }
-    let path = dir.join(DYNAMICS_FILE);
-    if path.exists() {
-        let ckpt = NetCheckpoint::<VoxelDynamicsParams>::load(reach::ENV, &path, "dynamics")
-            .map_err(anyhow::Error::msg)?;
-        let net = FrozenVoxelDynamics::new(&ckpt.params)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        nets.dynamics = Some(Arc::new(net));
-    }
-    let path = dir.join(RUDDER_FILE);
-    if path.exists() {
-        let ckpt = NetCheckpoint::<RudderParams>::load(reach::ENV, &path, "rudder")
-            .map_err(anyhow::Error::msg)?;
-        let net = FrozenRudder::new(&ckpt.params)
-            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        nets.rudder = Some(Arc::new(net));
-    }
+    nets.dynamics = load_frozen(dir, DYNAMICS_FILE, "dynamics", FrozenVoxelDynamics::new)?;
+    nets.rudder = load_frozen(dir, RUDDER_FILE, "rudder", FrozenRudder::new)?;
     Ok(nets)
 }
 

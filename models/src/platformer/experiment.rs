@@ -3,7 +3,7 @@
 
 use super::data::{self, ViewKind};
 use super::policy::{Agent, ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
-use super::train::{self as fit, SupervisedReport};
+use super::train as fit;
 use super::{ENV, PlatformerExperiment};
 pub use crate::checkpoint::{
     Checked, NET_FORMAT as FORMAT, NET_FORMAT_VERSION as FORMAT_VERSION, NetCheckpoint,
@@ -11,7 +11,7 @@ pub use crate::checkpoint::{
 use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
 use crate::eval::{Report, ReportRow, Split, episode_returns, run_jobs, summarise};
 use crate::plan::PlannerConfig;
-use crate::train::{TrainConfig, TrainReport};
+use crate::train::{SupervisedReport, TrainConfig, TrainReport};
 use sap_datasets::Dataset;
 use sap_datasets::platformer::Runner;
 use sap_envs::level::Level;
@@ -135,17 +135,7 @@ fn checkpoint<P>(
     report: impl Serialize,
     params: P,
 ) -> NetCheckpoint<P> {
-    NetCheckpoint {
-        format: FORMAT.into(),
-        version: FORMAT_VERSION,
-        net: net.into(),
-        env: ENV.into(),
-        level: data.header.level.clone(),
-        seed,
-        train: serde_json::to_value(train).unwrap_or_default(),
-        report: serde_json::to_value(report).unwrap_or_default(),
-        params,
-    }
+    NetCheckpoint::new(net, ENV, &data.header.level, seed, train, report, params)
 }
 
 /// Progress of a training run: `(network, iteration, total, running loss)`.

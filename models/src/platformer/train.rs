@@ -6,13 +6,15 @@
 use super::data::{CloneData, DynamicsData, ViewKind, WHOLE, WHOLE_DIM};
 use crate::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use crate::gemm::{DynamicsNet, ScoreNet};
-use crate::train::{AggregationData, TrainConfig, TrainReport, fit_aggregation};
+use crate::train::{
+    AggregationData, Defaults, SupervisedConfig, SupervisedReport, TrainConfig, TrainReport, fit,
+    fit_aggregation,
+};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::activation::log_softmax;
 use rand::Rng as _;
 use sap_envs::seed;
-use serde::{Deserialize, Serialize};
 
 /// The scoring CNN for a view kind: the appendix's net on each sub-region, or
 /// the same layers on the whole 36x36 view with one score per action.
@@ -112,28 +114,6 @@ impl ReferenceStep {
     }
 }
 
-/// A supervised loop's hyperparameters (the appendix gives Adam at 3e-4 and
-/// the batch sizes; the iteration and sample counts are ours). `K` picks the
-/// defaults: [`ForDynamics`] or [`ForCloning`].
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields, bound = "")]
-pub struct SupervisedConfig<K: Defaults> {
-    pub iterations: usize,
-    pub batch: usize,
-    pub lr: f64,
-    /// Examples cut from the data; the last `holdout` share is kept for measuring.
-    pub samples: usize,
-    pub holdout: f64,
-    pub log_every: usize,
-    #[serde(skip)]
-    pub kind: std::marker::PhantomData<K>,
-}
-
-/// Default `(iterations, batch, samples)` of a supervised loop.
-pub trait Defaults: std::fmt::Debug + Clone + PartialEq {
-    const DEFAULTS: (usize, usize, usize);
-}
-
 /// The dynamics model: the appendix's batch of 64.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ForDynamics;
@@ -150,91 +130,6 @@ impl Defaults for ForCloning {
 
 pub type DynamicsTrainConfig = SupervisedConfig<ForDynamics>;
 pub type CloneTrainConfig = SupervisedConfig<ForCloning>;
-
-impl<K: Defaults> Default for SupervisedConfig<K> {
-    fn default() -> Self {
-        let (iterations, batch, samples) = K::DEFAULTS;
-        Self {
-            iterations,
-            batch,
-            lr: 3e-4,
-            samples,
-            holdout: 0.05,
-            log_every: 500,
-            kind: std::marker::PhantomData,
-        }
-    }
-}
-
-impl<K: Defaults> SupervisedConfig<K> {
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=crate::train::MAX_ITERATIONS).contains(&self.iterations) {
-            return Err(format!("iterations = {} is out of range", self.iterations));
-        }
-        if !(1..=crate::train::MAX_BATCH).contains(&self.batch) {
-            return Err(format!("batch = {} is out of range", self.batch));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("lr = {} must be a positive number", self.lr));
-        }
-        if !(2..=10_000_000).contains(&self.samples) {
-            return Err(format!(
-                "samples = {} is outside 2..=10000000",
-                self.samples
-            ));
-        }
-        if !(0.0..0.5).contains(&self.holdout) {
-            return Err(format!("holdout = {} is outside [0, 0.5)", self.holdout));
-        }
-        if self.log_every == 0 {
-            return Err("log_every must be >= 1".into());
-        }
-        Ok(())
-    }
-
-    pub(crate) fn split(&self, n: usize) -> usize {
-        let held = (n as f64 * self.holdout).round() as usize;
-        (n - held).max(1)
-    }
-}
-
-/// What a supervised loop measured; `holdout` is the task's own figure on
-/// the held-out examples (see each trainer).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct SupervisedReport {
-    pub iterations: usize,
-    pub final_loss: f32,
-    pub seconds: f64,
-    pub curve: Vec<(usize, f32)>,
-    pub holdout: serde_json::Value,
-}
-
-/// Adam over random minibatches of the first `train` examples.
-pub(crate) fn fit<M: Module, K: Defaults>(
-    mut model: M,
-    train: usize,
-    config: &SupervisedConfig<K>,
-    seed: u64,
-    loss: &dyn Fn(&M, &[usize]) -> Tensor<1>,
-    progress: &mut dyn FnMut(usize, f32),
-) -> (M, f32, Vec<(usize, f32)>) {
-    let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
-    let mut rng = seed::rng(seed);
-    let (mut running, mut curve) = (0.0, vec![]);
-    let mut idx = vec![0; config.batch];
-    for it in 0..config.iterations {
-        idx.iter_mut().for_each(|i| *i = rng.random_range(0..train));
-        let l = loss(&model, &idx);
-        if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
-            running = l.clone().into_scalar::<f32>();
-            curve.push((it + 1, running));
-            progress(it + 1, running);
-        }
-        let grads = GradientsParams::from_grads(l.backward(), &model);
-        model = optim.step(config.lr, model, grads);
-    }
-    (model.valid(), running, curve)
-}
 
 fn gather_bytes(src: &[u8], width: usize, idx: &[usize]) -> Vec<f32> {
     idx.iter()

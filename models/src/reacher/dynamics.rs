@@ -12,7 +12,7 @@ use crate::cnn::{
 };
 use crate::mlp::LayerParams;
 use crate::plan::Dynamics;
-use crate::platformer::train::{Defaults, SupervisedConfig, SupervisedReport, fit};
+use crate::train::{Defaults, SupervisedConfig, SupervisedReport, fit};
 use burn::module::Param;
 use burn::nn::conv::Conv3d;
 use burn::nn::{Linear, PaddingConfig3d};

@@ -11,7 +11,9 @@ use crate::eval::{MpcPolicy, Report, ReportRow, Split, run_jobs, summarise};
 use crate::mlp::Mlp;
 use crate::plan::{Dynamics, EnvDynamics, PlannerConfig, Scorer};
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet, ViewScorer};
-use crate::train::{AggregationData, RowTableBuilder, TrainConfig, TrainReport, fit_aggregation};
+use crate::train::{
+    AggregationData, RowTableBuilder, SupervisedReport, TrainConfig, TrainReport, fit_aggregation,
+};
 use burn::prelude::*;
 use dynamics::{
     FrozenVoxelDynamics, LearnedDynamics, VoxelDynamicsConfig, VoxelDynamicsTrainConfig,
@@ -427,13 +429,7 @@ pub fn train_rudder(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<
-    (
-        rudder::RudderParams,
-        crate::platformer::train::SupervisedReport,
-    ),
-    String,
-> {
+) -> Result<(rudder::RudderParams, SupervisedReport), String> {
     let sequences = rudder::RudderData::new(env, &data.trajectories);
     rudder::train_rudder(&sequences, &exp.rudder, &exp.rudder_train, seed, progress)
 }
@@ -445,13 +441,7 @@ pub fn train_dynamics(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<
-    (
-        dynamics::VoxelDynamicsParams,
-        crate::platformer::train::SupervisedReport,
-    ),
-    String,
-> {
+) -> Result<(dynamics::VoxelDynamicsParams, SupervisedReport), String> {
     dynamics::train_dynamics(
         env,
         &dynamics::transitions(&data.trajectories),

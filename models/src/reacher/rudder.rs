@@ -12,7 +12,7 @@ use crate::cnn::{check_linear, linear_export, linear_init, linear_module};
 use crate::eval::MpcPolicy;
 use crate::mlp::LayerParams;
 use crate::plan::{Dynamics, PlannerConfig, Scorer};
-use crate::platformer::train::{Defaults, SupervisedConfig, SupervisedReport, fit};
+use crate::train::{Defaults, SupervisedConfig, SupervisedReport, fit};
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::activation::{sigmoid, tanh};
@@ -56,35 +56,21 @@ impl Defaults for ForRudder {
 }
 pub type RudderTrainConfig = SupervisedConfig<ForRudder>;
 
-/// Features of one step in `env`.
-#[derive(Debug)]
-pub struct Features {
-    regions: usize,
+/// Values per step of [`write_features`] in `env`.
+pub fn feature_len(env: &Reacher) -> usize {
+    env.view_shape().regions + ACTIONS + 3
 }
 
-impl Features {
-    pub fn new(env: &Reacher) -> Self {
-        Self {
-            regions: env.view_shape().regions,
-        }
-    }
-
-    pub fn len(&self) -> usize {
-        self.regions + ACTIONS + 3
-    }
-
-    pub fn is_empty(&self) -> bool {
-        false
-    }
-
-    pub fn write(&mut self, env: &Reacher, state: &ReacherState, action: usize, out: &mut [f32]) {
-        env.write_region_shares(state.hand.map(i32::from), &mut out[..self.regions]);
-        let rest = &mut out[self.regions..];
-        rest[..ACTIONS].fill(0.0);
-        rest[action] = 1.0;
-        for k in 0..3 {
-            rest[ACTIONS + k] = f32::from(state.moves[0][k]);
-        }
+/// One step's features: the solid share of each sub-region around the
+/// hand, the action one-hot and the last move.
+pub fn write_features(env: &Reacher, state: &ReacherState, action: usize, out: &mut [f32]) {
+    let regions = env.view_shape().regions;
+    env.write_region_shares(state.hand.map(i32::from), &mut out[..regions]);
+    let rest = &mut out[regions..];
+    rest[..ACTIONS].fill(0.0);
+    rest[action] = 1.0;
+    for k in 0..3 {
+        rest[ACTIONS + k] = f32::from(state.moves[0][k]);
     }
 }
 
@@ -201,14 +187,13 @@ pub struct RudderData {
 
 impl RudderData {
     pub fn new(env: &Reacher, trajectories: &[Trajectory<ReacherState>]) -> Self {
-        let mut f = Features::new(env);
-        let width = f.len();
+        let width = feature_len(env);
         let sequences = trajectories
             .iter()
             .map(|t| {
                 let mut seq = vec![0.0; t.len() * width];
                 for (k, (s, &a)) in t.states.iter().zip(&t.actions).enumerate() {
-                    f.write(env, s, usize::from(a), &mut seq[k * width..(k + 1) * width]);
+                    write_features(env, s, usize::from(a), &mut seq[k * width..(k + 1) * width]);
                 }
                 seq
             })
@@ -435,7 +420,6 @@ type Stash = Arc<std::sync::Mutex<Vec<(StepKey, Memory)>>>;
 pub struct RudderScorer {
     env: Reacher,
     net: Arc<FrozenRudder>,
-    features: Features,
     x: Vec<f32>,
     stash: Stash,
 }
@@ -450,17 +434,15 @@ fn key(s: &Remembered, action: usize) -> StepKey {
 
 impl RudderScorer {
     pub fn new(env: Reacher, net: Arc<FrozenRudder>) -> Result<Self, String> {
-        let features = Features::new(&env);
-        if features.len() != net.features() {
+        let len = feature_len(&env);
+        if len != net.features() {
             return Err(format!(
-                "the RUDDER network reads {} features, this world gives {}",
+                "the RUDDER network reads {} features, this world gives {len}",
                 net.features(),
-                features.len()
             ));
         }
         Ok(Self {
-            x: vec![0.0; features.len()],
-            features,
+            x: vec![0.0; len],
             env,
             net,
             stash: Stash::default(),
@@ -468,8 +450,7 @@ impl RudderScorer {
     }
 
     fn after(&mut self, s: &Remembered, action: usize) -> Memory {
-        self.features
-            .write(&self.env, &s.state, action, &mut self.x);
+        write_features(&self.env, &s.state, action, &mut self.x);
         self.net.step(&s.memory, &self.x)
     }
 }
