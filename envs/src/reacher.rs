@@ -76,6 +76,11 @@ pub struct ReacherConfig {
     /// Each episode's start is moved by up to this many voxels on each axis
     /// (x both ways, y and z upwards only), drawn from the episode's seed.
     pub start_jitter: [usize; 3],
+    /// For exploration data: each episode's start is also moved forward
+    /// along y by up to this many metres (uniform), so trajectories begin
+    /// between and behind the blocks too; a start inside a block is lifted
+    /// onto it. 0 (the paper's start at the table's left) for evaluation.
+    pub start_spread_m: f32,
     /// The goal plane (paper: y = 1.0).
     pub goal_y_m: f32,
     /// Voxels per half action unit (the paper's +-0.5): the step length.
@@ -95,6 +100,7 @@ impl Default for ReacherConfig {
             table_top_m: 0.40,
             start_m: [1.0, 0.10, 0.42],
             start_jitter: [5, 5, 3],
+            start_spread_m: 0.0,
             goal_y_m: 1.0,
             step_voxels: 1,
             max_steps: 2000,
@@ -128,8 +134,16 @@ impl ReacherConfig {
         if self.voxel(self.start_m[2]) < self.voxel(self.table_top_m) {
             return Err("start_m is below the table top".into());
         }
-        if self.voxel(self.goal_y_m) <= self.voxel(self.start_m[1]) + self.start_jitter[1] as i32 {
-            return Err("the goal plane must lie beyond the start".into());
+        if !(self.start_spread_m.is_finite() && self.start_spread_m >= 0.0) {
+            return Err(format!(
+                "start_spread_m = {} must be a number >= 0",
+                self.start_spread_m
+            ));
+        }
+        if self.voxel(self.goal_y_m)
+            <= self.voxel(self.start_m[1] + self.start_spread_m) + self.start_jitter[1] as i32
+        {
+            return Err("the goal plane must lie beyond the start (with its spread)".into());
         }
         if self.start_jitter.iter().any(|&j| j > self.side / 4) {
             return Err(format!(
@@ -580,7 +594,20 @@ impl Env for Reacher {
     fn reset(&mut self, seed: u64) -> (Observation, Info) {
         let mut rng = seed::rng(seed);
         let b = start_box(&self.config);
-        let start: [i16; 3] = std::array::from_fn(|k| rng.random_range(b.lo[k]..b.hi[k]) as i16);
+        let mut start: [i32; 3] = std::array::from_fn(|k| rng.random_range(b.lo[k]..b.hi[k]));
+        if self.config.start_spread_m > 0.0 {
+            let spread = self.config.voxel(self.config.start_spread_m);
+            let mut moved = start;
+            moved[1] += rng.random_range(0..=spread);
+            while self.solid(moved) && moved[2] + 1 < self.config.side as i32 {
+                moved[2] += 1;
+            }
+            // The start box itself is clear of blocks (checked with the layout).
+            if !self.solid(moved) {
+                start = moved;
+            }
+        }
+        let start = start.map(|c| c as i16);
         let state = ReacherState {
             hand: start,
             start,
@@ -795,6 +822,40 @@ mod tests {
             }
         }
         assert!(Reacher::paper(&ReacherConfig::default(), "E").is_err());
+    }
+
+    /// Spread starts cover the table up to the spread, are never inside a
+    /// block (those over a block stand on it), and without a spread the
+    /// starts are the paper's (the seeds' draws unchanged).
+    #[test]
+    fn spread_starts_cover_the_table_and_stand_on_blocks() {
+        let spread = ReacherConfig {
+            start_spread_m: 0.75,
+            ..Default::default()
+        };
+        let mut w = Reacher::paper(&spread, "C").expect("C");
+        let mut plain = world("C");
+        let (mut on_block, mut max_y) = (0, 0);
+        for seed in 0..400 {
+            w.reset(seed);
+            plain.reset(seed);
+            let (s, p) = (w.state().expect("reset"), plain.state().expect("reset"));
+            let hand = s.hand.map(i32::from);
+            assert!(!w.solid(hand), "start {hand:?} inside a solid voxel");
+            assert_eq!((s.hand[0], s.hand[1] >= p.hand[1]), (p.hand[0], true));
+            assert!(s.hand[1] <= p.hand[1] + 75);
+            // Starts are above the table (z >= 42), so solid just below is a block.
+            on_block += usize::from(w.solid([hand[0], hand[1], hand[2] - 1]));
+            max_y = max_y.max(s.hand[1]);
+        }
+        assert!(max_y >= 80, "starts reach y = {max_y} of up to 85");
+        assert!(on_block > 0, "some starts stand on a block");
+        let a = world("C");
+        let mut b = Reacher::paper(&ReacherConfig::default(), "C").expect("C");
+        assert_eq!(
+            (a.clone().reset(5).1, a.config().start_spread_m),
+            (b.reset(5).1, 0.0)
+        );
     }
 
     #[test]

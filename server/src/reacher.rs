@@ -92,8 +92,10 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     let dataset = Dataset::<ReacherState>::read(&path, reach::ENV)?;
     let config: ReacherConfig = serde_json::from_value(dataset.header.env_config.clone())
         .map_err(|e| anyhow::anyhow!("{}: env_config: {e}", path.display()))?;
+    // The exploration's own length and starts aside, the same world.
     let same = ReacherConfig {
         max_steps: exp.env.max_steps,
+        start_spread_m: exp.env.start_spread_m,
         ..config
     };
     if same != exp.env {

@@ -74,6 +74,11 @@ pub struct ReacherExperiment {
     pub explore: ExploreConfig,
     /// Length of an exploration trajectory (the paper does not say).
     pub explore_steps: usize,
+    /// How far along y the exploration's starts spread (metres; the
+    /// paper does not say where its data starts). From the table's left
+    /// only, the data hardly holds a hand low just behind a block, and the
+    /// scorer's guesses there stalled SAP for hundreds of steps.
+    pub explore_start_spread_m: f32,
     /// Appendix: one hidden layer of 128 units.
     pub scorer: ScorerConfig,
     /// Appendix: batch 128, entry weight 2e-5 (Adam at 1e-3, not 3e-4: see the default).
@@ -95,23 +100,24 @@ impl Default for ReacherExperiment {
         Self {
             env: ReacherConfig::default(),
             explore: ExploreConfig {
-                trajectories: 2000,
+                trajectories: 8000,
                 ..Default::default()
             },
             explore_steps: 200,
+            explore_start_spread_m: 0.75,
             scorer: ScorerConfig {
                 spatial: true,
                 hidden: vec![128],
             },
-            // The paper's Adam at 3e-4 fits the labels less than half as
-            // well in the same 6000 iterations (RMSE 0.097 m against 0.043 m
-            // at 1e-3 on the default data); it gives no iteration count.
+            // The paper gives Adam at 3e-4 and no iteration count; 1e-3 and
+            // then 1e-4 for the second half fits the labels far better in
+            // the same time (see the README's reacher section).
             train: TrainConfig {
-                iterations: 6000,
+                iterations: 15000,
                 batch: 128,
                 lr: 1e-3,
-                lr_decay_at: 6000,
-                lr_after: 1e-3,
+                lr_decay_at: 7500,
+                lr_after: 1e-4,
                 l1_weight: 2e-5,
                 ..Default::default()
             },
@@ -133,6 +139,10 @@ impl ReacherExperiment {
     pub fn validate(&self) -> Result<(), String> {
         let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
         section("env", self.env.validate())?;
+        section(
+            "explore_start_spread_m",
+            self.explore_world_config().validate(),
+        )?;
         section("explore", self.explore.validate())?;
         section("train", self.train.validate())?;
         section("dynamics", self.dynamics.validate())?;
@@ -175,6 +185,16 @@ impl ReacherExperiment {
     pub fn world(&self, level: &str) -> Result<Reacher, String> {
         Reacher::paper(&self.env, level)
     }
+
+    /// The world the exploration data is collected in: [`Self::env`] with
+    /// the exploration's trajectory length and spread starts.
+    pub fn explore_world_config(&self) -> ReacherConfig {
+        ReacherConfig {
+            max_steps: self.explore_steps,
+            start_spread_m: self.explore_start_spread_m,
+            ..self.env.clone()
+        }
+    }
 }
 
 /// Collects the exploration data on configuration A, `explore_steps` per trajectory.
@@ -184,10 +204,7 @@ pub fn collect_data(
     progress: &mut dyn FnMut(usize),
 ) -> Result<Dataset<ReacherState>, String> {
     exp.validate()?;
-    let config = ReacherConfig {
-        max_steps: exp.explore_steps,
-        ..exp.env.clone()
-    };
+    let config = exp.explore_world_config();
     let mut env = Reacher::paper(&config, TRAIN_LEVEL)?;
     let mut policy = BiasedRandomWalk::new(exp.explore.clone());
     let header = DatasetHeader {
