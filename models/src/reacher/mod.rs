@@ -139,10 +139,6 @@ impl ReacherExperiment {
     pub fn validate(&self) -> Result<(), String> {
         let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
         section("env", self.env.validate())?;
-        section(
-            "explore_start_spread_m",
-            self.explore_world_config().validate(),
-        )?;
         section("explore", self.explore.validate())?;
         section("train", self.train.validate())?;
         section("dynamics", self.dynamics.validate())?;
@@ -156,6 +152,10 @@ impl ReacherExperiment {
                 self.explore_steps, self.env.max_steps
             ));
         }
+        section(
+            "explore_start_spread_m",
+            self.explore_world_config().validate(),
+        )?;
         if self.scorer.hidden.iter().any(|&h| h == 0 || h > 4096) {
             return Err("[scorer] hidden widths must be in 1..=4096".into());
         }
@@ -483,6 +483,15 @@ mod tests {
             ..Default::default()
         };
         assert!(e.validate().expect_err("zero").contains("explore_steps"));
+        let e = ReacherExperiment {
+            explore_start_spread_m: 0.9,
+            ..Default::default()
+        };
+        let err = e.validate().expect_err("starts beyond the goal");
+        assert!(
+            err.contains("[explore_start_spread_m]") && err.contains("goal"),
+            "{err}"
+        );
     }
 
     /// The default run at a glance: exploration on A, SAP's scorer, and with
