@@ -56,13 +56,15 @@ pub fn write_run<C: Serialize, M: Serialize>(dir: &Path, record: &RunRecord<C, M
 }
 
 /// Reads a TOML config; errors are one line: `FILE:LINE:COL: message`.
-pub fn read_config<C: serde::de::DeserializeOwned + Default>(path: Option<&Path>) -> Result<C> {
+pub fn read_config<C: serde::de::DeserializeOwned + serde::Serialize + Default>(
+    path: Option<&Path>,
+) -> Result<C> {
     let Some(path) = path else {
         return Ok(C::default());
     };
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read config", path.display()))?;
-    toml::from_str(&text).map_err(|e| {
+    let located = |e: toml::de::Error| {
         let (line, col) = e
             .span()
             .map(|s| {
@@ -77,5 +79,66 @@ pub fn read_config<C: serde::de::DeserializeOwned + Default>(path: Option<&Path>
             path.display(),
             e.message().trim().replace('\n', " ")
         )
+    };
+    // Laid over this world's defaults: a section given in part keeps the
+    // world's values for the rest (not its type's generic defaults).
+    let user: toml::Table = toml::from_str(&text).map_err(located)?;
+    let mut merged = toml::Table::try_from(C::default())?;
+    overlay(&mut merged, user);
+    merged.try_into().map_err(|e: toml::de::Error| {
+        // The file alone again, for the line and column of a bad value.
+        match toml::from_str::<C>(&text) {
+            Err(own) if own.span().is_some() => located(own),
+            _ => anyhow::anyhow!("{}: {}", path.display(), e.message().trim()),
+        }
     })
+}
+
+/// `top`'s values over `base`'s, tables merged key by key.
+fn overlay(base: &mut toml::Table, top: toml::Table) {
+    for (key, value) in top {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(t)) => overlay(b, t),
+            (_, v) => {
+                base.insert(key, v);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sap_models::reacher::ReacherExperiment;
+
+    fn read(text: &str) -> Result<ReacherExperiment> {
+        let dir = tempfile::tempdir()?;
+        let path = dir.path().join("c.toml");
+        std::fs::write(&path, text)?;
+        read_config(Some(&path))
+    }
+
+    /// A section given in part keeps the world's defaults for the rest: the
+    /// reacher's entry weight (the paper's 2e-5) is not the generic 0.
+    #[test]
+    fn a_partial_section_keeps_the_worlds_defaults() {
+        let exp =
+            read("[train]\niterations = 10\n\n[env.window]\nskip_centre = false\n").expect("valid");
+        let default = ReacherExperiment::default();
+        assert_eq!(exp.train.iterations, 10);
+        assert_eq!(exp.train.l1_weight, default.train.l1_weight);
+        assert!(default.train.l1_weight > 0.0);
+        assert_eq!(exp.train.lr_after, default.train.lr_after);
+        assert!(!exp.env.window.skip_centre);
+        assert_eq!(exp.env.window.block, default.env.window.block);
+        assert_eq!(exp.explore, default.explore);
+    }
+
+    #[test]
+    fn config_errors_name_the_line_and_unknown_fields() {
+        let err = read("[train]\niterations = \"many\"\n").expect_err("a string");
+        assert!(err.to_string().contains(":2:"), "{err}");
+        let err = read("[train]\nsteps = 3\n").expect_err("unknown");
+        assert!(err.to_string().contains("steps"), "{err}");
+    }
 }
