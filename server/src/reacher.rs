@@ -303,11 +303,19 @@ pub fn eval(
         (exp.eval.methods.len() * exp.eval.levels.len()) as u64,
         "eval",
     );
-    let report = reach::evaluate(&exp, &nets, common.seed, &|m, l| {
+    let report = reach::evaluate(&exp, &nets, common.seed, &|m, l, steps| {
         pb.set_message(format!("{m} {l}"));
         pb.inc(1);
-        // Rows take minutes each: say which are done when no bar shows.
-        info!(method = m, level = l, "row done");
+        // Rows take minutes each: log each one's result as it is done.
+        let s = sap_models::eval::summarise(steps);
+        info!(
+            method = m,
+            level = l,
+            mean = s.mean,
+            ci95_low = s.ci95_low,
+            ci95_high = s.ci95_high,
+            "row done"
+        );
     })
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();

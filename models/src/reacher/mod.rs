@@ -391,12 +391,13 @@ pub fn episode_steps(
 
 /// Evaluates every configured method on every configured level (the same
 /// start states for every method: episodes are seeded by level and index),
-/// two (method, level) jobs at a time.
+/// two (method, level) jobs at a time; `progress` hears each finished row's
+/// steps (rows take minutes, and the report comes when all are done).
 pub fn evaluate(
     exp: &ReacherExperiment,
     nets: &ReacherNets,
     seed: u64,
-    progress: &(dyn Fn(&str, &str) + Sync),
+    progress: &(dyn Fn(&str, &str, &[f32]) + Sync),
 ) -> Result<Report, String> {
     exp.validate()?;
     for m in &exp.eval.methods {
@@ -417,7 +418,7 @@ pub fn evaluate(
             exp.eval.episodes,
             seed::derive(seed, &format!("eval/{level}")),
         )?;
-        progress(method, level);
+        progress(method, level, &steps);
         Ok(steps)
     });
     let mut report = Report::default();
