@@ -61,6 +61,8 @@ pub const BLOCK_Y: [f32; 3] = [0.30, 0.50, 0.70];
 pub const BLOCK_DEPTH: f32 = 0.05;
 /// At most this many blocks in a layout.
 pub const MAX_BLOCKS: usize = 64;
+/// Pixels per voxel of the side view ([`Reacher::render_side`]).
+pub const SIDE_PX: u32 = 2;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -227,6 +229,9 @@ impl ObstacleLayout {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LayoutProblem {
     pub at: String,
+    /// For a syntax error, its 1-based line and column; 0 for a field's problem.
+    pub line: usize,
+    pub col: usize,
     pub message: String,
 }
 
@@ -249,6 +254,8 @@ pub fn parse_layout(
     let layout: ObstacleLayout = serde_json::from_str(text).map_err(|e| {
         vec![LayoutProblem {
             at: format!("line {}, column {}", e.line(), e.column()),
+            line: e.line(),
+            col: e.column(),
             message: e
                 .to_string()
                 .split(" at line")
@@ -268,7 +275,14 @@ pub fn parse_layout(
 /// The checks of [`parse_layout`] on a layout already read.
 pub fn check_layout(layout: &ObstacleLayout, config: &ReacherConfig) -> Vec<LayoutProblem> {
     let mut problems = vec![];
-    let mut problem = |at: String, message: String| problems.push(LayoutProblem { at, message });
+    let mut problem = |at: String, message: String| {
+        problems.push(LayoutProblem {
+            at,
+            line: 0,
+            col: 0,
+            message,
+        })
+    };
     let name = layout.name.trim();
     if name.is_empty() || name.len() > 80 || name.chars().any(char::is_control) {
         problem(
@@ -459,6 +473,17 @@ impl Reacher {
         &self.config
     }
 
+    /// Changes the time limit (the explorer's rollouts are capped per request).
+    pub fn set_max_steps(&mut self, steps: usize) -> Result<(), String> {
+        let config = ReacherConfig {
+            max_steps: steps,
+            ..self.config.clone()
+        };
+        config.validate()?;
+        self.config = config;
+        Ok(())
+    }
+
     pub fn layout(&self) -> &ObstacleLayout {
         &self.layout
     }
@@ -570,6 +595,49 @@ impl Reacher {
             }
         }
         p
+    }
+
+    /// The side view (y to the right, z up), [`SIDE_PX`] pixels per voxel:
+    /// the table, the blocks (darker where they span more of the table's
+    /// width) and the goal plane: the level's picture.
+    pub fn render_side(&self) -> RgbImage {
+        let n = self.config.side as i32;
+        let mut img =
+            RgbImage::from_pixel(n as u32 * SIDE_PX, n as u32 * SIDE_PX, Rgb([235, 242, 250]));
+        for y in 0..n {
+            for z in 0..n {
+                let colour = if z < self.table {
+                    Some(Rgb([150, 110, 70]))
+                } else {
+                    let width: i32 = self
+                        .blocks
+                        .iter()
+                        .filter(|b| b.contains([b.lo[0], y, z]))
+                        .map(|b| b.hi[0] - b.lo[0])
+                        .sum();
+                    (width > 0).then(|| {
+                        let share = (width as f32 / n as f32).min(1.0);
+                        let v = (190.0 - 110.0 * share) as u8;
+                        Rgb([v, v, (v as f32 * 1.1).min(255.0) as u8])
+                    })
+                };
+                if let Some(c) = colour {
+                    side_pixel(&mut img, n, y, z, c);
+                } else if y == self.goal {
+                    side_pixel(&mut img, n, y, z, Rgb([0, 158, 115]));
+                }
+            }
+        }
+        img
+    }
+
+    /// The centre of voxel column `(y, z)` of `hand` in the side view, pixels.
+    pub fn side_point(&self, hand: [i32; 3]) -> [f32; 2] {
+        let (n, px) = (self.config.side as f32, SIDE_PX as f32);
+        [
+            (hand[1] as f32 + 0.5) * px,
+            (n - 1.0 - hand[2] as f32 + 0.5) * px,
+        ]
     }
 
     fn check_state(&self, s: &ReacherState) -> Result<(), EnvError> {
@@ -702,53 +770,32 @@ impl Env for Reacher {
         )
     }
 
-    /// A side view (y to the right, z up), 2 pixels per voxel: the table,
-    /// the blocks (darker where they span more of the table's width), the
-    /// goal plane and the hand.
+    /// The side view ([`Reacher::render_side`]) with the hand.
     fn render_state(&self, state: &ReacherState) -> RgbImage {
-        const PX: u32 = 2;
+        let mut img = self.render_side();
         let n = self.config.side as i32;
-        let mut img = RgbImage::from_pixel(n as u32 * PX, n as u32 * PX, Rgb([235, 242, 250]));
-        let mut put = |y: i32, z: i32, c: Rgb<u8>| {
-            for dy in 0..PX {
-                for dz in 0..PX {
-                    img.put_pixel(y as u32 * PX + dy, (n - 1 - z) as u32 * PX + dz, c);
-                }
-            }
-        };
-        for y in 0..n {
-            for z in 0..n {
-                let colour = if z < self.table {
-                    Some(Rgb([150, 110, 70]))
-                } else {
-                    let width: i32 = self
-                        .blocks
-                        .iter()
-                        .filter(|b| b.contains([b.lo[0], y, z]))
-                        .map(|b| b.hi[0] - b.lo[0])
-                        .sum();
-                    (width > 0).then(|| {
-                        let share = (width as f32 / n as f32).min(1.0);
-                        let v = (190.0 - 110.0 * share) as u8;
-                        Rgb([v, v, (v as f32 * 1.1).min(255.0) as u8])
-                    })
-                };
-                if let Some(c) = colour {
-                    put(y, z, c);
-                } else if y == self.goal {
-                    put(y, z, Rgb([0, 158, 115]));
-                }
-            }
-        }
         let [_, hy, hz] = state.hand.map(i32::from);
         for dy in -1..=1 {
             for dz in -1..=1 {
                 if (0..n).contains(&(hy + dy)) && (0..n).contains(&(hz + dz)) {
-                    put(hy + dy, hz + dz, Rgb([213, 94, 0]));
+                    side_pixel(&mut img, n, hy + dy, hz + dz, Rgb([213, 94, 0]));
                 }
             }
         }
         img
+    }
+}
+
+/// Paints voxel column `(y, z)` of a side view.
+fn side_pixel(img: &mut RgbImage, n: i32, y: i32, z: i32, c: Rgb<u8>) {
+    for dy in 0..SIDE_PX {
+        for dz in 0..SIDE_PX {
+            img.put_pixel(
+                y as u32 * SIDE_PX + dy,
+                (n - 1 - z) as u32 * SIDE_PX + dz,
+                c,
+            );
+        }
     }
 }
 

@@ -7,7 +7,7 @@
 use crate::checkpoint::ScorerCheckpoint;
 use crate::eval::{MpcPolicy, Report, ReportRow, Split, episode_returns, summarise};
 use crate::plan::{EnvDynamics, PlannerConfig, TrueReward};
-use crate::rollout::{Decision, Explained, Rollout, record};
+use crate::rollout::{Decision, Explained, Rollout, imagine, record};
 use crate::scorer::{ScorerConfig, ScoringNet, ViewScorer};
 use crate::train::{TrainConfig, TrainReport, ViewDataset, train_scorer};
 use sap_datasets::{
@@ -314,15 +314,9 @@ impl Explained<Gridworld> for GridAgent {
         };
         let plan = mpc.last.clone()?;
         Some(Decision::from_plan(&plan, keep, |actions| {
-            let mut s = state.clone();
-            actions
-                .iter()
-                .map(|&a| {
-                    let (next, done) = mpc.dynamics.predict(&[s.clone()], &[a]).remove(0);
-                    s = next;
-                    (env.cell_centre(s.row.into(), s.col.into()), done)
-                })
-                .unzip()
+            imagine(mpc.dynamics.as_mut(), state, actions, |s| {
+                env.cell_centre(s.row.into(), s.col.into())
+            })
         }))
     }
 }
@@ -403,12 +397,7 @@ pub fn score_grid(net: &ScoringNet, env: &Gridworld) -> Vec<f32> {
 /// `[action][region]` (regions in the world's window order).
 pub fn cell_region_scores(net: &ScoringNet, env: &Gridworld, row: u16, col: u16) -> Vec<Vec<f32>> {
     let n = env.config().size;
-    let scores = net.region_scores(&env.view(&GridState::start(n, row, col)));
-    let a = net.layout.actions;
-    let k = net.layout.rows_per_step();
-    (0..a)
-        .map(|action| (0..k).map(|r| scores[r * a + action]).collect())
-        .collect()
+    net.by_action(&env.view(&GridState::start(n, row, col)))
 }
 
 /// Evaluates every configured method on the training layout (if asked) and on

@@ -3,7 +3,7 @@
 //! A world says where its agent is and what its planner imagined; the
 //! recording itself is shared.
 
-use crate::plan::Plan;
+use crate::plan::{Dynamics, Plan};
 use sap_datasets::Policy;
 use sap_datasets::explore::run_episode;
 use sap_envs::Env;
@@ -71,6 +71,25 @@ impl Decision {
                 .fold(f32::NEG_INFINITY, f32::max),
         }
     }
+}
+
+/// Where `dynamics` imagines `actions` take the agent from `start`: per
+/// step, its position (`locate`, picture pixels) and the done probability.
+pub fn imagine<S: Clone>(
+    dynamics: &mut dyn Dynamics<S>,
+    start: &S,
+    actions: &[usize],
+    locate: impl Fn(&S) -> [f32; 2],
+) -> (Vec<[f32; 2]>, Vec<f32>) {
+    let mut s = start.clone();
+    actions
+        .iter()
+        .map(|&a| {
+            let (next, done) = dynamics.predict(&[s.clone()], &[a]).remove(0);
+            s = next;
+            (locate(&s), done)
+        })
+        .unzip()
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize)]

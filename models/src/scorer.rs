@@ -155,6 +155,16 @@ impl ScoringNet {
         scores
     }
 
+    /// One view's scores per action and region, `[action][region]` (the
+    /// explorer's table of a placed agent).
+    pub fn by_action(&self, view: &[f32]) -> Vec<Vec<f32>> {
+        let scores = self.region_scores(view);
+        let (a, k) = (self.layout.actions, self.layout.rows_per_step());
+        (0..a)
+            .map(|action| (0..k).map(|r| scores[r * a + action]).collect())
+            .collect()
+    }
+
     /// Step scores for every action: `[n, actions]`.
     pub fn step_scores(&self, views: &[f32]) -> Vec<f32> {
         let l = self.layout;

@@ -150,6 +150,9 @@ pub enum Command {
         /// Gridworld scorers: a `sap train --env gridworld` output folder (default world); the shipped weights when omitted.
         #[arg(long)]
         gridworld_models: Option<PathBuf>,
+        /// Reacher networks: a `sap train --env reacher` output folder (default world); the shipped weights when omitted.
+        #[arg(long)]
+        reacher_models: Option<PathBuf>,
     },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
@@ -289,7 +292,16 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             data,
             models,
             gridworld_models,
-        } => serve(&addr, &data, models.as_deref(), gridworld_models.as_deref()),
+            reacher_models,
+        } => serve(
+            &addr,
+            &data,
+            [
+                models.as_deref(),
+                gridworld_models.as_deref(),
+                reacher_models.as_deref(),
+            ],
+        ),
         Command::Reproduce {
             common,
             levels,
@@ -682,10 +694,13 @@ pub fn levels(command: LevelsCommand) -> Result<()> {
 }
 
 /// Loads the worlds and runs the explorer until SIGTERM or Ctrl-C.
-fn serve(addr: &str, data: &Path, models: Option<&Path>, grid_models: Option<&Path>) -> Result<()> {
+/// `models`: the platformer's, the gridworld's and the reacher's networks' folders.
+fn serve(addr: &str, data: &Path, models: [Option<&Path>; 3]) -> Result<()> {
     use crate::explorer::{
-        Explorer, gridworld::GridworldView, platformer::PlatformerView, store::Store, world::Limits,
+        Explorer, gridworld::GridworldView, platformer::PlatformerView, reacher::ReacherView,
+        store::Store, world::Limits,
     };
+    let [models, grid_models, reacher_models] = models;
     let store = |world: &str| {
         Store::open(data, world)
             .with_context(|| format!("cannot use {} for uploads", data.display()))
@@ -704,9 +719,16 @@ fn serve(addr: &str, data: &Path, models: Option<&Path>, grid_models: Option<&Pa
     });
     let gridworld =
         GridworldView::new(scorers, Some(store("gridworld")?)).map_err(anyhow::Error::msg)?;
+    let dir = reacher_models.map_or_else(crate::reacher::shipped_dir, Path::to_path_buf);
+    let nets = crate::reacher::load_nets(&dir, &Default::default()).unwrap_or_else(|e| {
+        tracing::warn!("no reacher networks ({e:#}); serving the methods that need none");
+        Default::default()
+    });
+    let reacher = ReacherView::new(nets, Some(store("reacher")?)).map_err(anyhow::Error::msg)?;
     let worlds: Vec<std::sync::Arc<dyn crate::explorer::world::WorldView>> = vec![
         std::sync::Arc::new(platformer),
         std::sync::Arc::new(gridworld),
+        std::sync::Arc::new(reacher),
     ];
     let explorer = Explorer::new(worlds, Limits::default());
     tokio::runtime::Builder::new_multi_thread()

@@ -257,7 +257,7 @@ pub fn shipped_dir() -> PathBuf {
 }
 
 /// The networks in `dir` (any may be absent).
-fn load_nets(dir: &Path, exp: &ReacherExperiment) -> Result<ReacherNets> {
+pub fn load_nets(dir: &Path, exp: &ReacherExperiment) -> Result<ReacherNets> {
     let mut nets = ReacherNets::default();
     let path = dir.join(SAP_FILE);
     if path.exists() {

@@ -5,11 +5,13 @@
 //! the learned dynamics ([`dynamics`]).
 
 pub mod dynamics;
+pub mod explain;
 pub mod rudder;
 
 use crate::eval::{MpcPolicy, Report, ReportRow, Split, run_jobs, summarise};
 use crate::mlp::Mlp;
 use crate::plan::{Dynamics, EnvDynamics, PlannerConfig, Scorer};
+use crate::rollout::Explained;
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet, ViewScorer};
 use crate::train::{
     AggregationData, RowTableBuilder, SupervisedReport, TrainConfig, TrainReport, fit_aggregation,
@@ -329,7 +331,7 @@ pub fn agent_for(
     exp: &ReacherExperiment,
     env: &Reacher,
     nets: &ReacherNets,
-) -> Result<Box<dyn Policy<Reacher>>, String> {
+) -> Result<Box<dyn Explained<Reacher>>, String> {
     nets.check(method)?;
     // Planning never stops at the goal plane: plans that cross it early
     // would be cut short and lose the scores of their later steps.
@@ -343,7 +345,7 @@ pub fn agent_for(
     };
     let mpc = |scorer: Box<dyn Scorer<ReacherState>>,
                perfect: bool|
-     -> Result<Box<dyn Policy<Reacher>>, String> {
+     -> Result<Box<dyn Explained<Reacher>>, String> {
         Ok(Box::new(MpcPolicy::new(
             exp.plan.clone(),
             scorer,

@@ -11,7 +11,8 @@
 use crate::cnn::{check_linear, linear_export, linear_init, linear_module};
 use crate::eval::MpcPolicy;
 use crate::mlp::LayerParams;
-use crate::plan::{Dynamics, PlannerConfig, Scorer};
+use crate::plan::{Dynamics, Plan, PlannerConfig, Scorer};
+use crate::rollout::{Decision, Explained, imagine};
 use crate::train::{Defaults, SupervisedConfig, SupervisedReport, fit};
 use burn::nn::Linear;
 use burn::prelude::*;
@@ -517,6 +518,8 @@ pub struct RudderPolicy {
     mpc: MpcPolicy<Remembered>,
     memory: Memory,
     last: Option<(ReacherState, usize)>,
+    /// The last decision and the state it planned from, for the explorer.
+    decision: Option<(Remembered, Plan)>,
     /// Feeds the real steps to the memory.
     scorer: RudderScorer,
     start: Memory,
@@ -546,6 +549,7 @@ impl RudderPolicy {
             memory: start.clone(),
             start,
             last: None,
+            decision: None,
         })
     }
 }
@@ -554,6 +558,7 @@ impl Policy<Reacher> for RudderPolicy {
     fn begin_episode(&mut self, _env: &Reacher, _rng: &mut Rng) {
         self.memory = self.start.clone();
         self.last = None;
+        self.decision = None;
     }
 
     fn act(&mut self, env: &Reacher, state: &ReacherState, rng: &mut Rng) -> usize {
@@ -577,7 +582,21 @@ impl Policy<Reacher> for RudderPolicy {
             rng,
         );
         self.last = Some((state.clone(), p.action));
-        p.action
+        let action = p.action;
+        self.decision = Some((here, p));
+        action
+    }
+}
+
+impl Explained<Reacher> for RudderPolicy {
+    /// The imagined paths come from the planner's own dynamics, as it planned.
+    fn explain(&mut self, env: &Reacher, _state: &ReacherState, keep: usize) -> Option<Decision> {
+        let (here, plan) = self.decision.clone()?;
+        Some(Decision::from_plan(&plan, keep, |actions| {
+            imagine(self.mpc.dynamics.as_mut(), &here, actions, |s| {
+                env.side_point(s.state.hand.map(i32::from))
+            })
+        }))
     }
 }
 

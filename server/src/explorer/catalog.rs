@@ -40,6 +40,7 @@ pub fn problems(p: Vec<Problem>) -> ApiError {
             .map(|p| LayoutProblem {
                 line: p.line,
                 col: p.col,
+                field: None,
                 message: p.message,
             })
             .collect(),

@@ -7,11 +7,15 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use utoipa::ToSchema;
 
-/// A problem in an uploaded layout, at a 1-based line and column.
+/// A problem in an uploaded layout, at a 1-based line and column (0 for a
+/// problem with a field's value, which `field` names instead).
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
 pub struct LayoutProblem {
     pub line: usize,
     pub col: usize,
+    /// The JSON field a value problem is in, e.g. `blocks[1].max[2]`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
     pub message: String,
 }
 
@@ -57,7 +61,10 @@ impl ApiError {
     pub fn layout(problems: Vec<LayoutProblem>) -> Self {
         let first = problems
             .first()
-            .map(|p| format!("{}:{}: {}", p.line, p.col, p.message))
+            .map(|p| match &p.field {
+                Some(f) => format!("{f}: {}", p.message),
+                None => format!("{}:{}: {}", p.line, p.col, p.message),
+            })
             .unwrap_or_default();
         let mut e = Self::new(
             StatusCode::UNPROCESSABLE_ENTITY,

@@ -125,6 +125,7 @@ impl WorldView for GridworldView {
                     .nth(self.exp.env.categories.min(GLYPHS.len()) - 1)
                     .unwrap_or('0')
             ),
+            slice: None,
         }
     }
 
@@ -204,6 +205,7 @@ impl WorldView for GridworldView {
                 .map(|(dy, dx)| [req.x + dx, req.y + dy])
                 .collect(),
             side: 1,
+            names: vec![],
         })
     }
 

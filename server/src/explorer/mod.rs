@@ -11,6 +11,7 @@ pub mod catalog;
 pub mod error;
 pub mod gridworld;
 pub mod platformer;
+pub mod reacher;
 pub mod store;
 pub mod world;
 
@@ -276,6 +277,18 @@ async fn level_png(
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
+/// A voxel world's level as boxes (the reacher's table, blocks, goal and
+/// start), for a 3D view such as `web/viser/`.
+#[utoipa::path(get, path = "/api/levels/{id}/voxels", params(("id" = String, Path), WorldQuery),
+    responses((status = 200, body = VoxelScene), (status = 404, body = ErrorBody)))]
+async fn level_voxels(
+    state: State,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<WorldQuery>,
+) -> Result<Json<VoxelScene>, ApiError> {
+    Ok(Json(state.world(&q.world)?.voxels(&id)?))
+}
+
 /// One-step scores of every action with the agent at every pixel of a frame.
 #[utoipa::path(post, path = "/api/scores/heatmap", request_body = FrameRequest,
     responses((status = 200, body = ScoreMap), (status = 404, body = ErrorBody),
@@ -365,6 +378,7 @@ async fn limits(state: State) -> Json<Limits> {
         upload,
         level,
         level_png,
+        level_voxels,
         heatmap,
         greedy,
         regions,
@@ -427,6 +441,7 @@ pub fn router(explorer: Arc<Explorer>) -> Router {
         .route("/api/levels", get(levels).post(upload))
         .route("/api/levels/{id}", get(level))
         .route("/api/levels/{id}/png", get(level_png))
+        .route("/api/levels/{id}/voxels", get(level_voxels))
         .route("/api/scores/heatmap", post(heatmap))
         .route("/api/scores/greedy", post(greedy))
         .route("/api/scores/regions", post(regions))

@@ -113,6 +113,7 @@ impl WorldView for PlatformerView {
             arrows: vec![[0.0, 0.0], [1.0, 0.0], [0.7, -0.7], [1.5, 0.0], [1.05, -1.05]],
             episode_steps: self.exp.env.max_steps as usize,
             layout_help: "A level in the VGLC, Mario-AI-Framework or canonical legend, a text row per tile row".into(),
+            slice: None,
         }
     }
 
@@ -193,6 +194,7 @@ impl WorldView for PlatformerView {
                 .map(|&(x, y)| [x, y])
                 .collect(),
             side: params.config.side,
+            names: vec![],
         })
     }
 

@@ -61,6 +61,10 @@ pub struct WorldInfo {
     pub episode_steps: usize,
     /// What an upload's text looks like.
     pub layout_help: String,
+    /// For a world whose map is a cut through 3D (the reacher's side view):
+    /// the slice's lowest and highest position and its default, voxels.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub slice: Option<[i32; 3]>,
 }
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
@@ -125,6 +129,10 @@ pub struct FrameRequest {
     /// `sap` or `sap-nospatial`.
     #[serde(default = "default_model")]
     pub model: String,
+    /// The reacher only: the x (voxels across the table) its side view
+    /// cuts at; the hand's start when absent.
+    #[serde(default)]
+    pub slice: Option<i32>,
 }
 
 /// One-step scores with the agent centred at every pixel of a frame.
@@ -170,6 +178,10 @@ pub struct RegionScores {
     /// The regions' top-left corners, observation pixels; each is `side` pixels square.
     pub corners: Vec<[i32; 2]>,
     pub side: usize,
+    /// Where each region lies from the agent, for worlds whose regions a
+    /// picture cannot tell apart (the reacher's: `+x-z` is ahead on x, below).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub names: Vec<String>,
 }
 
 #[derive(Debug, Clone, Deserialize, IntoParams)]
@@ -324,6 +336,24 @@ pub struct WorldQuery {
     pub world: String,
 }
 
+/// A reacher level as boxes of voxels, for a 3D view (`web/viser/`).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct VoxelScene {
+    pub level: String,
+    /// Voxels per axis; coordinates are x across the table, y towards the goal, z up.
+    pub side: usize,
+    /// A voxel's edge, metres.
+    pub voxel_m: f32,
+    /// Every voxel with z below this is the table.
+    pub table_top: i32,
+    /// The goal plane's y.
+    pub goal_y: i32,
+    /// The hand's start before its jitter.
+    pub start: [i32; 3],
+    /// The obstacles: `[lo, hi)` corners, voxels.
+    pub blocks: Vec<[[i32; 3]; 2]>,
+}
+
 /// One world in the explorer. Every method validates its input and bounds
 /// its own work by `Limits`; errors are [`ApiError`]s.
 pub trait WorldView: Send + Sync {
@@ -336,6 +366,13 @@ pub trait WorldView: Send + Sync {
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError>;
     fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError>;
     fn object_grid(&self, object: &str, model: &str) -> Result<ObjectGrid, ApiError>;
+    /// The level in voxels; only 3D worlds have them.
+    fn voxels(&self, _id: &str) -> Result<VoxelScene, ApiError> {
+        Err(ApiError::not_found(format!(
+            "the {} is not a voxel world (only the reacher is)",
+            self.info().name
+        )))
+    }
     fn rollout(
         &self,
         req: &RolloutRequest,
