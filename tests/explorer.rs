@@ -9,6 +9,7 @@ use sap_models::platformer::experiment::{FORMAT, FORMAT_VERSION, Models, NetChec
 use sap_server::cli::{load_models, shipped_dir};
 use sap_server::explorer::gridworld::GridworldView;
 use sap_server::explorer::platformer::PlatformerView;
+use sap_server::explorer::reacher::ReacherView;
 use sap_server::explorer::store::Store;
 use sap_server::explorer::world::Limits;
 use sap_server::explorer::{Explorer, router};
@@ -813,4 +814,224 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
         (s, error_code(&v)),
         (StatusCode::SERVICE_UNAVAILABLE, "timeout")
     );
+}
+
+/// The reacher alone, on its shipped networks, as `sap serve` has it.
+fn reacher_app(data: &Path) -> axum::Router {
+    let nets =
+        sap_server::reacher::load_nets(&sap_server::reacher::shipped_dir(), &Default::default())
+            .expect("shipped reacher weights");
+    let store = Some(Store::open(data, "reacher").expect("store"));
+    let view = ReacherView::new(nets, store).expect("reacher view");
+    router(Arc::new(Explorer::new(
+        vec![Arc::new(view)],
+        Limits::default(),
+    )))
+}
+
+/// The reacher through the same routes: configurations A-D seen from the
+/// side, score maps over a slice of the table (the shipped scorer favours
+/// moving towards the goal almost everywhere), the 26 sub-regions of a
+/// placed hand summing to its map cell, the x slice changing what is solid,
+/// JSON uploads with field-precise problems, the voxel scene, and a SAP
+/// rollout that reaches the goal of an uploaded layout zero-shot.
+#[tokio::test]
+async fn the_reacher_is_served_through_the_same_routes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let app = reacher_app(dir.path());
+    let (_, worlds) = call(&app, "GET", "/api/worlds", None).await;
+    let w = &worlds[0];
+    assert_eq!(w["name"], "reacher");
+    assert_eq!(w["models"], json!(["sap"]));
+    assert_eq!(w["methods"].as_array().map(Vec::len), Some(8), "{w}");
+    assert_eq!(w["slice"], json!([0, 199, 100]));
+    assert_eq!(w["arrows"][3], json!([1.0, 1.0]), "+x+y-z: ahead and down");
+
+    let (_, levels) = call(&app, "GET", "/api/levels?world=reacher", None).await;
+    let ids: Vec<&str> = levels
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter_map(|l| l["id"].as_str())
+        .collect();
+    assert_eq!(ids, ["A", "B", "C", "D"]);
+    let (s, d) = call(&app, "GET", "/api/levels/C?world=reacher", None).await;
+    assert_eq!(s, StatusCode::OK, "{d}");
+    let text: Vec<&str> = d["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    let layout: Value = serde_json::from_str(&text.join("\n")).expect("the layout as JSON");
+    assert_eq!(layout["blocks"].as_array().map(Vec::len), Some(3));
+    assert_eq!(d["screen"], json!([400, 160, 180]));
+    let (s, png, _) = raw(&app, "GET", d["png"].as_str().expect("png"), None, "").await;
+    assert_eq!(s, StatusCode::OK);
+    let img = image::load_from_memory(&png).expect("a PNG");
+    assert_eq!(
+        (img.width(), img.height()),
+        (400, 400),
+        "200 voxels of 2 px"
+    );
+
+    // The map: 200 y by 80 z at the start's slice; in free space the
+    // shipped scorer's greedy action moves towards the goal.
+    let frame = json!({"world": "reacher", "level": "A"});
+    let (s, map) = call(&app, "POST", "/api/scores/heatmap", Some(frame.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{map}");
+    assert_eq!(
+        (map["width"].clone(), map["height"].clone()),
+        (json!(200), json!(80))
+    );
+    assert_eq!(map["rect"], json!([0.0, 180.0, 400.0, 160.0]));
+    let scores = floats(&map["scores"]);
+    assert_eq!(scores.len(), 200 * 80 * 8);
+    let greedy: Vec<u64> = map["greedy"]
+        .as_array()
+        .expect("greedy")
+        .iter()
+        .filter_map(Value::as_u64)
+        .collect();
+    let env = sap_envs::reacher::Reacher::paper(&Default::default(), "A").expect("A");
+    let free: Vec<usize> = (0..200 * 80)
+        .filter(|&i| !env.solid([100, (i % 200) as i32, 109 - (i / 200) as i32]))
+        .collect();
+    let ahead = free.iter().filter(|&&i| greedy[i] & 2 == 2).count();
+    assert!(
+        ahead as f64 > 0.9 * free.len() as f64,
+        "{ahead} of {} free cells prefer +y",
+        free.len()
+    );
+
+    // A placed hand: 26 named regions whose sums are its map cell.
+    let mut placed = frame.clone();
+    placed["x"] = json!(20);
+    placed["y"] = json!(60); // z = 109 - 60 = 49
+    let (s, r) = call(&app, "POST", "/api/scores/regions", Some(placed.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{r}");
+    assert_eq!(r["names"].as_array().map(Vec::len), Some(26));
+    assert_eq!(r["names"][0], "-x-y-z");
+    assert_eq!(r["side"], 5);
+    // Region 13 is +x in the hand's own y and z: its box starts 2 voxels behind and reaches 2 above.
+    assert_eq!(
+        (r["names"][13].clone(), r["corners"][13].clone()),
+        (json!("+x"), json!([18, 58]))
+    );
+    let i = (60 * 200 + 20) * 8;
+    for (a, total) in floats(&r["totals"]).iter().enumerate() {
+        assert!(
+            (total - scores[i + a]).abs() < 1e-4,
+            "action {a}: {total} vs {}",
+            scores[i + a]
+        );
+    }
+    placed["y"] = json!(75); // z = 34: inside the table
+    let (s, e) = call(&app, "POST", "/api/scores/regions", Some(placed.clone())).await;
+    assert_eq!(
+        (s, e["code"].clone()),
+        (StatusCode::UNPROCESSABLE_ENTITY, json!("invalid_request"))
+    );
+    placed["y"] = json!(80);
+    let (s, _) = call(&app, "POST", "/api/scores/regions", Some(placed)).await;
+    assert_eq!(
+        s,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "row 80 is outside the frame"
+    );
+    let (s, e) = call(
+        &app,
+        "POST",
+        "/api/scores/heatmap",
+        Some(json!({"world": "reacher", "level": "A", "slice": 200})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+
+    // Uploads: problems name the field; a block across part of the table
+    // is solid in one slice and open in another.
+    let bad = json!({"world": "reacher", "name": "bad", "text": r#"{"name": "bad", "blocks": [{"min": [0, 0.6, 0.4], "max": [1.3, 0.65, 2.5]}]}"#});
+    let (s, e) = call(&app, "POST", "/api/levels", Some(bad)).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    assert_eq!(e["problems"][0]["field"], "blocks[0].max[2]", "{e}");
+    let text = r#"{"name": "wall and gap", "blocks": [
+        {"min": [0, 0.3, 0.4], "max": [2, 0.35, 0.46]},
+        {"min": [0, 0.6, 0.4], "max": [1.3, 0.65, 0.55]}]}"#;
+    let (s, up) = call(
+        &app,
+        "POST",
+        "/api/levels",
+        Some(json!({"world": "reacher", "name": "gap", "text": text})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{up}");
+    let id = up["id"].as_str().expect("id").to_string();
+    let (_, v) = call(
+        &app,
+        "GET",
+        &format!("/api/levels/{id}/voxels?world=reacher"),
+        None,
+    )
+    .await;
+    assert_eq!(v["blocks"][1], json!([[0, 60, 40], [130, 65, 55]]), "{v}");
+    assert_eq!(
+        (
+            v["table_top"].clone(),
+            v["goal_y"].clone(),
+            v["start"].clone()
+        ),
+        (json!(40), json!(100), json!([100, 10, 42]))
+    );
+    let at = |slice: i32| json!({"world": "reacher", "level": id, "slice": slice, "x": 62, "y": 109 - 45});
+    let (s, _) = call(&app, "POST", "/api/scores/regions", Some(at(100))).await;
+    assert_eq!(
+        s,
+        StatusCode::UNPROCESSABLE_ENTITY,
+        "inside the partial block at x = 100"
+    );
+    let (s, _) = call(&app, "POST", "/api/scores/regions", Some(at(150))).await;
+    assert_eq!(s, StatusCode::OK, "beside it at x = 150");
+    let (s, e) = call(&app, "GET", "/api/levels/A/voxels?world=nowhere", None).await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "{e}");
+    let (s, _) = call(
+        &app,
+        "GET",
+        "/api/scores/object-grid?world=reacher&object=koopa",
+        None,
+    )
+    .await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+
+    // SAP with the learned dynamics plans in the uploaded layout: it reaches
+    // the goal, each chosen plan's first imagined position is where the hand
+    // goes, and random gets nowhere near.
+    let run = |method: &str| json!({"world": "reacher", "level": id, "method": method, "seed": 1, "samples": 128, "max_steps": 400, "candidates": 2});
+    let (s, body) = call(&app, "POST", "/api/rollouts", Some(run("sap"))).await;
+    assert_eq!(s, StatusCode::OK, "{body}");
+    let r = &body["rollout"];
+    let steps = r["steps"].as_array().expect("steps");
+    assert_eq!(
+        (r["metric"].clone(), r["terminated"].clone()),
+        (json!("progress"), json!(true)),
+        "{}",
+        steps.len()
+    );
+    assert!(steps.len() < 250, "{} steps", steps.len());
+    assert_eq!(r["voxels"].as_array().map(Vec::len), Some(steps.len() + 1));
+    // The learned dynamics predicts 99.8% of held-out moves exactly.
+    let predicted = steps
+        .iter()
+        .zip(steps.iter().skip(1))
+        .filter(|(now, next)| {
+            now["decision"]["candidates"][0]["path"][0] == json!([next["x"], next["y"]])
+        })
+        .count();
+    assert!(
+        predicted + 2 >= steps.len() - 1,
+        "{predicted} of {} moves as imagined",
+        steps.len() - 1
+    );
+    let (_, random) = call(&app, "POST", "/api/rollouts", Some(run("random"))).await;
+    let progress = random["rollout"]["result"].as_f64().expect("result");
+    assert!(progress < 0.3, "random progress {progress} m");
 }

@@ -5,8 +5,8 @@ const SCALE = 3; // canvas pixels per picture pixel
 // Viridis stops (perceptually uniform, colour-blind safe), low to high.
 const VIRIDIS = [[68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
   [31, 158, 137], [53, 183, 121], [110, 206, 88], [181, 222, 43], [253, 231, 37]];
-// Okabe-Ito colours for actions (colour-blind safe).
-const ACTION_COLOURS = ['#999999', '#0072B2', '#E69F00', '#009E73', '#CC79A7'];
+// Okabe-Ito colours for actions (colour-blind safe; the reacher has eight).
+const ACTION_COLOURS = ['#999999', '#0072B2', '#E69F00', '#009E73', '#CC79A7', '#56B4E9', '#F0E442', '#000000'];
 
 const $ = (id) => document.getElementById(id);
 const ui = {
@@ -53,6 +53,7 @@ function writeHash() {
     world: ui.world.name, level: $('level').value, model: $('model').value, layer: $('layer').value,
     camera: $('camera').value, method: $('method').value, seed: $('seed').value,
   });
+  if (ui.world.slice) p.set('slice', $('slice').value);
   if (ui.placed) p.set('agent', ui.placed.join(','));
   history.replaceState(null, '', '#' + p.toString());
 }
@@ -95,8 +96,16 @@ async function selectLevel() {
   await refreshScores();
 }
 
+// The frame a score request is about (the reacher's side view adds its x slice).
+function frameBody() {
+  const b = { world: ui.world.name, level: $('level').value, camera: +$('camera').value, model: $('model').value };
+  if (ui.world.slice) b.slice = +$('slice').value;
+  return b;
+}
+
 async function refreshScores() {
   $('camera-value').textContent = $('camera').value;
+  $('slice-value').textContent = $('slice').value;
   writeHash();
   if (!ui.world.models.length) {
     ui.map = null;
@@ -107,9 +116,7 @@ async function refreshScores() {
   status('scoring…');
   const t0 = performance.now();
   try {
-    ui.map = await api('/api/scores/heatmap', {
-      world: ui.world.name, level: $('level').value, camera: +$('camera').value, model: $('model').value,
-    });
+    ui.map = await api('/api/scores/heatmap', frameBody());
     status(`scored ${ui.map.width}×${ui.map.height} positions × ${ui.map.action_names.length} actions in ${Math.round(performance.now() - t0)} ms`);
   } catch (e) {
     ui.map = null;
@@ -300,9 +307,7 @@ async function placeAgent(x, y) {
   ui.placed = [x, y];
   writeHash();
   try {
-    ui.regions = await api('/api/scores/regions', {
-      world: ui.world.name, level: $('level').value, camera: +$('camera').value, model: $('model').value, x, y,
-    });
+    ui.regions = await api('/api/scores/regions', { ...frameBody(), x, y });
   } catch (e) {
     ui.regions = null;
     $('regions').textContent = `error: ${e.message}`;
@@ -311,7 +316,7 @@ async function placeAgent(x, y) {
   const r = ui.regions;
   const best = r.totals.indexOf(Math.max(...r.totals));
   let html = `<p>Agent at (${x}, ${y}). Score per sub-region (row by row around the agent):</p><table><tr><th>action</th>`;
-  for (let k = 0; k < r.corners.length; k++) html += `<th>${k}</th>`;
+  for (let k = 0; k < r.corners.length; k++) html += `<th>${r.names ? r.names[k] : k}</th>`;
   html += '<th>sum</th></tr>';
   r.scores.forEach((row, a) => {
     html += `<tr><th>${r.action_names[a]}</th>${row.map((v) => `<td>${v.toFixed(3)}</td>`).join('')}` +
@@ -394,7 +399,8 @@ async function runRollout() {
     $('rollout-info').textContent = `error: ${e.message}`;
     return;
   }
-  const result = (r) => (r.metric === 'distance' ? `${r.result.toFixed(0)} px` : r.result.toFixed(3));
+  const result = (r) => (r.metric === 'distance' ? `${r.result.toFixed(0)} px`
+    : r.metric === 'progress' ? `${r.result.toFixed(2)} m` : r.result.toFixed(3));
   const line = (r) => `${r.method}: ${r.metric} ${result(r)} in ${r.steps.length} steps (${r.terminated ? 'ended in the level' : 'time limit'})`;
   $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
     `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
@@ -468,7 +474,7 @@ async function upload() {
     }
     for (const p of problems) {
       const li = document.createElement('li');
-      li.textContent = `line ${p.line}, column ${p.col}: ${p.message}`;
+      li.textContent = p.field ? `${p.field}: ${p.message}` : `line ${p.line}, column ${p.col}: ${p.message}`;
       list.appendChild(li);
     }
   }
@@ -515,6 +521,11 @@ async function selectWorld(name, h) {
   fill($('method2'), w.methods.map((m) => [m, m]), [['', '(none)']]);
   fill($('object'), w.objects.map((o) => [o, o]));
   $('objects-panel').hidden = !w.objects.length;
+  $('slice-label').hidden = !w.slice;
+  if (w.slice) {
+    const [lo, hi, at] = w.slice;
+    Object.assign($('slice'), { min: lo, max: hi, value: at });
+  }
   $('up-text').placeholder = `Paste a layout. ${w.layout_help}.`;
   $('steps').value = Math.min(300, w.episode_steps);
   ui.rollout = null; ui.rollout2 = null; ui.placed = null; ui.regions = null; ui.map = null;
@@ -525,7 +536,7 @@ async function selectWorld(name, h) {
   $('up-text').value = '';
   $('up-errors').innerHTML = '';
   await loadLevels(h.level);
-  for (const k of ['model', 'layer', 'camera', 'method', 'seed']) if (h[k] !== undefined) $(k).value = h[k];
+  for (const k of ['model', 'layer', 'camera', 'slice', 'method', 'seed']) if (h[k] !== undefined) $(k).value = h[k];
   if (!$('method').value && w.methods.length) $('method').value = w.methods[0];
   if (!$('layer').value) $('layer').value = 'greedy';
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
@@ -546,6 +557,8 @@ async function start() {
   $('model').onchange = refreshScores;
   $('camera').onchange = () => refreshScores().then(drawOverview);
   $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
+  $('slice').onchange = refreshScores;
+  $('slice').oninput = () => { $('slice-value').textContent = $('slice').value; };
   $('layer').onchange = () => { writeHash(); draw(); };
   $('opacity').oninput = draw;
   $('view').onmousemove = hover;

@@ -380,6 +380,7 @@ pub fn rollout(
         result: t.terminal_reward,
         metric: "return".into(),
         terminated: t.terminated,
+        voxels: vec![],
     })
 }
 

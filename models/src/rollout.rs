@@ -118,6 +118,10 @@ pub struct Rollout {
     pub metric: String,
     /// Whether the episode ended in the level (death or flag) rather than at the time limit.
     pub terminated: bool,
+    /// In voxel worlds (the reacher), the agent's voxel in every state,
+    /// the last one after the last step: for a 3D view.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub voxels: Vec<[i32; 3]>,
 }
 
 /// A policy whose decisions can be shown: after `act`, the decision it just made.

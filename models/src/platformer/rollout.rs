@@ -59,6 +59,7 @@ pub fn rollout(
         result: t.terminal_reward,
         metric: "distance".into(),
         terminated: t.terminated,
+        voxels: vec![],
     })
 }
 

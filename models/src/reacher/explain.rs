@@ -171,6 +171,7 @@ pub fn rollout(
         result: t.terminal_reward,
         metric: "progress".into(),
         terminated: t.terminated,
+        voxels: t.states.iter().map(|s| s.hand.map(i32::from)).collect(),
     })
 }
 
@@ -264,6 +265,8 @@ mod tests {
         .expect("runs");
         assert!(r.terminated, "reaches the goal in {} steps", r.steps.len());
         assert!((r.result - 0.9).abs() < 0.06, "progress {}", r.result);
+        assert_eq!(r.voxels.len(), r.steps.len() + 1);
+        assert_eq!(env.side_point(r.voxels[1]), [r.steps[1].x, r.steps[1].y]);
         for (now, next) in r.steps.iter().zip(r.steps.iter().skip(1)) {
             let d = now.decision.as_ref().expect("a planning method explains");
             assert_eq!(d.candidates.len(), 3);
