@@ -93,6 +93,9 @@ fn the_page_works_in_headless_chromium() {
         "gridworld tooltip value",
         "gridworld rollout reports returns",
         "uploaded gridworld layout is selected",
+        "reacher tooltip value",
+        "reacher rollout reports progress",
+        "names its field",
     ] {
         assert!(so.contains(check), "no `{check}` check in:\n{so}");
     }
@@ -106,6 +109,8 @@ fn the_page_works_in_headless_chromium() {
         "uploaded-level",
         "gridworld-greedy",
         "gridworld-rollout",
+        "reacher-greedy",
+        "reacher-rollout",
     ] {
         let png = shots.join(format!("{shot}.png"));
         let len = std::fs::metadata(&png).map_or(0, |m| m.len());

@@ -885,7 +885,13 @@ async fn the_reacher_is_served_through_the_same_routes() {
         (json!(200), json!(80))
     );
     assert_eq!(map["rect"], json!([0.0, 180.0, 400.0, 160.0]));
-    let scores = floats(&map["scores"]);
+    // Scores are null where the hand cannot be, and there only.
+    let scores: Vec<f64> = map["scores"]
+        .as_array()
+        .expect("scores")
+        .iter()
+        .map(|v| v.as_f64().unwrap_or(f64::NAN))
+        .collect();
     assert_eq!(scores.len(), 200 * 80 * 8);
     let greedy: Vec<u64> = map["greedy"]
         .as_array()
@@ -894,9 +900,12 @@ async fn the_reacher_is_served_through_the_same_routes() {
         .filter_map(Value::as_u64)
         .collect();
     let env = sap_envs::reacher::Reacher::paper(&Default::default(), "A").expect("A");
-    let free: Vec<usize> = (0..200 * 80)
-        .filter(|&i| !env.solid([100, (i % 200) as i32, 109 - (i / 200) as i32]))
-        .collect();
+    let solid = |i: usize| env.solid([100, (i % 200) as i32, 109 - (i / 200) as i32]);
+    for i in 0..200 * 80 {
+        assert_eq!(scores[i * 8].is_nan(), solid(i), "cell {i}");
+        assert_eq!(greedy[i] == 255, solid(i), "cell {i}");
+    }
+    let free: Vec<usize> = (0..200 * 80).filter(|&i| !solid(i)).collect();
     let ahead = free.iter().filter(|&&i| greedy[i] & 2 == 2).count();
     assert!(
         ahead as f64 > 0.9 * free.len() as f64,

@@ -8,3 +8,4 @@ mod explorer;
 mod gridworld;
 mod platformer;
 mod reacher;
+mod viser;

@@ -1,17 +1,22 @@
 // SAP Explorer page: draws what the JSON API returns, nothing more.
 'use strict';
 
-const SCALE = 3; // canvas pixels per picture pixel
+// Canvas pixels per picture pixel: 3, or fewer for a wide frame (the reacher's side view).
+const MAX_SCALE = 3;
+const MAX_VIEW_WIDTH = 960;
 // Viridis stops (perceptually uniform, colour-blind safe), low to high.
 const VIRIDIS = [[68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
   [31, 158, 137], [53, 183, 121], [110, 206, 88], [181, 222, 43], [253, 231, 37]];
 // Okabe-Ito colours for actions (colour-blind safe; the reacher has eight).
 const ACTION_COLOURS = ['#999999', '#0072B2', '#E69F00', '#009E73', '#CC79A7', '#56B4E9', '#F0E442', '#000000'];
 
+// A score map's greedy action where the agent cannot be.
+const NO_ACTION = 255;
+
 const $ = (id) => document.getElementById(id);
 const ui = {
   world: null, worlds: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
-  placed: null, regions: null, timer: null,
+  placed: null, regions: null, timer: null, scale: MAX_SCALE,
 };
 
 function viridis(t) {
@@ -88,8 +93,9 @@ async function selectLevel() {
   $('camera-label').hidden = !moving;
   $('overview-wrap').hidden = !moving;
   const c = $('view');
-  c.width = ui.detail.screen[0] * SCALE;
-  c.height = ui.detail.screen[1] * SCALE;
+  ui.scale = Math.max(1, Math.min(MAX_SCALE, Math.floor(MAX_VIEW_WIDTH / ui.detail.screen[0])));
+  c.width = ui.detail.screen[0] * ui.scale;
+  c.height = ui.detail.screen[1] * ui.scale;
   c.style.width = `${c.width}px`;
   c.style.height = `${c.height}px`;
   drawOverview();
@@ -156,9 +162,12 @@ function layerValues() {
   const v = new Float32Array(m.width * m.height);
   let lo = Infinity, hi = -Infinity;
   for (let i = 0; i < v.length; i++) {
-    v[i] = m.scores[i * n + a];
-    lo = Math.min(lo, v[i]);
-    hi = Math.max(hi, v[i]);
+    const x = m.scores[i * n + a];
+    // null: the agent cannot be there (the reacher's table and blocks).
+    v[i] = x === null ? NaN : x;
+    if (x === null) continue;
+    lo = Math.min(lo, x);
+    hi = Math.max(hi, x);
   }
   return { v, lo, hi };
 }
@@ -184,6 +193,7 @@ function draw() {
     const alpha = Math.round(2.55 * +$('opacity').value);
     const vals = layerValues();
     for (let i = 0; i < m.width * m.height; i++) {
+      if (m.greedy[i] === NO_ACTION) continue; // transparent: the picture shows why
       let rgb;
       if (vals) rgb = viridis((vals.v[i] - vals.lo) / ((vals.hi - vals.lo) || 1));
       else rgb = hexRgb(ACTION_COLOURS[m.greedy[i]]);
@@ -202,7 +212,7 @@ function draw() {
 // The score map's rectangle on the canvas: `rect` is in picture pixels.
 function mapRect(frame) {
   const [x, y, w, h] = ui.map.rect;
-  return [(x - frame.x) * SCALE, (y - frame.y) * SCALE, w * SCALE, h * SCALE];
+  return [(x - frame.x) * ui.scale, (y - frame.y) * ui.scale, w * ui.scale, h * ui.scale];
 }
 
 // A map position (x, y in map cells, fractional) on the canvas.
@@ -226,6 +236,7 @@ function drawArrows(ctx, m) {
   ctx.fillStyle = '#000';
   for (let y = Math.floor(stride / 2); y < m.height; y += stride) {
     for (let x = Math.floor(stride / 2); x < m.width; x += stride) {
+      if (m.greedy[y * m.width + x] === NO_ACTION) continue;
       const [dx0, dy0] = ui.world.arrows[m.greedy[y * m.width + x]];
       const [cx, cy] = mapToCanvas(x + 0.5, y + 0.5);
       if (dx0 === 0 && dy0 === 0) { ctx.fillRect(cx - 1.5, cy - 1.5, 3, 3); continue; }
@@ -291,6 +302,14 @@ function hover(ev) {
   const n = m.action_names.length;
   const i = y * m.width + x;
   const best = m.greedy[i];
+  if (best === NO_ACTION) {
+    tip.textContent = `(${x}, ${y})  inside a solid: the agent cannot be here`;
+    tip.dataset.value = '';
+    tip.hidden = false;
+    tip.style.left = `${ev.offsetX + 14}px`;
+    tip.style.top = `${ev.offsetY + 14}px`;
+    return;
+  }
   const layer = $('layer').value;
   const a = layer === 'greedy' ? best : +layer;
   const value = m.scores[i * n + a];
@@ -347,7 +366,7 @@ function currentStep() {
 }
 
 function drawStep(ctx, step, r) {
-  const px = (p) => [(p[0] - r.x) * SCALE, (p[1] - r.y) * SCALE];
+  const px = (p) => [(p[0] - r.x) * ui.scale, (p[1] - r.y) * ui.scale];
   const d = step.decision;
   // Where the agent has been so far (in the gridworld: the cells it collected).
   const t0 = +$('time').value;
@@ -401,7 +420,7 @@ async function runRollout() {
   }
   const result = (r) => (r.metric === 'distance' ? `${r.result.toFixed(0)} px`
     : r.metric === 'progress' ? `${r.result.toFixed(2)} m` : r.result.toFixed(3));
-  const line = (r) => `${r.method}: ${r.metric} ${result(r)} in ${r.steps.length} steps (${r.terminated ? 'ended in the level' : 'time limit'})`;
+  const line = (r) => `${r.method}: ${r.metric} ${result(r)} in ${r.steps.length} steps (${r.terminated ? (r.metric === 'progress' ? 'reached the goal' : 'ended in the level') : 'time limit'})`;
   $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
     `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
   $('time').max = ui.rollout.steps.length - 1;
@@ -497,7 +516,7 @@ function exportCsv() {
   for (let y = 0; y < m.height; y++) {
     for (let x = 0; x < m.width; x++) {
       const i = y * m.width + x;
-      rows.push([x, y, ...m.scores.slice(i * n, i * n + n), m.action_names[m.greedy[i]]].join(','));
+      rows.push([x, y, ...m.scores.slice(i * n, i * n + n), m.action_names[m.greedy[i]] || ''].join(','));
     }
   }
   download(`scores-${m.level}-${m.camera}.csv`, new Blob([rows.join('\n')], { type: 'text/csv' }));
@@ -522,6 +541,7 @@ async function selectWorld(name, h) {
   fill($('object'), w.objects.map((o) => [o, o]));
   $('objects-panel').hidden = !w.objects.length;
   $('slice-label').hidden = !w.slice;
+  $('voxels-hint').hidden = !w.slice;
   if (w.slice) {
     const [lo, hi, at] = w.slice;
     Object.assign($('slice'), { min: lo, max: hi, value: at });

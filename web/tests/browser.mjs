@@ -133,11 +133,11 @@ try {
   check(await page.locator('#objects-panel').isHidden(), 'the gridworld has no object grid panel');
   check(await page.locator('#camera-label').isHidden(), 'nor a camera');
   const grid = await page.locator('#view').boundingBox();
-  const gmap = await page.evaluate(() => ({ rect: ui.map.rect, w: ui.map.width, cw: document.getElementById('view').width }));
+  const gmap = await page.evaluate(() => ({ rect: ui.map.rect, w: ui.map.width, cw: document.getElementById('view').width, scale: ui.scale }));
   const [gx, gy] = [5, 2];
-  // Picture pixels to CSS pixels: the canvas is SCALE (3) per picture pixel, shown 1:1.
-  const at = (x, y) => [grid.x + (gmap.rect[0] + (x + 0.5) / gmap.w * gmap.rect[2]) * 3 * grid.width / gmap.cw,
-    grid.y + (gmap.rect[1] + (y + 0.5) / gmap.w * gmap.rect[3]) * 3 * grid.width / gmap.cw];
+  // Picture pixels to CSS pixels: the canvas is ui.scale per picture pixel, shown 1:1.
+  const at = (x, y) => [grid.x + (gmap.rect[0] + (x + 0.5) / gmap.w * gmap.rect[2]) * gmap.scale * grid.width / gmap.cw,
+    grid.y + (gmap.rect[1] + (y + 0.5) / gmap.w * gmap.rect[3]) * gmap.scale * grid.width / gmap.cw];
   await page.mouse.move(...at(gx, gy));
   await page.waitForFunction(([x, y]) => {
     const t = document.getElementById('tooltip');
@@ -177,6 +177,57 @@ try {
   await page.waitForFunction(() => ui.map && ui.map.level.startsWith('u-') && ui.map.width === 6);
   check((await page.$eval('#level', (s) => s.options[s.selectedIndex].textContent)).includes('stripes'),
     'the uploaded gridworld layout is selected and scored');
+
+  // 10. The reacher's side view: a slice control, the hover value the API
+  // returns for that slice, the placed hand's 26 named sub-regions, rollouts
+  // in metres of progress, and a bad JSON layout's problem by its field.
+  await page.selectOption('#world', 'reacher');
+  await page.waitForFunction(() => ui.world.name === 'reacher' && ui.map && ui.map.level === 'A');
+  check(await page.locator('#slice-label').isVisible(), 'the reacher has an x-slice control');
+  await page.$eval('#slice', (s) => { s.value = 120; s.dispatchEvent(new Event('change')); });
+  await page.waitForFunction(() => ui.map && location.hash.includes('slice=120'));
+  const rview = await page.locator('#view').boundingBox();
+  const rmap = await page.evaluate(() => ({ rect: ui.map.rect, w: ui.map.width, h: ui.map.height, cw: document.getElementById('view').width, top: ui.detail.screen[2], scale: ui.scale }));
+  const [rx, ry] = [20, 60];
+  const css = rview.width / rmap.cw * rmap.scale;
+  const rat = [rview.x + (rmap.rect[0] + (rx + 0.5) / rmap.w * rmap.rect[2]) * css,
+    rview.y + (rmap.rect[1] - rmap.top + (ry + 0.5) / rmap.h * rmap.rect[3]) * css];
+  await page.mouse.move(...rat);
+  await page.waitForFunction(([x, y]) => {
+    const t = document.getElementById('tooltip');
+    return !t.hidden && +t.dataset.x === x && +t.dataset.y === y;
+  }, [rx, ry]);
+  const rshown = await tip.evaluate((t) => t.dataset.value);
+  const rres = await fetch(new URL('/api/scores/heatmap', url), {
+    method: 'POST', headers: { 'content-type': 'application/json' },
+    body: JSON.stringify({ world: 'reacher', level: 'A', model: 'sap', slice: 120 }),
+  });
+  const rm = await rres.json();
+  const ri = ry * rm.width + rx;
+  const rwant = rm.scores[ri * 8 + rm.greedy[ri]].toFixed(4);
+  check(rshown === rwant, `reacher tooltip value ${rshown} equals the API's ${rwant}`);
+  await shot('reacher-greedy');
+  await page.mouse.click(...rat);
+  await page.waitForFunction(() => ui.regions && ui.regions.corners.length === 26);
+  const heads = await page.locator('#regions table tr').first().textContent();
+  check(heads.includes('-x-y-z') && heads.includes('+x+y+z'), 'the placed hand\'s 26 sub-regions are named');
+  await page.selectOption('#level', 'C');
+  await page.waitForFunction(() => ui.map && ui.map.level === 'C');
+  await page.selectOption('#method', 'sap');
+  await page.selectOption('#method2', 'mbhp');
+  await page.click('#run');
+  await page.waitForFunction(() => ui.rollout && ui.rollout.metric === 'progress' && ui.rollout2, null, { timeout: 180_000 });
+  const rinfo = await page.textContent('#rollout-info');
+  check(/sap: progress 0\.\d\d m/.test(rinfo) && rinfo.includes('mbhp: progress'), `the reacher rollout reports progress (${rinfo.slice(0, 80)})`);
+  await page.waitForFunction(() => +document.getElementById('time').value >= 40);
+  await page.click('#play');
+  await shot('reacher-rollout');
+  await page.fill('#up-name', 'too tall');
+  await page.fill('#up-text', '{"name": "tall", "blocks": [{"min": [0, 0.5, 0.4], "max": [2, 0.55, 2.5]}]}');
+  await page.click('#up-send');
+  await page.locator('#up-errors li').first().waitFor();
+  const rerr = await page.textContent('#up-errors');
+  check(rerr.includes('blocks[0].max[2]'), `the bad reacher layout's problem names its field (${rerr.slice(0, 60)})`);
 
   check(errors.length === 0, `no console errors at the end (${errors.join('; ')})`);
 } finally {

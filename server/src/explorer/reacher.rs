@@ -173,14 +173,22 @@ impl WorldView for ReacherView {
             .upload(name, text, |name| self.build(text, name))
     }
 
-    /// The hand at every voxel of the slice (solid ones too: the picture
-    /// shows where the table and blocks are); `camera` has no meaning here.
+    /// The hand at every free voxel of the slice (`null` scores inside the
+    /// table and blocks); `camera` has no meaning here.
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let net = self.scorer(&req.model)?;
         let e = self.levels.entry(&req.level)?;
         let frame = Self::frame(&e.env, req.slice)?;
-        let scores = side_scores(net, &e.env, &frame, &|| false).map_err(ApiError::internal)?;
-        Ok(score_map(
+        let mut scores = side_scores(net, &e.env, &frame, &|| false).map_err(ApiError::internal)?;
+        let a = ACTION_NAMES.len();
+        let solid: Vec<bool> = (0..frame.height)
+            .flat_map(|r| (0..frame.width).map(move |c| (c, r)))
+            .map(|(c, r)| e.env.solid(frame.hand(c, r)))
+            .collect();
+        for (cell, _) in solid.iter().enumerate().filter(|(_, s)| **s) {
+            scores[cell * a..(cell + 1) * a].fill(f32::NAN);
+        }
+        let mut map = score_map(
             &req.level,
             &req.model,
             (frame.width, frame.height),
@@ -188,7 +196,11 @@ impl WorldView for ReacherView {
             0,
             frame.rect(&e.env),
             names(),
-        ))
+        );
+        for (g, _) in map.greedy.iter_mut().zip(&solid).filter(|(_, s)| **s) {
+            *g = NO_ACTION;
+        }
+        Ok(map)
     }
 
     /// `x`, `y`: the hand's column (its y voxel) and row in the score map.

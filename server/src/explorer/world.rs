@@ -9,6 +9,9 @@ use sap_models::rollout::Rollout;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
+/// A score map's `greedy` where the agent cannot be.
+pub const NO_ACTION: u8 = 255;
+
 /// The server-side caps on what one request may ask for.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct Limits {
@@ -145,9 +148,11 @@ pub struct ScoreMap {
     pub width: usize,
     pub height: usize,
     pub action_names: Vec<String>,
-    /// `[y][x][action]`, row-major; empty for the greedy map.
+    /// `[y][x][action]`, row-major; empty for the greedy map; `null` where
+    /// the agent cannot be (the reacher's table and blocks).
     pub scores: Vec<f32>,
-    /// `[y][x]`: the action with the highest score (ties to the lower).
+    /// `[y][x]`: the action with the highest score (ties to the lower);
+    /// [`NO_ACTION`] where the agent cannot be.
     pub greedy: Vec<u8>,
     pub min: f32,
     pub max: f32,
