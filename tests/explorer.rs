@@ -259,6 +259,7 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
         "/healthz",
         "/api/levels",
         "/api/levels/{id}",
+        "/api/levels/{id}/voxels",
         "/api/scores/heatmap",
         "/api/scores/greedy",
         "/api/scores/object-grid",
@@ -266,6 +267,12 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
     ] {
         assert!(doc["paths"].get(p).is_some(), "{p} is documented");
     }
+    let (s, e) = call(&app, "GET", "/api/levels/train/voxels", None).await;
+    assert_eq!(
+        (s, e["code"].clone()),
+        (StatusCode::NOT_FOUND, json!("not_found")),
+        "{e}"
+    );
     let (s, page, mime) = raw(&app, "GET", "/", None, "").await;
     assert_eq!(s, StatusCode::OK);
     assert!(mime.starts_with("text/html") && String::from_utf8_lossy(&page).contains("app.js"));

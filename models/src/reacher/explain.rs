@@ -86,14 +86,9 @@ fn at(hand: [i32; 3]) -> ReacherState {
 }
 
 /// One-step scores of every action with the hand at every position of
-/// `frame`: `[row][column][action]`. `stop` is asked between chunks; a
-/// stopped map is an error.
-pub fn side_scores(
-    net: &ScoringNet,
-    env: &Reacher,
-    frame: &SideFrame,
-    stop: &dyn Fn() -> bool,
-) -> Result<Vec<f32>, String> {
+/// `frame`: `[row][column][action]` (a fraction of a second for the
+/// default world's 200 x 80).
+pub fn side_scores(net: &ScoringNet, env: &Reacher, frame: &SideFrame) -> Vec<f32> {
     let v = env.view_shape().len();
     let cells: Vec<[i32; 3]> = (0..frame.height)
         .flat_map(|r| (0..frame.width).map(move |c| frame.hand(c, r)))
@@ -101,15 +96,12 @@ pub fn side_scores(
     let mut views = vec![0.0; CHUNK * v];
     let mut scores = Vec::with_capacity(cells.len() * net.layout.actions);
     for chunk in cells.chunks(CHUNK) {
-        if stop() {
-            return Err("the score map was stopped before its end".into());
-        }
         for (hand, view) in chunk.iter().zip(views.chunks_mut(v)) {
             env.write_view(&at(*hand), view);
         }
         scores.extend(net.step_scores(&views[..chunk.len() * v]));
     }
-    Ok(scores)
+    scores
 }
 
 /// Per action, each of the 26 sub-regions' scores with the hand at `hand`
@@ -208,7 +200,7 @@ mod tests {
         assert_eq!((w, h), (400.0, 2.0 * frame.height as f32));
         assert_eq!(frame.cell(7, frame.top - 1 - 3), [7, 3]);
         let net = net(&env);
-        let scores = side_scores(&net, &env, &frame, &|| false).expect("scores");
+        let scores = side_scores(&net, &env, &frame);
         assert_eq!(scores.len(), frame.width * frame.height * 8);
         let mut scorer = crate::scorer::ViewScorer::new(env.clone(), net.clone()).expect("fits");
         for (c, r) in [(0, 0), (35, 40), (199, frame.height - 1)] {
@@ -235,10 +227,6 @@ mod tests {
                 assert!((sum - one[a]).abs() < 1e-4, "regions sum to the step score");
             }
         }
-        assert!(
-            side_scores(&net, &env, &frame, &|| true).is_err(),
-            "stopped"
-        );
     }
 
     /// A recorded MPC rollout reaches the goal with the world as dynamics and

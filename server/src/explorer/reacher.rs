@@ -179,7 +179,7 @@ impl WorldView for ReacherView {
         let net = self.scorer(&req.model)?;
         let e = self.levels.entry(&req.level)?;
         let frame = Self::frame(&e.env, req.slice)?;
-        let mut scores = side_scores(net, &e.env, &frame, &|| false).map_err(ApiError::internal)?;
+        let mut scores = side_scores(net, &e.env, &frame);
         let a = ACTION_NAMES.len();
         let solid: Vec<bool> = (0..frame.height)
             .flat_map(|r| (0..frame.width).map(move |c| (c, r)))

@@ -1,5 +1,5 @@
 //! What the explorer needs of a world: one trait, so each world plugs into
-//! the same routes (the reacher later implements it too), and the request
+//! the same routes (platformer, gridworld, reacher), and the request
 //! and response types of the JSON API.
 
 use super::error::ApiError;
