@@ -478,12 +478,16 @@ pub fn evaluate(
 
 /// The scorer's training on this world (`[scorer]`; the Mario appendix):
 /// Adam at 3e-4 without decay, batch 256 trajectories, L1 weight 1e-4.
+/// `lr_decay_at` / `lr_after` switch Adam to a second rate (off by default).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScorerTrainConfig {
     pub iterations: usize,
     pub batch: usize,
     pub lr: f64,
+    /// From this iteration on, Adam runs at `lr_after`.
+    pub lr_decay_at: usize,
+    pub lr_after: f64,
     pub l1_weight: f32,
     pub loss: crate::train::FitLoss,
     pub log_every: usize,
@@ -501,6 +505,8 @@ impl Default for ScorerTrainConfig {
             iterations: 1500,
             batch: 64,
             lr: 3e-4,
+            lr_decay_at: crate::train::MAX_ITERATIONS,
+            lr_after: 3e-4,
             l1_weight: 1e-4,
             loss: crate::train::FitLoss::L2,
             log_every: 50,
@@ -509,14 +515,14 @@ impl Default for ScorerTrainConfig {
 }
 
 impl ScorerTrainConfig {
-    /// As the shared trainer's config (a constant learning rate).
+    /// As the shared trainer's config.
     pub fn train_config(&self) -> TrainConfig {
         TrainConfig {
             iterations: self.iterations,
             batch: self.batch,
             lr: self.lr,
-            lr_decay_at: crate::train::MAX_ITERATIONS,
-            lr_after: self.lr,
+            lr_decay_at: self.lr_decay_at,
+            lr_after: self.lr_after,
             l1_weight: self.l1_weight,
             loss: self.loss,
             log_every: self.log_every,
