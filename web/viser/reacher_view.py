@@ -20,6 +20,8 @@ import urllib.error
 import urllib.request
 
 WORLD = "reacher"
+# Voxels of the goal plane shown above the table.
+GOAL_HEIGHT = 40
 
 
 def api(server, path, body=None):
@@ -88,7 +90,9 @@ class Scene:
         side = v["side"]
         boxes = [("table", [0, 0, 0], [side, side, v["table_top"]], (150, 110, 70))]
         boxes += [(f"block{i}", lo, hi, (120, 124, 140)) for i, (lo, hi) in enumerate(v["blocks"])]
-        boxes.append(("goal", [0, v["goal_y"], v["table_top"]], [side, v["goal_y"] + 1, side], (0, 158, 115)))
+        # The goal plane, drawn as high as the hand goes in practice.
+        goal_top = min(side, v["table_top"] + GOAL_HEIGHT)
+        boxes.append(("goal", [0, v["goal_y"], v["table_top"]], [side, v["goal_y"] + 1, goal_top], (0, 158, 115)))
         for name, lo, hi, colour in boxes:
             server.scene.add_box(
                 f"/level/{name}", color=colour,
@@ -126,6 +130,11 @@ class Scene:
                     dimensions=(block * m,) * 3, position=self.metres(centre), opacity=0.45))
 
         show(0)
+        # Look at the table's middle from behind the start, a little above.
+        mid = (side / 2 * m, v["goal_y"] / 2 * m, v["table_top"] * m)
+        server.initial_camera.look_at = mid
+        server.initial_camera.position = (mid[0] + 0.9, mid[1] - 0.9, mid[2] + 0.7)
+        server.initial_camera.up = (0.0, 0.0, 1.0)
         return boxes, show, region_boxes
 
 
