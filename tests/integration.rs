@@ -6,6 +6,7 @@ mod browser;
 mod common;
 mod explorer;
 mod gridworld;
+mod nes;
 mod platformer;
 mod reacher;
 mod viser;

@@ -16,6 +16,7 @@ pub mod conformance;
 pub mod geometry;
 pub mod gridworld;
 pub mod level;
+pub mod nes;
 pub mod platformer;
 pub mod reacher;
 pub mod seed;

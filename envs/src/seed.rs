@@ -30,6 +30,17 @@ pub fn nth(seed: u64, index: u64) -> u64 {
     mix(seed.wrapping_add(mix(index)))
 }
 
+/// Whether step `step` of the episode seeded `seed` repeats the previous
+/// action (sticky actions with probability `p`; never the first step). A
+/// pure function of its arguments, so replays and planners see the same draws.
+pub fn sticky(seed: u64, step: u32, p: f64) -> bool {
+    if step == 0 || p <= 0.0 {
+        return false;
+    }
+    let draw = nth(seed, u64::from(step)) >> 11;
+    (draw as f64) < p * (1u64 << 53) as f64
+}
+
 pub fn rng(seed: u64) -> Rng {
     Rng::seed_from_u64(seed)
 }

@@ -464,11 +464,7 @@ impl Platformer {
     }
 
     fn sticky_repeat(&self, state: &PlatformerState) -> bool {
-        if state.step == 0 || self.config.sticky <= 0.0 {
-            return false;
-        }
-        let draw = crate::seed::nth(state.seed, u64::from(state.step)) >> 11;
-        (draw as f64) < self.config.sticky * (1u64 << 53) as f64
+        crate::seed::sticky(state.seed, state.step, self.config.sticky)
     }
 
     /// Advances `state` by one agent step.

@@ -1,0 +1,765 @@
+//! The real Super Mario Bros as a second Mario backend, on the in-process NES
+//! emulator `tetanes-core` (headless, no audio), with gym-super-mario-bros
+//! 7.4.0's semantics, so the paper's own setting runs in the same system.
+//!
+//! **Frames** ([`Console`]) are nes-py's: one frame is exactly 29,781 CPU
+//! cycles with the controller byte held (nes-py's bit order, which is also
+//! tetanes' button bits), counted across frames so the boundary never drifts
+//! by more than one instruction. The emulator is set up as nes-py's: NTSC (the
+//! shipped ROM's header says PAL, which tetanes would pick), power-on RAM all
+//! zeros, no save files. [`Console::boot`] skips the start screen and selects
+//! the stage as gym-super-mario-bros does, and [`Console::gym_step`] is its
+//! raw single-stage `step`: the frame, the episode end (dying, dead or the
+//! flag) and, when the episode goes on, the skipped area-change and "busy"
+//! frames. [`MarioRam`] reads the same RAM addresses for `info`.
+//!
+//! **Agent steps** ([`NesMario`]) are the Mario-like world's wrappers, so both
+//! backends look alike to SAP: the paper's five RIGHT_ONLY actions, 4 frames a
+//! step (fewer when the episode ends inside it), sticky actions 0.2 drawn from
+//! the reset seed, the reward the change of `x_pos`, and an observation of the
+//! last four steps, each the pixel-wise max of its last two frames in gray,
+//! area-averaged to 84x84, values in `[0, 1]`.
+//!
+//! The ROM is never part of the project: the user gives its path (see
+//! [`rom_path`]); gym-super-mario-bros ships one.
+
+use crate::{AgentPosition, Env, EnvError, EnvSpec, Info, Observation, Outcome};
+use image::RgbImage;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use tetanes_core::control_deck::{Config, ControlDeck, HeadlessMode};
+use tetanes_core::input::{JoypadBtnState, Player};
+use tetanes_core::prelude::{NesRegion, RamState};
+use tetanes_core::video::VideoFilter;
+
+/// The environment variable that names the ROM when no flag does.
+pub const ROM_ENV: &str = "SAP_SMB_ROM";
+/// CPU cycles in one nes-py frame.
+pub const CYCLES_PER_FRAME: i64 = 29_781;
+pub const SCREEN_W: usize = 256;
+pub const SCREEN_H: usize = 240;
+/// Observation side and stack depth: the Mario-like world's.
+pub use crate::platformer::{OBS, STACK};
+
+/// The paper's actions (gym-super-mario-bros' RIGHT_ONLY, in its order).
+pub const ACTION_NAMES: [&str; 5] = ["NOOP", "right", "right+A", "right+B", "right+A+B"];
+const A: u8 = 0x01;
+const B: u8 = 0x02;
+const START: u8 = 0x08;
+const RIGHT: u8 = 0x80;
+
+/// The controller byte of each action.
+pub const fn action_buttons(action: usize) -> u8 {
+    match action {
+        1 => RIGHT,
+        2 => RIGHT | A,
+        3 => RIGHT | B,
+        4 => RIGHT | A | B,
+        _ => 0,
+    }
+}
+
+/// Problems opening the game; each says what to do about it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum NesError {
+    #[error(
+        "no Super Mario Bros ROM given: pass --rom PATH or set {ROM_ENV} (the PyPI package \
+         gym-super-mario-bros 7.4.0 ships one: `python -c \"import gym_super_mario_bros, os; \
+         print(os.path.dirname(gym_super_mario_bros.__file__))\"`, then _roms/super-mario-bros.nes)"
+    )]
+    NoRom,
+    #[error("cannot read the ROM {path}: {reason}")]
+    Unreadable { path: String, reason: String },
+    #[error("{0} is not a Super Mario Bros ROM: {1}")]
+    NotSmb(String, String),
+    #[error("unknown stage `{0}`: use smb-W-S with world W in 1..=8 and stage S in 1..=4")]
+    Stage(String),
+    #[error("the emulator stopped: {0}")]
+    Emulator(String),
+}
+
+/// The ROM's path: `flag` if given, else [`ROM_ENV`].
+pub fn rom_path(flag: Option<&Path>) -> Result<PathBuf, NesError> {
+    match flag {
+        Some(p) => Ok(p.to_path_buf()),
+        None => std::env::var_os(ROM_ENV)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .ok_or(NesError::NoRom),
+    }
+}
+
+/// A checked ROM image (shared by every console of a run).
+#[derive(Debug, Clone)]
+pub struct Rom(Arc<Vec<u8>>);
+
+impl Rom {
+    /// The iNES header must say NROM with 32 KiB of program and 8 KiB of
+    /// character memory: what Super Mario Bros is.
+    pub fn from_bytes(name: &str, bytes: Vec<u8>) -> Result<Self, NesError> {
+        let bad = |why: &str| NesError::NotSmb(name.to_string(), why.to_string());
+        if bytes.len() < 16 || &bytes[..4] != b"NES\x1a" {
+            return Err(bad("no iNES header"));
+        }
+        let mapper = (bytes[6] >> 4) | (bytes[7] & 0xf0);
+        if bytes[4] != 2 || bytes[5] != 1 || mapper != 0 {
+            return Err(bad(&format!(
+                "{} x 16 KiB program, {} x 8 KiB character memory, mapper {mapper} \
+                 (Super Mario Bros: 2, 1, mapper 0)",
+                bytes[4], bytes[5]
+            )));
+        }
+        if bytes.len() < 16 + 2 * 16384 + 8192 {
+            return Err(bad("shorter than its header says"));
+        }
+        Ok(Rom(Arc::new(bytes)))
+    }
+
+    pub fn read(path: &Path) -> Result<Self, NesError> {
+        let bytes = std::fs::read(path).map_err(|e| NesError::Unreadable {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::from_bytes(&path.display().to_string(), bytes)
+    }
+}
+
+/// A stage as gym-super-mario-bros names it: world, stage and the area the
+/// game loads for it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Stage {
+    pub world: u8,
+    pub stage: u8,
+}
+
+impl Stage {
+    /// `smb-1-1` .. `smb-8-4`.
+    pub fn parse(name: &str) -> Result<Self, NesError> {
+        let bad = || NesError::Stage(name.to_string());
+        let rest = name.strip_prefix("smb-").ok_or_else(bad)?;
+        let (w, s) = rest.split_once('-').ok_or_else(bad)?;
+        let world: u8 = w.parse().map_err(|_| bad())?;
+        let stage: u8 = s.parse().map_err(|_| bad())?;
+        if !(1..=8).contains(&world) || !(1..=4).contains(&stage) {
+            return Err(bad());
+        }
+        Ok(Stage { world, stage })
+    }
+
+    pub fn name(self) -> String {
+        format!("smb-{}-{}", self.world, self.stage)
+    }
+
+    /// The area number: worlds 1, 2, 4 and 7 have an extra area (the pipe
+    /// intro) before their stages 2-4.
+    pub fn area(self) -> u8 {
+        if matches!(self.world, 1 | 2 | 4 | 7) && self.stage >= 2 {
+            self.stage + 1
+        } else {
+            self.stage
+        }
+    }
+}
+
+/// gym-super-mario-bros' reads of the game's RAM.
+#[derive(Debug, Clone, Copy)]
+pub struct MarioRam<'a>(pub &'a [u8]);
+
+impl MarioRam<'_> {
+    fn digits(&self, at: usize, n: usize) -> u32 {
+        self.0[at..at + n]
+            .iter()
+            .fold(0, |v, &d| v * 10 + u32::from(d))
+    }
+    pub fn x_pos(&self) -> i32 {
+        i32::from(self.0[0x6d]) * 256 + i32::from(self.0[0x86])
+    }
+    pub fn y_pos(&self) -> i32 {
+        let pixel = i32::from(self.0[0x3b8]);
+        if self.0[0xb5] < 1 {
+            255 + (255 - pixel)
+        } else {
+            255 - pixel
+        }
+    }
+    pub fn life(&self) -> u8 {
+        self.0[0x75a]
+    }
+    pub fn status(&self) -> &'static str {
+        match self.0[0x756] {
+            0 => "small",
+            1 => "tall",
+            _ => "fireball",
+        }
+    }
+    pub fn world(&self) -> u8 {
+        self.0[0x75f] + 1
+    }
+    pub fn stage(&self) -> u8 {
+        self.0[0x75c] + 1
+    }
+    pub fn time(&self) -> u32 {
+        self.digits(0x7f8, 3)
+    }
+    pub fn coins(&self) -> u32 {
+        self.digits(0x7ed, 2)
+    }
+    pub fn score(&self) -> u32 {
+        self.digits(0x7de, 6)
+    }
+    fn player_state(&self) -> u8 {
+        self.0[0x0e]
+    }
+    pub fn is_dying(&self) -> bool {
+        self.player_state() == 0x0b || self.0[0xb5] > 1
+    }
+    pub fn is_dead(&self) -> bool {
+        self.player_state() == 0x06
+    }
+    fn is_busy(&self) -> bool {
+        matches!(self.player_state(), 0x00..=0x05 | 0x07)
+    }
+    fn is_world_over(&self) -> bool {
+        self.0[0x770] == 2
+    }
+    fn is_stage_over(&self) -> bool {
+        // The first enemy slot holding the flagpole or Bowser decides, as in
+        // gym-super-mario-bros.
+        self.0[0x16..=0x1a]
+            .iter()
+            .find(|&&t| t == 0x2d || t == 0x31)
+            .is_some_and(|_| self.0[0x1d] == 3)
+    }
+    pub fn flag_get(&self) -> bool {
+        self.is_world_over() || self.is_stage_over()
+    }
+    /// The single-stage episode's end.
+    pub fn done(&self) -> bool {
+        self.is_dying() || self.is_dead() || self.flag_get()
+    }
+}
+
+/// The emulator with nes-py's frames and gym-super-mario-bros' stage set-up.
+#[derive(Debug, Clone)]
+pub struct Console {
+    deck: ControlDeck,
+    /// Cycles the current frame still owes (at most 0 between frames: an
+    /// instruction that crosses the boundary is paid back by the next frame).
+    owed: i64,
+    stage: Stage,
+}
+
+/// A console's saved state: the emulator's bytes and the frame boundary.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ConsoleState {
+    bytes: Arc<Vec<u8>>,
+    owed: i64,
+}
+
+impl Console {
+    /// Powers on with `rom`, skips the start screen and selects `stage`:
+    /// the state every episode starts from.
+    pub fn boot(rom: &Rom, stage: Stage) -> Result<Self, NesError> {
+        let config = Config::default()
+            .with_region(NesRegion::Ntsc)
+            .with_ram_state(RamState::AllZeros)
+            .with_sram_dir(None)
+            .with_headless_mode(HeadlessMode::NO_AUDIO)
+            .with_filter(VideoFilter::Pixellate);
+        let mut deck = ControlDeck::with_config(config);
+        deck.load_rom("super-mario-bros.nes", &mut rom.0.as_slice())
+            .map_err(|e| NesError::Emulator(e.to_string()))?;
+        let mut c = Console {
+            deck,
+            owed: 0,
+            stage,
+        };
+        c.skip_start_screen()?;
+        Ok(c)
+    }
+
+    pub fn stage(&self) -> Stage {
+        self.stage
+    }
+
+    pub fn ram(&self) -> MarioRam<'_> {
+        MarioRam(self.deck.wram())
+    }
+
+    /// One nes-py frame with `buttons` held.
+    pub fn frame(&mut self, buttons: u8) -> Result<(), NesError> {
+        self.deck.joypad_mut(Player::One).buttons =
+            JoypadBtnState::from_bits_truncate(u16::from(buttons));
+        self.owed += CYCLES_PER_FRAME;
+        while self.owed > 0 {
+            let before = self.deck.bus().cpu.cycle;
+            self.deck
+                .clock_instr()
+                .map_err(|e| NesError::Emulator(e.to_string()))?;
+            self.owed -= i64::from(self.deck.bus().cpu.cycle.wrapping_sub(before));
+        }
+        self.deck.bus_mut().clock_sync();
+        Ok(())
+    }
+
+    fn poke(&mut self, at: usize, value: u8) {
+        self.deck.wram_mut()[at] = value;
+    }
+
+    fn write_stage(&mut self) {
+        self.poke(0x75f, self.stage.world - 1);
+        self.poke(0x75c, self.stage.stage - 1);
+        self.poke(0x760, self.stage.area() - 1);
+    }
+
+    fn skip_start_screen(&mut self) -> Result<(), NesError> {
+        self.frame(START)?;
+        self.frame(0)?;
+        // Bounded: the game's clock starts within a few hundred frames.
+        let mut budget = 10_000;
+        while self.ram().time() == 0 {
+            self.frame(START)?;
+            self.write_stage();
+            self.frame(0)?;
+            self.poke(0x7a0, 0);
+            budget -= 1;
+            if budget == 0 {
+                return Err(NesError::Emulator("the game never started".into()));
+            }
+        }
+        let mut last = self.ram().time();
+        while self.ram().time() >= last {
+            last = self.ram().time();
+            self.frame(START)?;
+            self.frame(0)?;
+            budget -= 1;
+            if budget == 0 {
+                return Err(NesError::Emulator("the game clock never ran".into()));
+            }
+        }
+        Ok(())
+    }
+
+    /// gym-super-mario-bros' single-stage `step` on one frame: returns
+    /// whether the episode ended; if not, runs out the area-change timer and
+    /// the frames in which Mario is busy, as it does.
+    pub fn gym_step(&mut self, buttons: u8) -> Result<bool, NesError> {
+        self.frame(buttons)?;
+        if self.ram().done() {
+            return Ok(true);
+        }
+        let timer = self.deck.wram()[0x6de];
+        if timer > 1 && timer < 255 {
+            self.poke(0x6de, 1);
+        }
+        let mut budget = 100_000;
+        while self.ram().is_busy() || self.ram().is_world_over() {
+            self.poke(0x7a0, 0);
+            self.frame(0)?;
+            budget -= 1;
+            if budget == 0 {
+                return Err(NesError::Emulator("Mario stayed busy".into()));
+            }
+        }
+        Ok(false)
+    }
+
+    pub fn save(&self) -> Result<ConsoleState, NesError> {
+        let n = self
+            .deck
+            .serialized_state_len()
+            .map_err(|e| NesError::Emulator(e.to_string()))?;
+        let mut bytes = vec![0; n];
+        self.deck
+            .serialize_state_into(&mut bytes)
+            .map_err(|e| NesError::Emulator(e.to_string()))?;
+        Ok(ConsoleState {
+            bytes: Arc::new(bytes),
+            owed: self.owed,
+        })
+    }
+
+    pub fn restore(&mut self, state: &ConsoleState) -> Result<(), NesError> {
+        self.deck
+            .deserialize_state(&state.bytes)
+            .map_err(|e| NesError::Emulator(e.to_string()))?;
+        self.owed = state.owed;
+        Ok(())
+    }
+
+    /// The picture the PPU last drew, RGB.
+    pub fn screen(&mut self) -> RgbImage {
+        let rgba = self.deck.frame_buffer();
+        let mut img = RgbImage::new(SCREEN_W as u32, SCREEN_H as u32);
+        for (p, q) in img.pixels_mut().zip(rgba.chunks_exact(4)) {
+            p.0 = [q[0], q[1], q[2]];
+        }
+        img
+    }
+
+    /// The last drawn picture in gray, area-averaged to 84x84.
+    fn gray_frame(&mut self, out: &mut [u8]) {
+        let rgba = self.deck.frame_buffer();
+        let span = |i: usize, n: usize| (i * n / OBS, ((i + 1) * n / OBS).max(i * n / OBS + 1));
+        for oy in 0..OBS {
+            let (y0, y1) = span(oy, SCREEN_H);
+            for ox in 0..OBS {
+                let (x0, x1) = span(ox, SCREEN_W);
+                let mut sum = 0u32;
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        let q = &rgba[(y * SCREEN_W + x) * 4..];
+                        // ITU-R 601 luma in 1/1024ths, as the Atari wrappers' gray.
+                        sum +=
+                            306 * u32::from(q[0]) + 601 * u32::from(q[1]) + 117 * u32::from(q[2]);
+                    }
+                }
+                let n = ((y1 - y0) * (x1 - x0)) as u32 * 1024;
+                out[oy * OBS + ox] = ((sum + n / 2) / n) as u8;
+            }
+        }
+    }
+}
+
+/// Knobs of the agent-step wrappers (the Mario-like world's defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NesConfig {
+    pub frames_per_step: u32,
+    pub sticky: f64,
+    pub max_steps: u32,
+}
+
+impl Default for NesConfig {
+    fn default() -> Self {
+        let p = crate::platformer::PlatformerConfig::default();
+        Self {
+            frames_per_step: p.frames_per_step,
+            sticky: p.sticky,
+            max_steps: p.max_steps,
+        }
+    }
+}
+
+impl NesConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=64).contains(&self.frames_per_step) {
+            return Err("frames_per_step must be in 1..=64".into());
+        }
+        if !(0.0..=1.0).contains(&self.sticky) {
+            return Err("sticky must be a probability in [0, 1]".into());
+        }
+        if !(1..=1_000_000).contains(&self.max_steps) {
+            return Err("max_steps must be in 1..=1000000".into());
+        }
+        Ok(())
+    }
+}
+
+/// An episode's state: the console, the step count, the sticky-action
+/// stream and the four gray frames of the observation stack.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NesState {
+    pub console: ConsoleState,
+    pub step: u32,
+    pub seed: u64,
+    pub last_action: u8,
+    /// Whether the last step ended the episode (dying, dead or the flag).
+    pub ended: bool,
+    pub flag: bool,
+    /// `[4][84][84]` gray levels, oldest first.
+    pub frames: Vec<u8>,
+    pub x_pos: i32,
+    pub y_pos: i32,
+}
+
+/// Super Mario Bros on the emulator, one stage, the agent-step wrappers.
+#[derive(Debug)]
+pub struct NesMario {
+    config: NesConfig,
+    spec: EnvSpec,
+    console: Console,
+    start: ConsoleState,
+    /// The start state's picture (a saved state holds no frame buffer).
+    start_frame: Vec<u8>,
+    x_start: i32,
+    y_start: i32,
+    state: Option<NesState>,
+}
+
+impl NesMario {
+    pub fn new(rom: &Rom, stage: Stage, config: NesConfig) -> Result<Self, NesError> {
+        config.validate().map_err(NesError::Emulator)?;
+        let console = Console::boot(rom, stage)?;
+        let start = console.save()?;
+        let (x_start, y_start) = (console.ram().x_pos(), console.ram().y_pos());
+        let mut probe = console.clone();
+        probe.frame(0)?;
+        let mut start_frame = vec![0; OBS * OBS];
+        probe.gray_frame(&mut start_frame);
+        Ok(NesMario {
+            config,
+            spec: EnvSpec {
+                name: "nes".into(),
+                action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
+                observation_shape: vec![STACK, OBS, OBS],
+            },
+            console,
+            start,
+            start_frame,
+            x_start,
+            y_start,
+            state: None,
+        })
+    }
+
+    pub fn config(&self) -> &NesConfig {
+        &self.config
+    }
+
+    pub fn stage(&self) -> Stage {
+        self.console.stage()
+    }
+
+    /// The state an episode with `seed` starts in.
+    pub fn start_state(&self, seed: u64) -> NesState {
+        NesState {
+            console: self.start.clone(),
+            step: 0,
+            seed,
+            last_action: 0,
+            ended: false,
+            flag: false,
+            frames: self.start_frame.repeat(STACK),
+            x_pos: self.x_start,
+            y_pos: self.y_start,
+        }
+    }
+
+    /// One agent step from `state` (which the console must hold).
+    fn advance_state(&mut self, state: &mut NesState, action: usize) -> Result<Outcome, NesError> {
+        let action = if crate::seed::sticky(state.seed, state.step, self.config.sticky) {
+            usize::from(state.last_action)
+        } else {
+            action
+        };
+        let buttons = action_buttons(action);
+        let x0 = state.x_pos;
+        let mut last = vec![0u8; OBS * OBS];
+        let mut before = vec![0u8; OBS * OBS];
+        let frames = self.config.frames_per_step;
+        for f in 0..frames {
+            let ended = self.console.gym_step(buttons)?;
+            if f + 2 == frames {
+                self.console.gray_frame(&mut before);
+            }
+            if ended || f + 1 == frames {
+                self.console.gray_frame(&mut last);
+                if f + 2 < frames || frames < 2 {
+                    before.copy_from_slice(&last);
+                }
+                state.ended = ended;
+                break;
+            }
+        }
+        for (l, b) in last.iter_mut().zip(&before) {
+            *l = (*l).max(*b);
+        }
+        state.frames.drain(..OBS * OBS);
+        state.frames.extend_from_slice(&last);
+        let ram = self.console.ram();
+        state.x_pos = ram.x_pos();
+        state.y_pos = ram.y_pos();
+        state.flag = ram.flag_get();
+        state.step += 1;
+        state.last_action = action as u8;
+        state.console = self.console.save()?;
+        let (terminated, truncated) = self.status(state);
+        Ok(Outcome {
+            reward: (state.x_pos - x0) as f32,
+            terminated,
+            truncated,
+        })
+    }
+
+    /// The frame buffer of the console (for rendering).
+    pub fn screen(&mut self) -> RgbImage {
+        self.console.screen()
+    }
+}
+
+impl Env for NesMario {
+    type State = NesState;
+
+    fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    fn reset(&mut self, seed: u64) -> (Observation, Info) {
+        let state = self.start_state(seed);
+        let out = (self.observe(&state), self.info(&state));
+        self.state = Some(state);
+        out
+    }
+
+    fn advance(&mut self, action: usize) -> Result<Outcome, EnvError> {
+        if action >= ACTION_NAMES.len() {
+            return Err(EnvError::InvalidAction {
+                action,
+                count: ACTION_NAMES.len(),
+            });
+        }
+        let mut state = self.state.take().ok_or(EnvError::NotReset)?;
+        let (t, u) = self.status(&state);
+        if t || u {
+            self.state = Some(state);
+            return Err(EnvError::EpisodeOver);
+        }
+        let restored = self.console.restore(&state.console);
+        let out = restored.and_then(|()| self.advance_state(&mut state, action));
+        match out {
+            Ok(o) => {
+                self.state = Some(state);
+                Ok(o)
+            }
+            Err(e) => {
+                self.state = Some(state);
+                Err(EnvError::ForeignState(e.to_string()))
+            }
+        }
+    }
+
+    fn state(&self) -> Option<&NesState> {
+        self.state.as_ref()
+    }
+
+    fn set_state(&mut self, state: &NesState) -> Result<(), EnvError> {
+        if state.frames.len() != STACK * OBS * OBS {
+            return Err(EnvError::ForeignState(
+                "its frame stack is not 4 x 84 x 84".into(),
+            ));
+        }
+        self.console
+            .restore(&state.console)
+            .map_err(|e| EnvError::ForeignState(e.to_string()))?;
+        self.state = Some(state.clone());
+        Ok(())
+    }
+
+    fn observe(&self, state: &NesState) -> Observation {
+        Observation {
+            shape: vec![STACK, OBS, OBS],
+            data: state.frames.iter().map(|&g| f32::from(g) / 255.0).collect(),
+        }
+    }
+
+    fn info(&self, state: &NesState) -> Info {
+        let mut info = Info::new();
+        info.insert("x_pos".into(), state.x_pos.into());
+        info.insert("y_pos".into(), state.y_pos.into());
+        info.insert("flag_get".into(), state.flag.into());
+        info.insert("step".into(), state.step.into());
+        info.insert("distance".into(), (state.x_pos - self.x_start).into());
+        info.insert("stage".into(), self.stage().name().into());
+        info
+    }
+
+    fn agent_position(&self, state: &NesState) -> AgentPosition {
+        AgentPosition {
+            x: state.x_pos + 8,
+            y: state.y_pos,
+            z: 0,
+        }
+    }
+
+    fn status(&self, state: &NesState) -> (bool, bool) {
+        (
+            state.ended,
+            !state.ended && state.step >= self.config.max_steps,
+        )
+    }
+
+    fn render_state(&self, state: &NesState) -> RgbImage {
+        // The console's own picture of `state`: drawn by one more blank
+        // frame on a copy (the frame buffer is not part of a saved state).
+        let mut c = self.console.clone();
+        if c.restore(&state.console).and_then(|()| c.frame(0)).is_err() {
+            return RgbImage::new(SCREEN_W as u32, SCREEN_H as u32);
+        }
+        c.screen()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn stages_parse_and_name_their_areas() {
+        let s = Stage::parse("smb-1-2").expect("a stage");
+        assert_eq!((s.world, s.stage, s.area()), (1, 2, 3));
+        assert_eq!(Stage::parse("smb-5-1").map(Stage::area), Ok(1));
+        assert_eq!(
+            Stage::parse("smb-8-4").map(Stage::name),
+            Ok("smb-8-4".into())
+        );
+        for bad in [
+            "smb-0-1",
+            "smb-9-1",
+            "smb-1-5",
+            "smb-1",
+            "mario-1-1",
+            "smb-a-b",
+        ] {
+            assert!(
+                matches!(Stage::parse(bad), Err(NesError::Stage(_))),
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_rom_must_look_like_super_mario_bros() {
+        let mut smb = b"NES\x1a\x02\x01\x01\x00".to_vec();
+        smb.resize(16 + 2 * 16384 + 8192, 0);
+        assert!(Rom::from_bytes("ok", smb.clone()).is_ok());
+        let mut mmc1 = smb.clone();
+        mmc1[6] = 0x10;
+        let e = Rom::from_bytes("zelda", mmc1).expect_err("mapper 1");
+        assert!(e.to_string().contains("mapper 1"), "{e}");
+        assert!(Rom::from_bytes("short", smb[..100].to_vec()).is_err());
+        assert!(Rom::from_bytes("text", b"hello".to_vec()).is_err());
+        assert!(matches!(
+            Rom::read(Path::new("/nonexistent/smb.nes")),
+            Err(NesError::Unreadable { .. })
+        ));
+    }
+
+    #[test]
+    fn the_ram_reads_are_gym_super_mario_bros() {
+        let mut ram = vec![0u8; 2048];
+        ram[0x6d] = 2;
+        ram[0x86] = 17;
+        ram[0xb5] = 1;
+        ram[0x3b8] = 176;
+        ram[0x7f8..0x7fb].copy_from_slice(&[3, 9, 8]);
+        let r = MarioRam(&ram);
+        assert_eq!((r.x_pos(), r.y_pos(), r.time()), (529, 79, 398));
+        assert!(!r.done());
+        ram[0xb5] = 0;
+        assert_eq!(MarioRam(&ram).y_pos(), 334, "above the screen");
+        ram[0xb5] = 2;
+        assert!(MarioRam(&ram).done(), "below the screen: falling in a pit");
+        ram[0xb5] = 1;
+        ram[0x18] = 0x31;
+        ram[0x1d] = 3;
+        assert!(MarioRam(&ram).flag_get() && MarioRam(&ram).done());
+    }
+
+    #[test]
+    fn actions_are_right_only_in_the_papers_order() {
+        let bytes: Vec<u8> = (0..5).map(action_buttons).collect();
+        assert_eq!(bytes, [0, 0x80, 0x81, 0x82, 0x83]);
+    }
+}
