@@ -159,8 +159,25 @@ fn default_training_from_scratch_meets_the_papers_claims() {
 fn bench_writes_named_figures_and_the_machine() {
     let s = Scratch::new("bench");
     let out = s.path("bench");
-    sap_ok(&["bench", "--repeats", "1", "--out", &out]);
+    // With gym-super-mario-bros installed (CI), the NES figures run too.
+    let nes = crate::nes::reference();
+    let mut args = vec!["bench", "--repeats", "1", "--out", &out];
+    let rom;
+    if let Some((python, path)) = &nes {
+        rom = path.display().to_string();
+        args.extend(["--rom", &rom, "--gym-python", python]);
+    }
+    sap_ok(&args);
     let b = json(&format!("{out}/bench.json"));
+    if nes.is_some() {
+        for key in [
+            "nes_frames_per_s",
+            "nes_obs_steps_per_s",
+            "gym_super_mario_bros_frames_per_s",
+        ] {
+            assert!(f(&b, key) > 0.0, "{key} in {b}");
+        }
+    }
     for key in [
         "gridworld_steps_per_s",
         "gridworld_obs_steps_per_s",

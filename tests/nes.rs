@@ -1,6 +1,6 @@
 //! The NES backend against gym-super-mario-bros 7.4.0 itself: the same
 //! controller bytes, frame by frame from the start of 1-1, must give the same
-//! `x_pos`, `y_pos` and episode ends in both (`tests/nes/gym_trace.py` runs
+//! `x_pos`, `y_pos` and episode ends in both (`server/src/nes_trace.py` runs
 //! the reference).
 //!
 //! It needs a Python with gym-super-mario-bros 7.4.0 and `numpy<2`, named by
@@ -9,10 +9,10 @@
 //! both and sets `SAP_NES_TESTS=1`, which makes their absence a failure.
 //! Elsewhere a machine without them prints that the test did not run.
 
-use sap_envs::nes::{Console, NesError, Rom, Stage};
-use std::io::Write;
+use sap_envs::nes::{Rom, Stage, jumping_run, run_frames};
+use sap_server::nes::gym_trace;
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 /// The reference Python and the ROM it ships, or `None` when not installed.
 pub fn reference() -> Option<(String, PathBuf)> {
@@ -45,70 +45,6 @@ pub fn reference() -> Option<(String, PathBuf)> {
     Some((python, rom))
 }
 
-/// Per-frame `[x_pos, y_pos, done, flag]` of gym-super-mario-bros and its frames/s.
-fn gym_trace(python: &str, stage: Stage, frames: &[u8]) -> (Vec<[i64; 4]>, f64) {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/nes/gym_trace.py");
-    let mut child = Command::new(python)
-        .arg(script)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("the reference script starts");
-    let req = serde_json::json!({"world": stage.world, "stage": stage.stage, "frames": frames});
-    child
-        .stdin
-        .take()
-        .expect("its stdin")
-        .write_all(req.to_string().as_bytes())
-        .expect("the request is written");
-    let out = child.wait_with_output().expect("the reference runs");
-    assert!(out.status.success(), "gym_trace.py failed");
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON");
-    let rows = v["rows"]
-        .as_array()
-        .expect("rows")
-        .iter()
-        .map(|r| std::array::from_fn(|i| r[i].as_i64().expect("a number")))
-        .collect();
-    (rows, v["frames_per_s"].as_f64().expect("a rate"))
-}
-
-/// The same frames on our backend, resetting after each episode end as the script does.
-fn our_trace(rom: &Rom, stage: Stage, frames: &[u8]) -> Result<(Vec<[i64; 4]>, f64), NesError> {
-    let mut console = Console::boot(rom, stage)?;
-    let start = console.save()?;
-    let mut rows = Vec::with_capacity(frames.len());
-    let t = std::time::Instant::now();
-    for &b in frames {
-        let done = console.gym_step(b)?;
-        let ram = console.ram();
-        rows.push([
-            i64::from(ram.x_pos()),
-            i64::from(ram.y_pos()),
-            i64::from(done),
-            i64::from(ram.flag_get()),
-        ]);
-        if done {
-            console.restore(&start)?;
-        }
-    }
-    Ok((rows, frames.len() as f64 / t.elapsed().as_secs_f64()))
-}
-
-/// Right held, with A pressed for 20 frames out of every 80 (a run that
-/// climbs the first pipes and dies, then goes again).
-fn jumping_run(n: usize) -> Vec<u8> {
-    (0..n)
-        .map(|i| {
-            if (i / 40) % 2 == 1 && i % 40 < 20 {
-                0x81
-            } else {
-                0x80
-            }
-        })
-        .collect()
-}
-
 #[test]
 fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
     let Some((python, rom_path)) = reference() else {
@@ -117,8 +53,8 @@ fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
     let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
     let stage = Stage::parse("smb-1-1").expect("1-1");
     let frames = jumping_run(2000);
-    let (theirs, their_fps) = gym_trace(&python, stage, &frames);
-    let (ours, our_fps) = our_trace(&rom, stage, &frames).expect("the emulator runs");
+    let (theirs, their_fps) = gym_trace(&python, stage, &frames).expect("the reference runs");
+    let (ours, our_fps) = run_frames(&rom, stage, &frames).expect("the emulator runs");
     assert_eq!(theirs.len(), frames.len());
     let first_diff = ours.iter().zip(&theirs).position(|(a, b)| a != b);
     let deaths = theirs.iter().filter(|r| r[2] == 1).count();
@@ -138,4 +74,102 @@ fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
         theirs.iter().map(|r| r[0]).max() > Some(600),
         "the run gets past the first pipes"
     );
+}
+
+#[test]
+fn the_nes_world_keeps_the_env_contract_and_its_wrappers() {
+    use sap_envs::Env as _;
+    use sap_envs::nes::{NesConfig, NesMario};
+    let Some((_, rom_path)) = reference() else {
+        return;
+    };
+    let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
+    let stage = Stage::parse("smb-1-1").expect("1-1");
+    let short = NesConfig {
+        max_steps: 150,
+        ..NesConfig::default()
+    };
+    let make = || NesMario::new(&rom, stage, short.clone()).expect("boots");
+    sap_envs::conformance::check(make, &[0, 3]).expect("conformance");
+
+    // Right+B held: 4 frames a step, the reward is the change of x_pos and
+    // sums to the distance; the observation is the stack of gray screens.
+    let mut env = NesMario::new(&rom, stage, NesConfig::default()).expect("boots");
+    let (obs, info) = env.reset(11);
+    assert_eq!(obs.shape, [4, 84, 84]);
+    assert_eq!(
+        info["x_pos"], 40,
+        "1-1 starts at x_pos 40, as gym-super-mario-bros"
+    );
+    assert_eq!(info["y_pos"], 79);
+    let mut total = 0.0;
+    let mut steps = 0;
+    loop {
+        let s = env.step(3).expect("a step");
+        total += s.reward;
+        steps += 1;
+        if s.terminated || s.truncated {
+            assert!(
+                s.terminated,
+                "running right ends in a death before the time limit"
+            );
+            let d = s.info["distance"].as_f64().expect("distance");
+            assert_eq!(f64::from(total), d, "rewards sum to the distance");
+            assert!(d > 200.0, "the run gets past the start ({d})");
+            let o = &s.observation.data;
+            let (lo, hi) = o
+                .iter()
+                .fold((1.0f32, 0.0f32), |(a, b), &v| (a.min(v), b.max(v)));
+            assert!(
+                hi - lo > 0.3,
+                "the observation shows the screen ({lo}..{hi})"
+            );
+            break;
+        }
+        assert!(steps < 2000, "running right dies well before 2000 steps");
+    }
+    let img = env.render().expect("a picture");
+    assert_eq!((img.width(), img.height()), (256, 240));
+}
+
+#[test]
+fn an_agent_step_is_four_gym_frames() {
+    use sap_envs::Env as _;
+    use sap_envs::nes::{NesConfig, NesMario, action_buttons};
+    let Some((python, rom_path)) = reference() else {
+        return;
+    };
+    let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
+    let stage = Stage::parse("smb-1-1").expect("1-1");
+    let config = NesConfig {
+        sticky: 0.0,
+        ..NesConfig::default()
+    };
+    let mut env = NesMario::new(&rom, stage, config).expect("boots");
+    env.reset(0);
+    let actions: Vec<usize> = (0..300).map(|i| [1, 1, 3, 4, 4, 4, 3, 3][i % 8]).collect();
+    let frames: Vec<u8> = actions
+        .iter()
+        .flat_map(|&a| [action_buttons(a); 4])
+        .collect();
+    let (theirs, _) = gym_trace(&python, stage, &frames).expect("the reference runs");
+    let mut ended = false;
+    for (k, &a) in actions.iter().enumerate() {
+        let s = env.step(a).expect("a step");
+        // The episode's last step ends at the frame gym-super-mario-bros said done.
+        let f = (4 * k..4 * k + 4)
+            .find(|&f| theirs[f][2] == 1)
+            .unwrap_or(4 * k + 3);
+        assert_eq!(
+            [s.info["x_pos"].as_i64(), s.info["y_pos"].as_i64()],
+            [Some(theirs[f][0]), Some(theirs[f][1])],
+            "step {k}"
+        );
+        assert_eq!(s.terminated, theirs[f][2] == 1, "step {k}");
+        if s.terminated {
+            ended = true;
+            break;
+        }
+    }
+    assert!(ended, "the run ends in the level");
 }

@@ -422,6 +422,55 @@ impl Console {
     }
 }
 
+/// One frame's RAM facts the parity check compares: `[x_pos, y_pos, done, flag]`.
+pub type FrameRow = [i64; 4];
+
+/// Runs controller bytes frame by frame from the start of `stage`, as
+/// gym-super-mario-bros' raw single-stage env steps them (restarting after
+/// each episode end); returns each frame's row and the frames per second.
+pub fn run_frames(
+    rom: &Rom,
+    stage: Stage,
+    frames: &[u8],
+) -> Result<(Vec<FrameRow>, f64), NesError> {
+    let mut console = Console::boot(rom, stage)?;
+    let start = console.save()?;
+    let mut rows = Vec::with_capacity(frames.len());
+    let t = std::time::Instant::now();
+    for &b in frames {
+        let done = console.gym_step(b)?;
+        let ram = console.ram();
+        rows.push([
+            i64::from(ram.x_pos()),
+            i64::from(ram.y_pos()),
+            i64::from(done),
+            i64::from(ram.flag_get()),
+        ]);
+        if done {
+            console.restore(&start)?;
+        }
+    }
+    Ok((
+        rows,
+        frames.len() as f64 / t.elapsed().as_secs_f64().max(1e-9),
+    ))
+}
+
+/// Right held, with A pressed for 20 frames out of every 80: on 1-1 a run
+/// that climbs the first pipes and dies, again and again (the parity test's
+/// and the benchmark's fixed input).
+pub fn jumping_run(n: usize) -> Vec<u8> {
+    (0..n)
+        .map(|i| {
+            if (i / 40) % 2 == 1 && i % 40 < 20 {
+                RIGHT | A
+            } else {
+                RIGHT
+            }
+        })
+        .collect()
+}
+
 /// Knobs of the agent-step wrappers (the Mario-like world's defaults).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

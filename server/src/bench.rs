@@ -244,7 +244,47 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
 }
 
 /// Runs the gridworld figures with the shipped SAP weights and writes `out/bench.json`.
-pub fn run(out: &Path, models: &GridModels, repeats: usize) -> Result<Value> {
+/// The NES backend's figures, when a ROM is given: frames per second of
+/// the raw frames (the parity test's input, restarting at each death) and
+/// agent steps per second with observations; beside them, when `python`
+/// has gym-super-mario-bros, its rate on the same frames (one timed run).
+fn nes_figures(
+    rom: &Path,
+    python: Option<&str>,
+    figures: &mut Map<String, Value>,
+    repeats: usize,
+) -> Result<()> {
+    use sap_envs::nes::{NesConfig, NesMario, Rom, Stage, jumping_run, run_frames};
+    let rom = Rom::read(rom)?;
+    let stage = Stage::parse("smb-1-1")?;
+    let frames = jumping_run(3000);
+    let mut rates = vec![];
+    for _ in 0..repeats.max(1) {
+        rates.push(run_frames(&rom, stage, &frames)?.1);
+    }
+    rates.sort_by(f64::total_cmp);
+    figures.insert("nes_frames_per_s".into(), json!(rates[rates.len() / 2]));
+    let mut env = NesMario::new(&rom, stage, NesConfig::default())?;
+    figures.insert(
+        "nes_obs_steps_per_s".into(),
+        json!(env_steps_per_s(&mut env, 1000, true, repeats)),
+    );
+    if let Some(py) = python {
+        let (_, fps) = crate::nes::gym_trace(py, stage, &frames)?;
+        figures.insert("gym_super_mario_bros_frames_per_s".into(), json!(fps));
+    }
+    Ok(())
+}
+
+/// Where the NES figures come from: the ROM and, optionally, a Python with
+/// gym-super-mario-bros to time beside it.
+#[derive(Debug, Clone, Default)]
+pub struct NesBench {
+    pub rom: Option<std::path::PathBuf>,
+    pub python: Option<String>,
+}
+
+pub fn run(out: &Path, models: &GridModels, repeats: usize, nes: &NesBench) -> Result<Value> {
     let exp = GridworldExperiment::default();
     let mut env = exp.world(LayoutId::Train).map_err(anyhow::Error::msg)?;
     let mut figures = Map::new();
@@ -320,6 +360,16 @@ pub fn run(out: &Path, models: &GridModels, repeats: usize) -> Result<Value> {
         "gridworld_scorer_train_steps_per_s".into(),
         json!(iterations as f64 / secs),
     );
+
+    match &nes.rom {
+        Some(rom) => nes_figures(rom, nes.python.as_deref(), &mut figures, repeats)?,
+        None => {
+            figures.insert(
+                "nes_frames_per_s".into(),
+                json!("not run: give --rom or SAP_SMB_ROM"),
+            );
+        }
+    }
 
     figures.insert("machine".into(), machine());
     let report = Value::Object(figures);

@@ -162,6 +162,12 @@ pub enum Command {
         /// Timed runs per figure.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
+        /// Super Mario Bros ROM for the NES figures (default: $SAP_SMB_ROM; skipped without one).
+        #[arg(long)]
+        rom: Option<PathBuf>,
+        /// A Python with gym-super-mario-bros 7.4.0, to time it beside the NES backend.
+        #[arg(long)]
+        gym_python: Option<String>,
     },
 }
 
@@ -286,7 +292,19 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             methods,
             episodes,
         } => eval(&common, models.as_deref(), methods, episodes),
-        Command::Bench { out, repeats } => bench(&out, repeats),
+        Command::Bench {
+            out,
+            repeats,
+            rom,
+            gym_python,
+        } => bench(
+            &out,
+            repeats,
+            &crate::bench::NesBench {
+                rom: sap_envs::nes::rom_path(rom.as_deref()).ok(),
+                python: gym_python,
+            },
+        ),
         Command::Serve {
             addr,
             data,
@@ -592,14 +610,14 @@ pub fn eval(
     record(&out, "eval", common.seed, &exp, metrics)
 }
 
-pub fn bench(out: &Path, repeats: usize) -> Result<()> {
+pub fn bench(out: &Path, repeats: usize, nes: &crate::bench::NesBench) -> Result<()> {
     if !(1..=MAX_REPEATS).contains(&repeats) {
         bail!("--repeats {repeats} is outside 1..={MAX_REPEATS}");
     }
     let exp = GridworldExperiment::default();
     let models = load_models(&shipped_dir(), &exp, true)?;
     let out = create_out(out)?;
-    let report = crate::bench::run(&out, &models, repeats)?;
+    let report = crate::bench::run(&out, &models, repeats, nes)?;
     info!(%report, "bench");
     record(&out, "bench", 0, &exp, report)
 }

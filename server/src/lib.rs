@@ -7,6 +7,7 @@
 pub mod bench;
 pub mod cli;
 pub mod explorer;
+pub mod nes;
 pub mod platformer;
 pub mod reacher;
 pub mod run;

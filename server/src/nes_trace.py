@@ -36,5 +36,4 @@ def main() -> None:
     json.dump({"rows": rows, "frames_per_s": len(rows) / seconds}, sys.stdout)
 
 
-if __name__ == "__main__":
-    main()
+main()

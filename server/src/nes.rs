@@ -1,0 +1,46 @@
+//! The reference for the NES backend: gym-super-mario-bros 7.4.0 run by a
+//! Python that has it (`nes_trace.py`, embedded), for the parity test and
+//! `sap bench`.
+
+use anyhow::{Context, Result, bail};
+use sap_envs::nes::{FrameRow, Stage};
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+const SCRIPT: &str = include_str!("nes_trace.py");
+
+/// Runs controller bytes through gym-super-mario-bros' raw stage env with
+/// `python`: each frame's `[x_pos, y_pos, done, flag]` and its frames per second.
+pub fn gym_trace(python: &str, stage: Stage, frames: &[u8]) -> Result<(Vec<FrameRow>, f64)> {
+    let mut child = Command::new(python)
+        .args(["-W", "ignore", "-c", SCRIPT])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("cannot start {python}"))?;
+    let req = serde_json::json!({"world": stage.world, "stage": stage.stage, "frames": frames});
+    child
+        .stdin
+        .take()
+        .context("the reference's stdin")?
+        .write_all(req.to_string().as_bytes())?;
+    let out = child.wait_with_output()?;
+    if !out.status.success() {
+        bail!(
+            "gym-super-mario-bros failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let rows = v["rows"]
+        .as_array()
+        .context("no rows")?
+        .iter()
+        .map(|r| {
+            let n = |i: usize| r[i].as_i64().context("not a number");
+            Ok([n(0)?, n(1)?, n(2)?, n(3)?])
+        })
+        .collect::<Result<_>>()?;
+    Ok((rows, v["frames_per_s"].as_f64().context("no rate")?))
+}
