@@ -173,3 +173,42 @@ fn an_agent_step_is_four_gym_frames() {
     }
     assert!(ended, "the run ends in the level");
 }
+
+#[test]
+fn sap_play_prints_the_games_own_positions() {
+    use sap_envs::nes::action_buttons;
+    let Some((python, rom)) = reference() else {
+        return;
+    };
+    let rom = rom.display().to_string();
+    let out = crate::common::sap_ok(&[
+        "play",
+        "--env",
+        "nes",
+        "--level",
+        "smb-1-1",
+        "--rom",
+        &rom,
+        "--actions",
+        "0x30,1x60,2x20,1x400",
+    ]);
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    let frames: Vec<u8> = [(0, 30), (1, 60), (2, 20), (1, 400)]
+        .iter()
+        .flat_map(|&(a, n)| vec![action_buttons(a); n])
+        .collect();
+    let stage = Stage::parse("smb-1-1").expect("1-1");
+    let (theirs, _) = gym_trace(&python, stage, &frames).expect("the reference runs");
+    let end = theirs.iter().position(|r| r[2] == 1).expect("the run dies");
+    assert_eq!(lines.len(), end + 1, "play stops at the death");
+    for (l, r) in lines.iter().zip(&theirs) {
+        assert_eq!(
+            [l["x_pos"].as_i64(), l["y_pos"].as_i64()],
+            [Some(r[0]), Some(r[1])]
+        );
+    }
+    assert_eq!(lines[end]["status"], "dead");
+}

@@ -31,11 +31,17 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// What `--env nes` cannot do yet (issue 8 builds it next).
+const NES_NOT_YET: &str = "--env nes runs `sap play` and `sap bench` so far; collect, train and \
+     eval on the real game are not built yet (use --env platformer)";
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum World {
     Gridworld,
     Platformer,
     Reacher,
+    /// The real Super Mario Bros on the NES emulator (`--level smb-W-S`, `--rom`).
+    Nes,
 }
 
 /// Flags every command shares, so scripts drive every world the same way.
@@ -111,6 +117,9 @@ pub enum Command {
         /// TOML config (its [env] section sets the physics).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM).
+        #[arg(long)]
+        rom: Option<PathBuf>,
     },
     /// The paper's Mario experiment on the real layouts: collect and train on
     /// World 1-1, evaluate zero-shot on unseen levels and the planning
@@ -239,7 +248,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,tetanes_core=warn")),
         )
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
@@ -249,7 +258,13 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             World::Gridworld => collect(&common),
             World::Platformer => crate::platformer::collect(&common),
             World::Reacher => crate::reacher::collect(&common),
+            World::Nes => bail!(NES_NOT_YET),
         },
+        Command::Train { common, .. } | Command::Eval { common, .. }
+            if common.env == World::Nes =>
+        {
+            bail!(NES_NOT_YET)
+        }
         Command::Train { common, data, nets } if common.env == World::Reacher => {
             crate::reacher::train(&common, &data, nets)
         }
@@ -278,6 +293,13 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         } => {
             bail!("`sap play` runs the platformer; use --env platformer")
         }
+        Command::Play {
+            env: World::Nes,
+            level,
+            actions,
+            rom,
+            ..
+        } => crate::nes::play(&level, rom.as_deref(), &actions),
         Command::Play {
             level,
             actions,

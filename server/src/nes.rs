@@ -3,8 +3,9 @@
 //! `sap bench`.
 
 use anyhow::{Context, Result, bail};
-use sap_envs::nes::{FrameRow, Stage};
+use sap_envs::nes::{Console, FrameRow, Rom, Stage, action_buttons, rom_path};
 use std::io::Write;
+use std::path::Path;
 use std::process::{Command, Stdio};
 
 const SCRIPT: &str = include_str!("nes_trace.py");
@@ -43,4 +44,42 @@ pub fn gym_trace(python: &str, stage: Stage, frames: &[u8]) -> Result<(Vec<Frame
         })
         .collect::<Result<_>>()?;
     Ok((rows, v["frames_per_s"].as_f64().context("no rate")?))
+}
+
+/// `sap play --env nes`: a fixed action sequence frame by frame from the
+/// start of a stage, one JSON line per frame (`frame`, `x_pos`, `y_pos`,
+/// `status`, `time`), as `sap play` prints for the Mario-like world.
+pub fn play(stage: &Path, rom: Option<&Path>, actions: &str) -> Result<()> {
+    let plan = crate::platformer::parse_actions(actions)?;
+    let stage = Stage::parse(&stage.to_string_lossy())?;
+    let rom = Rom::read(&rom_path(rom)?)?;
+    let mut console = Console::boot(&rom, stage)?;
+    let stdout = std::io::stdout();
+    let mut out = std::io::BufWriter::new(stdout.lock());
+    let mut frame = 0u64;
+    'run: for (a, n) in plan {
+        for _ in 0..n {
+            let done = console.gym_step(action_buttons(a))?;
+            frame += 1;
+            let ram = console.ram();
+            let status = match (done, ram.flag_get()) {
+                (false, _) => "alive",
+                (true, true) => "flag",
+                (true, false) => "dead",
+            };
+            let line = serde_json::json!({
+                "frame": frame,
+                "x_pos": ram.x_pos(),
+                "y_pos": ram.y_pos(),
+                "status": status,
+                "time": ram.time(),
+            });
+            writeln!(out, "{line}")?;
+            if done {
+                break 'run;
+            }
+        }
+    }
+    out.flush()?;
+    Ok(())
 }
