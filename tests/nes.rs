@@ -212,3 +212,46 @@ fn sap_play_prints_the_games_own_positions() {
     }
     assert_eq!(lines[end]["status"], "dead");
 }
+
+#[test]
+fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
+    use sap_envs::Env as _;
+    use sap_envs::nes::{NesConfig, NesMario, action_buttons};
+    let Some((python, rom_path)) = reference() else {
+        return;
+    };
+    let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
+    let stage = Stage::parse("smb-1-1").expect("1-1");
+    // Found by MPC through the emulator (models/examples/nes_clear.rs).
+    let text = include_str!("data/smb-1-1-clear.txt");
+    let actions: Vec<usize> = text.trim().bytes().map(|b| usize::from(b - b'0')).collect();
+    let frames: Vec<u8> = actions
+        .iter()
+        .flat_map(|&a| [action_buttons(a); 4])
+        .collect();
+    let (theirs, _) = gym_trace(&python, stage, &frames).expect("the reference runs");
+    let (ours, _) = run_frames(&rom, stage, &frames).expect("the emulator runs");
+    let end = |rows: &[[i64; 4]]| rows.iter().position(|r| r[2] == 1);
+    let flag_frame = end(&theirs).expect("gym-super-mario-bros ends the episode");
+    assert_eq!(theirs[flag_frame][3], 1, "at the flag, not a death");
+    assert_eq!(end(&ours), Some(flag_frame), "the flag at the same frame");
+    assert_eq!(ours[..=flag_frame], theirs[..=flag_frame]);
+    // The agent steps reach it on the sequence's last step.
+    let config = NesConfig {
+        sticky: 0.0,
+        ..NesConfig::default()
+    };
+    let mut env = NesMario::new(&rom, stage, config).expect("boots");
+    env.reset(0);
+    for (k, &a) in actions.iter().enumerate() {
+        let s = env.step(a).expect("a step");
+        if s.terminated {
+            assert_eq!(k + 1, actions.len(), "ends on the last step");
+            assert_eq!(s.info["flag_get"], true);
+            assert_eq!(flag_frame / 4, k, "the step holding the flag frame");
+            eprintln!("1-1 cleared in both at frame {flag_frame}, agent step {}", k + 1);
+            return;
+        }
+    }
+    panic!("the sequence did not end the stage");
+}
