@@ -249,7 +249,10 @@ fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
             assert_eq!(k + 1, actions.len(), "ends on the last step");
             assert_eq!(s.info["flag_get"], true);
             assert_eq!(flag_frame / 4, k, "the step holding the flag frame");
-            eprintln!("1-1 cleared in both at frame {flag_frame}, agent step {}", k + 1);
+            eprintln!(
+                "1-1 cleared in both at frame {flag_frame}, agent step {}",
+                k + 1
+            );
             return;
         }
     }

@@ -44,7 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let p = plan(&planner, 5, &mut score, &mut dynamics, &state, &mut rng);
         let s = env.step(p.action)?;
         actions.push(char::from(b'0' + p.action as u8));
-        if actions.len() % 25 == 0 {
+        if actions.len().is_multiple_of(25) {
             eprintln!("step {}: x_pos {}", actions.len(), s.info["x_pos"]);
         }
         if s.terminated || s.truncated {
