@@ -45,13 +45,18 @@ pub fn reference() -> Option<(String, PathBuf)> {
     Some((python, rom))
 }
 
+/// The reference's Python, the ROM and World 1-1, when the reference is installed.
+fn on_1_1() -> Option<(String, Rom, Stage)> {
+    let (python, path) = reference()?;
+    let rom = Rom::read(&path).expect("the shipped ROM is Super Mario Bros");
+    Some((python, rom, Stage::parse("smb-1-1").expect("1-1")))
+}
+
 #[test]
 fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
-    let Some((python, rom_path)) = reference() else {
+    let Some((python, rom, stage)) = on_1_1() else {
         return;
     };
-    let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
-    let stage = Stage::parse("smb-1-1").expect("1-1");
     let frames = jumping_run(2000);
     let (theirs, their_fps) = gym_trace(&python, stage, &frames).expect("the reference runs");
     let (ours, our_fps) = run_frames(&rom, stage, &frames).expect("the emulator runs");
@@ -80,11 +85,9 @@ fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
 fn the_nes_world_keeps_the_env_contract_and_its_wrappers() {
     use sap_envs::Env as _;
     use sap_envs::nes::{NesConfig, NesMario};
-    let Some((_, rom_path)) = reference() else {
+    let Some((_, rom, stage)) = on_1_1() else {
         return;
     };
-    let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
-    let stage = Stage::parse("smb-1-1").expect("1-1");
     let short = NesConfig {
         max_steps: 150,
         ..NesConfig::default()
@@ -136,11 +139,9 @@ fn the_nes_world_keeps_the_env_contract_and_its_wrappers() {
 fn an_agent_step_is_four_gym_frames() {
     use sap_envs::Env as _;
     use sap_envs::nes::{NesConfig, NesMario, action_buttons};
-    let Some((python, rom_path)) = reference() else {
+    let Some((python, rom, stage)) = on_1_1() else {
         return;
     };
-    let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
-    let stage = Stage::parse("smb-1-1").expect("1-1");
     let config = NesConfig {
         sticky: 0.0,
         ..NesConfig::default()
@@ -217,11 +218,9 @@ fn sap_play_prints_the_games_own_positions() {
 fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
     use sap_envs::Env as _;
     use sap_envs::nes::{NesConfig, NesMario, action_buttons};
-    let Some((python, rom_path)) = reference() else {
+    let Some((python, rom, stage)) = on_1_1() else {
         return;
     };
-    let rom = Rom::read(&rom_path).expect("the shipped ROM is Super Mario Bros");
-    let stage = Stage::parse("smb-1-1").expect("1-1");
     // Found by MPC through the emulator (models/examples/nes_clear.rs).
     let text = include_str!("data/smb-1-1-clear.txt");
     let actions: Vec<usize> = text.trim().bytes().map(|b| usize::from(b - b'0')).collect();
@@ -257,4 +256,56 @@ fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
         }
     }
     panic!("the sequence did not end the stage");
+}
+
+#[test]
+fn the_runner_explores_the_real_game_from_its_ram() {
+    use sap_datasets::platformer::{Runner, RunnerConfig};
+    use sap_envs::nes::{NesConfig, NesMario};
+    let Some((_, rom, stage)) = on_1_1() else {
+        return;
+    };
+    let config = NesConfig {
+        max_steps: 500,
+        ..NesConfig::default()
+    };
+    let mut env = NesMario::new(&rom, stage, config).expect("boots");
+    // The same runner with and without sight: noticing walls, pits and
+    // enemies 40 px ahead and holding A for 8 steps gets far past the first
+    // pipe (x_pos 448); noticing them only when touching, with 1-step jumps,
+    // does not.
+    let runner = |notice: i32, hold: u32| {
+        Runner::new(RunnerConfig {
+            trajectories: 1,
+            epsilon_high: 0.0,
+            epsilon_low: 0.0,
+            notice_px: [notice, notice],
+            hold_steps: [hold, hold],
+            max_hesitation: 0.0,
+            ..RunnerConfig::default()
+        })
+    };
+    let run = |env: &mut NesMario, mut p: Runner, seed| {
+        let t = sap_datasets::collect(env, &mut p, 1, seed, &mut |_| {}).expect("collects");
+        t[0].terminal_reward
+    };
+    let sharp = run(&mut env, runner(40, 8), 0);
+    let blind = run(&mut env, runner(0, 1), 0);
+    eprintln!("runner on smb-1-1: sharp {sharp} px, blind {blind} px");
+    assert!(
+        sharp > 700.0,
+        "the sighted runner gets past the pipes ({sharp})"
+    );
+    assert!(
+        blind < 420.0,
+        "the blind runner dies before the first pipe ({blind})"
+    );
+    // Seeded: the same data twice.
+    let cfg = RunnerConfig {
+        trajectories: 3,
+        ..RunnerConfig::default()
+    };
+    let a = sap_datasets::collect(&mut env, &mut Runner::new(cfg.clone()), 3, 5, &mut |_| {});
+    let b = sap_datasets::collect(&mut env, &mut Runner::new(cfg), 3, 5, &mut |_| {});
+    assert_eq!(a.expect("collects"), b.expect("collects"));
 }

@@ -13,6 +13,7 @@
 
 use crate::explore::Policy;
 use rand::Rng as _;
+use sap_envs::nes::{NesMario, NesState};
 use sap_envs::platformer::{Platformer, PlatformerState, SUB, TILE, is_solid};
 use sap_envs::seed::Rng;
 use serde::{Deserialize, Serialize};
@@ -115,14 +116,28 @@ impl Runner {
             pressed: false,
         }
     }
+}
 
-    /// Whether something the runner should jump at lies within its notice distance.
-    fn danger_ahead(&self, env: &Platformer, state: &PlatformerState) -> bool {
-        let layout = env.layout();
+/// What a runner sees of a Mario world: whether the player stands on
+/// something, and whether a wall, a pit or an enemy lies within `notice`
+/// pixels ahead. The Mario-like world answers from its layout, the real game
+/// (`sap_envs::nes`) from its RAM, so one runner explores both.
+pub trait Sight: sap_envs::Env {
+    fn on_ground(&self, state: &Self::State) -> bool;
+    fn danger_ahead(&self, state: &Self::State, notice: i32) -> bool;
+}
+
+impl Sight for Platformer {
+    fn on_ground(&self, state: &PlatformerState) -> bool {
+        state.world.body.on_ground
+    }
+
+    fn danger_ahead(&self, state: &PlatformerState, notice: i32) -> bool {
+        let layout = self.layout();
         let w = &state.world;
         let (x, y) = (w.body.x / SUB, w.body.y / SUB);
         let feet_row = (y + TILE).div_euclid(TILE);
-        let reach = x + TILE + self.notice;
+        let reach = x + TILE + notice;
         // Walls and pits, column by column.
         for px in (x + TILE..=reach).step_by(4) {
             let col = px.div_euclid(TILE);
@@ -143,8 +158,31 @@ impl Runner {
     }
 }
 
-impl Policy<Platformer> for Runner {
-    fn begin_episode(&mut self, _env: &Platformer, rng: &mut Rng) {
+impl Sight for NesMario {
+    fn on_ground(&self, state: &NesState) -> bool {
+        state.ram().on_ground()
+    }
+
+    /// The same tests on the game's block buffer and enemy slots (small
+    /// Mario is one 16-pixel tile, `x_pos` its left edge).
+    fn danger_ahead(&self, state: &NesState, notice: i32) -> bool {
+        let ram = state.ram();
+        let (x, y) = (state.x_pos, ram.player_top());
+        let reach = x + TILE + notice;
+        for px in (x + TILE..=reach).step_by(4) {
+            let blocked = [y + 2, y + TILE - 3].iter().any(|&py| ram.solid_at(px, py));
+            let floor = ram.solid_at(px, y + TILE);
+            if blocked || (ram.on_ground() && !floor) {
+                return true;
+            }
+        }
+        ram.enemies()
+            .any(|(ex, ey)| ex + TILE > x && ex <= reach && (ey - y).abs() < 2 * TILE)
+    }
+}
+
+impl<E: Sight> Policy<E> for Runner {
+    fn begin_episode(&mut self, _env: &E, rng: &mut Rng) {
         let c = &self.config;
         let high = (self.episode as f32) < c.high_share * c.trajectories as f32;
         self.epsilon = if high { c.epsilon_high } else { c.epsilon_low };
@@ -157,7 +195,7 @@ impl Policy<Platformer> for Runner {
         self.pressed = false;
     }
 
-    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
+    fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize {
         let (go, jump) = if self.runs { (3, 4) } else { (1, 2) };
         let planned = if self.holding > 0 {
             self.holding -= 1;
@@ -165,7 +203,7 @@ impl Policy<Platformer> for Runner {
         } else if self.pressed {
             // Let go of A, so the next jump is a fresh press.
             go
-        } else if state.world.body.on_ground && self.danger_ahead(env, state) {
+        } else if env.on_ground(state) && env.danger_ahead(state, self.notice) {
             self.holding = self.hold - 1;
             jump
         } else if rng.random::<f32>() < self.hesitation {

@@ -238,6 +238,39 @@ impl MarioRam<'_> {
     pub fn done(&self) -> bool {
         self.is_dying() || self.is_dead() || self.flag_get()
     }
+    /// Whether Mario stands on something (the game's float state 0).
+    pub fn on_ground(&self) -> bool {
+        self.0[0x1d] == 0
+    }
+    /// Mario's top edge in the game's vertical coordinate (down the screen).
+    pub fn player_top(&self) -> i32 {
+        i32::from(self.0[0xce])
+    }
+    /// Whether the metatile at level pixel `x` and game row coordinate `y`
+    /// is solid, from the game's two-screen block buffer ($0500): anything
+    /// but air and coins. Outside the buffer's rows: air above, solid below
+    /// the bottom (so a pit reads as no floor only where the buffer says so).
+    pub fn solid_at(&self, x: i32, y: i32) -> bool {
+        // Row 0 spans y 16..32 (Mario standing on the ground has y 176,
+        // the ground's first row is 11).
+        let row = (y - 16).div_euclid(16);
+        if !(0..13).contains(&row) || x < 0 {
+            return false;
+        }
+        let page = (x / 256) % 2;
+        let col = (x % 256) / 16;
+        let v = self.0[0x500 + (page * 0xd0 + row * 16 + col) as usize];
+        !matches!(v, 0x00 | 0xc2 | 0xc3)
+    }
+    /// Active enemies' `(level x, y)`, the game's five slots.
+    pub fn enemies(&self) -> impl Iterator<Item = (i32, i32)> + '_ {
+        (0..5).filter(|&i| self.0[0x0f + i] != 0).map(|i| {
+            (
+                i32::from(self.0[0x6e + i]) * 256 + i32::from(self.0[0x87 + i]),
+                i32::from(self.0[0xcf + i]),
+            )
+        })
+    }
 }
 
 /// The emulator with nes-py's frames and gym-super-mario-bros' stage set-up.
@@ -521,6 +554,14 @@ pub struct NesState {
     pub frames: Vec<u8>,
     pub x_pos: i32,
     pub y_pos: i32,
+    /// The game's 2 KiB of RAM after the step (what exploration policies read).
+    pub ram: Vec<u8>,
+}
+
+impl NesState {
+    pub fn ram(&self) -> MarioRam<'_> {
+        MarioRam(&self.ram)
+    }
 }
 
 /// Super Mario Bros on the emulator, one stage, the agent-step wrappers.
@@ -534,6 +575,7 @@ pub struct NesMario {
     start_frame: Vec<u8>,
     x_start: i32,
     y_start: i32,
+    start_ram: Vec<u8>,
     state: Option<NesState>,
 }
 
@@ -543,6 +585,7 @@ impl NesMario {
         let console = Console::boot(rom, stage)?;
         let start = console.save()?;
         let (x_start, y_start) = (console.ram().x_pos(), console.ram().y_pos());
+        let start_ram = console.ram().0.to_vec();
         let mut probe = console.clone();
         probe.frame(0)?;
         let mut start_frame = vec![0; OBS * OBS];
@@ -559,6 +602,7 @@ impl NesMario {
             start_frame,
             x_start,
             y_start,
+            start_ram,
             state: None,
         })
     }
@@ -583,6 +627,7 @@ impl NesMario {
             frames: self.start_frame.repeat(STACK),
             x_pos: self.x_start,
             y_pos: self.y_start,
+            ram: self.start_ram.clone(),
         }
     }
 
@@ -621,6 +666,8 @@ impl NesMario {
         state.x_pos = ram.x_pos();
         state.y_pos = ram.y_pos();
         state.flag = ram.flag_get();
+        state.ram.clear();
+        state.ram.extend_from_slice(ram.0);
         state.step += 1;
         state.last_action = action as u8;
         state.console = self.console.save()?;
@@ -684,9 +731,9 @@ impl Env for NesMario {
     }
 
     fn set_state(&mut self, state: &NesState) -> Result<(), EnvError> {
-        if state.frames.len() != STACK * OBS * OBS {
+        if state.frames.len() != STACK * OBS * OBS || state.ram.len() != 2048 {
             return Err(EnvError::ForeignState(
-                "its frame stack is not 4 x 84 x 84".into(),
+                "its frame stack is not 4 x 84 x 84 or its RAM not 2 KiB".into(),
             ));
         }
         self.console
