@@ -1,0 +1,47 @@
+//! Where and how a Mario method's episodes end: for each seed, the distance,
+//! the steps, the final position (level pixels) and how many decisions chose
+//! a plan that the model said would end the episode (an end it saw coming but
+//! could not plan around). The README's "where SAP loses" diagnosis came from
+//!
+//! ```sh
+//! cargo run --release -p sap-models --example episode_ends -- runs/m11/models \
+//!   ../shared/levels/vglc/Processed/mario-3-1.txt sap-perfect 8
+//! ```
+
+use sap_models::platformer::PlatformerExperiment;
+use sap_models::platformer::experiment::Models;
+use sap_models::platformer::rollout::rollout;
+use std::path::Path;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let [models, level, method, episodes] = args.as_slice() else {
+        return Err("usage: episode_ends MODELS LEVEL_FILE METHOD EPISODES".into());
+    };
+    let models = Models::load(Path::new(models))?;
+    let path = Path::new(level);
+    let name = path.file_stem().map_or("level".into(), |s| s.to_string_lossy());
+    let level = sap_envs::level::parse(&std::fs::read_to_string(path)?, &name, None)
+        .map_err(|e| format!("{e:?}"))?;
+    let exp = PlatformerExperiment::default();
+    let mut env = exp.world(level)?;
+    for seed in 0..episodes.parse::<u64>()? {
+        let r = rollout(&exp, &models, &mut env, method, (seed, 1), &|| false)?;
+        let foreseen = r
+            .steps
+            .iter()
+            .filter_map(|s| s.decision.as_ref())
+            .filter(|d| d.candidates[0].done.iter().any(|&p| p > 0.5))
+            .count();
+        println!(
+            "seed {seed}: distance {:.0}, {} steps, {}, end at ({:.0}, {:.0}), {foreseen} decisions \
+             planned an end",
+            r.result,
+            r.steps.len(),
+            if r.terminated { "ended in the level" } else { "time limit" },
+            r.end[0],
+            r.end[1],
+        );
+    }
+    Ok(())
+}
