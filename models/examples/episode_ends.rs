@@ -20,7 +20,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     };
     let models = Models::load(Path::new(models))?;
     let path = Path::new(level);
-    let name = path.file_stem().map_or("level".into(), |s| s.to_string_lossy());
+    let name = path
+        .file_stem()
+        .map_or("level".into(), |s| s.to_string_lossy());
     let level = sap_envs::level::parse(&std::fs::read_to_string(path)?, &name, None)
         .map_err(|e| format!("{e:?}"))?;
     let exp = PlatformerExperiment::default();
@@ -38,7 +40,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
              planned an end",
             r.result,
             r.steps.len(),
-            if r.terminated { "ended in the level" } else { "time limit" },
+            if r.terminated {
+                "ended in the level"
+            } else {
+                "time limit"
+            },
             r.end[0],
             r.end[1],
         );

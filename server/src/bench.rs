@@ -13,7 +13,7 @@ use sap_envs::{Env, seed};
 use sap_models::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use sap_models::frozen::{FrozenDynamics, FrozenScorer, Imagined, greedy_actions, reference};
 use sap_models::gridworld::{GridworldExperiment, Models as GridModels};
-use sap_models::plan::{EnvDynamics, PlannerConfig, plan};
+use sap_models::plan::{EnvDynamics, plan};
 use sap_models::platformer::experiment::Models;
 use sap_models::scorer::ViewScorer;
 use sap_models::train::{TrainConfig, ViewDataset, train_scorer};
@@ -116,11 +116,7 @@ fn mario_planning(
     let state = env.state().cloned().context("reset gives a state")?;
     let (cx, cy) = env.obs_position(&state.world);
     let start = Imagined::new(cx as f32, cy as f32, [1; 3], [[0.0; 2]; 3]);
-    let planner = PlannerConfig {
-        horizon: 10,
-        samples: 128,
-        discount: 0.95,
-    };
+    let planner = sap_models::platformer::mario_plan();
     let mut rng = seed::rng(0);
     let mut scorer = FrozenScorer::new(&scorer_params);
     let mut dynamics = FrozenDynamics::new(&dynamics_params);
