@@ -105,6 +105,19 @@ fn the_nes_world_keeps_the_env_contract_and_its_wrappers() {
         "1-1 starts at x_pos 40, as gym-super-mario-bros"
     );
     assert_eq!(info["y_pos"], 79);
+    for (key, value) in [
+        ("life", 2),
+        ("time", 400),
+        ("world", 1),
+        ("stage", 1),
+        ("coins", 0),
+    ] {
+        assert_eq!(info[key], value, "{key}");
+    }
+    assert_eq!(
+        (&info["status"], &info["level"]),
+        (&"small".into(), &"smb-1-1".into())
+    );
     let mut total = 0.0;
     let mut steps = 0;
     loop {

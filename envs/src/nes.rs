@@ -757,7 +757,16 @@ impl Env for NesMario {
         info.insert("flag_get".into(), state.flag.into());
         info.insert("step".into(), state.step.into());
         info.insert("distance".into(), (state.x_pos - self.x_start).into());
-        info.insert("stage".into(), self.stage().name().into());
+        // gym-super-mario-bros' other keys, from the same RAM.
+        let ram = state.ram();
+        info.insert("life".into(), ram.life().into());
+        info.insert("status".into(), ram.status().into());
+        info.insert("time".into(), ram.time().into());
+        info.insert("world".into(), ram.world().into());
+        info.insert("stage".into(), ram.stage().into());
+        info.insert("coins".into(), ram.coins().into());
+        info.insert("score".into(), ram.score().into());
+        info.insert("level".into(), self.stage().name().into());
         info
     }
 
