@@ -510,17 +510,8 @@ impl Env for Gridworld {
     }
 
     fn advance(&mut self, action: usize) -> Result<Outcome, EnvError> {
-        if action >= MOVES.len() {
-            return Err(EnvError::InvalidAction {
-                action,
-                count: MOVES.len(),
-            });
-        }
         let target = {
-            let state = self.state.as_ref().ok_or(EnvError::NotReset)?;
-            if state.step as usize >= self.config.episode_steps {
-                return Err(EnvError::EpisodeOver);
-            }
+            let state = crate::ready_to_advance(self, action)?;
             self.target(state, action)
         };
         let n = self.config.size;

@@ -154,6 +154,21 @@ pub trait Env {
     }
 }
 
+/// The checks every world's [`Env::advance`] starts with: `action` is one of
+/// the world's, it was reset, and its episode is not over. Returns the state.
+pub fn ready_to_advance<E: Env>(env: &E, action: usize) -> Result<&E::State, EnvError> {
+    let count = env.spec().action_count();
+    if action >= count {
+        return Err(EnvError::InvalidAction { action, count });
+    }
+    let state = env.state().ok_or(EnvError::NotReset)?;
+    let (terminated, truncated) = env.status(state);
+    if terminated || truncated {
+        return Err(EnvError::EpisodeOver);
+    }
+    Ok(state)
+}
+
 /// Shape of a contingency-aware view: `regions` sub-regions of `region_dim`
 /// numbers each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]

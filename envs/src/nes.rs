@@ -700,18 +700,8 @@ impl Env for NesMario {
     }
 
     fn advance(&mut self, action: usize) -> Result<Outcome, EnvError> {
-        if action >= ACTION_NAMES.len() {
-            return Err(EnvError::InvalidAction {
-                action,
-                count: ACTION_NAMES.len(),
-            });
-        }
+        crate::ready_to_advance(self, action)?;
         let mut state = self.state.take().ok_or(EnvError::NotReset)?;
-        let (t, u) = self.status(&state);
-        if t || u {
-            self.state = Some(state);
-            return Err(EnvError::EpisodeOver);
-        }
         let restored = self.console.restore(&state.console);
         let out = restored.and_then(|()| self.advance_state(&mut state, action));
         match out {

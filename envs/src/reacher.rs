@@ -688,17 +688,7 @@ impl Env for Reacher {
     }
 
     fn advance(&mut self, action: usize) -> Result<Outcome, EnvError> {
-        if action >= ACTION_NAMES.len() {
-            return Err(EnvError::InvalidAction {
-                action,
-                count: ACTION_NAMES.len(),
-            });
-        }
-        let state = self.state.as_ref().ok_or(EnvError::NotReset)?;
-        let (terminated, truncated) = self.status(state);
-        if terminated || truncated {
-            return Err(EnvError::EpisodeOver);
-        }
+        let state = crate::ready_to_advance(self, action)?;
         let from = state.hand.map(i32::from);
         let to = self.moved(from, action);
         let state = self.state.as_mut().ok_or(EnvError::NotReset)?;
