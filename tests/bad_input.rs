@@ -158,42 +158,21 @@ fn levels_check_passes_every_shared_layout() {
 fn the_nes_backend_names_what_is_missing() {
     let s = Scratch::new("nes-bad");
     let not_a_rom = s.write("smb.nes", "not a ROM");
-    let e = sap_err(&[
-        "play",
-        "--env",
-        "nes",
-        "--level",
-        "smb-9-1",
-        "--actions",
-        "1",
-    ]);
+    let play = |stage: &str, rom: Option<&str>| {
+        let mut args = vec!["play", "--env", "nes", "--level", stage, "--actions", "1"];
+        if let Some(r) = rom {
+            args.extend(["--rom", r]);
+        }
+        sap_err(&args)
+    };
+    let e = play("smb-9-1", None);
     assert!(e.contains("unknown stage `smb-9-1`"), "{e}");
-    let e = sap_err(&[
-        "play",
-        "--env",
-        "nes",
-        "--level",
-        "smb-1-1",
-        "--rom",
-        &not_a_rom,
-        "--actions",
-        "1",
-    ]);
+    let e = play("smb-1-1", Some(&not_a_rom));
     assert!(
         e.contains("not a Super Mario Bros ROM: no iNES header"),
         "{e}"
     );
-    let e = sap_err(&[
-        "play",
-        "--env",
-        "nes",
-        "--level",
-        "smb-1-1",
-        "--rom",
-        "/nowhere.nes",
-        "--actions",
-        "1",
-    ]);
+    let e = play("smb-1-1", Some("/nowhere.nes"));
     assert!(e.contains("cannot read the ROM /nowhere.nes"), "{e}");
     let e = sap_err(&["collect", "--env", "nes", "--out", "x"]);
     assert!(e.contains("not built yet"), "{e}");

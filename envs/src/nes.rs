@@ -526,16 +526,7 @@ impl Default for NesConfig {
 
 impl NesConfig {
     pub fn validate(&self) -> Result<(), String> {
-        if !(1..=64).contains(&self.frames_per_step) {
-            return Err("frames_per_step must be in 1..=64".into());
-        }
-        if !(0.0..=1.0).contains(&self.sticky) {
-            return Err("sticky must be a probability in [0, 1]".into());
-        }
-        if !(1..=1_000_000).contains(&self.max_steps) {
-            return Err("max_steps must be in 1..=1000000".into());
-        }
-        Ok(())
+        crate::platformer::validate_wrappers(self.frames_per_step, self.sticky, self.max_steps)
     }
 }
 

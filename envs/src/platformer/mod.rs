@@ -133,17 +133,22 @@ impl Default for PlatformerConfig {
 
 impl PlatformerConfig {
     pub fn validate(&self) -> Result<(), String> {
-        if !(1..=64).contains(&self.frames_per_step) {
-            return Err("frames_per_step must be in 1..=64".into());
-        }
-        if !(0.0..=1.0).contains(&self.sticky) {
-            return Err("sticky must be a probability in [0, 1]".into());
-        }
-        if !(1..=1_000_000).contains(&self.max_steps) {
-            return Err("max_steps must be in 1..=1000000".into());
-        }
-        Ok(())
+        validate_wrappers(self.frames_per_step, self.sticky, self.max_steps)
     }
+}
+
+/// The agent-step wrappers' bounds, shared with the real game's backend.
+pub fn validate_wrappers(frames_per_step: u32, sticky: f64, max_steps: u32) -> Result<(), String> {
+    if !(1..=64).contains(&frames_per_step) {
+        return Err("frames_per_step must be in 1..=64".into());
+    }
+    if !(0.0..=1.0).contains(&sticky) {
+        return Err("sticky must be a probability in [0, 1]".into());
+    }
+    if !(1..=1_000_000).contains(&max_steps) {
+        return Err("max_steps must be in 1..=1000000".into());
+    }
+    Ok(())
 }
 
 /// An episode's state: the world, the step count, the sticky-action stream,
