@@ -174,6 +174,22 @@ fn the_nes_backend_names_what_is_missing() {
     );
     let e = play("smb-1-1", Some("/nowhere.nes"));
     assert!(e.contains("cannot read the ROM /nowhere.nes"), "{e}");
-    let e = sap_err(&["collect", "--env", "nes", "--out", "x"]);
-    assert!(e.contains("not built yet"), "{e}");
+    // collect and eval need the ROM too, and say so before any work.
+    let out = s.path("out");
+    let e = sap_err(&[
+        "collect",
+        "--env",
+        "nes",
+        "--rom",
+        "/nowhere.nes",
+        "--out",
+        &out,
+    ]);
+    assert!(e.contains("cannot read the ROM /nowhere.nes"), "{e}");
+    let e = sap_err(&[
+        "collect", "--env", "nes", "--level", "smb-1-9", "--out", &out,
+    ]);
+    assert!(e.contains("unknown stage `smb-1-9`"), "{e}");
+    let e = sap_err(&["train", "--env", "nes", "--data", &not_a_rom, "--out", &out]);
+    assert!(e.contains("not a SAP trajectory file"), "{e}");
 }

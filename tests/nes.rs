@@ -322,3 +322,205 @@ fn the_runner_explores_the_real_game_from_its_ram() {
     let b = sap_datasets::collect(&mut env, &mut Runner::new(cfg), 3, 5, &mut |_| {});
     assert_eq!(a.expect("collects"), b.expect("collects"));
 }
+
+#[test]
+fn stored_nes_steps_rebuild_the_observations_and_collect_the_same_in_parallel() {
+    use sap_datasets::platformer::{Runner, RunnerConfig};
+    use sap_envs::nes::{NesConfig, NesMario, NesStep, stacked_observation, step_shift};
+    use sap_envs::{Env, MarioWorld};
+    let Some((_, rom, stage)) = on_1_1() else {
+        return;
+    };
+    let config = NesConfig {
+        max_steps: 120,
+        ..NesConfig::default()
+    };
+    let env = NesMario::new(&rom, stage, config).expect("boots");
+    let cfg = RunnerConfig {
+        trajectories: 4,
+        ..RunnerConfig::default()
+    };
+    let full = sap_datasets::collect(
+        &mut env.clone(),
+        &mut Runner::new(cfg.clone()),
+        4,
+        9,
+        &mut |_| {},
+    )
+    .expect("collects");
+    let make = || Ok((env.clone(), Runner::new(cfg.clone())));
+    let mut told = 0;
+    let kept = sap_datasets::collect_parallel(&make, 4, 9, 2, &NesStep::of, &mut |n| told = n)
+        .expect("collects");
+    assert_eq!(told, 4);
+    for (f, k) in full.iter().zip(&kept) {
+        assert_eq!(
+            (&k.actions, k.terminal_reward),
+            (&f.actions, f.terminal_reward)
+        );
+        for j in 0..f.states.len() {
+            assert_eq!(
+                stacked_observation(&k.states, j),
+                env.observe(&f.states[j]).data,
+                "step {j}"
+            );
+            assert_eq!(k.states[j].obs_position, env.obs_position(&f.states[j]));
+            if j > 0 {
+                let shift = NesMario::frame_shift(&f.states[j - 1], &f.states[j]);
+                assert_eq!(step_shift(&k.states[j - 1], &k.states[j]), shift);
+            }
+        }
+    }
+    // The observation position is where the picture shows Mario: the centre
+    // of his red pixels (cap and shirt), over the clearing run's first steps.
+    let text = include_str!("data/smb-1-1-clear.txt");
+    let mut world = NesMario::new(
+        &rom,
+        stage,
+        NesConfig {
+            sticky: 0.0,
+            ..NesConfig::default()
+        },
+    )
+    .expect("boots");
+    world.reset(0);
+    for (i, c) in text.trim().chars().take(120).enumerate() {
+        world
+            .advance(c.to_digit(10).expect("a digit") as usize)
+            .expect("steps");
+        if i % 5 != 0 {
+            continue;
+        }
+        let s = world.state().expect("reset").clone();
+        let picture = world.render_state(&s);
+        let rel = i32::from(s.ram[0x3ad]);
+        let red: Vec<(i32, i32)> = picture
+            .enumerate_pixels()
+            .filter(|&(x, _, p)| {
+                p.0[0] > 150 && p.0[1] < 90 && p.0[2] < 60 && (x as i32 - rel).abs() < 24
+            })
+            .map(|(x, y, _)| (x as i32, y as i32))
+            .collect();
+        let mid = |v: Vec<i32>| (v.iter().min().expect("red") + v.iter().max().expect("red")) / 2;
+        let cx = mid(red.iter().map(|p| p.0).collect()) * 84 / 256;
+        let cy = mid(red.iter().map(|p| p.1).collect()) * 84 / 240;
+        let (ox, oy) = world.obs_position(&s);
+        assert!(
+            (ox - cx).abs() <= 2 && (oy - cy).abs() <= 2,
+            "step {i}: observation position ({ox}, {oy}), Mario drawn at ({cx}, {cy})"
+        );
+    }
+}
+
+#[test]
+fn collect_train_and_eval_run_on_the_real_game() {
+    use crate::common;
+    let Some((_, rom)) = reference() else {
+        return;
+    };
+    let rom = rom.display().to_string();
+    let s = common::Scratch::new("nes-pipeline");
+    let config = s.write(
+        "tiny.toml",
+        "[explore]\ntrajectories = 6\n\n[scorer]\niterations = 4\nbatch = 4\n\n\
+         [dynamics]\niterations = 4\nsamples = 200\n\n[bc]\niterations = 4\nsamples = 200\n\n\
+         [env]\nmax_steps = 40\n\n[plan]\nsamples = 8\nhorizon = 3\n",
+    );
+    let (data, models, eval) = (s.path("data"), s.path("models"), s.path("eval"));
+    let run = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.extend(["--env", "nes", "--rom", &rom, "--config", &config]);
+        common::sap_ok(&a)
+    };
+    run(&["collect", "--out", &data]);
+    let record = common::json(&format!("{data}/run.json"));
+    assert_eq!(record["env"], "nes");
+    let m = &record["metrics"];
+    assert_eq!(
+        (m["trajectories"].as_u64(), m["level"].as_str()),
+        (Some(6), Some("smb-1-1"))
+    );
+    assert!(m["mean_distance"].as_f64() > Some(50.0), "{m}");
+    // A 40-step trajectory is ~280 KB of frames as NES steps, far less on disk.
+    assert!(m["file_bytes"].as_u64() < Some(200_000), "{m}");
+    run(&[
+        "train",
+        "--data",
+        &data,
+        "--nets",
+        "sap,dynamics,bc",
+        "--out",
+        &models,
+    ]);
+    for net in ["sap", "dynamics", "bc"] {
+        let c = common::json(&format!("{models}/{net}.json"));
+        assert_eq!(
+            (c["net"].as_str(), c["env"].as_str()),
+            (Some(net), Some("nes"))
+        );
+        assert_eq!(c["level"], "smb-1-1");
+    }
+    run(&[
+        "eval",
+        "--models",
+        &models,
+        "--level",
+        "smb-1-1",
+        "--level",
+        "smb-2-1",
+        "--methods",
+        "sap,mbhp,mbhp-perfect,bc,explore",
+        "--episodes",
+        "2",
+        "--out",
+        &eval,
+    ]);
+    let report = common::json(&format!("{eval}/report.json"));
+    let rows = report["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 10);
+    for r in rows {
+        assert_eq!(
+            (r["env"].as_str(), r["episodes"].as_u64()),
+            (Some("nes"), Some(2))
+        );
+        let split = if r["level"] == "smb-1-1" {
+            "train"
+        } else {
+            "test"
+        };
+        assert_eq!(r["split"], split, "{r}");
+    }
+    // Planning with the emulator itself and the rightward prior runs right.
+    let mbhp = rows
+        .iter()
+        .find(|r| r["method"] == "mbhp-perfect" && r["level"] == "smb-2-1")
+        .expect("row");
+    assert!(mbhp["mean"].as_f64() > Some(100.0), "{mbhp}");
+    // The real game's data and models are not the Mario-like world's.
+    let e = common::sap_err(&[
+        "train",
+        "--env",
+        "platformer",
+        "--data",
+        &data,
+        "--out",
+        &eval,
+    ]);
+    assert!(e.contains("collected in world `nes`"), "{e}");
+    let e = common::sap_err(&["eval", "--env", "nes", "--rom", &rom, "--out", &eval]);
+    assert!(e.contains("give --models"), "{e}");
+    let e = common::sap_err(&[
+        "eval",
+        "--env",
+        "nes",
+        "--rom",
+        &rom,
+        "--models",
+        &models,
+        "--level",
+        "mario-2-1",
+        "--out",
+        &eval,
+    ]);
+    assert!(e.contains("mario-2-1"), "{e}");
+}

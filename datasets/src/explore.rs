@@ -17,6 +17,11 @@ pub trait Policy<E: Env> {
     fn begin_episode(&mut self, _env: &E, _rng: &mut Rng) {}
 
     fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize;
+
+    /// Called before trajectory `i` of a collection, so a policy whose
+    /// behaviour follows a schedule over trajectories collects the same data
+    /// however the trajectories are shared among threads.
+    fn set_episode(&mut self, _i: usize) {}
 }
 
 /// Uniformly random actions (the evaluation's `random` baseline).
@@ -132,14 +137,25 @@ pub fn run_episode<E: Env, P: Policy<E> + ?Sized>(
     policy: &mut P,
     seed: u64,
 ) -> Result<Trajectory<E::State>, EnvError> {
+    run_episode_kept(env, policy, seed, &|s: &E::State| s.clone())
+}
+
+/// [`run_episode`] keeping `keep(state)` of each state: a world whose states
+/// are large stores a compact record instead.
+pub fn run_episode_kept<E: Env, P: Policy<E> + ?Sized, T>(
+    env: &mut E,
+    policy: &mut P,
+    seed: u64,
+    keep: &dyn Fn(&E::State) -> T,
+) -> Result<Trajectory<T>, EnvError> {
     let mut rng = seed::rng(seed::derive(seed, "policy"));
     env.reset(seed);
     policy.begin_episode(env, &mut rng);
-    let mut states = vec![env.state().cloned().ok_or(EnvError::NotReset)?];
+    let mut states = vec![keep(env.state().ok_or(EnvError::NotReset)?)];
     let mut actions = Vec::new();
     let mut total = 0.0;
     loop {
-        let state = states.last().ok_or(EnvError::NotReset)?;
+        let state = env.state().ok_or(EnvError::NotReset)?;
         let action = policy.act(env, state, &mut rng);
         let out = env.advance(action)?;
         total += out.reward;
@@ -147,7 +163,7 @@ pub fn run_episode<E: Env, P: Policy<E> + ?Sized>(
             action,
             count: u16::MAX.into(),
         })?);
-        states.push(env.state().cloned().ok_or(EnvError::NotReset)?);
+        states.push(keep(env.state().ok_or(EnvError::NotReset)?));
         if out.done() {
             return Ok(Trajectory {
                 states,
@@ -170,10 +186,67 @@ pub fn collect<E: Env, P: Policy<E>>(
 ) -> Result<Vec<Trajectory<E::State>>, EnvError> {
     (0..n)
         .map(|i| {
+            policy.set_episode(i);
             let t = run_episode(env, policy, seed::nth(seed, i as u64));
             progress(i + 1);
             t
         })
+        .collect()
+}
+
+/// [`collect`] on `threads` copies of a world and its policy (`make` builds
+/// each pair), keeping `keep(state)` of each state: the same trajectories in
+/// the same order as one copy would collect, for worlds slow to step.
+pub fn collect_parallel<E: Env, P: Policy<E>, T: Send>(
+    make: &(dyn Fn() -> Result<(E, P), String> + Sync),
+    n: usize,
+    seed: u64,
+    threads: usize,
+    keep: &(dyn Fn(&E::State) -> T + Sync),
+    progress: &mut dyn FnMut(usize),
+) -> Result<Vec<Trajectory<T>>, String> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut done: Vec<Option<Trajectory<T>>> = (0..n).map(|_| None).collect();
+    std::thread::scope(|scope| -> Result<(), String> {
+        for _ in 0..threads.clamp(1, n.max(1)) {
+            let tx = tx.clone();
+            let next = &next;
+            scope.spawn(move || {
+                let (mut env, mut policy) = match make() {
+                    Ok(pair) => pair,
+                    Err(e) => return tx.send(Err(e)).unwrap_or(()),
+                };
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                    if i >= n {
+                        break;
+                    }
+                    policy.set_episode(i);
+                    let t =
+                        run_episode_kept(&mut env, &mut policy, seed::nth(seed, i as u64), keep)
+                            .map_err(|e| e.to_string());
+                    let failed = t.is_err();
+                    if tx.send(t.map(|t| (i, t))).is_err() || failed {
+                        // Stop the others early too.
+                        next.store(n, std::sync::atomic::Ordering::SeqCst);
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+        let mut count = 0;
+        for r in rx {
+            let (i, t) = r?;
+            done[i] = Some(t);
+            count += 1;
+            progress(count);
+        }
+        Ok(())
+    })?;
+    done.into_iter()
+        .map(|t| t.ok_or_else(|| "a collection worker stopped early".to_string()))
         .collect()
 }
 
@@ -197,7 +270,7 @@ pub fn collect_dataset<E: Env, P: Policy<E>>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sap_envs::gridworld::{Gridworld, GridworldConfig, LayoutId};
+    use sap_envs::gridworld::{GridState, Gridworld, GridworldConfig, LayoutId};
 
     fn world() -> Gridworld {
         Gridworld::new(&GridworldConfig::default(), LayoutId::Train).expect("valid")
@@ -223,6 +296,27 @@ mod tests {
             assert_eq!(t.actions.len(), 20);
             assert!((t.states[20].collected - t.terminal_reward).abs() < 1e-5);
         }
+    }
+
+    #[test]
+    fn parallel_collection_gives_the_sequential_trajectories() {
+        let mut p = BiasedRandomWalk::new(ExploreConfig::default());
+        let one = collect(&mut world(), &mut p, 9, 4, &mut |_| {}).expect("collects");
+        let make = || Ok((world(), BiasedRandomWalk::new(ExploreConfig::default())));
+        let mut told = vec![];
+        let kept = collect_parallel(&make, 9, 4, 3, &|s: &GridState| s.collected, &mut |n| {
+            told.push(n)
+        })
+        .expect("collects");
+        assert_eq!(told, (1..=9).collect::<Vec<_>>());
+        for (a, b) in one.iter().zip(&kept) {
+            assert_eq!(a.actions, b.actions);
+            let kept_states: Vec<f32> = a.states.iter().map(|s| s.collected).collect();
+            assert_eq!(kept_states, b.states);
+        }
+        let broken = || Err::<(Gridworld, BiasedRandomWalk), _>("no world".to_string());
+        let e = collect_parallel(&broken, 3, 4, 2, &|s: &GridState| s.collected, &mut |_| {});
+        assert_eq!(e.expect_err("fails"), "no world");
     }
 
     #[test]

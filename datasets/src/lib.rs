@@ -14,5 +14,6 @@ pub mod store;
 
 pub use explore::{
     BiasedRandomWalk, ExploreConfig, Policy, UniformRandom, collect, collect_dataset,
+    collect_parallel,
 };
 pub use store::{Dataset, DatasetHeader, StoreError, Trajectory};

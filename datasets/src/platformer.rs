@@ -195,6 +195,10 @@ impl<E: Sight> Policy<E> for Runner {
         self.pressed = false;
     }
 
+    fn set_episode(&mut self, i: usize) {
+        self.episode = i;
+    }
+
     fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize {
         let (go, jump) = if self.runs { (3, 4) } else { (1, 2) };
         let planned = if self.holding > 0 {

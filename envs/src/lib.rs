@@ -202,3 +202,28 @@ pub trait ContingentView: Env {
         out
     }
 }
+
+/// A Mario world (our engine or the NES game) as SAP's Mario experiment
+/// reads it: where the agent is drawn and how far it moved, so the trainers
+/// and the frozen-frame planner run unchanged on either backend.
+pub trait MarioWorld: Env + Sized {
+    /// The agent's centre in the 84x84 observation (column, row).
+    fn obs_position(&self, state: &Self::State) -> (i32, i32);
+
+    /// The agent's motion from `a` to `b` in observation pixels, the camera
+    /// ignored: how far it moves over a frozen frame.
+    fn frame_shift(a: &Self::State, b: &Self::State) -> [f32; 2];
+
+    /// Distance along the level in level pixels (the reward's unit).
+    fn x_pos(state: &Self::State) -> i32;
+
+    /// The action applied on the step into `state` (after sticky repeats).
+    fn last_action(state: &Self::State) -> usize;
+
+    /// Steps since the episode began.
+    fn step_count(state: &Self::State) -> u32;
+
+    /// The same level without sticky actions: the "perfect dynamics"
+    /// planner imagines exactly its own actions.
+    fn without_sticky(&self) -> Self;
+}

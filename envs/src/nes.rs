@@ -262,6 +262,19 @@ impl MarioRam<'_> {
         let v = self.0[0x500 + (page * 0xd0 + row * 16 + col) as usize];
         !matches!(v, 0x00 | 0xc2 | 0xc3)
     }
+    /// Mario's centre in the 84x84 observation (column, row). His 32-pixel
+    /// box has its feet at row coordinate + 32 (measured on the emulator's
+    /// picture: small Mario standing has y 176 and is drawn on rows 192-207);
+    /// small Mario is its lower half.
+    pub fn obs_position(&self) -> (i32, i32) {
+        let height = if self.0[0x754] == 0 { 32 } else { 16 };
+        let x = i32::from(self.0[0x3ad]) + 8;
+        let y = self.player_top() + 32 - height / 2;
+        (
+            x * OBS as i32 / SCREEN_W as i32,
+            (y * OBS as i32).div_euclid(SCREEN_H as i32),
+        )
+    }
     /// Active enemies' `(level x, y)`, the game's five slots.
     pub fn enemies(&self) -> impl Iterator<Item = (i32, i32)> + '_ {
         (0..5).filter(|&i| self.0[0x0f + i] != 0).map(|i| {
@@ -555,8 +568,64 @@ impl NesState {
     }
 }
 
+/// What the trajectory store keeps of one NES step: the newest frame of the
+/// observation stack and what the trainers read. The emulator state and the
+/// three older frames are left out (7 KB a step instead of 52 KB), so a
+/// million steps of exploration fit in memory; [`stacked_observation`]
+/// rebuilds the observation from a trajectory's frames.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct NesStep {
+    /// `[84][84]` gray levels.
+    pub frame: Vec<u8>,
+    pub x_pos: i32,
+    pub y_pos: i32,
+    pub obs_position: (i32, i32),
+    pub last_action: u8,
+    pub step: u32,
+    pub flag: bool,
+}
+
+impl NesStep {
+    pub fn of(state: &NesState) -> Self {
+        NesStep {
+            frame: state.frames[(STACK - 1) * OBS * OBS..].to_vec(),
+            x_pos: state.x_pos,
+            y_pos: state.y_pos,
+            obs_position: state.ram().obs_position(),
+            last_action: state.last_action,
+            step: state.step,
+            flag: state.flag,
+        }
+    }
+}
+
+/// The observation at step `j` of a trajectory of [`NesStep`]s: its frame and
+/// the three before, the first repeated before the start (as an episode's
+/// stack begins), so it equals [`NesMario`]'s observation of that step.
+pub fn stacked_observation(steps: &[NesStep], j: usize) -> Vec<f32> {
+    let mut data = Vec::with_capacity(STACK * OBS * OBS);
+    for k in 0..STACK {
+        let i = (j + k).saturating_sub(STACK - 1);
+        data.extend(steps[i].frame.iter().map(|&g| f32::from(g) / 255.0));
+    }
+    data
+}
+
+/// Motion between two positions in observation pixels (`y_pos` counts up).
+fn shift(x0: i32, y0: i32, x1: i32, y1: i32) -> [f32; 2] {
+    [
+        (x1 - x0) as f32 * OBS as f32 / SCREEN_W as f32,
+        (y0 - y1) as f32 * OBS as f32 / SCREEN_H as f32,
+    ]
+}
+
+/// [`crate::MarioWorld::frame_shift`] between two stored steps.
+pub fn step_shift(a: &NesStep, b: &NesStep) -> [f32; 2] {
+    shift(a.x_pos, a.y_pos, b.x_pos, b.y_pos)
+}
+
 /// Super Mario Bros on the emulator, one stage, the agent-step wrappers.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct NesMario {
     config: NesConfig,
     spec: EnvSpec,
@@ -673,6 +742,34 @@ impl NesMario {
     /// The frame buffer of the console (for rendering).
     pub fn screen(&mut self) -> RgbImage {
         self.console.screen()
+    }
+}
+
+impl crate::MarioWorld for NesMario {
+    fn obs_position(&self, state: &NesState) -> (i32, i32) {
+        state.ram().obs_position()
+    }
+
+    fn frame_shift(a: &NesState, b: &NesState) -> [f32; 2] {
+        shift(a.x_pos, a.y_pos, b.x_pos, b.y_pos)
+    }
+
+    fn x_pos(state: &NesState) -> i32 {
+        state.x_pos
+    }
+
+    fn last_action(state: &NesState) -> usize {
+        usize::from(state.last_action)
+    }
+
+    fn step_count(state: &NesState) -> u32 {
+        state.step
+    }
+
+    fn without_sticky(&self) -> Self {
+        let mut copy = self.clone();
+        copy.config.sticky = 0.0;
+        copy
     }
 }
 

@@ -18,7 +18,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let [models, level, method, episodes] = args.as_slice() else {
         return Err("usage: episode_ends MODELS LEVEL_FILE METHOD EPISODES".into());
     };
-    let models = Models::load(Path::new(models))?;
+    let models = Models::load(Path::new(models), sap_models::platformer::ENV)?;
     let path = Path::new(level);
     let name = path
         .file_stem()

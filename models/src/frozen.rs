@@ -815,7 +815,7 @@ mod tests {
         use sap_envs::Env;
         use sap_envs::platformer::Platformer;
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/platformer");
-        let models = Models::load(&dir).expect("the shipped weights load");
+        let models = Models::load(&dir, crate::platformer::ENV).expect("the shipped weights load");
         let (sap, dynamics) = (models.sap.expect("sap"), models.dynamics.expect("dynamics"));
         let level = sap_datasets::levels::shipped(sap_datasets::levels::TRAIN).expect("level");
         let mut env = Platformer::new(level, Default::default()).expect("env");

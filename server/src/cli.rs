@@ -31,10 +31,6 @@ pub struct Cli {
     pub command: Command,
 }
 
-/// What `--env nes` cannot do yet (issue 8 builds it next).
-const NES_NOT_YET: &str = "--env nes runs `sap play` and `sap bench` so far; collect, train and \
-     eval on the real game are not built yet (use --env platformer)";
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum World {
     Gridworld,
@@ -59,9 +55,13 @@ pub struct Common {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
-    /// Level layout file (platformer; repeatable). Default: the shipped levels.
+    /// Level layout file (platformer; repeatable), or a stage name such as
+    /// `smb-2-1` (`--env nes`). Default: the shipped levels (NES: smb-1-1).
     #[arg(long)]
     pub level: Vec<PathBuf>,
+    /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM).
+    #[arg(long)]
+    pub rom: Option<PathBuf>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -258,13 +258,8 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             World::Gridworld => collect(&common),
             World::Platformer => crate::platformer::collect(&common),
             World::Reacher => crate::reacher::collect(&common),
-            World::Nes => bail!(NES_NOT_YET),
+            World::Nes => crate::nes::collect(&common),
         },
-        Command::Train { common, .. } | Command::Eval { common, .. }
-            if common.env == World::Nes =>
-        {
-            bail!(NES_NOT_YET)
-        }
         Command::Train { common, data, nets } if common.env == World::Reacher => {
             crate::reacher::train(&common, &data, nets)
         }
@@ -276,7 +271,9 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         } if common.env == World::Reacher => {
             crate::reacher::eval(&common, models.as_deref(), methods, episodes)
         }
-        Command::Train { common, data, nets } if common.env == World::Platformer => {
+        Command::Train { common, data, nets }
+            if matches!(common.env, World::Platformer | World::Nes) =>
+        {
             crate::platformer::train(&common, &data, nets)
         }
         Command::Eval {
@@ -284,7 +281,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             models,
             methods,
             episodes,
-        } if common.env == World::Platformer => {
+        } if matches!(common.env, World::Platformer | World::Nes) => {
             crate::platformer::eval(&common, models.as_deref(), methods, episodes)
         }
         Command::Play {
@@ -746,10 +743,11 @@ fn serve(addr: &str, data: &Path, models: [Option<&Path>; 3]) -> Result<()> {
             .with_context(|| format!("cannot use {} for uploads", data.display()))
     };
     let dir = models.map_or_else(crate::platformer::shipped_dir, Path::to_path_buf);
-    let nets = sap_models::platformer::experiment::Models::load(&dir).unwrap_or_else(|e| {
-        tracing::warn!("no platformer networks ({e}); serving the methods that need none");
-        Default::default()
-    });
+    let nets = sap_models::platformer::experiment::Models::load(&dir, sap_models::platformer::ENV)
+        .unwrap_or_else(|e| {
+            tracing::warn!("no platformer networks ({e}); serving the methods that need none");
+            Default::default()
+        });
     let platformer =
         PlatformerView::new(nets, Some(store("platformer")?)).map_err(anyhow::Error::msg)?;
     let dir = grid_models.map_or_else(shipped_dir, Path::to_path_buf);

@@ -1,9 +1,13 @@
-//! The reference for the NES backend: gym-super-mario-bros 7.4.0 run by a
-//! Python that has it (`nes_trace.py`, embedded), for the parity test and
-//! `sap bench`.
+//! The NES backend's commands: `sap collect` and `sap play --env nes`
+//! (`train` and `eval` are the platformer's, generic over the backend), and
+//! the reference, gym-super-mario-bros 7.4.0 run by a Python that has it
+//! (`nes_trace.py`, embedded), for the parity test and `sap bench`.
 
+use crate::cli::{Common, DATA_FILE, bar};
+use crate::run::{RunRecord, create_out, git_revision, write_run};
 use anyhow::{Context, Result, bail};
 use sap_envs::nes::{Console, FrameRow, Rom, Stage, action_buttons, rom_path};
+use sap_models::platformer as plat;
 use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -44,6 +48,59 @@ pub fn gym_trace(python: &str, stage: Stage, frames: &[u8]) -> Result<(Vec<Frame
         })
         .collect::<Result<_>>()?;
     Ok((rows, v["frames_per_s"].as_f64().context("no rate")?))
+}
+
+/// `sap collect --env nes --level smb-W-S`: the exploration data on a stage of
+/// the real game (default smb-1-1), all cores stepping emulators.
+pub fn collect(common: &Common) -> Result<()> {
+    let exp = crate::platformer::experiment(common.config.as_deref())?;
+    let stage = match common.level.as_slice() {
+        [] => Stage::parse("smb-1-1")?,
+        [one] => Stage::parse(&one.to_string_lossy())?,
+        more => bail!("give one --level to collect on (got {})", more.len()),
+    };
+    let rom = Rom::read(&rom_path(common.rom.as_deref())?)?;
+    let out = create_out(&common.out)?;
+    let pb = bar(exp.explore.trajectories as u64, "collect");
+    let data = plat::collect_nes(&exp, &rom, stage, common.seed, &mut |i| {
+        pb.set_position(i as u64)
+    })
+    .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    let path = out.join(DATA_FILE);
+    data.write(&path)?;
+    let distances: Vec<f32> = data
+        .trajectories
+        .iter()
+        .map(|t| t.terminal_reward)
+        .collect();
+    let flags = data
+        .trajectories
+        .iter()
+        .filter(|t| t.states.last().is_some_and(|s| s.flag))
+        .count();
+    let deaths = data.trajectories.iter().filter(|t| t.terminated).count() - flags;
+    let metrics = serde_json::json!({
+        "level": data.header.level,
+        "trajectories": distances.len(),
+        "steps": data.trajectories.iter().map(|t| t.len()).sum::<usize>(),
+        "mean_distance": sap_models::eval::summarise(&distances).mean,
+        "deaths": deaths,
+        "flags": flags,
+        "file_bytes": std::fs::metadata(&path).map_or(0, |m| m.len()),
+    });
+    tracing::info!(%metrics, path = %path.display(), "collected");
+    write_run(
+        &out,
+        &RunRecord {
+            command: "collect",
+            env: plat::NES_ENV,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics,
+        },
+    )
 }
 
 /// `sap play --env nes`: a fixed action sequence frame by frame from the

@@ -1,14 +1,19 @@
 //! `sap collect --env platformer` and `sap play`: the Mario-like world's commands.
 
+use crate::cli::World;
 use crate::cli::{Common, DATA_FILE, bar, data_path, read_level};
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Context as _, Result, bail};
 use sap_datasets::Dataset;
 use sap_datasets::levels;
 use sap_envs::level::Level;
+use sap_envs::nes::{NesStep, Rom, Stage, rom_path};
 use sap_envs::platformer::PlatformerState;
 use sap_envs::platformer::{Platformer, Status, buttons};
-use sap_models::platformer::experiment::{Models, NETS, evaluate, train_models};
+use sap_models::platformer::data::NesSteps;
+use sap_models::platformer::experiment::{
+    Models, NETS, Worlds, evaluate, evaluate_in, train_models, train_models_in,
+};
 use sap_models::platformer::{self as plat, PlatformerExperiment};
 use serde_json::json;
 use std::io::Write;
@@ -18,7 +23,7 @@ use tracing::info;
 /// Most frames `sap play` runs.
 pub const MAX_PLAY_FRAMES: u64 = 1_000_000;
 
-fn experiment(config: Option<&Path>) -> Result<PlatformerExperiment> {
+pub(crate) fn experiment(config: Option<&Path>) -> Result<PlatformerExperiment> {
     let exp: PlatformerExperiment = read_config(config)?;
     let name = config.map_or("default config".into(), |p| p.display().to_string());
     exp.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
@@ -101,32 +106,33 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         bail!("--level is not used by `sap train`: the data's header holds its level");
     }
     let path = data_path(data);
-    let dataset = Dataset::<PlatformerState>::read(&path, plat::ENV)?;
     let nets = nets.unwrap_or_else(|| NETS.map(String::from).to_vec());
     let out = create_out(&common.out)?;
     // One bar per network (two train at a time).
     let bars = indicatif::MultiProgress::new();
     let mut shown: Vec<(String, indicatif::ProgressBar)> = vec![];
-    let models = train_models(
-        &exp,
-        &dataset,
-        &nets,
-        common.seed,
-        &mut |net, i, total, loss| {
-            let pb = match shown.iter().position(|(n, _)| n == net) {
-                Some(k) => &shown[k].1,
-                None => {
-                    shown.push((net.to_string(), bars.add(bar(total as u64, net))));
-                    &shown[shown.len() - 1].1
-                }
-            };
-            pb.set_position(i as u64);
-            if i == total {
-                pb.finish_and_clear();
-                info!(net, loss, "trained");
+    let mut progress = |net: &str, i: usize, total: usize, loss: f32| {
+        let pb = match shown.iter().position(|(n, _)| n == net) {
+            Some(k) => &shown[k].1,
+            None => {
+                shown.push((net.to_string(), bars.add(bar(total as u64, net))));
+                &shown[shown.len() - 1].1
             }
-        },
-    )
+        };
+        pb.set_position(i as u64);
+        if i == total {
+            pb.finish_and_clear();
+            info!(net, loss, "trained");
+        }
+    };
+    let env = env_name(common.env);
+    let models = if common.env == World::Nes {
+        let dataset = Dataset::<NesStep>::read(&path, env)?;
+        train_models_in(&exp, &NesSteps, &dataset, &nets, common.seed, &mut progress)
+    } else {
+        let dataset = Dataset::<PlatformerState>::read(&path, env)?;
+        train_models(&exp, &dataset, &nets, common.seed, &mut progress)
+    }
     .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     models.save(&out).map_err(anyhow::Error::msg)?;
     let mut metrics = serde_json::Map::new();
@@ -152,7 +158,7 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         &out,
         &RunRecord {
             command: "train",
-            env: plat::ENV,
+            env,
             seed: common.seed,
             git_revision: git_revision(),
             config: &exp,
@@ -175,8 +181,14 @@ pub fn eval(
         exp.eval.episodes = n;
     }
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
-    let dir = models_dir.map_or_else(shipped_dir, Path::to_path_buf);
-    let models = Models::load(&dir).map_err(anyhow::Error::msg)?;
+    let nes = common.env == World::Nes;
+    let env = env_name(common.env);
+    let dir = match models_dir {
+        Some(d) => d.to_path_buf(),
+        None if nes => bail!("--env nes: give --models (a `sap train --env nes` output)"),
+        None => shipped_dir(),
+    };
+    let models = Models::load(&dir, env).map_err(anyhow::Error::msg)?;
     let train_level = [&models.sap, &models.sap_nospatial, &models.bc]
         .into_iter()
         .flatten()
@@ -184,36 +196,61 @@ pub fn eval(
         .chain(models.dynamics.iter().map(|c| c.level.clone()))
         .next()
         .unwrap_or_default();
-    let levels: Vec<Level> = if common.level.is_empty() {
-        levels::SHIPPED
-            .iter()
-            .filter_map(|(n, _)| levels::shipped(n))
-            .collect()
-    } else {
-        common
-            .level
-            .iter()
-            .map(|p| load_level(p))
-            .collect::<Result<_>>()?
-    };
     let out = create_out(&common.out)?;
-    let pb = bar((levels.len() * exp.eval.methods.len()) as u64, "eval");
-    let report = evaluate(
-        &exp,
-        &models,
-        &levels,
-        &train_level,
-        None,
-        common.seed,
-        &mut |m, l, _| {
-            pb.inc(1);
-            pb.set_message(format!("{m} {l}"));
-        },
-    )
+    let pb = bar(0, "eval");
+    let rows = |levels: usize| (levels * exp.eval.methods.len()) as u64;
+    let mut progress = |m: &str, l: &str, _| {
+        pb.inc(1);
+        pb.set_message(format!("{m} {l}"));
+    };
+    let report = if nes {
+        let names: Vec<String> = if common.level.is_empty() {
+            vec!["smb-1-1".into(), "smb-2-1".into()]
+        } else {
+            common
+                .level
+                .iter()
+                .map(|p| p.to_string_lossy().into_owned())
+                .collect()
+        };
+        let stages: Vec<Stage> = names
+            .iter()
+            .map(|n| Stage::parse(n))
+            .collect::<Result<_, _>>()?;
+        let rom = Rom::read(&rom_path(common.rom.as_deref())?)?;
+        let make = |l: usize| plat::nes_world(&exp, &rom, stages[l]);
+        pb.set_length(rows(names.len()));
+        let worlds = Worlds {
+            env,
+            names: &names,
+            make: &make,
+        };
+        evaluate_in(
+            &exp,
+            &models,
+            &worlds,
+            &train_level,
+            None,
+            common.seed,
+            &mut progress,
+        )
+    } else {
+        let levels = eval_levels(&common.level)?;
+        pb.set_length(rows(levels.len()));
+        evaluate(
+            &exp,
+            &models,
+            &levels,
+            &train_level,
+            None,
+            common.seed,
+            &mut progress,
+        )
+    }
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     let notes = format!(
-        "World `platformer`, seed {}, models: {} (trained on `{train_level}`). Metric: distance \
+        "World `{env}`, seed {}, models: {} (trained on `{train_level}`). Metric: distance \
          (x_pos at the episode's end minus at its start), {} episodes per row, sticky actions p = {}. \
          The run's config is in `config.toml` beside this report.",
         common.seed,
@@ -221,8 +258,13 @@ pub fn eval(
         exp.eval.episodes,
         exp.env.sticky
     );
+    let title = if nes {
+        "Super Mario Bros (NES) evaluation"
+    } else {
+        "Platformer evaluation"
+    };
     report
-        .write(&out, "Platformer evaluation", &notes)
+        .write(&out, title, &notes)
         .with_context(|| format!("{}: cannot write report", out.display()))?;
     for r in &report.rows {
         info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
@@ -231,13 +273,34 @@ pub fn eval(
         &out,
         &RunRecord {
             command: "eval",
-            env: plat::ENV,
+            env,
             seed: common.seed,
             git_revision: git_revision(),
             config: &exp,
             metrics: json!({ "models": dir.display().to_string(), "rows": report.rows.len() }),
         },
     )
+}
+
+/// The name reports and checkpoints give a Mario backend.
+fn env_name(world: World) -> &'static str {
+    if world == World::Nes {
+        plat::NES_ENV
+    } else {
+        plat::ENV
+    }
+}
+
+/// The `--level` layouts of `sap eval`, or the shipped levels.
+fn eval_levels(given: &[PathBuf]) -> Result<Vec<Level>> {
+    Ok(if given.is_empty() {
+        levels::SHIPPED
+            .iter()
+            .filter_map(|(n, _)| levels::shipped(n))
+            .collect()
+    } else {
+        given.iter().map(|p| load_level(p)).collect::<Result<_>>()?
+    })
 }
 
 /// The training level and the unseen ones of `sap reproduce` (VGLC Processed names).
@@ -276,6 +339,7 @@ pub fn reproduce(common: &Common, shared: &Path, episodes: Option<usize>) -> Res
         seed: common.seed,
         out: out.join(dir),
         level,
+        rom: None,
     };
     info!("collecting on {REPRODUCE_TRAIN}");
     collect(&step("data", vec![file(REPRODUCE_TRAIN)]))?;
@@ -319,7 +383,7 @@ pub fn objects(models_dir: Option<&Path>, net: &str) -> Result<()> {
 
 fn object_grids(dir: &Path, net: &str) -> Result<serde_json::Value> {
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
-    let models = Models::load(dir).map_err(anyhow::Error::msg)?;
+    let models = Models::load(dir, plat::ENV).map_err(anyhow::Error::msg)?;
     let params = match net {
         "sap" => models.sap,
         "sap-nospatial" => models.sap_nospatial,

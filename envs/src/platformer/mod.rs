@@ -620,6 +620,36 @@ impl Env for Platformer {
     }
 }
 
+impl crate::MarioWorld for Platformer {
+    fn obs_position(&self, state: &PlatformerState) -> (i32, i32) {
+        Platformer::obs_position(self, &state.world)
+    }
+
+    fn frame_shift(a: &PlatformerState, b: &PlatformerState) -> [f32; 2] {
+        Platformer::frame_shift(&a.world, &b.world)
+    }
+
+    fn x_pos(state: &PlatformerState) -> i32 {
+        Platformer::x_pos(state)
+    }
+
+    fn last_action(state: &PlatformerState) -> usize {
+        usize::from(state.last_action)
+    }
+
+    fn step_count(state: &PlatformerState) -> u32 {
+        state.step
+    }
+
+    fn without_sticky(&self) -> Self {
+        let config = PlatformerConfig {
+            sticky: 0.0,
+            ..self.config.clone()
+        };
+        Platformer::with_layout(self.layout.clone(), config)
+    }
+}
+
 impl ContingentView for Platformer {
     fn view_shape(&self) -> ViewShape {
         ViewShape {

@@ -1,9 +1,10 @@
 //! Training data for the platformer's networks, cut from stored exploration
 //! trajectories by the world's own observation and geometry.
 //!
-//! Every step's observation is rendered once from its stored state; what the
+//! Every step's observation is rendered once from its stored step; what the
 //! networks read is cut from it and kept as bytes (the frames are 8-bit gray),
 //! so a full default dataset fits in memory. Steps are rendered on all cores.
+//! Both Mario backends feed the same code through [`MarioSteps`].
 
 use crate::cnn::DynamicsCnnConfig;
 use crate::frozen::{FrozenDynamics, HISTORY, Imagined, SHIFT_SCALE, history_inputs};
@@ -11,8 +12,89 @@ use crate::train::{AggregationData, RowTableBuilder};
 use rand::Rng as _;
 use sap_datasets::Trajectory;
 use sap_datasets::label::{LabelConfig, label};
+use sap_envs::nes::{self, NesStep};
 use sap_envs::platformer::{Platformer, PlatformerState, REGION_DIM, crop, cut_view};
-use sap_envs::{Env as _, seed};
+use sap_envs::{Env, MarioWorld, seed};
+
+/// A Mario world's stored steps as the trainers read them: our engine keeps
+/// whole states and re-renders them; the NES backend keeps compact records
+/// ([`NesStep`]) whose observation is rebuilt from a trajectory's frames.
+pub trait MarioSteps: Sync {
+    type Step: Sync;
+    /// The world's name in datasets, checkpoints and reports.
+    const ENV: &'static str;
+    fn action_count(&self) -> usize;
+    /// The observation at step `j` of a trajectory's `steps`.
+    fn observe(&self, steps: &[Self::Step], j: usize) -> Vec<f32>;
+    fn obs_position(&self, step: &Self::Step) -> (i32, i32);
+    fn frame_shift(&self, a: &Self::Step, b: &Self::Step) -> [f32; 2];
+    fn x_pos(&self, step: &Self::Step) -> i32;
+    /// The action applied on the step into `step` (after sticky repeats),
+    /// which is what the data shows happening rather than what was asked.
+    fn last_action(&self, step: &Self::Step) -> usize;
+}
+
+impl MarioSteps for Platformer {
+    type Step = PlatformerState;
+    const ENV: &'static str = super::ENV;
+
+    fn action_count(&self) -> usize {
+        self.spec().action_count()
+    }
+
+    fn observe(&self, steps: &[PlatformerState], j: usize) -> Vec<f32> {
+        Env::observe(self, &steps[j]).data
+    }
+
+    fn obs_position(&self, step: &PlatformerState) -> (i32, i32) {
+        MarioWorld::obs_position(self, step)
+    }
+
+    fn frame_shift(&self, a: &PlatformerState, b: &PlatformerState) -> [f32; 2] {
+        <Platformer as MarioWorld>::frame_shift(a, b)
+    }
+
+    fn x_pos(&self, step: &PlatformerState) -> i32 {
+        Platformer::x_pos(step)
+    }
+
+    fn last_action(&self, step: &PlatformerState) -> usize {
+        usize::from(step.last_action)
+    }
+}
+
+/// The NES backend's stored steps.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NesSteps;
+
+impl MarioSteps for NesSteps {
+    type Step = NesStep;
+    const ENV: &'static str = super::NES_ENV;
+
+    fn action_count(&self) -> usize {
+        nes::ACTION_NAMES.len()
+    }
+
+    fn observe(&self, steps: &[NesStep], j: usize) -> Vec<f32> {
+        nes::stacked_observation(steps, j)
+    }
+
+    fn obs_position(&self, step: &NesStep) -> (i32, i32) {
+        step.obs_position
+    }
+
+    fn frame_shift(&self, a: &NesStep, b: &NesStep) -> [f32; 2] {
+        nes::step_shift(a, b)
+    }
+
+    fn x_pos(&self, step: &NesStep) -> i32 {
+        step.x_pos
+    }
+
+    fn last_action(&self, step: &NesStep) -> usize {
+        usize::from(step.last_action)
+    }
+}
 
 /// Side of the whole agent-centred view (the 3x3 sub-regions, centre
 /// included) that the no-spatial ablation and behaviour cloning read.
@@ -54,10 +136,9 @@ impl ViewKind {
     }
 }
 
-/// The action the world applied at step `j` (after sticky repeats), which is
-/// what the data shows happening, rather than the one the explorer asked for.
-pub fn applied_action(t: &Trajectory<PlatformerState>, j: usize) -> usize {
-    usize::from(t.states[j + 1].last_action)
+/// The action the world applied at step `j` of `t`.
+pub fn applied_action<W: MarioSteps>(w: &W, t: &Trajectory<W::Step>, j: usize) -> usize {
+    w.last_action(&t.states[j + 1])
 }
 
 /// A gray value in `[0, 1]` as the byte it was made from.
@@ -83,31 +164,27 @@ fn render_all<T: Sync>(items: &[T], width: usize, f: &(dyn Fn(&T, &mut [u8]) + S
     out
 }
 
-/// Renders `state` and cuts `kind`'s view of it, as bytes.
-fn view_bytes(env: &Platformer, state: &PlatformerState, kind: ViewKind, out: &mut [u8]) {
-    let obs = env.observe(state);
+/// Renders step `j` of `steps` and cuts `kind`'s view of it, as bytes.
+fn view_bytes<W: MarioSteps>(w: &W, steps: &[W::Step], j: usize, kind: ViewKind, out: &mut [u8]) {
+    let obs = w.observe(steps, j);
     let mut v = vec![0.0; kind.row_dim() * kind.rows_per_step()];
-    kind.cut(&obs.data, env.obs_position(&state.world), &mut v);
+    kind.cut(&obs, w.obs_position(&steps[j]), &mut v);
     for (o, x) in out.iter_mut().zip(v) {
         *o = byte(x);
     }
 }
 
-/// Distance of `b` from `a` along the level, the platformer's progress.
-pub fn progress(a: &PlatformerState, b: &PlatformerState) -> f32 {
-    (Platformer::x_pos(b) - Platformer::x_pos(a)) as f32
-}
-
 /// The aggregation problem of the appendix: one labelled, down-sampled sample
 /// per trajectory (see [`sap_datasets::label`]), its steps' views as rows.
-pub fn score_data(
-    env: &Platformer,
-    trajectories: &[Trajectory<PlatformerState>],
+pub fn score_data<W: MarioSteps>(
+    env: &W,
+    trajectories: &[Trajectory<W::Step>],
     labels: &LabelConfig,
     kind: ViewKind,
     seed: u64,
 ) -> Result<AggregationData<u8>, String> {
     labels.validate()?;
+    let progress = |a: &W::Step, b: &W::Step| (env.x_pos(b) - env.x_pos(a)) as f32;
     let samples = label(trajectories, progress, labels, seed);
     let steps: Vec<(usize, usize)> = samples
         .iter()
@@ -119,7 +196,7 @@ pub fn score_data(
     const BLOCK: usize = 8192;
     for block in steps.chunks(BLOCK) {
         let bytes = render_all(block, width, &|&(i, j), out| {
-            view_bytes(env, &trajectories[i].states[j], kind, out)
+            view_bytes(env, &trajectories[i].states, j, kind, out)
         });
         for row in bytes.chunks(kind.row_dim()) {
             builder.push(row);
@@ -132,10 +209,10 @@ pub fn score_data(
     Ok(AggregationData {
         table: builder.finish(),
         rows_per_step: kind.rows_per_step(),
-        actions: env.spec().action_count(),
+        actions: env.action_count(),
         step_actions: steps
             .iter()
-            .map(|&(i, j)| applied_action(&trajectories[i], j) as u16)
+            .map(|&(i, j)| applied_action(env, &trajectories[i], j) as u16)
             .collect(),
         offsets,
         labels: samples.iter().map(|s| s.label).collect(),
@@ -173,9 +250,9 @@ impl DynamicsData {
 
 /// The imagined state of trajectory step `t + k` over the frame of step `t`,
 /// built exactly as the planner builds its own.
-fn imagined_at(env: &Platformer, t: &Trajectory<PlatformerState>, at: usize, k: usize) -> Imagined {
-    let (x, y) = env.obs_position(&t.states[at].world);
-    let shift = |j: usize| Platformer::frame_shift(&t.states[j].world, &t.states[j + 1].world);
+fn imagined_at<W: MarioSteps>(env: &W, t: &Trajectory<W::Step>, at: usize, k: usize) -> Imagined {
+    let (x, y) = env.obs_position(&t.states[at]);
+    let shift = |j: usize| env.frame_shift(&t.states[j], &t.states[j + 1]);
     let (mut px, mut py) = (x as f32, y as f32);
     for j in at..at + k {
         let d = shift(j);
@@ -187,7 +264,7 @@ fn imagined_at(env: &Platformer, t: &Trajectory<PlatformerState>, at: usize, k: 
     let mut shifts = [[0.0f32; 2]; HISTORY];
     for i in 0..HISTORY {
         if let Some(j) = now.checked_sub(i + 1) {
-            actions[i] = applied_action(t, j) as u8;
+            actions[i] = applied_action(env, t, j) as u8;
             shifts[i] = shift(j);
         }
     }
@@ -197,9 +274,9 @@ fn imagined_at(env: &Platformer, t: &Trajectory<PlatformerState>, at: usize, k: 
 }
 
 /// `samples` examples drawn uniformly over steps and look-ahead `k < horizon`.
-pub fn dynamics_data(
-    env: &Platformer,
-    trajectories: &[Trajectory<PlatformerState>],
+pub fn dynamics_data<W: MarioSteps>(
+    env: &W,
+    trajectories: &[Trajectory<W::Step>],
     config: &DynamicsCnnConfig,
     samples: usize,
     seed: u64,
@@ -233,7 +310,7 @@ pub fn dynamics_data(
         let t = &trajectories[i];
         let s = imagined_at(env, t, at, k);
         let now = at + k;
-        let a = applied_action(t, now);
+        let a = applied_action(env, t, now);
         let base = d.actions.len();
         d.actions.resize(base + na, 0.0);
         d.shifts.resize(d.shifts.len() + ns, 0.0);
@@ -248,7 +325,7 @@ pub fn dynamics_data(
             &mut d.shifts[n * ns..],
             &mut d.step[n * nh..],
         );
-        let next = Platformer::frame_shift(&t.states[now].world, &t.states[now + 1].world);
+        let next = env.frame_shift(&t.states[now], &t.states[now + 1]);
         d.target
             .extend([next[0] / SHIFT_SCALE, next[1] / SHIFT_SCALE]);
         d.done
@@ -257,10 +334,10 @@ pub fn dynamics_data(
     let side = config.side;
     d.crops = render_all(&picks, d.crop_len, &|&(i, at, k), out| {
         let t = &trajectories[i];
-        let obs = env.observe(&t.states[at]);
+        let obs = env.observe(&t.states, at);
         let (x0, y0) = FrozenDynamics::corner(imagined_at(env, t, at, k).pixel());
         let mut v = vec![0.0; out.len()];
-        crop(&obs.data, x0, y0, side, &mut v);
+        crop(&obs, x0, y0, side, &mut v);
         for (o, x) in out.iter_mut().zip(v) {
             *o = byte(x);
         }
@@ -279,9 +356,9 @@ pub struct CloneData {
 
 /// `samples` steps drawn uniformly from the trajectories (all of them when
 /// there are fewer).
-pub fn clone_data(
-    env: &Platformer,
-    trajectories: &[Trajectory<PlatformerState>],
+pub fn clone_data<W: MarioSteps>(
+    env: &W,
+    trajectories: &[Trajectory<W::Step>],
     samples: usize,
     seed: u64,
 ) -> CloneData {
@@ -301,11 +378,11 @@ pub fn clone_data(
     }
     CloneData {
         views: render_all(&all, WHOLE_DIM, &|&(i, j), out| {
-            view_bytes(env, &trajectories[i].states[j], ViewKind::Whole, out)
+            view_bytes(env, &trajectories[i].states, j, ViewKind::Whole, out)
         }),
         actions: all
             .iter()
-            .map(|&(i, j)| applied_action(&trajectories[i], j) as u8)
+            .map(|&(i, j)| applied_action(env, &trajectories[i], j) as u8)
             .collect(),
     }
 }
@@ -334,7 +411,7 @@ mod tests {
         let (x, y) = env.obs_position(&t.states[5].world);
         let s = imagined_at(&env, t, 5, 0);
         assert_eq!((s.x, s.y), (x as f32, y as f32));
-        assert_eq!(s.actions[0] as usize, applied_action(t, 4));
+        assert_eq!(s.actions[0] as usize, applied_action(&env, t, 4));
         // After k steps on the frozen frame it has moved by the level shifts,
         // which match the screen positions up to the camera's scrolling.
         let s3 = imagined_at(&env, t, 5, 3);

@@ -1,7 +1,7 @@
 //! The platformer's experiment end to end: training every network from one
 //! dataset, their checkpoints, and the evaluation of every method on levels.
 
-use super::data::{self, ViewKind};
+use super::data::{self, MarioSteps, ViewKind};
 use super::policy::{Agent, ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
 use super::train as fit;
 use super::{ENV, PlatformerExperiment};
@@ -12,11 +12,11 @@ use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
 use crate::eval::{Report, ReportRow, Split, episode_returns, run_jobs, summarise};
 use crate::plan::PlannerConfig;
 use crate::train::{SupervisedReport, TrainConfig, TrainReport};
-use sap_datasets::Dataset;
-use sap_datasets::platformer::Runner;
+use sap_datasets::platformer::{Runner, Sight};
+use sap_datasets::{Dataset, Trajectory};
 use sap_envs::level::Level;
-use sap_envs::platformer::{Platformer, PlatformerState};
-use sap_envs::seed;
+use sap_envs::platformer::PlatformerState;
+use sap_envs::{MarioWorld, seed};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -52,7 +52,7 @@ pub struct Exploration {
 }
 
 impl Exploration {
-    pub fn of(data: &Dataset<PlatformerState>) -> Self {
+    pub fn of<S>(data: &Dataset<S>) -> Self {
         Self {
             level: data.header.level.clone(),
             distances: data
@@ -68,22 +68,23 @@ impl Exploration {
 pub const NETS: [&str; 4] = ["sap", "dynamics", "sap-nospatial", "bc"];
 
 impl Models {
-    /// Loads whichever of the four checkpoints `dir` holds; at least one.
-    pub fn load(dir: &Path) -> Result<Self, String> {
+    /// Loads whichever of the four checkpoints `dir` holds (trained in
+    /// world `env`, the platformer or the NES); at least one.
+    pub fn load(dir: &Path, env: &str) -> Result<Self, String> {
         let path = |n: &str| dir.join(format!("{n}.json"));
         let maybe = |n: &str| path(n).exists();
         let m = Models {
             sap: maybe("sap")
-                .then(|| NetCheckpoint::load(ENV, &path("sap"), "sap"))
+                .then(|| NetCheckpoint::load(env, &path("sap"), "sap"))
                 .transpose()?,
             sap_nospatial: maybe("sap-nospatial")
-                .then(|| NetCheckpoint::load(ENV, &path("sap-nospatial"), "sap-nospatial"))
+                .then(|| NetCheckpoint::load(env, &path("sap-nospatial"), "sap-nospatial"))
                 .transpose()?,
             dynamics: maybe("dynamics")
-                .then(|| NetCheckpoint::load(ENV, &path("dynamics"), "dynamics"))
+                .then(|| NetCheckpoint::load(env, &path("dynamics"), "dynamics"))
                 .transpose()?,
             bc: maybe("bc")
-                .then(|| NetCheckpoint::load(ENV, &path("bc"), "bc"))
+                .then(|| NetCheckpoint::load(env, &path("bc"), "bc"))
                 .transpose()?,
             exploration: maybe("exploration")
                 .then(|| -> Result<Exploration, String> {
@@ -96,7 +97,7 @@ impl Models {
         };
         if m.sap.is_none() && m.sap_nospatial.is_none() && m.dynamics.is_none() && m.bc.is_none() {
             return Err(format!(
-                "{}: no platformer checkpoints ({NETS:?}.json)",
+                "{}: no {env} checkpoints ({NETS:?}.json)",
                 dir.display()
             ));
         }
@@ -127,24 +128,39 @@ impl Models {
     }
 }
 
-fn checkpoint<P>(
+fn checkpoint<S, P>(
     net: &str,
-    data: &Dataset<PlatformerState>,
+    data: &Dataset<S>,
     seed: u64,
     train: impl Serialize,
     report: impl Serialize,
     params: P,
 ) -> NetCheckpoint<P> {
-    NetCheckpoint::new(net, ENV, &data.header.level, seed, train, report, params)
+    let env = data.header.env.as_str();
+    NetCheckpoint::new(net, env, &data.header.level, seed, train, report, params)
 }
 
 /// Progress of a training run: `(network, iteration, total, running loss)`.
 pub type TrainProgress<'a> = dyn FnMut(&str, usize, usize, f32) + Send + 'a;
 
-/// Trains the networks named in `nets` (of [`NETS`]) on `data`.
+/// Trains the networks named in `nets` (of [`NETS`]) on `data`, collected
+/// in our engine (its world rebuilt from the data's header).
 pub fn train_models(
     exp: &PlatformerExperiment,
     data: &Dataset<PlatformerState>,
+    nets: &[String],
+    seed: u64,
+    progress: &mut TrainProgress,
+) -> Result<Models, String> {
+    let env = super::dataset_world(data)?;
+    train_models_in(exp, &env, data, nets, seed, progress)
+}
+
+/// [`train_models`] on the stored steps of any Mario backend.
+pub fn train_models_in<W: MarioSteps>(
+    exp: &PlatformerExperiment,
+    env: &W,
+    data: &Dataset<W::Step>,
     nets: &[String],
     seed: u64,
     progress: &mut TrainProgress,
@@ -155,8 +171,14 @@ pub fn train_models(
             return Err(format!("unknown network `{n}` (expected one of {NETS:?})"));
         }
     }
-    let env = super::dataset_world(data)?;
-    let trajs = &data.trajectories;
+    if data.header.env != W::ENV {
+        return Err(format!(
+            "the data was collected in `{}`, not `{}`",
+            data.header.env,
+            W::ENV
+        ));
+    }
+    let trajs: &[Trajectory<W::Step>] = &data.trajectories;
     let progress = std::sync::Mutex::new(progress);
     let report = |net: &str, i: usize, total: usize, l: f32| {
         if let Ok(mut p) = progress.lock() {
@@ -174,7 +196,7 @@ pub fn train_models(
                 } else {
                     ViewKind::Whole
                 };
-                let agg = data::score_data(&env, trajs, &exp.label, kind, s)?;
+                let agg = data::score_data(env, trajs, &exp.label, kind, s)?;
                 let total = exp.scorer.iterations;
                 let (params, r): (ScoreCnnParams, TrainReport) = fit::train_score_cnn(
                     &agg,
@@ -194,7 +216,7 @@ pub fn train_models(
             }
             "dynamics" => {
                 let d =
-                    data::dynamics_data(&env, trajs, &exp.dynamics_net, exp.dynamics.samples, s)?;
+                    data::dynamics_data(env, trajs, &exp.dynamics_net, exp.dynamics.samples, s)?;
                 let total = exp.dynamics.iterations;
                 let (params, r): (DynamicsCnnParams, SupervisedReport) =
                     fit::train_dynamics(&d, &exp.dynamics_net, &exp.dynamics, s, &mut |i, l| {
@@ -210,7 +232,7 @@ pub fn train_models(
                 )))
             }
             _ => {
-                let d = data::clone_data(&env, trajs, exp.bc.samples, s);
+                let d = data::clone_data(env, trajs, exp.bc.samples, s);
                 let total = exp.bc.iterations;
                 let (params, r) =
                     fit::train_clone(&d, &exp.bc, s, &mut |i, l| report(net, i, total, l))?;
@@ -349,12 +371,12 @@ impl EvalConfig {
 }
 
 /// The policy a method names, built from the trained networks it needs.
-pub fn agent_for(
+pub fn agent_for<E: MarioWorld>(
     method: &Method,
     exp: &PlatformerExperiment,
-    env: &Platformer,
+    env: &E,
     models: &Models,
-) -> Result<Agent, String> {
+) -> Result<Agent<E>, String> {
     let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, n: &str| {
         c.as_ref()
             .map(|c| c.params.clone())
@@ -411,6 +433,43 @@ pub fn evaluate(
     seed: u64,
     progress: &mut (dyn FnMut(&str, &str, usize) + Send),
 ) -> Result<Report, String> {
+    let names: Vec<String> = levels.iter().map(|l| l.name.clone()).collect();
+    let worlds = Worlds {
+        env: ENV,
+        names: &names,
+        make: &|l| exp.world(levels[l].clone()),
+    };
+    evaluate_in(
+        exp,
+        models,
+        &worlds,
+        train_level,
+        data_distance,
+        seed,
+        progress,
+    )
+}
+
+/// The levels an evaluation runs on, in any Mario backend: `make(i)` builds
+/// a fresh world of level `names[i]` (one per job, as jobs run in parallel).
+#[allow(missing_debug_implementations)]
+pub struct Worlds<'a, E> {
+    /// The backend's name in the report.
+    pub env: &'a str,
+    pub names: &'a [String],
+    pub make: &'a (dyn Fn(usize) -> Result<E, String> + Sync),
+}
+
+/// [`evaluate`] on the worlds of any Mario backend.
+pub fn evaluate_in<E: MarioWorld + Sight>(
+    exp: &PlatformerExperiment,
+    models: &Models,
+    worlds: &Worlds<E>,
+    train_level: &str,
+    data_distance: Option<&[f32]>,
+    seed: u64,
+    progress: &mut (dyn FnMut(&str, &str, usize) + Send),
+) -> Result<Report, String> {
     exp.validate()?;
     let split_of = |name: &str| {
         if name == train_level {
@@ -421,13 +480,13 @@ pub fn evaluate(
     };
     // Every (level, method) row is a job; two workers share them. Each job
     // seeds its own episodes, so the report does not depend on the schedule.
-    let jobs: Vec<(usize, &String)> = (0..levels.len())
+    let jobs: Vec<(usize, &String)> = (0..worlds.names.len())
         .flat_map(|l| exp.eval.methods.iter().map(move |m| (l, m)))
         .collect();
     let progress = std::sync::Mutex::new(progress);
     let run = |&(l, m): &(usize, &String)| -> Result<Vec<f32>, String> {
-        let name = &levels[l].name;
-        let mut env = exp.world(levels[l].clone())?;
+        let name = &worlds.names[l];
+        let mut env = (worlds.make)(l)?;
         let mut policy = agent_for(&Method::parse(m)?, exp, &env, models)?;
         let returns = episode_returns(
             &mut env,
@@ -443,8 +502,8 @@ pub fn evaluate(
     };
     let results = run_jobs(&jobs, 2, run);
     let mut report = Report::default();
-    for (l, level) in levels.iter().enumerate() {
-        let name = level.name.clone();
+    for (l, name) in worlds.names.iter().enumerate() {
+        let name = name.clone();
         let split = split_of(&name);
         for (k, &(jl, m)) in jobs.iter().enumerate() {
             if jl != l {
@@ -452,7 +511,7 @@ pub fn evaluate(
             }
             let returns = results[k].clone()?;
             report.rows.push(ReportRow::new(
-                ENV,
+                worlds.env,
                 m,
                 &name,
                 split,
@@ -464,7 +523,7 @@ pub fn evaluate(
             && let Some(d) = data_distance
         {
             report.rows.push(ReportRow::new(
-                ENV,
+                worlds.env,
                 "exploration-data",
                 &name,
                 split,
@@ -711,7 +770,7 @@ mod tests {
         assert!(calls >= 4);
         let dir = tempfile::tempdir().expect("tmp");
         m.save(dir.path()).expect("saves");
-        let back = Models::load(dir.path()).expect("loads");
+        let back = Models::load(dir.path(), ENV).expect("loads");
         // Weights round-trip exactly (reports hold f64 timings, which JSON
         // need not reproduce to the last bit).
         let params =
@@ -730,6 +789,6 @@ mod tests {
         let e = train_models(&exp, &data, &["magic".into()], 2, &mut |_, _, _, _| {})
             .expect_err("bad net");
         assert!(e.contains("unknown network"), "{e}");
-        assert!(Models::load(&dir.path().join("nothing")).is_err());
+        assert!(Models::load(&dir.path().join("nothing"), ENV).is_err());
     }
 }

@@ -8,9 +8,11 @@ use crate::cnn::DynamicsCnnConfig;
 use crate::plan::PlannerConfig;
 use sap_datasets::label::LabelConfig;
 use sap_datasets::platformer::{Runner, RunnerConfig};
-use sap_datasets::{Dataset, DatasetHeader, collect_dataset};
+use sap_datasets::{Dataset, DatasetHeader, collect_dataset, collect_parallel};
 use sap_envs::level::{self, Format, Level};
+use sap_envs::nes::{NesConfig, NesMario, NesStep, Rom, Stage};
 use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState};
+use sap_envs::seed;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
@@ -22,6 +24,8 @@ pub mod train;
 pub mod visual;
 
 pub const ENV: &str = "platformer";
+/// The real game's name (`sap_envs::nes`), trained and evaluated by the same code.
+pub const NES_ENV: &str = "nes";
 
 /// Everything one platformer run needs; each section defaults to the paper's values.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -120,6 +124,54 @@ pub fn collect_data(
     };
     let n = exp.explore.trajectories;
     collect_dataset(&mut env, &mut policy, n, header, progress)
+}
+
+/// The real game's world for `stage` under the `[env]` section's agent-step
+/// wrappers (frames per step, sticky actions, time limit); the rest of
+/// `[env]` is our engine's physics and does not apply to the NES.
+pub fn nes_world(exp: &PlatformerExperiment, rom: &Rom, stage: Stage) -> Result<NesMario, String> {
+    let config = NesConfig {
+        frames_per_step: exp.env.frames_per_step,
+        sticky: exp.env.sticky,
+        max_steps: exp.env.max_steps,
+    };
+    NesMario::new(rom, stage, config).map_err(|e| e.to_string())
+}
+
+/// Collects the exploration data on a stage of the real game, on all cores
+/// (the emulator steps ~150 agent steps a second per core), keeping each
+/// step as a compact [`NesStep`]. The same seed gives the same data however
+/// many cores share the work.
+pub fn collect_nes(
+    exp: &PlatformerExperiment,
+    rom: &Rom,
+    stage: Stage,
+    seed: u64,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Dataset<NesStep>, String> {
+    exp.validate()?;
+    let world = nes_world(exp, rom, stage)?;
+    let header = DatasetHeader {
+        env: NES_ENV.into(),
+        level: stage.name(),
+        env_config: json!({ "env": world.config() }),
+        policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
+        seed,
+    };
+    let make = || Ok((world.clone(), Runner::new(exp.explore.clone())));
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let trajectories = collect_parallel(
+        &make,
+        exp.explore.trajectories,
+        seed::derive(seed, "explore"),
+        threads,
+        &NesStep::of,
+        progress,
+    )?;
+    Ok(Dataset {
+        header,
+        trajectories,
+    })
 }
 
 /// Rebuilds the world a dataset was collected in, from its header.

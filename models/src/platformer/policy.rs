@@ -1,7 +1,8 @@
 //! The platformer's policies: MPC over a frozen frame with a learned or a
 //! hand-written score (SAP, its no-spatial ablation, MBHP) and a learned or
 //! a perfect dynamics model, and behaviour cloning. All plan through
-//! [`crate::plan::plan`]; only the scorer and the dynamics differ.
+//! [`crate::plan::plan`]; only the scorer and the dynamics differ. Generic
+//! over the Mario backend ([`MarioWorld`]): our engine by default, or the NES.
 
 use super::data::{ViewKind, WHOLE_DIM};
 use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
@@ -10,9 +11,9 @@ use crate::frozen::{FrozenDynamics, FrozenScorer, HISTORY, Imagined};
 use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, plan};
 use rand::Rng as _;
 use sap_datasets::Policy;
-use sap_datasets::platformer::Runner;
-use sap_envs::Env as _;
-use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState, World};
+use sap_datasets::platformer::{Runner, Sight};
+use sap_envs::MarioWorld;
+use sap_envs::platformer::Platformer;
 use sap_envs::seed::Rng;
 
 /// MBHP's human prior: +1 for any action that moves or jumps right, 0 for NOOP.
@@ -47,18 +48,18 @@ pub enum DynamicsSource {
 
 /// Scores a real engine state as the imagined agent at the same place over
 /// the frozen frame, so a frozen-frame scorer can plan with perfect dynamics.
-struct OnFrozenFrame<'a> {
+struct OnFrozenFrame<'a, E: MarioWorld> {
     inner: &'a mut dyn Scorer<Imagined>,
-    anchor: World,
+    anchor: &'a E::State,
     origin: Imagined,
     buf: Vec<Imagined>,
 }
 
-impl Scorer<PlatformerState> for OnFrozenFrame<'_> {
-    fn score(&mut self, states: &[PlatformerState], actions: &[usize], out: &mut [f32]) {
+impl<E: MarioWorld> Scorer<E::State> for OnFrozenFrame<'_, E> {
+    fn score(&mut self, states: &[E::State], actions: &[usize], out: &mut [f32]) {
         self.buf.clear();
         for s in states {
-            let d = Platformer::frame_shift(&self.anchor, &s.world);
+            let d = E::frame_shift(self.anchor, s);
             let mut im = self.origin;
             im.x += d[0];
             im.y += d[1];
@@ -69,22 +70,32 @@ impl Scorer<PlatformerState> for OnFrozenFrame<'_> {
 }
 
 /// The recent history of the real agent that the dynamics model reads.
-#[derive(Debug, Clone, Default)]
-struct History {
+#[derive(Debug, Clone)]
+struct History<E: MarioWorld> {
     actions: [u8; HISTORY],
     shifts: [[f32; 2]; HISTORY],
-    last: Option<(u32, World)>,
+    last: Option<E::State>,
 }
 
-impl History {
+impl<E: MarioWorld> Default for History<E> {
+    fn default() -> Self {
+        Self {
+            actions: [0; HISTORY],
+            shifts: [[0.0; 2]; HISTORY],
+            last: None,
+        }
+    }
+}
+
+impl<E: MarioWorld> History<E> {
     /// Brings the history up to `state` (a new episode when its step is 0 or
     /// does not follow the last one seen).
-    fn observe(&mut self, state: &PlatformerState) {
+    fn observe(&mut self, state: &E::State) {
         match &self.last {
-            Some((step, world)) if state.step == step + 1 => {
-                let d = Platformer::frame_shift(world, &state.world);
+            Some(last) if E::step_count(state) == E::step_count(last) + 1 => {
+                let d = E::frame_shift(last, state);
                 self.actions.rotate_right(1);
-                self.actions[0] = state.last_action;
+                self.actions[0] = E::last_action(state) as u8;
                 self.shifts.rotate_right(1);
                 self.shifts[0] = d;
             }
@@ -93,28 +104,28 @@ impl History {
                 self.shifts = [[0.0; 2]; HISTORY];
             }
         }
-        self.last = Some((state.step, state.world.clone()));
+        self.last = Some(state.clone());
     }
 }
 
 /// The dynamics a [`PlatformerMpc`] plans with.
-enum Model {
+enum Model<E> {
     Learned(Box<FrozenDynamics>),
-    Engine(Box<EnvDynamics<Platformer>>),
+    Engine(Box<EnvDynamics<E>>),
 }
 
 /// MPC on the platformer: each step freezes the observation, plans
 /// `config.samples` random sequences over it and executes the first action.
-pub struct PlatformerMpc {
+pub struct PlatformerMpc<E: MarioWorld = Platformer> {
     pub config: PlannerConfig,
     scorer: Option<FrozenScorer>,
-    model: Model,
-    history: History,
+    model: Model<E>,
+    history: History<E>,
     /// The last decision and the imagined start it planned from, for callers that show plans.
     pub last: Option<(Imagined, Plan)>,
 }
 
-impl std::fmt::Debug for PlatformerMpc {
+impl<E: MarioWorld> std::fmt::Debug for PlatformerMpc<E> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("PlatformerMpc")
             .field("config", &self.config)
@@ -122,13 +133,13 @@ impl std::fmt::Debug for PlatformerMpc {
     }
 }
 
-impl PlatformerMpc {
+impl<E: MarioWorld> PlatformerMpc<E> {
     /// `world` is the level's world (its sticky-free copy is the perfect dynamics).
     pub fn new(
         config: PlannerConfig,
         scores: &ScoreSource,
         dynamics: &DynamicsSource,
-        world: &Platformer,
+        world: &E,
     ) -> Result<Self, String> {
         config.validate()?;
         let scorer = match scores {
@@ -144,12 +155,7 @@ impl PlatformerMpc {
                 Model::Learned(Box::new(FrozenDynamics::new(p)))
             }
             DynamicsSource::Perfect => {
-                let cfg = PlatformerConfig {
-                    sticky: 0.0,
-                    ..world.config().clone()
-                };
-                let env = Platformer::with_layout(world.layout().clone(), cfg);
-                Model::Engine(Box::new(EnvDynamics::new(env)))
+                Model::Engine(Box::new(EnvDynamics::new(world.without_sticky())))
             }
         };
         Ok(Self {
@@ -163,10 +169,10 @@ impl PlatformerMpc {
 
     /// Plans from `state` (which must follow the previous call's state, or
     /// start an episode) and returns the decision.
-    pub fn decide(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> Plan {
+    pub fn decide(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> Plan {
         self.history.observe(state);
         let obs = env.observe(state);
-        let (x, y) = env.obs_position(&state.world);
+        let (x, y) = env.obs_position(state);
         let start = Imagined::new(
             x as f32,
             y as f32,
@@ -188,13 +194,13 @@ impl PlatformerMpc {
                 plan(&self.config, actions, scorer, d.as_mut(), &start, rng)
             }
             Model::Engine(engine) => {
-                let mut on = OnFrozenFrame {
+                let mut on = OnFrozenFrame::<E> {
                     inner: scorer,
-                    anchor: state.world.clone(),
+                    anchor: state,
                     origin: start,
                     buf: vec![],
                 };
-                let engine: &mut dyn Dynamics<PlatformerState> = engine.as_mut();
+                let engine: &mut dyn Dynamics<E::State> = engine.as_mut();
                 plan(&self.config, actions, &mut on, engine, state, rng)
             }
         };
@@ -203,13 +209,13 @@ impl PlatformerMpc {
     }
 }
 
-impl PlatformerMpc {
+impl<E: MarioWorld> PlatformerMpc<E> {
     /// Where the model imagines the agent (observation pixels of the last
     /// decision's frozen frame) after each of `actions` from the last
     /// decision's start, with the predicted probability that the episode
     /// ended by then: what the explorer draws as a plan. `state` is the
     /// state that decision was made in. Empty before the first decision.
-    pub fn imagine(&mut self, state: &PlatformerState, actions: &[usize]) -> Vec<([f32; 2], f32)> {
+    pub fn imagine(&mut self, state: &E::State, actions: &[usize]) -> Vec<([f32; 2], f32)> {
         let Some((origin, _)) = self.last else {
             return vec![];
         };
@@ -231,7 +237,7 @@ impl PlatformerMpc {
                     let Some((next, done)) = engine.predict(&[s], &[a]).pop() else {
                         break;
                     };
-                    let d = Platformer::frame_shift(&state.world, &next.world);
+                    let d = E::frame_shift(state, &next);
                     path.push(([origin.x + d[0], origin.y + d[1]], done));
                     s = next;
                 }
@@ -241,8 +247,8 @@ impl PlatformerMpc {
     }
 }
 
-impl Policy<Platformer> for PlatformerMpc {
-    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
+impl<E: MarioWorld> Policy<E> for PlatformerMpc<E> {
+    fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize {
         self.decide(env, state, rng).action
     }
 }
@@ -250,14 +256,14 @@ impl Policy<Platformer> for PlatformerMpc {
 /// Any of the platformer's policies, as evaluation and the explorer build
 /// them from a method name (see [`super::experiment::agent_for`]).
 #[derive(Debug)]
-pub enum Agent {
-    Mpc(Box<PlatformerMpc>),
+pub enum Agent<E: MarioWorld = Platformer> {
+    Mpc(Box<PlatformerMpc<E>>),
     Clone(Box<ClonePolicy>),
     Explore(Runner),
 }
 
-impl Policy<Platformer> for Agent {
-    fn begin_episode(&mut self, env: &Platformer, rng: &mut Rng) {
+impl<E: MarioWorld + Sight> Policy<E> for Agent<E> {
+    fn begin_episode(&mut self, env: &E, rng: &mut Rng) {
         match self {
             Agent::Mpc(p) => p.begin_episode(env, rng),
             Agent::Clone(p) => p.begin_episode(env, rng),
@@ -265,7 +271,7 @@ impl Policy<Platformer> for Agent {
         }
     }
 
-    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
+    fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize {
         match self {
             Agent::Mpc(p) => p.act(env, state, rng),
             Agent::Clone(p) => p.act(env, state, rng),
@@ -297,9 +303,9 @@ impl ClonePolicy {
     }
 
     /// The action probabilities at `state`.
-    pub fn probabilities(&mut self, env: &Platformer, state: &PlatformerState) -> Vec<f32> {
+    pub fn probabilities<E: MarioWorld>(&mut self, env: &E, state: &E::State) -> Vec<f32> {
         let obs = env.observe(state);
-        ViewKind::Whole.cut(&obs.data, env.obs_position(&state.world), &mut self.view);
+        ViewKind::Whole.cut(&obs.data, env.obs_position(state), &mut self.view);
         self.net.forward(&self.view, 1, &mut self.out);
         let m = self.out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let e: Vec<f32> = self.out.iter().map(|z| (z - m).exp()).collect();
@@ -308,8 +314,8 @@ impl ClonePolicy {
     }
 }
 
-impl Policy<Platformer> for ClonePolicy {
-    fn act(&mut self, env: &Platformer, state: &PlatformerState, rng: &mut Rng) -> usize {
+impl<E: MarioWorld> Policy<E> for ClonePolicy {
+    fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize {
         let p = self.probabilities(env, state);
         let mut u: f32 = rng.random_range(0.0..1.0);
         for (a, &q) in p.iter().enumerate() {
