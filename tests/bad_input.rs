@@ -190,6 +190,11 @@ fn the_nes_backend_names_what_is_missing() {
         "collect", "--env", "nes", "--level", "smb-1-9", "--out", &out,
     ]);
     assert!(e.contains("unknown stage `smb-1-9`"), "{e}");
+    let e = sap_err(&["collect", "--env", "nes", "--out", &out, "--rom"]);
+    assert_eq!(
+        e,
+        "error: a value is required for '--rom <ROM>' but none was supplied"
+    );
     let e = sap_err(&["train", "--env", "nes", "--data", &not_a_rom, "--out", &out]);
     assert!(e.contains("not a SAP trajectory file"), "{e}");
 }

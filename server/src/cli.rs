@@ -240,10 +240,12 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             print!("{e}");
             return Ok(());
         }
-        Err(e) => bail!(
-            "{}",
-            e.to_string().lines().next().unwrap_or("invalid arguments")
-        ),
+        Err(e) => {
+            // clap's first line, without its own `error: ` (main adds one).
+            let text = e.to_string();
+            let line = text.lines().next().unwrap_or("invalid arguments");
+            bail!("{}", line.strip_prefix("error: ").unwrap_or(line))
+        }
     };
     let _ = tracing_subscriber::fmt()
         .with_env_filter(
