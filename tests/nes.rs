@@ -507,7 +507,8 @@ fn collect_train_and_eval_run_on_the_real_game() {
         &eval,
     ]);
     assert!(e.contains("collected in world `nes`"), "{e}");
-    let e = common::sap_err(&["eval", "--env", "nes", "--rom", &rom, "--out", &eval]);
+    let unused = s.path("unused");
+    let e = common::sap_err(&["eval", "--env", "nes", "--rom", &rom, "--out", &unused]);
     assert!(e.contains("give --models"), "{e}");
     let e = common::sap_err(&[
         "eval",
@@ -520,7 +521,9 @@ fn collect_train_and_eval_run_on_the_real_game() {
         "--level",
         "mario-2-1",
         "--out",
-        &eval,
+        &unused,
     ]);
-    assert!(e.contains("mario-2-1"), "{e}");
+    assert!(e.contains("unknown stage `mario-2-1`"), "{e}");
+    // Bad input is refused before the output folder is made.
+    assert!(!std::path::Path::new(&unused).exists());
 }

@@ -107,6 +107,13 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     }
     let path = data_path(data);
     let nets = nets.unwrap_or_else(|| NETS.map(String::from).to_vec());
+    let env = env_name(common.env);
+    // Read before the output folder exists, so a bad --data leaves nothing behind.
+    let dataset = if common.env == World::Nes {
+        Stored::Nes(Dataset::read(&path, env)?)
+    } else {
+        Stored::Engine(Dataset::read(&path, env)?)
+    };
     let out = create_out(&common.out)?;
     // One bar per network (two train at a time).
     let bars = indicatif::MultiProgress::new();
@@ -125,13 +132,9 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
             info!(net, loss, "trained");
         }
     };
-    let env = env_name(common.env);
-    let models = if common.env == World::Nes {
-        let dataset = Dataset::<NesStep>::read(&path, env)?;
-        train_models_in(&exp, &NesSteps, &dataset, &nets, common.seed, &mut progress)
-    } else {
-        let dataset = Dataset::<PlatformerState>::read(&path, env)?;
-        train_models(&exp, &dataset, &nets, common.seed, &mut progress)
+    let models = match &dataset {
+        Stored::Nes(d) => train_models_in(&exp, &NesSteps, d, &nets, common.seed, &mut progress),
+        Stored::Engine(d) => train_models(&exp, d, &nets, common.seed, &mut progress),
     }
     .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     models.save(&out).map_err(anyhow::Error::msg)?;
@@ -196,14 +199,8 @@ pub fn eval(
         .chain(models.dynamics.iter().map(|c| c.level.clone()))
         .next()
         .unwrap_or_default();
-    let out = create_out(&common.out)?;
-    let pb = bar(0, "eval");
-    let rows = |levels: usize| (levels * exp.eval.methods.len()) as u64;
-    let mut progress = |m: &str, l: &str, _| {
-        pb.inc(1);
-        pb.set_message(format!("{m} {l}"));
-    };
-    let report = if nes {
+    // Levels (and the ROM) are read before the output folder exists.
+    let targets = if nes {
         let names: Vec<String> = if common.level.is_empty() {
             vec!["smb-1-1".into(), "smb-2-1".into()]
         } else {
@@ -213,39 +210,53 @@ pub fn eval(
                 .map(|p| p.to_string_lossy().into_owned())
                 .collect()
         };
-        let stages: Vec<Stage> = names
+        let stages = names
             .iter()
             .map(|n| Stage::parse(n))
             .collect::<Result<_, _>>()?;
         let rom = Rom::read(&rom_path(common.rom.as_deref())?)?;
-        let make = |l: usize| plat::nes_world(&exp, &rom, stages[l]);
-        pb.set_length(rows(names.len()));
-        let worlds = Worlds {
-            env,
-            names: &names,
-            make: &make,
-        };
-        evaluate_in(
-            &exp,
-            &models,
-            &worlds,
-            &train_level,
-            None,
-            common.seed,
-            &mut progress,
-        )
+        Targets::Nes(names, stages, rom)
     } else {
-        let levels = eval_levels(&common.level)?;
-        pb.set_length(rows(levels.len()));
-        evaluate(
-            &exp,
-            &models,
-            &levels,
-            &train_level,
-            None,
-            common.seed,
-            &mut progress,
-        )
+        Targets::Engine(eval_levels(&common.level)?)
+    };
+    let out = create_out(&common.out)?;
+    let pb = bar(0, "eval");
+    let mut progress = |m: &str, l: &str, _| {
+        pb.inc(1);
+        pb.set_message(format!("{m} {l}"));
+    };
+    let rows = |levels: usize| (levels * exp.eval.methods.len()) as u64;
+    let report = match &targets {
+        Targets::Nes(names, stages, rom) => {
+            pb.set_length(rows(names.len()));
+            let make = |l: usize| plat::nes_world(&exp, rom, stages[l]);
+            let worlds = Worlds {
+                env,
+                names,
+                make: &make,
+            };
+            evaluate_in(
+                &exp,
+                &models,
+                &worlds,
+                &train_level,
+                None,
+                common.seed,
+                &mut progress,
+            )
+        }
+        Targets::Engine(levels) => {
+            pb.set_length(rows(levels.len()));
+            evaluate(
+                &exp,
+                &models,
+                levels,
+                &train_level,
+                None,
+                common.seed,
+                &mut progress,
+            )
+        }
     }
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
@@ -280,6 +291,18 @@ pub fn eval(
             metrics: json!({ "models": dir.display().to_string(), "rows": report.rows.len() }),
         },
     )
+}
+
+/// The levels of an evaluation: layouts of our engine, or stages of the real game with its ROM.
+enum Targets {
+    Engine(Vec<Level>),
+    Nes(Vec<String>, Vec<Stage>, Rom),
+}
+
+/// Exploration data of either Mario backend.
+enum Stored {
+    Engine(Dataset<PlatformerState>),
+    Nes(Dataset<NesStep>),
 }
 
 /// The name reports and checkpoints give a Mario backend.
