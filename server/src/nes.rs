@@ -3,8 +3,8 @@
 //! the reference, gym-super-mario-bros 7.4.0 run by a Python that has it
 //! (`nes_trace.py`, embedded), for the parity test and `sap bench`.
 
-use crate::cli::{Common, DATA_FILE, bar};
-use crate::run::{RunRecord, create_out, git_revision, write_run};
+use crate::cli::{Common, bar};
+use crate::run::create_out;
 use anyhow::{Context, Result, bail};
 use sap_envs::nes::{Console, FrameRow, Rom, Stage, action_buttons, rom_path};
 use sap_models::platformer as plat;
@@ -67,40 +67,7 @@ pub fn collect(common: &Common) -> Result<()> {
     })
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
-    let path = out.join(DATA_FILE);
-    data.write(&path)?;
-    let distances: Vec<f32> = data
-        .trajectories
-        .iter()
-        .map(|t| t.terminal_reward)
-        .collect();
-    let flags = data
-        .trajectories
-        .iter()
-        .filter(|t| t.states.last().is_some_and(|s| s.flag))
-        .count();
-    let deaths = data.trajectories.iter().filter(|t| t.terminated).count() - flags;
-    let metrics = serde_json::json!({
-        "level": data.header.level,
-        "trajectories": distances.len(),
-        "steps": data.trajectories.iter().map(|t| t.len()).sum::<usize>(),
-        "mean_distance": sap_models::eval::summarise(&distances).mean,
-        "deaths": deaths,
-        "flags": flags,
-        "file_bytes": std::fs::metadata(&path).map_or(0, |m| m.len()),
-    });
-    tracing::info!(%metrics, path = %path.display(), "collected");
-    write_run(
-        &out,
-        &RunRecord {
-            command: "collect",
-            env: plat::NES_ENV,
-            seed: common.seed,
-            git_revision: git_revision(),
-            config: &exp,
-            metrics,
-        },
-    )
+    crate::platformer::write_collection(common, &exp, &out, &data, |s| s.flag)
 }
 
 /// `sap play --env nes`: a fixed action sequence frame by frame from the

@@ -56,40 +56,47 @@ pub fn collect(common: &Common) -> Result<()> {
     let data = plat::collect_data(&exp, level, common.seed, &mut |i| pb.set_position(i as u64))
         .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
+    write_collection(common, &exp, &out, &data, |s| {
+        s.world.status == Status::Flag
+    })
+}
+
+/// Writes a Mario backend's exploration data into `out` with its run record
+/// (trajectories, steps, mean distance, deaths, flags, file size); `flag`
+/// tells whether a trajectory's last state is at the flag.
+pub(crate) fn write_collection<S: serde::Serialize + serde::de::DeserializeOwned>(
+    common: &Common,
+    exp: &PlatformerExperiment,
+    out: &Path,
+    data: &Dataset<S>,
+    flag: impl Fn(&S) -> bool,
+) -> Result<()> {
     let path = out.join(DATA_FILE);
     data.write(&path)?;
-    let distances: Vec<f32> = data
-        .trajectories
+    let t = &data.trajectories;
+    let distances: Vec<f32> = t.iter().map(|t| t.terminal_reward).collect();
+    let flags = t
         .iter()
-        .map(|t| t.terminal_reward)
-        .collect();
-    let s = sap_models::eval::summarise(&distances);
-    let ended = |want: Status| {
-        data.trajectories
-            .iter()
-            .filter(|t| t.states.last().is_some_and(|s| s.world.status == want))
-            .count()
-    };
-    let steps: usize = data.trajectories.iter().map(|t| t.len()).sum();
-    let bytes = std::fs::metadata(&path).map_or(0, |m| m.len());
+        .filter(|t| t.states.last().is_some_and(&flag))
+        .count();
     let metrics = json!({
         "level": data.header.level,
-        "trajectories": distances.len(),
-        "steps": steps,
-        "mean_distance": s.mean,
-        "deaths": ended(Status::Dead),
-        "flags": ended(Status::Flag),
-        "file_bytes": bytes,
+        "trajectories": t.len(),
+        "steps": t.iter().map(|t| t.len()).sum::<usize>(),
+        "mean_distance": sap_models::eval::summarise(&distances).mean,
+        "deaths": t.iter().filter(|t| t.terminated).count() - flags,
+        "flags": flags,
+        "file_bytes": std::fs::metadata(&path).map_or(0, |m| m.len()),
     });
     info!(%metrics, path = %path.display(), "collected");
     write_run(
-        &out,
+        out,
         &RunRecord {
             command: "collect",
-            env: plat::ENV,
+            env: &data.header.env,
             seed: common.seed,
             git_revision: git_revision(),
-            config: &exp,
+            config: exp,
             metrics,
         },
     )
