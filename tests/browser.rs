@@ -49,9 +49,16 @@ fn the_page_works_in_headless_chromium() {
     let scratch = tempfile::tempdir().expect("scratch folder");
     let shots = std::env::var_os("SAP_SCREENSHOTS")
         .map_or_else(|| scratch.path().join("shots"), |d| root.join(d));
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sap"))
+    let mut serve = Command::new(env!("CARGO_BIN_EXE_sap"));
+    serve
         .args(["serve", "--addr", "127.0.0.1:0", "--data"])
-        .arg(scratch.path().join("data"))
+        .arg(scratch.path().join("data"));
+    // The real game joins when its ROM is installed (in CI it is).
+    let nes = crate::nes::reference();
+    if let Some((_, rom)) = &nes {
+        serve.arg("--rom").arg(rom);
+    }
+    let mut child = serve
         .env("RUST_LOG", "warn")
         .stdout(Stdio::piped())
         .spawn()
@@ -115,5 +122,12 @@ fn the_page_works_in_headless_chromium() {
         let png = shots.join(format!("{shot}.png"));
         let len = std::fs::metadata(&png).map_or(0, |m| m.len());
         assert!(len > 10_000, "{} is {len} bytes", png.display());
+    }
+    if nes.is_some() {
+        assert!(
+            so.contains("drawn on the picture it saw"),
+            "no real-game check in:\n{so}"
+        );
+        assert!(shots.join("nes-rollout.png").exists());
     }
 }

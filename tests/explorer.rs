@@ -20,7 +20,7 @@ use tower::ServiceExt as _;
 
 /// A scorer with seeded random weights: the API's job is to serve what the
 /// model says, whatever it learned.
-fn models() -> Models {
+pub fn models() -> Models {
     Models {
         sap: Some(NetCheckpoint {
             format: FORMAT.into(),
@@ -51,7 +51,7 @@ fn app(data: &Path, limits: Limits) -> axum::Router {
     )))
 }
 
-async fn call(
+pub async fn call(
     app: &axum::Router,
     method: &str,
     uri: &str,
@@ -74,7 +74,7 @@ async fn call(
     (status, v)
 }
 
-async fn raw(
+pub async fn raw(
     app: &axum::Router,
     method: &str,
     uri: &str,

@@ -271,6 +271,67 @@ fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
     panic!("the sequence did not end the stage");
 }
 
+/// The explorer's picture of a rollout on the real game: the clearing run's
+/// screens stitched together are the whole of 1-1, and every screen of the
+/// run agrees with it where it shows the stage (enemies move, Mario is left
+/// out).
+#[test]
+fn the_clearing_run_stitches_a_picture_of_the_whole_stage() {
+    use sap_envs::Env as _;
+    use sap_envs::nes::{NesConfig, NesMario, panorama};
+    let Some((_, rom, stage)) = on_1_1() else {
+        return;
+    };
+    let config = NesConfig {
+        sticky: 0.0,
+        ..NesConfig::default()
+    };
+    let mut env = NesMario::new(&rom, stage, config).expect("boots");
+    env.reset(0);
+    let mut states = vec![env.state().expect("reset").clone()];
+    for c in include_str!("data/smb-1-1-clear.txt").trim().chars() {
+        env.advance(c.to_digit(10).expect("a digit") as usize)
+            .expect("a step");
+        states.push(env.state().expect("stepped").clone());
+    }
+    let picture = panorama(&env, &states).expect("stitches");
+    // The flagpole stands at x 3160 or so; the camera stops a screen short of the castle.
+    assert!(picture.width() > 3200, "{} px wide", picture.width());
+    assert_eq!(picture.height(), 240);
+    let mut worst = 1.0f64;
+    let mut sum = 0.0;
+    for s in &states {
+        let screen = env.render_state(s);
+        let camera = s.ram().camera();
+        let (mut same, mut all) = (0u32, 0u32);
+        for y in 32..200 {
+            for x in 0..256u32 {
+                let lx = camera + x as i32;
+                if lx < 0 || lx as u32 >= picture.width() {
+                    continue;
+                }
+                all += 1;
+                same += u32::from(screen.get_pixel(x, y) == picture.get_pixel(lx as u32, y));
+            }
+        }
+        let agree = f64::from(same) / f64::from(all);
+        worst = worst.min(agree);
+        sum += agree;
+    }
+    let mean = sum / states.len() as f64;
+    eprintln!(
+        "panorama of 1-1: {} px, screens agree {mean:.3} on average, {worst:.3} at worst",
+        picture.width()
+    );
+    assert!(
+        mean > 0.9 && worst > 0.8,
+        "mean {mean:.3}, worst {worst:.3}"
+    );
+    // The status bar is left out: its rows are the sky.
+    let sky = *picture.get_pixel(0, 0);
+    assert!((0..picture.width()).all(|x| (0..32).all(|y| *picture.get_pixel(x, y) == sky)));
+}
+
 #[test]
 fn the_runner_explores_the_real_game_from_its_ram() {
     use sap_datasets::platformer::{Runner, RunnerConfig};
@@ -526,4 +587,193 @@ fn collect_train_and_eval_run_on_the_real_game() {
     assert!(e.contains("unknown stage `mario-2-1`"), "{e}");
     // Bad input is refused before the output folder is made.
     assert!(!std::path::Path::new(&unused).exists());
+}
+
+/// The explorer on the real game, through its router: the 32 stages, the
+/// start screen's score maps, fixed stages (no uploads, no object grid) and
+/// an MPC rollout answered with the picture its own screens make.
+#[tokio::test]
+async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
+    use crate::explorer::{call, models, raw};
+    use axum::http::StatusCode;
+    use base64::Engine as _;
+    use sap_server::explorer::nes::NesView;
+    use sap_server::explorer::world::Limits;
+    use sap_server::explorer::{Explorer, router};
+    use serde_json::json;
+    let Some((_, path)) = reference() else {
+        return;
+    };
+    let rom = Rom::read(&path).expect("the shipped ROM is Super Mario Bros");
+    // Seeded random networks: the API serves what they say, whatever it is.
+    let mut nets = models();
+    let scorer = nets.sap.clone().expect("a scorer");
+    nets.dynamics = Some(sap_models::platformer::experiment::NetCheckpoint {
+        net: "dynamics".into(),
+        params: sap_models::cnn::DynamicsCnnParams::init(&Default::default(), 5),
+        format: scorer.format,
+        version: scorer.version,
+        env: "nes".into(),
+        level: "smb-1-1".into(),
+        seed: 5,
+        train: json!({}),
+        report: json!({}),
+    });
+    let view = NesView::new(nets, rom).expect("view");
+    let app = router(std::sync::Arc::new(Explorer::new(
+        vec![std::sync::Arc::new(view)],
+        Limits::default(),
+    )));
+
+    let (s, worlds) = call(&app, "GET", "/api/worlds", None).await;
+    assert_eq!(s, StatusCode::OK);
+    let nes = &worlds[0];
+    assert_eq!(nes["name"], "nes");
+    assert_eq!(nes["uploads"], false);
+    assert_eq!(nes["objects"], json!([]));
+    assert_eq!(
+        nes["methods"],
+        json!(["sap", "sap-perfect", "mbhp", "mbhp-perfect", "explore"]),
+        "the methods of the loaded networks"
+    );
+    let (_, levels) = call(&app, "GET", "/api/levels?world=nes", None).await;
+    let ids: Vec<&str> = levels
+        .as_array()
+        .expect("a list")
+        .iter()
+        .map(|l| l["id"].as_str().expect("an id"))
+        .collect();
+    assert_eq!((ids.len(), ids[0], ids[31]), (32, "smb-1-1", "smb-8-4"));
+    assert!(
+        levels
+            .as_array()
+            .expect("list")
+            .iter()
+            .all(|l| l["source"] == "game")
+    );
+
+    // The level's picture is its first screen, and the score maps are of it.
+    let (s, png, mime) = raw(&app, "GET", "/api/levels/smb-2-1/png?world=nes", None, "").await;
+    assert_eq!((s, mime.as_str()), (StatusCode::OK, "image/png"));
+    let first = image::load_from_memory(&png).expect("a PNG").to_rgb8();
+    assert_eq!(first.dimensions(), (256, 240));
+    let frame = json!({"world": "nes", "level": "smb-1-1", "model": "sap"});
+    let (s, map) = call(&app, "POST", "/api/scores/heatmap", Some(frame.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{map}");
+    assert_eq!(
+        (map["width"].as_u64(), map["height"].as_u64()),
+        (Some(84), Some(84))
+    );
+    assert_eq!(map["rect"], json!([0.0, 0.0, 256.0, 240.0]));
+    assert_eq!(map["scores"].as_array().map(Vec::len), Some(84 * 84 * 5));
+    let mut placed = frame.clone();
+    placed["x"] = json!(40);
+    placed["y"] = json!(60);
+    let (s, regions) = call(&app, "POST", "/api/scores/regions", Some(placed)).await;
+    assert_eq!(s, StatusCode::OK, "{regions}");
+    assert_eq!(regions["corners"].as_array().map(Vec::len), Some(8));
+
+    // Fixed stages: no uploads, no object grid, no stage 9-1.
+    let up = json!({"world": "nes", "name": "x", "text": "----\n####"});
+    let (s, err) = call(&app, "POST", "/api/levels", Some(up)).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{err}");
+    assert!(err["message"].as_str().is_some_and(|m| m.contains("fixed")));
+    let grid = "/api/scores/object-grid?world=nes&object=koopa";
+    assert_eq!(call(&app, "GET", grid, None).await.0, StatusCode::NOT_FOUND);
+    let missing = json!({"world": "nes", "level": "smb-9-1", "method": "explore"});
+    let (s, err) = call(&app, "POST", "/api/rollouts", Some(missing)).await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "{err}");
+    let no_net = json!({"world": "nes", "level": "smb-1-1", "method": "bc"});
+    let (s, err) = call(&app, "POST", "/api/rollouts", Some(no_net)).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{err}");
+    // SAP with the learned dynamics, at the paper's 128 x 10: every decision's plans.
+    let sap = json!({"world": "nes", "level": "smb-1-1", "method": "sap", "max_steps": 12});
+    let (s, answer) = call(&app, "POST", "/api/rollouts", Some(sap)).await;
+    assert_eq!(s, StatusCode::OK, "{answer}");
+    for step in answer["rollout"]["steps"].as_array().expect("steps") {
+        let d = &step["decision"];
+        assert_eq!(d["samples"], 128);
+        assert_eq!(
+            d["candidates"][0]["path"].as_array().map(Vec::len),
+            Some(10)
+        );
+    }
+    assert!(answer["rollout"]["picture"]["png"].is_string());
+
+    // MBHP planning with the game itself, its plans and the picture it saw.
+    let req = json!({"world": "nes", "level": "smb-1-1", "method": "mbhp-perfect",
+        "seed": 3, "max_steps": 40, "samples": 8, "horizon": 3, "candidates": 2});
+    let (s, answer) = call(&app, "POST", "/api/rollouts", Some(req.clone())).await;
+    assert_eq!(s, StatusCode::OK, "{answer}");
+    let r = &answer["rollout"];
+    let steps = r["steps"].as_array().expect("steps");
+    assert_eq!((steps.len(), r["level"].as_str()), (40, Some("smb-1-1")));
+    assert!(
+        r["result"].as_f64().is_some_and(|d| d > 150.0),
+        "MBHP runs right: {}",
+        r["result"]
+    );
+    let num = |v: &serde_json::Value| v.as_f64().expect("a number");
+    for s in steps {
+        let (x, camera) = (num(&s["x"]), num(&s["camera"]));
+        assert!(
+            camera <= x && x <= camera + 256.0,
+            "Mario on the screen: {s}"
+        );
+        let plan = &s["decision"]["candidates"][0];
+        assert_eq!(
+            plan["actions"][0], s["action"],
+            "the chosen plan comes first"
+        );
+        let first = num(&plan["path"][0][0]);
+        assert!(
+            (first - x).abs() < 16.0,
+            "the plan starts at Mario: {first} vs {x}"
+        );
+    }
+    let picture = &r["picture"];
+    let data = picture["png"]
+        .as_str()
+        .and_then(|p| p.strip_prefix("data:image/png;base64,"))
+        .expect("a PNG data URL");
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(data)
+        .expect("base64");
+    let seen = image::load_from_memory(&bytes).expect("a PNG").to_rgb8();
+    let last_camera = steps.iter().map(|s| num(&s["camera"])).fold(0.0, f64::max);
+    assert_eq!(seen.height(), 240);
+    assert_eq!(picture["width"].as_u64(), Some(u64::from(seen.width())));
+    // The camera of the state after the last step is in the picture too.
+    let seen_right = f64::from(seen.width()) - 256.0;
+    assert!(
+        last_camera <= seen_right && seen_right <= last_camera + 32.0,
+        "the picture spans what the camera saw: {} px for a camera up to {last_camera}",
+        seen.width()
+    );
+    // Its start is the stage's first screen below the status bar, Mario aside.
+    let start = image::load_from_memory(
+        &raw(&app, "GET", "/api/levels/smb-1-1/png?world=nes", None, "")
+            .await
+            .1,
+    )
+    .expect("a PNG")
+    .to_rgb8();
+    let (mut same, mut all) = (0, 0);
+    for y in 32..240 {
+        for x in 0..256u32 {
+            if (x as i32 - 48).abs() > 16 {
+                all += 1;
+                same += usize::from(start.get_pixel(x, y) == seen.get_pixel(x, y));
+            }
+        }
+    }
+    assert!(
+        same * 100 >= all * 97,
+        "{same} of {all} pixels as the first screen"
+    );
+    let (_, again) = call(&app, "POST", "/api/rollouts", Some(req)).await;
+    assert_eq!(
+        again, answer,
+        "the same seed gives the same rollout and picture"
+    );
 }

@@ -16,6 +16,8 @@ const NO_ACTION = 255;
 const $ = (id) => document.getElementById(id);
 const ui = {
   world: null, worlds: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
+  // A rollout's own picture of the level (the real game has no other), drawn while it plays.
+  rolloutImg: null,
   placed: null, regions: null, timer: null, scale: MAX_SCALE,
 };
 
@@ -72,15 +74,19 @@ async function loadLevels(select) {
   if (select) sel.value = select;
 }
 
+function loadImage(src) {
+  return new Promise((ok, fail) => {
+    const img = new Image();
+    img.onload = () => ok(img);
+    img.onerror = () => fail(new Error('a picture failed to load'));
+    img.src = src;
+  });
+}
+
 async function selectLevel() {
   const id = $('level').value;
   ui.detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`);
-  ui.levelImg = await new Promise((ok, fail) => {
-    const img = new Image();
-    img.onload = () => ok(img);
-    img.onerror = () => fail(new Error('level picture failed to load'));
-    img.src = ui.detail.png;
-  });
+  ui.levelImg = await loadImage(ui.detail.png);
   // Above a level's top the frame shows the level's own background (its top-left pixel).
   const probe = document.createElement('canvas').getContext('2d');
   probe.drawImage(ui.levelImg, 0, 0);
@@ -89,9 +95,7 @@ async function selectLevel() {
   cam.max = ui.detail.max_camera;
   if (+cam.value > ui.detail.max_camera) cam.value = 0;
   // Worlds without a camera show the whole level in the view.
-  const moving = ui.detail.max_camera > 0;
-  $('camera-label').hidden = !moving;
-  $('overview-wrap').hidden = !moving;
+  $('camera-label').hidden = ui.detail.max_camera <= 0;
   const c = $('view');
   ui.scale = Math.max(1, Math.min(MAX_SCALE, Math.floor(MAX_VIEW_WIDTH / ui.detail.screen[0])));
   c.width = ui.detail.screen[0] * ui.scale;
@@ -138,16 +142,24 @@ function frameRect() {
   return { x: camera, y: d.screen[2], w: d.screen[0], h: d.screen[1] };
 }
 
+// The picture the view draws on: the level's, or a playing rollout's own.
+function picture() {
+  if (ui.rolloutImg && currentStep()) return { img: ui.rolloutImg, w: ui.rolloutImg.width, h: ui.rolloutImg.height };
+  return { img: ui.levelImg, w: ui.detail.pixel_width, h: ui.detail.pixel_height };
+}
+
 function drawOverview() {
   const c = $('overview');
-  const d = ui.detail;
-  c.width = Math.min(4096, d.pixel_width);
+  const p = picture();
+  $('overview-wrap').hidden = !(ui.detail.max_camera > 0 || p.img === ui.rolloutImg);
+  c.width = Math.min(4096, p.w);
   const ctx = c.getContext('2d');
   ctx.imageSmoothingEnabled = false;
-  const s = c.width / d.pixel_width;
-  c.height = Math.round(d.pixel_height * s);
-  ctx.drawImage(ui.levelImg, 0, 0, c.width, c.height);
-  const r = frameRect();
+  const s = c.width / p.w;
+  c.height = Math.round(p.h * s);
+  ctx.drawImage(p.img, 0, 0, c.width, c.height);
+  const step = currentStep();
+  const r = step ? { x: step.camera, y: ui.detail.screen[2], w: ui.detail.screen[0], h: ui.detail.screen[1] } : frameRect();
   ctx.strokeStyle = '#ff0';
   ctx.lineWidth = 2;
   ctx.strokeRect(r.x * s, r.y * s, r.w * s, r.h * s);
@@ -182,7 +194,7 @@ function draw() {
   ctx.fillRect(0, 0, c.width, c.height);
   const step = currentStep();
   const r = step ? { x: step.camera, y: ui.detail.screen[2], w: ui.detail.screen[0], h: ui.detail.screen[1] } : frameRect();
-  ctx.drawImage(ui.levelImg, r.x, r.y, r.w, r.h, 0, 0, c.width, c.height);
+  ctx.drawImage(picture().img, r.x, r.y, r.w, r.h, 0, 0, c.width, c.height);
   const m = ui.map;
   if (m && !step) {
     const off = document.createElement('canvas');
@@ -205,6 +217,8 @@ function draw() {
     if (!vals) drawArrows(ctx, m);
     drawColourBar(vals);
   }
+  // Without a score map (no score model), no legend of another world's actions.
+  if (!m) drawColourBar(null);
   if (ui.placed && ui.regions && !step) drawRegions(ctx);
   if (step) drawStep(ctx, step, r);
 }
@@ -261,8 +275,8 @@ function drawColourBar(vals) {
     ctx.clearRect(0, 0, bar.width, bar.height);
     $('bar-min').textContent = '';
     $('bar-max').textContent = '';
-    $('bar-label').textContent = 'greedy action per position';
-    ui.map.action_names.forEach((n, a) => {
+    $('bar-label').textContent = ui.map ? 'greedy action per position' : '';
+    (ui.map ? ui.map.action_names : []).forEach((n, a) => {
       const s = document.createElement('span');
       s.innerHTML = `<i style="background:${ACTION_COLOURS[a]}"></i>${n}`;
       legend.appendChild(s);
@@ -403,9 +417,12 @@ function drawStep(ctx, step, r) {
 
 async function runRollout() {
   stopPlaying();
-  const body = (method) => ({
-    world: ui.world.name, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value,
-  });
+  const body = (method) => {
+    const b = { world: ui.world.name, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value };
+    // Blank: the server's (the paper's) planner.
+    for (const k of ['samples', 'horizon']) if ($(k).value) b[k] = +$(k).value;
+    return b;
+  };
   $('rollout-info').textContent = 'planning…';
   const t0 = performance.now();
   try {
@@ -414,6 +431,10 @@ async function runRollout() {
       m2 ? api('/api/rollouts', body(m2)) : Promise.resolve(null)]);
     ui.rollout = a.rollout;
     ui.rollout2 = b && b.rollout;
+    // Of two rollouts' pictures, the one that saw further.
+    const pics = [ui.rollout, ui.rollout2].filter((r) => r && r.picture).map((r) => r.picture);
+    pics.sort((p, q) => q.width - p.width);
+    ui.rolloutImg = pics.length ? await loadImage(pics[0].png) : null;
   } catch (e) {
     $('rollout-info').textContent = `error: ${e.message}`;
     return;
@@ -428,6 +449,7 @@ async function runRollout() {
   $('scrub').hidden = false;
   writeHash();
   draw();
+  drawOverview();
   play();
 }
 
@@ -439,6 +461,7 @@ function play() {
     if (+t.value >= +t.max) { stopPlaying(); return; }
     t.value = +t.value + 1;
     draw();
+    if (ui.rolloutImg) drawOverview();
   }, 60);
 }
 
@@ -540,6 +563,7 @@ async function selectWorld(name, h) {
   fill($('method2'), w.methods.map((m) => [m, m]), [['', '(none)']]);
   fill($('object'), w.objects.map((o) => [o, o]));
   $('objects-panel').hidden = !w.objects.length;
+  $('upload-panel').hidden = !w.uploads;
   $('slice-label').hidden = !w.slice;
   $('voxels-hint').hidden = !w.slice;
   if (w.slice) {
@@ -548,7 +572,7 @@ async function selectWorld(name, h) {
   }
   $('up-text').placeholder = `Paste a layout. ${w.layout_help}.`;
   $('steps').value = Math.min(300, w.episode_steps);
-  ui.rollout = null; ui.rollout2 = null; ui.placed = null; ui.regions = null; ui.map = null;
+  ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.placed = null; ui.regions = null; ui.map = null;
   $('scrub').hidden = true;
   $('regions').textContent = '';
   $('grid').textContent = '';
@@ -568,7 +592,7 @@ async function start() {
   ui.worlds.forEach((w) => option($('world'), w.name, w.name));
   $('world').onchange = () => selectWorld($('world').value, {});
   $('level').onchange = () => {
-    ui.rollout = null; ui.rollout2 = null; ui.placed = null; ui.regions = null;
+    ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.placed = null; ui.regions = null;
     $('scrub').hidden = true;
     $('regions').textContent = '';
     $('rollout-info').textContent = '';
@@ -589,6 +613,17 @@ async function start() {
   };
   $('overview').onclick = (ev) => {
     const rect = $('overview').getBoundingClientRect();
+    const p = picture();
+    if (p.img === ui.rolloutImg) {
+      // On a rollout's own picture: the first step whose screen is centred past the click.
+      const at = (ev.clientX - rect.left) / rect.width * p.w - ui.detail.screen[0] / 2;
+      const t = ui.rollout.steps.findIndex((s) => s.camera >= at);
+      stopPlaying();
+      $('time').value = t < 0 ? ui.rollout.steps.length - 1 : t;
+      draw();
+      drawOverview();
+      return;
+    }
     const x = (ev.clientX - rect.left) / rect.width * ui.detail.pixel_width - ui.detail.screen[0] / 2;
     $('camera').value = Math.max(0, Math.min(ui.detail.max_camera, Math.round(x)));
     $('scrub').hidden = true;
@@ -596,7 +631,7 @@ async function start() {
   };
   $('run').onclick = runRollout;
   $('play').onclick = () => (ui.timer ? stopPlaying() : play());
-  $('time').oninput = () => { stopPlaying(); draw(); };
+  $('time').oninput = () => { stopPlaying(); draw(); if (ui.rolloutImg) drawOverview(); };
   $('grid-run').onclick = objectGrid;
   $('up-send').onclick = upload;
   $('up-file').onchange = async () => {

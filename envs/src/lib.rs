@@ -226,4 +226,15 @@ pub trait MarioWorld: Env + Sized {
     /// The same level without sticky actions: the "perfect dynamics"
     /// planner imagines exactly its own actions.
     fn without_sticky(&self) -> Self;
+
+    /// Where the explorer draws the agent of `state`: its centre in the
+    /// level's picture (level pixels) and the camera's left edge.
+    fn picture_position(state: &Self::State) -> ([f32; 2], i32);
+
+    /// The level's name (a layout's, or the stage's such as `smb-1-1`).
+    fn level_name(&self) -> String;
+
+    /// The level pixel at the centre of observation pixel `(x, y)` seen with
+    /// `state`'s camera: where an imagined path is drawn on the picture.
+    fn picture_point(&self, state: &Self::State, x: f32, y: f32) -> [f32; 2];
 }

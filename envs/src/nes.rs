@@ -262,14 +262,26 @@ impl MarioRam<'_> {
         let v = self.0[0x500 + (page * 0xd0 + row * 16 + col) as usize];
         !matches!(v, 0x00 | 0xc2 | 0xc3)
     }
-    /// Mario's centre in the 84x84 observation (column, row). His 32-pixel
-    /// box has its feet at row coordinate + 32 (measured on the emulator's
-    /// picture: small Mario standing has y 176 and is drawn on rows 192-207);
-    /// small Mario is its lower half.
-    pub fn obs_position(&self) -> (i32, i32) {
+    /// Mario's centre on the screen, picture pixels (column, row). His
+    /// 32-pixel box has its feet at row coordinate + 32 (measured on the
+    /// emulator's picture: small Mario standing has y 176 and is drawn on
+    /// rows 192-207); small Mario is its lower half.
+    pub fn screen_centre(&self) -> (i32, i32) {
         let height = if self.0[0x754] == 0 { 32 } else { 16 };
-        let x = i32::from(self.0[0x3ad]) + 8;
-        let y = self.player_top() + 32 - height / 2;
+        (
+            i32::from(self.0[0x3ad]) + 8,
+            self.player_top() + 32 - height / 2,
+        )
+    }
+    /// The camera's left edge, level pixels: where Mario is in the level
+    /// less where he is on the screen (the game never scrolls vertically in
+    /// a stage, so the screen's top is the level's).
+    pub fn camera(&self) -> i32 {
+        self.x_pos() - i32::from(self.0[0x3ad])
+    }
+    /// Mario's centre in the 84x84 observation (column, row).
+    pub fn obs_position(&self) -> (i32, i32) {
+        let (x, y) = self.screen_centre();
         (
             x * OBS as i32 / SCREEN_W as i32,
             (y * OBS as i32).div_euclid(SCREEN_H as i32),
@@ -435,8 +447,10 @@ impl Console {
     }
 
     /// The picture the PPU last drew, RGB.
-    pub fn screen(&mut self) -> RgbImage {
-        let rgba = self.deck.frame_buffer();
+    pub fn picture(&self) -> RgbImage {
+        let mut rgba = vec![0; SCREEN_W * SCREEN_H * 4];
+        let buffer = rgba.as_mut_slice().try_into().expect("one frame's RGBA");
+        self.deck.frame_buffer_into(buffer);
         let mut img = RgbImage::new(SCREEN_W as u32, SCREEN_H as u32);
         for (p, q) in img.pixels_mut().zip(rgba.chunks_exact(4)) {
             p.0 = [q[0], q[1], q[2]];
@@ -671,6 +685,16 @@ impl NesMario {
         &self.config
     }
 
+    /// The same stage under other agent-step wrappers, without booting again.
+    pub fn with_config(&self, config: NesConfig) -> Result<Self, NesError> {
+        config.validate().map_err(NesError::Emulator)?;
+        Ok(NesMario {
+            config,
+            state: None,
+            ..self.clone()
+        })
+    }
+
     pub fn stage(&self) -> Stage {
         self.console.stage()
     }
@@ -738,11 +762,50 @@ impl NesMario {
             truncated,
         })
     }
+}
 
-    /// The frame buffer of the console (for rendering).
-    pub fn screen(&mut self) -> RgbImage {
-        self.console.screen()
+/// The screen rows of the status bar (score, coins, world, time), above
+/// anything in a stage.
+const HUD_ROWS: u32 = 32;
+
+/// A picture of the part of a stage an episode saw, the real game's stand-in
+/// for a whole-level picture: the console's screens stitched as its camera
+/// scrolled. Each level column comes from the first screen that showed it
+/// with Mario elsewhere (else from the first that showed it at all), so the
+/// picture is the stage as it came into view and Mario is drawn by whoever
+/// shows the episode. `states` are `env`'s; the status bar is left out.
+pub fn panorama(env: &NesMario, states: &[NesState]) -> Result<RgbImage, NesError> {
+    let mut console = env.console.clone();
+    let mut screens = Vec::with_capacity(states.len());
+    for s in states {
+        // The frame buffer is not in a saved state: one blank frame draws it.
+        console.restore(&s.console)?;
+        console.frame(0)?;
+        let ram = console.ram();
+        let mario = ram.camera() + ram.screen_centre().0;
+        screens.push((console.picture(), ram.camera().max(0), mario));
     }
+    let right = screens.iter().map(|s| s.1).max().unwrap_or(0) as u32 + SCREEN_W as u32;
+    let mut out = RgbImage::new(right, SCREEN_H as u32);
+    // Per level column: 0 unseen, 1 taken with Mario in it, 2 without.
+    let mut taken = vec![0u8; right as usize];
+    for (screen, camera, mario) in &screens {
+        for sx in 0..SCREEN_W as i32 {
+            let x = camera + sx;
+            let quality = if (x - mario).abs() <= 10 { 1 } else { 2 };
+            if taken[x as usize] >= quality {
+                continue;
+            }
+            taken[x as usize] = quality;
+            for y in 0..SCREEN_H as u32 {
+                // The status bar is the screen's, not the stage's: its
+                // rows are the backdrop (the top-left pixel).
+                let from = if y < HUD_ROWS { (0, 0) } else { (sx as u32, y) };
+                out.put_pixel(x as u32, y, *screen.get_pixel(from.0, from.1));
+            }
+        }
+    }
+    Ok(out)
 }
 
 impl crate::MarioWorld for NesMario {
@@ -770,6 +833,23 @@ impl crate::MarioWorld for NesMario {
         let mut copy = self.clone();
         copy.config.sticky = 0.0;
         copy
+    }
+
+    fn picture_position(state: &NesState) -> ([f32; 2], i32) {
+        let ram = state.ram();
+        let (x, y) = ram.screen_centre();
+        ([(ram.camera() + x) as f32, y as f32], ram.camera())
+    }
+
+    fn level_name(&self) -> String {
+        self.stage().name()
+    }
+
+    fn picture_point(&self, state: &NesState, x: f32, y: f32) -> [f32; 2] {
+        [
+            state.ram().camera() as f32 + (x + 0.5) * SCREEN_W as f32 / OBS as f32,
+            (y + 0.5) * SCREEN_H as f32 / OBS as f32,
+        ]
     }
 }
 
@@ -870,7 +950,7 @@ impl Env for NesMario {
         if c.restore(&state.console).and_then(|()| c.frame(0)).is_err() {
             return RgbImage::new(SCREEN_W as u32, SCREEN_H as u32);
         }
-        c.screen()
+        c.picture()
     }
 }
 

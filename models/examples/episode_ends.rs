@@ -28,7 +28,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let exp = PlatformerExperiment::default();
     let mut env = exp.world(level)?;
     for seed in 0..episodes.parse::<u64>()? {
-        let r = rollout(&exp, &models, &mut env, method, (seed, 1), &|| false)?;
+        let (r, _) = rollout(&exp, &models, &mut env, method, (seed, 1), &|| false)?;
         let foreseen = r
             .steps
             .iter()

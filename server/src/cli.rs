@@ -162,6 +162,14 @@ pub enum Command {
         /// Reacher networks: a `sap train --env reacher` output folder (default world); the shipped weights when omitted.
         #[arg(long)]
         reacher_models: Option<PathBuf>,
+        /// The real game (world `nes`): the Super Mario Bros ROM (default:
+        /// $SAP_SMB_ROM); without one the explorer serves our worlds only.
+        #[arg(long)]
+        rom: Option<PathBuf>,
+        /// Networks for the real game: a `sap train --env nes` output folder
+        /// (none are shipped; without it the methods that need none).
+        #[arg(long)]
+        nes_models: Option<PathBuf>,
     },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
@@ -332,6 +340,8 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             models,
             gridworld_models,
             reacher_models,
+            rom,
+            nes_models,
         } => serve(
             &addr,
             &data,
@@ -340,6 +350,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
                 gridworld_models.as_deref(),
                 reacher_models.as_deref(),
             ],
+            (rom.as_deref(), nes_models.as_deref()),
         ),
         Command::Reproduce {
             common,
@@ -734,7 +745,12 @@ pub fn levels(command: LevelsCommand) -> Result<()> {
 
 /// Loads the worlds and runs the explorer until SIGTERM or Ctrl-C.
 /// `models`: the platformer's, the gridworld's and the reacher's networks' folders.
-fn serve(addr: &str, data: &Path, models: [Option<&Path>; 3]) -> Result<()> {
+fn serve(
+    addr: &str,
+    data: &Path,
+    models: [Option<&Path>; 3],
+    nes: (Option<&Path>, Option<&Path>),
+) -> Result<()> {
     use crate::explorer::{
         Explorer, gridworld::GridworldView, platformer::PlatformerView, reacher::ReacherView,
         store::Store, world::Limits,
@@ -765,14 +781,46 @@ fn serve(addr: &str, data: &Path, models: [Option<&Path>; 3]) -> Result<()> {
         Default::default()
     });
     let reacher = ReacherView::new(nets, Some(store("reacher")?)).map_err(anyhow::Error::msg)?;
-    let worlds: Vec<std::sync::Arc<dyn crate::explorer::world::WorldView>> = vec![
+    let mut worlds: Vec<std::sync::Arc<dyn crate::explorer::world::WorldView>> = vec![
         std::sync::Arc::new(platformer),
         std::sync::Arc::new(gridworld),
         std::sync::Arc::new(reacher),
     ];
+    if let Some(view) = nes_view(nes)? {
+        worlds.push(std::sync::Arc::new(view));
+    }
     let explorer = Explorer::new(worlds, Limits::default());
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?
         .block_on(crate::explorer::serve(addr, std::sync::Arc::new(explorer)))
+}
+
+/// The real game's view when a ROM is given (flag or $SAP_SMB_ROM): a ROM or
+/// networks that were asked for and cannot be used stop the server.
+fn nes_view(
+    (rom, models): (Option<&Path>, Option<&Path>),
+) -> Result<Option<crate::explorer::nes::NesView>> {
+    use sap_envs::nes::{NesError, Rom, rom_path};
+    let path = match rom_path(rom) {
+        Ok(p) => p,
+        Err(NesError::NoRom) if models.is_none() => {
+            tracing::info!(
+                "no Super Mario Bros ROM (--rom or $SAP_SMB_ROM): not serving the real game"
+            );
+            return Ok(None);
+        }
+        Err(e) => bail!("--nes-models needs the real game: {e}"),
+    };
+    let rom = Rom::read(&path)?;
+    let nets = match models {
+        Some(dir) => {
+            sap_models::platformer::experiment::Models::load(dir, sap_models::platformer::NES_ENV)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("cannot load the NES networks in {}", dir.display()))?
+        }
+        None => Default::default(),
+    };
+    let view = crate::explorer::nes::NesView::new(nets, rom).map_err(anyhow::Error::msg)?;
+    Ok(Some(view))
 }

@@ -229,6 +229,35 @@ try {
   const rerr = await page.textContent('#up-errors');
   check(rerr.includes('blocks[0].max[2]'), `the bad reacher layout's problem names its field (${rerr.slice(0, 60)})`);
 
+  // 11. The real game, when the server has its ROM: fixed stages (no upload
+  // panel), the first screen as the level's picture, and a planned rollout
+  // drawn on the picture its own screens make, which the overview shows.
+  const worlds = await (await fetch(new URL('/api/worlds', url))).json();
+  if (worlds.some((w) => w.name === 'nes')) {
+    await page.selectOption('#world', 'nes');
+    // Its picture loaded: the stage has booted (two rollouts at once need both workers).
+    await page.waitForFunction(() => ui.world.name === 'nes' && ui.detail && ui.detail.id === 'smb-1-1' &&
+      ui.levelImg && ui.levelImg.src.includes('smb-1-1'));
+    check(await page.locator('#upload-panel').isHidden(), 'the real game takes no uploads');
+    await page.selectOption('#method', 'mbhp-perfect');
+    await page.selectOption('#method2', 'explore');
+    await page.fill('#steps', '60');
+    await page.fill('#samples', '8');
+    await page.fill('#horizon', '3');
+    await page.click('#run');
+    await page.waitForFunction(() => (ui.rollout && ui.rollout.level === 'smb-1-1' && ui.rolloutImg) ||
+      document.getElementById('rollout-info').textContent.startsWith('error'), null, { timeout: 120_000 });
+    const wide = await page.evaluate(() => ui.rolloutImg ? ui.rolloutImg.width : document.getElementById('rollout-info').textContent);
+    check(wide > 256, `the real-game rollout is drawn on the picture it saw (${wide} px wide)`);
+    // Played to its end (MBHP may die on the way).
+    await page.waitForFunction(() => +document.getElementById('time').value >= Math.max(10, +document.getElementById('time').max));
+    check(await page.locator('#overview-wrap').isVisible(), 'the overview shows the rollout\'s picture');
+    await page.click('#play');
+    await shot('nes-rollout');
+  } else {
+    console.log('NOT RUN: the real game (sap serve was given no ROM)');
+  }
+
   check(errors.length === 0, `no console errors at the end (${errors.join('; ')})`);
 } finally {
   await browser.close();

@@ -648,6 +648,21 @@ impl crate::MarioWorld for Platformer {
         };
         Platformer::with_layout(self.layout.clone(), config)
     }
+
+    fn picture_position(state: &PlatformerState) -> ([f32; 2], i32) {
+        let b = &state.world.body;
+        let centre = [(b.x / SUB + TILE / 2) as f32, (b.y / SUB + TILE / 2) as f32];
+        (centre, state.world.camera)
+    }
+
+    fn level_name(&self) -> String {
+        self.layout.level.name.clone()
+    }
+
+    fn picture_point(&self, state: &PlatformerState, x: f32, y: f32) -> [f32; 2] {
+        let (lx, ly) = self.level_point(state.world.camera, x, y);
+        [lx, ly]
+    }
 }
 
 impl ContingentView for Platformer {

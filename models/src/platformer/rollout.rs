@@ -1,24 +1,16 @@
-//! A recorded episode of a platformer policy (the explorer's rollouts):
-//! the shared recorder with the platformer's agent, positions and imagined paths.
+//! A recorded episode of a Mario policy on either backend (the explorer's
+//! rollouts): the shared recorder with the Mario agent, positions and
+//! imagined paths in the level's picture.
 
 use super::PlatformerExperiment;
 use super::experiment::{Method, Models, agent_for};
 use super::policy::Agent;
 use crate::rollout::{Decision, Explained, Rollout, record};
-use sap_envs::platformer::{Platformer, PlatformerState, SUB, TILE};
+use sap_datasets::platformer::Sight;
+use sap_envs::MarioWorld;
 
-fn centre(state: &PlatformerState) -> [f32; 2] {
-    let b = &state.world.body;
-    [(b.x / SUB + TILE / 2) as f32, (b.y / SUB + TILE / 2) as f32]
-}
-
-impl Explained<Platformer> for Agent {
-    fn explain(
-        &mut self,
-        env: &Platformer,
-        state: &PlatformerState,
-        keep: usize,
-    ) -> Option<Decision> {
+impl<E: MarioWorld + Sight> Explained<E> for Agent<E> {
+    fn explain(&mut self, env: &E, state: &E::State, keep: usize) -> Option<Decision> {
         let Agent::Mpc(mpc) = self else {
             return None;
         };
@@ -26,33 +18,30 @@ impl Explained<Platformer> for Agent {
         Some(Decision::from_plan(&plan, keep, |actions| {
             mpc.imagine(state, actions)
                 .into_iter()
-                .map(|([x, y], d)| {
-                    let (lx, ly) = env.level_point(state.world.camera, x, y);
-                    ([lx, ly], d)
-                })
+                .map(|([x, y], d)| (env.picture_point(state, x, y), d))
                 .unzip()
         }))
     }
 }
 
-/// Runs `method` for one episode of `env` from `seed` (as evaluation does),
-/// keeping up to `keep` candidates per decision (the best first); positions
-/// in level pixels. A `stop` that says so abandons the episode with an error.
-pub fn rollout(
+/// Runs `method` for one episode of `env` from `seed`
+/// (as evaluation does), keeping up to `keep` candidates per decision;
+/// positions in level pixels. Also returns the episode's states (for a
+/// world that draws its picture from them). A `stop` that says so abandons
+/// the episode with an error.
+pub fn rollout<E: MarioWorld + Sight>(
     exp: &PlatformerExperiment,
     models: &Models,
-    env: &mut Platformer,
+    env: &mut E,
     method: &str,
     (seed, keep): (u64, usize),
     stop: &dyn Fn() -> bool,
-) -> Result<Rollout, String> {
+) -> Result<(Rollout, Vec<E::State>), String> {
     let mut agent = agent_for(&Method::parse(method)?, exp, env, models)?;
-    let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &|s| {
-        (centre(s), s.world.camera)
-    })?;
-    Ok(Rollout {
+    let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &E::picture_position)?;
+    let r = Rollout {
         method: method.to_string(),
-        level: env.layout().level.name.clone(),
+        level: env.level_name(),
         seed,
         steps,
         end,
@@ -60,12 +49,14 @@ pub fn rollout(
         metric: "distance".into(),
         terminated: t.terminated,
         voxels: vec![],
-    })
+    };
+    Ok((r, t.states))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use sap_envs::platformer::Platformer;
 
     fn setup(max_steps: u32) -> (PlatformerExperiment, Platformer) {
         let mut exp = PlatformerExperiment::default();
@@ -81,8 +72,10 @@ mod tests {
     fn a_rollout_records_each_decision_and_its_imagined_plans() {
         let (exp, mut env) = setup(12);
         let models = Models::default();
-        let r = rollout(&exp, &models, &mut env, "mbhp-perfect", (5, 3), &|| false)
+        let (r, states) = rollout(&exp, &models, &mut env, "mbhp-perfect", (5, 3), &|| false)
             .expect("mbhp-perfect needs no networks");
+        assert_eq!(states.len(), 13, "the start and a state after each step");
+        assert_eq!(r.level, "train");
         assert_eq!(r.steps.len(), 12);
         assert!(!r.terminated, "12 steps end at the time limit");
         assert!(
@@ -108,7 +101,7 @@ mod tests {
         }
         // The same seed gives the same rollout; unknown methods and missing nets are errors.
         let again = rollout(&exp, &models, &mut env, "mbhp-perfect", (5, 3), &|| false);
-        assert_eq!(again.as_ref().ok(), Some(&r));
+        assert_eq!(again.ok().map(|a| a.0), Some(r));
         assert!(rollout(&exp, &models, &mut env, "sap", (5, 3), &|| false).is_err());
         assert!(rollout(&exp, &models, &mut env, "nope", (5, 3), &|| false).is_err());
         // A stopped rollout is an error, not a short episode.

@@ -118,6 +118,7 @@ impl WorldView for GridworldView {
                 .map(|&(dr, dc)| [dc as f32, dr as f32])
                 .collect(),
             episode_steps: self.exp.env.episode_steps,
+            uploads: true,
             layout_help: format!(
                 "A square grid, a text row per grid row: one glyph per cell, a category `0`..`{}` or `.` (empty)",
                 GLYPHS

@@ -10,6 +10,7 @@
 pub mod catalog;
 pub mod error;
 pub mod gridworld;
+pub mod nes;
 pub mod platformer;
 pub mod reacher;
 pub mod store;

@@ -78,42 +78,113 @@ fn names() -> Vec<String> {
     ACTION_NAMES.iter().map(|s| s.to_string()).collect()
 }
 
+/// What a Mario world (our engine or the real game) serves with `models`:
+/// the methods whose networks are loaded, its score models, its actions.
+pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
+    let mut methods = vec![];
+    for (base, net) in [("sap", &m.sap), ("sap-nospatial", &m.sap_nospatial)] {
+        if net.is_some() {
+            if m.dynamics.is_some() {
+                methods.push(base.to_string());
+            }
+            methods.push(format!("{base}-perfect"));
+        }
+    }
+    if m.dynamics.is_some() {
+        methods.push("mbhp".into());
+    }
+    methods.push("mbhp-perfect".into());
+    if m.bc.is_some() {
+        methods.push("bc".into());
+    }
+    methods.push("explore".into());
+    WorldInfo {
+        name: name.into(),
+        action_names: names(),
+        methods,
+        models: [("sap", &m.sap), ("sap-nospatial", &m.sap_nospatial)]
+            .into_iter()
+            .filter(|(_, n)| n.is_some())
+            .map(|(s, _)| s.to_string())
+            .collect(),
+        objects: vec![],
+        frame_side: OBS,
+        // NOOP, right, right+jump, right+run, right+run+jump.
+        arrows: vec![
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [0.7, -0.7],
+            [1.5, 0.0],
+            [1.05, -1.05],
+        ],
+        episode_steps: episode_steps as usize,
+        layout_help: String::new(),
+        uploads: true,
+        slice: None,
+    }
+}
+
+/// The score map of a Mario observation `obs` (seen with the camera at
+/// `camera`, covering `rect` of the level's picture).
+pub fn frame_score_map(
+    req: &FrameRequest,
+    params: &ScoreCnnParams,
+    obs: &[f32],
+    camera: i32,
+    rect: [f32; 4],
+) -> Result<ScoreMap, ApiError> {
+    let maps = ScoreMaps::new(params, obs).map_err(ApiError::internal)?;
+    Ok(score_map(
+        &req.level,
+        &req.model,
+        (maps.width, maps.height),
+        maps.scores,
+        camera,
+        rect,
+        names(),
+    ))
+}
+
+/// The sub-region scores with an imagined agent at `(x, y)` of a Mario
+/// observation `obs`.
+pub fn placed_regions(
+    params: &ScoreCnnParams,
+    obs: &[f32],
+    x: i32,
+    y: i32,
+) -> Result<RegionScores, ApiError> {
+    if params.config.positions != AROUND.len() {
+        return Err(ApiError::invalid(
+            "this model scores the whole view, not sub-regions",
+        ));
+    }
+    let range = -(OBS as i32)..2 * OBS as i32;
+    if !range.contains(&x) || !range.contains(&y) {
+        return Err(ApiError::invalid(format!(
+            "the agent's position must be within {range:?} on both axes"
+        )));
+    }
+    let mut s = FrozenScorer::new(params);
+    s.set_frame(obs);
+    let scores = s.region_scores(x, y, ACTION_NAMES.len());
+    Ok(RegionScores {
+        x,
+        y,
+        action_names: names(),
+        totals: scores.iter().map(|r| r.iter().sum()).collect(),
+        scores,
+        corners: region_corners(x, y).iter().map(|&(x, y)| [x, y]).collect(),
+        side: params.config.side,
+        names: vec![],
+    })
+}
+
 impl WorldView for PlatformerView {
     fn info(&self) -> WorldInfo {
-        let m = &self.models;
-        let mut methods = vec![];
-        for (base, net) in [("sap", &m.sap), ("sap-nospatial", &m.sap_nospatial)] {
-            if net.is_some() {
-                if m.dynamics.is_some() {
-                    methods.push(base.to_string());
-                }
-                methods.push(format!("{base}-perfect"));
-            }
-        }
-        if m.dynamics.is_some() {
-            methods.push("mbhp".into());
-        }
-        methods.push("mbhp-perfect".into());
-        if m.bc.is_some() {
-            methods.push("bc".into());
-        }
-        methods.push("explore".into());
         WorldInfo {
-            name: WORLD.into(),
-            action_names: names(),
-            methods,
-            models: [("sap", &m.sap), ("sap-nospatial", &m.sap_nospatial)]
-                .into_iter()
-                .filter(|(_, n)| n.is_some())
-                .map(|(s, _)| s.to_string())
-                .collect(),
             objects: Object::ALL.iter().map(|o| o.name().to_string()).collect(),
-            frame_side: OBS,
-            // NOOP, right, right+jump, right+run, right+run+jump.
-            arrows: vec![[0.0, 0.0], [1.0, 0.0], [0.7, -0.7], [1.5, 0.0], [1.05, -1.05]],
-            episode_steps: self.exp.env.max_steps as usize,
             layout_help: "A level in the VGLC, Mario-AI-Framework or canonical legend, a text row per tile row".into(),
-            slice: None,
+            ..mario_info(WORLD, &self.models, self.exp.env.max_steps)
         }
     }
 
@@ -154,48 +225,13 @@ impl WorldView for PlatformerView {
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let params = self.scorer(&req.model)?;
         let (obs, camera, rect) = self.frame(req)?;
-        let maps = ScoreMaps::new(params, &obs).map_err(ApiError::internal)?;
-        Ok(score_map(
-            &req.level,
-            &req.model,
-            (maps.width, maps.height),
-            maps.scores,
-            camera,
-            rect,
-            names(),
-        ))
+        frame_score_map(req, params, &obs, camera, rect)
     }
 
     fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError> {
         let params = self.scorer(&req.frame.model)?;
-        if params.config.positions != AROUND.len() {
-            return Err(ApiError::invalid(
-                "this model scores the whole view, not sub-regions",
-            ));
-        }
-        let range = -(OBS as i32)..2 * OBS as i32;
-        if !range.contains(&req.x) || !range.contains(&req.y) {
-            return Err(ApiError::invalid(format!(
-                "the agent's position must be within {range:?} on both axes"
-            )));
-        }
         let (obs, _, _) = self.frame(&req.frame)?;
-        let mut s = FrozenScorer::new(params);
-        s.set_frame(&obs);
-        let scores = s.region_scores(req.x, req.y, ACTION_NAMES.len());
-        Ok(RegionScores {
-            x: req.x,
-            y: req.y,
-            action_names: names(),
-            totals: scores.iter().map(|r| r.iter().sum()).collect(),
-            scores,
-            corners: region_corners(req.x, req.y)
-                .iter()
-                .map(|&(x, y)| [x, y])
-                .collect(),
-            side: params.config.side,
-            names: vec![],
-        })
+        placed_regions(params, &obs, req.x, req.y)
     }
 
     fn object_grid(&self, object: &str, model: &str) -> Result<ObjectGrid, ApiError> {
@@ -231,13 +267,14 @@ impl WorldView for PlatformerView {
         let mut env = exp
             .world(e.env.layout().level.clone())
             .map_err(ApiError::internal)?;
-        rollout_answer(rollout(
+        let r = rollout(
             &exp,
             &self.models,
             &mut env,
             &req.method,
             (req.seed, keep),
             stop,
-        ))
+        );
+        rollout_answer(r.map(|(r, _)| r))
     }
 }

@@ -132,6 +132,7 @@ impl WorldView for ReacherView {
                 })
                 .collect(),
             episode_steps: env.max_steps,
+            uploads: true,
             layout_help: format!(
                 "JSON: {{\"name\": \"...\", \"blocks\": [{{\"min\": [x, y, z], \"max\": [x, y, z]}}, ...]}} in metres; the cube is {} m a side, the table top at z = {} m, the hand starts near {:?} and the goal plane is y = {} m",
                 env.extent_m(),

@@ -62,6 +62,8 @@ pub struct WorldInfo {
     pub arrows: Vec<[f32; 2]>,
     /// The episode length of a rollout unless asked otherwise.
     pub episode_steps: usize,
+    /// Whether this world takes uploaded layouts (the real game's stages are fixed).
+    pub uploads: bool,
     /// What an upload's text looks like.
     pub layout_help: String,
     /// For a world whose map is a cut through 3D (the reacher's side view):
@@ -75,7 +77,7 @@ pub struct LevelSummary {
     pub id: String,
     pub world: String,
     pub name: String,
-    /// `shipped` or `upload`.
+    /// `shipped`, `upload` or `game` (the real game's stages).
     pub source: String,
     /// In tiles.
     pub width: usize,
@@ -283,17 +285,20 @@ pub fn pick_model<'a, T>(
         .ok_or_else(|| ApiError::not_found(format!("no trained `{model}` network is loaded")))
 }
 
-/// A world's rollout as the API's answer: stopped runs are 503 `timeout`,
-/// other failures are the request's (an unknown method, a missing network).
+/// A world's rollout as the API's answer.
 pub fn rollout_answer(r: Result<Rollout, String>) -> Result<serde_json::Value, ApiError> {
-    let r = r.map_err(|m| {
-        if m.contains("stopped") {
-            ApiError::new(axum::http::StatusCode::SERVICE_UNAVAILABLE, "timeout", m)
-        } else {
-            ApiError::invalid(m)
-        }
-    })?;
-    serde_json::to_value(r).map_err(|err| ApiError::internal(err.to_string()))
+    serde_json::to_value(r.map_err(rollout_error)?)
+        .map_err(|err| ApiError::internal(err.to_string()))
+}
+
+/// A failed rollout: stopped runs are 503 `timeout`, other failures are the
+/// request's (an unknown method, a missing network).
+pub fn rollout_error(m: String) -> ApiError {
+    if m.contains("stopped") {
+        ApiError::new(axum::http::StatusCode::SERVICE_UNAVAILABLE, "timeout", m)
+    } else {
+        ApiError::invalid(m)
+    }
 }
 
 /// A score map's answer from its scores (`[y][x][action]`): the greedy

@@ -1,0 +1,205 @@
+//! The real game in the explorer: its 32 stages, score maps of a stage's
+//! first screen, and MPC rollouts. The game has no whole-level picture, so a
+//! rollout answers with one stitched from its own screens (`picture`), which
+//! the page draws the episode on.
+
+use super::error::ApiError;
+use super::platformer::{frame_score_map, mario_info, placed_regions};
+use super::world::*;
+use base64::Engine as _;
+use sap_envs::Env;
+use sap_envs::nes::{NesConfig, NesMario, Rom, SCREEN_H, SCREEN_W, Stage, panorama};
+use sap_models::cnn::ScoreCnnParams;
+use sap_models::platformer::experiment::Models;
+use sap_models::platformer::rollout::rollout;
+use sap_models::platformer::{NES_ENV, PlatformerExperiment, nes_world};
+use std::sync::OnceLock;
+
+/// A stage's screen, 16 x 15 tiles of 16 pixels.
+const TILE: usize = 16;
+
+struct StageEntry {
+    summary: LevelSummary,
+    stage: Stage,
+    /// Booted on first use (a third of a second each, so not all 32 at start).
+    env: OnceLock<Result<NesMario, String>>,
+    png: OnceLock<Vec<u8>>,
+}
+
+pub struct NesView {
+    exp: PlatformerExperiment,
+    models: Models,
+    rom: Rom,
+    stages: Vec<StageEntry>,
+}
+
+impl std::fmt::Debug for NesView {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NesView").finish_non_exhaustive()
+    }
+}
+
+impl NesView {
+    /// Every stage of the game on `rom`, planned with `models` (a
+    /// `sap train --env nes` output; none loaded serves the methods that need none).
+    pub fn new(models: Models, rom: Rom) -> Result<Self, String> {
+        let mut stages = vec![];
+        for world in 1..=8 {
+            for stage in 1..=4 {
+                let stage =
+                    Stage::parse(&format!("smb-{world}-{stage}")).map_err(|e| e.to_string())?;
+                stages.push(StageEntry {
+                    summary: LevelSummary {
+                        id: stage.name(),
+                        world: NES_ENV.into(),
+                        name: stage.name(),
+                        source: "game".into(),
+                        width: SCREEN_W / TILE,
+                        height: SCREEN_H / TILE,
+                    },
+                    stage,
+                    env: OnceLock::new(),
+                    png: OnceLock::new(),
+                });
+            }
+        }
+        Ok(Self {
+            exp: PlatformerExperiment::default(),
+            models,
+            rom,
+            stages,
+        })
+    }
+
+    fn entry(&self, id: &str) -> Result<&StageEntry, ApiError> {
+        self.stages
+            .iter()
+            .find(|e| e.summary.id == id)
+            .ok_or_else(|| ApiError::not_found(format!("no nes stage `{id}` (smb-1-1 … smb-8-4)")))
+    }
+
+    fn env(&self, id: &str) -> Result<&NesMario, ApiError> {
+        let e = self.entry(id)?;
+        e.env
+            .get_or_init(|| nes_world(&self.exp, &self.rom, e.stage))
+            .as_ref()
+            .map_err(|err| ApiError::internal(format!("booting {id}: {err}")))
+    }
+
+    fn scorer(&self, model: &str) -> Result<&ScoreCnnParams, ApiError> {
+        pick_model(model, &self.models.sap, &self.models.sap_nospatial).map(|c| &c.params)
+    }
+
+    /// The stage's first observation: what every episode starts from (Mario
+    /// included: the game draws him, and the planner's frozen frame has him too).
+    fn first_frame(&self, id: &str) -> Result<Vec<f32>, ApiError> {
+        let env = self.env(id)?;
+        Ok(env.observe(&env.start_state(0)).data)
+    }
+}
+
+fn png(image: &image::RgbImage) -> Result<Vec<u8>, ApiError> {
+    let mut png = Vec::new();
+    image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|err| ApiError::internal(format!("PNG encoding: {err}")))?;
+    Ok(png)
+}
+
+const RECT: [f32; 4] = [0.0, 0.0, SCREEN_W as f32, SCREEN_H as f32];
+
+impl WorldView for NesView {
+    fn info(&self) -> WorldInfo {
+        WorldInfo {
+            uploads: false,
+            ..mario_info(NES_ENV, &self.models, self.exp.env.max_steps)
+        }
+    }
+
+    fn levels(&self) -> Vec<LevelSummary> {
+        self.stages.iter().map(|e| e.summary.clone()).collect()
+    }
+
+    fn level(&self, id: &str) -> Result<LevelDetail, ApiError> {
+        let e = self.entry(id)?;
+        Ok(LevelDetail {
+            summary: e.summary.clone(),
+            rows: vec![],
+            png: format!("/api/levels/{id}/png?world={NES_ENV}"),
+            pixel_width: SCREEN_W as i32,
+            pixel_height: SCREEN_H as i32,
+            max_camera: 0,
+            screen: [SCREEN_W as i32, SCREEN_H as i32, 0],
+        })
+    }
+
+    fn level_png(&self, id: &str) -> Result<Vec<u8>, ApiError> {
+        let e = self.entry(id)?;
+        if let Some(p) = e.png.get() {
+            return Ok(p.clone());
+        }
+        let env = self.env(id)?;
+        let p = png(&env.render_state(&env.start_state(0)))?;
+        Ok(e.png.get_or_init(|| p).clone())
+    }
+
+    fn upload(&self, _name: &str, _text: &str) -> Result<LevelSummary, ApiError> {
+        Err(ApiError::invalid(
+            "the real game's stages are fixed; uploads are for the platformer",
+        ))
+    }
+
+    fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
+        let params = self.scorer(&req.model)?;
+        frame_score_map(req, params, &self.first_frame(&req.level)?, 0, RECT)
+    }
+
+    fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError> {
+        let params = self.scorer(&req.frame.model)?;
+        placed_regions(params, &self.first_frame(&req.frame.level)?, req.x, req.y)
+    }
+
+    fn object_grid(&self, _object: &str, _model: &str) -> Result<ObjectGrid, ApiError> {
+        Err(ApiError::not_found(
+            "the object grid draws our engine's sprites; the real game has none to place",
+        ))
+    }
+
+    fn rollout(
+        &self,
+        req: &RolloutRequest,
+        limits: &Limits,
+        stop: &dyn Fn() -> bool,
+    ) -> Result<serde_json::Value, ApiError> {
+        let base = self.env(&req.level)?;
+        let mut exp = self.exp.clone();
+        let (plan, keep, steps) = req.capped(limits, &exp.plan, exp.env.max_steps as usize)?;
+        exp.plan = plan;
+        let config = NesConfig {
+            max_steps: steps as u32,
+            ..base.config().clone()
+        };
+        let mut env = base
+            .with_config(config)
+            .map_err(|e| ApiError::internal(e.to_string()))?;
+        let (r, states) = rollout(
+            &exp,
+            &self.models,
+            &mut env,
+            &req.method,
+            (req.seed, keep),
+            stop,
+        )
+        .map_err(rollout_error)?;
+        let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;
+        let (width, height) = picture.dimensions();
+        let data = base64::engine::general_purpose::STANDARD.encode(png(&picture)?);
+        let mut answer = rollout_answer(Ok(r))?;
+        answer["picture"] = serde_json::json!({
+            "png": format!("data:image/png;base64,{data}"),
+            "width": width,
+            "height": height,
+        });
+        Ok(answer)
+    }
+}
