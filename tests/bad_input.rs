@@ -197,4 +197,24 @@ fn the_nes_backend_names_what_is_missing() {
     );
     let e = sap_err(&["train", "--env", "nes", "--data", &not_a_rom, "--out", &out]);
     assert!(e.contains("not a SAP trajectory file"), "{e}");
+    // The explorer stops before listening when the real game it was asked
+    // for cannot be served: a bad ROM, or networks without a ROM.
+    let data = s.path("data");
+    let serve = ["serve", "--addr", "127.0.0.1:0", "--data", &data];
+    let e = sap_err(&[&serve[..], &["--rom", &not_a_rom]].concat());
+    assert!(e.contains("not a Super Mario Bros ROM"), "{e}");
+    let e = sap_err(&[&serve[..], &["--rom", "/nowhere.nes"]].concat());
+    assert!(e.contains("cannot read the ROM /nowhere.nes"), "{e}");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sap"))
+        .args(serve)
+        .args(["--nes-models", &data])
+        .env_remove("SAP_SMB_ROM")
+        .output()
+        .expect("sap runs");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("--nes-models needs the real game: no Super Mario Bros ROM given"),
+        "{e}"
+    );
 }

@@ -333,7 +333,9 @@ pub fn score_map(
 }
 
 /// The rollout itself is the world's own record (for the platformer: per
-/// step the agent's position, camera, action and the decision's candidates).
+/// step the agent's position, camera, action and the decision's candidates;
+/// for the real game also `picture`, the level as the rollout's screens
+/// showed it: `png` a data URL, `width` and `height` in level pixels).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct RolloutBody {
     #[schema(value_type = Object)]
