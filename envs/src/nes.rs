@@ -775,21 +775,25 @@ const HUD_ROWS: u32 = 32;
 /// picture is the stage as it came into view and Mario is drawn by whoever
 /// shows the episode. `states` are `env`'s; the status bar is left out.
 pub fn panorama(env: &NesMario, states: &[NesState]) -> Result<RgbImage, NesError> {
+    // A screen is drawn one blank frame after its state, when the camera
+    // may have moved on a few pixels: room for that, cropped at the end.
+    const SLACK: i32 = 64;
+    let widest = states.iter().map(|s| s.ram().camera()).max().unwrap_or(0);
+    let width = widest.max(0) + SCREEN_W as i32 + SLACK;
+    let mut out = RgbImage::new(width as u32, SCREEN_H as u32);
+    // Per level column: 0 unseen, 1 taken with Mario in it, 2 without.
+    let mut taken = vec![0u8; width as usize];
+    let mut right = SCREEN_W as i32;
     let mut console = env.console.clone();
-    let mut screens = Vec::with_capacity(states.len());
     for s in states {
         // The frame buffer is not in a saved state: one blank frame draws it.
         console.restore(&s.console)?;
         console.frame(0)?;
         let ram = console.ram();
+        let camera = ram.camera().clamp(0, width - SCREEN_W as i32);
         let mario = ram.camera() + ram.screen_centre().0;
-        screens.push((console.picture(), ram.camera().max(0), mario));
-    }
-    let right = screens.iter().map(|s| s.1).max().unwrap_or(0) as u32 + SCREEN_W as u32;
-    let mut out = RgbImage::new(right, SCREEN_H as u32);
-    // Per level column: 0 unseen, 1 taken with Mario in it, 2 without.
-    let mut taken = vec![0u8; right as usize];
-    for (screen, camera, mario) in &screens {
+        let screen = console.picture();
+        right = right.max(camera + SCREEN_W as i32);
         for sx in 0..SCREEN_W as i32 {
             let x = camera + sx;
             let quality = if (x - mario).abs() <= 10 { 1 } else { 2 };
@@ -805,7 +809,7 @@ pub fn panorama(env: &NesMario, states: &[NesState]) -> Result<RgbImage, NesErro
             }
         }
     }
-    Ok(out)
+    Ok(image::imageops::crop_imm(&out, 0, 0, right as u32, SCREEN_H as u32).to_image())
 }
 
 impl crate::MarioWorld for NesMario {
