@@ -102,6 +102,7 @@ fn the_page_works_in_headless_chromium() {
         "uploaded gridworld layout is selected",
         "reacher tooltip value",
         "reacher rollout reports progress",
+        "what the networks see",
         "names its field",
     ] {
         assert!(so.contains(check), "no `{check}` check in:\n{so}");

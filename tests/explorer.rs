@@ -106,6 +106,39 @@ pub async fn raw(
     (status, bytes, mime)
 }
 
+/// A Mario rollout's `observations` sheet, cut into its 84x84 gray frames.
+pub fn observations(rollout: &Value) -> Vec<Vec<u8>> {
+    use base64::Engine as _;
+    let o = &rollout["observations"];
+    assert_eq!(
+        (o["side"].as_u64(), o["columns"].as_u64()),
+        (Some(84), Some(32))
+    );
+    let count = o["count"].as_u64().expect("a count") as usize;
+    let data = o["png"]
+        .as_str()
+        .and_then(|p| p.strip_prefix("data:image/png;base64,"))
+        .expect("a PNG data URL");
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(data)
+        .expect("base64");
+    let sheet = image::load_from_memory(&bytes).expect("a PNG").to_luma8();
+    assert_eq!(sheet.width() as usize, 84 * count.min(32));
+    assert_eq!(sheet.height() as usize, 84 * count.div_ceil(32));
+    (0..count)
+        .map(|i| {
+            let (x0, y0) = ((i % 32) * 84, (i / 32) * 84);
+            (0..84 * 84)
+                .map(|k| {
+                    sheet
+                        .get_pixel((x0 + k % 84) as u32, (y0 + k / 84) as u32)
+                        .0[0]
+                })
+                .collect()
+        })
+        .collect()
+}
+
 fn error_code(v: &Value) -> &str {
     v["code"].as_str().unwrap_or_else(|| {
         let text = v.to_string();
@@ -252,6 +285,20 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
     }
     let (_, b) = call(&app, "POST", "/api/rollouts", Some(req)).await;
     assert_eq!(a, b);
+    // What the networks saw: the start state's observation, then one per step.
+    let seen = observations(&a["rollout"]);
+    assert_eq!(seen.len(), 9);
+    let level = sap_datasets::levels::shipped("train").expect("shipped");
+    let world = sap_models::platformer::PlatformerExperiment::default()
+        .world(level)
+        .expect("world");
+    let start = sap_envs::Env::observe(&world, &world.start_state(4)).data;
+    let newest: Vec<u8> = start[3 * 84 * 84..]
+        .iter()
+        .map(|v| (v * 255.0).round() as u8)
+        .collect();
+    assert_eq!(seen[0], newest, "the first is the start's newest frame");
+    assert!(seen.windows(2).any(|w| w[0] != w[1]), "the frames change");
 
     let (s, doc) = call(&app, "GET", "/api/openapi.json", None).await;
     assert_eq!(s, StatusCode::OK);

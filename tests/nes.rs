@@ -771,6 +771,20 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
         same * 100 >= all * 97,
         "{same} of {all} pixels as the first screen"
     );
+    // What the networks saw at each step: the start's observation first.
+    let seen = crate::explorer::observations(r);
+    assert_eq!(seen.len(), 41, "the start and a state after each step");
+    let stage = Stage::parse("smb-1-1").expect("1-1");
+    let exp = sap_models::platformer::PlatformerExperiment::default();
+    let world = sap_models::platformer::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
+        .expect("boots");
+    let start = sap_envs::Env::observe(&world, &world.start_state(3)).data;
+    let newest: Vec<u8> = start[3 * 84 * 84..]
+        .iter()
+        .map(|v| (v * 255.0).round() as u8)
+        .collect();
+    assert_eq!(seen[0], newest);
+    assert_ne!(seen[0], seen[40], "the camera moved on");
     let (_, again) = call(&app, "POST", "/api/rollouts", Some(req)).await;
     assert_eq!(
         again, answer,

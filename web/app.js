@@ -18,6 +18,8 @@ const ui = {
   world: null, worlds: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
   // A rollout's own picture of the level (the real game has no other), drawn while it plays.
   rolloutImg: null,
+  // A Mario rollout's observations, one frame per state (a sheet of `observations.columns` a row).
+  obsImg: null,
   placed: null, regions: null, timer: null, scale: MAX_SCALE,
 };
 
@@ -411,8 +413,21 @@ function drawStep(ctx, step, r) {
     if (s2) agent(s2, '#56B4E9');
   }
   agent(step, '#d55e00');
+  drawObservation(t);
   const action = ui.world.action_names[step.action];
   $('time-value').textContent = `step ${t}: ${action}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}`;
+}
+
+// The agent's own view at step `t`, when the rollout carries one.
+function drawObservation(t) {
+  const o = ui.rollout.observations;
+  $('obs-wrap').hidden = !ui.obsImg;
+  if (!ui.obsImg) return;
+  const c = $('obs').getContext('2d');
+  c.imageSmoothingEnabled = false;
+  const i = Math.min(t, o.count - 1);
+  c.drawImage(ui.obsImg, (i % o.columns) * o.side, Math.floor(i / o.columns) * o.side, o.side, o.side,
+    0, 0, $('obs').width, $('obs').height);
 }
 
 async function runRollout() {
@@ -435,6 +450,7 @@ async function runRollout() {
     const pics = [ui.rollout, ui.rollout2].filter((r) => r && r.picture).map((r) => r.picture);
     pics.sort((p, q) => q.width - p.width);
     ui.rolloutImg = pics.length ? await loadImage(pics[0].png) : null;
+    ui.obsImg = ui.rollout.observations ? await loadImage(ui.rollout.observations.png) : null;
   } catch (e) {
     $('rollout-info').textContent = `error: ${e.message}`;
     return;
@@ -572,7 +588,8 @@ async function selectWorld(name, h) {
   }
   $('up-text').placeholder = `Paste a layout. ${w.layout_help}.`;
   $('steps').value = Math.min(300, w.episode_steps);
-  ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.placed = null; ui.regions = null; ui.map = null;
+  ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.obsImg = null; ui.placed = null; ui.regions = null; ui.map = null;
+  $('obs-wrap').hidden = true;
   $('scrub').hidden = true;
   $('regions').textContent = '';
   $('grid').textContent = '';
@@ -592,7 +609,8 @@ async function start() {
   ui.worlds.forEach((w) => option($('world'), w.name, w.name));
   $('world').onchange = () => selectWorld($('world').value, {});
   $('level').onchange = () => {
-    ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.placed = null; ui.regions = null;
+    ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.obsImg = null; ui.placed = null; ui.regions = null;
+    $('obs-wrap').hidden = true;
     $('scrub').hidden = true;
     $('regions').textContent = '';
     $('rollout-info').textContent = '';
@@ -627,6 +645,7 @@ async function start() {
     const x = (ev.clientX - rect.left) / rect.width * ui.detail.pixel_width - ui.detail.screen[0] / 2;
     $('camera').value = Math.max(0, Math.min(ui.detail.max_camera, Math.round(x)));
     $('scrub').hidden = true;
+    $('obs-wrap').hidden = true;
     refreshScores().then(drawOverview);
   };
   $('run').onclick = runRollout;

@@ -92,6 +92,7 @@ try {
   const t1 = +(await page.inputValue('#time'));
   check(t1 > t0, `the rollout animates (time ${t0} -> ${t1})`);
   check((await page.textContent('#rollout-info')).includes('distance'), 'the rollout reports its distance');
+  check(await page.locator('#obs-wrap').isVisible(), 'the rollout shows what the networks see at each step');
   await shot('rollout');
   await page.click('#play');
 
@@ -252,6 +253,14 @@ try {
     // Played to its end (MBHP may die on the way).
     await page.waitForFunction(() => +document.getElementById('time').value >= Math.max(10, +document.getElementById('time').max));
     check(await page.locator('#overview-wrap').isVisible(), 'the overview shows the rollout\'s picture');
+    // The agent's view is drawn (a gray frame; an empty canvas sums to 0).
+    const obs = await page.evaluate(() => {
+      const d = document.getElementById('obs').getContext('2d').getImageData(0, 0, 168, 168).data;
+      let sum = 0;
+      for (let i = 0; i < d.length; i += 4) sum += d[i];
+      return sum;
+    });
+    check(obs > 0, `the agent's view is drawn (${obs})`);
     await page.click('#play');
     await shot('nes-rollout');
   } else {

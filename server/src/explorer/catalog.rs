@@ -152,10 +152,7 @@ impl<W> Catalog<W> {
         if let Some(png) = e.png.get() {
             return Ok(png.clone());
         }
-        let mut png = Vec::new();
-        draw(&e.env)
-            .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-            .map_err(|err| ApiError::internal(format!("PNG encoding: {err}")))?;
+        let png = super::world::png(draw(&e.env))?;
         Ok(e.png.get_or_init(|| png).clone())
     }
 }

@@ -4,9 +4,8 @@
 //! the page draws the episode on.
 
 use super::error::ApiError;
-use super::platformer::{frame_score_map, mario_info, placed_regions};
+use super::platformer::{frame_score_map, mario_info, mario_rollout_answer, placed_regions};
 use super::world::*;
-use base64::Engine as _;
 use sap_envs::Env;
 use sap_envs::nes::{NesConfig, NesMario, Rom, SCREEN_H, SCREEN_W, Stage, panorama};
 use sap_models::cnn::ScoreCnnParams;
@@ -98,14 +97,6 @@ impl NesView {
     }
 }
 
-fn png(image: &image::RgbImage) -> Result<Vec<u8>, ApiError> {
-    let mut png = Vec::new();
-    image
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|err| ApiError::internal(format!("PNG encoding: {err}")))?;
-    Ok(png)
-}
-
 const RECT: [f32; 4] = [0.0, 0.0, SCREEN_W as f32, SCREEN_H as f32];
 
 impl WorldView for NesView {
@@ -139,7 +130,7 @@ impl WorldView for NesView {
             return Ok(p.clone());
         }
         let env = self.env(id)?;
-        let p = png(&env.render_state(&env.start_state(0)))?;
+        let p = png(env.render_state(&env.start_state(0)))?;
         Ok(e.png.get_or_init(|| p).clone())
     }
 
@@ -193,10 +184,9 @@ impl WorldView for NesView {
         .map_err(rollout_error)?;
         let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;
         let (width, height) = picture.dimensions();
-        let data = base64::engine::general_purpose::STANDARD.encode(png(&picture)?);
-        let mut answer = rollout_answer(Ok(r))?;
+        let mut answer = mario_rollout_answer(r, &env, &states)?;
         answer["picture"] = serde_json::json!({
-            "png": format!("data:image/png;base64,{data}"),
+            "png": png_data_url(picture)?,
             "width": width,
             "height": height,
         });

@@ -7,6 +7,7 @@ use super::error::ApiError;
 use super::store::Store;
 use super::world::*;
 use sap_datasets::levels;
+use sap_envs::Env;
 use sap_envs::level::{self, Level};
 use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W, region_corners};
 use sap_models::cnn::ScoreCnnParams;
@@ -15,6 +16,7 @@ use sap_models::platformer::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
 use sap_models::platformer::rollout::rollout;
 use sap_models::platformer::visual::{AROUND, Object, ObjectGrid as Grid, ScoreMaps};
+use sap_models::rollout::Rollout;
 
 const WORLD: &str = "platformer";
 
@@ -122,6 +124,43 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
         uploads: true,
         slice: None,
     }
+}
+
+/// Frames per row of a rollout's observation sheet.
+const SHEET_COLUMNS: usize = 32;
+
+/// A Mario rollout's answer with `observations`: the newest frame of every
+/// state's observation (the 84x84 gray picture the networks see, enemies
+/// where they are at that step), as one PNG sheet of `columns` frames a row.
+pub fn mario_rollout_answer<E: Env>(
+    r: Rollout,
+    env: &E,
+    states: &[E::State],
+) -> Result<serde_json::Value, ApiError> {
+    let rows = states.len().div_ceil(SHEET_COLUMNS).max(1);
+    let columns = states.len().clamp(1, SHEET_COLUMNS);
+    let mut sheet = image::GrayImage::new((columns * OBS) as u32, (rows * OBS) as u32);
+    for (i, s) in states.iter().enumerate() {
+        let obs = env.observe(s).data;
+        let newest = &obs[obs.len() - OBS * OBS..];
+        let (x0, y0) = ((i % SHEET_COLUMNS) * OBS, (i / SHEET_COLUMNS) * OBS);
+        for (k, &v) in newest.iter().enumerate() {
+            let gray = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+            sheet.put_pixel(
+                (x0 + k % OBS) as u32,
+                (y0 + k / OBS) as u32,
+                image::Luma([gray]),
+            );
+        }
+    }
+    let mut answer = rollout_answer(Ok(r))?;
+    answer["observations"] = serde_json::json!({
+        "png": png_data_url(sheet)?,
+        "side": OBS,
+        "columns": SHEET_COLUMNS,
+        "count": states.len(),
+    });
+    Ok(answer)
 }
 
 /// The score map of a Mario observation `obs` (seen with the camera at
@@ -267,14 +306,15 @@ impl WorldView for PlatformerView {
         let mut env = exp
             .world(e.env.layout().level.clone())
             .map_err(ApiError::internal)?;
-        let r = rollout(
+        let (r, states) = rollout(
             &exp,
             &self.models,
             &mut env,
             &req.method,
             (req.seed, keep),
             stop,
-        );
-        rollout_answer(r.map(|(r, _)| r))
+        )
+        .map_err(rollout_error)?;
+        mario_rollout_answer(r, &env, &states)
     }
 }

@@ -285,6 +285,23 @@ pub fn pick_model<'a, T>(
         .ok_or_else(|| ApiError::not_found(format!("no trained `{model}` network is loaded")))
 }
 
+/// A picture as PNG bytes.
+pub fn png(image: impl Into<image::DynamicImage>) -> Result<Vec<u8>, ApiError> {
+    let mut png = Vec::new();
+    image
+        .into()
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|err| ApiError::internal(format!("PNG encoding: {err}")))?;
+    Ok(png)
+}
+
+/// A picture inside a JSON answer: a `data:` URL of its PNG.
+pub fn png_data_url(image: impl Into<image::DynamicImage>) -> Result<String, ApiError> {
+    use base64::Engine as _;
+    let data = base64::engine::general_purpose::STANDARD.encode(png(image)?);
+    Ok(format!("data:image/png;base64,{data}"))
+}
+
 /// A world's rollout as the API's answer.
 pub fn rollout_answer(r: Result<Rollout, String>) -> Result<serde_json::Value, ApiError> {
     serde_json::to_value(r.map_err(rollout_error)?)
