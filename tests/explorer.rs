@@ -106,23 +106,36 @@ pub async fn raw(
     (status, bytes, mime)
 }
 
-/// A Mario rollout's `observations` sheet, cut into its 84x84 gray frames.
-pub fn observations(rollout: &Value) -> Vec<Vec<u8>> {
+/// The picture in a JSON answer's PNG `data:` URL.
+pub fn data_url_picture(url: &Value) -> image::DynamicImage {
     use base64::Engine as _;
-    let o = &rollout["observations"];
-    assert_eq!(
-        (o["side"].as_u64(), o["columns"].as_u64()),
-        (Some(84), Some(32))
-    );
-    let count = o["count"].as_u64().expect("a count") as usize;
-    let data = o["png"]
+    let data = url
         .as_str()
         .and_then(|p| p.strip_prefix("data:image/png;base64,"))
         .expect("a PNG data URL");
     let bytes = base64::engine::general_purpose::STANDARD
         .decode(data)
         .expect("base64");
-    let sheet = image::load_from_memory(&bytes).expect("a PNG").to_luma8();
+    image::load_from_memory(&bytes).expect("a PNG")
+}
+
+/// The newest frame of a stacked Mario observation as gray levels.
+pub fn newest_frame(obs: &[f32]) -> Vec<u8> {
+    obs[obs.len() - 84 * 84..]
+        .iter()
+        .map(|v| (v * 255.0).round() as u8)
+        .collect()
+}
+
+/// A Mario rollout's `observations` sheet, cut into its 84x84 gray frames.
+pub fn observations(rollout: &Value) -> Vec<Vec<u8>> {
+    let o = &rollout["observations"];
+    assert_eq!(
+        (o["side"].as_u64(), o["columns"].as_u64()),
+        (Some(84), Some(32))
+    );
+    let count = o["count"].as_u64().expect("a count") as usize;
+    let sheet = data_url_picture(&o["png"]).to_luma8();
     assert_eq!(sheet.width() as usize, 84 * count.min(32));
     assert_eq!(sheet.height() as usize, 84 * count.div_ceil(32));
     (0..count)
@@ -293,11 +306,11 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
         .world(level)
         .expect("world");
     let start = sap_envs::Env::observe(&world, &world.start_state(4)).data;
-    let newest: Vec<u8> = start[3 * 84 * 84..]
-        .iter()
-        .map(|v| (v * 255.0).round() as u8)
-        .collect();
-    assert_eq!(seen[0], newest, "the first is the start's newest frame");
+    assert_eq!(
+        seen[0],
+        newest_frame(&start),
+        "the first is the start's newest frame"
+    );
     assert!(seen.windows(2).any(|w| w[0] != w[1]), "the frames change");
 
     let (s, doc) = call(&app, "GET", "/api/openapi.json", None).await;

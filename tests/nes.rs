@@ -596,7 +596,6 @@ fn collect_train_and_eval_run_on_the_real_game() {
 async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     use crate::explorer::{call, models, raw};
     use axum::http::StatusCode;
-    use base64::Engine as _;
     use sap_server::explorer::nes::NesView;
     use sap_server::explorer::world::Limits;
     use sap_server::explorer::{Explorer, router};
@@ -732,14 +731,7 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
         );
     }
     let picture = &r["picture"];
-    let data = picture["png"]
-        .as_str()
-        .and_then(|p| p.strip_prefix("data:image/png;base64,"))
-        .expect("a PNG data URL");
-    let bytes = base64::engine::general_purpose::STANDARD
-        .decode(data)
-        .expect("base64");
-    let seen = image::load_from_memory(&bytes).expect("a PNG").to_rgb8();
+    let seen = crate::explorer::data_url_picture(&picture["png"]).to_rgb8();
     let last_camera = steps.iter().map(|s| num(&s["camera"])).fold(0.0, f64::max);
     assert_eq!(seen.height(), 240);
     assert_eq!(picture["width"].as_u64(), Some(u64::from(seen.width())));
@@ -779,11 +771,7 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     let world = sap_models::platformer::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
         .expect("boots");
     let start = sap_envs::Env::observe(&world, &world.start_state(3)).data;
-    let newest: Vec<u8> = start[3 * 84 * 84..]
-        .iter()
-        .map(|v| (v * 255.0).round() as u8)
-        .collect();
-    assert_eq!(seen[0], newest);
+    assert_eq!(seen[0], crate::explorer::newest_frame(&start));
     assert_ne!(seen[0], seen[40], "the camera moved on");
     let (_, again) = call(&app, "POST", "/api/rollouts", Some(req)).await;
     assert_eq!(
