@@ -144,6 +144,12 @@ function frameRect() {
   return { x: camera, y: d.screen[2], w: d.screen[0], h: d.screen[1] };
 }
 
+// The part of the picture in view: a rollout step's screen, else the score frame's.
+function viewRect(step) {
+  const d = ui.detail;
+  return step ? { x: step.camera, y: d.screen[2], w: d.screen[0], h: d.screen[1] } : frameRect();
+}
+
 // The picture the view draws on: the level's, or a playing rollout's own.
 function picture() {
   if (ui.rolloutImg && currentStep()) return { img: ui.rolloutImg, w: ui.rolloutImg.width, h: ui.rolloutImg.height };
@@ -160,8 +166,7 @@ function drawOverview() {
   const s = c.width / p.w;
   c.height = Math.round(p.h * s);
   ctx.drawImage(p.img, 0, 0, c.width, c.height);
-  const step = currentStep();
-  const r = step ? { x: step.camera, y: ui.detail.screen[2], w: ui.detail.screen[0], h: ui.detail.screen[1] } : frameRect();
+  const r = viewRect(currentStep());
   ctx.strokeStyle = '#ff0';
   ctx.lineWidth = 2;
   ctx.strokeRect(r.x * s, r.y * s, r.w * s, r.h * s);
@@ -195,7 +200,7 @@ function draw() {
   ctx.fillStyle = ui.background;
   ctx.fillRect(0, 0, c.width, c.height);
   const step = currentStep();
-  const r = step ? { x: step.camera, y: ui.detail.screen[2], w: ui.detail.screen[0], h: ui.detail.screen[1] } : frameRect();
+  const r = viewRect(step);
   ctx.drawImage(picture().img, r.x, r.y, r.w, r.h, 0, 0, c.width, c.height);
   const m = ui.map;
   if (m && !step) {
