@@ -587,6 +587,69 @@ fn collect_train_and_eval_run_on_the_real_game() {
     assert!(e.contains("unknown stage `mario-2-1`"), "{e}");
     // Bad input is refused before the output folder is made.
     assert!(!std::path::Path::new(&unused).exists());
+    // The explorer serves the trained networks on the real game; the
+    // platformer's shipped ones are refused as another world's.
+    let serve = |nets: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_sap"))
+            .args(["serve", "--addr", "127.0.0.1:0", "--data", &unused])
+            .args(["--rom", &rom, "--nes-models", nets])
+            .env("RUST_LOG", "warn")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("sap serve starts")
+    };
+    let mut child = serve(&models);
+    let mut line = String::new();
+    std::io::BufRead::read_line(
+        &mut std::io::BufReader::new(child.stdout.take().expect("stdout")),
+        &mut line,
+    )
+    .expect("sap serve prints its URL");
+    let addr = line
+        .trim()
+        .trim_start_matches("SAP Explorer at http://")
+        .trim_end_matches('/')
+        .to_string();
+    let worlds = http_get(&addr, "/api/worlds");
+    let _ = child.kill();
+    let _ = child.wait();
+    let worlds: serde_json::Value = serde_json::from_str(&worlds).expect("JSON");
+    let nes = worlds
+        .as_array()
+        .and_then(|w| w.iter().find(|w| w["name"] == "nes"))
+        .expect("the real game is served");
+    for m in ["sap", "mbhp", "bc", "mbhp-perfect", "explore"] {
+        assert!(
+            nes["methods"]
+                .as_array()
+                .is_some_and(|ms| ms.iter().any(|x| x == m)),
+            "{m}: {nes}"
+        );
+    }
+    let shipped = sap_server::platformer::shipped_dir();
+    let out = serve(&shipped.to_string_lossy())
+        .wait_with_output()
+        .expect("exits");
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("cannot load the NES networks"), "{e}");
+}
+
+/// The body of `GET path` from a server at `addr` (`host:port`).
+fn http_get(addr: &str, path: &str) -> String {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect(addr).expect("connects");
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+    )
+    .expect("sends");
+    let mut answer = String::new();
+    s.read_to_string(&mut answer).expect("reads");
+    let (head, body) = answer.split_once("\r\n\r\n").expect("an HTTP answer");
+    assert!(head.starts_with("HTTP/1.1 200"), "{head}");
+    body.to_string()
 }
 
 /// The explorer on the real game, through its router: the 32 stages, the
