@@ -294,7 +294,9 @@ fn the_clearing_run_stitches_a_picture_of_the_whole_stage() {
             .expect("a step");
         states.push(env.state().expect("stepped").clone());
     }
+    let t0 = std::time::Instant::now();
     let picture = panorama(&env, &states).expect("stitches");
+    let took = t0.elapsed();
     // The flagpole stands at x 3160 or so; the camera stops a screen short of the castle.
     assert!(picture.width() > 3200, "{} px wide", picture.width());
     assert_eq!(picture.height(), 240);
@@ -320,7 +322,9 @@ fn the_clearing_run_stitches_a_picture_of_the_whole_stage() {
     }
     let mean = sum / states.len() as f64;
     eprintln!(
-        "panorama of 1-1: {} px, screens agree {mean:.3} on average, {worst:.3} at worst",
+        "panorama of 1-1: {} screens in {took:.2?}, {} px, screens agree {mean:.3} on average, \
+         {worst:.3} at worst",
+        states.len(),
         picture.width()
     );
     assert!(
