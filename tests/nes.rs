@@ -52,6 +52,19 @@ fn on_1_1() -> Option<(String, Rom, Stage)> {
     Some((python, rom, Stage::parse("smb-1-1").expect("1-1")))
 }
 
+/// `stage` without sticky actions, reset: a fixed action sequence plays the same every time.
+fn without_sticky(rom: &Rom, stage: Stage) -> sap_envs::nes::NesMario {
+    use sap_envs::Env as _;
+    use sap_envs::nes::{NesConfig, NesMario};
+    let config = NesConfig {
+        sticky: 0.0,
+        ..NesConfig::default()
+    };
+    let mut env = NesMario::new(rom, stage, config).expect("boots");
+    env.reset(0);
+    env
+}
+
 #[test]
 fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
     let Some((python, rom, stage)) = on_1_1() else {
@@ -151,16 +164,11 @@ fn the_nes_world_keeps_the_env_contract_and_its_wrappers() {
 #[test]
 fn an_agent_step_is_four_gym_frames() {
     use sap_envs::Env as _;
-    use sap_envs::nes::{NesConfig, NesMario, action_buttons};
+    use sap_envs::nes::action_buttons;
     let Some((python, rom, stage)) = on_1_1() else {
         return;
     };
-    let config = NesConfig {
-        sticky: 0.0,
-        ..NesConfig::default()
-    };
-    let mut env = NesMario::new(&rom, stage, config).expect("boots");
-    env.reset(0);
+    let mut env = without_sticky(&rom, stage);
     let actions: Vec<usize> = (0..300).map(|i| [1, 1, 3, 4, 4, 4, 3, 3][i % 8]).collect();
     let frames: Vec<u8> = actions
         .iter()
@@ -230,7 +238,7 @@ fn sap_play_prints_the_games_own_positions() {
 #[test]
 fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
     use sap_envs::Env as _;
-    use sap_envs::nes::{NesConfig, NesMario, action_buttons};
+    use sap_envs::nes::action_buttons;
     let Some((python, rom, stage)) = on_1_1() else {
         return;
     };
@@ -249,12 +257,7 @@ fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
     assert_eq!(end(&ours), Some(flag_frame), "the flag at the same frame");
     assert_eq!(ours[..=flag_frame], theirs[..=flag_frame]);
     // The agent steps reach it on the sequence's last step.
-    let config = NesConfig {
-        sticky: 0.0,
-        ..NesConfig::default()
-    };
-    let mut env = NesMario::new(&rom, stage, config).expect("boots");
-    env.reset(0);
+    let mut env = without_sticky(&rom, stage);
     for (k, &a) in actions.iter().enumerate() {
         let s = env.step(a).expect("a step");
         if s.terminated {
@@ -278,16 +281,11 @@ fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
 #[test]
 fn the_clearing_run_stitches_a_picture_of_the_whole_stage() {
     use sap_envs::Env as _;
-    use sap_envs::nes::{NesConfig, NesMario, panorama};
+    use sap_envs::nes::panorama;
     let Some((_, rom, stage)) = on_1_1() else {
         return;
     };
-    let config = NesConfig {
-        sticky: 0.0,
-        ..NesConfig::default()
-    };
-    let mut env = NesMario::new(&rom, stage, config).expect("boots");
-    env.reset(0);
+    let mut env = without_sticky(&rom, stage);
     let mut states = vec![env.state().expect("reset").clone()];
     for c in include_str!("data/smb-1-1-clear.txt").trim().chars() {
         env.advance(c.to_digit(10).expect("a digit") as usize)
@@ -439,16 +437,7 @@ fn stored_nes_steps_rebuild_the_observations_and_collect_the_same_in_parallel() 
     // The observation position is where the picture shows Mario: the centre
     // of his red pixels (cap and shirt), over the clearing run's first steps.
     let text = include_str!("data/smb-1-1-clear.txt");
-    let mut world = NesMario::new(
-        &rom,
-        stage,
-        NesConfig {
-            sticky: 0.0,
-            ..NesConfig::default()
-        },
-    )
-    .expect("boots");
-    world.reset(0);
+    let mut world = without_sticky(&rom, stage);
     for (i, c) in text.trim().chars().take(120).enumerate() {
         world
             .advance(c.to_digit(10).expect("a digit") as usize)
