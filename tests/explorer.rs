@@ -789,7 +789,8 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
     let view = PlatformerView::new(models(), Some(store)).expect("view");
     let limits = Limits {
         workers: 1,
-        queue_ms: 300,
+        queue_ms: 1_000,
+        rollout_queue_ms: 100,
         ..Limits::default()
     };
     let explorer = Arc::new(Explorer::new(vec![Arc::new(view)], limits));
@@ -805,7 +806,8 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
     while explorer.free_workers() > 0 {
         tokio::task::yield_now().await;
     }
-    // Meanwhile a rollout is refused at once, and a score map after its queue wait.
+    // Meanwhile a rollout is refused after its short wait, and a score map
+    // after its longer one.
     let rollout = json!({"level": "train", "method": "mbhp-perfect", "max_steps": 5});
     let t = std::time::Instant::now();
     let (s, v) = call(&app1, "POST", "/api/rollouts", Some(rollout.clone())).await;
@@ -813,11 +815,12 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
         (s, error_code(&v)),
         (StatusCode::SERVICE_UNAVAILABLE, "busy")
     );
+    let waited = t.elapsed();
     assert!(
-        t.elapsed() < std::time::Duration::from_millis(250),
-        "{:?}",
-        t.elapsed()
+        (100..1_000).contains(&waited.as_millis()),
+        "the rollout waited {waited:?}"
     );
+    let t = std::time::Instant::now();
     let (s, v) = call(
         &app1,
         "POST",
@@ -830,7 +833,7 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
         (StatusCode::SERVICE_UNAVAILABLE, "busy")
     );
     assert!(
-        t.elapsed() >= std::time::Duration::from_millis(300),
+        t.elapsed() >= std::time::Duration::from_millis(1_000),
         "{:?}",
         t.elapsed()
     );
@@ -860,8 +863,20 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
     assert!(matches!(busy.await, Ok(Ok(true))));
     let (s, _) = queued.await.expect("the queued request finishes");
     assert_eq!(s, StatusCode::OK, "served once the worker was free");
-    let (s, _) = call(&app1, "POST", "/api/rollouts", Some(rollout)).await;
-    assert_eq!(s, StatusCode::OK, "the worker is free again");
+    // So is a rollout (after a stage's first boot, say).
+    let (release, busy) = hold(explorer.clone());
+    while explorer.free_workers() > 0 {
+        tokio::task::yield_now().await;
+    }
+    let queued = tokio::spawn({
+        let app = app1.clone();
+        async move { call(&app, "POST", "/api/rollouts", Some(rollout)).await }
+    });
+    tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    release.send(()).expect("the worker waits");
+    assert!(matches!(busy.await, Ok(Ok(true))));
+    let (s, _) = queued.await.expect("the queued rollout finishes");
+    assert_eq!(s, StatusCode::OK, "served once the worker was free");
     // A zero deadline: the rollout is stopped and reported, not left running.
     let app2 = app(
         dir.path(),

@@ -156,6 +156,8 @@ function picture() {
   return { img: ui.levelImg, w: ui.detail.pixel_width, h: ui.detail.pixel_height };
 }
 
+const OVERVIEW_H = 60;
+
 function drawOverview() {
   const c = $('overview');
   const p = picture();
@@ -166,6 +168,11 @@ function drawOverview() {
   const s = c.width / p.w;
   c.height = Math.round(p.h * s);
   ctx.drawImage(p.img, 0, 0, c.width, c.height);
+  // Shown at most 60 px tall and never wider than the page, in the picture's
+  // own proportions (a short picture is not stretched to the page width).
+  const shown = Math.min($('overview-wrap').clientWidth || c.width, OVERVIEW_H * p.w / p.h);
+  c.style.width = `${shown}px`;
+  c.style.height = `${shown * p.h / p.w}px`;
   const r = viewRect(currentStep());
   ctx.strokeStyle = '#ff0';
   ctx.lineWidth = 2;

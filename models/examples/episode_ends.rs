@@ -1,13 +1,17 @@
 //! Where and how a Mario method's episodes end: for each seed, the distance,
 //! the steps, the final position (level pixels) and how many decisions chose
 //! a plan that the model said would end the episode (an end it saw coming but
-//! could not plan around). The README's "where SAP loses" diagnosis came from
+//! could not plan around), and how often each action was chosen. The README's
+//! "where SAP loses" and "standing still at the start" diagnoses came from
 //!
 //! ```sh
 //! cargo run --release -p sap-models --example episode_ends -- runs/m11/models \
 //!   ../shared/levels/vglc/Processed/mario-3-1.txt sap-perfect 8
 //! ```
 
+use sap_envs::platformer::ACTION_NAMES;
+use sap_envs::{Env, MarioWorld};
+use sap_models::frozen::FrozenScorer;
 use sap_models::platformer::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
 use sap_models::platformer::rollout::rollout;
@@ -27,8 +31,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map_err(|e| format!("{e:?}"))?;
     let exp = PlatformerExperiment::default();
     let mut env = exp.world(level)?;
+    let mut chosen = [0usize; ACTION_NAMES.len()];
     for seed in 0..episodes.parse::<u64>()? {
         let (r, _) = rollout(&exp, &models, &mut env, method, (seed, 1), &|| false)?;
+        for s in &r.steps {
+            chosen[s.action] += 1;
+        }
         let foreseen = r
             .steps
             .iter()
@@ -49,5 +57,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             r.end[1],
         );
     }
+    if let Some(sap) = &models.sap {
+        // What the scorer pays for each action where every episode starts.
+        env.reset(0);
+        let start = env.state().ok_or("no state after reset")?.clone();
+        let (x, y) = MarioWorld::obs_position(&env, &start);
+        let mut scorer = FrozenScorer::new(&sap.params);
+        scorer.set_frame(&env.observe(&start).data);
+        let regions = scorer.region_scores(x, y, ACTION_NAMES.len());
+        let at_start: Vec<String> = ACTION_NAMES
+            .iter()
+            .zip(&regions)
+            .map(|(a, r)| format!("{a} {:.1}", r.iter().sum::<f32>()))
+            .collect();
+        println!(
+            "SAP's one-step scores at the start: {}",
+            at_start.join(", ")
+        );
+    }
+    let total = chosen.iter().sum::<usize>().max(1) as f64;
+    let shares: Vec<String> = ACTION_NAMES
+        .iter()
+        .zip(chosen)
+        .map(|(a, n)| format!("{a} {:.1}%", 100.0 * n as f64 / total))
+        .collect();
+    println!("actions chosen: {}", shares.join(", "));
     Ok(())
 }

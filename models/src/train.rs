@@ -22,6 +22,22 @@ pub enum FitLoss {
     L1,
 }
 
+/// Whether the aggregated score is fitted to the terminal reward itself or up
+/// to a constant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Intercept {
+    /// `J(tau) ~ r`, as the paper writes it.
+    #[default]
+    None,
+    /// `b + J(tau) ~ r` with `b` fitted too (each batch's mean residual), so
+    /// no step carries a constant of every label. Without it, the steps every
+    /// trajectory shares (a level's start) carry that constant: with the Mario
+    /// labels, where a trajectory cut after a few steps is labelled with the
+    /// mean future, the start scores hundreds per step and a planner stays there.
+    Fitted,
+}
+
 /// Training hyperparameters; defaults are the gridworld appendix's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -42,6 +58,7 @@ pub struct TrainConfig {
     /// 1e-4 shrinks small rewards towards 0 and costs SAP return (see README).
     pub l1_weight: f32,
     pub loss: FitLoss,
+    pub intercept: Intercept,
     /// Log the running loss every this many iterations.
     pub log_every: usize,
 }
@@ -56,6 +73,7 @@ impl Default for TrainConfig {
             lr_after: 1e-4,
             l1_weight: 0.0,
             loss: FitLoss::L2,
+            intercept: Intercept::None,
             log_every: 1000,
         }
     }
@@ -435,12 +453,20 @@ impl<T: RowValue> AggregationData<T> {
     }
 
     /// RMSE of `J(tau)` against the labels, from the outputs for every distinct row.
-    pub fn fit_rmse(&self, outputs: &[f32]) -> f32 {
+    /// The fitted intercept of [`Intercept::Fitted`]: the mean of `r - J(tau)`.
+    pub fn mean_residual(&self, outputs: &[f32]) -> f32 {
+        let j = self.trajectory_scores(outputs);
+        let sum: f32 = self.labels.iter().zip(&j).map(|(r, j)| r - j).sum();
+        sum / self.labels.len().max(1) as f32
+    }
+
+    /// RMSE of `offset + J(tau)` against the labels.
+    pub fn fit_rmse(&self, outputs: &[f32], offset: f32) -> f32 {
         let j = self.trajectory_scores(outputs);
         let se: f32 = j
             .iter()
             .zip(&self.labels)
-            .map(|(a, b)| (a - b).powi(2))
+            .map(|(a, b)| (offset + a - b).powi(2))
             .sum();
         (se / self.labels.len().max(1) as f32).sqrt()
     }
@@ -582,10 +608,14 @@ pub fn fit_aggregation<T: RowValue, M: RowNet>(
         .into_iter()
         .map(|v| v * scale)
         .collect();
+    let offset = match config.intercept {
+        Intercept::None => 0.0,
+        Intercept::Fitted => data.mean_residual(&outputs),
+    };
     let report = TrainReport {
         iterations: config.iterations,
         final_loss: running,
-        fit_rmse: data.fit_rmse(&outputs),
+        fit_rmse: data.fit_rmse(&outputs, offset),
         seconds: start.elapsed().as_secs_f64(),
         curve,
     };
@@ -709,7 +739,11 @@ impl Batch {
         let selected: Tensor<2> =
             flat.select(0, self.pick.clone()).reshape([b, w]) * self.valid.clone();
         let j = selected.sum_dim(1);
-        let err = j - self.y.clone();
+        let mut err = j - self.y.clone();
+        if config.intercept == Intercept::Fitted {
+            // The batch's best constant taken off: a shift of every J is free.
+            err = err.clone() - err.mean_dim(0);
+        }
         let fit = match config.loss {
             FitLoss::L2 => err.powi_scalar(2).mean() * 0.5,
             FitLoss::L1 => err.abs().mean(),

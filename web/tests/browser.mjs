@@ -253,6 +253,12 @@ try {
     // Played to its end (MBHP may die on the way).
     await page.waitForFunction(() => +document.getElementById('time').value >= Math.max(10, +document.getElementById('time').max));
     check(await page.locator('#overview-wrap').isVisible(), 'the overview shows the rollout\'s picture');
+    // In its own proportions: a short picture is not stretched to the page's width.
+    const ratio = await page.evaluate(() => {
+      const r = document.getElementById('overview').getBoundingClientRect();
+      return (r.width / r.height) / (ui.rolloutImg.width / ui.rolloutImg.height);
+    });
+    check(Math.abs(ratio - 1) < 0.02, `the overview keeps the picture's proportions (${ratio.toFixed(3)})`);
     // The agent's view is drawn (a gray frame; an empty canvas sums to 0).
     const obs = await page.evaluate(() => {
       const d = document.getElementById('obs').getContext('2d').getImageData(0, 0, 168, 168).data;

@@ -549,6 +549,7 @@ pub struct ScorerTrainConfig {
     pub lr_after: f64,
     pub l1_weight: f32,
     pub loss: crate::train::FitLoss,
+    pub intercept: crate::train::Intercept,
     pub log_every: usize,
 }
 
@@ -568,6 +569,7 @@ impl Default for ScorerTrainConfig {
             lr_after: 3e-4,
             l1_weight: 1e-4,
             loss: crate::train::FitLoss::L2,
+            intercept: crate::train::Intercept::None,
             log_every: 50,
         }
     }
@@ -584,6 +586,7 @@ impl ScorerTrainConfig {
             lr_after: self.lr_after,
             l1_weight: self.l1_weight,
             loss: self.loss,
+            intercept: self.intercept,
             log_every: self.log_every,
         }
     }

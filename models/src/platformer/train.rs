@@ -339,7 +339,7 @@ pub fn train_clone(
 mod tests {
     use super::*;
     use crate::fast::FastScorer;
-    use crate::train::RowTableBuilder;
+    use crate::train::{Intercept, RowTableBuilder};
 
     /// Sub-region `k` of a synthetic world: a bright square at one of four
     /// places, each with a known reward.
@@ -358,19 +358,28 @@ mod tests {
 
     const REWARD: [f32; 4] = [3.0, -2.0, 0.0, 1.0];
 
-    #[test]
-    fn the_aggregation_loss_recovers_a_known_per_region_reward() {
+    /// 400 trajectories of 3-11 steps of random patterns, labelled with their
+    /// rewards' sum plus `bonus`; with `start`, every trajectory's first step
+    /// shows pattern 0 in all eight sub-regions and later steps never do, as
+    /// every episode of a level begins in the same place.
+    fn synthetic(start: bool, bonus: f32) -> AggregationData<u8> {
         let mut rng = seed::rng(11);
         let mut b = RowTableBuilder::new(4 * 144);
         let (mut offsets, mut labels, mut actions) = (vec![0], vec![], vec![]);
         let mut steps = 0;
         for _ in 0..400 {
             let len = rng.random_range(3..12);
-            let mut total = 0.0;
-            for _ in 0..len {
+            let mut total = bonus;
+            for j in 0..len {
                 for _ in 0..8 {
-                    let k = rng.random_range(0..4);
-                    total += REWARD[k];
+                    let k = match (start, j) {
+                        (true, 0) => 0,
+                        (true, _) => rng.random_range(1..4),
+                        (false, _) => rng.random_range(0..4),
+                    };
+                    if !start || j > 0 {
+                        total += REWARD[k];
+                    }
                     b.push(&pattern(k));
                 }
                 actions.push(rng.random_range(0..5u16));
@@ -379,39 +388,86 @@ mod tests {
             offsets.push(steps);
             labels.push(total);
         }
-        let data = AggregationData {
+        AggregationData {
             table: b.finish(),
             rows_per_step: 8,
             actions: 5,
             step_actions: actions,
             offsets,
             labels,
-        };
-        assert_eq!(data.table.distinct(), 4, "rows are stored once");
-        let config = TrainConfig {
+        }
+    }
+
+    fn synthetic_config(intercept: Intercept) -> TrainConfig {
+        TrainConfig {
             iterations: 1500,
             batch: 32,
             lr: 3e-3,
             lr_decay_at: 1000,
             lr_after: 3e-4,
             l1_weight: 0.0,
+            intercept,
             log_every: 100,
             ..Default::default()
-        };
+        }
+    }
+
+    /// The mean of pattern `k`'s score-matrix entries.
+    fn learned(params: &ScoreCnnParams, k: usize) -> f32 {
+        let mut net = FastScorer::new(params);
+        let mut out = Vec::new();
+        let x: Vec<f32> = pattern(k).iter().map(|&v| f32::from(v) / 255.0).collect();
+        net.forward(&x, 1, &mut out);
+        out.iter().sum::<f32>() / out.len() as f32
+    }
+
+    #[test]
+    fn the_aggregation_loss_recovers_a_known_per_region_reward() {
+        let data = synthetic(false, 0.0);
+        assert_eq!(data.table.distinct(), 4, "rows are stored once");
+        let config = synthetic_config(Intercept::None);
         let (params, report) =
             train_score_cnn(&data, ViewKind::Regions, &config, 5, &mut |_, _| {}).expect("trains");
         assert!(report.fit_rmse < 0.5, "fit RMSE {}", report.fit_rmse);
         // Every (action, position) entry of every pattern's score matrix is its reward.
-        let mut net = FastScorer::new(&params);
-        let mut out = Vec::new();
         for (k, &r) in REWARD.iter().enumerate() {
-            let x: Vec<f32> = pattern(k).iter().map(|&v| f32::from(v) / 255.0).collect();
-            net.forward(&x, 1, &mut out);
-            let mean = out.iter().sum::<f32>() / out.len() as f32;
+            let mean = learned(&params, k);
             assert!(
                 (mean - r).abs() < 0.25,
                 "pattern {k}: learned {mean}, reward {r}"
             );
+        }
+    }
+
+    /// A constant in every label (the Mario labels' mean future, say) lands
+    /// on the one step all trajectories share, their start, unless the fit
+    /// takes a constant of its own.
+    #[test]
+    fn a_fitted_intercept_keeps_the_shared_start_from_carrying_a_constant() {
+        let bonus = 40.0;
+        let data = synthetic(true, bonus);
+        for (intercept, start) in [(Intercept::None, bonus / 8.0), (Intercept::Fitted, 0.0)] {
+            let config = synthetic_config(intercept);
+            let (params, report) =
+                train_score_cnn(&data, ViewKind::Regions, &config, 5, &mut |_, _| {})
+                    .expect("trains");
+            assert!(
+                report.fit_rmse < 0.5,
+                "{intercept:?}: fit RMSE {}",
+                report.fit_rmse
+            );
+            let got = learned(&params, 0);
+            assert!(
+                (got - start).abs() < 0.5,
+                "{intercept:?}: the start scores {got}, expected {start}"
+            );
+            for (k, &r) in REWARD.iter().enumerate().skip(1) {
+                let mean = learned(&params, k);
+                assert!(
+                    (mean - r).abs() < 0.25,
+                    "{intercept:?}: pattern {k} learned {mean}, reward {r}"
+                );
+            }
         }
     }
 }

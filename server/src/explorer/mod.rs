@@ -3,9 +3,9 @@
 //! whole service, so tests drive it without a socket; [`serve`] runs it.
 //!
 //! CPU-heavy requests run in `spawn_blocking` behind a semaphore with one
-//! permit per worker: when all are taken a request is refused at once with
-//! 503 (load shedding) instead of queueing without bound; each has a
-//! deadline, after which its work is told to stop.
+//! permit per worker: when all stay taken for a short, bounded wait a request
+//! is refused with 503 (load shedding) instead of queueing without bound;
+//! each has a deadline, after which its work is told to stop.
 
 pub mod catalog;
 pub mod error;
@@ -73,34 +73,35 @@ impl Explorer {
         self.permits.available_permits()
     }
 
-    /// Runs `work` on a blocking worker if one is free (else 503 at once),
-    /// within the request deadline (after which `work`'s stop flag is set).
-    /// For rollouts: seconds of work each, so a queue would only grow.
+    /// Runs `work` on a blocking worker, waiting up to `limits.rollout_queue_ms`
+    /// for one (else 503), within the request deadline (after which `work`'s
+    /// stop flag is set). For rollouts: seconds of work each, so a long queue
+    /// would only grow.
     pub async fn heavy<T: Send + 'static>(
         &self,
         work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
-        let permit = self
-            .permits
-            .clone()
-            .try_acquire_owned()
-            .map_err(|_| ApiError::busy())?;
+        let permit = self.permit(self.limits.rollout_queue_ms).await?;
         self.run(permit, work).await
     }
 
-    /// As [`Explorer::heavy`], but waits up to `limits.queue_ms` for a free
-    /// worker: score maps take milliseconds, so a burst of them queues briefly
-    /// instead of being refused.
+    /// As [`Explorer::heavy`], but waits up to `limits.queue_ms`: score maps
+    /// take milliseconds, so a burst of them queues instead of being refused.
     pub async fn queued<T: Send + 'static>(
         &self,
         work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
-        let wait = Duration::from_millis(self.limits.queue_ms);
-        let permit = tokio::time::timeout(wait, self.permits.clone().acquire_owned())
+        let permit = self.permit(self.limits.queue_ms).await?;
+        self.run(permit, work).await
+    }
+
+    /// A worker, if one is free within `wait_ms`.
+    async fn permit(&self, wait_ms: u64) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+        let wait = Duration::from_millis(wait_ms);
+        tokio::time::timeout(wait, self.permits.clone().acquire_owned())
             .await
             .map_err(|_| ApiError::busy())?
-            .map_err(|_| ApiError::busy())?;
-        self.run(permit, work).await
+            .map_err(|_| ApiError::busy())
     }
 
     async fn run<T: Send + 'static>(

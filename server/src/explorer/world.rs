@@ -22,8 +22,12 @@ pub struct Limits {
     /// CPU-heavy requests running at once (one per core by default); more are refused with 503.
     pub workers: usize,
     /// How long a score, picture or upload request waits for a free worker
-    /// before it is refused (rollouts never wait), milliseconds.
+    /// before it is refused, milliseconds.
     pub queue_ms: u64,
+    /// How long a rollout waits, milliseconds: long enough to outlast a score
+    /// map or a stage's first boot (a page asking for two rollouts at once
+    /// right after one), short enough that rollouts, seconds each, never pile up.
+    pub rollout_queue_ms: u64,
     pub max_episode_steps: u32,
     pub max_horizon: usize,
     pub max_samples: usize,
@@ -37,6 +41,7 @@ impl Default for Limits {
             timeout_secs: 120,
             workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
             queue_ms: 5_000,
+            rollout_queue_ms: 1_000,
             max_episode_steps: 2000,
             max_horizon: 16,
             max_samples: 512,
