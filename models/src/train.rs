@@ -452,15 +452,15 @@ impl<T: RowValue> AggregationData<T> {
             .collect()
     }
 
-    /// RMSE of `J(tau)` against the labels, from the outputs for every distinct row.
-    /// The fitted intercept of [`Intercept::Fitted`]: the mean of `r - J(tau)`.
+    /// The fitted intercept of [`Intercept::Fitted`]: the mean of `r - J(tau)`,
+    /// from the outputs for every distinct row.
     pub fn mean_residual(&self, outputs: &[f32]) -> f32 {
         let j = self.trajectory_scores(outputs);
         let sum: f32 = self.labels.iter().zip(&j).map(|(r, j)| r - j).sum();
         sum / self.labels.len().max(1) as f32
     }
 
-    /// RMSE of `offset + J(tau)` against the labels.
+    /// RMSE of `offset + J(tau)` against the labels, from the outputs for every distinct row.
     pub fn fit_rmse(&self, outputs: &[f32], offset: f32) -> f32 {
         let j = self.trajectory_scores(outputs);
         let se: f32 = j

@@ -255,8 +255,8 @@ try {
     check(await page.locator('#overview-wrap').isVisible(), 'the overview shows the rollout\'s picture');
     // In its own proportions: a short picture is not stretched to the page's width.
     const ratio = await page.evaluate(() => {
-      const r = document.getElementById('overview').getBoundingClientRect();
-      return (r.width / r.height) / (ui.rolloutImg.width / ui.rolloutImg.height);
+      const c = document.getElementById('overview');
+      return (c.clientWidth / c.clientHeight) / (ui.rolloutImg.width / ui.rolloutImg.height);
     });
     check(Math.abs(ratio - 1) < 0.02, `the overview keeps the picture's proportions (${ratio.toFixed(3)})`);
     // The agent's view is drawn (a gray frame; an empty canvas sums to 0).
