@@ -43,6 +43,8 @@ fn plan_through(rel: &str, seed_: u64) -> (Status, i32, usize) {
         horizon: 10,
         samples: 128,
         discount: 0.95,
+        survival_value: 0.0,
+        repeat: 0.0,
     };
     let mut rng = seed::rng(seed_);
     env.reset(seed_);

@@ -8,6 +8,8 @@
 //! cargo run --release -p sap-models --example episode_ends -- runs/m11/models \
 //!   ../shared/levels/vglc/Processed/mario-3-1.txt sap-perfect 8
 //! ```
+//!
+//! An optional fifth argument is a `--config` file for the experiment (its `[plan]`, say).
 
 use sap_envs::platformer::ACTION_NAMES;
 use sap_envs::{Env, MarioWorld};
@@ -19,8 +21,14 @@ use std::path::Path;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let [models, level, method, episodes] = args.as_slice() else {
-        return Err("usage: episode_ends MODELS LEVEL_FILE METHOD EPISODES".into());
+    let (models, level, method, episodes, config) = match args.as_slice() {
+        [m, l, a, e] => (m, l, a, e, None),
+        [m, l, a, e, c] => (m, l, a, e, Some(c)),
+        _ => {
+            return Err(
+                "usage: episode_ends MODELS LEVEL_FILE METHOD EPISODES [CONFIG.toml]".into(),
+            );
+        }
     };
     let models = Models::load(Path::new(models), sap_models::platformer::ENV)?;
     let path = Path::new(level);
@@ -29,14 +37,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map_or("level".into(), |s| s.to_string_lossy());
     let level = sap_envs::level::parse(&std::fs::read_to_string(path)?, &name, None)
         .map_err(|e| format!("{e:?}"))?;
-    let exp = PlatformerExperiment::default();
+    let exp: PlatformerExperiment = match config {
+        Some(c) => toml::from_str(&std::fs::read_to_string(c)?)?,
+        None => PlatformerExperiment::default(),
+    };
     let mut env = exp.world(level)?;
     let mut chosen = [0usize; ACTION_NAMES.len()];
+    let mut distances = vec![];
     for seed in 0..episodes.parse::<u64>()? {
         let (r, _) = rollout(&exp, &models, &mut env, method, (seed, 1), &|| false)?;
         for s in &r.steps {
             chosen[s.action] += 1;
         }
+        distances.push(r.result);
         let foreseen = r
             .steps
             .iter()
@@ -82,5 +95,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .map(|(a, n)| format!("{a} {:.1}%", 100.0 * n as f64 / total))
         .collect();
     println!("actions chosen: {}", shares.join(", "));
+    let mean = distances.iter().map(|&d| d as f64).sum::<f64>() / distances.len().max(1) as f64;
+    println!("mean distance: {mean:.1}");
     Ok(())
 }

@@ -767,6 +767,8 @@ mod tests {
             horizon: 10,
             samples: 128,
             discount: 0.95,
+            survival_value: 0.0,
+            repeat: 0.0,
         };
         let start = Imagined::new(40.0, 60.0, [1, 1, 3], [[1.0, 0.0]; 3]);
         let fast = crate::plan::plan(
@@ -838,6 +840,8 @@ mod tests {
             horizon: 10,
             samples: 128,
             discount: 0.95,
+            survival_value: 0.0,
+            repeat: 0.0,
         };
         let fast = crate::plan::plan(
             &cfg,

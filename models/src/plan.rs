@@ -2,7 +2,7 @@
 //!
 //! The planner knows nothing about networks or worlds: it samples action
 //! sequences (all of them when `actions^horizon <= samples`, otherwise
-//! `samples` uniformly random ones), unrolls each through the dynamics from the
+//! `samples` random ones), unrolls each through the dynamics from the
 //! current state, sums the discounted step scores, masking the steps after a
 //! predicted end of episode, and returns the first action of the best sequence.
 //! A learned model, the world itself ([`EnvDynamics`]) or a baseline's scores
@@ -34,6 +34,17 @@ pub struct PlannerConfig {
     pub samples: usize,
     /// Discount of later steps' scores (Mario appendix: 0.95).
     pub discount: f32,
+    /// Score credited, discounted like a step after the horizon, to a sequence
+    /// for the probability that it is still alive after its last step: the
+    /// future the horizon does not see. The paper's MPC has none (0), so a plan
+    /// that ends the episode loses only the scores it masks, and dying gains
+    /// when those are negative.
+    pub survival_value: f32,
+    /// Probability that a sampled sequence repeats its previous action instead
+    /// of drawing a new one (random shooting only). 0 draws every step
+    /// uniformly, the paper's sampler; higher values hold actions for longer
+    /// (mean hold `1 / (1 - repeat)` steps), which a tall jump needs.
+    pub repeat: f32,
 }
 
 impl Default for PlannerConfig {
@@ -42,6 +53,8 @@ impl Default for PlannerConfig {
             horizon: 4,
             samples: 256,
             discount: 1.0,
+            survival_value: 0.0,
+            repeat: 0.0,
         }
     }
 }
@@ -65,6 +78,15 @@ impl PlannerConfig {
         }
         if !(self.discount.is_finite() && (0.0..=1.0).contains(&self.discount)) {
             return Err(format!("discount = {} is outside [0, 1]", self.discount));
+        }
+        if !self.survival_value.is_finite() {
+            return Err(format!(
+                "survival_value = {} is not finite",
+                self.survival_value
+            ));
+        }
+        if !(0.0..1.0).contains(&self.repeat) {
+            return Err(format!("repeat = {} is outside [0, 1)", self.repeat));
         }
         Ok(())
     }
@@ -113,7 +135,21 @@ pub fn plan<S: Clone>(
             })
             .collect(),
         None => (0..config.samples)
-            .map(|_| (0..h).map(|_| rng.random_range(0..actions)).collect())
+            .map(|_| {
+                let mut seq: Vec<usize> = Vec::with_capacity(h);
+                for _ in 0..h {
+                    let a = match seq.last() {
+                        Some(&last)
+                            if config.repeat > 0.0 && rng.random::<f32>() < config.repeat =>
+                        {
+                            last
+                        }
+                        _ => rng.random_range(0..actions),
+                    };
+                    seq.push(a);
+                }
+                seq
+            })
             .collect(),
     };
     let n = sequences.len();
@@ -131,7 +167,8 @@ pub fn plan<S: Clone>(
         for i in 0..n {
             values[i] += weight * alive[i] * step_scores[i];
         }
-        if t + 1 < h {
+        // The last step's end is only needed to credit survival.
+        if t + 1 < h || config.survival_value != 0.0 {
             for (i, (next, done)) in dynamics
                 .predict(&states, &step_actions)
                 .into_iter()
@@ -142,6 +179,11 @@ pub fn plan<S: Clone>(
             }
         }
         weight *= config.discount;
+    }
+    if config.survival_value != 0.0 {
+        for (v, a) in values.iter_mut().zip(&alive) {
+            *v += weight * a * config.survival_value;
+        }
     }
     let best_value = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
     let ties: Vec<usize> = (0..n).filter(|&i| values[i] == best_value).collect();
@@ -259,6 +301,8 @@ mod tests {
             horizon: 3,
             samples: 27,
             discount: 1.0,
+            survival_value: 0.0,
+            repeat: 0.0,
         };
         let mut rng = seed::rng(0);
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut rng);
@@ -277,6 +321,8 @@ mod tests {
             horizon: 2,
             samples: 9,
             discount: 0.5,
+            survival_value: 0.0,
+            repeat: 0.0,
         };
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(0));
         assert_eq!(p.best_value, 1.0 + 0.5 * 2.0);
@@ -289,6 +335,8 @@ mod tests {
             horizon: 8,
             samples: 4000,
             discount: 1.0,
+            survival_value: 0.0,
+            repeat: 0.0,
         };
         assert_eq!(cfg.exhaustive_count(3), None);
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(1));
@@ -331,6 +379,8 @@ mod tests {
             horizon: 4,
             samples: 81,
             discount: 1.0,
+            survival_value: 0.0,
+            repeat: 0.0,
         };
         let p = plan(
             &cfg,
@@ -353,11 +403,88 @@ mod tests {
     }
 
     #[test]
+    fn a_survival_value_keeps_negative_scores_from_making_death_pay() {
+        // Every step costs 1; the wall at 2 ends the episode. Without a value
+        // for surviving, the quickest death is the best plan.
+        let mut cfg = PlannerConfig {
+            horizon: 3,
+            samples: 27,
+            discount: 0.5,
+            survival_value: 0.0,
+            repeat: 0.0,
+        };
+        let run = |cfg: &PlannerConfig| {
+            plan(
+                cfg,
+                3,
+                &mut Constant(-1.0),
+                &mut Wall,
+                &1,
+                &mut seed::rng(0),
+            )
+        };
+        let p = run(&cfg);
+        assert_eq!(p.best[0], 2, "dies at once: {:?}", p.best);
+        assert_eq!(p.best_value, -1.0);
+        // Surviving the three steps is worth 10 at the discount of a fourth
+        // step (0.125): -1.75 + 1.25 beats dying at once (-1).
+        cfg.survival_value = 10.0;
+        let p = run(&cfg);
+        assert_eq!(p.best_value, -1.75 + 1.25);
+        let mut x = 1;
+        for &a in &p.best {
+            x += a as i32 - 1;
+            assert!(x < 2, "reaches the wall: {:?}", p.best);
+        }
+        // A plan that dies on its last step is not credited.
+        let last = p
+            .sequences
+            .iter()
+            .position(|s| s == &[1, 1, 2])
+            .expect("enumerated");
+        assert_eq!(p.values[last], -1.75);
+    }
+
+    #[test]
+    fn repeat_holds_sampled_actions_for_longer() {
+        let cfg = |repeat| PlannerConfig {
+            horizon: 10,
+            samples: 2000,
+            discount: 1.0,
+            survival_value: 0.0,
+            repeat,
+        };
+        let changes = |repeat| {
+            let p = plan(
+                &cfg(repeat),
+                5,
+                &mut Constant(0.0),
+                &mut Line,
+                &0,
+                &mut seed::rng(3),
+            );
+            let n: usize = p
+                .sequences
+                .iter()
+                .map(|s| s.windows(2).filter(|w| w[0] != w[1]).count())
+                .sum();
+            n as f64 / (2000.0 * 9.0)
+        };
+        // A new uniform draw changes the action 4 times in 5; repeating with
+        // probability 0.8 leaves 0.2 * 0.8 = 0.16.
+        assert!((changes(0.0) - 0.8).abs() < 0.02, "{}", changes(0.0));
+        assert!((changes(0.8) - 0.16).abs() < 0.02, "{}", changes(0.8));
+        assert!(cfg(1.0).validate().is_err());
+    }
+
+    #[test]
     fn ties_are_broken_by_the_seed() {
         let cfg = PlannerConfig {
             horizon: 1,
             samples: 3,
             discount: 1.0,
+            survival_value: 0.0,
+            repeat: 0.0,
         };
         let first = |s| {
             plan(
@@ -388,6 +515,16 @@ mod tests {
         assert!(
             PlannerConfig {
                 discount: 1.5,
+                survival_value: 0.0,
+                repeat: 0.0,
+                ..Default::default()
+            }
+            .validate()
+            .is_err()
+        );
+        assert!(
+            PlannerConfig {
+                survival_value: f32::NAN,
                 ..Default::default()
             }
             .validate()

@@ -65,6 +65,8 @@ pub fn mario_plan() -> PlannerConfig {
         horizon: 10,
         samples: 128,
         discount: 0.95,
+        survival_value: 0.0,
+        repeat: 0.0,
     }
 }
 

@@ -131,6 +131,8 @@ impl Default for ReacherExperiment {
                 horizon: 8,
                 samples: 256,
                 discount: 1.0,
+                survival_value: 0.0,
+                repeat: 0.0,
             },
             eval: EvalConfig::default(),
         }
