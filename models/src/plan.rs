@@ -4,7 +4,8 @@
 //! sequences (all of them when `actions^horizon <= samples`, otherwise
 //! `samples` random ones), unrolls each through the dynamics from the
 //! current state, sums the discounted step scores, masking the steps after a
-//! predicted end of episode, and returns the first action of the best sequence.
+//! predicted end of episode (and, if configured, credits surviving the
+//! horizon), and returns the first action of the best sequence.
 //! A learned model, the world itself ([`EnvDynamics`]) or a baseline's scores
 //! plug in through the two traits.
 
