@@ -475,7 +475,6 @@ mod tests {
         // probability 0.8 leaves 0.2 * 0.8 = 0.16.
         assert!((changes(0.0) - 0.8).abs() < 0.02, "{}", changes(0.0));
         assert!((changes(0.8) - 0.16).abs() < 0.02, "{}", changes(0.8));
-        assert!(cfg(1.0).validate().is_err());
     }
 
     #[test]
@@ -505,32 +504,29 @@ mod tests {
 
     #[test]
     fn config_bounds_are_checked() {
-        assert!(
+        let ok = PlannerConfig::default();
+        let bad = [
             PlannerConfig {
                 horizon: 0,
-                ..Default::default()
-            }
-            .validate()
-            .is_err()
-        );
-        assert!(
+                ..ok.clone()
+            },
             PlannerConfig {
                 discount: 1.5,
-                survival_value: 0.0,
-                repeat: 0.0,
-                ..Default::default()
-            }
-            .validate()
-            .is_err()
-        );
-        assert!(
+                ..ok.clone()
+            },
             PlannerConfig {
                 survival_value: f32::NAN,
-                ..Default::default()
-            }
-            .validate()
-            .is_err()
-        );
+                ..ok.clone()
+            },
+            PlannerConfig {
+                repeat: 1.0,
+                ..ok.clone()
+            },
+        ];
+        for c in bad {
+            assert!(c.validate().is_err(), "{c:?}");
+        }
+        assert!(ok.validate().is_ok());
         assert_eq!(PlannerConfig::default().exhaustive_count(4), Some(256));
     }
 }
