@@ -461,6 +461,7 @@ mod tests {
                 (got - start).abs() < 0.5,
                 "{intercept:?}: the start scores {got}, expected {start}"
             );
+            // Pattern 0 is the start, checked just above; the others keep their rewards.
             for (k, &r) in REWARD.iter().enumerate().skip(1) {
                 let mean = learned(&params, k);
                 assert!(
