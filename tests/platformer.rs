@@ -359,3 +359,23 @@ fn collect_writes_seeded_trajectories_with_a_run_record() {
     assert!(common::f(&record["metrics"], "mean_distance") > 100.0);
     assert!(Path::new(&a).join("config.toml").exists());
 }
+
+/// The shipped scorer's object grid: with the action `right`, the agent just
+/// left of a goomba scores lowest of the 8 positions (the paper's finding for
+/// the koopa; the shipped weights' own result in the README).
+#[test]
+fn shipped_scorer_scores_walking_into_a_goomba_lowest() {
+    use sap_models::platformer::experiment::Models;
+    use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights/platformer");
+    let models = Models::load(&dir, sap_models::platformer::ENV).expect("shipped weights");
+    let sap = models.sap.expect("shipped scorer");
+    let grid = ObjectGrid::new(&sap.params, Object::Goomba).expect("grid");
+    let right = 1;
+    assert_eq!(
+        AROUND[grid.lowest(right)],
+        (-1, 0),
+        "right scores {:?}",
+        grid.scores[right]
+    );
+}

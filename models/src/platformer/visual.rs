@@ -89,13 +89,18 @@ impl Object {
 
     /// Column of the object in its scene (the player starts far to its left).
     const COLUMN: usize = 9;
+    /// Tile row of a koopa, a goomba or a pipe's body: high enough that in
+    /// all 8 positions every sub-region of the agent lies inside the frame.
+    /// Lower, the bottom row's crops run past the frame's edge, which the
+    /// scorer reads as falling off the screen whatever the object.
+    const SKY_ROW: usize = 8;
 
     /// A short canonical level with this object at [`Self::COLUMN`]: the
     /// object alone on the sky (the appendix's "pre-extracted" objects), or
     /// for the ground and the pit edge, the ground.
     fn layout(self) -> String {
         let (w, c) = (20, Self::COLUMN);
-        let mut rows = vec![vec!['-'; w]; 14];
+        let (mut rows, r) = (vec![vec!['-'; w]; 14], Self::SKY_ROW);
         let ground = if matches!(self, Object::Ground | Object::PitEdge) {
             w
         } else {
@@ -107,13 +112,13 @@ impl Object {
         }
         rows[11][1] = 'M';
         match self {
-            Object::Koopa => rows[11][c] = 'k',
-            Object::Goomba => rows[11][c] = 'g',
+            Object::Koopa => rows[r][c] = 'k',
+            Object::Goomba => rows[r][c] = 'g',
             Object::Pipe => {
-                rows[10][c] = '<';
-                rows[10][c + 1] = '>';
-                rows[11][c] = '[';
-                rows[11][c + 1] = ']';
+                rows[r - 1][c] = '<';
+                rows[r - 1][c + 1] = '>';
+                rows[r][c] = '[';
+                rows[r][c + 1] = ']';
             }
             Object::Ground => {}
             Object::PitEdge => {
@@ -146,7 +151,7 @@ impl Object {
     fn centre(self, env: &Platformer, world: &World) -> (i32, i32) {
         let sub = sap_envs::platformer::SUB;
         let h = env.layout().level.height as i32;
-        let c = Self::COLUMN as i32;
+        let (c, r) = (Self::COLUMN as i32, Self::SKY_ROW as i32);
         // The tile row of the ground's top and the pixel centre of a tile.
         let tile = |col: i32, row: i32| (col * TILE + TILE / 2, row * TILE + TILE / 2);
         let (x, y) = match self {
@@ -154,8 +159,8 @@ impl Object {
                 .entities
                 .first()
                 .map(|e| (e.x / sub + TILE / 2, e.y / sub + TILE / 2))
-                .unwrap_or(tile(c, h - 3)),
-            Object::Pipe => (c * TILE + TILE, (h - 4) * TILE + TILE),
+                .unwrap_or(tile(c, r)),
+            Object::Pipe => (c * TILE + TILE, (r - 1) * TILE + TILE),
             Object::Ground => tile(c, h - 2),
             Object::PitEdge => tile(c, h - 2),
         };
@@ -236,6 +241,17 @@ mod tests {
                 (20..64).contains(&x) && (40..84).contains(&y),
                 "{o:?} at ({x},{y})"
             );
+            if !matches!(o, Object::Ground | Object::PitEdge) {
+                // Agent 12 px from the centre, its sub-regions up to 18 px further.
+                let reach = 12 + 18;
+                assert!(
+                    x - reach >= 0
+                        && y - reach >= 0
+                        && x + reach <= OBS as i32
+                        && y + reach <= OBS as i32,
+                    "{o:?} at ({x},{y}): some crops leave the frame"
+                );
+            }
             let obs = env.scene_observation(&state.world).data;
             let newest = &obs[3 * OBS * OBS..];
             // The object is drawn around its centre: not all sky there.
