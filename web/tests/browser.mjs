@@ -37,8 +37,10 @@ try {
   // Name what failed to load (the console only says that something did).
   page.on('response', (r) => { if (r.status() >= 400 && !expected(r)) errors.push(`${r.status()} ${r.url()}`); });
   page.setDefaultTimeout(60_000);
-  const shot = async (name) => {
-    await page.evaluate(() => window.scrollTo(0, 0));
+  // The page from its top, or from where `selector` comes into view.
+  const shot = async (name, selector) => {
+    if (selector) await page.locator(selector).first().scrollIntoViewIfNeeded();
+    else await page.evaluate(() => window.scrollTo(0, 0));
     await page.screenshot({ path: join(shots, `${name}.png`) });
   };
 
@@ -100,7 +102,7 @@ try {
   await page.click('text=Object grid');
   await page.click('#grid-run');
   await page.locator('#grid table').first().waitFor();
-  await shot('object-grid');
+  await shot('object-grid', '#grid');
 
   // 6. A bad upload shows its problems in place, with line and column.
   await page.click('text=Upload a layout');
