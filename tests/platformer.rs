@@ -367,7 +367,7 @@ fn collect_writes_seeded_trajectories_with_a_run_record() {
 fn shipped_scorer_scores_walking_into_a_goomba_lowest() {
     use sap_models::platformer::experiment::Models;
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights/platformer");
+    let dir = sap_server::platformer::shipped_dir();
     let models = Models::load(&dir, sap_models::platformer::ENV).expect("shipped weights");
     let sap = models.sap.expect("shipped scorer");
     let grid = ObjectGrid::new(&sap.params, Object::Goomba).expect("grid");
