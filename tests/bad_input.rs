@@ -113,20 +113,24 @@ fn levels_check_reports_file_line_column_per_problem() {
 }
 
 #[test]
-fn levels_check_passes_every_shared_layout() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/levels");
+fn levels_check_passes_every_real_layout() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets/levels/vglc");
     let mut files = vec![];
-    for dir in [
-        "vglc/Processed",
-        "vglc/Multi-layer/Structural Layer",
-        "mario-ai-framework/original",
-    ] {
-        for e in std::fs::read_dir(root.join(dir)).expect("../shared/levels is present") {
-            files.push(e.expect("entry").path().display().to_string());
+    for dir in ["processed", "multi-layer"] {
+        for e in std::fs::read_dir(root.join(dir)).expect("the shipped VGLC copies") {
+            let path = e.expect("entry").path();
+            if path.extension().is_some_and(|x| x == "txt") {
+                files.push(path.display().to_string());
+            }
         }
     }
+    assert_eq!(files.len(), 28);
+    let unlicensed = sap_datasets::levels::mario_ai_framework_files().unwrap_or_default();
+    files.extend(unlicensed.iter().map(|f| f.display().to_string()));
     let mut args = vec!["levels", "check", "--reachable"];
     args.extend(files.iter().map(String::as_str));
+    // Shipped layouts by name, too.
+    args.extend(["mario-2-1", "mario-multi-5-1", "train"]);
     sap_ok(&args);
     // A wall no jump clears: valid, but its exit cannot be reached.
     let s = Scratch::new("unreachable");

@@ -74,8 +74,8 @@ fn the_page_works_in_headless_chromium() {
         .strip_prefix("SAP Explorer at ")
         .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
         .to_string();
-    // A real level from ../shared/levels that the shipped networks never saw.
-    let level = root.join("../shared/levels/vglc/Processed/mario-1-2.txt");
+    // A real level (a shipped VGLC copy) that the shipped networks never saw.
+    let level = root.join("datasets/levels/vglc/processed/mario-1-2.txt");
     assert!(level.exists(), "{} is present", level.display());
     let out = Command::new("node")
         .arg(web.join("tests/browser.mjs"))

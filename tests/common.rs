@@ -74,6 +74,14 @@ pub fn json(path: &str) -> serde_json::Value {
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"))
 }
 
+/// Checkpoint `dir/stem.safetensors` as the JSON it stands for (configs,
+/// report and weights in place).
+pub fn checkpoint(dir: &str, stem: &str) -> serde_json::Value {
+    let path = format!("{dir}/{stem}.safetensors");
+    let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    sap_models::weights::decode(&bytes).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
 /// The report row for `method` on `level`.
 pub fn row<'a>(report: &'a serde_json::Value, method: &str, level: &str) -> &'a serde_json::Value {
     report["rows"]

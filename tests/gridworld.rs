@@ -1,6 +1,6 @@
 //! The gridworld end to end: collect, train, eval through the real binary.
 
-use crate::common::{Scratch, f, json, row, sap_ok};
+use crate::common::{Scratch, checkpoint, f, json, row, sap_ok};
 
 /// A tiny config: real code paths, seconds of work.
 const TINY: &str = r#"
@@ -50,12 +50,12 @@ fn tiny_pipeline_writes_every_output_and_repeats_under_the_same_seed() {
         read("collect-b/trajectories.sapt")
     );
     assert_eq!(
-        json(&s.path("train-a/sap.json"))["layers"],
-        json(&s.path("train-b/sap.json"))["layers"]
+        checkpoint(&s.path("train-a"), "sap")["layers"],
+        checkpoint(&s.path("train-b"), "sap")["layers"]
     );
     assert_eq!(
-        json(&s.path("train-a/sap-nospatial.json"))["layers"],
-        json(&s.path("train-b/sap-nospatial.json"))["layers"]
+        checkpoint(&s.path("train-a"), "sap-nospatial")["layers"],
+        checkpoint(&s.path("train-b"), "sap-nospatial")["layers"]
     );
 
     let eval = s.path("eval");
@@ -198,7 +198,7 @@ fn eval_trains_on_the_fly_when_shipped_weights_do_not_fit_the_config() {
     sap_ok(&["eval", "--config", &cfg, "--out", &out]);
     let run = json(&format!("{out}/run.json"));
     assert_eq!(run["metrics"]["models"], format!("{out}/train"));
-    assert!(s.0.join("eval/train/sap.json").exists());
+    assert!(s.0.join("eval/train/sap.safetensors").exists());
     assert!(s.0.join("eval/train/trajectories.sapt").exists());
     assert_eq!(json(&format!("{out}/train/run.json"))["command"], "train");
 }

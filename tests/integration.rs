@@ -8,5 +8,6 @@ mod explorer;
 mod gridworld;
 mod nes;
 mod platformer;
+mod python;
 mod reacher;
 mod viser;

@@ -507,7 +507,7 @@ fn collect_train_and_eval_run_on_the_real_game() {
         &models,
     ]);
     for net in ["sap", "dynamics", "bc"] {
-        let c = common::json(&format!("{models}/{net}.json"));
+        let c = common::checkpoint(&models, net);
         assert_eq!(
             (c["net"].as_str(), c["env"].as_str()),
             (Some(net), Some("nes"))
@@ -620,7 +620,9 @@ fn collect_train_and_eval_run_on_the_real_game() {
             "{m}: {nes}"
         );
     }
-    let shipped = sap_server::platformer::shipped_dir();
+    // The platformer's weights, in a folder: networks of another world.
+    let shipped =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights/platformer");
     let out = serve(&shipped.to_string_lossy())
         .wait_with_output()
         .expect("exits");

@@ -10,20 +10,12 @@ use sap_models::plan::{self, EnvDynamics, PlannerConfig, TrueReward};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-pub fn shared_level(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../shared/levels")
-        .join(rel)
-}
-
-/// A layout by path, or relative to `../shared/levels`.
+/// A layout by absolute path, or a shipped one by name.
 fn load(rel: &str) -> level::Level {
-    let path = if Path::new(rel).is_absolute() {
-        PathBuf::from(rel)
-    } else {
-        shared_level(rel)
-    };
-    let text = std::fs::read_to_string(path).expect("level file is present");
+    if !Path::new(rel).is_absolute() {
+        return sap_datasets::levels::shipped(rel).expect("a shipped level");
+    }
+    let text = std::fs::read_to_string(rel).expect("level file is present");
     level::parse(&text, rel, None).expect("valid layout")
 }
 
@@ -45,6 +37,7 @@ fn plan_through(rel: &str, seed_: u64) -> (Status, i32, usize) {
         discount: 0.95,
         survival_value: 0.0,
         repeat: 0.0,
+        discount_over: Default::default(),
     };
     let mut rng = seed::rng(seed_);
     env.reset(seed_);
@@ -63,7 +56,7 @@ fn plan_through(rel: &str, seed_: u64) -> (Status, i32, usize) {
 
 #[test]
 fn planner_with_the_true_model_completes_vglc_1_1() {
-    let (status, x, steps) = plan_through("vglc/Processed/mario-1-1.txt", 0);
+    let (status, x, steps) = plan_through("mario-1-1", 0);
     assert_eq!(
         status,
         Status::Flag,
@@ -132,12 +125,13 @@ fn play(level: &Path, actions: &str) -> Vec<(u64, i64, i64, String)> {
 
 #[test]
 fn play_reproduces_the_real_game_calibration_on_world_1_1() {
-    let level = shared_level("vglc/Processed/mario-1-1.txt");
+    // By name: the shipped VGLC copy.
+    let level = Path::new("mario-1-1");
     for (actions, expected) in [
         ("1x90", [47, 68, 95, 121, 147, 173]),
         ("3x90", [51, 87, 132, 177, 222, 267]),
     ] {
-        let lines = play(&level, actions);
+        let lines = play(level, actions);
         assert_eq!(lines.len(), 90);
         assert!(
             lines.iter().all(|l| l.2 == 79 && l.3 == "alive"),
@@ -158,18 +152,16 @@ fn play_reproduces_the_real_game_calibration_on_world_1_1() {
         let x0 = lines[0].1;
         lines.iter().map(|l| (l.1 - x0, l.2)).collect()
     };
-    let ai = play(
-        &shared_level("mario-ai-framework/original/lvl-1.txt"),
-        "1x90",
-    );
-    assert_eq!(moved(ai), moved(play(&level, "1x90")));
+    if let Some(files) = sap_datasets::levels::mario_ai_framework_files() {
+        let ai = play(&files[0], "1x90");
+        assert_eq!(moved(ai), moved(play(level, "1x90")));
+    }
 }
 
 #[test]
 fn play_stops_at_death_and_at_the_flag() {
-    let level = shared_level("vglc/Processed/mario-1-1.txt");
     // Running right into the first goomba.
-    let lines = play(&level, "3x2000");
+    let lines = play(Path::new("mario-1-1"), "3x2000");
     let last = lines.last().expect("lines");
     assert_eq!(last.3, "dead");
     assert!(lines.len() < 2000);
@@ -253,7 +245,7 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
     run(&["collect", "--out", &data]);
     run(&["train", "--data", &data, "--out", &models]);
     for net in ["sap", "sap-nospatial", "dynamics", "bc"] {
-        let c = common::json(&format!("{models}/{net}.json"));
+        let c = common::checkpoint(&models, net);
         assert_eq!(c["net"], net);
         assert_eq!(c["level"], "train");
     }
@@ -367,8 +359,11 @@ fn collect_writes_seeded_trajectories_with_a_run_record() {
 fn shipped_scorer_scores_walking_into_a_goomba_lowest() {
     use sap_models::platformer::experiment::Models;
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
-    let dir = sap_server::platformer::shipped_dir();
-    let models = Models::load(&dir, sap_models::platformer::ENV).expect("shipped weights");
+    let models = Models::load(
+        &sap_server::platformer::shipped(),
+        sap_models::platformer::ENV,
+    )
+    .expect("shipped weights");
     let sap = models.sap.expect("shipped scorer");
     let grid = ObjectGrid::new(&sap.params, Object::Goomba).expect("grid");
     let right = 1;

@@ -23,12 +23,12 @@ fn collect_train_eval_writes_a_steps_report() {
     let collected = common::json(&format!("{data}/run.json"));
     assert_eq!(collected["metrics"]["trajectories"], 200);
     run(&["train", "--data", &data, "--out", &models]);
-    let ckpt = common::json(&format!("{models}/sap.json"));
+    let ckpt = common::checkpoint(&models, "sap");
     assert_eq!(
         (ckpt["env"].as_str(), ckpt["method"].as_str()),
         (Some("reacher"), Some("sap"))
     );
-    let dynamics = common::json(&format!("{models}/dynamics.json"));
+    let dynamics = common::checkpoint(&models, "dynamics");
     assert_eq!(dynamics["net"], "dynamics");
     let accuracy = dynamics["report"]["holdout"]["move_accuracy"]
         .as_f64()
@@ -39,7 +39,7 @@ fn collect_train_eval_writes_a_steps_report() {
         (0.0..=1.0).contains(&accuracy),
         "held-out move accuracy {accuracy}"
     );
-    let rudder = common::json(&format!("{models}/rudder.json"));
+    let rudder = common::checkpoint(&models, "rudder");
     assert_eq!(rudder["params"]["config"]["hidden"], 64);
     let e = common::sap_err(&[
         "train", "--env", "reacher", "--data", &data, "--nets", "bc", "--out", &models,

@@ -623,50 +623,6 @@ impl Level {
 mod tests {
     use super::*;
     use rand::Rng as _;
-    use std::path::{Path, PathBuf};
-
-    fn shared_levels() -> Vec<PathBuf> {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/levels");
-        let mut files = vec![];
-        for dir in [
-            "vglc/Processed",
-            "vglc/Multi-layer/Structural Layer",
-            "mario-ai-framework/original",
-        ] {
-            let entries = std::fs::read_dir(root.join(dir))
-                .unwrap_or_else(|e| panic!("{dir}: {e} (../shared/levels is needed)"));
-            files.extend(entries.filter_map(|e| e.ok()).map(|e| e.path()));
-        }
-        files.sort();
-        files
-    }
-
-    #[test]
-    fn every_shared_level_parses_in_its_detected_format() {
-        let files = shared_levels();
-        assert_eq!(files.len(), 43);
-        for f in files {
-            let text = std::fs::read_to_string(&f).expect("readable");
-            let level =
-                parse(&text, "x", None).unwrap_or_else(|p| panic!("{}: {:?}", f.display(), p));
-            let expected = if f.to_string_lossy().contains("mario-ai") {
-                Format::MarioAi
-            } else if f.to_string_lossy().contains("Multi-layer") {
-                Format::VglcMultiLayer
-            } else {
-                Format::VglcProcessed
-            };
-            assert_eq!(detect(&text), expected, "{}", f.display());
-            assert!(level.width >= 100, "{}", f.display());
-            // Canonical print, then parse, gives the same level.
-            assert_eq!(
-                parse(&level.to_canonical(), "y", None),
-                Ok(level),
-                "{}",
-                f.display()
-            );
-        }
-    }
 
     #[test]
     fn mario_ai_pipes_and_flowers_take_their_shape() {

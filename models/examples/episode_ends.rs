@@ -6,7 +6,7 @@
 //!
 //! ```sh
 //! cargo run --release -p sap-models --example episode_ends -- runs/m11/models \
-//!   ../shared/levels/vglc/Processed/mario-3-1.txt sap-perfect 8
+//!   datasets/levels/vglc/processed/mario-3-1.txt sap-perfect 8
 //! ```
 //!
 //! An optional fifth argument is a `--config` file for the experiment (its `[plan]`, say).
@@ -30,7 +30,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             );
         }
     };
-    let models = Models::load(Path::new(models), sap_models::platformer::ENV)?;
+    let source = sap_models::weights::WeightSource::Dir(models.into());
+    let models = Models::load(&source, sap_models::platformer::ENV)?;
     let path = Path::new(level);
     let name = path
         .file_stem()

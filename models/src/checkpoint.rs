@@ -1,12 +1,11 @@
-//! Checkpoints: a scorer's weights, the configs that built and trained it and
-//! its label scale, in one JSON file that loads without the trainer's configs.
-//! The networks are small (a few thousand weights), and JSON keeps them
-//! diffable and readable by other tools; `f32` values print in their shortest
-//! round-tripping form, so a load gives back the exact weights.
+//! Checkpoints: a network's weights, the configs that built and trained it
+//! and what training measured, in one file that loads without the trainer's
+//! configs (safetensors, see [`crate::weights`]; older JSON files still load).
 
 use crate::mlp::{LayerParams, validate_params};
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet};
 use crate::train::{TrainConfig, TrainReport};
+use crate::weights::{self, WeightSource};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use std::path::{Path, PathBuf};
 
@@ -81,35 +80,45 @@ impl ScorerCheckpoint {
         )
     }
 
-    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
-        let io = |source| CheckpointError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
-        let text = serde_json::to_string(self).map_err(|e| CheckpointError::Invalid {
-            path: path.to_path_buf(),
+    /// Writes `dir/stem.safetensors`.
+    pub fn save(&self, dir: &Path, stem: &str) -> Result<PathBuf, CheckpointError> {
+        weights::write(self, dir, stem).map_err(|e| CheckpointError::Invalid {
+            path: dir.join(stem),
             detail: e.to_string(),
-        })?;
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, text + "\n").map_err(io)?;
-        std::fs::rename(&tmp, path).map_err(io)
+        })
     }
 
-    pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let text = std::fs::read_to_string(path).map_err(|source| CheckpointError::Io {
-            path: path.to_path_buf(),
-            source,
+    /// Checkpoint `stem` from `source` (safetensors, or the older JSON), validated.
+    pub fn read(source: &WeightSource, stem: &str) -> Result<Option<Self>, CheckpointError> {
+        let found = source
+            .checkpoint(stem)
+            .map_err(|e| CheckpointError::Parse {
+                path: PathBuf::from(source.label()),
+                detail: e.to_string(),
+            })?;
+        let Some((label, value)) = found else {
+            return Ok(None);
+        };
+        let path = PathBuf::from(label);
+        let c: Self = serde_json::from_value(value).map_err(|e| CheckpointError::Parse {
+            path: path.clone(),
+            detail: e.to_string(),
         })?;
-        Self::parse(&text, path)
+        c.validate(&path).map(Some)
     }
 
     /// Parses and validates checkpoint text (`path` names it in errors).
     pub fn parse(text: &str, path: &Path) -> Result<Self, CheckpointError> {
-        let p = || path.to_path_buf();
         let c: Self = serde_json::from_str(text).map_err(|e| CheckpointError::Parse {
-            path: p(),
+            path: path.to_path_buf(),
             detail: e.to_string(),
         })?;
+        c.validate(path)
+    }
+
+    fn validate(self, path: &Path) -> Result<Self, CheckpointError> {
+        let c = self;
+        let p = || path.to_path_buf();
         if c.format != FORMAT || c.version != FORMAT_VERSION {
             return Err(CheckpointError::Invalid {
                 path: p(),
@@ -186,14 +195,21 @@ impl<P> NetCheckpoint<P> {
 }
 
 impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
-    pub fn save(&self, path: &Path) -> Result<(), String> {
-        let text = serde_json::to_string(self).map_err(|e| e.to_string())?;
-        std::fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+    /// Writes `dir/NET.safetensors` (`NET` is the network's kind).
+    pub fn save(&self, dir: &Path) -> Result<PathBuf, String> {
+        weights::write(self, dir, &self.net).map_err(|e| e.to_string())
     }
 
-    pub fn load(env: &str, path: &Path, net: &str) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-        Self::parse(&text, env, net).map_err(|e| format!("{}: {e}", path.display()))
+    /// Network `net` of world `env` from `source` (safetensors, or the older
+    /// JSON), validated; `None` if the source has none.
+    pub fn read(source: &WeightSource, env: &str, net: &str) -> Result<Option<Self>, String> {
+        let Some((label, value)) = source.checkpoint(net).map_err(|e| e.to_string())? else {
+            return Ok(None);
+        };
+        let text = value.to_string();
+        Self::parse(&text, env, net)
+            .map(Some)
+            .map_err(|e| format!("{label}: {e}"))
     }
 
     /// Parses and validates a checkpoint of network kind `net`.

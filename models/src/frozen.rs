@@ -769,6 +769,7 @@ mod tests {
             discount: 0.95,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         let start = Imagined::new(40.0, 60.0, [1, 1, 3], [[1.0, 0.0]; 3]);
         let fast = crate::plan::plan(
@@ -816,8 +817,9 @@ mod tests {
         use crate::platformer::experiment::Models;
         use sap_envs::Env;
         use sap_envs::platformer::Platformer;
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("weights/platformer");
-        let models = Models::load(&dir, crate::platformer::ENV).expect("the shipped weights load");
+        let source = crate::weights::WeightSource::Shipped("platformer");
+        let models =
+            Models::load(&source, crate::platformer::ENV).expect("the shipped weights load");
         let (sap, dynamics) = (models.sap.expect("sap"), models.dynamics.expect("dynamics"));
         let level = sap_datasets::levels::shipped(sap_datasets::levels::TRAIN).expect("level");
         let mut env = Platformer::new(level, Default::default()).expect("env");
@@ -842,6 +844,7 @@ mod tests {
             discount: 0.95,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         let fast = crate::plan::plan(
             &cfg,

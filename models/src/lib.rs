@@ -16,3 +16,4 @@ pub mod reacher;
 pub mod rollout;
 pub mod scorer;
 pub mod train;
+pub mod weights;

@@ -46,6 +46,20 @@ pub struct PlannerConfig {
     /// uniformly, the paper's sampler; higher values hold actions for longer
     /// (mean hold `1 / (1 - repeat)` steps), which a tall jump needs.
     pub repeat: f32,
+    /// How `discount` spreads over the horizon: `"step"`, step `t` weighs
+    /// `discount^t` (the paper's text); `"horizon"`, the weights run from 1 to
+    /// `discount` over the whole horizon, `discount^(t / (horizon - 1))` (the
+    /// authors' code, `np.geomspace(1, gamma, plan_step)`).
+    pub discount_over: DiscountOver,
+}
+
+/// See [`PlannerConfig::discount_over`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum DiscountOver {
+    #[default]
+    Step,
+    Horizon,
 }
 
 impl Default for PlannerConfig {
@@ -56,6 +70,7 @@ impl Default for PlannerConfig {
             discount: 1.0,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: DiscountOver::Step,
         }
     }
 }
@@ -90,6 +105,16 @@ impl PlannerConfig {
             return Err(format!("repeat = {} is outside [0, 1)", self.repeat));
         }
         Ok(())
+    }
+
+    /// The weight of step `t`'s score, and after the last step that of the
+    /// survival credit (`t = horizon`).
+    pub fn weight(&self, t: usize) -> f32 {
+        let exponent = match self.discount_over {
+            DiscountOver::Step => t as f32,
+            DiscountOver::Horizon => t as f32 / (self.horizon.max(2) - 1) as f32,
+        };
+        self.discount.powf(exponent)
     }
 
     /// `actions^horizon` when it fits the sample budget: then planning is exhaustive.
@@ -159,8 +184,8 @@ pub fn plan<S: Clone>(
     let mut values = vec![0.0f32; n];
     let mut step_scores = vec![0.0f32; n];
     let mut step_actions = vec![0usize; n];
-    let mut weight = 1.0f32;
     for t in 0..h {
+        let weight = config.weight(t);
         for (a, seq) in step_actions.iter_mut().zip(&sequences) {
             *a = seq[t];
         }
@@ -179,9 +204,9 @@ pub fn plan<S: Clone>(
                 alive[i] *= 1.0 - done.clamp(0.0, 1.0);
             }
         }
-        weight *= config.discount;
     }
     if config.survival_value != 0.0 {
+        let weight = config.weight(h);
         for (v, a) in values.iter_mut().zip(&alive) {
             *v += weight * a * config.survival_value;
         }
@@ -304,6 +329,7 @@ mod tests {
             discount: 1.0,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         let mut rng = seed::rng(0);
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut rng);
@@ -324,6 +350,7 @@ mod tests {
             discount: 0.5,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(0));
         assert_eq!(p.best_value, 1.0 + 0.5 * 2.0);
@@ -338,6 +365,7 @@ mod tests {
             discount: 1.0,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         assert_eq!(cfg.exhaustive_count(3), None);
         let p = plan(&cfg, 3, &mut Linear(1.0), &mut Line, &0, &mut seed::rng(1));
@@ -382,6 +410,7 @@ mod tests {
             discount: 1.0,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         let p = plan(
             &cfg,
@@ -413,6 +442,7 @@ mod tests {
             discount: 0.5,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         let run = |cfg: &PlannerConfig| {
             plan(
@@ -454,6 +484,7 @@ mod tests {
             discount: 1.0,
             survival_value: 0.0,
             repeat,
+            discount_over: Default::default(),
         };
         let changes = |repeat| {
             let p = plan(
@@ -485,6 +516,7 @@ mod tests {
             discount: 1.0,
             survival_value: 0.0,
             repeat: 0.0,
+            discount_over: Default::default(),
         };
         let first = |s| {
             plan(
@@ -500,6 +532,46 @@ mod tests {
         let firsts: std::collections::BTreeSet<usize> = (0..40).map(first).collect();
         assert_eq!(firsts.len(), 3);
         assert_eq!(first(5), first(5));
+    }
+
+    /// `"step"` weighs step `t` by `discount^t`; `"horizon"` spreads the
+    /// discount over the horizon, from 1 at the first step to `discount` at
+    /// the last (`np.geomspace(1, 0.95, 10)`).
+    #[test]
+    fn discount_over_the_horizon_runs_from_one_to_the_discount() {
+        let cfg = |discount_over| PlannerConfig {
+            horizon: 10,
+            discount: 0.95,
+            discount_over,
+            ..PlannerConfig::default()
+        };
+        let step = cfg(DiscountOver::Step);
+        let horizon = cfg(DiscountOver::Horizon);
+        assert_eq!(step.weight(0), 1.0);
+        assert!((step.weight(9) - 0.95f32.powi(9)).abs() < 1e-6);
+        assert_eq!(horizon.weight(0), 1.0);
+        assert!((horizon.weight(9) - 0.95).abs() < 1e-6);
+        // geomspace: a constant ratio 0.95^(1/9) between neighbours.
+        let ratio = 0.95f32.powf(1.0 / 9.0);
+        for t in 1..10 {
+            assert!((horizon.weight(t) / horizon.weight(t - 1) - ratio).abs() < 1e-6);
+        }
+        // And it reaches the plan: with scores 1 per step and no ends, the
+        // best value is the sum of the weights.
+        let p = plan(
+            &horizon,
+            2,
+            &mut Constant(1.0),
+            &mut Line,
+            &0,
+            &mut seed::rng(0),
+        );
+        let sum: f32 = (0..10).map(|t| horizon.weight(t)).sum();
+        assert!(
+            (p.best_value - sum).abs() < 1e-4,
+            "{} vs {sum}",
+            p.best_value
+        );
     }
 
     #[test]
@@ -520,6 +592,7 @@ mod tests {
             },
             PlannerConfig {
                 repeat: 1.0,
+                discount_over: Default::default(),
                 ..ok.clone()
             },
         ];

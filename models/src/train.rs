@@ -52,6 +52,10 @@ pub struct TrainConfig {
     pub lr_decay_at: usize,
     /// Learning rate afterwards (appendix: 1e-4).
     pub lr_after: f64,
+    /// Further drops after that, `[iteration, rate]` in order: from each
+    /// iteration on, Adam runs at its rate (the authors' Mario code: 1e-3,
+    /// then 1e-4 after 1,000 and 1e-5 after 5,000). Empty: none.
+    pub lr_later: Vec<(usize, f64)>,
     /// Weight of the L1 penalty on score-matrix entries, summed per trajectory.
     /// The gridworld appendix uses none (0); the Mario appendix adds 1e-4 "for
     /// stability over long horizons", the reacher's 2e-5. On the gridworld,
@@ -71,6 +75,7 @@ impl Default for TrainConfig {
             lr: 1e-3,
             lr_decay_at: 30_000,
             lr_after: 1e-4,
+            lr_later: vec![],
             l1_weight: 0.0,
             loss: FitLoss::L2,
             intercept: Intercept::None,
@@ -98,6 +103,23 @@ impl TrainConfig {
                 return Err(format!("{name} = {v} must be a positive number"));
             }
         }
+        for (i, &(at, rate)) in self.lr_later.iter().enumerate() {
+            if !(rate.is_finite() && rate > 0.0) {
+                return Err(format!(
+                    "lr_later[{i}]: rate {rate} must be a positive number"
+                ));
+            }
+            let before = if i == 0 {
+                self.lr_decay_at
+            } else {
+                self.lr_later[i - 1].0
+            };
+            if at < before {
+                return Err(format!(
+                    "lr_later[{i}]: iteration {at} comes before the previous drop ({before})"
+                ));
+            }
+        }
         if !(self.l1_weight.is_finite() && self.l1_weight >= 0.0) {
             return Err(format!(
                 "l1_weight = {} must be finite and >= 0",
@@ -112,10 +134,13 @@ impl TrainConfig {
 
     pub fn lr_at(&self, iteration: usize) -> f64 {
         if iteration < self.lr_decay_at {
-            self.lr
-        } else {
-            self.lr_after
+            return self.lr;
         }
+        self.lr_later
+            .iter()
+            .rev()
+            .find(|(at, _)| iteration >= *at)
+            .map_or(self.lr_after, |&(_, rate)| rate)
     }
 }
 
@@ -181,6 +206,7 @@ impl ViewDataset {
             step_actions: self.step_actions.clone(),
             offsets: self.offsets.clone(),
             labels: self.labels.clone(),
+            pad: None,
         }
     }
 }
@@ -354,6 +380,13 @@ impl<T: RowValue> RowTableBuilder<T> {
         id
     }
 
+    /// Adds a row to the table without a step using it (yet); returns its id.
+    pub fn add(&mut self, row: &[T]) -> u32 {
+        let id = self.push(row);
+        self.table.ids.pop();
+        id
+    }
+
     pub fn finish(self) -> RowTable<T> {
         self.table
     }
@@ -374,6 +407,18 @@ pub struct AggregationData<T = f32> {
     /// Trajectory `i` owns steps `offsets[i]..offsets[i + 1]`.
     pub offsets: Vec<usize>,
     pub labels: Vec<f32>,
+    /// Padding steps that enter every trajectory's sum (the authors' code).
+    pub pad: Option<Pad>,
+}
+
+/// Every trajectory is padded to `to` steps with copies of one step: row
+/// `row` of the table in every sub-region, action 0. Their score is one
+/// constant `c` of the network's, so the fit is `J(real steps) + (to - L) c`:
+/// a per-step constant the real steps need not carry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pad {
+    pub to: usize,
+    pub row: u32,
 }
 
 impl<T: RowValue> AggregationData<T> {
@@ -416,6 +461,17 @@ impl<T: RowValue> AggregationData<T> {
         if self.labels.iter().any(|y| !y.is_finite()) {
             return Err("a label is not finite".into());
         }
+        if let Some(p) = self.pad {
+            if p.row as usize >= self.table.distinct() {
+                return Err("the padding row is not in the table".into());
+            }
+            if (0..self.trajectories()).any(|i| self.steps_of(i).len() > p.to) {
+                return Err(format!(
+                    "a trajectory has more than pad_to = {} steps",
+                    p.to
+                ));
+            }
+        }
         Ok(())
     }
 
@@ -432,22 +488,36 @@ impl<T: RowValue> AggregationData<T> {
         }
     }
 
-    /// `J(tau)` of every trajectory from the network's outputs for every distinct row.
+    /// The padding steps' weight in trajectory `i`'s sum (0 without padding).
+    fn pad_weight(&self, i: usize) -> f32 {
+        self.pad
+            .map_or(0.0, |p| p.to.saturating_sub(self.steps_of(i).len()) as f32)
+    }
+
+    /// `J(tau)` of every trajectory from the network's outputs for every
+    /// distinct row (with its padding steps, if any).
     pub fn trajectory_scores(&self, outputs: &[f32]) -> Vec<f32> {
         let (k, cols) = (self.rows_per_step, self.outputs());
+        let pad_step: f32 = self.pad.map_or(0.0, |p| {
+            (0..k)
+                .map(|r| outputs[p.row as usize * cols + self.column(r, 0)])
+                .sum()
+        });
         (0..self.trajectories())
             .map(|i| {
-                self.steps_of(i)
-                    .map(|s| {
-                        let a = usize::from(self.step_actions[s]);
-                        (0..k)
-                            .map(|r| {
-                                let id = self.table.ids[s * k + r] as usize;
-                                outputs[id * cols + self.column(r, a)]
-                            })
-                            .sum::<f32>()
-                    })
-                    .sum()
+                self.pad_weight(i) * pad_step
+                    + self
+                        .steps_of(i)
+                        .map(|s| {
+                            let a = usize::from(self.step_actions[s]);
+                            (0..k)
+                                .map(|r| {
+                                    let id = self.table.ids[s * k + r] as usize;
+                                    outputs[id * cols + self.column(r, a)]
+                                })
+                                .sum::<f32>()
+                        })
+                        .sum::<f32>()
             })
             .collect()
     }
@@ -641,9 +711,11 @@ struct Batch {
     x: Tensor<2>,
     /// Index into the flattened outputs `[distinct * outputs]` for every step row.
     pick: Tensor<1, Int>,
-    /// 1 for real steps, 0 for padding, `[trajectories, max_len * rows_per_step]`.
+    /// 1 for real steps, 0 for the batch's own padding, the padding steps'
+    /// count for [`Pad`] rows: `[trajectories, width]`.
     valid: Tensor<2>,
-    /// How often each distinct row occurs in real steps, `[distinct, 1]` (for the L1 term).
+    /// How often each distinct row occurs in the steps (padding steps
+    /// included), `[distinct, 1]` (for the L1 term).
     counts: Tensor<2>,
     /// Scaled labels, `[trajectories, 1]`.
     y: Tensor<2>,
@@ -672,7 +744,10 @@ impl HostBatch {
             .max(1);
         let k = data.rows_per_step;
         let cols = data.outputs();
-        let rows = n * max_len * k;
+        // Per trajectory: its steps' rows, then one set of padding rows
+        // weighted by the padding steps' count.
+        let width = max_len * k + if data.pad.is_some() { k } else { 0 };
+        let rows = n * width;
         // `local[global]` is the row's index in this batch, or u32::MAX.
         local.clear();
         local.resize(table.distinct(), u32::MAX);
@@ -681,23 +756,35 @@ impl HostBatch {
         let mut counts = Vec::new();
         let mut pick = vec![0i64; rows];
         let mut valid = vec![0.0f32; rows];
+        let mut local_id = |g: usize, counts: &mut Vec<f32>, x: &mut Vec<f32>| {
+            if local[g] == u32::MAX {
+                local[g] = counts.len() as u32;
+                row.clear();
+                row.extend(table.row(g).iter().map(|v| v.value()));
+                prep.apply(&row, x);
+                counts.push(0.0f32);
+            }
+            local[g] as usize
+        };
         for (b, &i) in picks.iter().enumerate() {
             for (t, s) in data.steps_of(i).enumerate() {
-                let step = b * max_len + t;
                 for r in 0..k {
-                    let g = table.ids[s * k + r] as usize;
-                    if local[g] == u32::MAX {
-                        local[g] = counts.len() as u32;
-                        row.clear();
-                        row.extend(table.row(g).iter().map(|v| v.value()));
-                        prep.apply(&row, &mut x);
-                        counts.push(0.0f32);
-                    }
-                    let u = local[g] as usize;
+                    let u = local_id(table.ids[s * k + r] as usize, &mut counts, &mut x);
                     counts[u] += 1.0;
-                    pick[step * k + r] =
+                    let at = b * width + t * k + r;
+                    pick[at] =
                         (u * cols + data.column(r, usize::from(data.step_actions[s]))) as i64;
-                    valid[step * k + r] = 1.0;
+                    valid[at] = 1.0;
+                }
+            }
+            if let Some(p) = data.pad {
+                let weight = data.pad_weight(i);
+                let u = local_id(p.row as usize, &mut counts, &mut x);
+                counts[u] += weight * k as f32;
+                for r in 0..k {
+                    let at = b * width + max_len * k + r;
+                    pick[at] = (u * cols + data.column(r, 0)) as i64;
+                    valid[at] = weight;
                 }
             }
         }
@@ -707,7 +794,7 @@ impl HostBatch {
             x_dims: [distinct, d],
             pick,
             valid,
-            valid_dims: [n, max_len * k],
+            valid_dims: [n, width],
             counts,
             y: picks.iter().map(|&i| data.labels[i] / scale).collect(),
             outputs: cols,
@@ -887,5 +974,87 @@ mod tests {
         // Floats compare by their bits: 0.0 and -0.0 are different inputs.
         let f = RowTable::build(&[0.0f32, -0.0, 0.0], 1);
         assert_eq!(f.ids, vec![0, 1, 0]);
+    }
+
+    /// Trajectories of 2..=9 copies of one step, every label 90. `J = L s`
+    /// cannot fit them all; padded to 10 steps, `J = L s + (10 - L) c`
+    /// fits them with `s = c = 9`: the padding frees a per-step constant.
+    #[test]
+    fn padding_steps_free_a_per_step_constant() {
+        let lengths: Vec<usize> = (0..64).map(|i| 2 + i % 8).collect();
+        let data = |pad: bool| {
+            let mut b = RowTableBuilder::new(2);
+            let mut offsets = vec![0];
+            for &l in &lengths {
+                for _ in 0..l {
+                    b.push(&[1.0f32, 0.5]);
+                }
+                offsets.push(offsets.last().copied().unwrap_or(0) + l);
+            }
+            let row = b.add(&[0.0, 0.0]);
+            AggregationData {
+                table: b.finish(),
+                rows_per_step: 1,
+                actions: 1,
+                step_actions: vec![0; offsets.last().copied().unwrap_or(0)],
+                offsets,
+                labels: vec![90.0; lengths.len()],
+                pad: pad.then_some(Pad { to: 10, row }),
+            }
+        };
+        let config = TrainConfig {
+            iterations: 1500,
+            batch: 16,
+            lr: 1e-2,
+            lr_decay_at: 1000,
+            lr_after: 1e-3,
+            log_every: 100,
+            ..TrainConfig::default()
+        };
+        let rmse = |pad: bool| {
+            let model = Mlp::init(&[2, 8, 1], 0, &Device::flex().autodiff());
+            let d = data(pad);
+            d.validate().expect("valid");
+            let (_, _, report) =
+                fit_aggregation(model, &d, &config, 0, &mut |_, _| {}).expect("fits");
+            report.fit_rmse
+        };
+        let (without, with) = (rmse(false), rmse(true));
+        // Without: the best s leaves the short and long ones far off.
+        assert!(without > 20.0, "without padding: {without}");
+        assert!(with < 2.0, "with padding: {with}");
+        // A sample longer than the padding is refused.
+        let mut long = data(true);
+        long.pad = Some(Pad { to: 5, row: 1 });
+        assert!(long.validate().is_err());
+    }
+
+    /// The authors' Mario schedule: 1e-3, 1e-4 from iteration 1,000, 1e-5
+    /// from 5,000; drops out of order are refused.
+    #[test]
+    fn later_drops_follow_the_first() {
+        let c = TrainConfig {
+            lr: 1e-3,
+            lr_decay_at: 1000,
+            lr_after: 1e-4,
+            lr_later: vec![(5000, 1e-5)],
+            ..TrainConfig::default()
+        };
+        c.validate().expect("valid");
+        let at = |i| c.lr_at(i);
+        assert_eq!(
+            (at(0), at(999), at(1000), at(4999), at(5000), at(19_999)),
+            (1e-3, 1e-3, 1e-4, 1e-4, 1e-5, 1e-5)
+        );
+        let early = TrainConfig {
+            lr_later: vec![(500, 1e-5)],
+            ..c.clone()
+        };
+        assert!(early.validate().is_err());
+        let zero = TrainConfig {
+            lr_later: vec![(6000, 0.0)],
+            ..c
+        };
+        assert!(zero.validate().is_err());
     }
 }

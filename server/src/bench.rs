@@ -89,11 +89,7 @@ fn mario_planning(
     repeats: usize,
 ) -> Result<()> {
     // The shipped networks when they load, else seeded random ones of the same shape.
-    let shipped = Models::load(
-        &crate::platformer::shipped_dir(),
-        sap_models::platformer::ENV,
-    )
-    .ok();
+    let shipped = Models::load(&crate::platformer::shipped(), sap_models::platformer::ENV).ok();
     let trained = shipped
         .as_ref()
         .and_then(|m| Some((m.sap.clone()?, m.dynamics.clone()?)));

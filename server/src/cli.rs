@@ -10,6 +10,7 @@ use sap_envs::level;
 use sap_models::checkpoint::ScorerCheckpoint;
 use sap_models::gridworld::{self as grid, GridworldExperiment, Models};
 use sap_models::scorer::ScorerConfig;
+use sap_models::weights::WeightSource;
 use serde_json::json;
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
@@ -17,13 +18,14 @@ use tracing::{info, warn};
 
 /// File names inside run folders.
 pub const DATA_FILE: &str = "trajectories.sapt";
-pub const SAP_FILE: &str = "sap.json";
-pub const NOSPATIAL_FILE: &str = "sap-nospatial.json";
+/// Checkpoint names (`NAME.safetensors`, or an older `NAME.json`) in models folders.
+pub const SAP_FILE: &str = "sap";
+pub const NOSPATIAL_FILE: &str = "sap-nospatial";
 
 #[derive(Debug, Parser)]
 #[command(
     name = "sap",
-    version,
+    version = crate::run::VERSION,
     about = "SAP: zero-shot policies from exploration data by spatial-temporal reward decomposition"
 )]
 pub struct Cli {
@@ -46,7 +48,8 @@ pub struct Common {
     /// Which world.
     #[arg(long, value_enum, default_value = "gridworld")]
     pub env: World,
-    /// TOML experiment config; missing sections and fields take the paper's defaults.
+    /// TOML experiment config, or a shipped preset (`authors`: the SAP authors' code);
+    /// missing sections and fields take the paper's defaults (`sap config` prints them).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Master seed of every random process in the run.
@@ -55,8 +58,9 @@ pub struct Common {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
-    /// Level layout file (platformer; repeatable), or a stage name such as
-    /// `smb-2-1` (`--env nes`). Default: the shipped levels (NES: smb-1-1).
+    /// Level layout file or shipped level name (platformer: `train`, `mario-2-1`,
+    /// `mario-multi-5-1`, ...; repeatable), or a stage name such as `smb-2-1`
+    /// (`--env nes`). Default: the shipped levels (NES: smb-1-1).
     #[arg(long)]
     pub level: Vec<PathBuf>,
     /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM).
@@ -107,7 +111,7 @@ pub enum Command {
     Play {
         #[arg(long, value_enum, default_value = "platformer")]
         env: World,
-        /// The level layout (any format the level parser reads).
+        /// The level layout (any format the level parser reads) or a shipped level name.
         #[arg(long)]
         level: PathBuf,
         /// `ACTIONxFRAMES,...`, e.g. `3x60,4x60`: action 3 for 60 frames, then 4 for 60
@@ -127,9 +131,10 @@ pub enum Command {
     Reproduce {
         #[command(flatten)]
         common: Common,
-        /// The shared levels folder (holding `vglc/Processed/mario-*.txt`).
+        /// A folder holding `vglc/Processed/mario-*.txt` to use instead of
+        /// the shipped copies of those layouts.
         #[arg(long)]
-        levels: PathBuf,
+        levels: Option<PathBuf>,
         /// Episodes per method and level.
         #[arg(long)]
         episodes: Option<usize>,
@@ -170,6 +175,12 @@ pub enum Command {
         /// (none are shipped; without it the methods that need none).
         #[arg(long)]
         nes_models: Option<PathBuf>,
+    },
+    /// Print a world's default config as TOML, each field with its doc comment
+    /// (a starting point for `--config`).
+    Config {
+        #[arg(long, value_enum, default_value = "gridworld")]
+        env: World,
     },
     /// Measure speed figures (medians after a warm-up); writes bench.json.
     Bench {
@@ -321,6 +332,10 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             methods,
             episodes,
         } => eval(&common, models.as_deref(), methods, episodes),
+        Command::Config { env } => {
+            print!("{}", crate::config::for_world(env)?);
+            Ok(())
+        }
         Command::Bench {
             out,
             repeats,
@@ -356,7 +371,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             common,
             levels,
             episodes,
-        } => crate::platformer::reproduce(&common, &levels, episodes),
+        } => crate::platformer::reproduce(&common, levels.as_deref(), episodes),
         Command::Objects { models, net } => crate::platformer::objects(models.as_deref(), &net),
         Command::Levels { command } => levels(command),
     }
@@ -513,42 +528,43 @@ fn train_into(
                 "seconds": ckpt.report.seconds,
             }),
         );
-        ckpt.save(&out.join(file))?;
+        ckpt.save(out, file)?;
     }
     Ok(serde_json::Value::Object(metrics))
 }
 
-/// Where shipped weights live in the source tree.
-pub fn shipped_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../models/weights")
-        .join(grid::ENV)
+/// The shipped gridworld scorers (compiled in from `models/weights/gridworld`).
+pub fn shipped() -> WeightSource {
+    WeightSource::Shipped(grid::ENV)
 }
 
 /// Loads the checkpoints in `dir` that fit `exp`'s world. With `same_training`,
 /// they must also have been trained with `exp`'s scorer and training configs
 /// (how shipped weights are matched to a run's config).
-pub fn load_models(dir: &Path, exp: &GridworldExperiment, same_training: bool) -> Result<Models> {
+pub fn load_models(
+    source: &WeightSource,
+    exp: &GridworldExperiment,
+    same_training: bool,
+) -> Result<Models> {
     let mut models = Models::default();
     for file in [SAP_FILE, NOSPATIAL_FILE] {
-        let path = dir.join(file);
-        if !path.exists() {
+        let Some(ckpt) = ScorerCheckpoint::read(source, file)? else {
             continue;
-        }
-        let ckpt = ScorerCheckpoint::load(&path)?;
+        };
+        let path = format!("{}/{file}", source.label());
         let env_config: sap_envs::gridworld::GridworldConfig =
             serde_json::from_value(ckpt.env_config.clone())
-                .with_context(|| format!("{}: env_config", path.display()))?;
+                .with_context(|| format!("{path}: env_config"))?;
         if ckpt.env != grid::ENV || env_config != exp.env {
             bail!(
                 "{}: trained for another world configuration than this run's [env]",
-                path.display()
+                path
             );
         }
         if same_training && (ckpt.train != exp.train || ckpt.scorer.hidden != exp.scorer.hidden) {
             bail!(
                 "{}: trained with another [train] or [scorer] config than this run's",
-                path.display()
+                path
             );
         }
         let net = ckpt.net();
@@ -587,7 +603,7 @@ pub fn eval(
             if !dir.is_dir() {
                 bail!("{}: no such models folder", dir.display());
             }
-            let m = load_models(dir, &exp, false)?;
+            let m = load_models(&WeightSource::Dir(dir.to_path_buf()), &exp, false)?;
             if needs(&exp, &m) {
                 bail!(
                     "{}: has no checkpoint for a requested method ({SAP_FILE}, {NOSPATIAL_FILE})",
@@ -598,7 +614,7 @@ pub fn eval(
         }
         None => {
             // Shipped weights fit only the default world and training; otherwise train here.
-            let m = load_models(&shipped_dir(), &exp, true).unwrap_or_else(|e| {
+            let m = load_models(&shipped(), &exp, true).unwrap_or_else(|e| {
                 warn!("shipped weights not used: {e:#}");
                 Models::default()
             });
@@ -612,7 +628,7 @@ pub fn eval(
         let env = grid::dataset_world(&data).map_err(anyhow::Error::msg)?;
         let metrics = train_into(&exp, &data, &env, common.seed, &train_dir)?;
         record(&train_dir, "train", common.seed, &exp, metrics)?;
-        models = load_models(&train_dir, &exp, false)?;
+        models = load_models(&WeightSource::Dir(train_dir.clone()), &exp, false)?;
         source = train_dir.display().to_string();
     }
     let layouts = exp.eval.test_layouts + usize::from(exp.eval.train_layout);
@@ -647,7 +663,7 @@ pub fn bench(out: &Path, repeats: usize, nes: &crate::bench::NesBench) -> Result
         bail!("--repeats {repeats} is outside 1..={MAX_REPEATS}");
     }
     let exp = GridworldExperiment::default();
-    let models = load_models(&shipped_dir(), &exp, true)?;
+    let models = load_models(&shipped(), &exp, true)?;
     let out = create_out(out)?;
     let report = crate::bench::run(&out, &models, repeats, nes)?;
     info!(%report, "bench");
@@ -655,10 +671,26 @@ pub fn bench(out: &Path, repeats: usize, nes: &crate::bench::NesBench) -> Result
 }
 
 /// Reads and parses one layout; problems come back as `FILE:LINE:COL: message` lines.
+/// A layout file, or a shipped layout by name (`train`, `mario-2-1`,
+/// `mario-multi-5-1`, ...) where no such file exists; the parser's problems
+/// as `FILE:LINE:COL: message` lines.
 pub(crate) fn read_level(
     path: &Path,
     format: Option<LevelFormat>,
 ) -> std::result::Result<level::Level, Vec<String>> {
+    if !path.exists()
+        && let Some(l) = path.to_str().and_then(sap_datasets::levels::shipped)
+    {
+        return Ok(l);
+    }
+    if !path.exists() && path.components().count() == 1 && path.extension().is_none() {
+        let known: Vec<_> = sap_datasets::levels::names().collect();
+        return Err(vec![format!(
+            "{}:1:1: no such file, nor a shipped level (shipped: {})",
+            path.display(),
+            known.join(", ")
+        )]);
+    }
     let name = path
         .file_stem()
         .map_or("level".into(), |s| s.to_string_lossy().into_owned());
@@ -760,23 +792,25 @@ fn serve(
         Store::open(data, world)
             .with_context(|| format!("cannot use {} for uploads", data.display()))
     };
-    let dir = models.map_or_else(crate::platformer::shipped_dir, Path::to_path_buf);
-    let nets = sap_models::platformer::experiment::Models::load(&dir, sap_models::platformer::ENV)
-        .unwrap_or_else(|e| {
-            tracing::warn!("no platformer networks ({e}); serving the methods that need none");
-            Default::default()
-        });
+    let source = WeightSource::or_shipped(models, sap_models::platformer::ENV);
+    let nets =
+        sap_models::platformer::experiment::Models::load(&source, sap_models::platformer::ENV)
+            .unwrap_or_else(|e| {
+                tracing::warn!("no platformer networks ({e}); serving the methods that need none");
+                Default::default()
+            });
     let platformer =
         PlatformerView::new(nets, Some(store("platformer")?)).map_err(anyhow::Error::msg)?;
-    let dir = grid_models.map_or_else(shipped_dir, Path::to_path_buf);
-    let scorers = load_models(&dir, &GridworldExperiment::default(), false).unwrap_or_else(|e| {
-        tracing::warn!("no gridworld scorers ({e:#}); serving the methods that need none");
-        Default::default()
-    });
+    let source = WeightSource::or_shipped(grid_models, grid::ENV);
+    let scorers =
+        load_models(&source, &GridworldExperiment::default(), false).unwrap_or_else(|e| {
+            tracing::warn!("no gridworld scorers ({e:#}); serving the methods that need none");
+            Default::default()
+        });
     let gridworld =
         GridworldView::new(scorers, Some(store("gridworld")?)).map_err(anyhow::Error::msg)?;
-    let dir = reacher_models.map_or_else(crate::reacher::shipped_dir, Path::to_path_buf);
-    let nets = crate::reacher::load_nets(&dir, &Default::default()).unwrap_or_else(|e| {
+    let source = WeightSource::or_shipped(reacher_models, sap_models::reacher::ENV);
+    let nets = crate::reacher::load_nets(&source, &Default::default()).unwrap_or_else(|e| {
         tracing::warn!("no reacher networks ({e:#}); serving the methods that need none");
         Default::default()
     });
@@ -815,9 +849,13 @@ fn nes_view(
     let rom = Rom::read(&path)?;
     let nets = match models {
         Some(dir) => {
-            sap_models::platformer::experiment::Models::load(dir, sap_models::platformer::NES_ENV)
-                .map_err(anyhow::Error::msg)
-                .with_context(|| format!("cannot load the NES networks in {}", dir.display()))?
+            let source = WeightSource::Dir(dir.to_path_buf());
+            sap_models::platformer::experiment::Models::load(
+                &source,
+                sap_models::platformer::NES_ENV,
+            )
+            .map_err(anyhow::Error::msg)
+            .with_context(|| format!("cannot load the NES networks in {}", dir.display()))?
         }
         None => Default::default(),
     };

@@ -6,6 +6,7 @@
 
 pub mod bench;
 pub mod cli;
+pub mod config;
 pub mod explorer;
 pub mod nes;
 pub mod platformer;

@@ -15,6 +15,7 @@ use sap_models::platformer::experiment::{
     Models, NETS, Worlds, evaluate, evaluate_in, train_models, train_models_in,
 };
 use sap_models::platformer::{self as plat, PlatformerExperiment};
+use sap_models::weights::WeightSource;
 use serde_json::json;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -102,9 +103,10 @@ pub(crate) fn write_collection<S: serde::Serialize + serde::de::DeserializeOwned
     )
 }
 
-/// Where the shipped platformer weights live (trained on the shipped training level).
-pub fn shipped_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights/platformer")
+/// The shipped platformer weights (trained on the shipped training level,
+/// compiled in from `models/weights/platformer`).
+pub fn shipped() -> WeightSource {
+    WeightSource::Shipped(plat::ENV)
 }
 
 pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<()> {
@@ -194,9 +196,9 @@ pub fn eval(
     let nes = common.env == World::Nes;
     let env = env_name(common.env);
     let dir = match models_dir {
-        Some(d) => d.to_path_buf(),
+        Some(d) => WeightSource::Dir(d.to_path_buf()),
         None if nes => bail!("--env nes: give --models (a `sap train --env nes` output)"),
-        None => shipped_dir(),
+        None => shipped(),
     };
     let models = Models::load(&dir, env).map_err(anyhow::Error::msg)?;
     let train_level = [&models.sap, &models.sap_nospatial, &models.bc]
@@ -272,7 +274,7 @@ pub fn eval(
          (x_pos at the episode's end minus at its start), {} episodes per row, sticky actions p = {}. \
          The run's config is in `config.toml` beside this report.",
         common.seed,
-        dir.display(),
+        dir.label(),
         exp.eval.episodes,
         exp.env.sticky
     );
@@ -295,7 +297,7 @@ pub fn eval(
             seed: common.seed,
             git_revision: git_revision(),
             config: &exp,
-            metrics: json!({ "models": dir.display().to_string(), "rows": report.rows.len() }),
+            metrics: json!({ "models": dir.label(), "rows": report.rows.len() }),
         },
     )
 }
@@ -346,20 +348,31 @@ pub const REPRODUCE_TEST: [&str; 5] = [
 pub const HORIZON_METHODS: [&str; 6] = ["sap-h8", "sap", "sap-h12", "mbhp-h8", "mbhp", "mbhp-h12"];
 pub const HORIZON_LEVELS: [&str; 2] = ["mario-1-1", "mario-2-1"];
 
-pub fn reproduce(common: &Common, shared: &Path, episodes: Option<usize>) -> Result<()> {
+pub fn reproduce(
+    common: &Common,
+    levels_dir: Option<&Path>,
+    episodes: Option<usize>,
+) -> Result<()> {
     if common.env != crate::cli::World::Platformer {
         bail!("`sap reproduce` runs the platformer experiment; use --env platformer");
     }
     if !common.level.is_empty() {
         bail!("--level is not used by `sap reproduce`: its levels are fixed (see the README)");
     }
-    let file = |n: &str| shared.join("vglc/Processed").join(format!("{n}.txt"));
-    for n in std::iter::once(REPRODUCE_TRAIN).chain(REPRODUCE_TEST) {
-        if !file(n).is_file() {
-            bail!(
-                "{}: not found (give --levels the shared levels folder)",
-                file(n).display()
-            );
+    // A name is read from the shipped copies (see `cli::read_level`).
+    let file = |n: &str| match levels_dir {
+        Some(dir) => dir.join("vglc/Processed").join(format!("{n}.txt")),
+        None => PathBuf::from(n),
+    };
+    if let Some(dir) = levels_dir {
+        for n in std::iter::once(REPRODUCE_TRAIN).chain(REPRODUCE_TEST) {
+            if !file(n).is_file() {
+                bail!(
+                    "{}: not found in --levels {}",
+                    file(n).display(),
+                    dir.display()
+                );
+            }
         }
     }
     let out = create_out(&common.out)?;
@@ -389,7 +402,7 @@ pub fn reproduce(common: &Common, shared: &Path, episodes: Option<usize>) -> Res
         Some(HORIZON_METHODS.map(String::from).to_vec()),
         episodes,
     )?;
-    let grids = object_grids(&out.join("models"), "sap")?;
+    let grids = object_grids(&WeightSource::Dir(out.join("models")), "sap")?;
     std::fs::write(
         out.join("objects.json"),
         serde_json::to_string_pretty(&grids)? + "\n",
@@ -403,7 +416,7 @@ pub fn reproduce(common: &Common, shared: &Path, episodes: Option<usize>) -> Res
 /// object, the scores `[action][position]` (positions as
 /// `sap_models::platformer::visual::AROUND`) and the lowest position of "right".
 pub fn objects(models_dir: Option<&Path>, net: &str) -> Result<()> {
-    let dir = models_dir.map_or_else(shipped_dir, Path::to_path_buf);
+    let dir = WeightSource::or_shipped(models_dir, plat::ENV);
     println!(
         "{}",
         serde_json::to_string_pretty(&object_grids(&dir, net)?)?
@@ -411,7 +424,7 @@ pub fn objects(models_dir: Option<&Path>, net: &str) -> Result<()> {
     Ok(())
 }
 
-fn object_grids(dir: &Path, net: &str) -> Result<serde_json::Value> {
+fn object_grids(dir: &WeightSource, net: &str) -> Result<serde_json::Value> {
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
     let models = Models::load(dir, plat::ENV).map_err(anyhow::Error::msg)?;
     let params = match net {
@@ -420,7 +433,7 @@ fn object_grids(dir: &Path, net: &str) -> Result<serde_json::Value> {
         other => bail!("--net {other}: expected sap or sap-nospatial"),
     }
     .map(|c| c.params)
-    .ok_or_else(|| anyhow::anyhow!("{}: no `{net}` checkpoint", dir.display()))?;
+    .ok_or_else(|| anyhow::anyhow!("{}: no `{net}` checkpoint", dir.label()))?;
     let mut out = serde_json::Map::new();
     for o in Object::ALL {
         let g = ObjectGrid::new(&params, o).map_err(anyhow::Error::msg)?;

@@ -3,9 +3,9 @@
 use crate::cli::{Common, DATA_FILE, SAP_FILE, bar, data_path};
 
 /// The dynamics model's checkpoint in a models folder.
-pub const DYNAMICS_FILE: &str = "dynamics.json";
+pub const DYNAMICS_FILE: &str = "dynamics";
 /// RUDDER's LSTM.
-pub const RUDDER_FILE: &str = "rudder.json";
+pub const RUDDER_FILE: &str = "rudder";
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Result, bail};
 use sap_datasets::Dataset;
@@ -15,10 +15,11 @@ use sap_models::reacher::dynamics::FrozenVoxelDynamics;
 use sap_models::reacher::rudder::FrozenRudder;
 use sap_models::reacher::{self as reach, ReacherExperiment, ReacherNets};
 use sap_models::train::SupervisedReport;
+use sap_models::weights::WeightSource;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use serde_json::json;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use tracing::info;
 
@@ -147,7 +148,7 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
             report,
         )
         .map_err(anyhow::Error::msg)?
-        .save(&out.join(SAP_FILE))?;
+        .save(&out, SAP_FILE)?;
     }
     if nets.iter().any(|n| n == "dynamics") {
         let m = train_net(
@@ -210,7 +211,7 @@ fn train_net<'a, P, C>(
 }
 
 impl<P: Serialize + DeserializeOwned + Checked, C: Serialize> TrainedNet<'_, P, C> {
-    /// Writes `<name>.json` into `out`; returns the run record's metrics.
+    /// Writes `<name>.safetensors` into `out`; returns the run record's metrics.
     fn save(self, out: &Path, level: &str, seed: u64) -> Result<serde_json::Value> {
         let metrics = json!({
             "holdout": self.report.holdout,
@@ -226,54 +227,50 @@ impl<P: Serialize + DeserializeOwned + Checked, C: Serialize> TrainedNet<'_, P, 
             &self.report,
             self.params,
         )
-        .save(&out.join(format!("{}.json", self.name)))
+        .save(out)
         .map_err(anyhow::Error::msg)?;
         Ok(metrics)
     }
 }
 
-/// The checkpoint `dir/file` of network `net` as its planning form, if present.
+/// Network `net` from `source` in its planning form, if present.
 fn load_frozen<P, F>(
-    dir: &Path,
-    file: &str,
+    source: &WeightSource,
     net: &str,
     freeze: impl FnOnce(&P) -> Result<F, String>,
 ) -> Result<Option<Arc<F>>>
 where
     P: Serialize + DeserializeOwned + Checked,
 {
-    let path = dir.join(file);
-    if !path.exists() {
+    let Some(ckpt) =
+        NetCheckpoint::<P>::read(source, reach::ENV, net).map_err(anyhow::Error::msg)?
+    else {
         return Ok(None);
-    }
-    let ckpt = NetCheckpoint::<P>::load(reach::ENV, &path, net).map_err(anyhow::Error::msg)?;
-    let frozen = freeze(&ckpt.params).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    };
+    let frozen =
+        freeze(&ckpt.params).map_err(|e| anyhow::anyhow!("{}/{net}: {e}", source.label()))?;
     Ok(Some(Arc::new(frozen)))
 }
 
-/// The shipped networks of the default run (`models/weights/reacher`).
-pub fn shipped_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/weights/reacher")
+/// The shipped networks of the default run (compiled in from `models/weights/reacher`).
+pub fn shipped() -> WeightSource {
+    WeightSource::Shipped(reach::ENV)
 }
 
-/// The networks in `dir` (any may be absent).
-pub fn load_nets(dir: &Path, exp: &ReacherExperiment) -> Result<ReacherNets> {
+/// The networks in `source` (any may be absent).
+pub fn load_nets(source: &WeightSource, exp: &ReacherExperiment) -> Result<ReacherNets> {
     let mut nets = ReacherNets::default();
-    let path = dir.join(SAP_FILE);
-    if path.exists() {
-        let ckpt = ScorerCheckpoint::load(&path)?;
+    if let Some(ckpt) = ScorerCheckpoint::read(source, SAP_FILE)? {
+        let path = format!("{}/{SAP_FILE}", source.label());
         let config: ReacherConfig = serde_json::from_value(ckpt.env_config.clone())
-            .map_err(|e| anyhow::anyhow!("{}: env_config: {e}", path.display()))?;
+            .map_err(|e| anyhow::anyhow!("{path}: env_config: {e}"))?;
         if ckpt.env != reach::ENV || config != exp.env {
-            bail!(
-                "{}: trained for another world than this run's [env]",
-                path.display()
-            );
+            bail!("{path}: trained for another world than this run's [env]");
         }
         nets.sap = Some(ckpt.net());
     }
-    nets.dynamics = load_frozen(dir, DYNAMICS_FILE, "dynamics", FrozenVoxelDynamics::new)?;
-    nets.rudder = load_frozen(dir, RUDDER_FILE, "rudder", FrozenRudder::new)?;
+    nets.dynamics = load_frozen(source, DYNAMICS_FILE, FrozenVoxelDynamics::new)?;
+    nets.rudder = load_frozen(source, RUDDER_FILE, FrozenRudder::new)?;
     Ok(nets)
 }
 
@@ -291,8 +288,8 @@ pub fn eval(
         exp.eval.episodes = n;
     }
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
-    let dir = models.map_or_else(shipped_dir, Path::to_path_buf);
-    let nets = load_nets(&dir, &exp)?;
+    let source = WeightSource::or_shipped(models, reach::ENV);
+    let nets = load_nets(&source, &exp)?;
     for m in &exp.eval.methods {
         if let Err(e) = nets.check(m) {
             bail!("{e}: give --models DIR (a `sap train --env reacher` output)");
@@ -327,6 +324,6 @@ pub fn eval(
     for r in &report.rows {
         info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
     }
-    let metrics = json!({ "models": dir.display().to_string(), "rows": report.rows.len() });
+    let metrics = json!({ "models": source.label(), "rows": report.rows.len() });
     record(&out, "eval", common, &exp, metrics)
 }

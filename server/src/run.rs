@@ -15,27 +15,20 @@ pub struct RunRecord<'a, C: Serialize, M: Serialize> {
     pub metrics: M,
 }
 
-/// The source tree's revision (`-dirty` if it has uncommitted changes), or `unknown`.
+/// The git revision this binary was built from (`-dirty` if the tree had
+/// uncommitted changes), or `unknown` (see `build.rs`).
+pub const GIT_REVISION: &str = env!("SAP_GIT_REVISION");
+
+/// What `sap --version` prints after the name.
+pub const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (",
+    env!("SAP_GIT_REVISION"),
+    ")"
+);
+
 pub fn git_revision() -> String {
-    let dir = env!("CARGO_MANIFEST_DIR");
-    let git = |args: &[&str]| {
-        std::process::Command::new("git")
-            .arg("-C")
-            .arg(dir)
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match git(&["rev-parse", "HEAD"]) {
-        Some(rev) if !rev.is_empty() => {
-            let dirty = git(&["status", "--porcelain", "--untracked-files=no"])
-                .is_some_and(|s| !s.is_empty());
-            if dirty { format!("{rev}-dirty") } else { rev }
-        }
-        _ => "unknown".into(),
-    }
+    GIT_REVISION.to_string()
 }
 
 pub fn create_out(dir: &Path) -> Result<PathBuf> {
@@ -55,15 +48,32 @@ pub fn write_run<C: Serialize, M: Serialize>(dir: &Path, record: &RunRecord<C, M
     Ok(())
 }
 
-/// Reads a TOML config; errors are one line: `FILE:LINE:COL: message`.
+/// Configs shipped in `sap` (`models/presets/`), taken by `--config NAME`.
+pub const PRESETS: [(&str, &str); 1] =
+    [("authors", include_str!("../../models/presets/authors.toml"))];
+
+/// Reads a TOML config file, or a shipped preset by name where no such file
+/// exists; errors are one line: `FILE:LINE:COL: message`.
 pub fn read_config<C: serde::de::DeserializeOwned + serde::Serialize + Default>(
     path: Option<&Path>,
 ) -> Result<C> {
     let Some(path) = path else {
         return Ok(C::default());
     };
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read config", path.display()))?;
+    let preset = PRESETS
+        .iter()
+        .find(|(name, _)| !path.exists() && path.to_str() == Some(name));
+    let text = match preset {
+        Some((_, text)) => text.to_string(),
+        None => std::fs::read_to_string(path).with_context(|| {
+            let names: Vec<_> = PRESETS.iter().map(|p| p.0).collect();
+            format!(
+                "{}: cannot read config (nor is it a shipped preset: {})",
+                path.display(),
+                names.join(", ")
+            )
+        })?,
+    };
     let located = |e: toml::de::Error| {
         let (line, col) = e
             .span()
@@ -140,5 +150,33 @@ mod tests {
         assert!(err.to_string().contains(":2:"), "{err}");
         let err = read("[train]\nsteps = 3\n").expect_err("unknown");
         assert!(err.to_string().contains("steps"), "{err}");
+    }
+
+    /// `--config authors` is the shipped preset: every switch of the
+    /// authors' code, over the platformer's defaults.
+    #[test]
+    fn the_authors_preset_reads_by_name_and_sets_its_switches() {
+        use sap_datasets::label::CutAt;
+        use sap_models::plan::DiscountOver;
+        use sap_models::platformer::PlatformerExperiment;
+        let exp: PlatformerExperiment = read_config(Some(Path::new("authors"))).expect("preset");
+        exp.validate().expect("valid");
+        let default = PlatformerExperiment::default();
+        assert_eq!(exp.label.cut_at, CutAt::End);
+        assert!(exp.label.keep_last);
+        assert_eq!(exp.label.pad_to, 512);
+        assert_eq!(
+            (exp.explore.epsilon_high, exp.explore.epsilon_low),
+            (1.0, 1.0)
+        );
+        assert_eq!(exp.scorer.train_config().lr_at(6000), 1e-5);
+        assert_eq!(exp.plan.discount_over, DiscountOver::Horizon);
+        assert_eq!(exp.plan.repeat, 0.2);
+        // What it does not set keeps the platformer's defaults.
+        assert_eq!(exp.plan.horizon, default.plan.horizon);
+        assert_eq!(exp.env, default.env);
+        let err =
+            read_config::<PlatformerExperiment>(Some(Path::new("nowhere"))).expect_err("missing");
+        assert!(err.to_string().contains("shipped preset: authors"), "{err}");
     }
 }

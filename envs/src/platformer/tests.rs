@@ -1,6 +1,5 @@
 use super::*;
 use crate::level::{self, Format};
-use std::path::{Path, PathBuf};
 
 /// A canonical layout from rows (top first).
 fn layout(rows: &[&str]) -> Level {
@@ -268,22 +267,6 @@ fn bumping_a_question_block_pays_a_coin_and_uses_it() {
 }
 
 #[test]
-fn the_world_honours_the_env_contract() {
-    let level = shared("vglc/Processed/mario-1-1.txt");
-    let make = || {
-        Platformer::new(
-            level.clone(),
-            PlatformerConfig {
-                max_steps: 300,
-                ..Default::default()
-            },
-        )
-        .expect("config")
-    };
-    crate::conformance::check(make, &[0, 1, 7]).expect("conformance");
-}
-
-#[test]
 fn observations_stack_four_frames_and_follow_the_theme() {
     let mut e = env(flat(60, &["-------g"]));
     let (obs, _) = e.reset(0);
@@ -332,52 +315,6 @@ fn observations_stack_four_frames_and_follow_the_theme() {
         view[0],
         obs.data[(cy as usize - 18) * OBS + cx as usize - 18]
     );
-}
-
-fn shared_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/levels")
-}
-
-fn shared(rel: &str) -> Level {
-    let text = std::fs::read_to_string(shared_root().join(rel)).expect("../shared/levels");
-    level::parse(&text, rel, None).expect("valid shared level")
-}
-
-#[test]
-fn every_shared_level_plays_and_its_exit_is_reachable() {
-    let mut files = vec![];
-    for dir in [
-        "vglc/Processed",
-        "vglc/Multi-layer/Structural Layer",
-        "mario-ai-framework/original",
-    ] {
-        for e in std::fs::read_dir(shared_root().join(dir)).expect("dir") {
-            files.push(format!(
-                "{dir}/{}",
-                e.expect("entry").file_name().to_string_lossy()
-            ));
-        }
-    }
-    files.sort();
-    assert_eq!(files.len(), 43);
-    let config = PlatformerConfig {
-        sticky: 0.0,
-        ..Default::default()
-    };
-    let mut unreachable = vec![];
-    for f in &files {
-        let level = shared(f);
-        let layout = Layout::new(level);
-        let r = reach::exit_reachable(&layout, &config, 200_000);
-        if !r.reachable {
-            unreachable.push(format!(
-                "{f}: best x {} of {}",
-                r.best_x,
-                layout.exit_column * TILE
-            ));
-        }
-    }
-    assert!(unreachable.is_empty(), "{unreachable:#?}");
 }
 
 #[test]

@@ -8,7 +8,7 @@
 
 use crate::cnn::DynamicsCnnConfig;
 use crate::frozen::{FrozenDynamics, HISTORY, Imagined, SHIFT_SCALE, history_inputs};
-use crate::train::{AggregationData, RowTableBuilder};
+use crate::train::{AggregationData, Pad, RowTableBuilder};
 use rand::Rng as _;
 use sap_datasets::Trajectory;
 use sap_datasets::label::{LabelConfig, label};
@@ -206,7 +206,13 @@ pub fn score_data<W: MarioSteps>(
     for s in &samples {
         offsets.push(offsets.last().copied().unwrap_or(0) + s.steps.len());
     }
+    // The authors' padding: a black crop (zeros) in every sub-region.
+    let pad = (labels.pad_to > 0).then(|| Pad {
+        to: labels.pad_to,
+        row: builder.add(&vec![0u8; kind.row_dim()]),
+    });
     Ok(AggregationData {
+        pad,
         table: builder.finish(),
         rows_per_step: kind.rows_per_step(),
         actions: env.action_count(),

@@ -12,6 +12,7 @@ use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
 use crate::eval::{Report, ReportRow, Split, episode_returns, run_jobs, summarise};
 use crate::plan::PlannerConfig;
 use crate::train::{SupervisedReport, TrainConfig, TrainReport};
+use crate::weights::WeightSource;
 use sap_datasets::platformer::{Runner, Sight};
 use sap_datasets::{Dataset, Trajectory};
 use sap_envs::level::Level;
@@ -64,41 +65,33 @@ impl Exploration {
     }
 }
 
+/// The training data's summary in a models folder.
+pub const EXPLORATION_FILE: &str = "exploration.json";
+
 /// Checkpoint file names in a models folder, in training order (SAP's own two first).
 pub const NETS: [&str; 4] = ["sap", "dynamics", "sap-nospatial", "bc"];
 
 impl Models {
-    /// Loads whichever of the four checkpoints `dir` holds (trained in
+    /// Loads whichever of the four checkpoints `source` holds (trained in
     /// world `env`, the platformer or the NES); at least one.
-    pub fn load(dir: &Path, env: &str) -> Result<Self, String> {
-        let path = |n: &str| dir.join(format!("{n}.json"));
-        let maybe = |n: &str| path(n).exists();
+    pub fn load(source: &WeightSource, env: &str) -> Result<Self, String> {
+        let exploration = match source.file(EXPLORATION_FILE).map_err(|e| e.to_string())? {
+            Some(f) => {
+                Some(serde_json::from_slice(&f.bytes).map_err(|e| format!("{}: {e}", f.label))?)
+            }
+            None => None,
+        };
         let m = Models {
-            sap: maybe("sap")
-                .then(|| NetCheckpoint::load(env, &path("sap"), "sap"))
-                .transpose()?,
-            sap_nospatial: maybe("sap-nospatial")
-                .then(|| NetCheckpoint::load(env, &path("sap-nospatial"), "sap-nospatial"))
-                .transpose()?,
-            dynamics: maybe("dynamics")
-                .then(|| NetCheckpoint::load(env, &path("dynamics"), "dynamics"))
-                .transpose()?,
-            bc: maybe("bc")
-                .then(|| NetCheckpoint::load(env, &path("bc"), "bc"))
-                .transpose()?,
-            exploration: maybe("exploration")
-                .then(|| -> Result<Exploration, String> {
-                    let p = path("exploration");
-                    let text =
-                        std::fs::read_to_string(&p).map_err(|e| format!("{}: {e}", p.display()))?;
-                    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))
-                })
-                .transpose()?,
+            sap: NetCheckpoint::read(source, env, "sap")?,
+            sap_nospatial: NetCheckpoint::read(source, env, "sap-nospatial")?,
+            dynamics: NetCheckpoint::read(source, env, "dynamics")?,
+            bc: NetCheckpoint::read(source, env, "bc")?,
+            exploration,
         };
         if m.sap.is_none() && m.sap_nospatial.is_none() && m.dynamics.is_none() && m.bc.is_none() {
             return Err(format!(
-                "{}: no {env} checkpoints ({NETS:?}.json)",
-                dir.display()
+                "{}: no {env} checkpoints ({NETS:?}, as .safetensors or .json)",
+                source.label()
             ));
         }
         Ok(m)
@@ -106,21 +99,20 @@ impl Models {
 
     pub fn save(&self, dir: &Path) -> Result<(), String> {
         std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-        let path = |n: &str| dir.join(format!("{n}.json"));
         if let Some(c) = &self.sap {
-            c.save(&path("sap"))?;
+            c.save(dir)?;
         }
         if let Some(c) = &self.sap_nospatial {
-            c.save(&path("sap-nospatial"))?;
+            c.save(dir)?;
         }
         if let Some(c) = &self.dynamics {
-            c.save(&path("dynamics"))?;
+            c.save(dir)?;
         }
         if let Some(c) = &self.bc {
-            c.save(&path("bc"))?;
+            c.save(dir)?;
         }
         if let Some(e) = &self.exploration {
-            let p = path("exploration");
+            let p = dir.join(EXPLORATION_FILE);
             let text = serde_json::to_string(e).map_err(|e| e.to_string())?;
             std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
         }
@@ -547,6 +539,8 @@ pub struct ScorerTrainConfig {
     /// From this iteration on, Adam runs at `lr_after`.
     pub lr_decay_at: usize,
     pub lr_after: f64,
+    /// Further drops, `[iteration, rate]` (see the shared trainer's config).
+    pub lr_later: Vec<(usize, f64)>,
     pub l1_weight: f32,
     pub loss: crate::train::FitLoss,
     pub intercept: crate::train::Intercept,
@@ -567,6 +561,7 @@ impl Default for ScorerTrainConfig {
             lr: 3e-4,
             lr_decay_at: crate::train::MAX_ITERATIONS,
             lr_after: 3e-4,
+            lr_later: vec![],
             l1_weight: 1e-4,
             loss: crate::train::FitLoss::L2,
             intercept: crate::train::Intercept::None,
@@ -584,6 +579,7 @@ impl ScorerTrainConfig {
             lr: self.lr,
             lr_decay_at: self.lr_decay_at,
             lr_after: self.lr_after,
+            lr_later: self.lr_later.clone(),
             l1_weight: self.l1_weight,
             loss: self.loss,
             intercept: self.intercept,
@@ -773,7 +769,7 @@ mod tests {
         assert!(calls >= 4);
         let dir = tempfile::tempdir().expect("tmp");
         m.save(dir.path()).expect("saves");
-        let back = Models::load(dir.path(), ENV).expect("loads");
+        let back = Models::load(&WeightSource::Dir(dir.path().to_path_buf()), ENV).expect("loads");
         // Weights round-trip exactly (reports hold f64 timings, which JSON
         // need not reproduce to the last bit).
         let params =
@@ -792,6 +788,6 @@ mod tests {
         let e = train_models(&exp, &data, &["magic".into()], 2, &mut |_, _, _, _| {})
             .expect_err("bad net");
         assert!(e.contains("unknown network"), "{e}");
-        assert!(Models::load(&dir.path().join("nothing"), ENV).is_err());
+        assert!(Models::load(&WeightSource::Dir(dir.path().join("nothing")), ENV).is_err());
     }
 }

@@ -67,6 +67,7 @@ pub fn mario_plan() -> PlannerConfig {
         discount: 0.95,
         survival_value: 0.0,
         repeat: 0.0,
+        discount_over: Default::default(),
     }
 }
 

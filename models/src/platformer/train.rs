@@ -395,6 +395,7 @@ mod tests {
             step_actions: actions,
             offsets,
             labels,
+            pad: None,
         }
     }
 
@@ -405,6 +406,7 @@ mod tests {
             lr: 3e-3,
             lr_decay_at: 1000,
             lr_after: 3e-4,
+            lr_later: vec![],
             l1_weight: 0.0,
             intercept,
             log_every: 100,

@@ -120,6 +120,7 @@ impl Default for ReacherExperiment {
                 lr: 1e-3,
                 lr_decay_at: 7500,
                 lr_after: 1e-4,
+                lr_later: vec![],
                 l1_weight: 2e-5,
                 ..Default::default()
             },
@@ -133,6 +134,7 @@ impl Default for ReacherExperiment {
                 discount: 1.0,
                 survival_value: 0.0,
                 repeat: 0.0,
+                discount_over: Default::default(),
             },
             eval: EvalConfig::default(),
         }
@@ -260,6 +262,7 @@ pub fn aggregation(
         step_actions,
         offsets,
         labels: trajectories.iter().map(|t| t.terminal_reward).collect(),
+        pad: None,
     }
 }
 
