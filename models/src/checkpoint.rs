@@ -206,8 +206,9 @@ impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
         let Some((label, value)) = source.checkpoint(net).map_err(|e| e.to_string())? else {
             return Ok(None);
         };
-        let text = value.to_string();
-        Self::parse(&text, env, net)
+        serde_json::from_value(value)
+            .map_err(|e| format!("not a checkpoint: {e}"))
+            .and_then(|c: Self| c.checked(env, net))
             .map(Some)
             .map_err(|e| format!("{label}: {e}"))
     }
@@ -215,6 +216,12 @@ impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
     /// Parses and validates a checkpoint of network kind `net`.
     pub fn parse(text: &str, env: &str, net: &str) -> Result<Self, String> {
         let c: Self = serde_json::from_str(text).map_err(|e| format!("not a checkpoint: {e}"))?;
+        c.checked(env, net)
+    }
+
+    /// `self` if it is a valid checkpoint of network `net` for world `env`.
+    fn checked(self, env: &str, net: &str) -> Result<Self, String> {
+        let c = self;
         if c.format != NET_FORMAT || c.version != NET_FORMAT_VERSION {
             return Err(format!(
                 "format `{} v{}`, expected `{NET_FORMAT} v{NET_FORMAT_VERSION}`",
