@@ -13,6 +13,7 @@ use burn::nn::{Linear, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use rand::Rng as _;
+use sap_envs::platformer::{Frames, RegionLayout};
 use sap_envs::seed::{self, Rng};
 use serde::{Deserialize, Serialize};
 
@@ -158,6 +159,11 @@ pub struct ScoreCnnConfig {
     pub hidden: usize,
     pub actions: usize,
     pub positions: usize,
+    /// Frames of the observation the net was trained on; planning and the
+    /// explorer feed it the same.
+    pub frames: Frames,
+    /// Where its sub-regions sit (nets with one position read the whole view).
+    pub layout: RegionLayout,
 }
 
 impl Default for ScoreCnnConfig {
@@ -169,6 +175,8 @@ impl Default for ScoreCnnConfig {
             hidden: 128,
             actions: 5,
             positions: 8,
+            frames: Frames::Stack,
+            layout: RegionLayout::Window,
         }
     }
 }
@@ -302,6 +310,9 @@ pub struct DynamicsCnnConfig {
     pub history: usize,
     /// Planning steps (the one-hot's length).
     pub horizon: usize,
+    /// `"stack"` (the paper's four frames) or `"newest"` (the authors' code
+    /// crops the newest frame only, `dynamics/mario/preprocess.py`).
+    pub frames: Frames,
 }
 
 impl Default for DynamicsCnnConfig {
@@ -315,6 +326,7 @@ impl Default for DynamicsCnnConfig {
             actions: 5,
             history: 3,
             horizon: 10,
+            frames: Frames::Stack,
         }
     }
 }

@@ -13,7 +13,7 @@ use crate::fast::{FastDynamics, FastScorer, Scratch, padded};
 use crate::helper;
 use crate::plan::{Dynamics, Scorer};
 use crate::train::RowTableBuilder;
-use sap_envs::platformer::{OBS, STACK, crop, region_corners};
+use sap_envs::platformer::{Frames, OBS, RegionLayout, STACK, crop};
 use std::cell::RefCell;
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -68,12 +68,14 @@ const TRUNK_CHUNK: usize = 3;
 /// Numbers in one observation.
 const FRAME: usize = STACK * OBS * OBS;
 
-/// Copies an observation into a frozen frame of exactly [`FRAME`] numbers.
-fn freeze(frame: &mut Vec<f32>, obs: &[f32]) {
+/// Copies an observation into a frozen frame of exactly [`FRAME`] numbers,
+/// keeping the frames a network reads.
+fn freeze(frame: &mut Vec<f32>, obs: &[f32], frames: Frames) {
     let n = obs.len().min(FRAME);
     frame.clear();
     frame.extend_from_slice(&obs[..n]);
     frame.resize(FRAME, 0.0);
+    frames.apply(frame);
 }
 
 /// A network run on `n` [`crate::fast::padded`] crops, writing its outputs;
@@ -316,6 +318,8 @@ pub struct FrozenScorer {
     net: Arc<FastScorer>,
     positions: usize,
     side: usize,
+    frames: Frames,
+    layout: RegionLayout,
     obs: Vec<f32>,
     table: CropTable,
 }
@@ -333,6 +337,8 @@ impl FrozenScorer {
             net,
             positions: params.config.positions,
             side,
+            frames: params.config.frames,
+            layout: params.config.layout,
             obs: vec![0.0; FRAME],
             table: CropTable::new(side, width, SCORER_CHUNK, run),
         }
@@ -348,15 +354,20 @@ impl FrozenScorer {
             c[0] = (x - h, y - h);
             Corners(c, 1)
         } else {
-            Corners(region_corners(x, y), 8)
+            Corners(self.layout.corners(x, y), 8)
         }
     }
 
     /// Freezes a new observation (`[4, 84, 84]`; a shorter slice reads as
     /// zeros beyond its end); forgets the old one's scores.
     pub fn set_frame(&mut self, obs: &[f32]) {
-        freeze(&mut self.obs, obs);
+        freeze(&mut self.obs, obs, self.frames);
         self.table.set_frame(&self.obs);
+    }
+
+    /// Where this scorer's sub-regions sit.
+    pub fn layout(&self) -> RegionLayout {
+        self.layout
     }
 
     fn ensure(&mut self, centres: impl Iterator<Item = (i32, i32)>) {
@@ -428,7 +439,7 @@ impl FrozenScorer {
         let mut out = Vec::with_capacity(OBS * OBS * actions);
         for y in 0..OBS as i32 {
             for x in 0..OBS as i32 {
-                let rows = region_corners(x, y).map(|q| self.table.get(q));
+                let rows = self.layout.corners(x, y).map(|q| self.table.get(q));
                 out.extend((0..actions).map(|a| {
                     let col = a * self.positions;
                     rows.iter()
@@ -471,6 +482,7 @@ impl Scorer<Imagined> for FrozenScorer {
 #[derive(Debug, Clone)]
 pub struct FrozenDynamics {
     net: Arc<FastDynamics>,
+    frames: Frames,
     obs: Vec<f32>,
     trunks: CropTable,
     codes: Vec<u32>,
@@ -494,6 +506,7 @@ impl FrozenDynamics {
         }));
         FrozenDynamics {
             net,
+            frames: params.config.frames,
             obs: vec![0.0; FRAME],
             trunks: CropTable::new(DYN, width, TRUNK_CHUNK, run),
             codes: Vec::new(),
@@ -506,7 +519,7 @@ impl FrozenDynamics {
 
     /// As [`FrozenScorer::set_frame`].
     pub fn set_frame(&mut self, obs: &[f32]) {
-        freeze(&mut self.obs, obs);
+        freeze(&mut self.obs, obs, self.frames);
         self.trunks.set_frame(&self.obs);
     }
 
@@ -602,11 +615,11 @@ pub mod reference {
     use super::*;
     use crate::cnn::{DynamicsCnn, ScoreCnn};
     use burn::prelude::*;
-    use sap_envs::platformer::{REGION_DIM, cut_view};
+    use sap_envs::platformer::{REGION_DIM, cut_regions};
 
-    fn frozen(obs: &[f32]) -> Vec<f32> {
+    fn frozen(obs: &[f32], frames: Frames) -> Vec<f32> {
         let mut f = Vec::new();
-        freeze(&mut f, obs);
+        freeze(&mut f, obs, frames);
         f
     }
 
@@ -614,6 +627,7 @@ pub mod reference {
     pub struct BurnScorer {
         pub net: ScoreCnn,
         pub positions: usize,
+        pub layout: RegionLayout,
         pub obs: Vec<f32>,
         device: Device,
     }
@@ -624,7 +638,8 @@ pub mod reference {
             BurnScorer {
                 net: ScoreCnn::new(p, &device),
                 positions: p.config.positions,
-                obs: frozen(obs),
+                layout: p.config.layout,
+                obs: frozen(obs, p.config.frames),
                 device,
             }
         }
@@ -636,7 +651,7 @@ pub mod reference {
             let mut views = vec![0.0; n * 8 * REGION_DIM];
             for (s, v) in states.iter().zip(views.chunks_mut(8 * REGION_DIM)) {
                 let (x, y) = s.pixel();
-                cut_view(&self.obs, x, y, v);
+                cut_regions(&self.obs, self.layout, x, y, v);
             }
             let t =
                 Tensor::<4>::from_data(TensorData::new(views, [n * 8, 4, 12, 12]), &self.device);
@@ -676,7 +691,7 @@ pub mod reference {
                 net: DynamicsCnn::new(p, &device),
                 actions: p.config.actions,
                 horizon: p.config.horizon,
-                obs: frozen(obs),
+                obs: frozen(obs, p.config.frames),
                 device,
             }
         }
@@ -806,6 +821,63 @@ mod tests {
         let s = &map[(40 * OBS + 40) * 5..][..5];
         let top = s.iter().cloned().fold(f32::MIN, f32::max);
         assert_eq!(s[usize::from(best[40 * OBS + 40])], top);
+    }
+
+    #[test]
+    fn the_authors_view_scores_the_newest_frame_on_the_canvas() {
+        let config = ScoreCnnConfig {
+            frames: Frames::Newest,
+            layout: RegionLayout::Canvas,
+            ..Default::default()
+        };
+        let p = ScoreCnnParams::init(&config, 3);
+        let obs = frame(4);
+        let mut frozen = FrozenScorer::new(&p);
+        frozen.set_frame(&obs);
+        let map = frozen.score_map(5);
+        let mut burn = reference::BurnScorer::new(&p, &obs);
+        for (x, y) in [(40, 40), (2, 80), (83, 0)] {
+            let scores = frozen.region_scores(x, y, 5);
+            let st = Imagined::new(x as f32, y as f32, [0; 3], [[0.0; 2]; 3]);
+            for a in 0..5 {
+                let mut want = [0.0];
+                burn.score(&[st], &[a], &mut want);
+                let got: f32 = scores[a].iter().sum();
+                assert!((got - want[0]).abs() <= 1e-4 * want[0].abs().max(1.0));
+                let cell = map[(y as usize * OBS + x as usize) * 5 + a];
+                assert!((cell - got).abs() <= 1e-4 * got.abs().max(1.0));
+            }
+        }
+        // Older frames do not matter to either network; the newest does.
+        // (Fresh scorers: the score map's grid path rounds differently.)
+        let scores = |o: &[f32]| {
+            let mut s = FrozenScorer::new(&p);
+            s.set_frame(o);
+            s.region_scores(40, 40, 5)
+        };
+        let mut older = obs.clone();
+        older[..OBS * OBS].iter_mut().for_each(|v| *v = 1.0 - *v);
+        assert_eq!(scores(&older), scores(&obs));
+        let mut newest = obs.clone();
+        newest[3 * OBS * OBS..]
+            .iter_mut()
+            .for_each(|v| *v = 1.0 - *v);
+        assert_ne!(scores(&newest), scores(&obs));
+        let dp = DynamicsCnnParams::init(
+            &crate::cnn::DynamicsCnnConfig {
+                frames: Frames::Newest,
+                ..Default::default()
+            },
+            4,
+        );
+        let st = Imagined::new(40.0, 60.0, [1, 1, 3], [[1.0, 0.0]; 3]);
+        let predict = |o: &[f32]| {
+            let mut d = FrozenDynamics::new(&dp);
+            d.set_frame(o);
+            d.predict(&[st], &[2])
+        };
+        assert_eq!(predict(&older), predict(&obs));
+        assert_ne!(predict(&newest), predict(&obs));
     }
 
     /// The shipped (trained) networks spread a decision's rollouts over a

@@ -62,6 +62,40 @@ pub fn write_patches(image: &[f32], c: usize, side: usize, out: &mut Vec<f32>) {
     }
 }
 
+/// A convolution's weights (`[c_out, c_in, 3, 3]`) as the matrix of its
+/// patch product: `[9 * c_in, c_out]`, row `tap * c_in + c`.
+pub(crate) fn conv_matrix(p: &ConvParams) -> Vec<f32> {
+    let (ci, co) = (p.c_in, p.c_out);
+    let mut w = vec![0.0; 9 * ci * co];
+    for o in 0..co {
+        for c in 0..ci {
+            for tap in 0..9 {
+                w[(tap * ci + c) * co + o] = p.weight[(o * ci + c) * 9 + tap];
+            }
+        }
+    }
+    w
+}
+
+/// The inverse of [`conv_matrix`].
+pub(crate) fn conv_from_matrix(w: &[f32], bias: &[f32], ci: usize) -> ConvParams {
+    let co = bias.len();
+    let mut weight = vec![0.0; co * ci * 9];
+    for o in 0..co {
+        for c in 0..ci {
+            for tap in 0..9 {
+                weight[(o * ci + c) * 9 + tap] = w[(tap * ci + c) * co + o];
+            }
+        }
+    }
+    ConvParams {
+        c_in: ci,
+        c_out: co,
+        weight,
+        bias: bias.to_vec(),
+    }
+}
+
 /// A 3x3, stride-2, padding-1 convolution on pixel-major maps `[n, side*side, c_in]`.
 #[derive(Module, Debug)]
 pub struct GemmConv {
@@ -74,16 +108,11 @@ pub struct GemmConv {
 impl GemmConv {
     pub fn new(p: &ConvParams, side: usize, device: &Device) -> Self {
         let (ci, co) = (p.c_in, p.c_out);
-        let mut w = vec![0.0; 9 * ci * co];
-        for o in 0..co {
-            for c in 0..ci {
-                for tap in 0..9 {
-                    w[(tap * ci + c) * co + o] = p.weight[(o * ci + c) * 9 + tap];
-                }
-            }
-        }
         GemmConv {
-            weight: Param::from_tensor(Tensor::from_data(TensorData::new(w, [9 * ci, co]), device)),
+            weight: Param::from_tensor(Tensor::from_data(
+                TensorData::new(conv_matrix(p), [9 * ci, co]),
+                device,
+            )),
             bias: Param::from_tensor(Tensor::from_data(
                 TensorData::new(p.bias.clone(), [co]),
                 device,
@@ -129,23 +158,12 @@ impl GemmConv {
     }
 
     pub fn export(&self) -> Result<ConvParams, String> {
-        let [rows, co] = self.weight.val().dims();
-        let ci = rows / 9;
-        let w = to_vec(self.weight.val())?;
-        let mut weight = vec![0.0; co * ci * 9];
-        for o in 0..co {
-            for c in 0..ci {
-                for tap in 0..9 {
-                    weight[(o * ci + c) * 9 + tap] = w[(tap * ci + c) * co + o];
-                }
-            }
-        }
-        Ok(ConvParams {
-            c_in: ci,
-            c_out: co,
-            weight,
-            bias: to_vec(self.bias.val())?,
-        })
+        let ci = self.weight.val().dims()[0] / 9;
+        Ok(conv_from_matrix(
+            &to_vec(self.weight.val())?,
+            &to_vec(self.bias.val())?,
+            ci,
+        ))
     }
 }
 

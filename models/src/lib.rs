@@ -14,6 +14,7 @@ pub mod plan;
 pub mod platformer;
 pub mod reacher;
 pub mod rollout;
+pub mod score_grad;
 pub mod scorer;
 pub mod train;
 pub mod weights;

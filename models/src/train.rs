@@ -65,6 +65,9 @@ pub struct TrainConfig {
     pub intercept: Intercept,
     /// Log the running loss every this many iterations.
     pub log_every: usize,
+    /// Share of trajectories (seeded) kept out of training; at every log
+    /// point the fit's RMSE on them is measured. 0: none.
+    pub holdout: f64,
 }
 
 impl Default for TrainConfig {
@@ -80,6 +83,7 @@ impl Default for TrainConfig {
             loss: FitLoss::L2,
             intercept: Intercept::None,
             log_every: 1000,
+            holdout: 0.0,
         }
     }
 }
@@ -128,6 +132,9 @@ impl TrainConfig {
         }
         if self.log_every == 0 {
             return Err("log_every must be >= 1".into());
+        }
+        if !(0.0..0.5).contains(&self.holdout) {
+            return Err(format!("holdout = {} is outside [0, 0.5)", self.holdout));
         }
         Ok(())
     }
@@ -222,6 +229,10 @@ pub struct TrainReport {
     pub seconds: f64,
     /// `(iteration, mean loss)` every `log_every` iterations.
     pub curve: Vec<(usize, f32)>,
+    /// With a hold-out share: `(iteration, seconds, RMSE of J on the held-out
+    /// trajectories in label units)` at every log point.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub holdout_curve: Vec<(usize, f64, f32)>,
 }
 
 /// Trains an MLP scorer on `data`. `progress(iteration, running loss)` is
@@ -475,6 +486,58 @@ impl<T: RowValue> AggregationData<T> {
         Ok(())
     }
 
+    /// The trajectories `which` (in that order) as a dataset of their own,
+    /// holding only the rows they use.
+    pub fn subset(&self, which: &[usize]) -> Self {
+        let k = self.rows_per_step;
+        let mut rows = RowTableBuilder::new(self.table.row_dim);
+        let (mut offsets, mut step_actions, mut labels) = (vec![0], vec![], vec![]);
+        for &i in which {
+            for s in self.steps_of(i) {
+                for r in 0..k {
+                    rows.push(self.table.row(self.table.ids[s * k + r] as usize));
+                }
+                step_actions.push(self.step_actions[s]);
+            }
+            offsets.push(step_actions.len());
+            labels.push(self.labels[i]);
+        }
+        let pad = self.pad.map(|p| Pad {
+            to: p.to,
+            row: rows.add(self.table.row(p.row as usize)),
+        });
+        AggregationData {
+            table: rows.finish(),
+            rows_per_step: k,
+            actions: self.actions,
+            step_actions,
+            offsets,
+            labels,
+            pad,
+        }
+    }
+
+    /// A seeded split of the trajectories: `(training, held out)` indices,
+    /// `share` of them held out (none when 0).
+    pub fn holdout_split(&self, share: f64, seed: u64) -> (Vec<usize>, Vec<usize>) {
+        let n = self.trajectories();
+        let held = ((n as f64 * share).round() as usize).min(n.saturating_sub(1));
+        let mut order: Vec<usize> = (0..n).collect();
+        if held == 0 {
+            return (order, vec![]);
+        }
+        let mut rng = seed::rng(seed::derive(seed, "scorer/holdout"));
+        for k in 0..held {
+            let r = rng.random_range(k..n);
+            order.swap(k, r);
+        }
+        let mut train = order.split_off(held);
+        let mut held_out = order;
+        train.sort_unstable();
+        held_out.sort_unstable();
+        (train, held_out)
+    }
+
     /// Spread of the labels, used to scale them to unit size for training.
     pub fn label_scale(&self) -> f32 {
         let n = self.labels.len().max(1) as f32;
@@ -623,37 +686,152 @@ pub fn row_outputs<T: RowValue, M: RowNet>(
     out
 }
 
+/// What the aggregation loop trains: a burn module by autodiff, or the
+/// scoring CNN's hand-written step ([`crate::score_grad`]).
+trait AggregationNet {
+    fn prepare(&self) -> Prepare;
+    /// One Adam step at `lr` on `batch`; the loss if `read` (reading a burn
+    /// loss back syncs the device, so only when logging).
+    fn step(&mut self, batch: HostBatch, config: &TrainConfig, lr: f64, read: bool) -> Option<f32>;
+    /// The network's outputs (scaled units) for every distinct row of `table`.
+    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Vec<f32>;
+}
+
+struct BurnNet<M: RowNet> {
+    model: M,
+    optim: burn::optim::ModuleOptimizer,
+    device: Device,
+}
+
+impl<M: RowNet> AggregationNet for BurnNet<M> {
+    fn prepare(&self) -> Prepare {
+        self.model.prepare()
+    }
+
+    fn step(&mut self, host: HostBatch, config: &TrainConfig, lr: f64, read: bool) -> Option<f32> {
+        let batch = host.into_device(&self.device);
+        let loss = batch.loss(self.model.forward_rows(batch.x.clone()), config);
+        let value = read.then(|| loss.clone().into_scalar::<f32>());
+        let grads = GradientsParams::from_grads(loss.backward(), &self.model);
+        self.model = self.optim.step(lr, self.model.clone(), grads);
+        value
+    }
+
+    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Vec<f32> {
+        row_outputs(&self.model.valid(), table, &Device::flex())
+    }
+}
+
+impl AggregationNet for crate::score_grad::ScoreGrad {
+    fn prepare(&self) -> Prepare {
+        Prepare::Patches {
+            channels: self.in_channels(),
+        }
+    }
+
+    fn step(&mut self, mut host: HostBatch, config: &TrainConfig, lr: f64, _: bool) -> Option<f32> {
+        let n = host.x_dims[0];
+        let x = std::mem::take(&mut host.x);
+        Some(crate::score_grad::ScoreGrad::step(
+            self,
+            &x,
+            n,
+            lr,
+            &mut |out| host.loss(out, config),
+        ))
+    }
+
+    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Vec<f32> {
+        let Ok(params) = self.export() else {
+            return vec![];
+        };
+        let mut net = crate::fast::FastScorer::new(&params);
+        const CHUNK: usize = 4096;
+        let (mut x, mut out, mut all) = (Vec::new(), Vec::new(), Vec::new());
+        for start in (0..table.distinct()).step_by(CHUNK) {
+            let n = CHUNK.min(table.distinct() - start);
+            x.clear();
+            for g in start..start + n {
+                x.extend(table.row(g).iter().map(|v| v.value()));
+            }
+            net.forward(&x, n, &mut out);
+            all.extend_from_slice(&out);
+        }
+        all
+    }
+}
+
 /// Fits `model` (on an autodiff device) to `data` with the aggregation loss;
 /// returns the trained network for inference and what training measured.
 /// `progress(iteration, running loss)` is called every `log_every` iterations.
 pub fn fit_aggregation<T: RowValue, M: RowNet>(
-    mut model: M,
+    model: M,
     data: &AggregationData<T>,
     config: &TrainConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(M, f32, TrainReport), String> {
+    let mut net = BurnNet {
+        model,
+        optim: AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init(),
+        device: Device::flex().autodiff(),
+    };
+    let (scale, report) = aggregation_loop(&mut net, data, config, seed, progress)?;
+    Ok((net.model.valid(), scale, report))
+}
+
+/// [`fit_aggregation`] for the scoring CNN by its hand-written step.
+pub fn fit_aggregation_by_hand<T: RowValue>(
+    init: &crate::cnn::ScoreCnnParams,
+    data: &AggregationData<T>,
+    config: &TrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(crate::cnn::ScoreCnnParams, f32, TrainReport), String> {
+    let mut net = crate::score_grad::ScoreGrad::new(init);
+    let (scale, report) = aggregation_loop(&mut net, data, config, seed, progress)?;
+    Ok((net.export()?, scale, report))
+}
+
+fn aggregation_loop<T: RowValue, N: AggregationNet>(
+    net: &mut N,
+    data: &AggregationData<T>,
+    config: &TrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(f32, TrainReport), String> {
     config.validate()?;
     data.validate()?;
     if data.trajectories() == 0 {
         return Err("the dataset has no trajectories".into());
     }
     let start = std::time::Instant::now();
-    let device = Device::flex().autodiff();
-    let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
     let scale = data.label_scale();
-    let prep = model.prepare();
+    let prep = net.prepare();
     let (mut running, mut curve) = (0.0f32, Vec::new());
+    let (train, held) = data.holdout_split(config.holdout, seed);
+    let held = (!held.is_empty()).then(|| data.subset(&held));
+    let mut holdout_curve = Vec::new();
+    let fit = |outputs: Vec<f32>, d: &AggregationData<T>| {
+        let outputs: Vec<f32> = outputs.into_iter().map(|v| v * scale).collect();
+        let offset = match config.intercept {
+            Intercept::None => 0.0,
+            Intercept::Fitted => d.mean_residual(&outputs),
+        };
+        d.fit_rmse(&outputs, offset)
+    };
     // Batches are drawn and gathered on another thread while the network
     // trains on the previous one; one thread draws them all, in order, so the
     // sequence is the seed's alone.
     std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel::<HostBatch>(1);
+        let train = &train;
         scope.spawn(move || {
             let mut rng = seed::rng(seed::derive(seed, "scorer/batches"));
             let mut local = Vec::new();
             for _ in 0..config.iterations {
-                let b = HostBatch::sample(data, prep, config.batch, scale, &mut rng, &mut local);
+                let b =
+                    HostBatch::sample(data, train, prep, config.batch, scale, &mut rng, &mut local);
                 if tx.send(b).is_err() {
                     break;
                 }
@@ -661,35 +839,39 @@ pub fn fit_aggregation<T: RowValue, M: RowNet>(
         });
         for it in 0..config.iterations {
             let Ok(host) = rx.recv() else { break };
-            let batch = host.into_device(&device);
-            let loss = batch.loss(model.forward_rows(batch.x.clone()), config);
-            if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
-                // Reading the loss back syncs the device, so only when logging.
-                running = loss.clone().into_scalar::<f32>();
+            let log = (it + 1) % config.log_every == 0 || it + 1 == config.iterations;
+            let loss = net.step(host, config, config.lr_at(it), log);
+            if let (true, Some(loss)) = (log, loss) {
+                running = loss;
                 curve.push((it + 1, running));
                 progress(it + 1, running);
+                if let Some(h) = &held {
+                    let rmse = fit(net.outputs(&h.table), h);
+                    holdout_curve.push((it + 1, start.elapsed().as_secs_f64(), rmse));
+                }
             }
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
-            model = optim.step(config.lr_at(it), model.clone(), grads);
         }
     });
-    let net = model.valid();
-    let outputs: Vec<f32> = row_outputs(&net, &data.table, &Device::flex())
-        .into_iter()
-        .map(|v| v * scale)
-        .collect();
-    let offset = match config.intercept {
-        Intercept::None => 0.0,
-        Intercept::Fitted => data.mean_residual(&outputs),
-    };
     let report = TrainReport {
         iterations: config.iterations,
         final_loss: running,
-        fit_rmse: data.fit_rmse(&outputs, offset),
+        fit_rmse: fit(net.outputs(&data.table), data),
         seconds: start.elapsed().as_secs_f64(),
         curve,
+        holdout_curve,
     };
-    Ok((net, scale, report))
+    Ok((scale, report))
+}
+
+/// The sign of `v`, 0 at 0 (the subgradient burn's `abs` takes).
+fn sign(v: f32) -> f32 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
 }
 
 /// One training batch as plain arrays, built off the training thread.
@@ -724,8 +906,10 @@ struct Batch {
 }
 
 impl HostBatch {
+    /// `n` trajectories drawn from `from` (indices into `data`).
     fn sample<T: RowValue>(
         data: &AggregationData<T>,
+        from: &[usize],
         prep: Prepare,
         n: usize,
         scale: f32,
@@ -734,7 +918,7 @@ impl HostBatch {
     ) -> Self {
         let table = &data.table;
         let picks: Vec<usize> = (0..n)
-            .map(|_| rng.random_range(0..data.trajectories()))
+            .map(|_| from[rng.random_range(0..from.len())])
             .collect();
         let max_len = picks
             .iter()
@@ -799,6 +983,63 @@ impl HostBatch {
             y: picks.iter().map(|&i| data.labels[i] / scale).collect(),
             outputs: cols,
         }
+    }
+
+    /// [`Batch::loss`] and its gradient with respect to the outputs
+    /// (`[distinct, outputs]`), on the host.
+    fn loss(&self, out: &[f32], config: &TrainConfig) -> (f32, Vec<f32>) {
+        let [n, w] = self.valid_dims;
+        let inv = 1.0 / n as f32;
+        let mut err: Vec<f32> = (0..n)
+            .map(|b| {
+                let row = b * w..(b + 1) * w;
+                let j: f32 = self.pick[row.clone()]
+                    .iter()
+                    .zip(&self.valid[row])
+                    .map(|(&p, &v)| v * out[p as usize])
+                    .sum();
+                j - self.y[b]
+            })
+            .collect();
+        if config.intercept == Intercept::Fitted {
+            let mean = err.iter().sum::<f32>() * inv;
+            err.iter_mut().for_each(|e| *e -= mean);
+        }
+        let (fit, mut d_j): (f32, Vec<f32>) = match config.loss {
+            FitLoss::L2 => (
+                err.iter().map(|e| e * e).sum::<f32>() * inv * 0.5,
+                err.iter().map(|e| e * inv).collect(),
+            ),
+            FitLoss::L1 => (
+                err.iter().map(|e| e.abs()).sum::<f32>() * inv,
+                err.iter().map(|e| sign(*e) * inv).collect(),
+            ),
+        };
+        if config.intercept == Intercept::Fitted {
+            // The batch's mean is taken off J as well: project it out.
+            let mean = d_j.iter().sum::<f32>() * inv;
+            d_j.iter_mut().for_each(|g| *g -= mean);
+        }
+        let mut grad = vec![0.0f32; out.len()];
+        for (b, g) in d_j.iter().enumerate() {
+            let row = b * w..(b + 1) * w;
+            for (&p, &v) in self.pick[row.clone()].iter().zip(&self.valid[row]) {
+                grad[p as usize] += v * g;
+            }
+        }
+        let k = config.l1_weight * inv;
+        let mut l1 = 0.0;
+        for ((o, g), &c) in out
+            .chunks(self.outputs)
+            .zip(grad.chunks_mut(self.outputs))
+            .zip(&self.counts)
+        {
+            l1 += c * o.iter().map(|v| v.abs()).sum::<f32>();
+            for (g, v) in g.iter_mut().zip(o) {
+                *g += k * c * sign(*v);
+            }
+        }
+        (fit + k * l1, grad)
     }
 
     fn into_device(self, device: &Device) -> Batch {
@@ -1027,6 +1268,74 @@ mod tests {
         let mut long = data(true);
         long.pad = Some(Pad { to: 5, row: 1 });
         assert!(long.validate().is_err());
+    }
+
+    /// A seeded share of trajectories is held out of training; the curve
+    /// reports the fit on them, which a learnable label makes small.
+    #[test]
+    fn held_out_trajectories_measure_the_fit() {
+        // Label = 10 x the number of "a" steps: learnable per step.
+        let mut b = RowTableBuilder::new(2);
+        let (mut offsets, mut labels) = (vec![0], vec![]);
+        for i in 0..80usize {
+            let (a, z) = (i % 5, i % 3 + 1);
+            for k in 0..a + z {
+                b.push(if k < a { &[1.0f32, 0.0] } else { &[0.0, 1.0] });
+            }
+            offsets.push(offsets.last().copied().unwrap_or(0) + a + z);
+            labels.push(10.0 * a as f32);
+        }
+        let steps = offsets.last().copied().unwrap_or(0);
+        let data = AggregationData {
+            table: b.finish(),
+            rows_per_step: 1,
+            actions: 1,
+            step_actions: vec![0; steps],
+            offsets,
+            labels,
+            pad: None,
+        };
+        let (train, held) = data.holdout_split(0.25, 3);
+        assert_eq!((train.len(), held.len()), (60, 20));
+        assert_eq!(data.holdout_split(0.25, 3).1, held, "seeded");
+        assert_ne!(data.holdout_split(0.25, 4).1, held);
+        assert!(held.iter().all(|i| !train.contains(i)));
+        // A subset scores its trajectories as the whole data does.
+        let sub = data.subset(&held);
+        sub.validate().expect("valid");
+        let row_score = |r: &[f32]| 3.0 * r[0] - r[1];
+        let outputs = |d: &AggregationData| -> Vec<f32> {
+            (0..d.table.distinct())
+                .map(|g| row_score(d.table.row(g)))
+                .collect()
+        };
+        let all = data.trajectory_scores(&outputs(&data));
+        let want: Vec<f32> = held.iter().map(|&i| all[i]).collect();
+        assert_eq!(sub.trajectory_scores(&outputs(&sub)), want);
+        let config = TrainConfig {
+            iterations: 600,
+            batch: 16,
+            lr: 1e-2,
+            log_every: 100,
+            holdout: 0.25,
+            ..TrainConfig::default()
+        };
+        let model = Mlp::init(&[2, 8, 1], 0, &Device::flex().autodiff());
+        let (_, _, report) =
+            fit_aggregation(model, &data, &config, 3, &mut |_, _| {}).expect("fits");
+        assert_eq!(report.holdout_curve.len(), 6);
+        let (first, last) = (report.holdout_curve[0].2, report.holdout_curve[5].2);
+        assert!(
+            last < 2.0 && last < first,
+            "held-out RMSE {first} -> {last}"
+        );
+        let without = TrainConfig {
+            holdout: 0.0,
+            ..config
+        };
+        let model = Mlp::init(&[2, 8, 1], 0, &Device::flex().autodiff());
+        let (_, _, r) = fit_aggregation(model, &data, &without, 3, &mut |_, _| {}).expect("fits");
+        assert!(r.holdout_curve.is_empty());
     }
 
     /// The authors' Mario schedule: 1e-3, 1e-4 from iteration 1,000, 1e-5

@@ -177,19 +177,22 @@ fn mario_planning(
 ///   measures PyTorch (545 steps/s there);
 /// - `scorer_train_trajectory_batches_per_s`: SAP's real step, the aggregation
 ///   loss on a batch of 256 labelled trajectories of exploration data;
+/// - the same two `_by_hand`: the hand-written step ([`sap_models::score_grad`]);
 /// - `dynamics_train_steps_per_s`: the dynamics CNN at batch 64 on real examples.
 fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()> {
     use sap_models::platformer::{self as plat, data, train as fit};
 
-    let mut reference = fit::ReferenceStep::new(256, 3);
     let steps = 50;
-    let secs = median_seconds(repeats, || {
-        std::hint::black_box(reference.run(steps));
-    });
-    figures.insert(
-        "scorer_train_steps_per_s".into(),
-        json!(steps as f64 / secs),
-    );
+    for (by_hand, name) in [
+        (false, "scorer_train_steps_per_s"),
+        (true, "scorer_train_steps_per_s_by_hand"),
+    ] {
+        let mut reference = fit::ReferenceStep::new(256, 3, by_hand);
+        let secs = median_seconds(repeats, || {
+            std::hint::black_box(reference.run(steps));
+        });
+        figures.insert(name.into(), json!(steps as f64 / secs));
+    }
 
     let mut exp = plat::PlatformerExperiment::default();
     exp.explore.trajectories = 300;
@@ -200,7 +203,7 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
         &env,
         &dataset.trajectories,
         &exp.label,
-        data::ViewKind::Regions,
+        (data::ViewKind::Regions, exp.view),
         0,
     )
     .map_err(anyhow::Error::msg)?;
@@ -210,17 +213,35 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
         log_every: iterations,
         ..exp.scorer.train_config()
     };
-    let secs = median_seconds(repeats.min(3), || {
-        std::hint::black_box(
-            fit::train_score_cnn(&agg, data::ViewKind::Regions, &cfg, 0, &mut |_, _| {}).ok(),
-        );
-    });
-    figures.insert(
-        "scorer_train_trajectory_batches_per_s".into(),
-        json!(iterations as f64 / secs),
-    );
-    let examples = data::dynamics_data(&env, &dataset.trajectories, &exp.dynamics_net, 5000, 0)
-        .map_err(anyhow::Error::msg)?;
+    for (trainer, name) in [
+        (fit::Trainer::Burn, "scorer_train_trajectory_batches_per_s"),
+        (
+            fit::Trainer::Hand,
+            "scorer_train_trajectory_batches_per_s_by_hand",
+        ),
+    ] {
+        let secs = median_seconds(repeats.min(3), || {
+            std::hint::black_box(
+                fit::train_score_cnn(
+                    &agg,
+                    (data::ViewKind::Regions, exp.view),
+                    (&cfg, trainer),
+                    0,
+                    &mut |_, _| {},
+                )
+                .ok(),
+            );
+        });
+        figures.insert(name.into(), json!(iterations as f64 / secs));
+    }
+    let examples = data::dynamics_data(
+        &env,
+        &dataset.trajectories,
+        (&exp.dynamics_net, &exp.dynamics_data),
+        5000,
+        0,
+    )
+    .map_err(anyhow::Error::msg)?;
     let iterations = 200;
     let cfg = fit::DynamicsTrainConfig {
         iterations,

@@ -172,6 +172,17 @@ mod tests {
         assert_eq!(exp.scorer.train_config().lr_at(6000), 1e-5);
         assert_eq!(exp.plan.discount_over, DiscountOver::Horizon);
         assert_eq!(exp.plan.repeat, 0.2);
+        use sap_envs::platformer::{Frames, RegionLayout};
+        assert_eq!(
+            (exp.view.frames, exp.view.layout),
+            (Frames::Newest, RegionLayout::Canvas)
+        );
+        assert_eq!(exp.dynamics_net.frames, Frames::Newest);
+        assert_eq!(exp.dynamics_data.done_copies, 2);
+        assert_eq!(
+            exp.eval.perfect_frames,
+            sap_models::platformer::policy::PerfectFrames::Real
+        );
         // What it does not set keeps the platformer's defaults.
         assert_eq!(exp.plan.horizon, default.plan.horizon);
         assert_eq!(exp.env, default.env);

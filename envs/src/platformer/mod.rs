@@ -683,11 +683,86 @@ impl ContingentView for Platformer {
 /// Numbers in one sub-region of the view: the four stacked frames of a 12x12 square.
 pub const REGION_DIM: usize = STACK * 12 * 12;
 
+/// Where the eight 12x12 sub-regions sit around the agent. The paper's text
+/// and the authors' code disagree, so both are kept.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RegionLayout {
+    /// The paper's text (appendix): a 36x36 window of 3x3 blocks without the
+    /// centre block, so a 12x12 square around the agent is never seen.
+    #[default]
+    Window,
+    /// The authors' code (`prior_learning/mario/preprocess.py`): a 30x30
+    /// canvas whose blocks start every 9 pixels, so neighbours overlap by 3
+    /// and every block reaches 3 pixels into the centre square.
+    Canvas,
+}
+
+impl RegionLayout {
+    /// Top-left pixels of the eight sub-regions around an agent centred at
+    /// `(cx, cy)`, in the view's order (row by row, without the centre).
+    pub fn corners(self, cx: i32, cy: i32) -> [(i32, i32); 8] {
+        // WINDOW's sub-regions in its order, as block offsets (dy, dx).
+        const OFFSETS: [(i32, i32); 8] = [
+            (-1, -1),
+            (-1, 0),
+            (-1, 1),
+            (0, -1),
+            (0, 1),
+            (1, -1),
+            (1, 0),
+            (1, 1),
+        ];
+        let (step, half) = match self {
+            RegionLayout::Window => (WINDOW.block as i32, (WINDOW.side() / 2) as i32),
+            RegionLayout::Canvas => (CANVAS_STEP, CANVAS_SIDE / 2),
+        };
+        OFFSETS.map(|(dy, dx)| (cx - half + (dx + 1) * step, cy - half + (dy + 1) * step))
+    }
+}
+
+/// The authors' canvas: side, and the distance between block corners.
+const CANVAS_SIDE: i32 = 30;
+const CANVAS_STEP: i32 = 9;
+
+/// Which frames of the four-frame observation a network reads. The authors'
+/// networks read the newest frame only (`obs[..., -1]` in both their scorer
+/// and dynamics preprocessing); the paper's text stacks four.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Frames {
+    #[default]
+    Stack,
+    /// Every channel carries the newest frame: a network over four copies of
+    /// one frame computes the same functions as one over that frame alone
+    /// (its first layer's weights summed over channels), and the crop and
+    /// network code stays one.
+    Newest,
+}
+
+impl Frames {
+    /// Applies this choice to an observation (`[STACK, OBS, OBS]`) in place.
+    pub fn apply(self, obs: &mut [f32]) {
+        if self == Frames::Newest && obs.len() == STACK * OBS * OBS {
+            let plane = OBS * OBS;
+            let (older, newest) = obs.split_at_mut((STACK - 1) * plane);
+            for frame in older.chunks_mut(plane) {
+                frame.copy_from_slice(newest);
+            }
+        }
+    }
+}
+
 /// Cuts the agent-centred view centred at pixel `(cx, cy)` out of an
 /// observation (`[4, 84, 84]`): sub-region after sub-region, each `[4, 12, 12]`
 /// (channels first, as the scoring CNN reads it). Pixels outside the frame read 0.
 pub fn cut_view(obs: &[f32], cx: i32, cy: i32, out: &mut [f32]) {
-    for (r, (x0, y0)) in region_corners(cx, cy).into_iter().enumerate() {
+    cut_regions(obs, RegionLayout::Window, cx, cy, out)
+}
+
+/// [`cut_view`] with the sub-regions placed by `layout`.
+pub fn cut_regions(obs: &[f32], layout: RegionLayout, cx: i32, cy: i32, out: &mut [f32]) {
+    for (r, (x0, y0)) in layout.corners(cx, cy).into_iter().enumerate() {
         crop(
             obs,
             x0,
@@ -696,25 +771,6 @@ pub fn cut_view(obs: &[f32], cx: i32, cy: i32, out: &mut [f32]) {
             &mut out[r * REGION_DIM..(r + 1) * REGION_DIM],
         );
     }
-}
-
-/// Top-left pixels of the eight sub-regions around an agent centred at
-/// `(cx, cy)`, in the view's order (row by row, without the centre).
-pub fn region_corners(cx: i32, cy: i32) -> [(i32, i32); 8] {
-    // WINDOW's sub-regions in its order, as block offsets (dy, dx).
-    const OFFSETS: [(i32, i32); 8] = [
-        (-1, -1),
-        (-1, 0),
-        (-1, 1),
-        (0, -1),
-        (0, 1),
-        (1, -1),
-        (1, 0),
-        (1, 1),
-    ];
-    let b = WINDOW.block as i32;
-    let half = (WINDOW.side() / 2) as i32;
-    OFFSETS.map(|(dy, dx)| (cx - half + (dx + 1) * b, cy - half + (dy + 1) * b))
 }
 
 /// The `side x side` square with top-left pixel `(x0, y0)` of every frame of an

@@ -295,7 +295,11 @@ fn observations_stack_four_frames_and_follow_the_theme() {
     assert_ne!(o1.data, o2.data);
     // The corners follow the window's own order.
     let b = WINDOW.block as i32;
-    for ((dy, dx), (x, y)) in WINDOW.offsets().into_iter().zip(region_corners(50, 40)) {
+    for ((dy, dx), (x, y)) in WINDOW
+        .offsets()
+        .into_iter()
+        .zip(RegionLayout::Window.corners(50, 40))
+    {
         assert_eq!((x, y), (50 - 18 + (dx + 1) * b, 40 - 18 + (dy + 1) * b));
     }
     // The view is eight 4x12x12 crops of the observation, around the agent.
@@ -480,7 +484,7 @@ fn sub_regions_at_the_frame_edge_read_zeros_outside_it() {
     for (cx, cy) in [(0, 0), (3, 80), (83, 41), (90, -5)] {
         let mut view = vec![-1.0; 8 * REGION_DIM];
         cut_view(&obs, cx, cy, &mut view);
-        for (r, (x0, y0)) in region_corners(cx, cy).into_iter().enumerate() {
+        for (r, (x0, y0)) in RegionLayout::Window.corners(cx, cy).into_iter().enumerate() {
             for c in 0..STACK {
                 for dy in 0..12 {
                     for dx in 0..12 {
@@ -523,4 +527,47 @@ fn level_scenes_show_the_level_at_any_camera_without_the_player() {
         let (lx, ly) = e.level_point(200, x as f32, y as f32);
         assert_eq!(e.obs_point(&world, lx as i32, ly as i32), (x, y));
     }
+}
+
+#[test]
+fn the_authors_canvas_overlaps_its_blocks_and_reaches_into_the_centre() {
+    let (cx, cy) = (40, 50);
+    let canvas = RegionLayout::Canvas.corners(cx, cy);
+    // Top-left block at the canvas corner, 30x30 around the agent.
+    assert_eq!(canvas[0], (cx - 15, cy - 15));
+    assert_eq!(canvas[7], (cx - 15 + 18, cy - 15 + 18));
+    // Horizontal neighbours start 9 pixels apart: 3 pixels overlap.
+    assert_eq!(canvas[1].0 - canvas[0].0, 9);
+    assert_eq!(canvas[2].0 - canvas[1].0, 9);
+    // The left block covers the agent's own column minus 3 (the paper's
+    // window leaves a 12x12 hole: its left block ends 6 pixels short).
+    let left_end = |c: [(i32, i32); 8]| c[3].0 + 12;
+    assert_eq!(left_end(canvas), cx - 3);
+    assert_eq!(left_end(RegionLayout::Window.corners(cx, cy)), cx - 6);
+    assert_eq!(RegionLayout::default(), RegionLayout::Window);
+    // cut_regions crops at the layout's corners.
+    let obs: Vec<f32> = (0..STACK * OBS * OBS).map(|i| i as f32).collect();
+    let mut view = vec![0.0; 8 * REGION_DIM];
+    cut_regions(&obs, RegionLayout::Canvas, cx, cy, &mut view);
+    for (r, (x0, y0)) in canvas.into_iter().enumerate() {
+        let mut want = vec![0.0; REGION_DIM];
+        crop(&obs, x0, y0, 12, &mut want);
+        assert_eq!(
+            view[r * REGION_DIM..(r + 1) * REGION_DIM],
+            want[..],
+            "region {r}"
+        );
+    }
+}
+
+#[test]
+fn newest_frames_copy_the_last_frame_into_every_channel() {
+    let plane = OBS * OBS;
+    let obs: Vec<f32> = (0..STACK * plane).map(|i| (i / plane) as f32).collect();
+    let mut stack = obs.clone();
+    Frames::Stack.apply(&mut stack);
+    assert_eq!(stack, obs);
+    let mut newest = obs.clone();
+    Frames::Newest.apply(&mut newest);
+    assert!(newest.iter().all(|&v| v == (STACK - 1) as f32));
 }

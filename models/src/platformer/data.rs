@@ -13,8 +13,11 @@ use rand::Rng as _;
 use sap_datasets::Trajectory;
 use sap_datasets::label::{LabelConfig, label};
 use sap_envs::nes::{self, NesStep};
-use sap_envs::platformer::{Platformer, PlatformerState, REGION_DIM, crop, cut_view};
+use sap_envs::platformer::{
+    Frames, Platformer, PlatformerState, REGION_DIM, RegionLayout, crop, cut_regions,
+};
 use sap_envs::{Env, MarioWorld, seed};
+use serde::{Deserialize, Serialize};
 
 /// A Mario world's stored steps as the trainers read them: our engine keeps
 /// whole states and re-renders them; the NES backend keeps compact records
@@ -102,6 +105,21 @@ pub const WHOLE: usize = 36;
 /// Numbers in the whole view: four stacked frames of `WHOLE x WHOLE`.
 pub const WHOLE_DIM: usize = sap_envs::platformer::STACK * WHOLE * WHOLE;
 
+/// What the scorers (SAP and its no-spatial ablation) read of each step
+/// (`[view]`), where the paper's text and the authors' code differ; the
+/// trained net records it, so planning and the explorer read the same.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ViewConfig {
+    /// `"stack"`: the paper's four stacked frames; `"newest"`: the authors'
+    /// code reads the newest frame only (`prior_learning/mario/preprocess.py`).
+    pub frames: Frames,
+    /// `"window"`: the paper's 36x36 window of 12x12 blocks without the centre
+    /// block; `"canvas"`: the authors' 30x30 canvas of 12x12 blocks 9 pixels
+    /// apart, which overlap and reach into the centre.
+    pub layout: RegionLayout,
+}
+
 /// What a scorer reads of one step: the eight sub-regions (SAP) or the whole view.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ViewKind {
@@ -124,10 +142,11 @@ impl ViewKind {
         }
     }
 
-    /// Cuts this view of `obs` with the agent centred at `(cx, cy)`.
-    pub fn cut(self, obs: &[f32], (cx, cy): (i32, i32), out: &mut [f32]) {
+    /// Cuts this view of `obs` with the agent centred at `(cx, cy)` (the
+    /// sub-regions placed by `layout`).
+    pub fn cut(self, obs: &[f32], layout: RegionLayout, (cx, cy): (i32, i32), out: &mut [f32]) {
         match self {
-            ViewKind::Regions => cut_view(obs, cx, cy, out),
+            ViewKind::Regions => cut_regions(obs, layout, cx, cy, out),
             ViewKind::Whole => {
                 let h = WHOLE as i32 / 2;
                 crop(obs, cx - h, cy - h, WHOLE, out)
@@ -165,10 +184,17 @@ fn render_all<T: Sync>(items: &[T], width: usize, f: &(dyn Fn(&T, &mut [u8]) + S
 }
 
 /// Renders step `j` of `steps` and cuts `kind`'s view of it, as bytes.
-fn view_bytes<W: MarioSteps>(w: &W, steps: &[W::Step], j: usize, kind: ViewKind, out: &mut [u8]) {
-    let obs = w.observe(steps, j);
+fn view_bytes<W: MarioSteps>(
+    w: &W,
+    (steps, j): (&[W::Step], usize),
+    kind: ViewKind,
+    view: ViewConfig,
+    out: &mut [u8],
+) {
+    let mut obs = w.observe(steps, j);
+    view.frames.apply(&mut obs);
     let mut v = vec![0.0; kind.row_dim() * kind.rows_per_step()];
-    kind.cut(&obs, w.obs_position(&steps[j]), &mut v);
+    kind.cut(&obs, view.layout, w.obs_position(&steps[j]), &mut v);
     for (o, x) in out.iter_mut().zip(v) {
         *o = byte(x);
     }
@@ -180,7 +206,7 @@ pub fn score_data<W: MarioSteps>(
     env: &W,
     trajectories: &[Trajectory<W::Step>],
     labels: &LabelConfig,
-    kind: ViewKind,
+    (kind, view): (ViewKind, ViewConfig),
     seed: u64,
 ) -> Result<AggregationData<u8>, String> {
     labels.validate()?;
@@ -196,7 +222,7 @@ pub fn score_data<W: MarioSteps>(
     const BLOCK: usize = 8192;
     for block in steps.chunks(BLOCK) {
         let bytes = render_all(block, width, &|&(i, j), out| {
-            view_bytes(env, &trajectories[i].states, j, kind, out)
+            view_bytes(env, (&trajectories[i].states, j), kind, view, out)
         });
         for row in bytes.chunks(kind.row_dim()) {
             builder.push(row);
@@ -279,14 +305,45 @@ fn imagined_at<W: MarioSteps>(env: &W, t: &Trajectory<W::Step>, at: usize, k: us
     s
 }
 
-/// `samples` examples drawn uniformly over steps and look-ahead `k < horizon`.
+/// How the dynamics examples are drawn (`[dynamics_data]`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DynamicsDataConfig {
+    /// Copies of each example whose step ends the episode: 1 in the paper's
+    /// text, 2 in the authors' code (`dynamics/mario/preprocess.py`), which
+    /// raises the share of deaths the done head learns from.
+    pub done_copies: usize,
+}
+
+impl Default for DynamicsDataConfig {
+    fn default() -> Self {
+        Self { done_copies: 1 }
+    }
+}
+
+impl DynamicsDataConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(1..=16).contains(&self.done_copies) {
+            return Err(format!(
+                "done_copies = {} is outside 1..=16",
+                self.done_copies
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// `samples` examples drawn uniformly over steps and look-ahead `k < horizon`
+/// (uniform over the valid `(step, k)` pairs, as the authors enumerate
+/// them), each one that ends the episode repeated `done_copies` times.
 pub fn dynamics_data<W: MarioSteps>(
     env: &W,
     trajectories: &[Trajectory<W::Step>],
-    config: &DynamicsCnnConfig,
+    (config, draw): (&DynamicsCnnConfig, &DynamicsDataConfig),
     samples: usize,
     seed: u64,
 ) -> Result<DynamicsData, String> {
+    draw.validate()?;
     let total: usize = trajectories.iter().map(|t| t.len()).sum();
     if total == 0 {
         return Err("the dataset has no steps".into());
@@ -307,6 +364,16 @@ pub fn dynamics_data<W: MarioSteps>(
             picks.push((i, at, k));
         }
     }
+    let ends = |&(i, at, k): &(usize, usize, usize)| {
+        let t = &trajectories[i];
+        at + k + 1 == t.len() && t.terminated
+    };
+    // Copies go right after their example, so the hold-out share (the last
+    // examples) holds them in proportion.
+    let picks: Vec<_> = picks
+        .into_iter()
+        .flat_map(|p| std::iter::repeat_n(p, if ends(&p) { draw.done_copies } else { 1 }))
+        .collect();
     let (na, ns, nh) = (config.actions_len(), config.shifts_len(), config.horizon);
     let mut d = DynamicsData {
         crop_len: config.crop_len(),
@@ -334,13 +401,13 @@ pub fn dynamics_data<W: MarioSteps>(
         let next = env.frame_shift(&t.states[now], &t.states[now + 1]);
         d.target
             .extend([next[0] / SHIFT_SCALE, next[1] / SHIFT_SCALE]);
-        d.done
-            .push(f32::from(u8::from(now + 1 == t.len() && t.terminated)));
+        d.done.push(f32::from(u8::from(ends(&(i, at, k)))));
     }
     let side = config.side;
     d.crops = render_all(&picks, d.crop_len, &|&(i, at, k), out| {
         let t = &trajectories[i];
-        let obs = env.observe(&t.states, at);
+        let mut obs = env.observe(&t.states, at);
+        config.frames.apply(&mut obs);
         let (x0, y0) = FrozenDynamics::corner(imagined_at(env, t, at, k).pixel());
         let mut v = vec![0.0; out.len()];
         crop(&obs, x0, y0, side, &mut v);
@@ -384,7 +451,14 @@ pub fn clone_data<W: MarioSteps>(
     }
     CloneData {
         views: render_all(&all, WHOLE_DIM, &|&(i, j), out| {
-            view_bytes(env, &trajectories[i].states, j, ViewKind::Whole, out)
+            let stack = ViewConfig::default();
+            view_bytes(
+                env,
+                (&trajectories[i].states, j),
+                ViewKind::Whole,
+                stack,
+                out,
+            )
         }),
         actions: all
             .iter()
@@ -431,7 +505,9 @@ mod tests {
         );
         assert_eq!(s3.step, 3);
         let config = DynamicsCnnConfig::default();
-        let d = dynamics_data(&env, &data.trajectories, &config, 300, 4).expect("examples");
+        let draw = DynamicsDataConfig::default();
+        let d =
+            dynamics_data(&env, &data.trajectories, (&config, &draw), 300, 4).expect("examples");
         assert_eq!(d.len(), 300);
         assert_eq!(d.crops.len(), 300 * config.crop_len());
         assert_eq!(d.actions.len(), 300 * config.actions_len());
@@ -443,11 +519,95 @@ mod tests {
         let ends = d.done.iter().filter(|&&x| x > 0.5).count();
         assert!(ends < 300, "done is rare");
         assert_eq!(
-            dynamics_data(&env, &data.trajectories, &config, 300, 4)
+            dynamics_data(&env, &data.trajectories, (&config, &draw), 300, 4)
                 .expect("again")
                 .crops,
             d.crops,
             "seeded"
         );
+        // The authors' draw repeats each example that ends the episode.
+        let once = dynamics_data(&env, &data.trajectories, (&config, &draw), 4000, 4).expect("x1");
+        let twice = DynamicsDataConfig { done_copies: 2 };
+        let d2 = dynamics_data(&env, &data.trajectories, (&config, &twice), 4000, 4).expect("x2");
+        let ends = once.done.iter().filter(|&&x| x > 0.5).count();
+        assert!(ends > 0, "the draw holds an episode's end");
+        assert_eq!(d2.len(), 4000 + ends);
+        assert_eq!(d2.done.iter().filter(|&&x| x > 0.5).count(), 2 * ends);
+        // Each copy follows its example: the first half of the draw holds
+        // about half of the ends (the hold-out share is cut from the end).
+        let half = d2.done[..d2.len() / 2].iter().filter(|&&x| x > 0.5).count();
+        assert!(
+            half > 0 && half < 2 * ends,
+            "{half} of {} ends in the first half",
+            2 * ends
+        );
+        for (i, w) in d2.done.windows(2).enumerate() {
+            if w[0] > 0.5 && (i == 0 || d2.done[i - 1] < 0.5) {
+                assert!(w[1] > 0.5, "a copy follows example {i}");
+            }
+        }
+        // Newest-frame crops repeat one frame in every channel.
+        let newest = DynamicsCnnConfig {
+            frames: Frames::Newest,
+            ..config.clone()
+        };
+        let dn = dynamics_data(&env, &data.trajectories, (&newest, &draw), 20, 4).expect("new");
+        let plane = config.side * config.side;
+        for c in dn.crops.chunks(config.crop_len()) {
+            assert_eq!(c[..plane], c[3 * plane..]);
+        }
+        assert!(
+            d.crops
+                .chunks(config.crop_len())
+                .any(|c| c[..plane] != c[3 * plane..]),
+            "stacked crops differ across frames"
+        );
+    }
+
+    #[test]
+    fn the_view_switches_change_the_scorer_rows() {
+        let exp = PlatformerExperiment {
+            explore: RunnerConfig {
+                trajectories: 3,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let level = sap_datasets::levels::shipped("train").expect("shipped");
+        let data = collect_data(&exp, level, 1, &mut |_| {}).expect("collects");
+        let env = dataset_world(&data).expect("world");
+        let rows = |view: ViewConfig| {
+            score_data(
+                &env,
+                &data.trajectories,
+                &exp.label,
+                (ViewKind::Regions, view),
+                3,
+            )
+            .expect("rows")
+        };
+        let paper = rows(ViewConfig::default());
+        let newest = ViewConfig {
+            frames: Frames::Newest,
+            ..Default::default()
+        };
+        let n = rows(newest);
+        assert_eq!(n.step_actions, paper.step_actions, "the same samples");
+        let plane = 144;
+        let channels_equal = |d: &AggregationData<u8>| {
+            d.table
+                .rows
+                .chunks(d.table.row_dim)
+                .all(|r| (1..4).all(|c| r[c * plane..(c + 1) * plane] == r[..plane]))
+        };
+        assert!(channels_equal(&n));
+        assert!(!channels_equal(&paper), "stacked frames differ");
+        let canvas = ViewConfig {
+            layout: RegionLayout::Canvas,
+            ..Default::default()
+        };
+        let c = rows(canvas);
+        assert_eq!(c.offsets, paper.offsets);
+        assert_ne!(c.table.rows, paper.table.rows, "other crops");
     }
 }

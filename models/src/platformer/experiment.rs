@@ -2,7 +2,9 @@
 //! dataset, their checkpoints, and the evaluation of every method on levels.
 
 use super::data::{self, MarioSteps, ViewKind};
-use super::policy::{Agent, ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
+use super::policy::{
+    Agent, ClonePolicy, DynamicsSource, PerfectFrames, PlatformerMpc, ScoreSource,
+};
 use super::train as fit;
 use super::{ENV, PlatformerExperiment};
 pub use crate::checkpoint::{
@@ -188,12 +190,12 @@ pub fn train_models_in<W: MarioSteps>(
                 } else {
                     ViewKind::Whole
                 };
-                let agg = data::score_data(env, trajs, &exp.label, kind, s)?;
+                let agg = data::score_data(env, trajs, &exp.label, (kind, exp.view), s)?;
                 let total = exp.scorer.iterations;
                 let (params, r): (ScoreCnnParams, TrainReport) = fit::train_score_cnn(
                     &agg,
-                    kind,
-                    &exp.scorer.train_config(),
+                    (kind, exp.view),
+                    (&exp.scorer.train_config(), exp.scorer.trainer),
                     s,
                     &mut |i, l| report(net, i, total, l),
                 )?;
@@ -207,8 +209,13 @@ pub fn train_models_in<W: MarioSteps>(
                 )))
             }
             "dynamics" => {
-                let d =
-                    data::dynamics_data(env, trajs, &exp.dynamics_net, exp.dynamics.samples, s)?;
+                let d = data::dynamics_data(
+                    env,
+                    trajs,
+                    (&exp.dynamics_net, &exp.dynamics_data),
+                    exp.dynamics.samples,
+                    s,
+                )?;
                 let total = exp.dynamics.iterations;
                 let (params, r): (DynamicsCnnParams, SupervisedReport) =
                     fit::train_dynamics(&d, &exp.dynamics_net, &exp.dynamics, s, &mut |i, l| {
@@ -332,6 +339,10 @@ pub struct EvalConfig {
     pub methods: Vec<String>,
     /// Episodes per method and level (issue: at least 30).
     pub episodes: usize,
+    /// What learned scorers see under `-perfect` dynamics: `"frozen"` (the
+    /// decision's frame, re-cut where the engine moves the agent) or
+    /// `"real"` (each imagined step's rendered frame, as the authors' code).
+    pub perfect_frames: PerfectFrames,
 }
 
 impl Default for EvalConfig {
@@ -341,6 +352,7 @@ impl Default for EvalConfig {
                 .map(String::from)
                 .to_vec(),
             episodes: 30,
+            perfect_frames: PerfectFrames::Frozen,
         }
     }
 }
@@ -392,7 +404,7 @@ pub fn agent_for<E: MarioWorld>(
                 _ => ScoreSource::Prior,
             };
             let dynamics = if *perfect {
-                DynamicsSource::Perfect
+                DynamicsSource::Perfect(exp.eval.perfect_frames)
             } else {
                 let d = models
                     .dynamics
@@ -545,6 +557,12 @@ pub struct ScorerTrainConfig {
     pub loss: crate::train::FitLoss,
     pub intercept: crate::train::Intercept,
     pub log_every: usize,
+    /// Share of trajectories kept out of training to measure the fit on
+    /// (the training curve's hold-out RMSE); 0: none.
+    pub holdout: f64,
+    /// `"burn"` (autodiff, one core) or `"hand"` (the hand-written step on
+    /// two threads, several times faster; the same gradients).
+    pub trainer: fit::Trainer,
 }
 
 impl Default for ScorerTrainConfig {
@@ -566,6 +584,8 @@ impl Default for ScorerTrainConfig {
             loss: crate::train::FitLoss::L2,
             intercept: crate::train::Intercept::None,
             log_every: 50,
+            holdout: 0.0,
+            trainer: fit::Trainer::Burn,
         }
     }
 }
@@ -584,6 +604,7 @@ impl ScorerTrainConfig {
             loss: self.loss,
             intercept: self.intercept,
             log_every: self.log_every,
+            holdout: self.holdout,
         }
     }
 }

@@ -34,9 +34,11 @@ pub struct PlatformerExperiment {
     pub env: PlatformerConfig,
     pub explore: RunnerConfig,
     pub label: LabelConfig,
+    pub view: data::ViewConfig,
     pub scorer: experiment::ScorerTrainConfig,
     pub dynamics_net: DynamicsCnnConfig,
     pub dynamics: train::DynamicsTrainConfig,
+    pub dynamics_data: data::DynamicsDataConfig,
     pub bc: train::CloneTrainConfig,
     #[serde(default = "mario_plan", deserialize_with = "plan_over_mario_defaults")]
     pub plan: PlannerConfig,
@@ -49,9 +51,11 @@ impl Default for PlatformerExperiment {
             env: Default::default(),
             explore: Default::default(),
             label: Default::default(),
+            view: Default::default(),
             scorer: Default::default(),
             dynamics_net: Default::default(),
             dynamics: Default::default(),
+            dynamics_data: Default::default(),
             bc: Default::default(),
             plan: mario_plan(),
             eval: Default::default(),
@@ -95,6 +99,7 @@ impl PlatformerExperiment {
         section("scorer", self.scorer.train_config().validate())?;
         section("dynamics_net", self.dynamics_net.validate())?;
         section("dynamics", self.dynamics.validate())?;
+        section("dynamics_data", self.dynamics_data.validate())?;
         section("bc", self.bc.validate())?;
         section("plan", self.plan.validate())?;
         section("eval", self.eval.validate())

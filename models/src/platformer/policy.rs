@@ -5,7 +5,7 @@
 //! over the Mario backend ([`MarioWorld`]): our engine by default, or the NES.
 
 use super::data::{ViewKind, WHOLE_DIM};
-use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
+use crate::cnn::{DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use crate::fast::FastScorer;
 use crate::frozen::{FrozenDynamics, FrozenScorer, HISTORY, Imagined};
 use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, plan};
@@ -13,8 +13,9 @@ use rand::Rng as _;
 use sap_datasets::Policy;
 use sap_datasets::platformer::{Runner, Sight};
 use sap_envs::MarioWorld;
-use sap_envs::platformer::Platformer;
+use sap_envs::platformer::{Platformer, RegionLayout};
 use sap_envs::seed::Rng;
+use serde::{Deserialize, Serialize};
 
 /// MBHP's human prior: +1 for any action that moves or jumps right, 0 for NOOP.
 #[derive(Debug, Clone, Copy, Default)]
@@ -43,7 +44,55 @@ pub enum DynamicsSource {
     Learned(Box<DynamicsCnnParams>),
     /// The engine itself, without sticky actions (the planner's own actions
     /// are what it imagines): the paper's "GT dynamics".
-    Perfect,
+    Perfect(PerfectFrames),
+}
+
+/// What a learned scorer sees when it plans with the engine's own dynamics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PerfectFrames {
+    /// The decision's frozen frame, cut where the engine puts the agent: only
+    /// the dynamics differ from the learned-dynamics planner.
+    #[default]
+    Frozen,
+    /// The frame the engine renders at each imagined step, as the authors'
+    /// `mpc/mario/mpc_perfect.py` scores it.
+    Real,
+}
+
+/// Scores engine states on their own rendered frames ([`PerfectFrames::Real`]).
+struct OnRealFrames<'a, E: MarioWorld> {
+    env: &'a E,
+    net: &'a mut FastScorer,
+    config: &'a ScoreCnnConfig,
+    view: Vec<f32>,
+    out: Vec<f32>,
+}
+
+impl<E: MarioWorld> Scorer<E::State> for OnRealFrames<'_, E> {
+    fn score(&mut self, states: &[E::State], actions: &[usize], out: &mut [f32]) {
+        let c = self.config;
+        let kind = if c.positions == 1 {
+            ViewKind::Whole
+        } else {
+            ViewKind::Regions
+        };
+        let (rows, width) = (kind.rows_per_step(), kind.row_dim() * kind.rows_per_step());
+        self.view.resize(states.len() * width, 0.0);
+        for (s, v) in states.iter().zip(self.view.chunks_mut(width)) {
+            let mut obs = self.env.observe(s).data;
+            c.frames.apply(&mut obs);
+            kind.cut(&obs, c.layout, self.env.obs_position(s), v);
+        }
+        self.net
+            .forward(&self.view, states.len() * rows, &mut self.out);
+        let k = c.outputs();
+        for (i, (&a, o)) in actions.iter().zip(out.iter_mut()).enumerate() {
+            *o = (0..rows)
+                .map(|l| self.out[(i * rows + l) * k + a * c.positions + l])
+                .sum();
+        }
+    }
 }
 
 /// Scores a real engine state as the imagined agent at the same place over
@@ -119,6 +168,8 @@ enum Model<E> {
 pub struct PlatformerMpc<E: MarioWorld = Platformer> {
     pub config: PlannerConfig,
     scorer: Option<FrozenScorer>,
+    /// The scorer again, for scoring rendered frames ([`PerfectFrames::Real`]).
+    real: Option<(FastScorer, ScoreCnnConfig)>,
     model: Model<E>,
     history: History<E>,
     /// The last decision and the imagined start it planned from, for callers that show plans.
@@ -142,25 +193,33 @@ impl<E: MarioWorld> PlatformerMpc<E> {
         world: &E,
     ) -> Result<Self, String> {
         config.validate()?;
-        let scorer = match scores {
+        let learned = match scores {
             ScoreSource::Learned(p) => {
                 p.validate()?;
-                Some(FrozenScorer::new(p))
+                Some(p)
             }
             ScoreSource::Prior => None,
+        };
+        let scorer = learned.map(|p| FrozenScorer::new(p));
+        let real = match (learned, dynamics) {
+            (Some(p), DynamicsSource::Perfect(PerfectFrames::Real)) => {
+                Some((FastScorer::new(p), p.config.clone()))
+            }
+            _ => None,
         };
         let model = match dynamics {
             DynamicsSource::Learned(p) => {
                 p.validate()?;
                 Model::Learned(Box::new(FrozenDynamics::new(p)))
             }
-            DynamicsSource::Perfect => {
+            DynamicsSource::Perfect(_) => {
                 Model::Engine(Box::new(EnvDynamics::new(world.without_sticky())))
             }
         };
         Ok(Self {
             config,
             scorer,
+            real,
             model,
             history: History::default(),
             last: None,
@@ -194,14 +253,25 @@ impl<E: MarioWorld> PlatformerMpc<E> {
                 plan(&self.config, actions, scorer, d.as_mut(), &start, rng)
             }
             Model::Engine(engine) => {
-                let mut on = OnFrozenFrame::<E> {
-                    inner: scorer,
-                    anchor: state,
-                    origin: start,
-                    buf: vec![],
-                };
                 let engine: &mut dyn Dynamics<E::State> = engine.as_mut();
-                plan(&self.config, actions, &mut on, engine, state, rng)
+                if let Some((net, config)) = &mut self.real {
+                    let mut on = OnRealFrames {
+                        env,
+                        net,
+                        config,
+                        view: vec![],
+                        out: vec![],
+                    };
+                    plan(&self.config, actions, &mut on, engine, state, rng)
+                } else {
+                    let mut on = OnFrozenFrame::<E> {
+                        inner: scorer,
+                        anchor: state,
+                        origin: start,
+                        buf: vec![],
+                    };
+                    plan(&self.config, actions, &mut on, engine, state, rng)
+                }
             }
         };
         self.last = Some((start, p.clone()));
@@ -305,7 +375,8 @@ impl ClonePolicy {
     /// The action probabilities at `state`.
     pub fn probabilities<E: MarioWorld>(&mut self, env: &E, state: &E::State) -> Vec<f32> {
         let obs = env.observe(state);
-        ViewKind::Whole.cut(&obs.data, env.obs_position(state), &mut self.view);
+        let (whole, at) = (RegionLayout::Window, env.obs_position(state));
+        ViewKind::Whole.cut(&obs.data, whole, at, &mut self.view);
         self.net.forward(&self.view, 1, &mut self.out);
         let m = self.out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let e: Vec<f32> = self.out.iter().map(|z| (z - m).exp()).collect();
@@ -325,5 +396,59 @@ impl<E: MarioWorld> Policy<E> for ClonePolicy {
             u -= q;
         }
         p.len() - 1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sap_envs::Env;
+    use sap_envs::platformer::Frames;
+
+    #[test]
+    fn real_frames_score_each_engine_state_on_its_own_render() {
+        let level = sap_datasets::levels::shipped(sap_datasets::levels::TRAIN).expect("level");
+        let mut env = Platformer::new(level, Default::default()).expect("env");
+        env.reset(0);
+        let mut states = vec![];
+        for _ in 0..24 {
+            env.step(2).expect("step");
+            states.push(env.state().cloned().expect("state"));
+        }
+        let config = ScoreCnnConfig {
+            frames: Frames::Newest,
+            layout: RegionLayout::Canvas,
+            ..Default::default()
+        };
+        let p = ScoreCnnParams::init(&config, 3);
+        let mut net = FastScorer::new(&p);
+        let mut on = OnRealFrames {
+            env: &env,
+            net: &mut net,
+            config: &p.config,
+            view: vec![],
+            out: vec![],
+        };
+        let (picked, actions) = ([&states[4], &states[23]], [1, 4]);
+        let mut got = [0.0; 2];
+        on.score(&picked.map(Clone::clone), &actions, &mut got);
+        for ((s, a), got) in picked.iter().zip(actions).zip(got) {
+            let mut frozen = FrozenScorer::new(&p);
+            frozen.set_frame(&env.observe(s).data);
+            let (x, y) = MarioWorld::obs_position(&env, *s);
+            let want: f32 = frozen.region_scores(x, y, 5)[a].iter().sum();
+            assert!(
+                (got - want).abs() <= 1e-4 * want.abs().max(1.0),
+                "{got} vs {want}"
+            );
+        }
+        // On the first state's frozen frame the later state scores otherwise.
+        let mut frozen = FrozenScorer::new(&p);
+        frozen.set_frame(&env.observe(&states[4]).data);
+        let (x, y) = MarioWorld::obs_position(&env, &states[4]);
+        let d = <Platformer as MarioWorld>::frame_shift(&states[4], &states[23]);
+        let far = (x + d[0].round() as i32, y + d[1].round() as i32);
+        let frozen_score: f32 = frozen.region_scores(far.0, far.1, 5)[4].iter().sum();
+        assert_ne!(frozen_score, got[1]);
     }
 }

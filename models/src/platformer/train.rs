@@ -3,12 +3,13 @@
 //! losses. Each returns plain weights ([`crate::cnn`]) for checkpoints and
 //! the fast inference path.
 
-use super::data::{CloneData, DynamicsData, ViewKind, WHOLE, WHOLE_DIM};
+use super::data::{CloneData, DynamicsData, ViewConfig, ViewKind, WHOLE, WHOLE_DIM};
 use crate::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use crate::gemm::{DynamicsNet, ScoreNet};
+use crate::score_grad::ScoreGrad;
 use crate::train::{
     AggregationData, Defaults, SupervisedConfig, SupervisedReport, TrainConfig, TrainReport, fit,
-    fit_aggregation,
+    fit_aggregation, fit_aggregation_by_hand,
 };
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -18,13 +19,19 @@ use sap_envs::seed;
 
 /// The scoring CNN for a view kind: the appendix's net on each sub-region, or
 /// the same layers on the whole 36x36 view with one score per action.
-pub fn score_cnn_config(kind: ViewKind) -> ScoreCnnConfig {
+pub fn score_cnn_config(kind: ViewKind, view: ViewConfig) -> ScoreCnnConfig {
+    let regions = ScoreCnnConfig {
+        frames: view.frames,
+        layout: view.layout,
+        ..Default::default()
+    };
     match kind {
-        ViewKind::Regions => ScoreCnnConfig::default(),
+        ViewKind::Regions => regions,
         ViewKind::Whole => ScoreCnnConfig {
             side: WHOLE,
             positions: 1,
-            ..Default::default()
+            layout: Default::default(),
+            ..regions
         },
     }
 }
@@ -33,12 +40,12 @@ pub fn score_cnn_config(kind: ViewKind) -> ScoreCnnConfig {
 /// into the returned weights, so their outputs are in distance units.
 pub fn train_score_cnn(
     data: &AggregationData<u8>,
-    kind: ViewKind,
-    config: &TrainConfig,
+    (kind, view): (ViewKind, ViewConfig),
+    (config, trainer): (&TrainConfig, Trainer),
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(ScoreCnnParams, TrainReport), String> {
-    let cnn = score_cnn_config(kind);
+    let cnn = score_cnn_config(kind, view);
     if data.rows_per_step != cnn.positions || data.table.row_dim != cnn.input_len() {
         return Err("the data was cut for another view".into());
     }
@@ -47,19 +54,43 @@ pub fn train_score_cnn(
     // random sum of hundreds of rows, which the fit would first have to undo.
     init.out.weight.fill(0.0);
     init.out.bias.fill(0.0);
-    let model = ScoreNet::new(&init, &Device::flex().autodiff());
-    let (net, scale, report) = fit_aggregation(model, data, config, seed, progress)?;
-    Ok((net.export(&cnn)?.scaled(scale), report))
+    let (params, scale, report) = match trainer {
+        Trainer::Burn => {
+            let model = ScoreNet::new(&init, &Device::flex().autodiff());
+            let (net, scale, report) = fit_aggregation(model, data, config, seed, progress)?;
+            (net.export(&cnn)?, scale, report)
+        }
+        Trainer::Hand => fit_aggregation_by_hand(&init, data, config, seed, progress)?,
+    };
+    Ok((params.scaled(scale), report))
+}
+
+/// How the scoring CNNs are trained (`[scorer] trainer`): both compute the
+/// same gradients and Adam steps (to float rounding).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Trainer {
+    /// burn's autodiff on one core.
+    #[default]
+    Burn,
+    /// The hand-written step of [`crate::score_grad`] on two threads.
+    Hand,
 }
 
 /// The PyTorch reference's training step (`../shared/bench/torch_reference.py`):
 /// the scoring CNN on a fixed batch of random sub-regions, squared error
 /// against random targets, Adam at 1e-3. Only for comparing speeds.
 pub struct ReferenceStep {
-    model: ScoreNet,
-    x: Tensor<2>,
-    y: Tensor<2>,
-    optim: burn::optim::ModuleOptimizer,
+    trainer: ReferenceTrainer,
+    /// The batch as first-layer patches, `[batch, patches]`, and the targets.
+    x: Vec<f32>,
+    y: Vec<f32>,
+    batch: usize,
+}
+
+enum ReferenceTrainer {
+    Burn(Box<(ScoreNet, burn::optim::ModuleOptimizer)>),
+    Hand(Box<ScoreGrad>),
 }
 
 impl std::fmt::Debug for ReferenceStep {
@@ -69,46 +100,69 @@ impl std::fmt::Debug for ReferenceStep {
 }
 
 impl ReferenceStep {
-    pub fn new(batch: usize, seed_: u64) -> Self {
+    /// With burn's autodiff, or with the hand-written step when `by_hand`.
+    pub fn new(batch: usize, seed_: u64, by_hand: bool) -> Self {
         use crate::train::RowNet as _;
         let config = ScoreCnnConfig::default();
         let params = ScoreCnnParams::init(&config, seed_);
-        let device = Device::flex().autodiff();
         let mut rng = seed::rng(seed_);
-        let d_in = config.input_len();
-        let model = ScoreNet::new(&params, &device);
-        let mut prepared = Vec::new();
+        let model = ScoreNet::new(&params, &Device::flex().autodiff());
+        let mut x = Vec::new();
         let prep = model.prepare();
         for _ in 0..batch {
-            let row: Vec<f32> = (0..d_in).map(|_| rng.random_range(0.0..1.0)).collect();
-            prep.apply(&row, &mut prepared);
+            let row: Vec<f32> = (0..config.input_len())
+                .map(|_| rng.random_range(0.0..1.0))
+                .collect();
+            prep.apply(&row, &mut x);
         }
-        let d = prep.len(d_in);
-        let x = Tensor::<2>::from_data(TensorData::new(prepared, [batch, d]), &device);
-        let k = config.outputs();
-        let y: Vec<f32> = (0..batch * k)
+        let y: Vec<f32> = (0..batch * config.outputs())
             .map(|_| rng.random_range(-1.0..1.0))
             .collect();
-        let y = Tensor::<2>::from_data(TensorData::new(y, [batch, k]), &device);
+        let trainer = if by_hand {
+            ReferenceTrainer::Hand(Box::new(ScoreGrad::new(&params)))
+        } else {
+            ReferenceTrainer::Burn(Box::new((model, AdamConfig::new().init())))
+        };
         Self {
-            model,
+            trainer,
             x,
             y,
-            optim: AdamConfig::new().init(),
+            batch,
         }
     }
 
     /// `steps` Adam steps, reading the last loss back (as the reference does each step).
     pub fn run(&mut self, steps: usize) -> f32 {
         use crate::train::RowNet as _;
+        let (n, y) = (self.batch, &self.y);
         let mut last = 0.0;
-        for _ in 0..steps {
-            let loss = (self.model.forward_rows(self.x.clone()) - self.y.clone())
-                .powi_scalar(2)
-                .mean();
-            last = loss.clone().into_scalar::<f32>();
-            let grads = GradientsParams::from_grads(loss.backward(), &self.model);
-            self.model = self.optim.step(1e-3, self.model.clone(), grads);
+        match &mut self.trainer {
+            ReferenceTrainer::Burn(burn) => {
+                let (model, optim) = &mut **burn;
+                let device = Device::flex().autodiff();
+                let d = self.x.len() / n;
+                let x = Tensor::<2>::from_data(TensorData::new(self.x.clone(), [n, d]), &device);
+                let t =
+                    Tensor::<2>::from_data(TensorData::new(y.clone(), [n, y.len() / n]), &device);
+                for _ in 0..steps {
+                    let loss = (model.forward_rows(x.clone()) - t.clone())
+                        .powi_scalar(2)
+                        .mean();
+                    last = loss.clone().into_scalar::<f32>();
+                    let grads = GradientsParams::from_grads(loss.backward(), &*model);
+                    *model = optim.step(1e-3, model.clone(), grads);
+                }
+            }
+            ReferenceTrainer::Hand(net) => {
+                let inv = 1.0 / y.len() as f32;
+                for _ in 0..steps {
+                    last = net.step(&self.x, n, 1e-3, &mut |out| {
+                        let diff: Vec<f32> = out.iter().zip(y).map(|(o, t)| o - t).collect();
+                        let loss = diff.iter().map(|d| d * d).sum::<f32>() * inv;
+                        (loss, diff.iter().map(|d| 2.0 * d * inv).collect())
+                    });
+                }
+            }
         }
         last
     }
@@ -272,7 +326,7 @@ pub fn train_clone(
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(ScoreCnnParams, SupervisedReport), String> {
     config.validate()?;
-    let cnn = score_cnn_config(ViewKind::Whole);
+    let cnn = score_cnn_config(ViewKind::Whole, ViewConfig::default());
     let n_all = data.actions.len();
     if n_all < 2 || data.views.len() != n_all * WHOLE_DIM {
         return Err("behaviour cloning needs at least two examples".into());
@@ -428,16 +482,28 @@ mod tests {
         let data = synthetic(false, 0.0);
         assert_eq!(data.table.distinct(), 4, "rows are stored once");
         let config = synthetic_config(Intercept::None);
-        let (params, report) =
-            train_score_cnn(&data, ViewKind::Regions, &config, 5, &mut |_, _| {}).expect("trains");
-        assert!(report.fit_rmse < 0.5, "fit RMSE {}", report.fit_rmse);
-        // Every (action, position) entry of every pattern's score matrix is its reward.
-        for (k, &r) in REWARD.iter().enumerate() {
-            let mean = learned(&params, k);
+        for trainer in [Trainer::Burn, Trainer::Hand] {
+            let (params, report) = train_score_cnn(
+                &data,
+                (ViewKind::Regions, ViewConfig::default()),
+                (&config, trainer),
+                5,
+                &mut |_, _| {},
+            )
+            .expect("trains");
             assert!(
-                (mean - r).abs() < 0.25,
-                "pattern {k}: learned {mean}, reward {r}"
+                report.fit_rmse < 0.5,
+                "{trainer:?}: fit RMSE {}",
+                report.fit_rmse
             );
+            // Every (action, position) entry of every pattern's score matrix is its reward.
+            for (k, &r) in REWARD.iter().enumerate() {
+                let mean = learned(&params, k);
+                assert!(
+                    (mean - r).abs() < 0.25,
+                    "{trainer:?} pattern {k}: learned {mean}, reward {r}"
+                );
+            }
         }
     }
 
@@ -450,9 +516,14 @@ mod tests {
         let data = synthetic(true, bonus);
         for (intercept, start) in [(Intercept::None, bonus / 8.0), (Intercept::Fitted, 0.0)] {
             let config = synthetic_config(intercept);
-            let (params, report) =
-                train_score_cnn(&data, ViewKind::Regions, &config, 5, &mut |_, _| {})
-                    .expect("trains");
+            let (params, report) = train_score_cnn(
+                &data,
+                (ViewKind::Regions, ViewConfig::default()),
+                (&config, Trainer::Burn),
+                5,
+                &mut |_, _| {},
+            )
+            .expect("trains");
             assert!(
                 report.fit_rmse < 0.5,
                 "{intercept:?}: fit RMSE {}",

@@ -9,7 +9,7 @@ use super::world::*;
 use sap_datasets::levels;
 use sap_envs::Env;
 use sap_envs::level::{self, Level};
-use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W, region_corners};
+use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W};
 use sap_models::cnn::ScoreCnnParams;
 use sap_models::frozen::FrozenScorer;
 use sap_models::platformer::PlatformerExperiment;
@@ -212,7 +212,12 @@ pub fn placed_regions(
         action_names: names(),
         totals: scores.iter().map(|r| r.iter().sum()).collect(),
         scores,
-        corners: region_corners(x, y).iter().map(|&(x, y)| [x, y]).collect(),
+        corners: s
+            .layout()
+            .corners(x, y)
+            .iter()
+            .map(|&(x, y)| [x, y])
+            .collect(),
         side: params.config.side,
         names: vec![],
     })
