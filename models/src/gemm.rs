@@ -17,7 +17,7 @@ use burn::tensor::activation::relu;
 /// For each output position of a 3x3, stride-2, padding-1 convolution on a
 /// `side x side` input, the 9 input positions it reads (row-major taps);
 /// `side * side` stands for the zero padding.
-fn patch_index(side: usize) -> Vec<i64> {
+pub(crate) fn patch_index(side: usize) -> Vec<i64> {
     let o = conv_out(side);
     let mut idx = Vec::with_capacity(o * o * 9);
     for oy in 0..o {

@@ -6,7 +6,7 @@
 //! same as burn's (tests check both), so `[scorer] trainer` picks either.
 
 use crate::cnn::{ScoreCnnConfig, ScoreCnnParams, conv_out};
-use crate::gemm::{conv_from_matrix, conv_matrix};
+use crate::gemm::{conv_from_matrix, conv_matrix, patch_index};
 use crate::mlp::LayerParams;
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
@@ -120,24 +120,6 @@ fn reorder_fc(w: &[f32], channels: usize, plane: usize, d_out: usize, to_pixels:
     out
 }
 
-/// Each output position's 9 input positions of a 3x3, stride-2, padding-1
-/// convolution on a `side x side` map (`None`: the zero padding).
-fn taps(side: usize) -> Vec<Option<usize>> {
-    let o = conv_out(side);
-    let mut out = Vec::with_capacity(o * o * 9);
-    for oy in 0..o {
-        for ox in 0..o {
-            for ky in 0..3 {
-                for kx in 0..3 {
-                    let (y, x) = ((2 * oy + ky).wrapping_sub(1), (2 * ox + kx).wrapping_sub(1));
-                    out.push((y < side && x < side).then_some(y * side + x));
-                }
-            }
-        }
-    }
-    out
-}
-
 /// One slice of a batch's activations, kept for its backward pass.
 #[derive(Debug, Default)]
 struct Pass {
@@ -156,6 +138,7 @@ pub type LossFn<'a> = dyn FnMut(&[f32]) -> (f32, Vec<f32>) + 'a;
 pub struct ScoreGrad {
     config: ScoreCnnConfig,
     dims: Dims,
+    /// The second conv's input position per tap (`None`: its zero padding).
     taps2: Vec<Option<usize>>,
     pub params: Tensors,
     moment_1: Tensors,
@@ -186,7 +169,10 @@ impl ScoreGrad {
         ScoreGrad {
             config: p.config.clone(),
             dims,
-            taps2: taps(dims.o1),
+            taps2: patch_index(dims.o1)
+                .into_iter()
+                .map(|t| usize::try_from(t).ok().filter(|&q| q < dims.o1 * dims.o1))
+                .collect(),
             params,
             moment_1: zeros.clone(),
             moment_2: zeros,

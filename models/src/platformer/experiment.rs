@@ -561,7 +561,7 @@ pub struct ScorerTrainConfig {
     /// (the training curve's hold-out RMSE); 0: none.
     pub holdout: f64,
     /// `"burn"` (autodiff, one core) or `"hand"` (the hand-written step on
-    /// two threads, several times faster; the same gradients).
+    /// two threads, faster; the same gradients to float rounding).
     pub trainer: fit::Trainer,
 }
 
