@@ -353,10 +353,10 @@ fn collect_writes_seeded_trajectories_with_a_run_record() {
 }
 
 /// The shipped scorer's object grid: with the action `right`, the agent just
-/// left of a goomba scores lowest of the 8 positions (the paper's finding for
-/// the koopa; the shipped weights' own result in the README).
+/// left of a koopa scores lowest of the 8 positions (the paper's Fig. 3
+/// finding; the shipped weights' own result in docs/results.md).
 #[test]
-fn shipped_scorer_scores_walking_into_a_goomba_lowest() {
+fn shipped_scorer_scores_walking_into_a_koopa_lowest() {
     use sap_models::platformer::experiment::Models;
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
     let models = Models::load(
@@ -365,7 +365,7 @@ fn shipped_scorer_scores_walking_into_a_goomba_lowest() {
     )
     .expect("shipped weights");
     let sap = models.sap.expect("shipped scorer");
-    let grid = ObjectGrid::new(&sap.params, Object::Goomba).expect("grid");
+    let grid = ObjectGrid::new(&sap.params, Object::Koopa).expect("grid");
     let right = 1;
     assert_eq!(
         AROUND[grid.lowest(right)],

@@ -37,28 +37,31 @@ pub struct LabelConfig {
     /// Share of samples cut short (appendix: half).
     pub cut_share: f32,
     /// Where a cut sample ends: `"uniform"` (the paper's text) or `"end"`
-    /// (the authors' code).
+    /// (the authors' code, the default).
     pub cut_at: CutAt,
     /// Full samples also keep their last step (the one that ended the
     /// episode) when the down-sampling would skip it, as the authors' code
-    /// does; off, they keep every `downsample`-th step only (the paper's text).
+    /// does (the default); off, they keep every `downsample`-th step only (the
+    /// paper's text).
     pub keep_last: bool,
     /// Pad every sample with black, action-0 steps to this many kept steps
-    /// and leave out longer samples (the authors' code: 512, so episodes of
+    /// and leave out longer samples (the authors' code and the default: 512, so episodes of
     /// more than about 1024 raw steps are not scorer samples, though they
     /// count in the mean future). The padded steps' one score is a free
-    /// per-step constant of the fit, `r ~ J(real steps) + (pad_to - L) c`. 0: off.
+    /// per-step constant of the fit, `r ~ J(real steps) + (pad_to - L) c`. 0: off
+    /// (the paper's text).
     pub pad_to: usize,
 }
 
+/// The default is the authors' code, which measured better here
+/// (docs/research-log.md); [`LabelConfig::PAPER`] is the paper's text.
 impl Default for LabelConfig {
     fn default() -> Self {
         Self {
-            downsample: 2,
-            cut_share: 0.5,
-            cut_at: CutAt::Uniform,
-            keep_last: false,
-            pad_to: 0,
+            cut_at: CutAt::End,
+            keep_last: true,
+            pad_to: 512,
+            ..Self::PAPER
         }
     }
 }
@@ -67,6 +70,15 @@ impl Default for LabelConfig {
 pub const MAX_PAD: usize = 100_000;
 
 impl LabelConfig {
+    /// The appendix: every second step, half the samples cut at a uniform step.
+    pub const PAPER: Self = Self {
+        downsample: 2,
+        cut_share: 0.5,
+        cut_at: CutAt::Uniform,
+        keep_last: false,
+        pad_to: 0,
+    };
+
     pub fn validate(&self) -> Result<(), String> {
         if !(1..=64).contains(&self.downsample) {
             return Err(format!(
@@ -219,7 +231,7 @@ mod tests {
             })
             .collect();
         let finals: Vec<f32> = ts.iter().map(|t| t.terminal_reward).collect();
-        let config = LabelConfig::default();
+        let config = LabelConfig::PAPER;
         let samples = label(&ts, |a, b| b - a, &config, 3);
         assert_eq!(samples.len(), 400);
         assert_eq!(samples, label(&ts, |a, b| b - a, &config, 3), "seeded");
@@ -265,7 +277,7 @@ mod tests {
         let at = |cut_at| {
             let config = LabelConfig {
                 cut_at,
-                ..Default::default()
+                ..LabelConfig::PAPER
             };
             let samples = label(&ts, |a, b| b - a, &config, 5);
             let cuts: Vec<usize> = samples
@@ -294,7 +306,7 @@ mod tests {
         let full = |keep_last| LabelConfig {
             cut_share: 0.0,
             keep_last,
-            ..Default::default()
+            ..LabelConfig::PAPER
         };
         let steps = |c: &LabelConfig| label(&ts, |a, b| b - a, c, 0)[0].steps.clone();
         assert_eq!(steps(&full(false)), [0, 2, 4]);
@@ -319,7 +331,7 @@ mod tests {
             cut_share: 1.0,
             cut_at: CutAt::End,
             pad_to: 8,
-            ..Default::default()
+            ..LabelConfig::PAPER
         };
         let samples = label(&ts, |a, b| b - a, &config, 1);
         assert_eq!(samples.len(), 1);
@@ -331,7 +343,7 @@ mod tests {
         assert!(
             LabelConfig {
                 pad_to: MAX_PAD + 1,
-                ..Default::default()
+                ..LabelConfig::PAPER
             }
             .validate()
             .is_err()

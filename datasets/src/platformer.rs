@@ -24,8 +24,10 @@ use serde::{Deserialize, Serialize};
 pub struct RunnerConfig {
     /// Number of trajectories (the paper collected 30000 on World 1-1).
     pub trajectories: usize,
-    /// Epsilon-greedy noise of the first `high_share` of trajectories, then of the rest
-    /// (paper: 0.4 for 20000 episodes, then 0.2 for 10000).
+    /// Epsilon-greedy noise of the first `high_share` of trajectories, then of the rest.
+    /// The paper's text: 0.4 for 20000 episodes, then 0.2 for 10000. The default
+    /// is the authors' code (`--e_greedy 1`): every action uniformly random, so
+    /// the data does not tie actions to situations; it measured better here.
     pub epsilon_high: f32,
     pub epsilon_low: f32,
     pub high_share: f32,
@@ -41,8 +43,8 @@ impl Default for RunnerConfig {
     fn default() -> Self {
         Self {
             trajectories: 3000,
-            epsilon_high: 0.4,
-            epsilon_low: 0.2,
+            epsilon_high: 1.0,
+            epsilon_low: 1.0,
             high_share: 2.0 / 3.0,
             notice_px: [0, 40],
             hold_steps: [1, 8],
@@ -239,8 +241,11 @@ mod tests {
     #[test]
     fn runs_are_seeded_and_of_very_different_quality() {
         let mut env = train_level();
+        // The paper's noise: a runner more often than not.
         let config = RunnerConfig {
             trajectories: 60,
+            epsilon_high: 0.4,
+            epsilon_low: 0.2,
             ..Default::default()
         };
         let mut p = Runner::new(config.clone());

@@ -310,8 +310,9 @@ pub struct DynamicsCnnConfig {
     pub history: usize,
     /// Planning steps (the one-hot's length).
     pub horizon: usize,
-    /// `"stack"` (the paper's four frames) or `"newest"` (the authors' code
-    /// crops the newest frame only, `dynamics/mario/preprocess.py`).
+    /// `"stack"` (the paper's four frames; what a checkpoint without this
+    /// field was trained on) or `"newest"` (the authors' code crops the newest
+    /// frame only, `dynamics/mario/preprocess.py`; the platformer's default).
     pub frames: Frames,
 }
 

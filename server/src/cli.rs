@@ -48,10 +48,11 @@ pub struct Common {
     /// Which world.
     #[arg(long, value_enum, default_value = "gridworld")]
     pub env: World,
-    /// TOML experiment config, or a shipped preset (`authors`: the SAP authors' code);
-    /// missing sections and fields take the paper's defaults (`sap config` prints them).
+    /// TOML experiment config, or a shipped preset (`paper`: the paper's text;
+    /// `authors`: the SAP authors' code); repeat to layer them, later ones
+    /// winning. Missing sections and fields keep the defaults (`sap config`).
     #[arg(long)]
-    pub config: Option<PathBuf>,
+    pub config: Vec<PathBuf>,
     /// Master seed of every random process in the run.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -118,9 +119,9 @@ pub enum Command {
         /// (0 NOOP, 1 right, 2 right+A, 3 right+B, 4 right+A+B; sticky actions off).
         #[arg(long)]
         actions: String,
-        /// TOML config (its [env] section sets the physics).
+        /// TOML config (its [env] section sets the physics); repeat to layer.
         #[arg(long)]
-        config: Option<PathBuf>,
+        config: Vec<PathBuf>,
         /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM).
         #[arg(long)]
         rom: Option<PathBuf>,
@@ -323,7 +324,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             actions,
             config,
             ..
-        } => crate::platformer::play(&level, &actions, config.as_deref()),
+        } => crate::platformer::play(&level, &actions, &config),
         Command::Train { nets: Some(_), .. } => bail!("--nets is for the platformer"),
         Command::Train { common, data, .. } => train(&common, &data),
         Command::Eval {
@@ -381,12 +382,9 @@ fn experiment(common: &Common) -> Result<GridworldExperiment> {
     if !common.level.is_empty() {
         bail!("--level is for the platformer; gridworld layouts are named by the config");
     }
-    let exp: GridworldExperiment = read_config(common.config.as_deref())?;
-    let name = common
-        .config
-        .as_deref()
-        .map_or("default config".into(), |p| p.display().to_string());
-    exp.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    let exp: GridworldExperiment = read_config(&common.config)?;
+    exp.validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", crate::run::config_name(&common.config)))?;
     Ok(exp)
 }
 

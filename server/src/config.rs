@@ -175,7 +175,7 @@ mod tests {
         std::fs::write(&path, &text).expect("write");
         // Alone, with no defaults laid under it, and as `--config` reads it.
         let alone: C = toml::from_str(&text).unwrap_or_else(|e| panic!("{e}\n{text}"));
-        let read: C = read_config(Some(&path)).expect("reads");
+        let read: C = read_config(std::slice::from_ref(&path)).expect("reads");
         assert_eq!(toml::to_string(&alone).ok(), toml::to_string(&read).ok());
         read
     }

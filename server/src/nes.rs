@@ -53,7 +53,7 @@ pub fn gym_trace(python: &str, stage: Stage, frames: &[u8]) -> Result<(Vec<Frame
 /// `sap collect --env nes --level smb-W-S`: the exploration data on a stage of
 /// the real game (default smb-1-1), all cores stepping emulators.
 pub fn collect(common: &Common) -> Result<()> {
-    let exp = crate::platformer::experiment(common.config.as_deref())?;
+    let exp = crate::platformer::experiment(&common.config)?;
     let stage = match common.level.as_slice() {
         [] => Stage::parse("smb-1-1")?,
         [one] => Stage::parse(&one.to_string_lossy())?,

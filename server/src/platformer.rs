@@ -24,10 +24,10 @@ use tracing::info;
 /// Most frames `sap play` runs.
 pub const MAX_PLAY_FRAMES: u64 = 1_000_000;
 
-pub(crate) fn experiment(config: Option<&Path>) -> Result<PlatformerExperiment> {
+pub(crate) fn experiment(config: &[PathBuf]) -> Result<PlatformerExperiment> {
     let exp: PlatformerExperiment = read_config(config)?;
-    let name = config.map_or("default config".into(), |p| p.display().to_string());
-    exp.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    exp.validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", crate::run::config_name(config)))?;
     Ok(exp)
 }
 
@@ -50,7 +50,7 @@ fn training_level(levels_given: &[PathBuf]) -> Result<Level> {
 }
 
 pub fn collect(common: &Common) -> Result<()> {
-    let exp = experiment(common.config.as_deref())?;
+    let exp = experiment(&common.config)?;
     let level = training_level(&common.level)?;
     let out = create_out(&common.out)?;
     let pb = bar(exp.explore.trajectories as u64, "collect");
@@ -110,7 +110,7 @@ pub fn shipped() -> WeightSource {
 }
 
 pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<()> {
-    let exp = experiment(common.config.as_deref())?;
+    let exp = experiment(&common.config)?;
     if !common.level.is_empty() {
         bail!("--level is not used by `sap train`: the data's header holds its level");
     }
@@ -185,7 +185,7 @@ pub fn eval(
     methods: Option<Vec<String>>,
     episodes: Option<usize>,
 ) -> Result<()> {
-    let mut exp = experiment(common.config.as_deref())?;
+    let mut exp = experiment(&common.config)?;
     if let Some(m) = methods {
         exp.eval.methods = m;
     }
@@ -486,7 +486,7 @@ pub fn parse_actions(seq: &str) -> Result<Vec<(usize, u64)>> {
 
 /// Runs a fixed action sequence frame by frame (no sticky actions) and prints
 /// one JSON line per frame: `frame`, `x_pos`, `y_pos`, `status`.
-pub fn play(level: &Path, actions: &str, config: Option<&Path>) -> Result<()> {
+pub fn play(level: &Path, actions: &str, config: &[PathBuf]) -> Result<()> {
     let exp = experiment(config)?;
     let plan = parse_actions(actions)?;
     let env = Platformer::new(load_level(level)?, exp.env).map_err(anyhow::Error::msg)?;

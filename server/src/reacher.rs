@@ -25,7 +25,7 @@ use tracing::info;
 
 /// The run's config; `--level NAME` (repeatable) picks the configurations to evaluate.
 fn experiment(common: &Common) -> Result<ReacherExperiment> {
-    let mut exp: ReacherExperiment = read_config(common.config.as_deref())?;
+    let mut exp: ReacherExperiment = read_config(&common.config)?;
     if !common.level.is_empty() {
         exp.eval.levels = common
             .level
@@ -33,11 +33,8 @@ fn experiment(common: &Common) -> Result<ReacherExperiment> {
             .map(|l| l.display().to_string())
             .collect();
     }
-    let name = common
-        .config
-        .as_deref()
-        .map_or("default config".into(), |p| p.display().to_string());
-    exp.validate().map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+    exp.validate()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", crate::run::config_name(&common.config)))?;
     Ok(exp)
 }
 

@@ -49,59 +49,86 @@ pub fn write_run<C: Serialize, M: Serialize>(dir: &Path, record: &RunRecord<C, M
 }
 
 /// Configs shipped in `sap` (`models/presets/`), taken by `--config NAME`.
-pub const PRESETS: [(&str, &str); 1] =
-    [("authors", include_str!("../../models/presets/authors.toml"))];
+pub const PRESETS: [(&str, &str); 2] = [
+    ("authors", include_str!("../../models/presets/authors.toml")),
+    ("paper", include_str!("../../models/presets/paper.toml")),
+];
 
-/// Reads a TOML config file, or a shipped preset by name where no such file
-/// exists; errors are one line: `FILE:LINE:COL: message`.
+/// Reads TOML config files laid over this world's defaults in order (a later
+/// file's values win), each a file or, where no such file exists, a shipped
+/// preset by name; errors are one line: `FILE:LINE:COL: message`.
 pub fn read_config<C: serde::de::DeserializeOwned + serde::Serialize + Default>(
-    path: Option<&Path>,
+    paths: &[PathBuf],
 ) -> Result<C> {
-    let Some(path) = path else {
+    if paths.is_empty() {
         return Ok(C::default());
-    };
+    }
+    // Laid over this world's defaults: a section given in part keeps the
+    // world's values for the rest (not its type's generic defaults).
+    let mut merged = toml::Table::try_from(C::default())?;
+    let mut texts = Vec::with_capacity(paths.len());
+    for path in paths {
+        let text = config_text(path)?;
+        let user: toml::Table = toml::from_str(&text).map_err(|e| located(path, &text, &e))?;
+        overlay(&mut merged, user);
+        texts.push(text);
+    }
+    merged.try_into().map_err(|e: toml::de::Error| {
+        // Each file alone again, for the line and column of a bad value.
+        for (path, text) in paths.iter().zip(&texts) {
+            if let Err(own) = toml::from_str::<C>(text)
+                && own.span().is_some()
+            {
+                return located(path, text, &own);
+            }
+        }
+        anyhow::anyhow!("{}: {}", config_name(paths), e.message().trim())
+    })
+}
+
+/// How errors name a run's configs: the files, or the defaults.
+pub fn config_name(paths: &[PathBuf]) -> String {
+    if paths.is_empty() {
+        return "default config".into();
+    }
+    let names: Vec<_> = paths.iter().map(|p| p.display().to_string()).collect();
+    names.join(" + ")
+}
+
+/// A config file's text, or a shipped preset's where no such file exists.
+fn config_text(path: &Path) -> Result<String> {
     let preset = PRESETS
         .iter()
         .find(|(name, _)| !path.exists() && path.to_str() == Some(name));
-    let text = match preset {
-        Some((_, text)) => text.to_string(),
+    match preset {
+        Some((_, text)) => Ok(text.to_string()),
         None => std::fs::read_to_string(path).with_context(|| {
             let names: Vec<_> = PRESETS.iter().map(|p| p.0).collect();
             format!(
-                "{}: cannot read config (nor is it a shipped preset: {})",
+                "{}: cannot read config (nor is it one of the shipped presets: {})",
                 path.display(),
                 names.join(", ")
             )
-        })?,
-    };
-    let located = |e: toml::de::Error| {
-        let (line, col) = e
-            .span()
-            .map(|s| {
-                let before = &text[..s.start.min(text.len())];
-                let line = before.matches('\n').count() + 1;
-                let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-                (line, col)
-            })
-            .unwrap_or((1, 1));
-        anyhow::anyhow!(
-            "{}:{line}:{col}: {}",
-            path.display(),
-            e.message().trim().replace('\n', " ")
-        )
-    };
-    // Laid over this world's defaults: a section given in part keeps the
-    // world's values for the rest (not its type's generic defaults).
-    let user: toml::Table = toml::from_str(&text).map_err(located)?;
-    let mut merged = toml::Table::try_from(C::default())?;
-    overlay(&mut merged, user);
-    merged.try_into().map_err(|e: toml::de::Error| {
-        // The file alone again, for the line and column of a bad value.
-        match toml::from_str::<C>(&text) {
-            Err(own) if own.span().is_some() => located(own),
-            _ => anyhow::anyhow!("{}: {}", path.display(), e.message().trim()),
-        }
-    })
+        }),
+    }
+}
+
+/// A TOML error as `FILE:LINE:COL: message`.
+fn located(path: &Path, text: &str, e: &toml::de::Error) -> anyhow::Error {
+    let (line, col) = e
+        .span()
+        .map(|s| {
+            let before = &text[..s.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            (line, col)
+        })
+        .unwrap_or((1, 1));
+    anyhow::anyhow!(
+        "{}:{line}:{col}: {}",
+        path.display(),
+        e.message().trim().replace('\n', " ")
+    )
 }
 
 /// `top`'s values over `base`'s, tables merged key by key.
@@ -125,7 +152,7 @@ mod tests {
         let dir = tempfile::tempdir()?;
         let path = dir.path().join("c.toml");
         std::fs::write(&path, text)?;
-        read_config(Some(&path))
+        read_config(&[path])
     }
 
     /// A section given in part keeps the world's defaults for the rest: the
@@ -159,7 +186,7 @@ mod tests {
         use sap_datasets::label::CutAt;
         use sap_models::plan::DiscountOver;
         use sap_models::platformer::PlatformerExperiment;
-        let exp: PlatformerExperiment = read_config(Some(Path::new("authors"))).expect("preset");
+        let exp: PlatformerExperiment = read_config(&["authors".into()]).expect("preset");
         exp.validate().expect("valid");
         let default = PlatformerExperiment::default();
         assert_eq!(exp.label.cut_at, CutAt::End);
@@ -186,8 +213,75 @@ mod tests {
         // What it does not set keeps the platformer's defaults.
         assert_eq!(exp.plan.horizon, default.plan.horizon);
         assert_eq!(exp.env, default.env);
-        let err =
-            read_config::<PlatformerExperiment>(Some(Path::new("nowhere"))).expect_err("missing");
-        assert!(err.to_string().contains("shipped preset: authors"), "{err}");
+        let err = read_config::<PlatformerExperiment>(&["nowhere".into()]).expect_err("missing");
+        assert!(
+            err.to_string().contains("shipped presets: authors, paper"),
+            "{err}"
+        );
+    }
+
+    /// `--config` may be given more than once: later files win, field by
+    /// field, and a bad value is located in its own file.
+    #[test]
+    fn configs_layer_in_order() {
+        use sap_models::platformer::PlatformerExperiment;
+        let dir = tempfile::tempdir().expect("dir");
+        let more = dir.path().join("more.toml");
+        std::fs::write(&more, "[explore]\ntrajectories = 2000\nepsilon_low = 0.1\n").expect("w");
+        let exp: PlatformerExperiment =
+            read_config(&["paper".into(), more.clone()]).expect("layers");
+        assert_eq!(exp.explore.trajectories, 2000);
+        assert_eq!(exp.explore.epsilon_low, 0.1, "the later file wins");
+        assert_eq!(exp.explore.epsilon_high, 0.4, "the preset's value stays");
+        let first: PlatformerExperiment = read_config(&[more.clone(), "paper".into()]).expect("l");
+        assert_eq!(
+            first.explore.epsilon_low, 0.2,
+            "the preset, given last, wins"
+        );
+        assert_eq!(first.explore.trajectories, 2000);
+        let bad = dir.path().join("bad.toml");
+        std::fs::write(&bad, "[explore]\n\ntrajectories = \"many\"\n").expect("w");
+        let err = read_config::<PlatformerExperiment>(&[more, bad]).expect_err("bad value");
+        assert!(err.to_string().contains("bad.toml:3:"), "{err}");
+    }
+
+    /// `--config paper` turns every switch where the defaults follow the
+    /// authors' code back to the paper's text.
+    #[test]
+    fn the_paper_preset_restores_the_texts_pipeline() {
+        use sap_datasets::label::LabelConfig;
+        use sap_models::platformer::{PlatformerExperiment, data::ViewConfig, mario_plan_paper};
+        let exp: PlatformerExperiment = read_config(&["paper".into()]).expect("preset");
+        exp.validate().expect("valid");
+        let default = PlatformerExperiment::default();
+        assert_eq!(exp.label, LabelConfig::PAPER);
+        assert_eq!(exp.view, ViewConfig::PAPER);
+        assert_eq!(exp.plan, mario_plan_paper());
+        assert_eq!(
+            (exp.explore.epsilon_high, exp.explore.epsilon_low),
+            (0.4, 0.2)
+        );
+        assert_eq!(
+            exp.dynamics_net,
+            sap_models::cnn::DynamicsCnnConfig::default()
+        );
+        assert_eq!(exp.dynamics_data.done_copies, 1);
+        // Each of those differs from the defaults; the rest is the same.
+        assert_ne!(exp.label, default.label);
+        assert_ne!(exp.view, default.view);
+        assert_ne!(exp.plan, default.plan);
+        assert_ne!(exp.explore, default.explore);
+        assert_ne!(exp.dynamics_net, default.dynamics_net);
+        assert_ne!(exp.dynamics_data, default.dynamics_data);
+        assert_eq!(
+            (&exp.env, &exp.scorer, &exp.dynamics, &exp.bc, &exp.eval),
+            (
+                &default.env,
+                &default.scorer,
+                &default.dynamics,
+                &default.bc,
+                &default.eval
+            )
+        );
     }
 }

@@ -107,8 +107,10 @@ pub const WHOLE_DIM: usize = sap_envs::platformer::STACK * WHOLE * WHOLE;
 
 /// What the scorers (SAP and its no-spatial ablation) read of each step
 /// (`[view]`), where the paper's text and the authors' code differ; the
-/// trained net records it, so planning and the explorer read the same.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// trained net records it, so planning and the explorer read the same. The
+/// default is the authors' view, which measured better here
+/// (docs/research-log.md); [`ViewConfig::PAPER`] is the paper's.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ViewConfig {
     /// `"stack"`: the paper's four stacked frames; `"newest"`: the authors'
@@ -118,6 +120,23 @@ pub struct ViewConfig {
     /// block; `"canvas"`: the authors' 30x30 canvas of 12x12 blocks 9 pixels
     /// apart, which overlap and reach into the centre.
     pub layout: RegionLayout,
+}
+
+impl ViewConfig {
+    /// The paper's text: four stacked frames in the 36x36 window.
+    pub const PAPER: Self = Self {
+        frames: Frames::Stack,
+        layout: RegionLayout::Window,
+    };
+}
+
+impl Default for ViewConfig {
+    fn default() -> Self {
+        Self {
+            frames: Frames::Newest,
+            layout: RegionLayout::Canvas,
+        }
+    }
 }
 
 /// What a scorer reads of one step: the eight sub-regions (SAP) or the whole view.
@@ -310,14 +329,15 @@ fn imagined_at<W: MarioSteps>(env: &W, t: &Trajectory<W::Step>, at: usize, k: us
 #[serde(default, deny_unknown_fields)]
 pub struct DynamicsDataConfig {
     /// Copies of each example whose step ends the episode: 1 in the paper's
-    /// text, 2 in the authors' code (`dynamics/mario/preprocess.py`), which
-    /// raises the share of deaths the done head learns from.
+    /// text, 2 (the default) in the authors' code
+    /// (`dynamics/mario/preprocess.py`), which raises the share of deaths the
+    /// done head learns from.
     pub done_copies: usize,
 }
 
 impl Default for DynamicsDataConfig {
     fn default() -> Self {
-        Self { done_copies: 1 }
+        Self { done_copies: 2 }
     }
 }
 
@@ -451,12 +471,11 @@ pub fn clone_data<W: MarioSteps>(
     }
     CloneData {
         views: render_all(&all, WHOLE_DIM, &|&(i, j), out| {
-            let stack = ViewConfig::default();
             view_bytes(
                 env,
                 (&trajectories[i].states, j),
                 ViewKind::Whole,
-                stack,
+                ViewConfig::PAPER,
                 out,
             )
         }),
@@ -505,7 +524,7 @@ mod tests {
         );
         assert_eq!(s3.step, 3);
         let config = DynamicsCnnConfig::default();
-        let draw = DynamicsDataConfig::default();
+        let draw = DynamicsDataConfig { done_copies: 1 };
         let d =
             dynamics_data(&env, &data.trajectories, (&config, &draw), 300, 4).expect("examples");
         assert_eq!(d.len(), 300);
@@ -586,10 +605,10 @@ mod tests {
             )
             .expect("rows")
         };
-        let paper = rows(ViewConfig::default());
+        let paper = rows(ViewConfig::PAPER);
         let newest = ViewConfig {
             frames: Frames::Newest,
-            ..Default::default()
+            ..ViewConfig::PAPER
         };
         let n = rows(newest);
         assert_eq!(n.step_actions, paper.step_actions, "the same samples");
@@ -604,7 +623,7 @@ mod tests {
         assert!(!channels_equal(&paper), "stacked frames differ");
         let canvas = ViewConfig {
             layout: RegionLayout::Canvas,
-            ..Default::default()
+            ..ViewConfig::PAPER
         };
         let c = rows(canvas);
         assert_eq!(c.offsets, paper.offsets);

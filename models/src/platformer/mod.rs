@@ -5,7 +5,7 @@
 //! ([`experiment`]) and what the explorer shows of a scorer ([`visual`]).
 
 use crate::cnn::DynamicsCnnConfig;
-use crate::plan::PlannerConfig;
+use crate::plan::{DiscountOver, PlannerConfig};
 use sap_datasets::label::LabelConfig;
 use sap_datasets::platformer::{Runner, RunnerConfig};
 use sap_datasets::{Dataset, DatasetHeader, collect_dataset, collect_parallel};
@@ -27,7 +27,10 @@ pub const ENV: &str = "platformer";
 /// The real game's name (`sap_envs::nes`), trained and evaluated by the same code.
 pub const NES_ENV: &str = "nes";
 
-/// Everything one platformer run needs; each section defaults to the paper's values.
+/// Everything one platformer run needs. Each section defaults to the paper's
+/// values, except the switches where the authors' code differs from the text
+/// and measured better here (exploration, labels, view, dynamics input and
+/// data, planner; docs/research-log.md); `--config paper` restores the text.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlatformerExperiment {
@@ -53,7 +56,12 @@ impl Default for PlatformerExperiment {
             label: Default::default(),
             view: Default::default(),
             scorer: Default::default(),
-            dynamics_net: Default::default(),
+            // The authors' newest frame (the net's own default, the paper's
+            // stack, is what checkpoints without the field were trained on).
+            dynamics_net: DynamicsCnnConfig {
+                frames: sap_envs::platformer::Frames::Newest,
+                ..Default::default()
+            },
             dynamics: Default::default(),
             dynamics_data: Default::default(),
             bc: Default::default(),
@@ -63,15 +71,28 @@ impl Default for PlatformerExperiment {
     }
 }
 
-/// The Mario appendix's MPC: 128 random sequences, horizon 10, discount 0.95.
+/// The Mario appendix's MPC (128 random sequences, horizon 10, discount
+/// 0.95) as the authors' code runs it, which measured better here: the
+/// discount falls to 0.95 over the whole horizon and a sampled action repeats
+/// the previous one with probability 0.2. [`mario_plan_paper`] is the text's.
 pub fn mario_plan() -> PlannerConfig {
+    PlannerConfig {
+        repeat: 0.2,
+        discount_over: DiscountOver::Horizon,
+        ..mario_plan_paper()
+    }
+}
+
+/// The Mario appendix's MPC as its text gives it: discount 0.95 per step,
+/// independent actions.
+pub fn mario_plan_paper() -> PlannerConfig {
     PlannerConfig {
         horizon: 10,
         samples: 128,
         discount: 0.95,
         survival_value: 0.0,
         repeat: 0.0,
-        discount_over: Default::default(),
+        discount_over: DiscountOver::Step,
     }
 }
 

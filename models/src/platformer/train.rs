@@ -326,7 +326,7 @@ pub fn train_clone(
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(ScoreCnnParams, SupervisedReport), String> {
     config.validate()?;
-    let cnn = score_cnn_config(ViewKind::Whole, ViewConfig::default());
+    let cnn = score_cnn_config(ViewKind::Whole, ViewConfig::PAPER);
     let n_all = data.actions.len();
     if n_all < 2 || data.views.len() != n_all * WHOLE_DIM {
         return Err("behaviour cloning needs at least two examples".into());
@@ -485,7 +485,7 @@ mod tests {
         for trainer in [Trainer::Burn, Trainer::Hand] {
             let (params, report) = train_score_cnn(
                 &data,
-                (ViewKind::Regions, ViewConfig::default()),
+                (ViewKind::Regions, ViewConfig::PAPER),
                 (&config, trainer),
                 5,
                 &mut |_, _| {},
@@ -518,7 +518,7 @@ mod tests {
             let config = synthetic_config(intercept);
             let (params, report) = train_score_cnn(
                 &data,
-                (ViewKind::Regions, ViewConfig::default()),
+                (ViewKind::Regions, ViewConfig::PAPER),
                 (&config, Trainer::Burn),
                 5,
                 &mut |_, _| {},
