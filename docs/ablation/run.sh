@@ -4,7 +4,7 @@
 #   docs/ablation/run.sh OUT [ROW...]
 # Rows adding the switches one by one: b c d e f g h i j (default: these). Each switch alone on
 # the paper's text: explore pad newest canvas fit planner dynamics perfect. On row I's networks
-# without sticky actions: sticky.
+# without sticky actions: sticky. Behaviour cloning on the uniform data of rows C-J: bc.
 # A step whose output exists is skipped, so a stopped run resumes where it was. Each row's
 # report is OUT/<row>-eval/report.md. SAP overrides the binary (default: cargo's release build).
 # Every row's files are laid over the paper-text preset (`--config paper`), which they were
@@ -80,6 +80,8 @@ for row in $rows; do
     sticky) train uniform g sap sap,sap-nospatial g.toml; authors_dyn
        models h g/sap.safetensors g/sap-nospatial.safetensors g/exploration.json fh/dynamics.safetensors
        evaluate h sap,mbhp,sap-nospatial sticky-eval i.toml sticky0.toml ;;
+    bc) train uniform bc-uniform bc bc c.toml
+       evaluate bc-uniform bc bc-uniform-eval c.toml ;;
     *) echo "unknown row $row" >&2; exit 2 ;;
   esac
 done
