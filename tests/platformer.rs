@@ -374,3 +374,32 @@ fn shipped_scorer_scores_walking_into_a_koopa_lowest() {
         grid.scores[right]
     );
 }
+
+/// `--config paper --config FILE` layers the shipped preset and a file, and a
+/// folder named like the preset (a run's, say) does not hide it.
+#[test]
+fn configs_layer_from_the_command_line_past_a_folder_named_paper() {
+    let s = common::Scratch::new("preset-folder");
+    std::fs::create_dir_all(s.path("paper")).expect("folder");
+    let tiny = s.write("tiny.toml", "[explore]\ntrajectories = 4\n");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_sap"))
+        .args(["collect", "--env", "platformer", "--config", "paper"])
+        .args(["--config", &tiny, "--out", &s.path("data")])
+        .current_dir(s.path(""))
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("runs");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let record = common::json(&s.path("data/run.json"));
+    assert_eq!(record["metrics"]["trajectories"], 4, "the file's field");
+    let explore = &record["config"]["explore"];
+    assert_eq!(
+        (
+            common::f(explore, "epsilon_high"),
+            common::f(explore, "epsilon_low")
+        ),
+        (0.4, 0.2),
+        "the preset's fields"
+    );
+}

@@ -37,7 +37,7 @@ collect uniform c.toml
 runner_dyn() { train runner runner-dyn dynamics dynamics; }
 uniform_dyn() { train uniform uniform-dyn dynamics dynamics c.toml; }
 authors_dyn() { train uniform fh dynamics dynamics f.toml; }
-paper_models() { runner_dyn; train runner paper sap sap,sap-nospatial; models paper runner-dyn/dynamics.safetensors; }
+paper_models() { runner_dyn; train runner paper-nets sap sap,sap-nospatial; models paper-nets runner-dyn/dynamics.safetensors; }
 for row in $rows; do
   case $row in
     b) runner_dyn; train runner b sap sap b.toml; models b runner-dyn/dynamics.safetensors
@@ -70,13 +70,13 @@ for row in $rows; do
        models x-newest runner-dyn/dynamics.safetensors
        evaluate x-newest sap,sap-nospatial x-newest-eval alone-newest.toml ;;
     planner) paper_models
-       evaluate paper sap,mbhp,sap-nospatial x-planner-eval alone-planner.toml ;;
+       evaluate paper-nets sap,mbhp,sap-nospatial x-planner-eval alone-planner.toml ;;
     dynamics) paper_models; train runner x-dyn dynamics dynamics alone-dynamics.toml
-       models x-dyn paper/sap.safetensors paper/sap-nospatial.safetensors paper/exploration.json
+       models x-dyn paper-nets/sap.safetensors paper-nets/sap-nospatial.safetensors paper-nets/exploration.json
        evaluate x-dyn sap,mbhp,sap-nospatial x-dynamics-eval alone-dynamics.toml ;;
     perfect) paper_models
-       evaluate paper sap-perfect x-frozen-eval
-       evaluate paper sap-perfect x-perfect-eval alone-perfect.toml ;;
+       evaluate paper-nets sap-perfect x-frozen-eval
+       evaluate paper-nets sap-perfect x-perfect-eval alone-perfect.toml ;;
     sticky) train uniform g sap sap,sap-nospatial g.toml; authors_dyn
        models h g/sap.safetensors g/sap-nospatial.safetensors g/exploration.json fh/dynamics.safetensors
        evaluate h sap,mbhp,sap-nospatial sticky-eval i.toml sticky0.toml ;;

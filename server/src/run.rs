@@ -95,11 +95,12 @@ pub fn config_name(paths: &[PathBuf]) -> String {
     names.join(" + ")
 }
 
-/// A config file's text, or a shipped preset's where no such file exists.
+/// A config file's text, or a shipped preset's where no such file exists (a
+/// folder of that name, say a run's, does not hide the preset).
 fn config_text(path: &Path) -> Result<String> {
     let preset = PRESETS
         .iter()
-        .find(|(name, _)| !path.exists() && path.to_str() == Some(name));
+        .find(|(name, _)| !path.is_file() && path.to_str() == Some(name));
     match preset {
         Some((_, text)) => Ok(text.to_string()),
         None => std::fs::read_to_string(path).with_context(|| {
