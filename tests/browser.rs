@@ -7,18 +7,8 @@
 //! did not run. `SAP_SCREENSHOTS=web/screenshots` keeps the screenshots (the
 //! README's pictures); by default they go to a scratch folder.
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-
-struct Server(Child);
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
+use std::process::Command;
 
 /// What is missing for the browser test, if anything.
 fn missing(web: &Path, chromium: &Path) -> Option<String> {
@@ -49,31 +39,15 @@ fn the_page_works_in_headless_chromium() {
     let scratch = tempfile::tempdir().expect("scratch folder");
     let shots = std::env::var_os("SAP_SCREENSHOTS")
         .map_or_else(|| scratch.path().join("shots"), |d| root.join(d));
-    let mut serve = Command::new(env!("CARGO_BIN_EXE_sap"));
-    serve
-        .args(["serve", "--addr", "127.0.0.1:0", "--data"])
-        .arg(scratch.path().join("data"));
     // The real game joins when its ROM is installed (in CI it is).
     let nes = crate::nes::reference();
-    if let Some((_, rom)) = &nes {
-        serve.arg("--rom").arg(rom);
-    }
-    let mut child = serve
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("sap serve starts");
-    let stdout = child.stdout.take().expect("its stdout");
-    let server = Server(child);
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("sap serve prints its URL");
-    let url = line
-        .trim()
-        .strip_prefix("SAP Explorer at ")
-        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-        .to_string();
+    let server = crate::common::Served::start(|c| {
+        c.arg("--data").arg(scratch.path().join("data"));
+        if let Some((_, rom)) = &nes {
+            c.arg("--rom").arg(rom);
+        }
+    });
+    let url = server.url.clone();
     // A real level (a shipped VGLC copy) that the shipped networks never saw.
     let level = root.join("datasets/levels/vglc/processed/mario-1-2.txt");
     assert!(level.exists(), "{} is present", level.display());

@@ -1,7 +1,8 @@
 //! Helpers: run the binary, make scratch folders, read reports.
 
+use std::io::{BufRead as _, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::Output;
+use std::process::{Child, Command, Output, Stdio};
 
 pub fn sap(args: &[&str]) -> Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_sap"))
@@ -97,4 +98,41 @@ pub fn f(v: &serde_json::Value, key: &str) -> f64 {
     v[key]
         .as_f64()
         .unwrap_or_else(|| panic!("{key} is not a number in {v}"))
+}
+
+/// `sap serve` on a free loopback port, with `args` after `serve`; stopped when dropped.
+pub struct Served {
+    child: Child,
+    /// `http://127.0.0.1:PORT/`, as the server printed it.
+    pub url: String,
+}
+
+impl Served {
+    pub fn start(configure: impl FnOnce(&mut Command)) -> Self {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_sap"));
+        cmd.args(["serve", "--addr", "127.0.0.1:0"]);
+        configure(&mut cmd);
+        let mut child = cmd
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("sap serve starts");
+        let mut line = String::new();
+        BufReader::new(child.stdout.take().expect("its stdout"))
+            .read_line(&mut line)
+            .expect("sap serve prints its URL");
+        let url = line
+            .trim()
+            .strip_prefix("SAP Explorer at ")
+            .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+            .to_string();
+        Self { child, url }
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }

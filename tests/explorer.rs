@@ -39,7 +39,7 @@ pub fn models() -> Models {
 
 /// Both worlds, as `sap serve` has them: the platformer with [`models`],
 /// the gridworld with its shipped scorers.
-fn app(data: &Path, limits: Limits) -> axum::Router {
+pub fn app(data: &Path, limits: Limits) -> axum::Router {
     let store = |w: &str| Some(Store::open(data, w).expect("store"));
     let view = PlatformerView::new(models(), store("platformer")).expect("view");
     let exp = sap_models::gridworld::GridworldExperiment::default();
@@ -789,25 +789,36 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
     let view = PlatformerView::new(models(), Some(store)).expect("view");
     let limits = Limits {
         workers: 1,
+        rollout_workers: 1,
         queue_ms: 1_000,
         rollout_queue_ms: 100,
         ..Limits::default()
     };
     let explorer = Arc::new(Explorer::new(vec![Arc::new(view)], limits));
     let app1 = router(explorer.clone());
-    // The one worker is held until we let go.
-    let hold = |explorer: Arc<Explorer>| {
+    // A pool's one worker is held until we let go (`rollout`: the rollouts').
+    let hold = |explorer: Arc<Explorer>, rollout: bool| {
         let (release, held) = std::sync::mpsc::channel::<()>();
-        let job =
-            tokio::spawn(async move { explorer.heavy(move |_| Ok(held.recv().is_ok())).await });
+        let job = tokio::spawn(async move {
+            let work = move |_: &dyn Fn() -> bool| Ok(held.recv().is_ok());
+            if rollout {
+                explorer.heavy(work).await
+            } else {
+                explorer.queued(work).await
+            }
+        });
         (release, job)
     };
-    let (release, busy) = hold(explorer.clone());
-    while explorer.free_workers() > 0 {
+    let held = |explorer: &Explorer, rollout: bool| {
+        let (cheap, rollouts) = explorer.free_workers();
+        (if rollout { rollouts } else { cheap }) == 0
+    };
+    let (release, busy) = hold(explorer.clone(), true);
+    while !held(&explorer, true) {
         tokio::task::yield_now().await;
     }
     // Meanwhile a rollout is refused after its short wait, and a score map
-    // after its longer one.
+    // is served at once: rollouts have a budget of their own.
     let rollout = json!({"level": "train", "method": "mbhp-perfect", "max_steps": 5});
     let t = std::time::Instant::now();
     let (s, v) = call(&app1, "POST", "/api/rollouts", Some(rollout.clone())).await;
@@ -820,6 +831,18 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
         (100..1_000).contains(&waited.as_millis()),
         "the rollout waited {waited:?}"
     );
+    let heatmap = Some(json!({"level": "train"}));
+    let t = std::time::Instant::now();
+    let (s, _) = call(&app1, "POST", "/api/scores/heatmap", heatmap.clone()).await;
+    assert_eq!(s, StatusCode::OK, "score maps do not wait behind rollouts");
+    assert!(t.elapsed().as_millis() < 1_000, "{:?}", t.elapsed());
+    release.send(()).expect("the worker waits");
+    assert!(matches!(busy.await, Ok(Ok(true))));
+    // With the other pool's worker held, a score map is refused after its longer wait.
+    let (release, busy) = hold(explorer.clone(), false);
+    while !held(&explorer, false) {
+        tokio::task::yield_now().await;
+    }
     let t = std::time::Instant::now();
     let (s, v) = call(
         &app1,
@@ -842,8 +865,8 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
     release.send(()).expect("the worker waits");
     assert!(matches!(busy.await, Ok(Ok(true))));
     // A score map queued behind a worker that frees up within the wait is served.
-    let (release, busy) = hold(explorer.clone());
-    while explorer.free_workers() > 0 {
+    let (release, busy) = hold(explorer.clone(), false);
+    while !held(&explorer, false) {
         tokio::task::yield_now().await;
     }
     let queued = tokio::spawn({
@@ -864,8 +887,8 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
     let (s, _) = queued.await.expect("the queued request finishes");
     assert_eq!(s, StatusCode::OK, "served once the worker was free");
     // So is a rollout (after a stage's first boot, say).
-    let (release, busy) = hold(explorer.clone());
-    while explorer.free_workers() > 0 {
+    let (release, busy) = hold(explorer.clone(), true);
+    while !held(&explorer, true) {
         tokio::task::yield_now().await;
     }
     let queued = tokio::spawn({

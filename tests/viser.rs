@@ -6,9 +6,8 @@
 //! and sets `SAP_VISER_TESTS=1`, which makes its absence a failure. Without
 //! that variable, a machine lacking it prints that the test did not run.
 
-use std::io::{BufRead, BufReader};
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 
 #[test]
 fn the_viser_view_draws_a_reacher_rollout() {
@@ -26,21 +25,10 @@ fn the_viser_view_draws_a_reacher_rollout() {
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let scratch = tempfile::tempdir().expect("scratch folder");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_sap"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--data"])
-        .arg(scratch.path())
-        .env("RUST_LOG", "warn")
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("sap serve starts");
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().expect("its stdout"))
-        .read_line(&mut line)
-        .expect("sap serve prints its URL");
-    let url = line
-        .trim()
-        .trim_start_matches("SAP Explorer at ")
-        .to_string();
+    let server = crate::common::Served::start(|c| {
+        c.arg("--data").arg(scratch.path());
+    });
+    let url = server.url.clone();
     // viser's own port: a free one, found by binding and releasing it.
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
@@ -60,8 +48,7 @@ fn the_viser_view_draws_a_reacher_rollout() {
         .args(["--port", &port.to_string()])
         .output()
         .expect("python3 runs");
-    let _ = child.kill();
-    let _ = child.wait();
+    drop(server);
     let so = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),

@@ -292,7 +292,9 @@ function drawColourBar(vals) {
     $('bar-label').textContent = ui.map ? 'greedy action per position' : '';
     (ui.map ? ui.map.action_names : []).forEach((n, a) => {
       const s = document.createElement('span');
-      s.innerHTML = `<i style="background:${ACTION_COLOURS[a]}"></i>${n}`;
+      const swatch = document.createElement('i');
+      swatch.style.background = ACTION_COLOURS[a];
+      s.append(swatch, n);
       legend.appendChild(s);
     });
     return;

@@ -116,7 +116,8 @@ pub enum StoreError {
     },
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
+/// The body checksum (FNV-1a), for tools that write or check files.
+pub fn checksum(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
         (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01B3)
     })
@@ -137,7 +138,7 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
         out.extend_from_slice(&header);
         out.extend_from_slice(&(body.len() as u64).to_le_bytes());
         out.extend_from_slice(&body);
-        out.extend_from_slice(&fnv1a(&body).to_le_bytes());
+        out.extend_from_slice(&checksum(&body).to_le_bytes());
         Ok(out)
     }
 
@@ -215,7 +216,7 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
             })?;
         let body = r.take(body_len, "body")?;
         let hash = u64::from_le_bytes(r.array("checksum")?);
-        if hash != fnv1a(body) {
+        if hash != checksum(body) {
             return Err(StoreError::Corrupt {
                 path: p(),
                 what: "body",
@@ -353,7 +354,7 @@ mod tests {
         v1.extend_from_slice(&header);
         v1.extend_from_slice(&(body.len() as u64).to_le_bytes());
         v1.extend_from_slice(&body);
-        v1.extend_from_slice(&fnv1a(&body).to_le_bytes());
+        v1.extend_from_slice(&checksum(&body).to_le_bytes());
         let back = Dataset::<GridState>::from_bytes(&v1, Path::new("v1"), "gridworld");
         assert_eq!(back.expect("reads v1"), d);
     }
@@ -380,7 +381,7 @@ mod tests {
         let mut bomb = bytes.clone();
         bomb[header_end + 8..header_end + 16].copy_from_slice(&u64::MAX.to_le_bytes());
         let n = bomb.len();
-        let hash = fnv1a(&bomb[header_end + 8..n - 8]);
+        let hash = checksum(&bomb[header_end + 8..n - 8]);
         bomb[n - 8..].copy_from_slice(&hash.to_le_bytes());
         assert!(read(&bomb).contains("claims"), "{}", read(&bomb));
 

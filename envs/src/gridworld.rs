@@ -20,7 +20,7 @@
 //! fixed by its name: `train`, or `test-K` for the unseen layouts.
 
 use crate::geometry::Window2d;
-use crate::level::Problem;
+use crate::level::{MAX_PROBLEMS, Problem};
 use crate::seed::{self, Rng};
 use crate::{
     AgentPosition, ContingentView, Env, EnvError, EnvSpec, Info, Observation, Outcome, ViewShape,
@@ -710,57 +710,87 @@ impl LayoutText {
 /// Reads a layout: one line per grid row, one glyph per cell (`0`-`9`, `a`-`z`
 /// for categories 0..36, `.` for an empty cell), as many rows as columns
 /// (2..=[`MAX_SIZE`]). Blank lines and lines starting with `#` are skipped;
-/// trailing spaces are ignored. Every problem is reported with its line and column.
+/// trailing spaces are ignored. Problems come with their line and column, at
+/// most [`MAX_PROBLEMS`], and reading stops at the first row past the largest
+/// grid, so a text costs time linear in its length and at most
+/// [`MAX_SIZE`]² cells, whatever it holds.
 pub fn parse_layout(text: &str, categories: usize) -> Result<LayoutText, Vec<Problem>> {
     let mut problems = vec![];
-    let mut rows: Vec<(usize, Vec<u16>)> = vec![];
+    // (line, cells, whether the line already has a problem)
+    let mut rows: Vec<(usize, Vec<u16>, bool)> = vec![];
     let max = categories.min(GLYPHS.len());
+    let glyph = |ch: char| -> Option<u16> {
+        if ch == EMPTY_GLYPH {
+            return Some(categories as u16);
+        }
+        let c = GLYPHS.find(ch.to_ascii_lowercase())?;
+        (ch.is_ascii() && c < max).then_some(c as u16)
+    };
     for (i, line) in text.lines().enumerate() {
         let line = line.trim_end();
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let mut row = vec![];
+        if rows.len() == MAX_SIZE {
+            problems.push(Problem {
+                line: i + 1,
+                col: 1,
+                message: format!("more than {MAX_SIZE} rows: a layout has 2..={MAX_SIZE}"),
+            });
+            break;
+        }
+        let mut row = Vec::with_capacity(line.len().min(MAX_SIZE));
+        let mut bad = false;
         for (j, ch) in line.chars().enumerate() {
-            let c = if ch == EMPTY_GLYPH {
-                Some(categories)
-            } else {
-                GLYPHS
-                    .find(ch.to_ascii_lowercase())
-                    .filter(|&c| c < max)
-                    .filter(|_| ch.is_ascii())
-            };
-            match c {
-                Some(c) => row.push(c as u16),
-                None => problems.push(Problem {
+            if j == MAX_SIZE {
+                problems.push(Problem {
                     line: i + 1,
                     col: j + 1,
-                    message: format!(
-                        "unknown glyph `{ch}`: a cell is a category `0`..`{}` or `.` (empty)",
-                        GLYPHS.chars().nth(max.saturating_sub(1)).unwrap_or('0')
-                    ),
-                }),
+                    message: format!("more than {MAX_SIZE} cells: a row has at most {MAX_SIZE}"),
+                });
+                bad = true;
+                break;
+            }
+            match glyph(ch) {
+                Some(c) => row.push(c),
+                None => {
+                    problems.push(Problem {
+                        line: i + 1,
+                        col: j + 1,
+                        message: format!(
+                            "unknown glyph `{ch}`: a cell is a category `0`..`{}` or `.` (empty)",
+                            GLYPHS.chars().nth(max.saturating_sub(1)).unwrap_or('0')
+                        ),
+                    });
+                    bad = true;
+                    if problems.len() >= MAX_PROBLEMS {
+                        break;
+                    }
+                }
             }
         }
-        rows.push((i + 1, row));
+        rows.push((i + 1, row, bad));
+        if problems.len() >= MAX_PROBLEMS {
+            break;
+        }
     }
     let n = rows.len();
-    let Some(&(first, _)) = rows.first() else {
+    let Some(&(first, _, _)) = rows.first() else {
         return Err(vec![Problem {
             line: 1,
             col: 1,
             message: "the layout has no rows".into(),
         }]);
     };
-    if !(2..=MAX_SIZE).contains(&n) {
+    if n < 2 {
         problems.push(Problem {
             line: first,
             col: 1,
             message: format!("{n} rows: a layout has 2..={MAX_SIZE}"),
         });
     }
-    for (line, row) in &rows {
-        if row.len() != n && problems.iter().all(|p| p.line != *line) {
+    for (line, row, bad) in &rows {
+        if row.len() != n && !bad && problems.len() < MAX_PROBLEMS {
             problems.push(Problem {
                 line: *line,
                 col: row.len().min(n) + 1,
@@ -774,10 +804,11 @@ pub fn parse_layout(text: &str, categories: usize) -> Result<LayoutText, Vec<Pro
     if problems.is_empty() {
         Ok(LayoutText {
             size: n,
-            cells: rows.into_iter().flat_map(|(_, r)| r).collect(),
+            cells: rows.into_iter().flat_map(|(_, r, _)| r).collect(),
         })
     } else {
         problems.sort_by_key(|p| (p.line, p.col));
+        problems.truncate(MAX_PROBLEMS);
         Err(problems)
     }
 }
@@ -954,6 +985,24 @@ mod tests {
         );
         // More categories than glyphs: only the first 36 can be written.
         assert!(parse_layout("0z\nz0\n", 100).is_ok());
+    }
+
+    #[test]
+    fn a_large_text_costs_a_few_problems_and_linear_time() {
+        // An upload-sized body of bad glyphs: a handful of problems, not one per byte.
+        let garbage = "!".repeat(255) + "\n";
+        let p = parse_layout(&garbage.repeat(1024), 16).expect_err("garbage");
+        assert!(p.len() <= MAX_PROBLEMS, "{} problems", p.len());
+        // Rows past the largest grid stop the reading at the first extra one.
+        let p = parse_layout(&"0\n".repeat(87_300), 16).expect_err("too many rows");
+        assert!(p.len() <= MAX_PROBLEMS, "{} problems", p.len());
+        assert!(p.iter().any(|p| p.line == MAX_SIZE + 1), "{p:?}");
+        // A row too long is one problem at the first cell past the largest grid.
+        let p = parse_layout(&format!("{}\n00\n", "0".repeat(10_000)), 16).expect_err("wide");
+        assert_eq!((p[0].line, p[0].col), (1, MAX_SIZE + 1), "{p:?}");
+        // The largest grid still reads.
+        let full = format!("{}\n", "0".repeat(MAX_SIZE)).repeat(MAX_SIZE);
+        assert_eq!(parse_layout(&full, 16).expect("64x64").size, MAX_SIZE);
     }
 
     #[test]

@@ -390,6 +390,7 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
                     "name" => name = value.trim().to_string(),
                     "theme" => match Theme::parse(value.trim()) {
                         Some(t) => theme = t,
+                        None if problems.len() >= MAX_PROBLEMS => {}
                         None => problems.push(problem(
                             line_no,
                             1,
@@ -623,6 +624,16 @@ impl Level {
 mod tests {
     use super::*;
     use rand::Rng as _;
+
+    #[test]
+    fn header_problems_are_capped_too() {
+        let text = format!(
+            "{CANONICAL_HEADER}\n{}--\nXX\n",
+            "; theme: nowhere\n".repeat(500)
+        );
+        let p = parse(&text, "t", None).expect_err("unknown themes");
+        assert_eq!(p.len(), MAX_PROBLEMS);
+    }
 
     #[test]
     fn mario_ai_pipes_and_flowers_take_their_shape() {

@@ -156,6 +156,10 @@ pub enum Command {
         /// Address to listen on.
         #[arg(long, default_value = "127.0.0.1:8080")]
         addr: String,
+        /// Another `Host` name to answer as (repeatable): a loopback server
+        /// answers only its own names, against DNS rebinding.
+        #[arg(long = "allow-host", value_name = "NAME")]
+        allow_hosts: Vec<String>,
         /// Where uploaded layouts are kept (created if missing).
         #[arg(long, default_value = "runs/explorer-data")]
         data: PathBuf,
@@ -352,6 +356,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         ),
         Command::Serve {
             addr,
+            allow_hosts,
             data,
             models,
             gridworld_models,
@@ -359,7 +364,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             rom,
             nes_models,
         } => serve(
-            &addr,
+            (&addr, &allow_hosts),
             &data,
             [
                 models.as_deref(),
@@ -776,7 +781,7 @@ pub fn levels(command: LevelsCommand) -> Result<()> {
 /// Loads the worlds and runs the explorer until SIGTERM or Ctrl-C.
 /// `models`: the platformer's, the gridworld's and the reacher's networks' folders.
 fn serve(
-    addr: &str,
+    (addr, allow_hosts): (&str, &[String]),
     data: &Path,
     models: [Option<&Path>; 3],
     nes: (Option<&Path>, Option<&Path>),
@@ -786,8 +791,10 @@ fn serve(
         store::Store, world::Limits,
     };
     let [models, grid_models, reacher_models] = models;
+    let limits = Limits::default();
     let store = |world: &str| {
         Store::open(data, world)
+            .map(|s| s.with_quota(limits.uploads))
             .with_context(|| format!("cannot use {} for uploads", data.display()))
     };
     let source = WeightSource::or_shipped(models, sap_models::platformer::ENV);
@@ -821,11 +828,16 @@ fn serve(
     if let Some(view) = nes_view(nes)? {
         worlds.push(std::sync::Arc::new(view));
     }
-    let explorer = Explorer::new(worlds, Limits::default());
+    let explorer = Explorer::new(worlds, limits);
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?
-        .block_on(crate::explorer::serve(addr, std::sync::Arc::new(explorer)))
+        .block_on(async {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("cannot listen on {addr}"))?;
+            crate::explorer::serve(listener, allow_hosts, explorer, std::future::pending()).await
+        })
 }
 
 /// The real game's view when a ROM is given (flag or $SAP_SMB_ROM): a ROM or

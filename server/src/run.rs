@@ -60,22 +60,31 @@ pub const PRESETS: [(&str, &str); 2] = [
 pub fn read_config<C: serde::de::DeserializeOwned + serde::Serialize + Default>(
     paths: &[PathBuf],
 ) -> Result<C> {
+    let texts = paths
+        .iter()
+        .map(|p| config_text(p))
+        .collect::<Result<Vec<_>>>()?;
+    config_from_texts(paths, &texts)
+}
+
+/// As [`read_config`], from the files' texts (`paths` name them in errors).
+pub fn config_from_texts<C: serde::de::DeserializeOwned + serde::Serialize + Default>(
+    paths: &[PathBuf],
+    texts: &[String],
+) -> Result<C> {
     if paths.is_empty() {
         return Ok(C::default());
     }
     // Laid over this world's defaults: a section given in part keeps the
     // world's values for the rest (not its type's generic defaults).
     let mut merged = toml::Table::try_from(C::default())?;
-    let mut texts = Vec::with_capacity(paths.len());
-    for path in paths {
-        let text = config_text(path)?;
-        let user: toml::Table = toml::from_str(&text).map_err(|e| located(path, &text, &e))?;
+    for (path, text) in paths.iter().zip(texts) {
+        let user: toml::Table = toml::from_str(text).map_err(|e| located(path, text, &e))?;
         overlay(&mut merged, user);
-        texts.push(text);
     }
     merged.try_into().map_err(|e: toml::de::Error| {
         // Each file alone again, for the line and column of a bad value.
-        for (path, text) in paths.iter().zip(&texts) {
+        for (path, text) in paths.iter().zip(texts) {
             if let Err(own) = toml::from_str::<C>(text)
                 && own.span().is_some()
             {

@@ -3,8 +3,9 @@
 //! cached pictures), so a world only says how to build and draw its levels.
 
 use super::error::{ApiError, LayoutProblem};
-use super::store::{Store, Stored, upload_id};
+use super::store::{SaveError, Store, Stored, upload_id};
 use super::world::LevelSummary;
+use axum::http::StatusCode;
 use sap_envs::level::Problem;
 use std::sync::{Arc, OnceLock, RwLock};
 
@@ -119,7 +120,7 @@ impl<W> Catalog<W> {
     ) -> Result<LevelSummary, ApiError> {
         let name = name.trim();
         let name = if name.is_empty() { "upload" } else { name };
-        if name.len() > 80 || name.chars().any(char::is_control) {
+        if name.chars().count() > 80 || name.chars().any(char::is_control) {
             return Err(ApiError::invalid(
                 "a level name is at most 80 printable characters",
             ));
@@ -135,9 +136,14 @@ impl<W> Catalog<W> {
                 name: name.to_string(),
                 text: text.to_string(),
             };
-            store
-                .save(&stored)
-                .map_err(|err| ApiError::internal(format!("storing the upload: {err}")))?;
+            store.save(&stored).map_err(|err| match err {
+                SaveError::Full(..) => ApiError::new(
+                    StatusCode::INSUFFICIENT_STORAGE,
+                    "store_full",
+                    err.to_string(),
+                ),
+                SaveError::Io(_) => ApiError::internal(err.to_string()),
+            })?;
         }
         self.add(&id, built, "upload").map_err(ApiError::internal)
     }

@@ -92,7 +92,10 @@ impl ApiError {
 }
 
 impl IntoResponse for ApiError {
+    /// The body also rides in the response's extensions, for the error log.
     fn into_response(self) -> Response {
-        (self.status, Json(self.body)).into_response()
+        let mut res = (self.status, Json(self.body.clone())).into_response();
+        res.extensions_mut().insert(self.body);
+        res
     }
 }

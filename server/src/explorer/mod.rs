@@ -2,19 +2,26 @@
 //! and rollouts, and the static page that draws them. [`router`] builds the
 //! whole service, so tests drive it without a socket; [`serve`] runs it.
 //!
-//! CPU-heavy requests run in `spawn_blocking` behind a semaphore with one
-//! permit per worker: when all stay taken for a short, bounded wait a request
-//! is refused with 503 (load shedding) instead of queueing without bound;
-//! each has a deadline, after which its work is told to stop.
+//! CPU-heavy requests run in `spawn_blocking` behind two semaphores, one for
+//! rollouts (seconds each) and one for everything else (milliseconds), so a
+//! score map never waits behind rollouts: when a pool's permits stay taken
+//! for a short, bounded wait a request is refused with 503 (load shedding)
+//! instead of queueing without bound; each has a deadline, after which its
+//! work is told to stop, as all work is when the server shuts down.
 
 pub mod catalog;
 pub mod error;
 pub mod gridworld;
+mod guard;
+mod listen;
 pub mod nes;
 pub mod platformer;
 pub mod reacher;
 pub mod store;
 pub mod world;
+
+pub use guard::allowed_hosts;
+pub use listen::serve;
 
 use axum::extract::{FromRequest, FromRequestParts, Path, Request};
 use axum::http::{StatusCode, header};
@@ -36,6 +43,11 @@ pub struct Explorer {
     worlds: Vec<Arc<dyn WorldView>>,
     pub limits: Limits,
     permits: Arc<Semaphore>,
+    rollout_permits: Arc<Semaphore>,
+    /// `Host` values answered (against DNS rebinding); empty: any.
+    hosts: Vec<String>,
+    /// Set at shutdown: every running job is told to stop.
+    stopping: Arc<AtomicBool>,
 }
 
 impl std::fmt::Debug for Explorer {
@@ -49,12 +61,22 @@ impl std::fmt::Debug for Explorer {
 
 impl Explorer {
     pub fn new(worlds: Vec<Arc<dyn WorldView>>, limits: Limits) -> Self {
-        let permits = Arc::new(Semaphore::new(limits.workers.max(1)));
+        let pool = |n: usize| Arc::new(Semaphore::new(n.max(1)));
         Self {
             worlds,
+            permits: pool(limits.workers),
+            rollout_permits: pool(limits.rollout_workers),
             limits,
-            permits,
+            hosts: vec![],
+            stopping: Arc::default(),
         }
+    }
+
+    /// Answers only requests whose `Host` is one of `hosts` (names, with or
+    /// without a port; compared without case).
+    pub fn with_hosts(self, hosts: Vec<String>) -> Self {
+        let hosts = hosts.into_iter().map(|h| h.to_ascii_lowercase()).collect();
+        Self { hosts, ..self }
     }
 
     fn world(&self, name: &str) -> Result<Arc<dyn WorldView>, ApiError> {
@@ -68,40 +90,40 @@ impl Explorer {
             })
     }
 
-    /// Workers free now.
-    pub fn free_workers(&self) -> usize {
-        self.permits.available_permits()
+    /// Workers free now: for score maps, pictures and uploads, and for rollouts.
+    pub fn free_workers(&self) -> (usize, usize) {
+        (
+            self.permits.available_permits(),
+            self.rollout_permits.available_permits(),
+        )
     }
 
-    /// Runs `work` on a blocking worker, waiting up to `limits.rollout_queue_ms`
+    /// Tells every running job to stop (at shutdown).
+    pub fn stop_work(&self) {
+        self.stopping.store(true, Ordering::Relaxed);
+    }
+
+    /// Runs `work` on a rollout worker, waiting up to `limits.rollout_queue_ms`
     /// for one (else 503), within the request deadline (after which `work`'s
-    /// stop flag is set). For rollouts: seconds of work each, so a long queue
+    /// stop flag is set). Rollouts are seconds of work each, so a long queue
     /// would only grow.
     pub async fn heavy<T: Send + 'static>(
         &self,
         work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
-        let permit = self.permit(self.limits.rollout_queue_ms).await?;
+        let permit = permit(&self.rollout_permits, self.limits.rollout_queue_ms).await?;
         self.run(permit, work).await
     }
 
-    /// As [`Explorer::heavy`], but waits up to `limits.queue_ms`: score maps
-    /// take milliseconds, so a burst of them queues instead of being refused.
+    /// As [`Explorer::heavy`], on the other pool, waiting up to
+    /// `limits.queue_ms`: score maps take milliseconds, so a burst of them
+    /// queues instead of being refused.
     pub async fn queued<T: Send + 'static>(
         &self,
         work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
-        let permit = self.permit(self.limits.queue_ms).await?;
+        let permit = permit(&self.permits, self.limits.queue_ms).await?;
         self.run(permit, work).await
-    }
-
-    /// A worker, if one is free within `wait_ms`.
-    async fn permit(&self, wait_ms: u64) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
-        let wait = Duration::from_millis(wait_ms);
-        tokio::time::timeout(wait, self.permits.clone().acquire_owned())
-            .await
-            .map_err(|_| ApiError::busy())?
-            .map_err(|_| ApiError::busy())
     }
 
     async fn run<T: Send + 'static>(
@@ -110,10 +132,10 @@ impl Explorer {
         work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
         let stop = Arc::new(AtomicBool::new(false));
-        let flag = stop.clone();
+        let (flag, stopping) = (stop.clone(), self.stopping.clone());
         let task = tokio::task::spawn_blocking(move || {
             let _permit = permit;
-            work(&|| flag.load(Ordering::Relaxed))
+            work(&|| flag.load(Ordering::Relaxed) || stopping.load(Ordering::Relaxed))
         });
         let deadline = Duration::from_secs(self.limits.timeout_secs);
         match tokio::time::timeout(deadline, task).await {
@@ -129,6 +151,18 @@ impl Explorer {
             }
         }
     }
+}
+
+/// A worker of `pool`, if one is free within `wait_ms`.
+async fn permit(
+    pool: &Arc<Semaphore>,
+    wait_ms: u64,
+) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+    let wait = Duration::from_millis(wait_ms);
+    tokio::time::timeout(wait, pool.clone().acquire_owned())
+        .await
+        .map_err(|_| ApiError::busy())?
+        .map_err(|_| ApiError::busy())
 }
 
 type State = axum::extract::State<Arc<Explorer>>;
@@ -155,6 +189,24 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
             .await
             .map(|Json(v)| ApiJson(v))
             .map_err(|r| rejection(r.status(), r.body_text()))
+    }
+}
+
+/// Path segments, likewise (a segment that is not UTF-8 once decoded, say).
+#[derive(Debug)]
+pub struct ApiPath<T>(pub T);
+
+impl<S: Send + Sync, T: DeserializeOwned + Send> FromRequestParts<S> for ApiPath<T> {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &S,
+    ) -> Result<Self, ApiError> {
+        Path::<T>::from_request_parts(parts, state)
+            .await
+            .map(|Path(v)| ApiPath(v))
+            .map_err(|r| rejection(StatusCode::BAD_REQUEST, r.body_text()))
     }
 }
 
@@ -222,6 +274,7 @@ async fn models(state: State) -> Json<Vec<ModelInfo>> {
 }
 
 #[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct LevelsQuery {
     /// Only this world's levels (all worlds when absent).
     pub world: Option<String>,
@@ -243,7 +296,7 @@ async fn levels(
 /// server-made id; problems come back with their line and column (422).
 #[utoipa::path(post, path = "/api/levels", request_body = UploadRequest,
     responses((status = 201, body = LevelSummary), (status = 422, body = ErrorBody),
-        (status = 413, body = ErrorBody)))]
+        (status = 413, body = ErrorBody), (status = 507, body = ErrorBody)))]
 async fn upload(
     state: State,
     ApiJson(req): ApiJson<UploadRequest>,
@@ -259,7 +312,7 @@ async fn upload(
     responses((status = 200, body = LevelDetail), (status = 404, body = ErrorBody)))]
 async fn level(
     state: State,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     ApiQuery(q): ApiQuery<WorldQuery>,
 ) -> Result<Json<LevelDetail>, ApiError> {
     Ok(Json(state.world(&q.world)?.level(&id)?))
@@ -271,7 +324,7 @@ async fn level(
         (status = 404, body = ErrorBody)))]
 async fn level_png(
     state: State,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     ApiQuery(q): ApiQuery<WorldQuery>,
 ) -> Result<Response, ApiError> {
     let world = state.world(&q.world)?;
@@ -285,7 +338,7 @@ async fn level_png(
     responses((status = 200, body = VoxelScene), (status = 404, body = ErrorBody)))]
 async fn level_voxels(
     state: State,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     ApiQuery(q): ApiQuery<WorldQuery>,
 ) -> Result<Json<VoxelScene>, ApiError> {
     Ok(Json(state.world(&q.world)?.voxels(&id)?))
@@ -392,8 +445,77 @@ async fn limits(state: State) -> Json<Limits> {
 )]
 struct ApiDoc;
 
+/// The document: each operation's own answers, and the errors every
+/// operation can give (a bad path or query, an unknown `Host`, a busy
+/// server; a missing world or level where one is named) and every body can
+/// (too large, not JSON, invalid). A flattened request (`RegionsRequest`) is
+/// written as the one closed object it is, not as two that exclude each other.
+pub fn openapi_doc() -> serde_json::Value {
+    let mut doc = serde_json::to_value(ApiDoc::openapi()).unwrap_or_default();
+    let error = |what: &str| {
+        serde_json::json!({"description": what, "content": {"application/json":
+            {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}})
+    };
+    let paths = doc["paths"]
+        .as_object_mut()
+        .into_iter()
+        .flat_map(|p| p.values_mut());
+    for op in paths.flat_map(|item| {
+        item.as_object_mut()
+            .into_iter()
+            .flat_map(|i| i.values_mut())
+    }) {
+        let body = op.get("requestBody").is_some();
+        let named = body || op.get("parameters").is_some();
+        let Some(responses) = op["responses"].as_object_mut() else {
+            continue;
+        };
+        let mut add = |status: &str, what: &str| {
+            responses.entry(status).or_insert_with(|| error(what));
+        };
+        add("400", "A malformed path, query or body");
+        add("421", "A `Host` this server does not answer as");
+        add("500", "A failure inside the server");
+        add(
+            "503",
+            "Every worker busy, the request's deadline passed, or shutting down",
+        );
+        if named {
+            add("404", "No such world, level or loaded network");
+        }
+        if body {
+            add("413", "A body over `max_body_bytes`");
+            add("415", "A body that is not `application/json`");
+            add("422", "A well-formed body with an invalid value");
+        }
+    }
+    let named = doc["components"]["schemas"].clone();
+    let schemas = doc["components"]["schemas"].as_object_mut();
+    for schema in schemas.into_iter().flat_map(|s| s.values_mut()) {
+        let Some(parts) = schema.get("allOf").and_then(|a| a.as_array()).cloned() else {
+            continue;
+        };
+        let (mut properties, mut required) = (serde_json::Map::new(), vec![]);
+        for part in &parts {
+            let part = match part["$ref"].as_str() {
+                Some(r) => &named[r.rsplit('/').next().unwrap_or("")],
+                None => part,
+            };
+            properties.extend(part["properties"].as_object().cloned().unwrap_or_default());
+            required.extend(part["required"].as_array().cloned().unwrap_or_default());
+        }
+        let description = schema.get("description").cloned();
+        *schema = serde_json::json!({"type": "object", "properties": properties,
+            "required": required, "additionalProperties": false});
+        if let Some(d) = description {
+            schema["description"] = d;
+        }
+    }
+    doc
+}
+
 async fn openapi() -> Response {
-    Json(ApiDoc::openapi()).into_response()
+    Json(openapi_doc()).into_response()
 }
 
 async fn not_found() -> ApiError {
@@ -461,42 +583,9 @@ pub fn router(explorer: Arc<Explorer>) -> Router {
         .layer(tower_http::catch_panic::CatchPanicLayer::custom(
             panic_response,
         ))
+        .layer(axum::middleware::from_fn_with_state(
+            explorer.clone(),
+            guard::guard,
+        ))
         .with_state(explorer)
-}
-
-/// Serves `explorer` on `addr` until SIGTERM or Ctrl-C, then finishes the
-/// requests in flight.
-pub async fn serve(addr: &str, explorer: Arc<Explorer>) -> anyhow::Result<()> {
-    let listener = tokio::net::TcpListener::bind(addr)
-        .await
-        .map_err(|e| anyhow::anyhow!("cannot listen on {addr}: {e}"))?;
-    let url = format!("http://{}/", listener.local_addr()?);
-    println!("SAP Explorer at {url}");
-    tracing::info!(%url, "serving");
-    axum::serve(listener, router(explorer))
-        .with_graceful_shutdown(shutdown())
-        .await?;
-    Ok(())
-}
-
-async fn shutdown() {
-    let ctrl_c = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
-    #[cfg(unix)]
-    let term = async {
-        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(mut s) => {
-                s.recv().await;
-            }
-            Err(_) => std::future::pending::<()>().await,
-        }
-    };
-    #[cfg(not(unix))]
-    let term = std::future::pending::<()>();
-    tokio::select! {
-        _ = ctrl_c => {},
-        _ = term => {},
-    }
-    tracing::info!("shutting down");
 }

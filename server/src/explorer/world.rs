@@ -19,8 +19,12 @@ pub struct Limits {
     pub max_body_bytes: usize,
     /// Longest a request may run, seconds.
     pub timeout_secs: u64,
-    /// CPU-heavy requests running at once (one per core by default); more are refused with 503.
+    /// Score maps, pictures and uploads running at once (one per core by
+    /// default); more wait up to `queue_ms`, then are refused with 503.
     pub workers: usize,
+    /// Rollouts running at once, apart from `workers` so that score maps stay
+    /// fast while rollouts are shed.
+    pub rollout_workers: usize,
     /// How long a score, picture or upload request waits for a free worker
     /// before it is refused, milliseconds.
     pub queue_ms: u64,
@@ -32,20 +36,38 @@ pub struct Limits {
     pub max_horizon: usize,
     pub max_samples: usize,
     pub max_candidates: usize,
+    /// Open connections at once; one more is answered 503 and closed.
+    pub max_connections: usize,
+    /// How long a client may take to send a request's head (and how long an
+    /// idle connection stays open), seconds.
+    pub header_timeout_secs: u64,
+    /// How long a client may take to send a request's body, seconds.
+    pub body_timeout_secs: u64,
+    /// How long shutdown waits for requests in flight (told to stop), seconds.
+    pub drain_secs: u64,
+    /// What each world's uploads may hold on disk.
+    pub uploads: super::store::Quota,
 }
 
 impl Default for Limits {
     fn default() -> Self {
+        let cores = std::thread::available_parallelism().map_or(2, |n| n.get());
         Self {
             max_body_bytes: 256 * 1024,
             timeout_secs: 120,
-            workers: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            workers: cores,
+            rollout_workers: cores,
             queue_ms: 5_000,
             rollout_queue_ms: 1_000,
             max_episode_steps: 2000,
             max_horizon: 16,
             max_samples: 512,
             max_candidates: 16,
+            max_connections: 256,
+            header_timeout_secs: 10,
+            body_timeout_secs: 10,
+            drain_secs: 10,
+            uploads: Default::default(),
         }
     }
 }
@@ -110,6 +132,7 @@ pub struct LevelDetail {
 #[serde(deny_unknown_fields)]
 pub struct UploadRequest {
     #[serde(default = "default_world")]
+    #[schema(pattern = "^(platformer|gridworld|reacher|nes)$")]
     pub world: String,
     /// A name for people; the id is made by the server.
     #[serde(default)]
@@ -131,6 +154,7 @@ pub fn default_model() -> String {
 #[serde(deny_unknown_fields)]
 pub struct FrameRequest {
     #[serde(default = "default_world")]
+    #[schema(pattern = "^(platformer|gridworld|reacher|nes)$")]
     pub world: String,
     pub level: String,
     /// The camera's left edge, level pixels (clamped to the level; the gridworld has none).
@@ -138,6 +162,7 @@ pub struct FrameRequest {
     pub camera: i32,
     /// `sap` or `sap-nospatial`.
     #[serde(default = "default_model")]
+    #[schema(pattern = "^(sap|sap-nospatial)$")]
     pub model: String,
     /// The reacher only: the x (voxels across the table) its side view
     /// cuts at; the hand's start when absent.
@@ -197,12 +222,15 @@ pub struct RegionScores {
 }
 
 #[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct ObjectGridQuery {
     #[serde(default = "default_world")]
+    #[param(pattern = "^(platformer|gridworld|reacher|nes)$")]
     pub world: String,
     /// `koopa`, `goomba`, `pipe`, `ground` or `pit-edge` (the platformer's).
     pub object: String,
     #[serde(default = "default_model")]
+    #[param(pattern = "^(sap|sap-nospatial)$")]
     pub model: String,
 }
 
@@ -222,6 +250,7 @@ pub struct ObjectGrid {
 #[serde(deny_unknown_fields)]
 pub struct RolloutRequest {
     #[serde(default = "default_world")]
+    #[schema(pattern = "^(platformer|gridworld|reacher|nes)$")]
     pub world: String,
     pub level: String,
     /// `sap`, `mbhp`, `sap-nospatial` (each with `-perfect`), `bc`, `explore`.
@@ -229,11 +258,16 @@ pub struct RolloutRequest {
     pub method: String,
     #[serde(default)]
     pub seed: u64,
-    /// Episode length cap (at most the server's).
+    /// Episode length cap (at most the server's `max_episode_steps`; the
+    /// bounds written here are the default limits').
+    #[schema(minimum = 1, maximum = 2000)]
     pub max_steps: Option<u32>,
+    #[schema(minimum = 1, maximum = 16)]
     pub horizon: Option<usize>,
+    #[schema(minimum = 1, maximum = 512)]
     pub samples: Option<usize>,
     /// Candidates kept per decision, the chosen plan first.
+    #[schema(minimum = 1, maximum = 16)]
     pub candidates: Option<usize>,
 }
 
@@ -365,8 +399,10 @@ pub struct RolloutBody {
 }
 
 #[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct WorldQuery {
     #[serde(default = "default_world")]
+    #[param(pattern = "^(platformer|gridworld|reacher|nes)$")]
     pub world: String,
 }
 
