@@ -197,6 +197,22 @@ fn the_openapi_document_is_one_a_generated_client_can_call() {
         }
     }
     assert!(queries >= 6, "world, object and model are query parameters");
+    // An upload's answer links to operations that exist.
+    let ids: Vec<&str> = doc["paths"]
+        .as_object()
+        .expect("paths")
+        .values()
+        .flat_map(|i| i.as_object().expect("operations").values())
+        .filter_map(|op| op["operationId"].as_str())
+        .collect();
+    let links = doc["paths"]["/api/levels"]["post"]["responses"]["201"]["links"]
+        .as_object()
+        .expect("links");
+    assert!(links.len() >= 2);
+    for link in links.values() {
+        let to = link["operationId"].as_str().expect("operationId");
+        assert!(ids.contains(&to), "{to} in {ids:?}");
+    }
     let regions = &doc["components"]["schemas"]["RegionsRequest"];
     assert!(
         regions.get("allOf").is_none(),

@@ -448,8 +448,9 @@ struct ApiDoc;
 /// The document: each operation's own answers, and the errors every
 /// operation can give (a bad path or query, an unknown `Host`, a busy
 /// server; a missing world or level where one is named) and every body can
-/// (too large, not JSON, invalid). A flattened request (`RegionsRequest`) is
-/// written as the one closed object it is, not as two that exclude each other.
+/// (too large, not JSON, invalid); links from an upload to its level. A
+/// flattened request (`RegionsRequest`) is written as the one closed object it
+/// is, not as two that exclude each other.
 pub fn openapi_doc() -> serde_json::Value {
     let mut doc = serde_json::to_value(ApiDoc::openapi()).unwrap_or_default();
     let error = |what: &str| {
@@ -489,6 +490,14 @@ pub fn openapi_doc() -> serde_json::Value {
             add("422", "A well-formed body with an invalid value");
         }
     }
+    // An upload's answer names the level, for a client (or a stateful
+    // tester) to read, draw and explore next.
+    let link = |op: &str| {
+        serde_json::json!({"operationId": op, "parameters":
+            {"path.id": "$response.body#/id", "query.world": "$response.body#/world"}})
+    };
+    doc["paths"]["/api/levels"]["post"]["responses"]["201"]["links"] = serde_json::json!({
+        "level": link("level"), "picture": link("level_png"), "voxels": link("level_voxels")});
     let named = doc["components"]["schemas"].clone();
     let schemas = doc["components"]["schemas"].as_object_mut();
     for schema in schemas.into_iter().flat_map(|s| s.values_mut()) {
