@@ -4,9 +4,8 @@
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
 use http_body_util::BodyExt as _;
-use sap_models::cnn::{ScoreCnnConfig, ScoreCnnParams};
 use sap_models::platformer::experiment::{FORMAT, FORMAT_VERSION, Models, NetCheckpoint};
-use sap_server::cli::{load_models, shipped};
+use sap_models::platformer::net::{ScoreCnnConfig, ScoreCnnParams};
 use sap_server::explorer::gridworld::GridworldView;
 use sap_server::explorer::platformer::PlatformerView;
 use sap_server::explorer::reacher::ReacherView;
@@ -43,7 +42,12 @@ pub fn app(data: &Path, limits: Limits) -> axum::Router {
     let store = |w: &str| Some(Store::open(data, w).expect("store"));
     let view = PlatformerView::new(models(), store("platformer")).expect("view");
     let exp = sap_models::gridworld::GridworldExperiment::default();
-    let scorers = load_models(&shipped(), &exp, true).expect("shipped gridworld weights");
+    let scorers = sap_models::gridworld::Models::load(
+        &sap_models::weights::WeightSource::Shipped("gridworld"),
+        &exp,
+        true,
+    )
+    .expect("shipped gridworld weights");
     let grid = GridworldView::new(scorers, store("gridworld")).expect("gridworld view");
     router(Arc::new(Explorer::new(
         vec![Arc::new(view), Arc::new(grid)],
@@ -302,7 +306,7 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
     let seen = observations(&a["rollout"]);
     assert_eq!(seen.len(), 9);
     let level = sap_datasets::levels::shipped("train").expect("shipped");
-    let world = sap_models::platformer::PlatformerExperiment::default()
+    let world = sap_models::platformer::config::PlatformerExperiment::default()
         .world(level)
         .expect("world");
     let start = sap_envs::Env::observe(&world, &world.start_state(4)).data;
@@ -923,8 +927,11 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
 
 /// The reacher alone, on its shipped networks, as `sap serve` has it.
 fn reacher_app(data: &Path) -> axum::Router {
-    let nets = sap_server::reacher::load_nets(&sap_server::reacher::shipped(), &Default::default())
-        .expect("shipped reacher weights");
+    let nets = sap_models::reacher::ReacherNets::load(
+        &sap_models::weights::WeightSource::Shipped("reacher"),
+        &Default::default(),
+    )
+    .expect("shipped reacher weights");
     let store = Some(Store::open(data, "reacher").expect("store"));
     let view = ReacherView::new(nets, store).expect("reacher view");
     router(Arc::new(Explorer::new(

@@ -314,11 +314,11 @@ fn trajectory_files() {
 #[test]
 fn toml_configs() {
     use sap_models::gridworld::GridworldExperiment;
-    use sap_models::platformer::PlatformerExperiment;
+    use sap_models::platformer::config::PlatformerExperiment;
     use sap_models::reacher::ReacherExperiment;
     use sap_server::run::config_from_texts;
     let mut seeds = vec![];
-    use sap_server::cli::World;
+    use sap_server::args::World;
     for world in [World::Gridworld, World::Platformer, World::Reacher] {
         seeds.push(
             sap_server::config::for_world(world)

@@ -5,7 +5,6 @@
 
 use crate::explorer::{call, raw};
 use axum::http::StatusCode;
-use sap_server::cli::{load_models, shipped};
 use sap_server::explorer::gridworld::GridworldView;
 use sap_server::explorer::store::{Quota, Store};
 use sap_server::explorer::world::Limits;
@@ -20,7 +19,12 @@ use std::time::{Duration, Instant};
 /// The gridworld alone (the quickest world to build), uploads kept under `data`.
 fn gridworld(data: &Path, limits: Limits) -> Explorer {
     let exp = sap_models::gridworld::GridworldExperiment::default();
-    let scorers = load_models(&shipped(), &exp, true).expect("shipped gridworld weights");
+    let scorers = sap_models::gridworld::Models::load(
+        &sap_models::weights::WeightSource::Shipped("gridworld"),
+        &exp,
+        true,
+    )
+    .expect("shipped gridworld weights");
     let store = Store::open(data, "gridworld")
         .expect("store")
         .with_quota(limits.uploads);

@@ -8,6 +8,7 @@ mod explorer;
 mod fuzz;
 mod gridworld;
 mod hardening;
+mod layout;
 mod nes;
 mod platformer;
 mod python;

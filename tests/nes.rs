@@ -667,7 +667,7 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     let scorer = nets.sap.clone().expect("a scorer");
     nets.dynamics = Some(sap_models::platformer::experiment::NetCheckpoint {
         net: "dynamics".into(),
-        params: sap_models::cnn::DynamicsCnnParams::init(&Default::default(), 5),
+        params: sap_models::platformer::net::DynamicsCnnParams::init(&Default::default(), 5),
         format: scorer.format,
         version: scorer.version,
         env: "nes".into(),
@@ -825,9 +825,10 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     let seen = crate::explorer::observations(r);
     assert_eq!(seen.len(), 41, "the start and a state after each step");
     let stage = Stage::parse("smb-1-1").expect("1-1");
-    let exp = sap_models::platformer::PlatformerExperiment::default();
-    let world = sap_models::platformer::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
-        .expect("boots");
+    let exp = sap_models::platformer::config::PlatformerExperiment::default();
+    let world =
+        sap_models::platformer::collect::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
+            .expect("boots");
     let start = sap_envs::Env::observe(&world, &world.start_state(3)).data;
     assert_eq!(seen[0], crate::explorer::newest_frame(&start));
     assert_ne!(seen[0], seen[40], "the camera moved on");

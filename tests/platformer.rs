@@ -360,7 +360,7 @@ fn shipped_scorer_scores_walking_into_a_koopa_lowest() {
     use sap_models::platformer::experiment::Models;
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
     let models = Models::load(
-        &sap_server::platformer::shipped(),
+        &sap_models::weights::WeightSource::Shipped("platformer"),
         sap_models::platformer::ENV,
     )
     .expect("shipped weights");

@@ -7,6 +7,7 @@
 
 use crate::store::{Dataset, DatasetHeader, Trajectory};
 use rand::Rng as _;
+use sap_envs::Invalid;
 use sap_envs::seed::{self, Rng};
 use sap_envs::{Env, EnvError};
 use serde::{Deserialize, Serialize};
@@ -61,18 +62,21 @@ impl Default for ExploreConfig {
 pub const MAX_TRAJECTORIES: usize = 1_000_000;
 
 impl ExploreConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=MAX_TRAJECTORIES).contains(&self.trajectories) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "trajectories = {} is outside 1..={MAX_TRAJECTORIES}",
                 self.trajectories
-            ));
+            )));
         }
         if !(0.0..=1.0).contains(&self.bias) {
-            return Err(format!("bias = {} is outside [0, 1]", self.bias));
+            return Err(Invalid(format!("bias = {} is outside [0, 1]", self.bias)));
         }
         if !(0.0..1.0).contains(&self.repeat) {
-            return Err(format!("repeat = {} is outside [0, 1)", self.repeat));
+            return Err(Invalid(format!(
+                "repeat = {} is outside [0, 1)",
+                self.repeat
+            )));
         }
         Ok(())
     }
@@ -194,21 +198,34 @@ pub fn collect<E: Env, P: Policy<E>>(
         .collect()
 }
 
+/// Why a parallel collection failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CollectError {
+    #[error(transparent)]
+    Env(#[from] EnvError),
+    /// `make` could not build a world or its policy.
+    #[error("cannot build a world to collect in: {0}")]
+    Setup(String),
+    /// A worker thread ended without its trajectories (it panicked).
+    #[error("a collection worker stopped early")]
+    WorkerLost,
+}
+
 /// [`collect`] on `threads` copies of a world and its policy (`make` builds
 /// each pair), keeping `keep(state)` of each state: the same trajectories in
 /// the same order as one copy would collect, for worlds slow to step.
 pub fn collect_parallel<E: Env, P: Policy<E>, T: Send>(
-    make: &(dyn Fn() -> Result<(E, P), String> + Sync),
+    make: &(dyn Fn() -> Result<(E, P), CollectError> + Sync),
     n: usize,
     seed: u64,
     threads: usize,
     keep: &(dyn Fn(&E::State) -> T + Sync),
     progress: &mut dyn FnMut(usize),
-) -> Result<Vec<Trajectory<T>>, String> {
+) -> Result<Vec<Trajectory<T>>, CollectError> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let (tx, rx) = std::sync::mpsc::channel();
     let mut done: Vec<Option<Trajectory<T>>> = (0..n).map(|_| None).collect();
-    std::thread::scope(|scope| -> Result<(), String> {
+    std::thread::scope(|scope| -> Result<(), CollectError> {
         for _ in 0..threads.clamp(1, n.max(1)) {
             let tx = tx.clone();
             let next = &next;
@@ -225,7 +242,7 @@ pub fn collect_parallel<E: Env, P: Policy<E>, T: Send>(
                     policy.set_episode(i);
                     let t =
                         run_episode_kept(&mut env, &mut policy, seed::nth(seed, i as u64), keep)
-                            .map_err(|e| e.to_string());
+                            .map_err(CollectError::from);
                     let failed = t.is_err();
                     if tx.send(t.map(|t| (i, t))).is_err() || failed {
                         // Stop the others early too.
@@ -246,7 +263,7 @@ pub fn collect_parallel<E: Env, P: Policy<E>, T: Send>(
         Ok(())
     })?;
     done.into_iter()
-        .map(|t| t.ok_or_else(|| "a collection worker stopped early".to_string()))
+        .map(|t| t.ok_or(CollectError::WorkerLost))
         .collect()
 }
 
@@ -258,9 +275,9 @@ pub fn collect_dataset<E: Env, P: Policy<E>>(
     n: usize,
     header: DatasetHeader,
     progress: &mut dyn FnMut(usize),
-) -> Result<Dataset<E::State>, String> {
+) -> Result<Dataset<E::State>, EnvError> {
     let seed = seed::derive(header.seed, "explore");
-    let trajectories = collect(env, policy, n, seed, progress).map_err(|e| e.to_string())?;
+    let trajectories = collect(env, policy, n, seed, progress)?;
     Ok(Dataset {
         header,
         trajectories,
@@ -314,9 +331,10 @@ mod tests {
             let kept_states: Vec<f32> = a.states.iter().map(|s| s.collected).collect();
             assert_eq!(kept_states, b.states);
         }
-        let broken = || Err::<(Gridworld, BiasedRandomWalk), _>("no world".to_string());
+        let broken =
+            || Err::<(Gridworld, BiasedRandomWalk), _>(CollectError::Setup("no world".into()));
         let e = collect_parallel(&broken, 3, 4, 2, &|s: &GridState| s.collected, &mut |_| {});
-        assert_eq!(e.expect_err("fails"), "no world");
+        assert!(matches!(e.expect_err("fails"), CollectError::Setup(m) if m == "no world"));
     }
 
     #[test]
@@ -347,7 +365,7 @@ mod tests {
             repeat: 1.0,
             ..Default::default()
         };
-        assert!(bad.validate().expect_err("repeat 1").contains("repeat"));
+        assert!(bad.validate().expect_err("repeat 1").0.contains("repeat"));
         assert!(ExploreConfig::default().validate().is_ok());
     }
 }

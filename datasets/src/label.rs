@@ -10,6 +10,7 @@
 
 use crate::store::Trajectory;
 use rand::Rng as _;
+use sap_envs::Invalid;
 use sap_envs::seed;
 use serde::{Deserialize, Serialize};
 
@@ -79,18 +80,24 @@ impl LabelConfig {
         pad_to: 0,
     };
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=64).contains(&self.downsample) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "downsample = {} is outside 1..=64",
                 self.downsample
-            ));
+            )));
         }
         if !(0.0..=1.0).contains(&self.cut_share) {
-            return Err(format!("cut_share = {} is outside [0, 1]", self.cut_share));
+            return Err(Invalid(format!(
+                "cut_share = {} is outside [0, 1]",
+                self.cut_share
+            )));
         }
         if self.pad_to > MAX_PAD {
-            return Err(format!("pad_to = {} is above {MAX_PAD}", self.pad_to));
+            return Err(Invalid(format!(
+                "pad_to = {} is above {MAX_PAD}",
+                self.pad_to
+            )));
         }
         Ok(())
     }

@@ -13,6 +13,7 @@
 
 use crate::explore::Policy;
 use rand::Rng as _;
+use sap_envs::Invalid;
 use sap_envs::nes::{NesMario, NesState};
 use sap_envs::platformer::{Platformer, PlatformerState, SUB, TILE, is_solid};
 use sap_envs::seed::Rng;
@@ -54,13 +55,13 @@ impl Default for RunnerConfig {
 }
 
 impl RunnerConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=crate::explore::MAX_TRAJECTORIES).contains(&self.trajectories) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "trajectories = {} is outside 1..={}",
                 self.trajectories,
                 crate::explore::MAX_TRAJECTORIES
-            ));
+            )));
         }
         for (name, p) in [
             ("epsilon_high", self.epsilon_high),
@@ -69,20 +70,20 @@ impl RunnerConfig {
             ("max_hesitation", self.max_hesitation),
         ] {
             if !(0.0..=1.0).contains(&p) {
-                return Err(format!("{name} = {p} is outside [0, 1]"));
+                return Err(Invalid(format!("{name} = {p} is outside [0, 1]")));
             }
         }
         let [a, b] = self.notice_px;
         if !(0 <= a && a <= b && b <= 256) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "notice_px = [{a}, {b}] must satisfy 0 <= a <= b <= 256"
-            ));
+            )));
         }
         let [a, b] = self.hold_steps;
         if !(1 <= a && a <= b && b <= 64) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "hold_steps = [{a}, {b}] must satisfy 1 <= a <= b <= 64"
-            ));
+            )));
         }
         Ok(())
     }
@@ -268,7 +269,7 @@ mod tests {
             notice_px: [10, 5],
             ..Default::default()
         };
-        assert!(bad.validate().expect_err("range").contains("notice_px"));
+        assert!(bad.validate().expect_err("range").0.contains("notice_px"));
         assert!(RunnerConfig::default().validate().is_ok());
     }
 }

@@ -114,6 +114,9 @@ pub enum StoreError {
         found: String,
         expected: String,
     },
+    /// The dataset could not be encoded (a state that does not serialise).
+    #[error("cannot encode the dataset: {0}")]
+    Encode(String),
 }
 
 /// The body checksum (FNV-1a), for tools that write or check files.
@@ -125,12 +128,13 @@ pub fn checksum(bytes: &[u8]) -> u64 {
 
 impl<S: Serialize + DeserializeOwned> Dataset<S> {
     /// Encodes the dataset as the bytes of the file format.
-    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
-        let header = serde_json::to_vec(&self.header).map_err(|e| e.to_string())?;
-        let raw = postcard::to_stdvec(&self.trajectories).map_err(|e| e.to_string())?;
+    pub fn to_bytes(&self) -> Result<Vec<u8>, StoreError> {
+        let encode = |e: &dyn std::fmt::Display| StoreError::Encode(e.to_string());
+        let header = serde_json::to_vec(&self.header).map_err(|e| encode(&e))?;
+        let raw = postcard::to_stdvec(&self.trajectories).map_err(|e| encode(&e))?;
         let mut body = (raw.len() as u64).to_le_bytes().to_vec();
         body.extend(lz4_flex::block::compress(&raw));
-        let header_len = u32::try_from(header.len()).map_err(|_| "header too large".to_string())?;
+        let header_len = u32::try_from(header.len()).map_err(|_| encode(&"header too large"))?;
         let mut out = Vec::with_capacity(32 + header.len() + body.len());
         out.extend_from_slice(MAGIC);
         out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -148,11 +152,7 @@ impl<S: Serialize + DeserializeOwned> Dataset<S> {
             path: path.to_path_buf(),
             error,
         };
-        let bytes = self.to_bytes().map_err(|detail| StoreError::Corrupt {
-            path: path.to_path_buf(),
-            what: "dataset",
-            detail,
-        })?;
+        let bytes = self.to_bytes()?;
         let tmp = path.with_extension("tmp");
         {
             let mut f = std::fs::File::create(&tmp).map_err(io)?;

@@ -19,6 +19,7 @@
 //! by all layouts; a layout (which category sits where, and the cell noise) is
 //! fixed by its name: `train`, or `test-K` for the unseen layouts.
 
+use crate::Invalid;
 use crate::geometry::Window2d;
 use crate::level::{MAX_PROBLEMS, Problem};
 use crate::seed::{self, Rng};
@@ -84,12 +85,12 @@ pub const MAX_EPISODE_STEPS: usize = 10_000;
 
 impl GridworldConfig {
     /// Checks every field; the message names the field and its bound.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         let range = |name: &str, v: usize, lo: usize, hi: usize| {
             if (lo..=hi).contains(&v) {
                 Ok(())
             } else {
-                Err(format!("{name} = {v} is outside {lo}..={hi}"))
+                Err(Invalid(format!("{name} = {v} is outside {lo}..={hi}")))
             }
         };
         range("size", self.size, 2, MAX_SIZE)?;
@@ -98,19 +99,19 @@ impl GridworldConfig {
         range("view_radius", self.view_radius, 1, MAX_VIEW_RADIUS)?;
         range("episode_steps", self.episode_steps, 1, MAX_EPISODE_STEPS)?;
         if !(self.noise_std.is_finite() && self.noise_std >= 0.0) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "noise_std = {} must be finite and >= 0",
                 self.noise_std
-            ));
+            )));
         }
         if !(self.reward_low.is_finite()
             && self.reward_high.is_finite()
             && self.reward_low <= self.reward_high)
         {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "reward_low = {} and reward_high = {} must be finite with reward_low <= reward_high",
                 self.reward_low, self.reward_high
-            ));
+            )));
         }
         Ok(())
     }
@@ -203,7 +204,7 @@ impl LayoutId {
         }
     }
 
-    pub fn parse(name: &str) -> Result<Self, String> {
+    pub fn parse(name: &str) -> Result<Self, Invalid> {
         if name == "train" {
             return Ok(LayoutId::Train);
         }
@@ -212,9 +213,9 @@ impl LayoutId {
             .and_then(|k| k.parse::<u32>().ok())
         {
             Some(k) if k >= 1 => Ok(LayoutId::Test(k)),
-            _ => Err(format!(
+            _ => Err(Invalid(format!(
                 "unknown gridworld layout `{name}`: expected `train` or `test-K` with K >= 1"
-            )),
+            ))),
         }
     }
 }
@@ -272,7 +273,7 @@ pub struct Gridworld {
 
 impl Gridworld {
     /// A generated layout (`Train` or `Test`; a `Custom` one needs [`Gridworld::with_cells`]).
-    pub fn new(config: &GridworldConfig, layout: LayoutId) -> Result<Self, String> {
+    pub fn new(config: &GridworldConfig, layout: LayoutId) -> Result<Self, Invalid> {
         config.validate()?;
         Self::with_categories(config, layout, Arc::new(Categories::new(config)))
     }
@@ -282,10 +283,10 @@ impl Gridworld {
         config: &GridworldConfig,
         layout: LayoutId,
         categories: Arc<Categories>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Invalid> {
         config.validate()?;
         if let LayoutId::Custom(_) = layout {
-            return Err(format!("{} is built from its text", layout.name()));
+            return Err(Invalid(format!("{} is built from its text", layout.name())));
         }
         let n = config.size;
         let mut rng = Self::layout_rng(config, layout);
@@ -306,15 +307,15 @@ impl Gridworld {
         layout: LayoutId,
         categories: Arc<Categories>,
         objects: &[u16],
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Invalid> {
         config.validate()?;
         let n = config.size;
         let limit = categories.objects() + 1;
         if objects.len() != n * n || objects.iter().any(|&c| usize::from(c) >= limit) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "a {n}x{n} layout needs {} cells of categories below {limit}",
                 n * n
-            ));
+            )));
         }
         let mut rng = Self::layout_rng(config, layout);
         Self::build(config, layout, categories, objects, &mut rng)
@@ -333,10 +334,12 @@ impl Gridworld {
         categories: Arc<Categories>,
         objects: &[u16],
         rng: &mut Rng,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Invalid> {
         if categories.objects() != config.categories || categories.feature_dim != config.feature_dim
         {
-            return Err("categories were drawn for another configuration".to_string());
+            return Err(Invalid(
+                "categories were drawn for another configuration".to_string(),
+            ));
         }
         let (n, r, f) = (config.size, config.view_radius, config.feature_dim);
         let side = config.padded_side();
@@ -346,7 +349,8 @@ impl Gridworld {
                 cells[(row + r) * side + col + r] = objects[row * n + col];
             }
         }
-        let normal = Normal::new(0.0, config.noise_std).map_err(|e| format!("noise_std: {e}"))?;
+        let normal =
+            Normal::new(0.0, config.noise_std).map_err(|e| Invalid(format!("noise_std: {e}")))?;
         let noise = (0..side * side * f).map(|_| normal.sample(rng)).collect();
         let spec = EnvSpec {
             name: "gridworld".to_string(),
@@ -369,7 +373,7 @@ impl Gridworld {
     }
 
     /// Sets the time limit of later episodes (a rollout may ask for its own length).
-    pub fn set_episode_steps(&mut self, steps: usize) -> Result<(), String> {
+    pub fn set_episode_steps(&mut self, steps: usize) -> Result<(), Invalid> {
         let config = GridworldConfig {
             episode_steps: steps,
             ..self.config.clone()
@@ -698,7 +702,7 @@ impl LayoutText {
         &self,
         config: &GridworldConfig,
         categories: Arc<Categories>,
-    ) -> Result<Gridworld, String> {
+    ) -> Result<Gridworld, Invalid> {
         let config = GridworldConfig {
             size: self.size,
             ..config.clone()
@@ -914,13 +918,14 @@ mod tests {
         assert!(
             Gridworld::new(&cfg, LayoutId::Train)
                 .expect_err("size 0")
+                .0
                 .contains("size")
         );
         let cfg = GridworldConfig {
             noise_std: f32::NAN,
             ..Default::default()
         };
-        assert!(cfg.validate().expect_err("nan").contains("noise_std"));
+        assert!(cfg.validate().expect_err("nan").0.contains("noise_std"));
         assert!(LayoutId::parse("test-0").is_err());
         assert_eq!(LayoutId::parse("test-12"), Ok(LayoutId::Test(12)));
     }

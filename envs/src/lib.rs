@@ -11,6 +11,14 @@
 //! can be restored and re-rendered exactly, which is what the trajectory store
 //! keeps instead of images, and the agent's position, from which the
 //! contingency-aware (agent-centred) view is cut.
+//!
+//! Worlds: [`gridworld`] (the hidden-reward grid), [`platformer`] (our Mario
+//! engine: physics, rendering, a reachability search), [`nes`] (the real Super
+//! Mario Bros on an in-process emulator) and [`reacher`] (the 3D blocked
+//! reacher). Around them: [`level`] (layout parsers for every format we read),
+//! [`geometry`], [`seed`] (every random stream derived from one seed) and
+//! [`conformance`] (the checks every world passes). Bad input is an
+//! [`Invalid`], misuse at run time an [`EnvError`].
 
 pub mod conformance;
 pub mod geometry;
@@ -100,6 +108,13 @@ pub enum EnvError {
     #[error("state does not belong to this world: {0}")]
     ForeignState(String),
 }
+
+/// A config value, layout or setting a world refuses, said so a user can fix
+/// it. Kept apart from [`EnvError`] (misuse at run time) so callers can
+/// answer "your input" rather than "our failure".
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct Invalid(pub String);
 
 /// One world, one level, one episode at a time.
 pub trait Env {

@@ -23,6 +23,7 @@
 //! The ROM is never part of the project: the user gives its path (see
 //! [`rom_path`]); gym-super-mario-bros ships one.
 
+use crate::Invalid;
 use crate::{AgentPosition, Env, EnvError, EnvSpec, Info, Observation, Outcome};
 use image::RgbImage;
 use serde::{Deserialize, Serialize};
@@ -552,7 +553,7 @@ impl Default for NesConfig {
 }
 
 impl NesConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         crate::platformer::validate_wrappers(self.frames_per_step, self.sticky, self.max_steps)
     }
 }
@@ -655,7 +656,7 @@ pub struct NesMario {
 
 impl NesMario {
     pub fn new(rom: &Rom, stage: Stage, config: NesConfig) -> Result<Self, NesError> {
-        config.validate().map_err(NesError::Emulator)?;
+        config.validate().map_err(|e| NesError::Emulator(e.0))?;
         let console = Console::boot(rom, stage)?;
         let start = console.save()?;
         let (x_start, y_start) = (console.ram().x_pos(), console.ram().y_pos());
@@ -687,7 +688,7 @@ impl NesMario {
 
     /// The same stage under other agent-step wrappers, without booting again.
     pub fn with_config(&self, config: NesConfig) -> Result<Self, NesError> {
-        config.validate().map_err(NesError::Emulator)?;
+        config.validate().map_err(|e| NesError::Emulator(e.0))?;
         Ok(NesMario {
             config,
             state: None,

@@ -27,6 +27,7 @@
 //! 5 cm deep, with its heights. `A` is the training world. Other layouts are
 //! JSON ([`parse_layout`]).
 
+use crate::Invalid;
 use crate::geometry::Window3d;
 use crate::seed;
 use crate::{
@@ -116,12 +117,15 @@ impl Default for ReacherConfig {
 }
 
 impl ReacherConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(16..=512).contains(&self.side) {
-            return Err(format!("side = {} is outside 16..=512", self.side));
+            return Err(Invalid(format!("side = {} is outside 16..=512", self.side)));
         }
         if !(self.voxel_m.is_finite() && self.voxel_m > 0.0) {
-            return Err(format!("voxel_m = {} must be positive", self.voxel_m));
+            return Err(Invalid(format!(
+                "voxel_m = {} must be positive",
+                self.voxel_m
+            )));
         }
         let extent = self.extent_m();
         let inside = |v: f32| v.is_finite() && (0.0..extent).contains(&v);
@@ -129,51 +133,57 @@ impl ReacherConfig {
             || !inside(self.goal_y_m)
             || !self.start_m.iter().all(|&v| inside(v))
         {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "table_top_m, goal_y_m and start_m must lie inside the cube (0..{extent} m)"
-            ));
+            )));
         }
         if self.voxel(self.start_m[2]) < self.voxel(self.table_top_m) {
-            return Err("start_m is below the table top".into());
+            return Err(Invalid("start_m is below the table top".into()));
         }
         if !(self.start_spread_m.is_finite() && self.start_spread_m >= 0.0) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "start_spread_m = {} must be a number >= 0",
                 self.start_spread_m
-            ));
+            )));
         }
         if self.voxel(self.goal_y_m)
             <= self.voxel(self.start_m[1] + self.start_spread_m) + self.start_jitter[1] as i32
         {
-            return Err("the goal plane must lie beyond the start (with its spread)".into());
+            return Err(Invalid(
+                "the goal plane must lie beyond the start (with its spread)".into(),
+            ));
         }
         if self.start_jitter.iter().any(|&j| j > self.side / 4) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "start_jitter must be at most side / 4 = {}",
                 self.side / 4
-            ));
+            )));
         }
         if !(1..=8).contains(&self.step_voxels) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "step_voxels = {} is outside 1..=8",
                 self.step_voxels
-            ));
+            )));
         }
         if !(1..=100_000).contains(&self.max_steps) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "max_steps = {} is outside 1..=100000",
                 self.max_steps
-            ));
+            )));
         }
         let w = &self.window;
         if w.blocks.is_multiple_of(2)
             || !(1..=7).contains(&w.blocks)
             || !(1..=16).contains(&w.block)
         {
-            return Err("window: blocks must be odd in 1..=7 and block in 1..=16".into());
+            return Err(Invalid(
+                "window: blocks must be odd in 1..=7 and block in 1..=16".into(),
+            ));
         }
         if w.blocks == 1 && w.skip_centre {
-            return Err("window: a single sub-region cannot be left out".into());
+            return Err(Invalid(
+                "window: a single sub-region cannot be left out".into(),
+            ));
         }
         Ok(())
     }
@@ -403,12 +413,12 @@ pub struct Reacher {
 
 impl Reacher {
     /// The world of a layout (checked as [`parse_layout`] does).
-    pub fn new(config: &ReacherConfig, layout: ObstacleLayout) -> Result<Self, String> {
+    pub fn new(config: &ReacherConfig, layout: ObstacleLayout) -> Result<Self, Invalid> {
         config.validate()?;
         let problems = check_layout(&layout, config);
         if !problems.is_empty() {
             let p: Vec<String> = problems.iter().map(ToString::to_string).collect();
-            return Err(p.join("; "));
+            return Err(Invalid(p.join("; ")));
         }
         let side = config.window.side();
         let spec = EnvSpec {
@@ -463,9 +473,12 @@ impl Reacher {
     }
 
     /// One of the paper's configurations `A`..`D`.
-    pub fn paper(config: &ReacherConfig, name: &str) -> Result<Self, String> {
-        let layout = ObstacleLayout::paper(name, config)
-            .ok_or_else(|| format!("unknown reacher configuration `{name}` (A, B, C, D)"))?;
+    pub fn paper(config: &ReacherConfig, name: &str) -> Result<Self, Invalid> {
+        let layout = ObstacleLayout::paper(name, config).ok_or_else(|| {
+            Invalid(format!(
+                "unknown reacher configuration `{name}` (A, B, C, D)"
+            ))
+        })?;
         Self::new(config, layout)
     }
 
@@ -474,7 +487,7 @@ impl Reacher {
     }
 
     /// Changes the time limit (the explorer's rollouts are capped per request).
-    pub fn set_max_steps(&mut self, steps: usize) -> Result<(), String> {
+    pub fn set_max_steps(&mut self, steps: usize) -> Result<(), Invalid> {
         let config = ReacherConfig {
             max_steps: steps,
             ..self.config.clone()

@@ -13,9 +13,9 @@
 
 use sap_envs::platformer::ACTION_NAMES;
 use sap_envs::{Env, MarioWorld};
-use sap_models::frozen::FrozenScorer;
-use sap_models::platformer::PlatformerExperiment;
+use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
+use sap_models::platformer::planner::FrozenScorer;
 use sap_models::platformer::rollout::rollout;
 use std::path::Path;
 

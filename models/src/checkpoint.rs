@@ -2,12 +2,19 @@
 //! and what training measured, in one file that loads without the trainer's
 //! configs (safetensors, see [`crate::weights`]; older JSON files still load).
 
-use crate::mlp::{LayerParams, validate_params};
+use crate::aggregate::{TrainConfig, TrainReport};
+use crate::error::{CheckpointError, Error, Result};
+use crate::layer::LayerParams;
+use crate::mlp::validate_params;
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet};
-use crate::train::{TrainConfig, TrainReport};
 use crate::weights::{self, WeightSource};
 use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use std::path::{Path, PathBuf};
+
+/// Checkpoint names (`NAME.safetensors`, or an older `NAME.json`) of SAP's
+/// scorer and its no-spatial ablation in a models folder.
+pub const SAP_FILE: &str = "sap";
+pub const NOSPATIAL_FILE: &str = "sap-nospatial";
 
 pub const FORMAT: &str = "sap-scorer";
 pub const FORMAT_VERSION: u32 = 1;
@@ -31,19 +38,6 @@ pub struct ScorerCheckpoint {
     pub layers: Vec<LayerParams>,
 }
 
-#[derive(Debug, thiserror::Error)]
-pub enum CheckpointError {
-    #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{path}: not a scorer checkpoint: {detail}")]
-    Parse { path: PathBuf, detail: String },
-    #[error("{path}: {detail}")]
-    Invalid { path: PathBuf, detail: String },
-}
-
 impl ScorerCheckpoint {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
@@ -54,7 +48,7 @@ impl ScorerCheckpoint {
         train: &TrainConfig,
         seed: u64,
         report: TrainReport,
-    ) -> Result<Self, String> {
+    ) -> Result<Self> {
         Ok(Self {
             format: FORMAT.into(),
             version: FORMAT_VERSION,
@@ -136,8 +130,12 @@ impl ScorerCheckpoint {
                 detail: "inconsistent layout or label scale".into(),
             });
         }
-        validate_params(&c.layers, c.layout.row_dim(), c.layout.outputs())
-            .map_err(|detail| CheckpointError::Invalid { path: p(), detail })?;
+        validate_params(&c.layers, c.layout.row_dim(), c.layout.outputs()).map_err(|e| {
+            CheckpointError::Invalid {
+                path: p(),
+                detail: e.to_string(),
+            }
+        })?;
         Ok(c)
     }
 }
@@ -165,7 +163,7 @@ pub struct NetCheckpoint<P> {
 
 /// Weights that can check themselves after loading.
 pub trait Checked {
-    fn check(&self) -> Result<(), String>;
+    fn check(&self) -> Result<()>;
 }
 
 impl<P> NetCheckpoint<P> {
@@ -196,45 +194,52 @@ impl<P> NetCheckpoint<P> {
 
 impl<P: Serialize + DeserializeOwned + Checked> NetCheckpoint<P> {
     /// Writes `dir/NET.safetensors` (`NET` is the network's kind).
-    pub fn save(&self, dir: &Path) -> Result<PathBuf, String> {
-        weights::write(self, dir, &self.net).map_err(|e| e.to_string())
+    pub fn save(&self, dir: &Path) -> Result<PathBuf> {
+        Ok(weights::write(self, dir, &self.net)?)
     }
 
     /// Network `net` of world `env` from `source` (safetensors, or the older
     /// JSON), validated; `None` if the source has none.
-    pub fn read(source: &WeightSource, env: &str, net: &str) -> Result<Option<Self>, String> {
-        let Some((label, value)) = source.checkpoint(net).map_err(|e| e.to_string())? else {
+    pub fn read(source: &WeightSource, env: &str, net: &str) -> Result<Option<Self>> {
+        let Some((label, value)) = source.checkpoint(net)? else {
             return Ok(None);
         };
-        serde_json::from_value(value)
-            .map_err(|e| format!("not a checkpoint: {e}"))
-            .and_then(|c: Self| c.checked(env, net))
-            .map(Some)
-            .map_err(|e| format!("{label}: {e}"))
+        let invalid = |detail: String| CheckpointError::Invalid {
+            path: label.clone().into(),
+            detail,
+        };
+        let c: Self =
+            serde_json::from_value(value).map_err(|e| invalid(format!("not a checkpoint: {e}")))?;
+        Ok(Some(
+            c.checked(env, net).map_err(|e| invalid(e.to_string()))?,
+        ))
     }
 
     /// Parses and validates a checkpoint of network kind `net`.
-    pub fn parse(text: &str, env: &str, net: &str) -> Result<Self, String> {
-        let c: Self = serde_json::from_str(text).map_err(|e| format!("not a checkpoint: {e}"))?;
+    pub fn parse(text: &str, env: &str, net: &str) -> Result<Self> {
+        let c: Self = serde_json::from_str(text)
+            .map_err(|e| Error::data(format!("not a checkpoint: {e}")))?;
         c.checked(env, net)
     }
 
     /// `self` if it is a valid checkpoint of network `net` for world `env`.
-    fn checked(self, env: &str, net: &str) -> Result<Self, String> {
+    fn checked(self, env: &str, net: &str) -> Result<Self> {
         let c = self;
         if c.format != NET_FORMAT || c.version != NET_FORMAT_VERSION {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "format `{} v{}`, expected `{NET_FORMAT} v{NET_FORMAT_VERSION}`",
                 c.format, c.version
-            ));
+            )));
         }
         if c.net != net || c.env != env {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "a `{}` network for `{}`, expected `{net}` for `{env}`",
                 c.net, c.env
-            ));
+            )));
         }
-        c.params.check().map_err(|e| format!("bad weights: {e}"))?;
+        c.params
+            .check()
+            .map_err(|e| Error::data(format!("bad weights: {e}")))?;
         Ok(c)
     }
 }

@@ -1,6 +1,7 @@
 //! Evaluation: run policies for seeded episodes, summarise returns with 95%
 //! confidence intervals, and write the report format of ARCHITECTURE.md.
 
+use crate::error::Result;
 use crate::plan::{Dynamics, Plan, PlannerConfig, Scorer, plan};
 use sap_datasets::Policy;
 use sap_datasets::explore::run_episode;
@@ -72,6 +73,26 @@ pub fn episode_returns<E: Env>(
 ) -> Result<Vec<f32>, EnvError> {
     (0..episodes)
         .map(|i| run_episode(env, policy, seed::nth(seed, i as u64)).map(|t| t.terminal_reward))
+        .collect()
+}
+
+/// Every world's evaluation loop: `episodes(method, level)` for every pair,
+/// `workers` pairs at a time, as `results[level][method]`. Each pair seeds
+/// its own episodes, so the schedule changes no number.
+pub fn by_level_and_method<M: Sync, L: Sync>(
+    methods: &[M],
+    levels: &[L],
+    workers: usize,
+    episodes: impl Fn(&M, &L) -> Result<Vec<f32>> + Sync,
+) -> Result<Vec<Vec<Vec<f32>>>> {
+    let jobs: Vec<(&L, &M)> = levels
+        .iter()
+        .flat_map(|l| methods.iter().map(move |m| (l, m)))
+        .collect();
+    let mut results = run_jobs(&jobs, workers, |&(l, m)| episodes(m, l)).into_iter();
+    levels
+        .iter()
+        .map(|_| results.by_ref().take(methods.len()).collect())
         .collect()
 }
 

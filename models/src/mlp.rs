@@ -2,39 +2,17 @@
 //! RNG (which parallel tests would race on), with its weights exportable as
 //! plain arrays for JSON checkpoints.
 
-use burn::module::Param;
+use crate::error::{Error, Result};
+use crate::layer::{LayerParams, linear_export, linear_init, linear_module};
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use rand::Rng as _;
 use sap_envs::seed;
-use serde::{Deserialize, Serialize};
-
-/// One linear layer's parameters: `weight` is `d_input x d_output`, row-major.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct LayerParams {
-    pub d_input: usize,
-    pub d_output: usize,
-    pub weight: Vec<f32>,
-    pub bias: Vec<f32>,
-}
 
 /// `d_input -> hidden... -> d_output`, ReLU between layers, none after the last.
 #[derive(Module, Debug)]
 pub struct Mlp {
     layers: Vec<Linear>,
-}
-
-fn linear(p: &LayerParams, device: &Device) -> Linear {
-    let weight = Tensor::<2>::from_data(
-        TensorData::new(p.weight.clone(), [p.d_input, p.d_output]),
-        device,
-    );
-    let bias = Tensor::<1>::from_data(TensorData::new(p.bias.clone(), [p.d_output]), device);
-    Linear {
-        weight: Param::from_tensor(weight),
-        bias: Some(Param::from_tensor(bias)),
-    }
 }
 
 impl Mlp {
@@ -44,59 +22,19 @@ impl Mlp {
         let mut rng = seed::rng(seed);
         let params: Vec<LayerParams> = dims
             .windows(2)
-            .map(|w| {
-                let k = 1.0 / (w[0] as f32).sqrt();
-                let mut draw = |n: usize| {
-                    (0..n)
-                        .map(|_| rng.random_range(-k..k))
-                        .collect::<Vec<f32>>()
-                };
-                let weight = draw(w[0] * w[1]);
-                let bias = draw(w[1]);
-                LayerParams {
-                    d_input: w[0],
-                    d_output: w[1],
-                    weight,
-                    bias,
-                }
-            })
+            .map(|w| linear_init(&mut rng, w[0], w[1]))
             .collect();
         Self::from_params(&params, device)
     }
 
     pub fn from_params(params: &[LayerParams], device: &Device) -> Self {
         Self {
-            layers: params.iter().map(|p| linear(p, device)).collect(),
+            layers: params.iter().map(|p| linear_module(p, device)).collect(),
         }
     }
 
-    pub fn to_params(&self) -> Result<Vec<LayerParams>, String> {
-        self.layers
-            .iter()
-            .map(|l| {
-                let [d_input, d_output] = l.weight.val().dims();
-                let weight = l
-                    .weight
-                    .val()
-                    .into_data()
-                    .try_into_vec::<f32>()
-                    .map_err(|e| format!("{e:?}"))?;
-                let bias = match &l.bias {
-                    Some(b) => b
-                        .val()
-                        .into_data()
-                        .try_into_vec::<f32>()
-                        .map_err(|e| format!("{e:?}"))?,
-                    None => vec![0.0; d_output],
-                };
-                Ok(LayerParams {
-                    d_input,
-                    d_output,
-                    weight,
-                    bias,
-                })
-            })
-            .collect()
+    pub fn to_params(&self) -> Result<Vec<LayerParams>> {
+        self.layers.iter().map(linear_export).collect()
     }
 
     /// `[rows, d_input] -> [rows, d_output]`.
@@ -113,26 +51,24 @@ impl Mlp {
 }
 
 /// Checks that layer shapes chain and values are finite (for loaded checkpoints).
-pub fn validate_params(
-    params: &[LayerParams],
-    d_input: usize,
-    d_output: usize,
-) -> Result<(), String> {
+pub fn validate_params(params: &[LayerParams], d_input: usize, d_output: usize) -> Result<()> {
     let mut d = d_input;
     for (i, p) in params.iter().enumerate() {
         if p.d_input != d || p.weight.len() != p.d_input * p.d_output || p.bias.len() != p.d_output
         {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "layer {i}: shapes do not chain (expected input {d})"
-            ));
+            )));
         }
         if !p.weight.iter().chain(&p.bias).all(|v| v.is_finite()) {
-            return Err(format!("layer {i}: non-finite weights"));
+            return Err(Error::data(format!("layer {i}: non-finite weights")));
         }
         d = p.d_output;
     }
     if params.is_empty() || d != d_output {
-        return Err(format!("network output is {d}, expected {d_output}"));
+        return Err(Error::data(format!(
+            "network output is {d}, expected {d_output}"
+        )));
     }
     Ok(())
 }

@@ -9,7 +9,9 @@
 //! A learned model, the world itself ([`EnvDynamics`]) or a baseline's scores
 //! plug in through the two traits.
 
+use crate::error::Result;
 use rand::Rng as _;
+use sap_envs::Invalid;
 use sap_envs::seed::Rng;
 use sap_envs::{Env, EnvError};
 use serde::{Deserialize, Serialize};
@@ -79,30 +81,36 @@ pub const MAX_HORIZON: usize = 64;
 pub const MAX_SAMPLES: usize = 65_536;
 
 impl PlannerConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=MAX_HORIZON).contains(&self.horizon) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "horizon = {} is outside 1..={MAX_HORIZON}",
                 self.horizon
-            ));
+            )));
         }
         if !(1..=MAX_SAMPLES).contains(&self.samples) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "samples = {} is outside 1..={MAX_SAMPLES}",
                 self.samples
-            ));
+            )));
         }
         if !(self.discount.is_finite() && (0.0..=1.0).contains(&self.discount)) {
-            return Err(format!("discount = {} is outside [0, 1]", self.discount));
+            return Err(Invalid(format!(
+                "discount = {} is outside [0, 1]",
+                self.discount
+            )));
         }
         if !self.survival_value.is_finite() {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "survival_value = {} is not finite",
                 self.survival_value
-            ));
+            )));
         }
         if !(0.0..1.0).contains(&self.repeat) {
-            return Err(format!("repeat = {} is outside [0, 1)", self.repeat));
+            return Err(Invalid(format!(
+                "repeat = {} is outside [0, 1)",
+                self.repeat
+            )));
         }
         Ok(())
     }

@@ -3,6 +3,7 @@
 //! A world says where its agent is and what its planner imagined; the
 //! recording itself is shared.
 
+use crate::error::{Error, Result};
 use crate::plan::{Dynamics, Plan};
 use sap_datasets::Policy;
 use sap_datasets::explore::run_episode;
@@ -145,7 +146,7 @@ pub fn record<E: Env>(
     (seed, keep): (u64, usize),
     stop: &dyn Fn() -> bool,
     locate: Locate<'_, E::State>,
-) -> Result<Recorded<E::State>, String> {
+) -> Result<Recorded<E::State>> {
     let mut recorder = Recorder {
         agent,
         keep,
@@ -153,9 +154,9 @@ pub fn record<E: Env>(
         stop,
         stopped: false,
     };
-    let t = run_episode(env, &mut recorder, seed).map_err(|e| e.to_string())?;
+    let t = run_episode(env, &mut recorder, seed)?;
     if recorder.stopped {
-        return Err("the rollout was stopped before its end".into());
+        return Err(Error::Stopped);
     }
     let steps = t
         .states

@@ -9,9 +9,16 @@
 //! outputs one score per action. Training, planning and the explorer only see
 //! the step scores and per-region contributions this module returns.
 
-use crate::mlp::{LayerParams, Mlp};
+use crate::aggregate::AggregationData;
+use crate::aggregate::{TrainConfig, TrainReport, Trainer, fit_aggregation};
+use crate::error::{Error, Result};
+use crate::layer::{LayerParams, read_f32};
+use crate::mlp::Mlp;
+use crate::rows::RowTable;
 use burn::prelude::*;
+use sap_datasets::Trajectory;
 use sap_envs::ViewShape;
+use sap_envs::{ContingentView, Invalid, seed};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -118,7 +125,7 @@ impl ScoringNet {
         }
     }
 
-    pub fn params(&self) -> Result<Vec<LayerParams>, String> {
+    pub fn params(&self) -> Result<Vec<LayerParams>> {
         self.mlp.to_params()
     }
 
@@ -133,18 +140,13 @@ impl ScoringNet {
         }
         let k = l.rows_per_step();
         // The network runs once per distinct row (see `RowTable`).
-        let table = crate::train::RowTable::build(views, l.row_dim());
+        let table = crate::rows::RowTable::build(views, l.row_dim());
         let distinct = table.distinct();
         let x = Tensor::<2>::from_data(
             TensorData::new(table.rows, [distinct, l.row_dim()]),
             &self.device,
         );
-        let out = self
-            .mlp
-            .forward(x)
-            .into_data()
-            .try_into_vec::<f32>()
-            .unwrap_or_default();
+        let out = read_f32(self.mlp.forward(x));
         let cols = l.outputs();
         let mut scores = Vec::with_capacity(n * k * l.actions);
         for (row, &id) in table.ids.iter().enumerate() {
@@ -189,17 +191,17 @@ pub struct ViewScorer<E> {
 }
 
 impl<E: sap_envs::ContingentView> ViewScorer<E> {
-    pub fn new(env: E, net: ScoringNet) -> Result<Self, String> {
+    pub fn new(env: E, net: ScoringNet) -> Result<Self> {
         let want = ScoreLayout {
             view: env.view_shape(),
             actions: env.spec().action_count(),
             spatial: net.layout.spatial,
         };
         if want != net.layout {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "scorer was trained for {:?}, this world has {:?}",
                 net.layout, want
-            ));
+            )));
         }
         Ok(Self {
             env,
@@ -222,4 +224,107 @@ impl<E: sap_envs::ContingentView> crate::plan::Scorer<E::State> for ViewScorer<E
             *o = scores[i * a + act];
         }
     }
+}
+
+/// Agent-centred views of every step of every trajectory, cut once by the world.
+#[derive(Debug, Clone)]
+pub struct ViewDataset {
+    pub view: sap_envs::ViewShape,
+    pub actions: usize,
+    /// `steps x view.len()`.
+    pub views: Vec<f32>,
+    pub step_actions: Vec<u16>,
+    /// Trajectory `i` owns steps `offsets[i]..offsets[i + 1]`.
+    pub offsets: Vec<usize>,
+    pub labels: Vec<f32>,
+}
+
+impl ViewDataset {
+    /// Views of the state before each action; labels are the terminal rewards.
+    pub fn from_trajectories<E: ContingentView>(
+        env: &E,
+        trajectories: &[Trajectory<E::State>],
+    ) -> Self {
+        let labels = trajectories.iter().map(|t| t.terminal_reward).collect();
+        Self::with_labels(env, trajectories, labels)
+    }
+
+    /// As [`ViewDataset::from_trajectories`] with labels of the caller's (e.g. a relabelling).
+    pub fn with_labels<E: ContingentView>(
+        env: &E,
+        trajectories: &[Trajectory<E::State>],
+        labels: Vec<f32>,
+    ) -> Self {
+        let view = env.view_shape();
+        let steps: usize = trajectories.iter().map(|t| t.len()).sum();
+        let mut views = vec![0.0; steps * view.len()];
+        let mut step_actions = Vec::with_capacity(steps);
+        let mut offsets = vec![0];
+        let mut s = 0;
+        for t in trajectories {
+            for (state, &a) in t.states.iter().zip(&t.actions) {
+                env.write_view(state, &mut views[s * view.len()..(s + 1) * view.len()]);
+                step_actions.push(a);
+                s += 1;
+            }
+            offsets.push(s);
+        }
+        Self {
+            view,
+            actions: env.spec().action_count(),
+            views,
+            step_actions,
+            offsets,
+            labels,
+        }
+    }
+
+    /// The aggregation problem for a scorer of `layout`.
+    pub fn aggregation(&self, layout: &ScoreLayout) -> AggregationData {
+        AggregationData {
+            table: RowTable::build(&self.views, layout.row_dim()),
+            rows_per_step: layout.rows_per_step(),
+            actions: self.actions,
+            step_actions: self.step_actions.clone(),
+            offsets: self.offsets.clone(),
+            labels: self.labels.clone(),
+            pad: None,
+        }
+    }
+}
+
+/// `config` as a `[train]` section of a world whose scorer is this MLP: valid,
+/// and stepped by burn (the hand-written step is the Mario CNN's).
+pub fn validate_training(config: &TrainConfig) -> Result<(), Invalid> {
+    config.validate()?;
+    if config.trainer == Trainer::Hand {
+        return Err(Invalid(
+            "trainer = \"hand\" exists for the platformer's scoring CNN only".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Trains an MLP scorer on `data`. `progress(iteration, running loss)` is
+/// called every `log_every` iterations (for logs and progress bars).
+pub fn train_scorer(
+    data: &ViewDataset,
+    scorer: &ScorerConfig,
+    config: &TrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(ScoringNet, TrainReport)> {
+    let layout = ScoreLayout {
+        view: data.view,
+        actions: data.actions,
+        spatial: scorer.spatial,
+    };
+    let model = Mlp::init(
+        &layout.dims(&scorer.hidden),
+        seed::derive(seed, "scorer/init"),
+        &Device::flex().autodiff(),
+    );
+    let agg = data.aggregation(&layout);
+    let (mlp, scale, report) = fit_aggregation(model, &agg, config, seed, progress)?;
+    Ok((ScoringNet::new(scorer.clone(), layout, scale, mlp), report))
 }

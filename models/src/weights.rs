@@ -12,6 +12,7 @@
 //! The shipped weights (`models/weights/`) are compiled into the binary, so a
 //! `sap` installed anywhere finds them.
 
+use crate::error::{Error, Result, WeightsError};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use serde::{Serialize, de::DeserializeOwned};
 use serde_json::{Map, Value};
@@ -20,14 +21,6 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 pub const SAFETENSORS: &str = "safetensors";
-
-#[derive(Debug, thiserror::Error)]
-pub enum WeightsError {
-    #[error("{0}: {1}")]
-    Io(String, std::io::Error),
-    #[error("{0}: not a checkpoint: {1}")]
-    Format(String, String),
-}
 
 /// Where a run's checkpoint files are read from.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -103,7 +96,8 @@ impl WeightSource {
     /// Checkpoint `stem` as JSON: `stem.safetensors`, else the older `stem.json`.
     pub fn checkpoint(&self, stem: &str) -> Result<Option<(String, Value)>, WeightsError> {
         if let Some(f) = self.file(&format!("{stem}.{SAFETENSORS}"))? {
-            let value = decode(&f.bytes).map_err(|e| WeightsError::Format(f.label.clone(), e))?;
+            let value = decode(&f.bytes)
+                .map_err(|e| WeightsError::Format(f.label.clone(), e.to_string()))?;
             return Ok(Some((f.label, value)));
         }
         match self.file(&format!("{stem}.json"))? {
@@ -137,7 +131,7 @@ pub fn write<T: Serialize>(value: &T, dir: &Path, stem: &str) -> Result<PathBuf,
     let label = path.display().to_string();
     let json = serde_json::to_value(value)
         .map_err(|e| WeightsError::Format(label.clone(), e.to_string()))?;
-    let bytes = encode(json).map_err(|e| WeightsError::Format(label.clone(), e))?;
+    let bytes = encode(json).map_err(|e| WeightsError::Format(label.clone(), e.to_string()))?;
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, bytes).map_err(|e| WeightsError::Io(label.clone(), e))?;
     std::fs::rename(&tmp, &path).map_err(|e| WeightsError::Io(label, e))?;
@@ -148,11 +142,11 @@ pub fn write<T: Serialize>(value: &T, dir: &Path, stem: &str) -> Result<PathBuf,
 const TENSOR_KEYS: [&str; 2] = ["weight", "bias"];
 
 /// A checkpoint's JSON as safetensors bytes.
-pub fn encode(mut value: Value) -> Result<Vec<u8>, String> {
+pub fn encode(mut value: Value) -> Result<Vec<u8>> {
     let mut tensors: Vec<(String, Vec<usize>, Vec<u8>)> = vec![];
     take_tensors(&mut value, "", &mut tensors)?;
     let Value::Object(top) = value else {
-        return Err("a checkpoint is a JSON object".into());
+        return Err(Error::data("a checkpoint is a JSON object"));
     };
     let metadata: HashMap<String, String> =
         top.into_iter().map(|(k, v)| (k, v.to_string())).collect();
@@ -161,25 +155,28 @@ pub fn encode(mut value: Value) -> Result<Vec<u8>, String> {
         .map(|(name, shape, data)| {
             TensorView::new(Dtype::F32, shape.clone(), data)
                 .map(|v| (name.clone(), v))
-                .map_err(|e| format!("{name}: {e}"))
+                .map_err(|e| Error::data(format!("{name}: {e}")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    safetensors::serialize(views, Some(metadata)).map_err(|e| e.to_string())
+    safetensors::serialize(views, Some(metadata)).map_err(|e| Error::data(e.to_string()))
 }
 
 /// Safetensors bytes (as [`encode`] writes them) back to the checkpoint's JSON.
-pub fn decode(bytes: &[u8]) -> Result<Value, String> {
-    let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| e.to_string())?;
-    let st = SafeTensors::deserialize(bytes).map_err(|e| e.to_string())?;
+pub fn decode(bytes: &[u8]) -> Result<Value> {
+    let (_, meta) = SafeTensors::read_metadata(bytes).map_err(|e| Error::data(e.to_string()))?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| Error::data(e.to_string()))?;
     let mut top = Map::new();
     for (k, v) in meta.metadata().iter().flatten() {
-        let v = serde_json::from_str(v).map_err(|e| format!("metadata `{k}`: {e}"))?;
+        let v = serde_json::from_str(v).map_err(|e| Error::data(format!("metadata `{k}`: {e}")))?;
         top.insert(k.clone(), v);
     }
     let mut value = Value::Object(top);
     for (name, view) in st.tensors() {
         if view.dtype() != Dtype::F32 {
-            return Err(format!("{name}: {:?}, expected F32", view.dtype()));
+            return Err(Error::data(format!(
+                "{name}: {:?}, expected F32",
+                view.dtype()
+            )));
         }
         let floats: Vec<Value> = view
             .data()
@@ -203,7 +200,7 @@ fn take_tensors(
     value: &mut Value,
     path: &str,
     out: &mut Vec<(String, Vec<usize>, Vec<u8>)>,
-) -> Result<(), String> {
+) -> Result<()> {
     let join = |k: &str| {
         if path.is_empty() {
             k.to_string()
@@ -226,7 +223,7 @@ fn take_tensors(
                 for x in xs {
                     let x = x
                         .as_f64()
-                        .ok_or_else(|| format!("{}: not a number", join(key)))?;
+                        .ok_or_else(|| Error::data(format!("{}: not a number", join(key))))?;
                     data.extend_from_slice(&(x as f32).to_le_bytes());
                 }
                 let n = xs.len();
@@ -256,19 +253,25 @@ fn take_tensors(
 }
 
 /// Sets the field at dotted `path` (objects by key, arrays by index).
-fn put(value: &mut Value, path: &str, leaf: Value) -> Result<(), String> {
+fn put(value: &mut Value, path: &str, leaf: Value) -> Result<()> {
     let mut at = value;
     for part in path.split('.') {
         at = match at {
-            Value::Object(map) => map
-                .get_mut(part)
-                .ok_or_else(|| format!("tensor {path}: no field `{part}` in the metadata"))?,
+            Value::Object(map) => map.get_mut(part).ok_or_else(|| {
+                Error::data(format!("tensor {path}: no field `{part}` in the metadata"))
+            })?,
             Value::Array(items) => part
                 .parse::<usize>()
                 .ok()
                 .and_then(|i| items.get_mut(i))
-                .ok_or_else(|| format!("tensor {path}: no item `{part}` in the metadata"))?,
-            _ => return Err(format!("tensor {path}: `{part}` is not a container")),
+                .ok_or_else(|| {
+                    Error::data(format!("tensor {path}: no item `{part}` in the metadata"))
+                })?,
+            _ => {
+                return Err(Error::data(format!(
+                    "tensor {path}: `{part}` is not a container"
+                )));
+            }
         };
     }
     *at = leaf;

@@ -128,8 +128,8 @@ pub fn render<C: Serialize>(config: &C, module: &str, name: &str, title: &str) -
 }
 
 /// The default config of `world`, commented.
-pub fn for_world(world: crate::cli::World) -> Result<String> {
-    use crate::cli::World;
+pub fn for_world(world: crate::args::World) -> Result<String> {
+    use crate::args::World;
     let title = |w: &str| {
         format!("sap config --env {w}: the defaults of every `sap` command in this world.")
     };
@@ -141,8 +141,8 @@ pub fn for_world(world: crate::cli::World) -> Result<String> {
             &title("gridworld"),
         ),
         World::Platformer | World::Nes => render(
-            &sap_models::platformer::PlatformerExperiment::default(),
-            "platformer",
+            &sap_models::platformer::config::PlatformerExperiment::default(),
+            "config",
             "PlatformerExperiment",
             &title(if world == World::Nes {
                 "nes"
@@ -162,7 +162,7 @@ pub fn for_world(world: crate::cli::World) -> Result<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::World;
+    use crate::args::World;
     use crate::run::read_config;
 
     fn parses_back<C>(world: World) -> C
@@ -185,7 +185,7 @@ mod tests {
         use sap_models::{gridworld, platformer, reacher};
         let g: gridworld::GridworldExperiment = parses_back(World::Gridworld);
         assert_eq!(g, Default::default());
-        let p: platformer::PlatformerExperiment = parses_back(World::Platformer);
+        let p: platformer::config::PlatformerExperiment = parses_back(World::Platformer);
         assert_eq!(p, Default::default());
         let r: reacher::ReacherExperiment = parses_back(World::Reacher);
         assert_eq!(r, Default::default());
@@ -215,8 +215,8 @@ mod tests {
         let eval = |m| resolve(m, "EvalConfig").map(|s| s.0);
         assert_eq!(eval("gridworld"), Some("gridworld"));
         assert_eq!(
-            resolve("platformer", "experiment::EvalConfig").map(|s| s.0),
-            Some("experiment")
+            resolve("platformer", "config::EvalConfig").map(|s| s.0),
+            Some("config")
         );
         // Three modules define one: a bare name from elsewhere is ambiguous.
         assert_eq!(eval("nowhere"), None);

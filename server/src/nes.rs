@@ -3,7 +3,7 @@
 //! the reference, gym-super-mario-bros 7.4.0 run by a Python that has it
 //! (`nes_trace.py`, embedded), for the parity test and `sap bench`.
 
-use crate::cli::{Common, bar};
+use crate::args::{Common, bar};
 use crate::run::create_out;
 use anyhow::{Context, Result, bail};
 use sap_envs::nes::{Console, FrameRow, Rom, Stage, action_buttons, rom_path};
@@ -62,7 +62,7 @@ pub fn collect(common: &Common) -> Result<()> {
     let rom = Rom::read(&rom_path(common.rom.as_deref())?)?;
     let out = create_out(&common.out)?;
     let pb = bar(exp.explore.trajectories as u64, "collect");
-    let data = plat::collect_nes(&exp, &rom, stage, common.seed, &mut |i| {
+    let data = plat::collect::collect_nes(&exp, &rom, stage, common.seed, &mut |i| {
         pb.set_position(i as u64)
     })
     .map_err(anyhow::Error::msg)?;

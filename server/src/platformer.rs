@@ -1,7 +1,7 @@
 //! `sap collect --env platformer` and `sap play`: the Mario-like world's commands.
 
-use crate::cli::World;
-use crate::cli::{Common, DATA_FILE, bar, data_path, read_level};
+use crate::args::World;
+use crate::args::{Common, DATA_FILE, bar, data_path, read_level};
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Context as _, Result, bail};
 use sap_datasets::Dataset;
@@ -10,11 +10,12 @@ use sap_envs::level::Level;
 use sap_envs::nes::{NesStep, Rom, Stage, rom_path};
 use sap_envs::platformer::PlatformerState;
 use sap_envs::platformer::{Platformer, Status, buttons};
+use sap_models::platformer as plat;
+use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::data::NesSteps;
 use sap_models::platformer::experiment::{
     Models, NETS, Worlds, evaluate, evaluate_in, train_models, train_models_in,
 };
-use sap_models::platformer::{self as plat, PlatformerExperiment};
 use sap_models::weights::WeightSource;
 use serde_json::json;
 use std::io::Write;
@@ -54,8 +55,9 @@ pub fn collect(common: &Common) -> Result<()> {
     let level = training_level(&common.level)?;
     let out = create_out(&common.out)?;
     let pb = bar(exp.explore.trajectories as u64, "collect");
-    let data = plat::collect_data(&exp, level, common.seed, &mut |i| pb.set_position(i as u64))
-        .map_err(anyhow::Error::msg)?;
+    let data =
+        plat::collect::collect_data(&exp, level, common.seed, &mut |i| pb.set_position(i as u64))
+            .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     write_collection(common, &exp, &out, &data, |s| {
         s.world.status == Status::Flag
@@ -101,12 +103,6 @@ pub(crate) fn write_collection<S: serde::Serialize + serde::de::DeserializeOwned
             metrics,
         },
     )
-}
-
-/// The shipped platformer weights (trained on the shipped training level,
-/// compiled in from `models/weights/platformer`).
-pub fn shipped() -> WeightSource {
-    WeightSource::Shipped(plat::ENV)
 }
 
 pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<()> {
@@ -198,7 +194,7 @@ pub fn eval(
     let dir = match models_dir {
         Some(d) => WeightSource::Dir(d.to_path_buf()),
         None if nes => bail!("--env nes: give --models (a `sap train --env nes` output)"),
-        None => shipped(),
+        None => WeightSource::Shipped(plat::ENV),
     };
     let models = Models::load(&dir, env).map_err(anyhow::Error::msg)?;
     let train_level = [&models.sap, &models.sap_nospatial, &models.bc]
@@ -238,7 +234,7 @@ pub fn eval(
     let report = match &targets {
         Targets::Nes(names, stages, rom) => {
             pb.set_length(rows(names.len()));
-            let make = |l: usize| plat::nes_world(&exp, rom, stages[l]);
+            let make = |l: usize| plat::collect::nes_world(&exp, rom, stages[l]);
             let worlds = Worlds {
                 env,
                 names,
@@ -353,13 +349,13 @@ pub fn reproduce(
     levels_dir: Option<&Path>,
     episodes: Option<usize>,
 ) -> Result<()> {
-    if common.env != crate::cli::World::Platformer {
+    if common.env != World::Platformer {
         bail!("`sap reproduce` runs the platformer experiment; use --env platformer");
     }
     if !common.level.is_empty() {
         bail!("--level is not used by `sap reproduce`: its levels are fixed (see the README)");
     }
-    // A name is read from the shipped copies (see `cli::read_level`).
+    // A name is read from the shipped copies (see `args::read_level`).
     let file = |n: &str| match levels_dir {
         Some(dir) => dir.join("vglc/Processed").join(format!("{n}.txt")),
         None => PathBuf::from(n),

@@ -1,26 +1,20 @@
 //! `sap collect|train|eval --env reacher`: the blocked reacher's commands.
 
-use crate::cli::{Common, DATA_FILE, SAP_FILE, bar, data_path};
+use crate::args::{Common, DATA_FILE, bar, data_path};
+use sap_models::checkpoint::SAP_FILE;
 
-/// The dynamics model's checkpoint in a models folder.
-pub const DYNAMICS_FILE: &str = "dynamics";
-/// RUDDER's LSTM.
-pub const RUDDER_FILE: &str = "rudder";
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Result, bail};
 use sap_datasets::Dataset;
 use sap_envs::reacher::{ReacherConfig, ReacherState};
 use sap_models::checkpoint::{Checked, NetCheckpoint, ScorerCheckpoint};
-use sap_models::reacher::dynamics::FrozenVoxelDynamics;
-use sap_models::reacher::rudder::FrozenRudder;
 use sap_models::reacher::{self as reach, ReacherExperiment, ReacherNets};
-use sap_models::train::SupervisedReport;
+use sap_models::supervised::SupervisedReport;
 use sap_models::weights::WeightSource;
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 use serde_json::json;
 use std::path::Path;
-use std::sync::Arc;
 use tracing::info;
 
 /// The run's config; `--level NAME` (repeatable) picks the configurations to evaluate.
@@ -189,14 +183,13 @@ fn train_net<'a, P, C>(
     name: &'a str,
     config: &'a C,
     iterations: usize,
-    fit: impl FnOnce(&mut dyn FnMut(usize, f32)) -> Result<(P, SupervisedReport), String>,
+    fit: impl FnOnce(&mut dyn FnMut(usize, f32)) -> sap_models::error::Result<(P, SupervisedReport)>,
 ) -> Result<TrainedNet<'a, P, C>> {
     let pb = bar(iterations as u64, name);
     let (params, report) = fit(&mut |it, loss| {
         pb.set_position(it as u64);
         pb.set_message(format!("{name} {loss:.4}"));
-    })
-    .map_err(anyhow::Error::msg)?;
+    })?;
     pb.finish_and_clear();
     info!(net = name, holdout = %report.holdout, seconds = report.seconds, "trained");
     Ok(TrainedNet {
@@ -230,47 +223,6 @@ impl<P: Serialize + DeserializeOwned + Checked, C: Serialize> TrainedNet<'_, P, 
     }
 }
 
-/// Network `net` from `source` in its planning form, if present.
-fn load_frozen<P, F>(
-    source: &WeightSource,
-    net: &str,
-    freeze: impl FnOnce(&P) -> Result<F, String>,
-) -> Result<Option<Arc<F>>>
-where
-    P: Serialize + DeserializeOwned + Checked,
-{
-    let Some(ckpt) =
-        NetCheckpoint::<P>::read(source, reach::ENV, net).map_err(anyhow::Error::msg)?
-    else {
-        return Ok(None);
-    };
-    let frozen =
-        freeze(&ckpt.params).map_err(|e| anyhow::anyhow!("{}/{net}: {e}", source.label()))?;
-    Ok(Some(Arc::new(frozen)))
-}
-
-/// The shipped networks of the default run (compiled in from `models/weights/reacher`).
-pub fn shipped() -> WeightSource {
-    WeightSource::Shipped(reach::ENV)
-}
-
-/// The networks in `source` (any may be absent).
-pub fn load_nets(source: &WeightSource, exp: &ReacherExperiment) -> Result<ReacherNets> {
-    let mut nets = ReacherNets::default();
-    if let Some(ckpt) = ScorerCheckpoint::read(source, SAP_FILE)? {
-        let path = format!("{}/{SAP_FILE}", source.label());
-        let config: ReacherConfig = serde_json::from_value(ckpt.env_config.clone())
-            .map_err(|e| anyhow::anyhow!("{path}: env_config: {e}"))?;
-        if ckpt.env != reach::ENV || config != exp.env {
-            bail!("{path}: trained for another world than this run's [env]");
-        }
-        nets.sap = Some(ckpt.net());
-    }
-    nets.dynamics = load_frozen(source, DYNAMICS_FILE, FrozenVoxelDynamics::new)?;
-    nets.rudder = load_frozen(source, RUDDER_FILE, FrozenRudder::new)?;
-    Ok(nets)
-}
-
 pub fn eval(
     common: &Common,
     models: Option<&Path>,
@@ -286,9 +238,9 @@ pub fn eval(
     }
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
     let source = WeightSource::or_shipped(models, reach::ENV);
-    let nets = load_nets(&source, &exp)?;
+    let nets = ReacherNets::load(&source, &exp)?;
     for m in &exp.eval.methods {
-        if let Err(e) = nets.check(m) {
+        if let Err(e) = nets.check(reach::Method::parse(m)?) {
             bail!("{e}: give --models DIR (a `sap train --env reacher` output)");
         }
     }

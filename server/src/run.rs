@@ -179,6 +179,24 @@ mod tests {
         assert!(!exp.env.window.skip_centre);
         assert_eq!(exp.env.window.block, default.env.window.block);
         assert_eq!(exp.explore, default.explore);
+        // The platformer's planner and scorer training are its own, not the types'.
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("p.toml");
+        std::fs::write(&path, "[plan]\nhorizon = 8\n\n[scorer]\nbatch = 32\n").expect("w");
+        let p: sap_models::platformer::config::PlatformerExperiment =
+            read_config(&[path]).expect("valid");
+        let mario = sap_models::platformer::config::PlatformerExperiment::default();
+        assert_eq!(p.plan.horizon, 8);
+        assert_eq!(
+            (p.plan.samples, p.plan.repeat),
+            (mario.plan.samples, mario.plan.repeat)
+        );
+        assert_eq!(p.scorer.batch, 32);
+        assert_eq!(p.scorer.iterations, mario.scorer.iterations);
+        assert_ne!(
+            p.scorer.iterations,
+            sap_models::aggregate::TrainConfig::default().iterations
+        );
     }
 
     #[test]
@@ -195,7 +213,7 @@ mod tests {
     fn the_authors_preset_reads_by_name_and_sets_its_switches() {
         use sap_datasets::label::CutAt;
         use sap_models::plan::DiscountOver;
-        use sap_models::platformer::PlatformerExperiment;
+        use sap_models::platformer::config::PlatformerExperiment;
         let exp: PlatformerExperiment = read_config(&["authors".into()]).expect("preset");
         exp.validate().expect("valid");
         let default = PlatformerExperiment::default();
@@ -206,7 +224,7 @@ mod tests {
             (exp.explore.epsilon_high, exp.explore.epsilon_low),
             (1.0, 1.0)
         );
-        assert_eq!(exp.scorer.train_config().lr_at(6000), 1e-5);
+        assert_eq!(exp.scorer.lr_at(6000), 1e-5);
         assert_eq!(exp.plan.discount_over, DiscountOver::Horizon);
         assert_eq!(exp.plan.repeat, 0.2);
         use sap_envs::platformer::{Frames, RegionLayout};
@@ -234,7 +252,7 @@ mod tests {
     /// field, and a bad value is located in its own file.
     #[test]
     fn configs_layer_in_order() {
-        use sap_models::platformer::PlatformerExperiment;
+        use sap_models::platformer::config::PlatformerExperiment;
         let dir = tempfile::tempdir().expect("dir");
         let more = dir.path().join("more.toml");
         std::fs::write(&more, "[explore]\ntrajectories = 2000\nepsilon_low = 0.1\n").expect("w");
@@ -260,7 +278,8 @@ mod tests {
     #[test]
     fn the_paper_preset_restores_the_texts_pipeline() {
         use sap_datasets::label::LabelConfig;
-        use sap_models::platformer::{PlatformerExperiment, data::ViewConfig, mario_plan_paper};
+        use sap_models::platformer::config::{PlatformerExperiment, mario_plan_paper};
+        use sap_models::platformer::data::ViewConfig;
         let exp: PlatformerExperiment = read_config(&["paper".into()]).expect("preset");
         exp.validate().expect("valid");
         let default = PlatformerExperiment::default();
@@ -273,7 +292,7 @@ mod tests {
         );
         assert_eq!(
             exp.dynamics_net,
-            sap_models::cnn::DynamicsCnnConfig::default()
+            sap_models::platformer::net::DynamicsCnnConfig::default()
         );
         assert_eq!(exp.dynamics_data.done_copies, 1);
         // Each of those differs from the defaults; the rest is the same.

@@ -69,6 +69,7 @@ pub use engine::{Creatures, Entity, Kind, Layout, SCREEN_W, Status, TILE, World,
 pub use physics::{Body, Buttons, Physics, SUB};
 pub use render::{SCREEN_H, Snapshot, Sprite};
 
+use crate::Invalid;
 use crate::geometry::Window2d;
 use crate::level::Level;
 use crate::{
@@ -132,21 +133,21 @@ impl Default for PlatformerConfig {
 }
 
 impl PlatformerConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         validate_wrappers(self.frames_per_step, self.sticky, self.max_steps)
     }
 }
 
 /// The agent-step wrappers' bounds, shared with the real game's backend.
-pub fn validate_wrappers(frames_per_step: u32, sticky: f64, max_steps: u32) -> Result<(), String> {
+pub fn validate_wrappers(frames_per_step: u32, sticky: f64, max_steps: u32) -> Result<(), Invalid> {
     if !(1..=64).contains(&frames_per_step) {
-        return Err("frames_per_step must be in 1..=64".into());
+        return Err(Invalid("frames_per_step must be in 1..=64".into()));
     }
     if !(0.0..=1.0).contains(&sticky) {
-        return Err("sticky must be a probability in [0, 1]".into());
+        return Err(Invalid("sticky must be a probability in [0, 1]".into()));
     }
     if !(1..=1_000_000).contains(&max_steps) {
-        return Err("max_steps must be in 1..=1000000".into());
+        return Err(Invalid("max_steps must be in 1..=1000000".into()));
     }
     Ok(())
 }
@@ -201,7 +202,7 @@ pub struct Platformer {
 }
 
 impl Platformer {
-    pub fn new(level: Level, config: PlatformerConfig) -> Result<Self, String> {
+    pub fn new(level: Level, config: PlatformerConfig) -> Result<Self, Invalid> {
         config.validate()?;
         Ok(Self::with_layout(Arc::new(Layout::new(level)), config))
     }

@@ -6,12 +6,16 @@
 //! so a full default dataset fits in memory. Steps are rendered on all cores.
 //! Both Mario backends feed the same code through [`MarioSteps`].
 
-use crate::cnn::DynamicsCnnConfig;
-use crate::frozen::{FrozenDynamics, HISTORY, Imagined, SHIFT_SCALE, history_inputs};
-use crate::train::{AggregationData, Pad, RowTableBuilder};
+use crate::aggregate::{AggregationData, Pad};
+use crate::error::{Error, Result};
+use crate::platformer::net::DynamicsCnnConfig;
+use crate::platformer::net::{HISTORY, SHIFT_SCALE};
+use crate::platformer::planner::{Imagined, crop_corner, history_inputs};
+use crate::rows::RowTableBuilder;
 use rand::Rng as _;
 use sap_datasets::Trajectory;
 use sap_datasets::label::{LabelConfig, label};
+use sap_envs::Invalid;
 use sap_envs::nes::{self, NesStep};
 use sap_envs::platformer::{
     Frames, Platformer, PlatformerState, REGION_DIM, RegionLayout, crop, cut_regions,
@@ -227,7 +231,7 @@ pub fn score_data<W: MarioSteps>(
     labels: &LabelConfig,
     (kind, view): (ViewKind, ViewConfig),
     seed: u64,
-) -> Result<AggregationData<u8>, String> {
+) -> Result<AggregationData<u8>> {
     labels.validate()?;
     let progress = |a: &W::Step, b: &W::Step| (env.x_pos(b) - env.x_pos(a)) as f32;
     let samples = label(trajectories, progress, labels, seed);
@@ -342,12 +346,12 @@ impl Default for DynamicsDataConfig {
 }
 
 impl DynamicsDataConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=16).contains(&self.done_copies) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "done_copies = {} is outside 1..=16",
                 self.done_copies
-            ));
+            )));
         }
         Ok(())
     }
@@ -362,11 +366,11 @@ pub fn dynamics_data<W: MarioSteps>(
     (config, draw): (&DynamicsCnnConfig, &DynamicsDataConfig),
     samples: usize,
     seed: u64,
-) -> Result<DynamicsData, String> {
+) -> Result<DynamicsData> {
     draw.validate()?;
     let total: usize = trajectories.iter().map(|t| t.len()).sum();
     if total == 0 {
-        return Err("the dataset has no steps".into());
+        return Err(Error::data("the dataset has no steps"));
     }
     let mut starts = Vec::with_capacity(trajectories.len() + 1);
     starts.push(0);
@@ -428,7 +432,7 @@ pub fn dynamics_data<W: MarioSteps>(
         let t = &trajectories[i];
         let mut obs = env.observe(&t.states, at);
         config.frames.apply(&mut obs);
-        let (x0, y0) = FrozenDynamics::corner(imagined_at(env, t, at, k).pixel());
+        let (x0, y0) = crop_corner(side, imagined_at(env, t, at, k).pixel());
         let mut v = vec![0.0; out.len()];
         crop(&obs, x0, y0, side, &mut v);
         for (o, x) in out.iter_mut().zip(v) {
@@ -489,7 +493,8 @@ pub fn clone_data<W: MarioSteps>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::platformer::{PlatformerExperiment, collect_data, dataset_world};
+    use crate::platformer::collect::{collect_data, dataset_world};
+    use crate::platformer::config::PlatformerExperiment;
     use sap_datasets::platformer::RunnerConfig;
 
     #[test]

@@ -1,19 +1,20 @@
 //! The platformer's experiment end to end: training every network from one
 //! dataset, their checkpoints, and the evaluation of every method on levels.
 
+use super::ENV;
+use super::config::{Method, PlatformerExperiment, Score};
 use super::data::{self, MarioSteps, ViewKind};
-use super::policy::{
-    Agent, ClonePolicy, DynamicsSource, PerfectFrames, PlatformerMpc, ScoreSource,
-};
+use super::policy::{Agent, ClonePolicy, DynamicsSource, PlatformerMpc, ScoreSource};
 use super::train as fit;
-use super::{ENV, PlatformerExperiment};
+use crate::aggregate::TrainReport;
 pub use crate::checkpoint::{
     Checked, NET_FORMAT as FORMAT, NET_FORMAT_VERSION as FORMAT_VERSION, NetCheckpoint,
 };
-use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
-use crate::eval::{Report, ReportRow, Split, episode_returns, run_jobs, summarise};
+use crate::error::{CheckpointError, Error, Result};
+use crate::eval::{Report, ReportRow, Split, by_level_and_method, episode_returns, summarise};
 use crate::plan::PlannerConfig;
-use crate::train::{SupervisedReport, TrainConfig, TrainReport};
+use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams};
+use crate::supervised::SupervisedReport;
 use crate::weights::WeightSource;
 use sap_datasets::platformer::{Runner, Sight};
 use sap_datasets::{Dataset, Trajectory};
@@ -24,13 +25,13 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 impl Checked for ScoreCnnParams {
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<()> {
         self.validate()
     }
 }
 
 impl Checked for DynamicsCnnParams {
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<()> {
         self.validate()
     }
 }
@@ -76,13 +77,17 @@ pub const NETS: [&str; 4] = ["sap", "dynamics", "sap-nospatial", "bc"];
 impl Models {
     /// Loads whichever of the four checkpoints `source` holds (trained in
     /// world `env`, the platformer or the NES); at least one.
-    pub fn load(source: &WeightSource, env: &str) -> Result<Self, String> {
-        let exploration = match source.file(EXPLORATION_FILE).map_err(|e| e.to_string())? {
-            Some(f) => {
-                Some(serde_json::from_slice(&f.bytes).map_err(|e| format!("{}: {e}", f.label))?)
-            }
-            None => None,
-        };
+    pub fn load(source: &WeightSource, env: &str) -> Result<Self> {
+        let exploration =
+            match source.file(EXPLORATION_FILE)? {
+                Some(f) => Some(serde_json::from_slice(&f.bytes).map_err(|e| {
+                    CheckpointError::Invalid {
+                        path: f.label.into(),
+                        detail: e.to_string(),
+                    }
+                })?),
+                None => None,
+            };
         let m = Models {
             sap: NetCheckpoint::read(source, env, "sap")?,
             sap_nospatial: NetCheckpoint::read(source, env, "sap-nospatial")?,
@@ -91,16 +96,16 @@ impl Models {
             exploration,
         };
         if m.sap.is_none() && m.sap_nospatial.is_none() && m.dynamics.is_none() && m.bc.is_none() {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "{}: no {env} checkpoints ({NETS:?}, as .safetensors or .json)",
                 source.label()
-            ));
+            )));
         }
         Ok(m)
     }
 
-    pub fn save(&self, dir: &Path) -> Result<(), String> {
-        std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).map_err(Error::io(dir))?;
         if let Some(c) = &self.sap {
             c.save(dir)?;
         }
@@ -115,8 +120,8 @@ impl Models {
         }
         if let Some(e) = &self.exploration {
             let p = dir.join(EXPLORATION_FILE);
-            let text = serde_json::to_string(e).map_err(|e| e.to_string())?;
-            std::fs::write(&p, text).map_err(|e| format!("{}: {e}", p.display()))?;
+            let text = serde_json::to_string(e).map_err(|e| Error::data(e.to_string()))?;
+            std::fs::write(&p, text).map_err(Error::io(&p))?;
         }
         Ok(())
     }
@@ -145,8 +150,8 @@ pub fn train_models(
     nets: &[String],
     seed: u64,
     progress: &mut TrainProgress,
-) -> Result<Models, String> {
-    let env = super::dataset_world(data)?;
+) -> Result<Models> {
+    let env = super::collect::dataset_world(data)?;
     train_models_in(exp, &env, data, nets, seed, progress)
 }
 
@@ -158,19 +163,21 @@ pub fn train_models_in<W: MarioSteps>(
     nets: &[String],
     seed: u64,
     progress: &mut TrainProgress,
-) -> Result<Models, String> {
+) -> Result<Models> {
     exp.validate()?;
     for n in nets {
         if !NETS.contains(&n.as_str()) {
-            return Err(format!("unknown network `{n}` (expected one of {NETS:?})"));
+            return Err(Error::data(format!(
+                "unknown network `{n}` (expected one of {NETS:?})"
+            )));
         }
     }
     if data.header.env != W::ENV {
-        return Err(format!(
+        return Err(Error::data(format!(
             "the data was collected in `{}`, not `{}`",
             data.header.env,
             W::ENV
-        ));
+        )));
     }
     let trajs: &[Trajectory<W::Step>] = &data.trajectories;
     let progress = std::sync::Mutex::new(progress);
@@ -181,7 +188,7 @@ pub fn train_models_in<W: MarioSteps>(
     };
     // One job per network; two workers share them, as burn's CPU backend
     // trains these small networks on one core each.
-    let job = |net: &str| -> Result<Trained, String> {
+    let job = |net: &str| -> Result<Trained> {
         let s = seed::derive(seed, net);
         match net {
             "sap" | "sap-nospatial" => {
@@ -192,13 +199,10 @@ pub fn train_models_in<W: MarioSteps>(
                 };
                 let agg = data::score_data(env, trajs, &exp.label, (kind, exp.view), s)?;
                 let total = exp.scorer.iterations;
-                let (params, r): (ScoreCnnParams, TrainReport) = fit::train_score_cnn(
-                    &agg,
-                    (kind, exp.view),
-                    (&exp.scorer.train_config(), exp.scorer.trainer),
-                    s,
-                    &mut |i, l| report(net, i, total, l),
-                )?;
+                let (params, r): (ScoreCnnParams, TrainReport) =
+                    fit::train_score_cnn(&agg, (kind, exp.view), &exp.scorer, s, &mut |i, l| {
+                        report(net, i, total, l)
+                    })?;
                 Ok(Trained::Score(checkpoint(
                     net,
                     data,
@@ -265,7 +269,10 @@ pub fn train_models_in<W: MarioSteps>(
         exploration: Some(Exploration::of(data)),
         ..Default::default()
     };
-    for (net, r) in done.into_inner().map_err(|_| "a training worker failed")? {
+    for (net, r) in done
+        .into_inner()
+        .map_err(|_| Error::data("a training worker failed"))?
+    {
         match (net, r?) {
             ("sap", Trained::Score(c)) => m.sap = Some(c),
             ("sap-nospatial", Trained::Score(c)) => m.sap_nospatial = Some(c),
@@ -282,109 +289,17 @@ enum Trained {
     Dynamics(NetCheckpoint<DynamicsCnnParams>),
 }
 
-/// A method name parsed: `sap`, `sap-nospatial` or `mbhp` planned with the
-/// learned dynamics, `-perfect` for the engine's, `-hN` for horizon `N`; or
-/// `bc`, `explore`.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Method {
-    Mpc {
-        score: &'static str,
-        perfect: bool,
-        horizon: Option<usize>,
-    },
-    Clone,
-    Explore,
-}
-
-impl Method {
-    pub fn parse(name: &str) -> Result<Self, String> {
-        match name {
-            "bc" => return Ok(Method::Clone),
-            "explore" => return Ok(Method::Explore),
-            _ => {}
-        }
-        let mut rest = name;
-        let mut horizon = None;
-        if let Some(i) = rest.rfind("-h")
-            && let Ok(h) = rest[i + 2..].parse::<usize>()
-        {
-            horizon = Some(h);
-            rest = &rest[..i];
-        }
-        let (base, perfect) = match rest.strip_suffix("-perfect") {
-            Some(b) => (b, true),
-            None => (rest, false),
-        };
-        let score = ["sap", "sap-nospatial", "mbhp"]
-            .into_iter()
-            .find(|s| *s == base)
-            .ok_or_else(|| {
-                format!(
-                    "unknown method `{name}` (sap, sap-nospatial, mbhp with optional \
-                     -perfect and -hN; bc; explore)"
-                )
-            })?;
-        Ok(Method::Mpc {
-            score,
-            perfect,
-            horizon,
-        })
-    }
-}
-
-/// The evaluation's settings (`[eval]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct EvalConfig {
-    pub methods: Vec<String>,
-    /// Episodes per method and level (issue: at least 30).
-    pub episodes: usize,
-    /// What learned scorers see under `-perfect` dynamics: `"frozen"` (the
-    /// decision's frame, re-cut where the engine moves the agent) or
-    /// `"real"` (each imagined step's rendered frame, as the authors' code).
-    pub perfect_frames: PerfectFrames,
-}
-
-impl Default for EvalConfig {
-    fn default() -> Self {
-        Self {
-            methods: ["sap", "mbhp", "sap-nospatial", "bc", "explore"]
-                .map(String::from)
-                .to_vec(),
-            episodes: 30,
-            perfect_frames: PerfectFrames::Frozen,
-        }
-    }
-}
-
-pub const MAX_EPISODES: usize = 100_000;
-
-impl EvalConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        for m in &self.methods {
-            Method::parse(m)?;
-        }
-        if !(1..=MAX_EPISODES).contains(&self.episodes) {
-            return Err(format!(
-                "episodes = {} is outside 1..={MAX_EPISODES}",
-                self.episodes
-            ));
-        }
-        Ok(())
-    }
-}
-
 /// The policy a method names, built from the trained networks it needs.
 pub fn agent_for<E: MarioWorld>(
     method: &Method,
     exp: &PlatformerExperiment,
     env: &E,
     models: &Models,
-) -> Result<Agent<E>, String> {
+) -> Result<Agent<E>> {
     let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, n: &str| {
         c.as_ref()
             .map(|c| c.params.clone())
-            .ok_or_else(|| format!("no trained `{n}` network"))
+            .ok_or_else(|| Error::data(format!("no trained `{n}` network")))
     };
     match method {
         Method::Explore => Ok(Agent::Explore(Runner::new(exp.explore.clone()))),
@@ -397,11 +312,11 @@ pub fn agent_for<E: MarioWorld>(
             horizon,
         } => {
             let scores = match *score {
-                "sap" => ScoreSource::Learned(Box::new(need(&models.sap, "sap")?)),
-                "sap-nospatial" => {
+                Score::Sap => ScoreSource::Learned(Box::new(need(&models.sap, "sap")?)),
+                Score::SapNospatial => {
                     ScoreSource::Learned(Box::new(need(&models.sap_nospatial, "sap-nospatial")?))
                 }
-                _ => ScoreSource::Prior,
+                Score::Mbhp => ScoreSource::Prior,
             };
             let dynamics = if *perfect {
                 DynamicsSource::Perfect(exp.eval.perfect_frames)
@@ -409,7 +324,7 @@ pub fn agent_for<E: MarioWorld>(
                 let d = models
                     .dynamics
                     .as_ref()
-                    .ok_or("no trained `dynamics` network")?;
+                    .ok_or_else(|| Error::data("no trained `dynamics` network"))?;
                 DynamicsSource::Learned(Box::new(d.params.clone()))
             };
             let config = PlannerConfig {
@@ -417,7 +332,7 @@ pub fn agent_for<E: MarioWorld>(
                 ..exp.plan.clone()
             };
             // A plan longer than the dynamics model's step one-hot reads its
-            // last step for the steps beyond (see `frozen::history_inputs`).
+            // last step for the steps beyond (see `planner::history_inputs`).
             Ok(Agent::Mpc(Box::new(PlatformerMpc::new(
                 config, &scores, &dynamics, env,
             )?)))
@@ -436,7 +351,7 @@ pub fn evaluate(
     data_distance: Option<&[f32]>,
     seed: u64,
     progress: &mut (dyn FnMut(&str, &str, usize) + Send),
-) -> Result<Report, String> {
+) -> Result<Report> {
     let names: Vec<String> = levels.iter().map(|l| l.name.clone()).collect();
     let worlds = Worlds {
         env: ENV,
@@ -461,7 +376,7 @@ pub struct Worlds<'a, E> {
     /// The backend's name in the report.
     pub env: &'a str,
     pub names: &'a [String],
-    pub make: &'a (dyn Fn(usize) -> Result<E, String> + Sync),
+    pub make: &'a (dyn Fn(usize) -> Result<E> + Sync),
 }
 
 /// [`evaluate`] on the worlds of any Mario backend.
@@ -473,7 +388,7 @@ pub fn evaluate_in<E: MarioWorld + Sight>(
     data_distance: Option<&[f32]>,
     seed: u64,
     progress: &mut (dyn FnMut(&str, &str, usize) + Send),
-) -> Result<Report, String> {
+) -> Result<Report> {
     exp.validate()?;
     let split_of = |name: &str| {
         if name == train_level {
@@ -482,42 +397,37 @@ pub fn evaluate_in<E: MarioWorld + Sight>(
             Split::Test
         }
     };
-    // Every (level, method) row is a job; two workers share them. Each job
-    // seeds its own episodes, so the report does not depend on the schedule.
-    let jobs: Vec<(usize, &String)> = (0..worlds.names.len())
-        .flat_map(|l| exp.eval.methods.iter().map(move |m| (l, m)))
-        .collect();
+    let methods = exp
+        .eval
+        .methods
+        .iter()
+        .map(|m| Ok((m.as_str(), Method::parse(m)?)))
+        .collect::<Result<Vec<_>>>()?;
+    let levels: Vec<usize> = (0..worlds.names.len()).collect();
     let progress = std::sync::Mutex::new(progress);
-    let run = |&(l, m): &(usize, &String)| -> Result<Vec<f32>, String> {
+    let results = by_level_and_method(&methods, &levels, 2, |(m, method), &l| {
         let name = &worlds.names[l];
         let mut env = (worlds.make)(l)?;
-        let mut policy = agent_for(&Method::parse(m)?, exp, &env, models)?;
+        let mut policy = agent_for(method, exp, &env, models)?;
         let returns = episode_returns(
             &mut env,
             &mut policy,
             exp.eval.episodes,
             seed::derive(seed, &format!("eval/{name}")),
-        )
-        .map_err(|e| e.to_string())?;
+        )?;
         if let Ok(mut p) = progress.lock() {
             p(m, name, exp.eval.episodes);
         }
         Ok(returns)
-    };
-    let results = run_jobs(&jobs, 2, run);
+    })?;
     let mut report = Report::default();
-    for (l, name) in worlds.names.iter().enumerate() {
-        let name = name.clone();
-        let split = split_of(&name);
-        for (k, &(jl, m)) in jobs.iter().enumerate() {
-            if jl != l {
-                continue;
-            }
-            let returns = results[k].clone()?;
+    for (name, returns) in worlds.names.iter().zip(results) {
+        let split = split_of(name);
+        for (&(m, _), returns) in methods.iter().zip(returns) {
             report.rows.push(ReportRow::new(
                 worlds.env,
                 m,
-                &name,
+                name,
                 split,
                 "distance",
                 summarise(&returns),
@@ -529,7 +439,7 @@ pub fn evaluate_in<E: MarioWorld + Sight>(
             report.rows.push(ReportRow::new(
                 worlds.env,
                 "exploration-data",
-                &name,
+                name,
                 split,
                 "distance",
                 summarise(d),
@@ -539,80 +449,10 @@ pub fn evaluate_in<E: MarioWorld + Sight>(
     Ok(report)
 }
 
-/// The scorer's training on this world (`[scorer]`; the Mario appendix):
-/// Adam at 3e-4 without decay, batch 256 trajectories, L1 weight 1e-4.
-/// `lr_decay_at` / `lr_after` switch Adam to a second rate (off by default).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ScorerTrainConfig {
-    pub iterations: usize,
-    pub batch: usize,
-    pub lr: f64,
-    /// From this iteration on, Adam runs at `lr_after`.
-    pub lr_decay_at: usize,
-    pub lr_after: f64,
-    /// Further drops, `[iteration, rate]` (see the shared trainer's config).
-    pub lr_later: Vec<(usize, f64)>,
-    pub l1_weight: f32,
-    pub loss: crate::train::FitLoss,
-    pub intercept: crate::train::Intercept,
-    pub log_every: usize,
-    /// Share of trajectories kept out of training to measure the fit on
-    /// (the training curve's hold-out RMSE); 0: none.
-    pub holdout: f64,
-    /// `"burn"` (autodiff, one core) or `"hand"` (the hand-written step on
-    /// two threads, faster; the same gradients to float rounding).
-    pub trainer: fit::Trainer,
-}
-
-impl Default for ScorerTrainConfig {
-    /// The paper gives no iteration count for Mario, and a batch of 256
-    /// trajectories. In equal time on this machine (12.5 minutes), 1500
-    /// batches of 64 fitted the 1-1 labels better than 500 of 256 (RMSE 303
-    /// against 364) and only that scorer planned past the first pipe of 1-1
-    /// (README, "SAP on the Mario-like world"), so the default takes more,
-    /// smaller steps; `batch = 256` gives the paper's.
-    fn default() -> Self {
-        Self {
-            iterations: 1500,
-            batch: 64,
-            lr: 3e-4,
-            lr_decay_at: crate::train::MAX_ITERATIONS,
-            lr_after: 3e-4,
-            lr_later: vec![],
-            l1_weight: 1e-4,
-            loss: crate::train::FitLoss::L2,
-            intercept: crate::train::Intercept::None,
-            log_every: 50,
-            holdout: 0.0,
-            trainer: fit::Trainer::Burn,
-        }
-    }
-}
-
-impl ScorerTrainConfig {
-    /// As the shared trainer's config.
-    pub fn train_config(&self) -> TrainConfig {
-        TrainConfig {
-            iterations: self.iterations,
-            batch: self.batch,
-            lr: self.lr,
-            lr_decay_at: self.lr_decay_at,
-            lr_after: self.lr_after,
-            lr_later: self.lr_later.clone(),
-            l1_weight: self.l1_weight,
-            loss: self.loss,
-            intercept: self.intercept,
-            log_every: self.log_every,
-            holdout: self.holdout,
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cnn::{DynamicsCnnConfig, ScoreCnnConfig};
+    use crate::platformer::net::{DynamicsCnnConfig, ScoreCnnConfig};
     use sap_datasets::platformer::RunnerConfig;
 
     #[test]
@@ -620,7 +460,7 @@ mod tests {
         assert_eq!(
             Method::parse("sap").expect("ok"),
             Method::Mpc {
-                score: "sap",
+                score: Score::Sap,
                 perfect: false,
                 horizon: None
             }
@@ -628,7 +468,7 @@ mod tests {
         assert_eq!(
             Method::parse("mbhp-perfect-h8").expect("ok"),
             Method::Mpc {
-                score: "mbhp",
+                score: Score::Mbhp,
                 perfect: true,
                 horizon: Some(8)
             }
@@ -636,7 +476,7 @@ mod tests {
         assert_eq!(
             Method::parse("sap-nospatial-h12").expect("ok"),
             Method::Mpc {
-                score: "sap-nospatial",
+                score: Score::SapNospatial,
                 perfect: false,
                 horizon: Some(12)
             }
@@ -671,7 +511,7 @@ mod tests {
             c
         );
         let e = NetCheckpoint::<ScoreCnnParams>::parse(&text, ENV, "bc").expect_err("kind");
-        assert!(e.contains("a `sap` network"), "{e}");
+        assert!(e.to_string().contains("a `sap` network"), "{e}");
         let mut bad = c.clone();
         bad.params.out.weight[0] = f32::NAN;
         let text = serde_json::to_string(&bad)
@@ -686,7 +526,7 @@ mod tests {
             "sap",
         )
         .expect_err("shape");
-        assert!(e.contains("bad weights"), "{e}");
+        assert!(e.to_string().contains("bad weights"), "{e}");
         assert!(NetCheckpoint::<ScoreCnnParams>::parse("{}", ENV, "sap").is_err());
         assert!(NetCheckpoint::<ScoreCnnParams>::parse("not json", ENV, "sap").is_err());
     }
@@ -764,7 +604,7 @@ mod tests {
             &mut |_, _, _| {},
         )
         .expect_err("no bc");
-        assert!(e.contains("no trained `bc`"), "{e}");
+        assert!(e.to_string().contains("no trained `bc`"), "{e}");
     }
 
     #[test]
@@ -783,7 +623,8 @@ mod tests {
         exp.bc.iterations = 3;
         exp.bc.samples = 200;
         let level = sap_datasets::levels::shipped("train").expect("shipped");
-        let data = super::super::collect_data(&exp, level, 1, &mut |_| {}).expect("collects");
+        let data = crate::platformer::collect::collect_data(&exp, level, 1, &mut |_| {})
+            .expect("collects");
         let mut calls = 0;
         let nets: Vec<String> = NETS.map(String::from).to_vec();
         let m = train_models(&exp, &data, &nets, 2, &mut |_, _, _, _| calls += 1).expect("trains");
@@ -808,7 +649,7 @@ mod tests {
         );
         let e = train_models(&exp, &data, &["magic".into()], 2, &mut |_, _, _, _| {})
             .expect_err("bad net");
-        assert!(e.contains("unknown network"), "{e}");
+        assert!(e.to_string().contains("unknown network"), "{e}");
         assert!(Models::load(&WeightSource::Dir(dir.path().join("nothing")), ENV).is_err());
     }
 }

@@ -5,10 +5,12 @@
 //! over the Mario backend ([`MarioWorld`]): our engine by default, or the NES.
 
 use super::data::{ViewKind, WHOLE_DIM};
-use crate::cnn::{DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
-use crate::fast::FastScorer;
-use crate::frozen::{FrozenDynamics, FrozenScorer, HISTORY, Imagined};
+use crate::error::{Error, Result};
 use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, plan};
+use crate::platformer::net::HISTORY;
+use crate::platformer::net::{DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
+use crate::platformer::net_infer::FastScorer;
+use crate::platformer::planner::{FrozenDynamics, FrozenScorer, Imagined};
 use rand::Rng as _;
 use sap_datasets::Policy;
 use sap_datasets::platformer::{Runner, Sight};
@@ -191,7 +193,7 @@ impl<E: MarioWorld> PlatformerMpc<E> {
         scores: &ScoreSource,
         dynamics: &DynamicsSource,
         world: &E,
-    ) -> Result<Self, String> {
+    ) -> Result<Self> {
         config.validate()?;
         let learned = match scores {
             ScoreSource::Learned(p) => {
@@ -360,10 +362,12 @@ pub struct ClonePolicy {
 }
 
 impl ClonePolicy {
-    pub fn new(params: &ScoreCnnParams) -> Result<Self, String> {
+    pub fn new(params: &ScoreCnnParams) -> Result<Self> {
         params.validate()?;
         if params.config.input_len() != WHOLE_DIM || params.config.positions != 1 {
-            return Err("behaviour cloning needs the whole-view network".into());
+            return Err(Error::data(
+                "behaviour cloning needs the whole-view network",
+            ));
         }
         Ok(Self {
             net: FastScorer::new(params),

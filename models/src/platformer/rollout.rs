@@ -2,9 +2,10 @@
 //! rollouts): the shared recorder with the Mario agent, positions and
 //! imagined paths in the level's picture.
 
-use super::PlatformerExperiment;
-use super::experiment::{Method, Models, agent_for};
+use super::config::{Method, PlatformerExperiment};
+use super::experiment::{Models, agent_for};
 use super::policy::Agent;
+use crate::error::Result;
 use crate::rollout::{Decision, Explained, Rollout, record};
 use sap_datasets::platformer::Sight;
 use sap_envs::MarioWorld;
@@ -36,7 +37,7 @@ pub fn rollout<E: MarioWorld + Sight>(
     method: &str,
     (seed, keep): (u64, usize),
     stop: &dyn Fn() -> bool,
-) -> Result<(Rollout, Vec<E::State>), String> {
+) -> Result<(Rollout, Vec<E::State>)> {
     let mut agent = agent_for(&Method::parse(method)?, exp, env, models)?;
     let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &E::picture_position)?;
     let r = Rollout {

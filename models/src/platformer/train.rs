@@ -1,20 +1,21 @@
 //! Training the platformer's networks in burn: the scoring CNNs by the
 //! aggregation loss, the dynamics CNN and behaviour cloning by supervised
-//! losses. Each returns plain weights ([`crate::cnn`]) for checkpoints and
+//! losses. Each returns plain weights ([`super::net`]) for checkpoints and
 //! the fast inference path.
 
 use super::data::{CloneData, DynamicsData, ViewConfig, ViewKind, WHOLE, WHOLE_DIM};
-use crate::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
-use crate::gemm::{DynamicsNet, ScoreNet};
-use crate::score_grad::ScoreGrad;
-use crate::train::{
-    AggregationData, Defaults, SupervisedConfig, SupervisedReport, TrainConfig, TrainReport, fit,
-    fit_aggregation, fit_aggregation_by_hand,
+use crate::aggregate::{AggregationData, TrainConfig, TrainReport, Trainer, fit_aggregation};
+use crate::error::{Error, Result};
+use crate::layer::to_vec;
+use crate::platformer::net::{
+    DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams,
 };
-use burn::optim::{AdamConfig, GradientsParams};
+use crate::platformer::net_grad::fit_aggregation_by_hand;
+use crate::platformer::net_train::{DynamicsNet, ScoreNet};
+use crate::supervised::{SupervisedConfig, SupervisedReport, fit};
+
 use burn::prelude::*;
 use burn::tensor::activation::log_softmax;
-use rand::Rng as _;
 use sap_envs::seed;
 
 /// The scoring CNN for a view kind: the appendix's net on each sub-region, or
@@ -41,20 +42,20 @@ pub fn score_cnn_config(kind: ViewKind, view: ViewConfig) -> ScoreCnnConfig {
 pub fn train_score_cnn(
     data: &AggregationData<u8>,
     (kind, view): (ViewKind, ViewConfig),
-    (config, trainer): (&TrainConfig, Trainer),
+    config: &TrainConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(ScoreCnnParams, TrainReport), String> {
+) -> Result<(ScoreCnnParams, TrainReport)> {
     let cnn = score_cnn_config(kind, view);
     if data.rows_per_step != cnn.positions || data.table.row_dim != cnn.input_len() {
-        return Err("the data was cut for another view".into());
+        return Err(Error::data("the data was cut for another view"));
     }
     let mut init = ScoreCnnParams::init(&cnn, seed::derive(seed, "scorer/init"));
     // A zero last layer starts every trajectory's sum at 0 rather than at a
     // random sum of hundreds of rows, which the fit would first have to undo.
     init.out.weight.fill(0.0);
     init.out.bias.fill(0.0);
-    let (params, scale, report) = match trainer {
+    let (params, scale, report) = match config.trainer {
         Trainer::Burn => {
             let model = ScoreNet::new(&init, &Device::flex().autodiff());
             let (net, scale, report) = fit_aggregation(model, data, config, seed, progress)?;
@@ -64,126 +65,6 @@ pub fn train_score_cnn(
     };
     Ok((params.scaled(scale), report))
 }
-
-/// How the scoring CNNs are trained (`[scorer] trainer`): both compute the
-/// same gradients and Adam steps (to float rounding).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Trainer {
-    /// burn's autodiff on one core.
-    #[default]
-    Burn,
-    /// The hand-written step of [`crate::score_grad`] on two threads.
-    Hand,
-}
-
-/// The PyTorch reference's training step (`../shared/bench/torch_reference.py`):
-/// the scoring CNN on a fixed batch of random sub-regions, squared error
-/// against random targets, Adam at 1e-3. Only for comparing speeds.
-pub struct ReferenceStep {
-    trainer: ReferenceTrainer,
-    /// The batch as first-layer patches, `[batch, patches]`, and the targets.
-    x: Vec<f32>,
-    y: Vec<f32>,
-    batch: usize,
-}
-
-enum ReferenceTrainer {
-    Burn(Box<(ScoreNet, burn::optim::ModuleOptimizer)>),
-    Hand(Box<ScoreGrad>),
-}
-
-impl std::fmt::Debug for ReferenceStep {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ReferenceStep").finish_non_exhaustive()
-    }
-}
-
-impl ReferenceStep {
-    /// With burn's autodiff, or with the hand-written step when `by_hand`.
-    pub fn new(batch: usize, seed_: u64, by_hand: bool) -> Self {
-        use crate::train::RowNet as _;
-        let config = ScoreCnnConfig::default();
-        let params = ScoreCnnParams::init(&config, seed_);
-        let mut rng = seed::rng(seed_);
-        let model = ScoreNet::new(&params, &Device::flex().autodiff());
-        let mut x = Vec::new();
-        let prep = model.prepare();
-        for _ in 0..batch {
-            let row: Vec<f32> = (0..config.input_len())
-                .map(|_| rng.random_range(0.0..1.0))
-                .collect();
-            prep.apply(&row, &mut x);
-        }
-        let y: Vec<f32> = (0..batch * config.outputs())
-            .map(|_| rng.random_range(-1.0..1.0))
-            .collect();
-        let trainer = if by_hand {
-            ReferenceTrainer::Hand(Box::new(ScoreGrad::new(&params)))
-        } else {
-            ReferenceTrainer::Burn(Box::new((model, AdamConfig::new().init())))
-        };
-        Self {
-            trainer,
-            x,
-            y,
-            batch,
-        }
-    }
-
-    /// `steps` Adam steps, reading the last loss back (as the reference does each step).
-    pub fn run(&mut self, steps: usize) -> f32 {
-        use crate::train::RowNet as _;
-        let (n, y) = (self.batch, &self.y);
-        let mut last = 0.0;
-        match &mut self.trainer {
-            ReferenceTrainer::Burn(burn) => {
-                let (model, optim) = &mut **burn;
-                let device = Device::flex().autodiff();
-                let d = self.x.len() / n;
-                let x = Tensor::<2>::from_data(TensorData::new(self.x.clone(), [n, d]), &device);
-                let t =
-                    Tensor::<2>::from_data(TensorData::new(y.clone(), [n, y.len() / n]), &device);
-                for _ in 0..steps {
-                    let loss = (model.forward_rows(x.clone()) - t.clone())
-                        .powi_scalar(2)
-                        .mean();
-                    last = loss.clone().into_scalar::<f32>();
-                    let grads = GradientsParams::from_grads(loss.backward(), &*model);
-                    *model = optim.step(1e-3, model.clone(), grads);
-                }
-            }
-            ReferenceTrainer::Hand(net) => {
-                let inv = 1.0 / y.len() as f32;
-                for _ in 0..steps {
-                    last = net.step(&self.x, n, 1e-3, &mut |out| {
-                        let diff: Vec<f32> = out.iter().zip(y).map(|(o, t)| o - t).collect();
-                        let loss = diff.iter().map(|d| d * d).sum::<f32>() * inv;
-                        (loss, diff.iter().map(|d| 2.0 * d * inv).collect())
-                    });
-                }
-            }
-        }
-        last
-    }
-}
-
-/// The dynamics model: the appendix's batch of 64.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ForDynamics;
-impl Defaults for ForDynamics {
-    const DEFAULTS: (usize, usize, usize) = (20_000, 64, 200_000);
-}
-
-/// Behaviour cloning: the scorer's batch of 256.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ForCloning;
-impl Defaults for ForCloning {
-    const DEFAULTS: (usize, usize, usize) = (6_000, 256, 150_000);
-}
-
-pub type DynamicsTrainConfig = SupervisedConfig<ForDynamics>;
-pub type CloneTrainConfig = SupervisedConfig<ForCloning>;
 
 fn gather_bytes(src: &[u8], width: usize, idx: &[usize]) -> Vec<f32> {
     idx.iter()
@@ -230,13 +111,13 @@ fn dynamics_inputs(
 pub fn train_dynamics(
     data: &DynamicsData,
     cnn: &DynamicsCnnConfig,
-    config: &DynamicsTrainConfig,
+    config: &SupervisedConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(DynamicsCnnParams, SupervisedReport), String> {
+) -> Result<(DynamicsCnnParams, SupervisedReport)> {
     config.validate()?;
     if data.len() < 2 || data.crop_len != cnn.crop_len() {
-        return Err("the dynamics data does not fit the network".into());
+        return Err(Error::data("the dynamics data does not fit the network"));
     }
     let start = std::time::Instant::now();
     let device = Device::flex().autodiff();
@@ -274,10 +155,9 @@ pub fn train_dynamics(
     let held: Vec<usize> = (train..data.len()).collect();
     for chunk in held.chunks(1024) {
         let (shift, done, target, y) = run(&net, chunk, &plain);
-        let v = |t: Tensor<2>| t.into_data().try_into_vec::<f32>().unwrap_or_default();
-        let (shift, done, target, y) = (v(shift), v(done), v(target), v(y));
+        let (shift, done, target, y) = (to_vec(shift)?, to_vec(done)?, to_vec(target)?, to_vec(y)?);
         for (p, q) in shift.iter().zip(&target) {
-            se += f64::from((p - q) * crate::frozen::SHIFT_SCALE).powi(2);
+            se += f64::from((p - q) * crate::platformer::net::SHIFT_SCALE).powi(2);
         }
         right += done
             .iter()
@@ -321,15 +201,15 @@ pub fn train_dynamics(
 /// share of examples whose most likely action is the one taken.
 pub fn train_clone(
     data: &CloneData,
-    config: &CloneTrainConfig,
+    config: &SupervisedConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(ScoreCnnParams, SupervisedReport), String> {
+) -> Result<(ScoreCnnParams, SupervisedReport)> {
     config.validate()?;
     let cnn = score_cnn_config(ViewKind::Whole, ViewConfig::PAPER);
     let n_all = data.actions.len();
     if n_all < 2 || data.views.len() != n_all * WHOLE_DIM {
-        return Err("behaviour cloning needs at least two examples".into());
+        return Err(Error::data("behaviour cloning needs at least two examples"));
     }
     let start = std::time::Instant::now();
     let device = Device::flex().autodiff();
@@ -367,9 +247,9 @@ pub fn train_clone(
     let held: Vec<usize> = (train..n_all).collect();
     for chunk in held.chunks(1024) {
         let (logits, _) = run(&net, chunk, &plain);
-        let logits = logits.into_data().try_into_vec::<f32>().unwrap_or_default();
+        let logits = to_vec(logits)?;
         for (row, &i) in logits.chunks(actions).zip(chunk) {
-            let best = crate::frozen::greedy_actions(row, actions)[0];
+            let best = crate::platformer::planner::greedy_actions(row, actions)[0];
             right += usize::from(best == data.actions[i]);
         }
         n += chunk.len();
@@ -392,8 +272,10 @@ pub fn train_clone(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fast::FastScorer;
-    use crate::train::{Intercept, RowTableBuilder};
+    use crate::aggregate::Intercept;
+    use crate::platformer::net_infer::FastScorer;
+    use crate::rows::RowTableBuilder;
+    use rand::Rng as _;
 
     /// Sub-region `k` of a synthetic world: a bright square at one of four
     /// places, each with a known reward.
@@ -481,12 +363,15 @@ mod tests {
     fn the_aggregation_loss_recovers_a_known_per_region_reward() {
         let data = synthetic(false, 0.0);
         assert_eq!(data.table.distinct(), 4, "rows are stored once");
-        let config = synthetic_config(Intercept::None);
         for trainer in [Trainer::Burn, Trainer::Hand] {
+            let config = TrainConfig {
+                trainer,
+                ..synthetic_config(Intercept::None)
+            };
             let (params, report) = train_score_cnn(
                 &data,
                 (ViewKind::Regions, ViewConfig::PAPER),
-                (&config, trainer),
+                &config,
                 5,
                 &mut |_, _| {},
             )
@@ -519,7 +404,7 @@ mod tests {
             let (params, report) = train_score_cnn(
                 &data,
                 (ViewKind::Regions, ViewConfig::PAPER),
-                (&config, Trainer::Burn),
+                &config,
                 5,
                 &mut |_, _| {},
             )

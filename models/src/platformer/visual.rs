@@ -3,8 +3,10 @@
 //! grid of the appendix (the agent placed in the 8 positions around an
 //! object, scored per action).
 
-use crate::cnn::ScoreCnnParams;
-use crate::frozen::{FrozenScorer, greedy_actions};
+use crate::error::Result;
+use crate::platformer::net::ScoreCnnParams;
+use crate::platformer::planner::{FrozenScorer, greedy_actions};
+use sap_envs::Invalid;
 use sap_envs::level::{self, Format};
 use sap_envs::platformer::{
     ACTION_NAMES, OBS, Platformer, PlatformerConfig, PlatformerState, TILE, World,
@@ -24,7 +26,7 @@ pub struct ScoreMaps {
 
 impl ScoreMaps {
     /// Scores `obs` (`[4, 84, 84]`) with `params`.
-    pub fn new(params: &ScoreCnnParams, obs: &[f32]) -> Result<Self, String> {
+    pub fn new(params: &ScoreCnnParams, obs: &[f32]) -> Result<Self> {
         params.validate()?;
         let mut s = FrozenScorer::new(params);
         s.set_frame(obs);
@@ -138,9 +140,9 @@ impl Object {
     /// The object's scene (one frame in, so enemies have appeared) and the
     /// object's centre in the observation's pixels. Nothing stands on the
     /// ground the scene may lack: only this one frame is drawn.
-    pub fn scene(self) -> Result<(Platformer, PlatformerState, (i32, i32)), String> {
+    pub fn scene(self) -> Result<(Platformer, PlatformerState, (i32, i32))> {
         let lvl = level::parse(&self.layout(), self.name(), Some(Format::Canonical))
-            .map_err(|p| p[0].to_string())?;
+            .map_err(|p| Invalid(p[0].to_string()))?;
         let env = Platformer::new(lvl, PlatformerConfig::default())?;
         let mut state = env.start_state(0);
         env.frame(&mut state.world, Default::default());
@@ -195,7 +197,7 @@ pub struct ObjectGrid {
 }
 
 impl ObjectGrid {
-    pub fn new(params: &ScoreCnnParams, object: Object) -> Result<Self, String> {
+    pub fn new(params: &ScoreCnnParams, object: Object) -> Result<Self> {
         params.validate()?;
         let (env, state, centre) = object.scene()?;
         let obs = env.scene_observation(&state.world).data;
@@ -231,7 +233,7 @@ impl ObjectGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cnn::{ScoreCnnConfig, ScoreCnnParams};
+    use crate::platformer::net::{ScoreCnnConfig, ScoreCnnParams};
 
     #[test]
     fn object_scenes_put_the_object_where_the_grid_looks() {

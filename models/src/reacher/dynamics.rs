@@ -7,18 +7,20 @@
 //! voxels around a position do not depend on how the hand got there.
 
 use crate::checkpoint::Checked;
-use crate::cnn::{
+use crate::error::{Error, Result};
+use crate::layer::LayerParams;
+use crate::layer::{
     check_linear, conv_out, finite, linear_export, linear_init, linear_module, to_vec, uniform,
 };
-use crate::mlp::LayerParams;
 use crate::plan::Dynamics;
-use crate::train::{Defaults, SupervisedConfig, SupervisedReport, fit};
+use crate::supervised::{SupervisedConfig, SupervisedReport, fit};
 use burn::module::Param;
 use burn::nn::conv::Conv3d;
 use burn::nn::{Linear, PaddingConfig3d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use sap_datasets::Trajectory;
+use sap_envs::Invalid;
 use sap_envs::reacher::{ACTION_NAMES, Reacher, ReacherState, signs};
 use sap_envs::seed::{self, Rng};
 use serde::{Deserialize, Serialize};
@@ -51,14 +53,14 @@ impl Default for VoxelDynamicsConfig {
 }
 
 impl VoxelDynamicsConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if self.channels.iter().any(|&c| !(1..=256).contains(&c))
             || !(1..=4096).contains(&self.encoder)
             || !(1..=4096).contains(&self.hidden)
         {
-            return Err(
+            return Err(Invalid(
                 "channels, encoder and hidden must be in 1..=256, 1..=4096, 1..=4096".into(),
-            );
+            ));
         }
         Ok(())
     }
@@ -69,14 +71,6 @@ impl VoxelDynamicsConfig {
         self.channels[2] * o * o * o
     }
 }
-
-/// The appendix's batch of 64 (the iteration count is ours).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ForVoxelDynamics;
-impl Defaults for ForVoxelDynamics {
-    const DEFAULTS: (usize, usize, usize) = (3_000, 64, 400_000);
-}
-pub type VoxelDynamicsTrainConfig = SupervisedConfig<ForVoxelDynamics>;
 
 /// One 3x3x3, stride-2, padding-1 convolution: `weight` is `[c_out, c_in, 3, 3, 3]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -114,7 +108,7 @@ impl Conv3Params {
         }
     }
 
-    fn export(conv: &Conv3d) -> Result<Self, String> {
+    fn export(conv: &Conv3d) -> Result<Self> {
         let [c_out, c_in, ..] = conv.weight.val().dims();
         Ok(Self {
             c_in,
@@ -127,13 +121,15 @@ impl Conv3Params {
         })
     }
 
-    fn check(&self, c_in: usize, c_out: usize, what: &str) -> Result<(), String> {
+    fn check(&self, c_in: usize, c_out: usize, what: &str) -> Result<()> {
         if self.c_in != c_in
             || self.c_out != c_out
             || self.weight.len() != c_out * c_in * TAPS
             || self.bias.len() != c_out
         {
-            return Err(format!("{what}: expected {c_in} -> {c_out} channels"));
+            return Err(Error::data(format!(
+                "{what}: expected {c_in} -> {c_out} channels"
+            )));
         }
         finite(&self.weight, what)?;
         finite(&self.bias, what)
@@ -181,14 +177,17 @@ impl VoxelDynamicsParams {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         let c = &self.config;
         c.validate()?;
         if !(3..=63).contains(&self.side) {
-            return Err(format!("side = {} is outside 3..=63", self.side));
+            return Err(Error::data(format!(
+                "side = {} is outside 3..=63",
+                self.side
+            )));
         }
         if self.convs.len() != 3 {
-            return Err("expected three convolutions".into());
+            return Err(Error::data("expected three convolutions"));
         }
         let mut c_in = 1;
         for (i, (p, &want)) in self.convs.iter().zip(&c.channels).enumerate() {
@@ -205,7 +204,7 @@ impl VoxelDynamicsParams {
 }
 
 impl Checked for VoxelDynamicsParams {
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<()> {
         self.validate()
     }
 }
@@ -250,11 +249,7 @@ impl VoxelDynamicsNet {
         self.out.forward(relu(self.fc.forward(h)))
     }
 
-    pub fn export(
-        &self,
-        config: &VoxelDynamicsConfig,
-        side: usize,
-    ) -> Result<VoxelDynamicsParams, String> {
+    pub fn export(&self, config: &VoxelDynamicsConfig, side: usize) -> Result<VoxelDynamicsParams> {
         Ok(VoxelDynamicsParams {
             config: config.clone(),
             side,
@@ -349,24 +344,24 @@ pub fn train_dynamics(
     env: &Reacher,
     data: &[Transition],
     net: &VoxelDynamicsConfig,
-    config: &VoxelDynamicsTrainConfig,
+    config: &SupervisedConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(VoxelDynamicsParams, SupervisedReport), String> {
+) -> Result<(VoxelDynamicsParams, SupervisedReport)> {
     config.validate()?;
     net.validate()?;
     let side = env.config().window.side();
     if env.cube_len() != side.pow(3) {
-        return Err("the world's window is not a cube".into());
+        return Err(Error::data("the world's window is not a cube"));
     }
     // An even spread of `samples` examples over the data, kept in order, so
     // the held-out share is whole trajectories at the end.
     let n = data.len().min(config.samples);
     if n < 2 {
-        return Err(format!(
+        return Err(Error::data(format!(
             "{} transitions are too few to train on",
             data.len()
-        ));
+        )));
     }
     let picked: Vec<Transition> = (0..n).map(|i| data[i * data.len() / n]).collect();
     let start = std::time::Instant::now();
@@ -451,7 +446,7 @@ pub struct FrozenVoxelDynamics {
 }
 
 impl FrozenVoxelDynamics {
-    pub fn new(params: &VoxelDynamicsParams) -> Result<Self, String> {
+    pub fn new(params: &VoxelDynamicsParams) -> Result<Self> {
         params.validate()?;
         let conv_weights = params
             .convs
@@ -611,13 +606,13 @@ pub struct LearnedDynamics {
 const CACHE_LIMIT: usize = 200_000;
 
 impl LearnedDynamics {
-    pub fn new(world: Reacher, net: Arc<FrozenVoxelDynamics>) -> Result<Self, String> {
+    pub fn new(world: Reacher, net: Arc<FrozenVoxelDynamics>) -> Result<Self> {
         if world.config().window.side() != net.side() {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "the dynamics network reads {}^3 voxels, the world's window is {}^3",
                 net.side(),
                 world.config().window.side()
-            ));
+            )));
         }
         Ok(Self {
             cube: vec![0.0; world.cube_len()],
@@ -710,7 +705,12 @@ mod tests {
         assert!(params.validate().is_ok());
         let mut bad = params.clone();
         bad.convs[1].bias.pop();
-        assert!(bad.validate().expect_err("short").contains("conv 1"));
+        assert!(
+            bad.validate()
+                .expect_err("short")
+                .to_string()
+                .contains("conv 1")
+        );
     }
 
     /// Trained on exploration in A, the network predicts held-out moves,
@@ -723,9 +723,9 @@ mod tests {
         let data = collect_data(&exp, 4, &mut |_| {}).expect("collects");
         let env = exp.world(TRAIN_LEVEL).expect("A");
         let all = transitions(&data.trajectories);
-        let config = VoxelDynamicsTrainConfig {
+        let config = SupervisedConfig {
             iterations: 500,
-            ..Default::default()
+            ..ReacherExperiment::default().dynamics_train
         };
         let t = std::time::Instant::now();
         let (params, report) = train_dynamics(

@@ -2,7 +2,8 @@
 //! slice of the table, the 26 sub-region scores of a placed hand, and
 //! recorded rollouts whose plans are drawn in the side view.
 
-use super::{ReacherExperiment, ReacherNets, agent_for};
+use super::{Method, ReacherExperiment, ReacherNets, agent_for};
+use crate::error::Result;
 use crate::eval::MpcPolicy;
 use crate::rollout::{Decision, Explained, Rollout, imagine, record};
 use crate::scorer::ScoringNet;
@@ -148,8 +149,8 @@ pub fn rollout(
     method: &str,
     (seed, keep): (u64, usize),
     stop: &dyn Fn() -> bool,
-) -> Result<Rollout, String> {
-    let mut agent = agent_for(method, exp, env, nets)?;
+) -> Result<Rollout> {
+    let mut agent = agent_for(Method::parse(method)?, exp, env, nets)?;
     let picture = env.clone();
     let (steps, end, t) = record(env, agent.as_mut(), (seed, keep), stop, &|s| {
         (locate(&picture, s), 0)

@@ -8,19 +8,20 @@ pub mod dynamics;
 pub mod explain;
 pub mod rudder;
 
-use crate::eval::{MpcPolicy, Report, ReportRow, Split, run_jobs, summarise};
+use crate::aggregate::{AggregationData, TrainConfig, TrainReport, fit_aggregation};
+use crate::checkpoint::{Checked, NetCheckpoint, SAP_FILE, ScorerCheckpoint};
+use crate::error::{CheckpointError, Error, Result};
+use crate::eval::{MpcPolicy, Report, ReportRow, Split, by_level_and_method, summarise};
 use crate::mlp::Mlp;
 use crate::plan::{Dynamics, EnvDynamics, PlannerConfig, Scorer};
 use crate::rollout::Explained;
+use crate::rows::RowTableBuilder;
 use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet, ViewScorer};
-use crate::train::{
-    AggregationData, RowTableBuilder, SupervisedReport, TrainConfig, TrainReport, fit_aggregation,
-};
+use crate::supervised::{SupervisedConfig, SupervisedReport};
+use crate::weights::WeightSource;
 use burn::prelude::*;
-use dynamics::{
-    FrozenVoxelDynamics, LearnedDynamics, VoxelDynamicsConfig, VoxelDynamicsTrainConfig,
-};
-use rudder::{FrozenRudder, RudderConfig, RudderPolicy, RudderTrainConfig};
+use dynamics::{FrozenVoxelDynamics, LearnedDynamics, VoxelDynamicsConfig};
+use rudder::{FrozenRudder, RudderConfig, RudderPolicy};
 use sap_datasets::explore::run_episode;
 use sap_datasets::{
     BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, Trajectory, UniformRandom,
@@ -34,17 +35,96 @@ use std::sync::Arc;
 pub const ENV: &str = "reacher";
 /// The configuration the exploration data comes from.
 pub const TRAIN_LEVEL: &str = "A";
-/// Methods this world evaluates, in report order.
-pub const METHODS: [&str; 8] = [
-    "sap",
-    "mbhp",
-    "rudder",
-    "sap-perfect",
-    "mbhp-perfect",
-    "rudder-perfect",
-    "random",
-    "explore",
-];
+/// What scores a plan: SAP's learned scorer, MBHP's hand-written distance
+/// to the goal, or RUDDER's return decomposition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Planner {
+    Sap,
+    Mbhp,
+    Rudder,
+}
+
+/// A method this world evaluates: a planner with the learned dynamics or
+/// (`perfect`) the world's own, a random policy, or the exploration policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    Plan { by: Planner, perfect: bool },
+    Random,
+    Explore,
+}
+
+impl Method {
+    /// In report order.
+    pub const ALL: [Method; 8] = [
+        Method::Plan {
+            by: Planner::Sap,
+            perfect: false,
+        },
+        Method::Plan {
+            by: Planner::Mbhp,
+            perfect: false,
+        },
+        Method::Plan {
+            by: Planner::Rudder,
+            perfect: false,
+        },
+        Method::Plan {
+            by: Planner::Sap,
+            perfect: true,
+        },
+        Method::Plan {
+            by: Planner::Mbhp,
+            perfect: true,
+        },
+        Method::Plan {
+            by: Planner::Rudder,
+            perfect: true,
+        },
+        Method::Random,
+        Method::Explore,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Plan {
+                by: Planner::Sap,
+                perfect: false,
+            } => "sap",
+            Method::Plan {
+                by: Planner::Mbhp,
+                perfect: false,
+            } => "mbhp",
+            Method::Plan {
+                by: Planner::Rudder,
+                perfect: false,
+            } => "rudder",
+            Method::Plan {
+                by: Planner::Sap,
+                perfect: true,
+            } => "sap-perfect",
+            Method::Plan {
+                by: Planner::Mbhp,
+                perfect: true,
+            } => "mbhp-perfect",
+            Method::Plan {
+                by: Planner::Rudder,
+                perfect: true,
+            } => "rudder-perfect",
+            Method::Random => "random",
+            Method::Explore => "explore",
+        }
+    }
+
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| Error::Method {
+                name: name.into(),
+                known: Self::ALL.map(Method::name).join(", "),
+            })
+    }
+}
 /// The networks `sap train --env reacher` trains, and their files' stems.
 pub const NETS: [&str; 3] = ["sap", "dynamics", "rudder"];
 
@@ -62,7 +142,10 @@ impl Default for EvalConfig {
     fn default() -> Self {
         Self {
             episodes: 50,
-            methods: METHODS[..6].iter().map(|m| m.to_string()).collect(),
+            methods: Method::ALL[..6]
+                .iter()
+                .map(|m| m.name().to_string())
+                .collect(),
             levels: CONFIGS.iter().map(|(n, _)| n.to_string()).collect(),
         }
     }
@@ -88,10 +171,10 @@ pub struct ReacherExperiment {
     /// Appendix: three 3D convolutions of 16, 32, 64 channels, FC 64 encoders, FC 128.
     pub dynamics: VoxelDynamicsConfig,
     /// Appendix: Adam 3e-4, batch 64.
-    pub dynamics_train: VoxelDynamicsTrainConfig,
+    pub dynamics_train: SupervisedConfig,
     /// The issue: an LSTM of 64 units.
     pub rudder: RudderConfig,
-    pub rudder_train: RudderTrainConfig,
+    pub rudder_train: SupervisedConfig,
     /// Appendix: horizon 8.
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
@@ -125,9 +208,12 @@ impl Default for ReacherExperiment {
                 ..Default::default()
             },
             dynamics: VoxelDynamicsConfig::default(),
-            dynamics_train: VoxelDynamicsTrainConfig::default(),
+            // The appendix's batch of 64 (the iteration count is ours).
+            dynamics_train: SupervisedConfig::sized(3_000, 64, 400_000),
             rudder: RudderConfig::default(),
-            rudder_train: RudderTrainConfig::default(),
+            // Batches of whole trajectories (the counts are ours; the paper
+            // gives none for RUDDER).
+            rudder_train: SupervisedConfig::sized(400, 32, 100_000),
             plan: PlannerConfig {
                 horizon: 8,
                 samples: 256,
@@ -142,54 +228,54 @@ impl Default for ReacherExperiment {
 }
 
 impl ReacherExperiment {
-    pub fn validate(&self) -> Result<(), String> {
-        let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
+    pub fn validate(&self) -> Result<()> {
+        let section = Error::in_section::<()>;
         section("env", self.env.validate())?;
         section("explore", self.explore.validate())?;
-        section("train", self.train.validate())?;
+        section("train", crate::scorer::validate_training(&self.train))?;
         section("dynamics", self.dynamics.validate())?;
         section("dynamics_train", self.dynamics_train.validate())?;
         section("rudder", self.rudder.validate())?;
         section("rudder_train", self.rudder_train.validate())?;
         section("plan", self.plan.validate())?;
         if !(1..=self.env.max_steps).contains(&self.explore_steps) {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "explore_steps = {} is outside 1..={}",
                 self.explore_steps, self.env.max_steps
-            ));
+            )));
         }
         section(
             "explore_start_spread_m",
             self.explore_world_config().validate(),
         )?;
         if self.scorer.hidden.iter().any(|&h| h == 0 || h > 4096) {
-            return Err("[scorer] hidden widths must be in 1..=4096".into());
+            return Err(Error::config("scorer", "hidden widths must be in 1..=4096"));
         }
         let e = &self.eval;
         if !(1..=100_000).contains(&e.episodes) {
-            return Err(format!(
-                "[eval] episodes = {} is outside 1..=100000",
-                e.episodes
+            return Err(Error::config(
+                "eval",
+                format!("episodes = {} is outside 1..=100000", e.episodes),
             ));
         }
-        if let Some(m) = e.methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
-            return Err(format!(
-                "[eval] unknown method `{m}`; this world has {}",
-                METHODS.join(", ")
-            ));
+        for m in &e.methods {
+            Method::parse(m).map_err(|err| Error::config("eval", err.to_string()))?;
         }
         if let Some(l) = e
             .levels
             .iter()
             .find(|l| !CONFIGS.iter().any(|(n, _)| n == l))
         {
-            return Err(format!("[eval] unknown configuration `{l}` (A, B, C, D)"));
+            return Err(Error::config(
+                "eval",
+                format!("unknown configuration `{l}` (A, B, C, D)"),
+            ));
         }
         Ok(())
     }
 
-    pub fn world(&self, level: &str) -> Result<Reacher, String> {
-        Reacher::paper(&self.env, level)
+    pub fn world(&self, level: &str) -> Result<Reacher> {
+        Ok(Reacher::paper(&self.env, level)?)
     }
 
     /// The world the exploration data is collected in: [`Self::env`] with
@@ -208,7 +294,7 @@ pub fn collect_data(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize),
-) -> Result<Dataset<ReacherState>, String> {
+) -> Result<Dataset<ReacherState>> {
     exp.validate()?;
     let config = exp.explore_world_config();
     let mut env = Reacher::paper(&config, TRAIN_LEVEL)?;
@@ -216,17 +302,17 @@ pub fn collect_data(
     let header = DatasetHeader {
         env: ENV.into(),
         level: TRAIN_LEVEL.into(),
-        env_config: serde_json::to_value(&config).map_err(|e| e.to_string())?,
-        policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
+        env_config: serde_json::to_value(&config).map_err(|e| Error::data(e.to_string()))?,
+        policy: serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?,
         seed,
     };
-    collect_dataset(
+    Ok(collect_dataset(
         &mut env,
         &mut policy,
         exp.explore.trajectories,
         header,
         progress,
-    )
+    )?)
 }
 
 /// The aggregation problem of a scorer of `layout` on `trajectories`: the
@@ -274,7 +360,7 @@ pub fn train_scorer(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(ScoringNet, TrainReport), String> {
+) -> Result<(ScoringNet, TrainReport)> {
     let layout = ScoreLayout {
         view: env.view_shape(),
         actions: env.spec().action_count(),
@@ -305,6 +391,21 @@ impl Scorer<ReacherState> for TowardsGoal {
     }
 }
 
+/// Network `net` from `source` in its planning form, if present.
+fn frozen<P, F>(
+    source: &WeightSource,
+    net: &str,
+    freeze: impl FnOnce(&P) -> Result<F>,
+) -> Result<Option<Arc<F>>>
+where
+    P: Serialize + serde::de::DeserializeOwned + Checked,
+{
+    let Some(ckpt) = NetCheckpoint::<P>::read(source, ENV, net)? else {
+        return Ok(None);
+    };
+    Ok(Some(Arc::new(freeze(&ckpt.params)?)))
+}
+
 /// The trained networks a reacher evaluation can use.
 #[derive(Debug, Clone, Default)]
 pub struct ReacherNets {
@@ -313,18 +414,53 @@ pub struct ReacherNets {
     pub rudder: Option<Arc<FrozenRudder>>,
 }
 
+/// The dynamics model's checkpoint in a models folder.
+pub const DYNAMICS_FILE: &str = "dynamics";
+/// RUDDER's LSTM.
+pub const RUDDER_FILE: &str = "rudder";
+
 impl ReacherNets {
+    /// The networks in `source` that it holds (any may be absent); SAP's
+    /// scorer must have been trained in `exp`'s world.
+    pub fn load(source: &WeightSource, exp: &ReacherExperiment) -> Result<Self> {
+        let mut nets = ReacherNets::default();
+        if let Some(ckpt) = ScorerCheckpoint::read(source, SAP_FILE)? {
+            let refuse = |detail: String| CheckpointError::Invalid {
+                path: format!("{}/{SAP_FILE}", source.label()).into(),
+                detail,
+            };
+            let config: ReacherConfig = serde_json::from_value(ckpt.env_config.clone())
+                .map_err(|e| refuse(format!("env_config: {e}")))?;
+            if ckpt.env != ENV || config != exp.env {
+                Err(refuse(
+                    "trained for another world than this run's [env]".into(),
+                ))?;
+            }
+            nets.sap = Some(ckpt.net());
+        }
+        nets.dynamics = frozen(source, DYNAMICS_FILE, FrozenVoxelDynamics::new)?;
+        nets.rudder = frozen(source, RUDDER_FILE, FrozenRudder::new)?;
+        Ok(nets)
+    }
+
     /// Whether `method` can run with these networks (`Err` names what is missing).
-    pub fn check(&self, method: &str) -> Result<(), String> {
-        let perfect = method.ends_with("-perfect");
-        if method.starts_with("sap") && self.sap.is_none() {
-            return Err(format!("`{method}` needs a trained SAP scorer"));
+    pub fn check(&self, method: Method) -> Result<()> {
+        let Method::Plan { by, perfect } = method else {
+            return Ok(());
+        };
+        let name = method.name();
+        if by == Planner::Sap && self.sap.is_none() {
+            return Err(Error::data(format!("`{name}` needs a trained SAP scorer")));
         }
-        if method.starts_with("rudder") && self.rudder.is_none() {
-            return Err(format!("`{method}` needs a trained RUDDER network"));
+        if by == Planner::Rudder && self.rudder.is_none() {
+            return Err(Error::data(format!(
+                "`{name}` needs a trained RUDDER network"
+            )));
         }
-        if !perfect && ["sap", "mbhp", "rudder"].contains(&method) && self.dynamics.is_none() {
-            return Err(format!("`{method}` needs a trained dynamics model"));
+        if !perfect && self.dynamics.is_none() {
+            return Err(Error::data(format!(
+                "`{name}` needs a trained dynamics model"
+            )));
         }
         Ok(())
     }
@@ -332,51 +468,65 @@ impl ReacherNets {
 
 /// The agent of `method` in `env`.
 pub fn agent_for(
-    method: &str,
+    method: Method,
     exp: &ReacherExperiment,
     env: &Reacher,
     nets: &ReacherNets,
-) -> Result<Box<dyn Explained<Reacher>>, String> {
+) -> Result<Box<dyn Explained<Reacher>>> {
     nets.check(method)?;
     // Planning never stops at the goal plane: plans that cross it early
     // would be cut short and lose the scores of their later steps.
     let world = env.without_goal();
-    let dynamics = |perfect: bool| -> Result<Box<dyn Dynamics<ReacherState>>, String> {
+    let dynamics = |perfect: bool| -> Result<Box<dyn Dynamics<ReacherState>>> {
         Ok(match (perfect, &nets.dynamics) {
             (true, _) => Box::new(EnvDynamics::new(world.clone())),
             (false, Some(net)) => Box::new(LearnedDynamics::new(world.clone(), net.clone())?),
-            (false, None) => return Err("no trained dynamics model".into()),
+            (false, None) => return Err(Error::data("no trained dynamics model")),
         })
     };
     let mpc = |scorer: Box<dyn Scorer<ReacherState>>,
                perfect: bool|
-     -> Result<Box<dyn Explained<Reacher>>, String> {
+     -> Result<Box<dyn Explained<Reacher>>> {
         Ok(Box::new(MpcPolicy::new(
             exp.plan.clone(),
             scorer,
             dynamics(perfect)?,
         )))
     };
-    let sap = || -> Result<Box<dyn Scorer<ReacherState>>, String> {
-        let net = nets.sap.as_ref().ok_or("no trained SAP scorer")?;
+    let sap = || -> Result<Box<dyn Scorer<ReacherState>>> {
+        let net = nets
+            .sap
+            .as_ref()
+            .ok_or_else(|| Error::data("no trained SAP scorer"))?;
         Ok(Box::new(ViewScorer::new(env.clone(), net.clone())?))
     };
+    let rudder = |perfect: bool| -> Result<Box<dyn Explained<Reacher>>> {
+        let net = nets
+            .rudder
+            .clone()
+            .ok_or_else(|| Error::data("no trained RUDDER network"))?;
+        Ok(Box::new(RudderPolicy::new(
+            exp.plan.clone(),
+            env,
+            net,
+            dynamics(perfect)?,
+        )?))
+    };
     match method {
-        "sap" => mpc(sap()?, false),
-        "sap-perfect" => mpc(sap()?, true),
-        "mbhp" => mpc(Box::new(TowardsGoal), false),
-        "mbhp-perfect" => mpc(Box::new(TowardsGoal), true),
-        "rudder" | "rudder-perfect" => {
-            let net = nets.rudder.clone().ok_or("no trained RUDDER network")?;
-            let d = dynamics(method == "rudder-perfect")?;
-            Ok(Box::new(RudderPolicy::new(exp.plan.clone(), env, net, d)?))
-        }
-        "random" => Ok(Box::new(UniformRandom)),
-        "explore" => Ok(Box::new(BiasedRandomWalk::new(exp.explore.clone()))),
-        other => Err(format!(
-            "unknown method `{other}` (this world has {})",
-            METHODS.join(", ")
-        )),
+        Method::Plan {
+            by: Planner::Sap,
+            perfect,
+        } => mpc(sap()?, perfect),
+        Method::Plan {
+            by: Planner::Mbhp,
+            perfect,
+        } => mpc(Box::new(TowardsGoal), perfect),
+        Method::Plan {
+            by: Planner::Rudder,
+            perfect,
+        } => rudder(perfect),
+        Method::Random => Ok(Box::new(UniformRandom)),
+        Method::Explore => Ok(Box::new(BiasedRandomWalk::new(exp.explore.clone()))),
     }
 }
 
@@ -386,12 +536,12 @@ pub fn episode_steps(
     policy: &mut dyn Policy<Reacher>,
     episodes: usize,
     seed: u64,
-) -> Result<Vec<f32>, String> {
+) -> Result<Vec<f32>> {
     (0..episodes)
         .map(|i| {
             run_episode(env, policy, seed::nth(seed, i as u64))
                 .map(|t| t.len() as f32)
-                .map_err(|e| e.to_string())
+                .map_err(|e| Error::data(e.to_string()))
         })
         .collect()
 }
@@ -405,18 +555,18 @@ pub fn evaluate(
     nets: &ReacherNets,
     seed: u64,
     progress: &(dyn Fn(&str, &str, &[f32]) + Sync),
-) -> Result<Report, String> {
+) -> Result<Report> {
     exp.validate()?;
-    for m in &exp.eval.methods {
-        nets.check(m)?;
-    }
-    let jobs: Vec<(&String, &String)> = exp
+    let methods = exp
         .eval
         .methods
         .iter()
-        .flat_map(|m| exp.eval.levels.iter().map(move |l| (m, l)))
-        .collect();
-    let results = run_jobs(&jobs, 2, |&(method, level)| -> Result<Vec<f32>, String> {
+        .map(|m| Method::parse(m))
+        .collect::<Result<Vec<_>>>()?;
+    for &m in &methods {
+        nets.check(m)?;
+    }
+    let results = by_level_and_method(&methods, &exp.eval.levels, 2, |&method, level| {
         let mut env = exp.world(level)?;
         let mut policy = agent_for(method, exp, &env, nets)?;
         let steps = episode_steps(
@@ -425,24 +575,26 @@ pub fn evaluate(
             exp.eval.episodes,
             seed::derive(seed, &format!("eval/{level}")),
         )?;
-        progress(method, level, &steps);
+        progress(method.name(), level, &steps);
         Ok(steps)
-    });
+    })?;
     let mut report = Report::default();
-    for ((method, level), steps) in jobs.into_iter().zip(results) {
-        let split = if level == TRAIN_LEVEL {
-            Split::Train
-        } else {
-            Split::Test
-        };
-        report.rows.push(ReportRow::new(
-            ENV,
-            method,
-            level,
-            split,
-            "steps",
-            summarise(&steps?),
-        ));
+    for (m, method) in methods.iter().enumerate() {
+        for (level, steps) in exp.eval.levels.iter().zip(&results) {
+            let split = if level == TRAIN_LEVEL {
+                Split::Train
+            } else {
+                Split::Test
+            };
+            report.rows.push(ReportRow::new(
+                ENV,
+                method.name(),
+                level,
+                split,
+                "steps",
+                summarise(&steps[m]),
+            ));
+        }
     }
     Ok(report)
 }
@@ -454,7 +606,7 @@ pub fn train_rudder(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(rudder::RudderParams, SupervisedReport), String> {
+) -> Result<(rudder::RudderParams, SupervisedReport)> {
     let sequences = rudder::RudderData::new(env, &data.trajectories);
     rudder::train_rudder(&sequences, &exp.rudder, &exp.rudder_train, seed, progress)
 }
@@ -466,7 +618,7 @@ pub fn train_dynamics(
     exp: &ReacherExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(dynamics::VoxelDynamicsParams, SupervisedReport), String> {
+) -> Result<(dynamics::VoxelDynamicsParams, SupervisedReport)> {
     dynamics::train_dynamics(
         env,
         &dynamics::transitions(&data.trajectories),
@@ -485,19 +637,30 @@ mod tests {
     fn validation_names_the_section_and_field() {
         let mut e = ReacherExperiment::default();
         e.eval.levels.push("E".into());
-        assert!(e.validate().expect_err("bad level").contains("`E`"));
+        assert!(
+            e.validate()
+                .expect_err("bad level")
+                .to_string()
+                .contains("`E`")
+        );
         let e = ReacherExperiment {
             explore_steps: 0,
             ..Default::default()
         };
-        assert!(e.validate().expect_err("zero").contains("explore_steps"));
+        assert!(
+            e.validate()
+                .expect_err("zero")
+                .to_string()
+                .contains("explore_steps")
+        );
         let e = ReacherExperiment {
             explore_start_spread_m: 0.9,
             ..Default::default()
         };
         let err = e.validate().expect_err("starts beyond the goal");
         assert!(
-            err.contains("[explore_start_spread_m]") && err.contains("goal"),
+            err.to_string().contains("[explore_start_spread_m]")
+                && err.to_string().contains("goal"),
             "{err}"
         );
     }
@@ -522,6 +685,7 @@ mod tests {
                 sap: Some(net.clone()),
                 ..Default::default()
             };
+            let method = Method::parse(method).expect("a method");
             let mut p = agent_for(method, &exp, &env, &nets).expect("agent");
             let s = episode_steps(&mut env, p.as_mut(), 6, 9).expect("runs");
             s.iter().sum::<f32>() / s.len() as f32

@@ -8,16 +8,18 @@
 //! A step's features are what the hand sees and does: the share of solid
 //! voxels in each of its 26 sub-regions, the action one-hot and the last move.
 
-use crate::cnn::{check_linear, linear_export, linear_init, linear_module};
+use crate::error::{Error, Result};
 use crate::eval::MpcPolicy;
-use crate::mlp::LayerParams;
+use crate::layer::LayerParams;
+use crate::layer::{check_linear, linear_export, linear_init, linear_module};
 use crate::plan::{Dynamics, Plan, PlannerConfig, Scorer};
 use crate::rollout::{Decision, Explained, imagine};
-use crate::train::{Defaults, SupervisedConfig, SupervisedReport, fit};
+use crate::supervised::{SupervisedConfig, SupervisedReport, fit};
 use burn::nn::Linear;
 use burn::prelude::*;
 use burn::tensor::activation::{sigmoid, tanh};
 use sap_datasets::{Policy, Trajectory};
+use sap_envs::Invalid;
 use sap_envs::reacher::{ACTION_NAMES, Reacher, ReacherState};
 use sap_envs::seed::{self, Rng};
 use sap_envs::{ContingentView, Env};
@@ -40,22 +42,16 @@ impl Default for RudderConfig {
 }
 
 impl RudderConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=1024).contains(&self.hidden) {
-            return Err(format!("hidden = {} is outside 1..=1024", self.hidden));
+            return Err(Invalid(format!(
+                "hidden = {} is outside 1..=1024",
+                self.hidden
+            )));
         }
         Ok(())
     }
 }
-
-/// Batches of whole trajectories (the counts are ours; the paper gives none
-/// for RUDDER).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ForRudder;
-impl Defaults for ForRudder {
-    const DEFAULTS: (usize, usize, usize) = (400, 32, 100_000);
-}
-pub type RudderTrainConfig = SupervisedConfig<ForRudder>;
 
 /// Values per step of [`write_features`] in `env`.
 pub fn feature_len(env: &Reacher) -> usize {
@@ -104,7 +100,7 @@ impl RudderParams {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         self.config.validate()?;
         let h = self.config.hidden;
         check_linear(&self.input, self.features, 4 * h, "input")?;
@@ -114,7 +110,7 @@ impl RudderParams {
 }
 
 impl crate::checkpoint::Checked for RudderParams {
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<()> {
         self.validate()
     }
 }
@@ -167,7 +163,7 @@ impl RudderNet {
         Tensor::cat(outs, 1)
     }
 
-    pub fn export(&self, config: &RudderConfig, features: usize) -> Result<RudderParams, String> {
+    pub fn export(&self, config: &RudderConfig, features: usize) -> Result<RudderParams> {
         Ok(RudderParams {
             config: config.clone(),
             features,
@@ -253,15 +249,17 @@ impl RudderData {
 pub fn train_rudder(
     data: &RudderData,
     config: &RudderConfig,
-    train: &RudderTrainConfig,
+    train: &SupervisedConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(RudderParams, SupervisedReport), String> {
+) -> Result<(RudderParams, SupervisedReport)> {
     config.validate()?;
     train.validate()?;
     let n = data.sequences.len().min(train.samples);
     if n < 2 {
-        return Err(format!("{n} trajectories are too few to train on"));
+        return Err(Error::data(format!(
+            "{n} trajectories are too few to train on"
+        )));
     }
     let start = std::time::Instant::now();
     let device = Device::flex().autodiff();
@@ -341,7 +339,7 @@ fn sigmoid1(x: f32) -> f32 {
 }
 
 impl FrozenRudder {
-    pub fn new(params: &RudderParams) -> Result<Self, String> {
+    pub fn new(params: &RudderParams) -> Result<Self> {
         params.validate()?;
         Ok(Self {
             params: params.clone(),
@@ -434,13 +432,13 @@ fn key(s: &Remembered, action: usize) -> StepKey {
 }
 
 impl RudderScorer {
-    pub fn new(env: Reacher, net: Arc<FrozenRudder>) -> Result<Self, String> {
+    pub fn new(env: Reacher, net: Arc<FrozenRudder>) -> Result<Self> {
         let len = feature_len(&env);
         if len != net.features() {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "the RUDDER network reads {} features, this world gives {len}",
                 net.features(),
-            ));
+            )));
         }
         Ok(Self {
             x: vec![0.0; len],
@@ -531,7 +529,7 @@ impl RudderPolicy {
         env: &Reacher,
         net: Arc<FrozenRudder>,
         dynamics: Box<dyn Dynamics<ReacherState>>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self> {
         let start = net.start();
         let scorer = RudderScorer::new(env.clone(), net.clone())?;
         let stash = scorer.stash.clone();
@@ -603,7 +601,7 @@ impl Explained<Reacher> for RudderPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cnn::to_vec;
+    use crate::layer::to_vec;
     use rand::Rng as _;
 
     /// The plain LSTM planning uses is the trained one: burn's predictions
@@ -639,7 +637,12 @@ mod tests {
         }
         let mut bad = params.clone();
         bad.recurrent.bias.pop();
-        assert!(bad.validate().expect_err("short").contains("recurrent"));
+        assert!(
+            bad.validate()
+                .expect_err("short")
+                .to_string()
+                .contains("recurrent")
+        );
     }
 
     /// Trained on a little exploration data, the LSTM's last prediction
@@ -654,11 +657,11 @@ mod tests {
         let data = collect_data(&exp, 5, &mut |_| {}).expect("collects");
         let env = exp.world(TRAIN_LEVEL).expect("A");
         let seqs = RudderData::new(&env, &data.trajectories);
-        let train = RudderTrainConfig {
+        let train = SupervisedConfig {
             iterations: 150,
             batch: 16,
             holdout: 0.2,
-            ..Default::default()
+            ..ReacherExperiment::default().rudder_train
         };
         let (params, report) =
             train_rudder(&seqs, &RudderConfig::default(), &train, 5, &mut |_, _| {})

@@ -58,7 +58,7 @@ impl<W> Catalog<W> {
     }
 
     /// Adds a level (a second one with the same id is ignored).
-    pub fn add(&self, id: &str, built: Built<W>, source: &str) -> Result<LevelSummary, String> {
+    pub fn add(&self, id: &str, built: Built<W>, source: &str) -> Result<LevelSummary, ApiError> {
         let summary = LevelSummary {
             id: id.to_string(),
             world: self.world.into(),
@@ -67,7 +67,10 @@ impl<W> Catalog<W> {
             width: built.width,
             height: built.height,
         };
-        let mut levels = self.levels.write().map_err(|_| "level list poisoned")?;
+        let mut levels = self
+            .levels
+            .write()
+            .map_err(|_| ApiError::internal("level list poisoned"))?;
         if !levels.iter().any(|e| e.summary.id == id) {
             levels.push(Arc::new(Entry {
                 summary: summary.clone(),
@@ -80,11 +83,12 @@ impl<W> Catalog<W> {
 
     /// Re-adds every earlier upload; one that no longer builds is skipped
     /// with a warning: it must not stop the server.
-    pub fn reload(&self, mut build: impl FnMut(&Stored) -> Result<Built<W>, String>) {
+    pub fn reload(&self, mut build: impl FnMut(&Stored) -> Result<Built<W>, ApiError>) {
         for s in self.store.as_ref().map(Store::load).unwrap_or_default() {
             match build(&s).and_then(|b| self.add(&s.id, b, "upload")) {
                 Ok(_) => {}
                 Err(e) => {
+                    let e = e.body.message;
                     tracing::warn!(world = self.world, id = s.id, e, "skipping a stored upload")
                 }
             }
@@ -145,7 +149,7 @@ impl<W> Catalog<W> {
                 SaveError::Io(_) => ApiError::internal(err.to_string()),
             })?;
         }
-        self.add(&id, built, "upload").map_err(ApiError::internal)
+        self.add(&id, built, "upload")
     }
 
     /// The level's picture as PNG, drawn by `draw` the first time.

@@ -4,6 +4,8 @@
 use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
+use sap_envs::Invalid;
+use sap_models::error::Error;
 use serde::Serialize;
 use utoipa::ToSchema;
 
@@ -54,8 +56,12 @@ impl ApiError {
     }
 
     /// A well-formed request asking for something invalid (a bad field value).
-    pub fn invalid(message: impl Into<String>) -> Self {
-        Self::new(StatusCode::UNPROCESSABLE_ENTITY, "invalid_request", message)
+    pub fn invalid(message: impl std::fmt::Display) -> Self {
+        Self::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "invalid_request",
+            message.to_string(),
+        )
     }
 
     pub fn layout(problems: Vec<LayoutProblem>) -> Self {
@@ -86,8 +92,48 @@ impl ApiError {
         )
     }
 
-    pub fn internal(message: impl Into<String>) -> Self {
-        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", message)
+    pub fn internal(message: impl std::fmt::Display) -> Self {
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            message.to_string(),
+        )
+    }
+}
+
+/// A library error as the API's answer: the user's input is 422, a deadline
+/// 503 `timeout`, a network or data failure of ours 500.
+impl From<Error> for ApiError {
+    fn from(e: Error) -> Self {
+        let message = e.to_string();
+        match e {
+            Error::Config { .. }
+            | Error::Invalid(_)
+            | Error::Method { .. }
+            | Error::Data(_)
+            | Error::Env(_) => ApiError::invalid(message),
+            Error::Stopped => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "timeout", message),
+            Error::Nes(_)
+            | Error::Collect(_)
+            | Error::Tensor(_)
+            | Error::Checkpoint(_)
+            | Error::Weights(_)
+            | Error::Io { .. } => ApiError::internal(message),
+        }
+    }
+}
+
+impl std::fmt::Display for ApiError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ({})", self.body.message, self.body.code)
+    }
+}
+
+impl std::error::Error for ApiError {}
+
+impl From<Invalid> for ApiError {
+    fn from(e: Invalid) -> Self {
+        ApiError::invalid(e.0)
     }
 }
 
@@ -97,5 +143,45 @@ impl IntoResponse for ApiError {
         let mut res = (self.status, Json(self.body.clone())).into_response();
         res.extensions_mut().insert(self.body);
         res
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn library_errors_map_to_whose_problem_they_are() {
+        let cases = [
+            (Error::config("plan", "horizon = 0"), 422, "invalid_request"),
+            (
+                Error::Invalid(Invalid("no exit".into())),
+                422,
+                "invalid_request",
+            ),
+            (
+                Error::Method {
+                    name: "nope".into(),
+                    known: "sap".into(),
+                },
+                422,
+                "invalid_request",
+            ),
+            (Error::Stopped, 503, "timeout"),
+            (Error::Tensor("dtype".into()), 500, "internal"),
+        ];
+        for (e, status, code) in cases {
+            let message = e.to_string();
+            let api = ApiError::from(e);
+            assert_eq!(
+                (api.status.as_u16(), api.body.code.as_str()),
+                (status, code)
+            );
+            assert_eq!(api.body.message, message);
+        }
+        assert_eq!(
+            Error::config("plan", "horizon = 0").to_string(),
+            "[plan] horizon = 0"
+        );
     }
 }

@@ -12,7 +12,7 @@ use sap_envs::gridworld::{
     ACTION_NAMES, Categories, GLYPHS, Gridworld, LayoutId, MOVES, RENDER_CELL, parse_layout,
 };
 use sap_models::gridworld::{
-    GridworldExperiment, METHODS, Models, cell_region_scores, rollout, score_grid,
+    GridworldExperiment, Method, Models, cell_region_scores, rollout, score_grid,
 };
 use sap_models::scorer::ScoringNet;
 use std::sync::Arc;
@@ -45,7 +45,7 @@ fn built(env: Gridworld, name: String) -> Built<Gridworld> {
 impl GridworldView {
     /// The training layout, the evaluation's unseen ones and, from `store`,
     /// every earlier upload; `models` must fit the default world.
-    pub fn new(models: Models, store: Option<Store>) -> Result<Self, String> {
+    pub fn new(models: Models, store: Option<Store>) -> anyhow::Result<Self> {
         let exp = GridworldExperiment::default();
         let categories = Arc::new(Categories::new(&exp.env));
         let view = Self {
@@ -61,8 +61,7 @@ impl GridworldView {
             view.levels
                 .add(&layout.name(), built(env, layout.name()), "shipped")?;
         }
-        view.levels
-            .reload(|s| view.build(&s.text, &s.name).map_err(|e| e.body.message));
+        view.levels.reload(|s| view.build(&s.text, &s.name));
         Ok(view)
     }
 
@@ -92,23 +91,23 @@ fn names() -> Vec<String> {
 
 impl WorldView for GridworldView {
     fn info(&self) -> WorldInfo {
-        let loaded = |m: &str| match m {
-            "sap" => self.models.sap.is_some(),
-            "sap-nospatial" => self.models.sap_nospatial.is_some(),
+        let loaded = |m: &Method| match m {
+            Method::Sap => self.models.sap.is_some(),
+            Method::SapNospatial => self.models.sap_nospatial.is_some(),
             _ => true,
         };
-        let methods: Vec<String> = METHODS
+        let methods: Vec<String> = Method::ALL
             .iter()
             .filter(|m| loaded(m))
-            .map(|m| m.to_string())
+            .map(|m| m.name().to_string())
             .collect();
         WorldInfo {
             name: WORLD.into(),
             action_names: names(),
-            models: ["sap", "sap-nospatial"]
-                .into_iter()
+            models: [Method::Sap, Method::SapNospatial]
+                .iter()
                 .filter(|m| loaded(m))
-                .map(String::from)
+                .map(|m| m.name().to_string())
                 .collect(),
             methods,
             objects: vec![],

@@ -3,7 +3,7 @@
 //! headers that keep a browser from sniffing or framing the answers, a
 //! request id, and a log line for every error.
 
-use super::Explorer;
+use super::app::Explorer;
 use super::error::{ApiError, ErrorBody};
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, StatusCode, header};

@@ -2,7 +2,8 @@
 //! head and body, a cap on open connections, and a shutdown that stops all
 //! work and waits a bounded time for what is in flight.
 
-use super::{Explorer, router};
+use super::app::Explorer;
+use super::routes::router;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::server::graceful::GracefulShutdown;
 use hyper_util::service::TowerToHyperService;

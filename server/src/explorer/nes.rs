@@ -8,10 +8,12 @@ use super::platformer::{frame_score_map, mario_info, mario_rollout_answer, place
 use super::world::*;
 use sap_envs::Env;
 use sap_envs::nes::{NesConfig, NesMario, Rom, SCREEN_H, SCREEN_W, Stage, panorama};
-use sap_models::cnn::ScoreCnnParams;
+use sap_models::platformer::NES_ENV;
+use sap_models::platformer::collect::nes_world;
+use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
+use sap_models::platformer::net::ScoreCnnParams;
 use sap_models::platformer::rollout::rollout;
-use sap_models::platformer::{NES_ENV, PlatformerExperiment, nes_world};
 use std::sync::OnceLock;
 
 /// A stage's screen, 16 x 15 tiles of 16 pixels.
@@ -21,7 +23,7 @@ struct StageEntry {
     summary: LevelSummary,
     stage: Stage,
     /// Booted on first use (a third of a second each, so not all 32 at start).
-    env: OnceLock<Result<NesMario, String>>,
+    env: OnceLock<sap_models::error::Result<NesMario>>,
     png: OnceLock<Vec<u8>>,
 }
 
@@ -41,12 +43,11 @@ impl std::fmt::Debug for NesView {
 impl NesView {
     /// Every stage of the game on `rom`, planned with `models` (a
     /// `sap train --env nes` output; none loaded serves the methods that need none).
-    pub fn new(models: Models, rom: Rom) -> Result<Self, String> {
+    pub fn new(models: Models, rom: Rom) -> anyhow::Result<Self> {
         let mut stages = vec![];
         for world in 1..=8 {
             for stage in 1..=4 {
-                let stage =
-                    Stage::parse(&format!("smb-{world}-{stage}")).map_err(|e| e.to_string())?;
+                let stage = Stage::parse(&format!("smb-{world}-{stage}"))?;
                 stages.push(StageEntry {
                     summary: LevelSummary {
                         id: stage.name(),
@@ -180,8 +181,7 @@ impl WorldView for NesView {
             &req.method,
             (req.seed, keep),
             stop,
-        )
-        .map_err(rollout_error)?;
+        )?;
         let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;
         let (width, height) = picture.dimensions();
         let mut answer = mario_rollout_answer(r, &env, &states)?;

@@ -10,10 +10,10 @@ use sap_datasets::levels;
 use sap_envs::Env;
 use sap_envs::level::{self, Level};
 use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W};
-use sap_models::cnn::ScoreCnnParams;
-use sap_models::frozen::FrozenScorer;
-use sap_models::platformer::PlatformerExperiment;
+use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
+use sap_models::platformer::net::ScoreCnnParams;
+use sap_models::platformer::planner::FrozenScorer;
 use sap_models::platformer::rollout::rollout;
 use sap_models::platformer::visual::{AROUND, Object, ObjectGrid as Grid, ScoreMaps};
 use sap_models::rollout::Rollout;
@@ -34,25 +34,26 @@ impl std::fmt::Debug for PlatformerView {
 
 impl PlatformerView {
     /// The shipped levels and, from `store`, every earlier upload.
-    pub fn new(models: Models, store: Option<Store>) -> Result<Self, String> {
+    pub fn new(models: Models, store: Option<Store>) -> anyhow::Result<Self> {
         let view = Self {
             exp: PlatformerExperiment::default(),
             models,
             levels: Catalog::new(WORLD, store),
         };
         for (name, _) in levels::SHIPPED {
-            let level = levels::shipped(name).ok_or(format!("shipped level {name} parses"))?;
+            let level = levels::shipped(name)
+                .ok_or_else(|| anyhow::anyhow!("shipped level {name} parses"))?;
             view.levels.add(name, view.build(level)?, "shipped")?;
         }
         view.levels.reload(|s| {
             let level = level::parse(&s.text, &s.name, None)
-                .map_err(|p| format!("{} problem(s)", p.len()))?;
+                .map_err(|p| ApiError::invalid(format!("{} problem(s)", p.len())))?;
             view.build(level)
         });
         Ok(view)
     }
 
-    fn build(&self, level: Level) -> Result<Built<Platformer>, String> {
+    fn build(&self, level: Level) -> Result<Built<Platformer>, ApiError> {
         let (name, width, height) = (level.name.clone(), level.width, level.height);
         Ok(Built {
             env: self.exp.world(level)?,
@@ -308,9 +309,7 @@ impl WorldView for PlatformerView {
         let (plan, keep, steps) = req.capped(limits, &exp.plan, exp.env.max_steps as usize)?;
         exp.plan = plan;
         exp.env.max_steps = steps as u32;
-        let mut env = exp
-            .world(e.env.layout().level.clone())
-            .map_err(ApiError::internal)?;
+        let mut env = exp.world(e.env.layout().level.clone())?;
         let (r, states) = rollout(
             &exp,
             &self.models,
@@ -318,8 +317,7 @@ impl WorldView for PlatformerView {
             &req.method,
             (req.seed, keep),
             stop,
-        )
-        .map_err(rollout_error)?;
+        )?;
         mario_rollout_answer(r, &env, &states)
     }
 }

@@ -10,7 +10,7 @@ use super::store::Store;
 use super::world::*;
 use sap_envs::reacher::{ACTION_NAMES, CONFIGS, Reacher, SIDE_PX, parse_layout, signs};
 use sap_models::reacher::explain::{SideFrame, hand_region_scores, rollout, side_scores};
-use sap_models::reacher::{METHODS, ReacherExperiment, ReacherNets};
+use sap_models::reacher::{Method, ReacherExperiment, ReacherNets};
 use sap_models::scorer::ScoringNet;
 
 const WORLD: &str = "reacher";
@@ -59,7 +59,7 @@ fn region_name(d: [i32; 3]) -> String {
 impl ReacherView {
     /// Configurations `A`-`D` and, from `store`, every earlier upload; the
     /// networks must fit the default world (the server's is the default).
-    pub fn new(nets: ReacherNets, store: Option<Store>) -> Result<Self, String> {
+    pub fn new(nets: ReacherNets, store: Option<Store>) -> anyhow::Result<Self> {
         let view = Self {
             exp: ReacherExperiment::default(),
             nets,
@@ -70,8 +70,7 @@ impl ReacherView {
             view.levels
                 .add(name, built(env, format!("configuration {name}")), "shipped")?;
         }
-        view.levels
-            .reload(|s| view.build(&s.text, &s.name).map_err(|e| e.body.message));
+        view.levels.reload(|s| view.build(&s.text, &s.name));
         Ok(view)
     }
 
@@ -116,10 +115,10 @@ impl WorldView for ReacherView {
         WorldInfo {
             name: WORLD.into(),
             action_names: names(),
-            methods: METHODS
+            methods: Method::ALL
                 .iter()
-                .filter(|m| self.nets.check(m).is_ok())
-                .map(|m| m.to_string())
+                .filter(|&&m| self.nets.check(m).is_ok())
+                .map(|m| m.name().to_string())
                 .collect(),
             models: self.nets.sap.iter().map(|_| "sap".to_string()).collect(),
             objects: vec![],

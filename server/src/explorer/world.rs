@@ -3,8 +3,8 @@
 //! and response types of the JSON API.
 
 use super::error::ApiError;
-use sap_models::frozen::greedy_actions;
 use sap_models::plan::PlannerConfig;
+use sap_models::platformer::planner::greedy_actions;
 use sap_models::rollout::Rollout;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -341,20 +341,12 @@ pub fn png_data_url(image: impl Into<image::DynamicImage>) -> Result<String, Api
     Ok(format!("data:image/png;base64,{data}"))
 }
 
-/// A world's rollout as the API's answer.
-pub fn rollout_answer(r: Result<Rollout, String>) -> Result<serde_json::Value, ApiError> {
-    serde_json::to_value(r.map_err(rollout_error)?)
-        .map_err(|err| ApiError::internal(err.to_string()))
-}
-
-/// A failed rollout: stopped runs are 503 `timeout`, other failures are the
-/// request's (an unknown method, a missing network).
-pub fn rollout_error(m: String) -> ApiError {
-    if m.contains("stopped") {
-        ApiError::new(axum::http::StatusCode::SERVICE_UNAVAILABLE, "timeout", m)
-    } else {
-        ApiError::invalid(m)
-    }
+/// A world's rollout as the API's answer (a stopped run is 503 `timeout`,
+/// an unknown method or a missing network the request's problem).
+pub fn rollout_answer(
+    r: sap_models::error::Result<Rollout>,
+) -> Result<serde_json::Value, ApiError> {
+    serde_json::to_value(r?).map_err(|err| ApiError::internal(err.to_string()))
 }
 
 /// A score map's answer from its scores (`[y][x][action]`): the greedy

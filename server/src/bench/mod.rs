@@ -3,23 +3,34 @@
 //! `repeats` timed runs after one warm-up run, so a noisy machine moves it less;
 //! compare figures as ratios taken in one run.
 
-use anyhow::{Context, Result};
+mod reference;
+
+/// Most timed runs per figure `sap bench` accepts.
+pub const MAX_REPEATS: usize = 100;
+
+use crate::run::create_out;
+use anyhow::{Context, Result, bail};
 use rand::Rng as _;
 use sap_datasets::levels;
 use sap_datasets::{BiasedRandomWalk, ExploreConfig, collect};
 use sap_envs::gridworld::LayoutId;
 use sap_envs::platformer::{Platformer, PlatformerConfig};
 use sap_envs::{Env, seed};
-use sap_models::cnn::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
-use sap_models::frozen::{FrozenDynamics, FrozenScorer, Imagined, greedy_actions, reference};
+use sap_models::aggregate::TrainConfig;
 use sap_models::gridworld::{GridworldExperiment, Models as GridModels};
 use sap_models::plan::{EnvDynamics, plan};
 use sap_models::platformer::experiment::Models;
+use sap_models::platformer::net::{
+    DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams,
+};
+use sap_models::platformer::planner::{FrozenDynamics, FrozenScorer, Imagined, greedy_actions};
 use sap_models::scorer::ViewScorer;
-use sap_models::train::{TrainConfig, ViewDataset, train_scorer};
+use sap_models::scorer::{ViewDataset, train_scorer};
+use sap_models::weights::WeightSource;
 use serde_json::{Map, Value, json};
 use std::path::Path;
 use std::time::Instant;
+use tracing::info;
 
 /// Median seconds of `repeats` runs of `f`, after one warm-up run.
 pub fn median_seconds(repeats: usize, mut f: impl FnMut()) -> f64 {
@@ -89,7 +100,11 @@ fn mario_planning(
     repeats: usize,
 ) -> Result<()> {
     // The shipped networks when they load, else seeded random ones of the same shape.
-    let shipped = Models::load(&crate::platformer::shipped(), sap_models::platformer::ENV).ok();
+    let shipped = Models::load(
+        &WeightSource::Shipped(sap_models::platformer::ENV),
+        sap_models::platformer::ENV,
+    )
+    .ok();
     let trained = shipped
         .as_ref()
         .and_then(|m| Some((m.sap.clone()?, m.dynamics.clone()?)));
@@ -116,7 +131,7 @@ fn mario_planning(
     let state = env.state().cloned().context("reset gives a state")?;
     let (cx, cy) = env.obs_position(&state.world);
     let start = Imagined::new(cx as f32, cy as f32, [1; 3], [[0.0; 2]; 3]);
-    let planner = sap_models::platformer::mario_plan();
+    let planner = sap_models::platformer::config::mario_plan();
     let mut rng = seed::rng(0);
     let mut scorer = FrozenScorer::new(&scorer_params);
     let mut dynamics = FrozenDynamics::new(&dynamics_params);
@@ -177,7 +192,7 @@ fn mario_planning(
 ///   measures PyTorch (545 steps/s there);
 /// - `scorer_train_trajectory_batches_per_s`: SAP's real step, the aggregation
 ///   loss on a batch of 256 labelled trajectories of exploration data;
-/// - the same two `_by_hand`: the hand-written step ([`sap_models::score_grad`]);
+/// - the same two `_by_hand`: the hand-written step ([`sap_models::platformer::net_grad`]);
 /// - `dynamics_train_steps_per_s`: the dynamics CNN at batch 64 on real examples.
 fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()> {
     use sap_models::platformer::{self as plat, data, train as fit};
@@ -187,18 +202,19 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
         (false, "scorer_train_steps_per_s"),
         (true, "scorer_train_steps_per_s_by_hand"),
     ] {
-        let mut reference = fit::ReferenceStep::new(256, 3, by_hand);
+        let mut reference = reference::ReferenceStep::new(256, 3, by_hand);
         let secs = median_seconds(repeats, || {
             std::hint::black_box(reference.run(steps));
         });
         figures.insert(name.into(), json!(steps as f64 / secs));
     }
 
-    let mut exp = plat::PlatformerExperiment::default();
+    let mut exp = plat::config::PlatformerExperiment::default();
     exp.explore.trajectories = 300;
     let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
-    let dataset = plat::collect_data(&exp, level, 0, &mut |_| {}).map_err(anyhow::Error::msg)?;
-    let env = plat::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
+    let dataset =
+        plat::collect::collect_data(&exp, level, 0, &mut |_| {}).map_err(anyhow::Error::msg)?;
+    let env = plat::collect::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
     let agg = data::score_data(
         &env,
         &dataset.trajectories,
@@ -208,24 +224,26 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
     )
     .map_err(anyhow::Error::msg)?;
     let iterations = 5;
-    let cfg = sap_models::train::TrainConfig {
-        iterations,
-        log_every: iterations,
-        ..exp.scorer.train_config()
-    };
+    use sap_models::aggregate::{TrainConfig, Trainer};
     for (trainer, name) in [
-        (fit::Trainer::Burn, "scorer_train_trajectory_batches_per_s"),
+        (Trainer::Burn, "scorer_train_trajectory_batches_per_s"),
         (
-            fit::Trainer::Hand,
+            Trainer::Hand,
             "scorer_train_trajectory_batches_per_s_by_hand",
         ),
     ] {
+        let cfg = TrainConfig {
+            iterations,
+            log_every: iterations,
+            trainer,
+            ..exp.scorer.clone()
+        };
         let secs = median_seconds(repeats.min(3), || {
             std::hint::black_box(
                 fit::train_score_cnn(
                     &agg,
                     (data::ViewKind::Regions, exp.view),
-                    (&cfg, trainer),
+                    &cfg,
                     0,
                     &mut |_, _| {},
                 )
@@ -243,10 +261,10 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
     )
     .map_err(anyhow::Error::msg)?;
     let iterations = 200;
-    let cfg = fit::DynamicsTrainConfig {
+    let cfg = sap_models::supervised::SupervisedConfig {
         iterations,
         log_every: iterations,
-        ..Default::default()
+        ..exp.dynamics.clone()
     };
     let secs = median_seconds(repeats.min(3), || {
         std::hint::black_box(
@@ -396,4 +414,21 @@ pub fn run(out: &Path, models: &GridModels, repeats: usize, nes: &NesBench) -> R
     std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
         .with_context(|| format!("{}: cannot write", path.display()))?;
     Ok(report)
+}
+
+/// `sap bench`: every figure, on the shipped weights, into `out/bench.json`.
+pub fn command(out: &Path, repeats: usize, nes: &NesBench) -> Result<()> {
+    if !(1..=MAX_REPEATS).contains(&repeats) {
+        bail!("--repeats {repeats} is outside 1..={MAX_REPEATS}");
+    }
+    let exp = GridworldExperiment::default();
+    let models = GridModels::load(
+        &WeightSource::Shipped(sap_models::gridworld::ENV),
+        &exp,
+        true,
+    )?;
+    let out = create_out(out)?;
+    let report = run(&out, &models, repeats, nes)?;
+    info!(%report, "bench");
+    crate::gridworld::record(&out, "bench", 0, &exp, report)
 }

@@ -6,14 +6,14 @@
 //! Because the frame is frozen, a sub-region's scores depend only on where it
 //! is cut, so each distinct crop is scored once per decision and looked up by
 //! every rollout; the dynamics trunk likewise runs once per distinct position.
-//! Both run on the fast inference path ([`crate::fast`]), batched.
+//! Both run on the fast inference path ([`super::net_infer`]), batched.
 
-use crate::cnn::{DynamicsCnnParams, ScoreCnnParams};
-use crate::fast::{FastDynamics, FastScorer, Scratch, padded};
-use crate::helper;
+use crate::parallel;
 use crate::plan::{Dynamics, Scorer};
-use crate::train::RowTableBuilder;
-use sap_envs::platformer::{Frames, OBS, RegionLayout, STACK, crop};
+use crate::platformer::net::{DynamicsCnnParams, HISTORY, SHIFT_SCALE, ScoreCnnParams};
+use crate::platformer::net_infer::{FastDynamics, FastScorer, Scratch, padded};
+use crate::rows::RowTableBuilder;
+use sap_envs::platformer::{Frames, OBS, RegionLayout, STACK};
 use std::cell::RefCell;
 use std::sync::{Arc, Mutex, PoisonError};
 
@@ -21,13 +21,6 @@ thread_local! {
     /// Each thread's buffers for its chunks of a shared batch.
     static SCRATCH: RefCell<(Scratch, Vec<f32>)> = RefCell::default();
 }
-
-/// Position shifts are fed to and read from the dynamics network in units of
-/// this many pixels (of the 84x84 frame), keeping its inputs near 1.
-pub const SHIFT_SCALE: f32 = 4.0;
-/// Previous actions and shifts a rollout remembers (the appendix's 3).
-pub const HISTORY: usize = 3;
-const DYN: usize = 30;
 
 /// A rollout's state: the agent's centre in frame pixels, what it did last,
 /// and how many steps into the plan it is.
@@ -68,9 +61,9 @@ const TRUNK_CHUNK: usize = 3;
 /// Numbers in one observation.
 const FRAME: usize = STACK * OBS * OBS;
 
-/// Copies an observation into a frozen frame of exactly [`FRAME`] numbers,
+/// Copies an observation into a frozen frame of exactly `FRAME` (`STACK * OBS * OBS`) numbers,
 /// keeping the frames a network reads.
-fn freeze(frame: &mut Vec<f32>, obs: &[f32], frames: Frames) {
+pub fn freeze(frame: &mut Vec<f32>, obs: &[f32], frames: Frames) {
     let n = obs.len().min(FRAME);
     frame.clear();
     frame.extend_from_slice(&obs[..n]);
@@ -78,7 +71,7 @@ fn freeze(frame: &mut Vec<f32>, obs: &[f32], frames: Frames) {
     frames.apply(frame);
 }
 
-/// A network run on `n` [`crate::fast::padded`] crops, writing its outputs;
+/// A network run on `n` [`crate::platformer::net_infer::padded`] crops, writing its outputs;
 /// shared by the two threads that split a batch.
 #[derive(Clone)]
 struct Network(Arc<BatchFn>);
@@ -218,7 +211,7 @@ impl CropTable {
         let crops = Arc::new(crops);
         let out = Arc::new(Mutex::new(vec![0.0; n * width]));
         let (net, input, output) = (self.net.clone(), crops.clone(), out.clone());
-        helper::for_each(
+        parallel::for_each(
             n.div_ceil(chunk),
             Arc::new(move |i| {
                 let (from, to) = (i * chunk, ((i + 1) * chunk).min(n));
@@ -483,6 +476,8 @@ impl Scorer<Imagined> for FrozenScorer {
 pub struct FrozenDynamics {
     net: Arc<FastDynamics>,
     frames: Frames,
+    /// The crop side the network was trained on (`[dynamics] side`).
+    side: usize,
     obs: Vec<f32>,
     trunks: CropTable,
     codes: Vec<u32>,
@@ -507,8 +502,9 @@ impl FrozenDynamics {
         FrozenDynamics {
             net,
             frames: params.config.frames,
+            side: params.config.side,
             obs: vec![0.0; FRAME],
-            trunks: CropTable::new(DYN, width, TRUNK_CHUNK, run),
+            trunks: CropTable::new(params.config.side, width, TRUNK_CHUNK, run),
             codes: Vec::new(),
             steps: Vec::new(),
             shifts: Vec::new(),
@@ -523,9 +519,17 @@ impl FrozenDynamics {
         self.trunks.set_frame(&self.obs);
     }
 
-    pub fn corner((x, y): (i32, i32)) -> (i32, i32) {
-        (x - DYN as i32 / 2, y - DYN as i32 / 2)
+    /// Where the crop this network reads at `pixel` starts.
+    pub fn corner(&self, pixel: (i32, i32)) -> (i32, i32) {
+        crop_corner(self.side, pixel)
     }
+}
+
+/// The top-left corner of the `side x side` dynamics crop centred on `pixel`:
+/// training cuts its crops here and planning reads them back here.
+pub fn crop_corner(side: usize, (x, y): (i32, i32)) -> (i32, i32) {
+    let half = side as i32 / 2;
+    (x - half, y - half)
 }
 
 /// The dynamics network's history inputs for one rollout taking `action`.
@@ -553,7 +557,7 @@ pub fn history_inputs(
 
 /// Moves each rollout by its predicted shift (network units) and pushes the
 /// action and shift into its history; pairs it with its done probability.
-fn advance(
+pub fn advance(
     states: &[Imagined],
     actions: &[usize],
     shifts: &[f32],
@@ -584,8 +588,9 @@ fn advance(
 
 impl Dynamics<Imagined> for FrozenDynamics {
     fn predict(&mut self, states: &[Imagined], actions: &[usize]) -> Vec<(Imagined, f32)> {
+        let side = self.side;
         self.trunks
-            .ensure(states.iter().map(|s| Self::corner(s.pixel())));
+            .ensure(states.iter().map(|s| crop_corner(side, s.pixel())));
         let net = &self.net;
         let ns = 2 * HISTORY;
         let (codes, steps, shifts) = (&mut self.codes, &mut self.steps, &mut self.shifts);
@@ -594,7 +599,7 @@ impl Dynamics<Imagined> for FrozenDynamics {
         shifts.clear();
         let mut trunks = Vec::with_capacity(states.len());
         for (s, &a) in states.iter().zip(actions) {
-            trunks.push(self.trunks.get(Self::corner(s.pixel())));
+            trunks.push(self.trunks.get(crop_corner(side, s.pixel())));
             let history = s.actions.iter().map(|&h| usize::from(h));
             codes.push(net.action_code(std::iter::once(a).chain(history)));
             steps.push(s.step);
@@ -608,353 +613,11 @@ impl Dynamics<Imagined> for FrozenDynamics {
     }
 }
 
-/// The straightforward reference: burn's forward pass on every sub-region of
-/// every rollout, every step, with no caching. What [`FrozenScorer`] and
-/// [`FrozenDynamics`] must agree with, and the "before" of the benchmark.
-pub mod reference {
-    use super::*;
-    use crate::cnn::{DynamicsCnn, ScoreCnn};
-    use burn::prelude::*;
-    use sap_envs::platformer::{REGION_DIM, cut_regions};
-
-    fn frozen(obs: &[f32], frames: Frames) -> Vec<f32> {
-        let mut f = Vec::new();
-        freeze(&mut f, obs, frames);
-        f
-    }
-
-    #[derive(Debug)]
-    pub struct BurnScorer {
-        pub net: ScoreCnn,
-        pub positions: usize,
-        pub layout: RegionLayout,
-        pub obs: Vec<f32>,
-        device: Device,
-    }
-
-    impl BurnScorer {
-        pub fn new(p: &ScoreCnnParams, obs: &[f32]) -> Self {
-            let device = Device::flex();
-            BurnScorer {
-                net: ScoreCnn::new(p, &device),
-                positions: p.config.positions,
-                layout: p.config.layout,
-                obs: frozen(obs, p.config.frames),
-                device,
-            }
-        }
-    }
-
-    impl Scorer<Imagined> for BurnScorer {
-        fn score(&mut self, states: &[Imagined], actions: &[usize], out: &mut [f32]) {
-            let n = states.len();
-            let mut views = vec![0.0; n * 8 * REGION_DIM];
-            for (s, v) in states.iter().zip(views.chunks_mut(8 * REGION_DIM)) {
-                let (x, y) = s.pixel();
-                cut_regions(&self.obs, self.layout, x, y, v);
-            }
-            let t =
-                Tensor::<4>::from_data(TensorData::new(views, [n * 8, 4, 12, 12]), &self.device);
-            let scores: Vec<f32> = self
-                .net
-                .forward(t)
-                .into_data()
-                .try_into_vec()
-                .unwrap_or_default();
-            let w = scores.len() / (n * 8).max(1);
-            for (i, (&a, o)) in actions.iter().zip(out.iter_mut()).enumerate() {
-                *o = (0..8)
-                    .map(|l| {
-                        scores
-                            .get((i * 8 + l) * w + a * self.positions + l)
-                            .copied()
-                            .unwrap_or(0.0)
-                    })
-                    .sum();
-            }
-        }
-    }
-
-    #[derive(Debug)]
-    pub struct BurnDynamics {
-        pub net: DynamicsCnn,
-        pub actions: usize,
-        pub horizon: usize,
-        pub obs: Vec<f32>,
-        device: Device,
-    }
-
-    impl BurnDynamics {
-        pub fn new(p: &DynamicsCnnParams, obs: &[f32]) -> Self {
-            let device = Device::flex();
-            BurnDynamics {
-                net: DynamicsCnn::new(p, &device),
-                actions: p.config.actions,
-                horizon: p.config.horizon,
-                obs: frozen(obs, p.config.frames),
-                device,
-            }
-        }
-    }
-
-    impl Dynamics<Imagined> for BurnDynamics {
-        fn predict(&mut self, states: &[Imagined], actions: &[usize]) -> Vec<(Imagined, f32)> {
-            let n = states.len();
-            let (na, ns, nh) = ((HISTORY + 1) * self.actions, 2 * HISTORY, self.horizon);
-            let len = STACK * DYN * DYN;
-            let (mut crops, mut one_hot) = (vec![0.0; n * len], vec![0.0; n * na]);
-            let (mut shifts, mut step) = (vec![0.0; n * ns], vec![0.0; n * nh]);
-            for (i, (s, &a)) in states.iter().zip(actions).enumerate() {
-                let (x, y) = FrozenDynamics::corner(s.pixel());
-                crop(&self.obs, x, y, DYN, &mut crops[i * len..(i + 1) * len]);
-                history_inputs(
-                    s,
-                    a,
-                    self.actions,
-                    self.horizon,
-                    &mut one_hot[i * na..(i + 1) * na],
-                    &mut shifts[i * ns..(i + 1) * ns],
-                    &mut step[i * nh..(i + 1) * nh],
-                );
-            }
-            let d = &self.device;
-            let t2 = |v: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(v, [n, w]), d);
-            let crops = Tensor::<4>::from_data(TensorData::new(crops, [n, 4, DYN, DYN]), d);
-            let (sh, done) = self
-                .net
-                .forward(crops, t2(one_hot, na), t2(shifts, ns), t2(step, nh));
-            let sh: Vec<f32> = sh.into_data().try_into_vec().unwrap_or_default();
-            let done: Vec<f32> = done.into_data().try_into_vec().unwrap_or_default();
-            advance(states, actions, &sh, &done)
-        }
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cnn::{ScoreCnn, ScoreCnnConfig};
-    use burn::prelude::*;
+    use crate::platformer::net::ScoreCnnConfig;
     use rand::Rng as _;
-    use sap_envs::platformer::{REGION_DIM, cut_view};
-
-    fn frame(seed: u64) -> Vec<f32> {
-        let mut rng = sap_envs::seed::rng(seed);
-        (0..STACK * OBS * OBS)
-            .map(|_| rng.random_range(0.0..1.0))
-            .collect()
-    }
-
-    #[test]
-    fn frozen_scores_equal_burn_on_the_cut_view_at_the_edges_too() {
-        let config = ScoreCnnConfig::default();
-        let p = ScoreCnnParams::init(&config, 1);
-        let obs = frame(2);
-        let net = ScoreCnn::new(&p, &Device::flex());
-        let mut frozen = FrozenScorer::new(&p);
-        frozen.set_frame(&obs);
-        for (x, y) in [(40, 40), (0, 0), (83, 5), (-30, 90), (200, -7)] {
-            let mut view = vec![0.0; 8 * REGION_DIM];
-            cut_view(&obs, x, y, &mut view);
-            let t = Tensor::<4>::from_data(TensorData::new(view, [8, 4, 12, 12]), &Device::flex());
-            let out: Vec<f32> = net.forward(t).into_data().try_into_vec().expect("f32");
-            let scores = frozen.region_scores(x, y, 5);
-            for a in 0..5 {
-                let want: f32 = (0..8).map(|l| out[l * 40 + a * 8 + l]).sum();
-                let got: f32 = scores[a].iter().sum();
-                assert!(
-                    (got - want).abs() <= 1e-4 * want.abs().max(1.0),
-                    "({x},{y}) a{a}: {got} vs {want}"
-                );
-                let mut s = [0.0];
-                let st = Imagined::new(x as f32, y as f32, [0; 3], [[0.0; 2]; 3]);
-                frozen.score(&[st], &[a], &mut s);
-                assert!((s[0] - got).abs() < 1e-5);
-            }
-        }
-        // A whole decision agrees with the straightforward burn path.
-        let dp = DynamicsCnnParams::init(&Default::default(), 4);
-        let mut fd = FrozenDynamics::new(&dp);
-        fd.set_frame(&obs);
-        let mut bs = reference::BurnScorer::new(&p, &obs);
-        let mut bd = reference::BurnDynamics::new(&dp, &obs);
-        let cfg = crate::plan::PlannerConfig {
-            horizon: 10,
-            samples: 128,
-            discount: 0.95,
-            survival_value: 0.0,
-            repeat: 0.0,
-            discount_over: Default::default(),
-        };
-        let start = Imagined::new(40.0, 60.0, [1, 1, 3], [[1.0, 0.0]; 3]);
-        let fast = crate::plan::plan(
-            &cfg,
-            5,
-            &mut frozen,
-            &mut fd,
-            &start,
-            &mut sap_envs::seed::rng(9),
-        );
-        let slow = crate::plan::plan(
-            &cfg,
-            5,
-            &mut bs,
-            &mut bd,
-            &start,
-            &mut sap_envs::seed::rng(9),
-        );
-        assert_eq!(fast.action, slow.action);
-        assert_eq!(fast.sequences, slow.sequences);
-        for (f, s) in fast.values.iter().zip(&slow.values) {
-            assert!((f - s).abs() <= 1e-4 * s.abs().max(1.0), "{f} vs {s}");
-        }
-
-        let map = frozen.score_map(5);
-        assert_eq!(map.len(), OBS * OBS * 5);
-        // A short or missing frame reads as zeros instead of failing.
-        let mut blank = FrozenScorer::new(&p);
-        assert_eq!(blank.score_map(5).len(), OBS * OBS * 5);
-        blank.set_frame(&obs[..10]);
-        assert_eq!(blank.region_scores(3, 3, 5).len(), 5);
-        let best = greedy_actions(&map, 5);
-        assert_eq!(best.len(), OBS * OBS);
-        let s = &map[(40 * OBS + 40) * 5..][..5];
-        let top = s.iter().cloned().fold(f32::MIN, f32::max);
-        assert_eq!(s[usize::from(best[40 * OBS + 40])], top);
-    }
-
-    #[test]
-    fn the_authors_view_scores_the_newest_frame_on_the_canvas() {
-        let config = ScoreCnnConfig {
-            frames: Frames::Newest,
-            layout: RegionLayout::Canvas,
-            ..Default::default()
-        };
-        let p = ScoreCnnParams::init(&config, 3);
-        let obs = frame(4);
-        let mut frozen = FrozenScorer::new(&p);
-        frozen.set_frame(&obs);
-        let map = frozen.score_map(5);
-        let mut burn = reference::BurnScorer::new(&p, &obs);
-        for (x, y) in [(40, 40), (2, 80), (83, 0)] {
-            let scores = frozen.region_scores(x, y, 5);
-            let st = Imagined::new(x as f32, y as f32, [0; 3], [[0.0; 2]; 3]);
-            for a in 0..5 {
-                let mut want = [0.0];
-                burn.score(&[st], &[a], &mut want);
-                let got: f32 = scores[a].iter().sum();
-                assert!((got - want[0]).abs() <= 1e-4 * want[0].abs().max(1.0));
-                let cell = map[(y as usize * OBS + x as usize) * 5 + a];
-                assert!((cell - got).abs() <= 1e-4 * got.abs().max(1.0));
-            }
-        }
-        // Older frames do not matter to either network; the newest does.
-        // (Fresh scorers: the score map's grid path rounds differently.)
-        let scores = |o: &[f32]| {
-            let mut s = FrozenScorer::new(&p);
-            s.set_frame(o);
-            s.region_scores(40, 40, 5)
-        };
-        let mut older = obs.clone();
-        older[..OBS * OBS].iter_mut().for_each(|v| *v = 1.0 - *v);
-        assert_eq!(scores(&older), scores(&obs));
-        let mut newest = obs.clone();
-        newest[3 * OBS * OBS..]
-            .iter_mut()
-            .for_each(|v| *v = 1.0 - *v);
-        assert_ne!(scores(&newest), scores(&obs));
-        let dp = DynamicsCnnParams::init(
-            &crate::cnn::DynamicsCnnConfig {
-                frames: Frames::Newest,
-                ..Default::default()
-            },
-            4,
-        );
-        let st = Imagined::new(40.0, 60.0, [1, 1, 3], [[1.0, 0.0]; 3]);
-        let predict = |o: &[f32]| {
-            let mut d = FrozenDynamics::new(&dp);
-            d.set_frame(o);
-            d.predict(&[st], &[2])
-        };
-        assert_eq!(predict(&older), predict(&obs));
-        assert_ne!(predict(&newest), predict(&obs));
-    }
-
-    /// The shipped (trained) networks spread a decision's rollouts over a
-    /// few hundred positions, so its batches are split between two threads
-    /// and the dynamics' hidden layer is split by input: the whole decision
-    /// must still agree with the straightforward burn path, at a real frame.
-    #[test]
-    fn a_decision_with_the_shipped_networks_equals_burn() {
-        use crate::platformer::experiment::Models;
-        use sap_envs::Env;
-        use sap_envs::platformer::Platformer;
-        let source = crate::weights::WeightSource::Shipped("platformer");
-        let models =
-            Models::load(&source, crate::platformer::ENV).expect("the shipped weights load");
-        let (sap, dynamics) = (models.sap.expect("sap"), models.dynamics.expect("dynamics"));
-        let level = sap_datasets::levels::shipped(sap_datasets::levels::TRAIN).expect("level");
-        let mut env = Platformer::new(level, Default::default()).expect("env");
-        let (mut obs, _) = env.reset(0);
-        for _ in 0..30 {
-            obs = env.step(1).expect("step").observation;
-        }
-        let state = env.state().cloned().expect("state");
-        let (x, y) = env.obs_position(&state.world);
-        let start = Imagined::new(x as f32, y as f32, [1; 3], [[0.0; 2]; 3]);
-        let (mut fs, mut fd) = (
-            FrozenScorer::new(&sap.params),
-            FrozenDynamics::new(&dynamics.params),
-        );
-        fs.set_frame(&obs.data);
-        fd.set_frame(&obs.data);
-        let mut bs = reference::BurnScorer::new(&sap.params, &obs.data);
-        let mut bd = reference::BurnDynamics::new(&dynamics.params, &obs.data);
-        let cfg = crate::plan::PlannerConfig {
-            horizon: 10,
-            samples: 128,
-            discount: 0.95,
-            survival_value: 0.0,
-            repeat: 0.0,
-            discount_over: Default::default(),
-        };
-        let fast = crate::plan::plan(
-            &cfg,
-            5,
-            &mut fs,
-            &mut fd,
-            &start,
-            &mut sap_envs::seed::rng(2),
-        );
-        let slow = crate::plan::plan(
-            &cfg,
-            5,
-            &mut bs,
-            &mut bd,
-            &start,
-            &mut sap_envs::seed::rng(2),
-        );
-        assert_eq!(fast.action, slow.action);
-        let scale = slow.values.iter().fold(1.0f32, |m, v| m.max(v.abs()));
-        for (f, s) in fast.values.iter().zip(&slow.values) {
-            assert!((f - s).abs() <= 1e-4 * scale, "{f} vs {s}");
-        }
-        // The rollouts did spread out (else this test would not split anything).
-        let mut seen: Vec<(i32, i32)> = Vec::new();
-        let mut states = vec![start; 128];
-        for t in 0..9 {
-            let acts: Vec<usize> = fast.sequences.iter().map(|q| q[t]).collect();
-            states = fd
-                .predict(&states, &acts)
-                .into_iter()
-                .map(|p| p.0)
-                .collect();
-            seen.extend(states.iter().map(Imagined::pixel));
-        }
-        seen.sort_unstable();
-        seen.dedup();
-        assert!(seen.len() > 64, "only {} positions", seen.len());
-    }
 
     #[test]
     fn the_score_map_equals_each_positions_scores_on_a_frame_that_repeats() {

@@ -4,12 +4,18 @@
 //! plans with the hidden reward. The command line and the tests call these
 //! functions; nothing here re-implements the world.
 
-use crate::checkpoint::ScorerCheckpoint;
-use crate::eval::{MpcPolicy, Report, ReportRow, Split, episode_returns, summarise};
+use crate::aggregate::{TrainConfig, TrainReport};
+use crate::checkpoint::{NOSPATIAL_FILE, SAP_FILE, ScorerCheckpoint};
+use crate::error::CheckpointError;
+use crate::error::{Error, Result};
+use crate::eval::{
+    MpcPolicy, Report, ReportRow, Split, by_level_and_method, episode_returns, summarise,
+};
 use crate::plan::{EnvDynamics, PlannerConfig, TrueReward};
 use crate::rollout::{Decision, Explained, Rollout, imagine, record};
 use crate::scorer::{ScorerConfig, ScoringNet, ViewScorer};
-use crate::train::{TrainConfig, TrainReport, ViewDataset, train_scorer};
+use crate::scorer::{ViewDataset, train_scorer};
+use crate::weights::WeightSource;
 use sap_datasets::{
     BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, UniformRandom, collect_dataset,
 };
@@ -19,8 +25,48 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 pub const ENV: &str = "gridworld";
-/// Methods this world evaluates, in report order.
-pub const METHODS: [&str; 5] = ["sap", "sap-nospatial", "random", "oracle", "explore"];
+/// A method this world evaluates: SAP and its no-spatial ablation planned
+/// with the world's dynamics, a random policy, the oracle that plans with
+/// the hidden reward, and the exploration policy itself.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    Sap,
+    SapNospatial,
+    Random,
+    Oracle,
+    Explore,
+}
+
+impl Method {
+    /// In report order.
+    pub const ALL: [Method; 5] = [
+        Method::Sap,
+        Method::SapNospatial,
+        Method::Random,
+        Method::Oracle,
+        Method::Explore,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Sap => "sap",
+            Method::SapNospatial => "sap-nospatial",
+            Method::Random => "random",
+            Method::Oracle => "oracle",
+            Method::Explore => "explore",
+        }
+    }
+
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == name)
+            .ok_or_else(|| Error::Method {
+                name: name.into(),
+                known: Self::ALL.map(Method::name).join(", "),
+            })
+    }
+}
 
 /// Evaluation knobs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,7 +76,7 @@ pub struct EvalConfig {
     pub test_layouts: usize,
     /// Episodes per method and layout.
     pub episodes: usize,
-    /// Methods to evaluate (see [`METHODS`]).
+    /// Methods to evaluate (see [`Method`]).
     pub methods: Vec<String>,
     /// Also evaluate on the training layout.
     pub train_layout: bool,
@@ -65,39 +111,39 @@ pub struct GridworldExperiment {
 }
 
 impl GridworldExperiment {
-    pub fn validate(&self) -> Result<(), String> {
-        let section = |name: &str, r: Result<(), String>| r.map_err(|e| format!("[{name}] {e}"));
+    pub fn validate(&self) -> Result<()> {
+        let section = Error::in_section::<()>;
         section("env", self.env.validate())?;
         section("explore", self.explore.validate())?;
-        section("train", self.train.validate())?;
+        section("train", crate::scorer::validate_training(&self.train))?;
         section("plan", self.plan.validate())?;
         if self.scorer.hidden.iter().any(|&h| h == 0 || h > 4096) {
-            return Err("[scorer] hidden widths must be in 1..=4096".into());
+            return Err(Error::config("scorer", "hidden widths must be in 1..=4096"));
         }
         let e = &self.eval;
         if !(1..=MAX_TEST_LAYOUTS).contains(&e.test_layouts) {
-            return Err(format!(
-                "[eval] test_layouts = {} is outside 1..={MAX_TEST_LAYOUTS}",
-                e.test_layouts
+            return Err(Error::config(
+                "eval",
+                format!(
+                    "test_layouts = {} is outside 1..={MAX_TEST_LAYOUTS}",
+                    e.test_layouts
+                ),
             ));
         }
         if !(1..=MAX_EPISODES).contains(&e.episodes) {
-            return Err(format!(
-                "[eval] episodes = {} is outside 1..={MAX_EPISODES}",
-                e.episodes
+            return Err(Error::config(
+                "eval",
+                format!("episodes = {} is outside 1..={MAX_EPISODES}", e.episodes),
             ));
         }
-        if let Some(m) = e.methods.iter().find(|m| !METHODS.contains(&m.as_str())) {
-            return Err(format!(
-                "[eval] unknown method `{m}`; this world has {}",
-                METHODS.join(", ")
-            ));
+        for m in &e.methods {
+            Method::parse(m).map_err(|err| Error::config("eval", err.to_string()))?;
         }
         Ok(())
     }
 
-    pub fn world(&self, layout: LayoutId) -> Result<Gridworld, String> {
-        Gridworld::new(&self.env, layout)
+    pub fn world(&self, layout: LayoutId) -> Result<Gridworld> {
+        Ok(Gridworld::new(&self.env, layout)?)
     }
 }
 
@@ -106,36 +152,36 @@ pub fn collect_data(
     exp: &GridworldExperiment,
     seed: u64,
     progress: &mut dyn FnMut(usize),
-) -> Result<Dataset<GridState>, String> {
+) -> Result<Dataset<GridState>> {
     exp.validate()?;
     let mut env = exp.world(LayoutId::Train)?;
     let mut policy = BiasedRandomWalk::new(exp.explore.clone());
     let header = DatasetHeader {
         env: ENV.into(),
         level: LayoutId::Train.name(),
-        env_config: serde_json::to_value(&exp.env).map_err(|e| e.to_string())?,
-        policy: serde_json::to_value(&exp.explore).map_err(|e| e.to_string())?,
+        env_config: serde_json::to_value(&exp.env).map_err(|e| Error::data(e.to_string()))?,
+        policy: serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?,
         seed,
     };
     let n = exp.explore.trajectories;
-    collect_dataset(&mut env, &mut policy, n, header, progress)
+    Ok(collect_dataset(&mut env, &mut policy, n, header, progress)?)
 }
 
 /// Rebuilds the world a dataset was collected in, from its header.
-pub fn dataset_world(data: &Dataset<GridState>) -> Result<Gridworld, String> {
+pub fn dataset_world(data: &Dataset<GridState>) -> Result<Gridworld> {
     let cfg: GridworldConfig = serde_json::from_value(data.header.env_config.clone())
-        .map_err(|e| format!("dataset header: env_config: {e}"))?;
+        .map_err(|e| Error::data(format!("dataset header: env_config: {e}")))?;
     let layout = LayoutId::parse(&data.header.level)?;
     let env = Gridworld::new(&cfg, layout)?;
     let mut probe = env.clone();
     for (i, t) in data.trajectories.iter().enumerate() {
         if let Some(bad) = t.states.iter().find(|s| probe.set_state(s).is_err()) {
-            return Err(format!(
+            return Err(Error::data(format!(
                 "trajectory {i}: state {bad:?} does not fit the dataset's world"
-            ));
+            )));
         }
         if t.actions.iter().any(|&a| usize::from(a) >= MOVES.len()) {
-            return Err(format!("trajectory {i}: action out of range"));
+            return Err(Error::data(format!("trajectory {i}: action out of range")));
         }
     }
     Ok(env)
@@ -150,7 +196,7 @@ pub fn train_method(
     train: &TrainConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<ScorerCheckpoint, String> {
+) -> Result<ScorerCheckpoint> {
     let views = ViewDataset::from_trajectories(env, &data.trajectories);
     let method = if scorer.spatial {
         "sap"
@@ -275,6 +321,48 @@ pub struct Models {
     pub sap_nospatial: Option<ScoringNet>,
 }
 
+impl Models {
+    /// Loads the scorers in `source` that fit `exp`'s world. With
+    /// `same_training`, they must also have been trained with `exp`'s scorer
+    /// and training configs (how shipped weights are matched to a run's config).
+    pub fn load(
+        source: &WeightSource,
+        exp: &GridworldExperiment,
+        same_training: bool,
+    ) -> Result<Self> {
+        let mut models = Models::default();
+        for file in [SAP_FILE, NOSPATIAL_FILE] {
+            let Some(ckpt) = ScorerCheckpoint::read(source, file)? else {
+                continue;
+            };
+            let refuse = |detail: String| CheckpointError::Invalid {
+                path: format!("{}/{file}", source.label()).into(),
+                detail,
+            };
+            let env_config: GridworldConfig = serde_json::from_value(ckpt.env_config.clone())
+                .map_err(|e| refuse(format!("env_config: {e}")))?;
+            if ckpt.env != ENV || env_config != exp.env {
+                Err(refuse(
+                    "trained for another world configuration than this run's [env]".into(),
+                ))?;
+            }
+            if same_training && (ckpt.train != exp.train || ckpt.scorer.hidden != exp.scorer.hidden)
+            {
+                Err(refuse(
+                    "trained with another [train] or [scorer] config than this run's".into(),
+                ))?;
+            }
+            let net = ckpt.net();
+            if ckpt.scorer.spatial {
+                models.sap = Some(net)
+            } else {
+                models.sap_nospatial = Some(net)
+            }
+        }
+        Ok(models)
+    }
+}
+
 /// A gridworld policy: MPC (whose decisions the explorer shows) or another one.
 pub enum GridAgent {
     Mpc(Box<MpcPolicy<GridState>>),
@@ -321,13 +409,13 @@ impl Explained<Gridworld> for GridAgent {
     }
 }
 
-/// The agent of `method` in `env` (see [`METHODS`]).
+/// The agent of `method` in `env`.
 pub fn agent_for(
-    method: &str,
+    method: Method,
     exp: &GridworldExperiment,
     env: &Gridworld,
     models: &Models,
-) -> Result<GridAgent, String> {
+) -> Result<GridAgent> {
     let mpc = |scorer: Box<dyn crate::plan::Scorer<GridState>>| {
         GridAgent::Mpc(Box::new(MpcPolicy::new(
             exp.plan.clone(),
@@ -335,24 +423,20 @@ pub fn agent_for(
             Box::new(EnvDynamics::new(env.clone())),
         )))
     };
-    let learned = |net: &Option<ScoringNet>| -> Result<GridAgent, String> {
+    let learned = |net: &Option<ScoringNet>| -> Result<GridAgent> {
         let net = net
             .clone()
-            .ok_or_else(|| format!("no trained model for `{method}`"))?;
+            .ok_or_else(|| Error::data(format!("no trained model for `{}`", method.name())))?;
         Ok(mpc(Box::new(ViewScorer::new(env.clone(), net)?)))
     };
     match method {
-        "sap" => learned(&models.sap),
-        "sap-nospatial" => learned(&models.sap_nospatial),
-        "oracle" => Ok(mpc(Box::new(TrueReward::new(env.clone())))),
-        "random" => Ok(GridAgent::Other(Box::new(UniformRandom))),
-        "explore" => Ok(GridAgent::Other(Box::new(BiasedRandomWalk::new(
+        Method::Sap => learned(&models.sap),
+        Method::SapNospatial => learned(&models.sap_nospatial),
+        Method::Oracle => Ok(mpc(Box::new(TrueReward::new(env.clone())))),
+        Method::Random => Ok(GridAgent::Other(Box::new(UniformRandom))),
+        Method::Explore => Ok(GridAgent::Other(Box::new(BiasedRandomWalk::new(
             exp.explore.clone(),
         )))),
-        other => Err(format!(
-            "unknown method `{other}` (this world has {})",
-            METHODS.join(", ")
-        )),
     }
 }
 
@@ -365,8 +449,8 @@ pub fn rollout(
     method: &str,
     (seed, keep): (u64, usize),
     stop: &dyn Fn() -> bool,
-) -> Result<Rollout, String> {
-    let mut agent = agent_for(method, exp, env, models)?;
+) -> Result<Rollout> {
+    let mut agent = agent_for(Method::parse(method)?, exp, env, models)?;
     let picture = env.clone();
     let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &|s| {
         (picture.cell_centre(s.row.into(), s.col.into()), 0)
@@ -409,8 +493,8 @@ pub fn evaluate(
     exp: &GridworldExperiment,
     models: &Models,
     seed: u64,
-    progress: &mut dyn FnMut(&str, &str),
-) -> Result<Report, String> {
+    progress: &mut (dyn FnMut(&str, &str) + Send),
+) -> Result<Report> {
     exp.validate()?;
     let cfg = &exp.eval;
     let categories = Arc::new(sap_envs::gridworld::Categories::new(&exp.env));
@@ -419,37 +503,47 @@ pub fn evaluate(
         layouts.push((LayoutId::Train, Split::Train));
     }
     layouts.extend((1..=cfg.test_layouts as u32).map(|k| (LayoutId::Test(k), Split::Test)));
+    let methods = cfg
+        .methods
+        .iter()
+        .map(|m| Method::parse(m))
+        .collect::<Result<Vec<_>>>()?;
+    let progress = std::sync::Mutex::new(progress);
+    let results = by_level_and_method(&methods, &layouts, 2, |&method, &(layout, _)| {
+        let name = layout.name();
+        if let Ok(mut p) = progress.lock() {
+            p(method.name(), &name);
+        }
+        let mut env = Gridworld::with_categories(&exp.env, layout, categories.clone())?;
+        let mut policy = agent_for(method, exp, &env, models)?;
+        Ok(episode_returns(
+            &mut env,
+            &mut policy,
+            cfg.episodes,
+            seed::derive(seed, &format!("eval/{name}")),
+        )?)
+    })?;
     let mut report = Report::default();
-    for method in &cfg.methods {
+    for (m, method) in methods.iter().enumerate() {
         let mut pooled = vec![];
-        for &(layout, split) in &layouts {
-            let name = layout.name();
-            progress(method, &name);
-            let mut env = Gridworld::with_categories(&exp.env, layout, categories.clone())?;
-            let mut policy = agent_for(method, exp, &env, models)?;
-            let returns = episode_returns(
-                &mut env,
-                &mut policy,
-                cfg.episodes,
-                seed::derive(seed, &format!("eval/{name}")),
-            )
-            .map_err(|e| e.to_string())?;
+        for (&(layout, split), returns) in layouts.iter().zip(&results) {
+            let returns = &returns[m];
             report.rows.push(ReportRow::new(
                 ENV,
-                method,
-                &name,
+                method.name(),
+                &layout.name(),
                 split,
                 "return",
-                summarise(&returns),
+                summarise(returns),
             ));
             if split == Split::Test {
-                pooled.extend(returns);
+                pooled.extend_from_slice(returns);
             }
         }
         if !pooled.is_empty() {
             report.rows.push(ReportRow::new(
                 ENV,
-                method,
+                method.name(),
                 "all-test",
                 Split::Test,
                 "return",
@@ -478,6 +572,7 @@ mod tests {
         assert!(
             e.validate()
                 .expect_err("bad method")
+                .to_string()
                 .contains("[eval] unknown method `magic`")
         );
         let e = GridworldExperiment {
@@ -490,6 +585,7 @@ mod tests {
         assert!(
             e.validate()
                 .expect_err("bad horizon")
+                .to_string()
                 .starts_with("[plan] horizon")
         );
     }
@@ -600,9 +696,15 @@ mod tests {
             rollout(&exp, &models, &mut env, "sap", (7, 3), &|| false).is_err(),
             "no net"
         );
-        assert!(rollout(&exp, &models, &mut env, "nope", (7, 3), &|| false).is_err());
+        assert!(matches!(
+            rollout(&exp, &models, &mut env, "nope", (7, 3), &|| false),
+            Err(Error::Method { .. })
+        ));
         assert!(
-            rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| true).is_err(),
+            matches!(
+                rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| true),
+                Err(Error::Stopped)
+            ),
             "stopped"
         );
     }

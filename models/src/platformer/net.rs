@@ -1,152 +1,29 @@
 //! The appendix's Mario networks in burn: the scoring CNN on one 4x12x12
 //! sub-region and the dynamics CNN on a 4x30x30 crop plus history vectors.
 //!
-//! Weights are drawn by us from a seed (PyTorch's default `U(-k, k)`,
-//! `k = 1/sqrt(fan_in)`) and exported as plain arrays ([`ScoreCnnParams`],
-//! [`DynamicsCnnParams`]), which is what checkpoints store and what the fast
-//! inference path ([`crate::fast`]) loads.
+//! Their weights are plain arrays ([`ScoreCnnParams`], [`DynamicsCnnParams`]):
+//! what checkpoints store, what the training modules of [`super::net_train`]
+//! and the inference of [`super::net_infer`] load.
 
-use crate::mlp::LayerParams;
-use burn::module::Param;
+use crate::aggregate::RowNet;
+use crate::error::{Error, Result};
+use crate::layer::{
+    ConvParams, LayerParams, check_linear, conv_out, linear_export, linear_init, linear_module,
+};
+use burn::nn::Linear;
 use burn::nn::conv::Conv2d;
-use burn::nn::{Linear, PaddingConfig2d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
-use rand::Rng as _;
+use sap_envs::Invalid;
 use sap_envs::platformer::{Frames, RegionLayout};
-use sap_envs::seed::{self, Rng};
+use sap_envs::seed;
 use serde::{Deserialize, Serialize};
 
-/// One 3x3, stride-2, padding-1 convolution: `weight` is `[c_out, c_in, 3, 3]`, row-major.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ConvParams {
-    pub c_in: usize,
-    pub c_out: usize,
-    pub weight: Vec<f32>,
-    pub bias: Vec<f32>,
-}
-
-/// Output side of a 3x3, stride-2, padding-1 convolution.
-pub fn conv_out(side: usize) -> usize {
-    (side + 2 - 3) / 2 + 1
-}
-
-pub(crate) fn uniform(rng: &mut Rng, n: usize, fan_in: usize) -> Vec<f32> {
-    let k = 1.0 / (fan_in as f32).sqrt();
-    (0..n).map(|_| rng.random_range(-k..k)).collect()
-}
-
-impl ConvParams {
-    fn init(rng: &mut Rng, c_in: usize, c_out: usize) -> Self {
-        let fan_in = c_in * 9;
-        ConvParams {
-            c_in,
-            c_out,
-            weight: uniform(rng, c_out * fan_in, fan_in),
-            bias: uniform(rng, c_out, fan_in),
-        }
-    }
-
-    fn module(&self, device: &Device) -> Conv2d {
-        let w = TensorData::new(self.weight.clone(), [self.c_out, self.c_in, 3, 3]);
-        let b = TensorData::new(self.bias.clone(), [self.c_out]);
-        Conv2d {
-            weight: Param::from_tensor(Tensor::from_data(w, device)),
-            bias: Some(Param::from_tensor(Tensor::from_data(b, device))),
-            stride: [2, 2],
-            kernel_size: [3, 3],
-            dilation: [1, 1],
-            groups: 1,
-            padding: PaddingConfig2d::Explicit(1, 1, 1, 1),
-        }
-    }
-
-    fn export(conv: &Conv2d) -> Result<Self, String> {
-        let [c_out, c_in, _, _] = conv.weight.val().dims();
-        Ok(ConvParams {
-            c_in,
-            c_out,
-            weight: to_vec(conv.weight.val())?,
-            bias: match &conv.bias {
-                Some(b) => to_vec(b.val())?,
-                None => vec![0.0; c_out],
-            },
-        })
-    }
-
-    fn check(&self, c_in: usize, what: &str) -> Result<(), String> {
-        if self.c_in != c_in
-            || self.weight.len() != self.c_out * c_in * 9
-            || self.bias.len() != self.c_out
-        {
-            return Err(format!("{what}: shape does not chain"));
-        }
-        finite(&self.weight, what)?;
-        finite(&self.bias, what)
-    }
-}
-
-pub(crate) fn finite(v: &[f32], what: &str) -> Result<(), String> {
-    if v.iter().all(|x| x.is_finite()) {
-        Ok(())
-    } else {
-        Err(format!("{what}: non-finite weight"))
-    }
-}
-
-pub(crate) fn to_vec<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>, String> {
-    t.into_data()
-        .try_into_vec::<f32>()
-        .map_err(|e| format!("{e:?}"))
-}
-
-pub(crate) fn linear_init(rng: &mut Rng, d_input: usize, d_output: usize) -> LayerParams {
-    LayerParams {
-        d_input,
-        d_output,
-        weight: uniform(rng, d_input * d_output, d_input),
-        bias: uniform(rng, d_output, d_input),
-    }
-}
-
-pub(crate) fn linear_module(p: &LayerParams, device: &Device) -> Linear {
-    let w = TensorData::new(p.weight.clone(), [p.d_input, p.d_output]);
-    let b = TensorData::new(p.bias.clone(), [p.d_output]);
-    Linear {
-        weight: Param::from_tensor(Tensor::from_data(w, device)),
-        bias: Some(Param::from_tensor(Tensor::from_data(b, device))),
-    }
-}
-
-pub(crate) fn linear_export(l: &Linear) -> Result<LayerParams, String> {
-    let [d_input, d_output] = l.weight.val().dims();
-    Ok(LayerParams {
-        d_input,
-        d_output,
-        weight: to_vec(l.weight.val())?,
-        bias: match &l.bias {
-            Some(b) => to_vec(b.val())?,
-            None => vec![0.0; d_output],
-        },
-    })
-}
-
-pub(crate) fn check_linear(
-    p: &LayerParams,
-    d_input: usize,
-    d_output: usize,
-    what: &str,
-) -> Result<(), String> {
-    if p.d_input != d_input
-        || p.d_output != d_output
-        || p.weight.len() != d_input * d_output
-        || p.bias.len() != d_output
-    {
-        return Err(format!("{what}: expected {d_input} -> {d_output}"));
-    }
-    finite(&p.weight, what)?;
-    finite(&p.bias, what)
-}
+/// Position shifts are fed to and read from the dynamics network in units of
+/// this many pixels (of the 84x84 frame), keeping its inputs near 1.
+pub const SHIFT_SCALE: f32 = 4.0;
+/// Previous actions and shifts a rollout remembers (the appendix's 3).
+pub const HISTORY: usize = 3;
 
 /// The scoring CNN's shape (appendix: 4x12x12 in, convs of 8 and 16 channels,
 /// FC 128, out 5 actions x 8 relative positions).
@@ -220,12 +97,12 @@ impl ScoreCnnParams {
     }
 
     /// Shapes chain and every weight is finite (for loaded checkpoints).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         let c = &self.config;
         self.c1.check(c.in_channels, "c1")?;
         self.c2.check(c.channels[0], "c2")?;
         if self.c2.c_out != c.channels[1] || self.c1.c_out != c.channels[0] {
-            return Err("conv channels differ from the config".into());
+            return Err(Error::data("conv channels differ from the config"));
         }
         check_linear(&self.fc, c.flat(), c.hidden, "fc")?;
         check_linear(&self.out, c.hidden, c.outputs(), "out")
@@ -264,7 +141,7 @@ impl ScoreCnn {
         [c, ((row_dim / c.max(1)) as f64).sqrt().round() as usize]
     }
 
-    pub fn export(&self, config: &ScoreCnnConfig) -> Result<ScoreCnnParams, String> {
+    pub fn export(&self, config: &ScoreCnnConfig) -> Result<ScoreCnnParams> {
         Ok(ScoreCnnParams {
             config: config.clone(),
             c1: ConvParams::export(&self.c1)?,
@@ -275,7 +152,7 @@ impl ScoreCnn {
     }
 }
 
-impl crate::train::RowNet for ScoreCnn {
+impl RowNet for ScoreCnn {
     fn forward_rows(&self, x: Tensor<2>) -> Tensor<2> {
         let [n, d] = x.dims();
         let [c, side] = self.input_shape(d);
@@ -335,30 +212,32 @@ impl Default for DynamicsCnnConfig {
 impl DynamicsCnnConfig {
     /// Bounds a config file can ask for (the platformer's frames have 4
     /// channels and 5 actions; crops fit the 84x84 frame).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if self.in_channels != 4 || self.actions != 5 {
-            return Err("in_channels must be 4 and actions 5 (the platformer's)".into());
+            return Err(Invalid(
+                "in_channels must be 4 and actions 5 (the platformer's)".into(),
+            ));
         }
         if !(4..=84).contains(&self.side) {
-            return Err(format!("side = {} is outside 4..=84", self.side));
+            return Err(Invalid(format!("side = {} is outside 4..=84", self.side)));
         }
         if self.channels.iter().any(|&c| !(1..=512).contains(&c))
             || !(1..=4096).contains(&self.encoder)
             || !(1..=4096).contains(&self.hidden)
         {
-            return Err(
+            return Err(Invalid(
                 "channels, encoder and hidden must be in 1..=512, 1..=4096, 1..=4096".into(),
-            );
+            ));
         }
-        if self.history != crate::frozen::HISTORY {
-            return Err(format!("history must be {}", crate::frozen::HISTORY));
+        if self.history != HISTORY {
+            return Err(Invalid(format!("history must be {}", HISTORY)));
         }
         if !(1..=crate::plan::MAX_HORIZON).contains(&self.horizon) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "horizon = {} is outside 1..={}",
                 self.horizon,
                 crate::plan::MAX_HORIZON
-            ));
+            )));
         }
         Ok(())
     }
@@ -419,16 +298,18 @@ impl DynamicsCnnParams {
         }
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         let c = &self.config;
         if self.convs.len() != 4 {
-            return Err("expected four convolutions".into());
+            return Err(Error::data("expected four convolutions"));
         }
         let mut c_in = c.in_channels;
         for (i, (p, &want)) in self.convs.iter().zip(&c.channels).enumerate() {
             p.check(c_in, &format!("conv {i}"))?;
             if p.c_out != want {
-                return Err(format!("conv {i}: channels differ from the config"));
+                return Err(Error::data(format!(
+                    "conv {i}: channels differ from the config"
+                )));
             }
             c_in = want;
         }
@@ -497,7 +378,7 @@ impl DynamicsCnn {
         (self.shift.forward(h.clone()), self.done.forward(h))
     }
 
-    pub fn export(&self, config: &DynamicsCnnConfig) -> Result<DynamicsCnnParams, String> {
+    pub fn export(&self, config: &DynamicsCnnConfig) -> Result<DynamicsCnnParams> {
         Ok(DynamicsCnnParams {
             config: config.clone(),
             convs: self

@@ -1,15 +1,18 @@
 //! SAP's aggregation step: per-step scores summed over sub-regions and over the
 //! trajectory, fitted to the trajectory's single terminal reward, plus an L1
 //! penalty on the score-matrix entries. A hand-written loop (burn's
-//! custom-training-loop pattern): forward, loss, backward, Adam step.
+//! custom-training-loop pattern): forward, loss, backward, Adam step, over any
+//! network that maps rows to scores ([`RowNet`]) or a hand-written step.
 
+use crate::error::{Error, Result};
+use crate::layer::to_vec;
 use crate::mlp::Mlp;
-use crate::scorer::{ScoreLayout, ScorerConfig, ScoringNet};
+use crate::rows::{RowTable, RowTableBuilder, RowValue};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use rand::Rng as _;
-use sap_datasets::Trajectory;
-use sap_envs::{ContingentView, seed};
+use sap_envs::Invalid;
+use sap_envs::seed;
 use serde::{Deserialize, Serialize};
 
 /// How the aggregated score is fitted to the terminal reward.
@@ -38,7 +41,21 @@ pub enum Intercept {
     Fitted,
 }
 
-/// Training hyperparameters; defaults are the gridworld appendix's.
+/// How the aggregation fit steps: burn's autodiff on any network, or the
+/// hand-written step, which exists for the Mario scoring CNN only (both
+/// compute the same gradients and Adam steps, to float rounding).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Trainer {
+    /// burn's autodiff on one core.
+    #[default]
+    Burn,
+    /// The hand-written step of [`crate::platformer::net_grad`] on two threads.
+    Hand,
+}
+
+/// The aggregation fit's hyperparameters. Each world's experiment sets its
+/// own; the type's defaults are the gridworld appendix's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
@@ -68,6 +85,9 @@ pub struct TrainConfig {
     /// Share of trajectories (seeded) kept out of training; at every log
     /// point the fit's RMSE on them is measured. 0: none.
     pub holdout: f64,
+    /// `"burn"` (autodiff, one core) or `"hand"` (the Mario scoring CNN's
+    /// hand-written step on two threads, faster).
+    pub trainer: Trainer,
 }
 
 impl Default for TrainConfig {
@@ -84,6 +104,7 @@ impl Default for TrainConfig {
             intercept: Intercept::None,
             log_every: 1000,
             holdout: 0.0,
+            trainer: Trainer::Burn,
         }
     }
 }
@@ -92,26 +113,29 @@ pub const MAX_ITERATIONS: usize = 10_000_000;
 pub const MAX_BATCH: usize = 65_536;
 
 impl TrainConfig {
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=MAX_ITERATIONS).contains(&self.iterations) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "iterations = {} is outside 1..={MAX_ITERATIONS}",
                 self.iterations
-            ));
+            )));
         }
         if !(1..=MAX_BATCH).contains(&self.batch) {
-            return Err(format!("batch = {} is outside 1..={MAX_BATCH}", self.batch));
+            return Err(Invalid(format!(
+                "batch = {} is outside 1..={MAX_BATCH}",
+                self.batch
+            )));
         }
         for (name, v) in [("lr", self.lr), ("lr_after", self.lr_after)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v} must be a positive number"));
+                return Err(Invalid(format!("{name} = {v} must be a positive number")));
             }
         }
         for (i, &(at, rate)) in self.lr_later.iter().enumerate() {
             if !(rate.is_finite() && rate > 0.0) {
-                return Err(format!(
+                return Err(Invalid(format!(
                     "lr_later[{i}]: rate {rate} must be a positive number"
-                ));
+                )));
             }
             let before = if i == 0 {
                 self.lr_decay_at
@@ -119,22 +143,25 @@ impl TrainConfig {
                 self.lr_later[i - 1].0
             };
             if at < before {
-                return Err(format!(
+                return Err(Invalid(format!(
                     "lr_later[{i}]: iteration {at} comes before the previous drop ({before})"
-                ));
+                )));
             }
         }
         if !(self.l1_weight.is_finite() && self.l1_weight >= 0.0) {
-            return Err(format!(
+            return Err(Invalid(format!(
                 "l1_weight = {} must be finite and >= 0",
                 self.l1_weight
-            ));
+            )));
         }
         if self.log_every == 0 {
-            return Err("log_every must be >= 1".into());
+            return Err(Invalid("log_every must be >= 1".into()));
         }
         if !(0.0..0.5).contains(&self.holdout) {
-            return Err(format!("holdout = {} is outside [0, 0.5)", self.holdout));
+            return Err(Invalid(format!(
+                "holdout = {} is outside [0, 0.5)",
+                self.holdout
+            )));
         }
         Ok(())
     }
@@ -148,73 +175,6 @@ impl TrainConfig {
             .rev()
             .find(|(at, _)| iteration >= *at)
             .map_or(self.lr_after, |&(_, rate)| rate)
-    }
-}
-
-/// Agent-centred views of every step of every trajectory, cut once by the world.
-#[derive(Debug, Clone)]
-pub struct ViewDataset {
-    pub view: sap_envs::ViewShape,
-    pub actions: usize,
-    /// `steps x view.len()`.
-    pub views: Vec<f32>,
-    pub step_actions: Vec<u16>,
-    /// Trajectory `i` owns steps `offsets[i]..offsets[i + 1]`.
-    pub offsets: Vec<usize>,
-    pub labels: Vec<f32>,
-}
-
-impl ViewDataset {
-    /// Views of the state before each action; labels are the terminal rewards.
-    pub fn from_trajectories<E: ContingentView>(
-        env: &E,
-        trajectories: &[Trajectory<E::State>],
-    ) -> Self {
-        let labels = trajectories.iter().map(|t| t.terminal_reward).collect();
-        Self::with_labels(env, trajectories, labels)
-    }
-
-    /// As [`ViewDataset::from_trajectories`] with labels of the caller's (e.g. a relabelling).
-    pub fn with_labels<E: ContingentView>(
-        env: &E,
-        trajectories: &[Trajectory<E::State>],
-        labels: Vec<f32>,
-    ) -> Self {
-        let view = env.view_shape();
-        let steps: usize = trajectories.iter().map(|t| t.len()).sum();
-        let mut views = vec![0.0; steps * view.len()];
-        let mut step_actions = Vec::with_capacity(steps);
-        let mut offsets = vec![0];
-        let mut s = 0;
-        for t in trajectories {
-            for (state, &a) in t.states.iter().zip(&t.actions) {
-                env.write_view(state, &mut views[s * view.len()..(s + 1) * view.len()]);
-                step_actions.push(a);
-                s += 1;
-            }
-            offsets.push(s);
-        }
-        Self {
-            view,
-            actions: env.spec().action_count(),
-            views,
-            step_actions,
-            offsets,
-            labels,
-        }
-    }
-
-    /// The aggregation problem for a scorer of `layout`.
-    pub fn aggregation(&self, layout: &ScoreLayout) -> AggregationData {
-        AggregationData {
-            table: RowTable::build(&self.views, layout.row_dim()),
-            rows_per_step: layout.rows_per_step(),
-            actions: self.actions,
-            step_actions: self.step_actions.clone(),
-            offsets: self.offsets.clone(),
-            labels: self.labels.clone(),
-            pad: None,
-        }
     }
 }
 
@@ -234,175 +194,6 @@ pub struct TrainReport {
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub holdout_curve: Vec<(usize, f64, f32)>,
 }
-
-/// Trains an MLP scorer on `data`. `progress(iteration, running loss)` is
-/// called every `log_every` iterations (for logs and progress bars).
-pub fn train_scorer(
-    data: &ViewDataset,
-    scorer: &ScorerConfig,
-    config: &TrainConfig,
-    seed: u64,
-    progress: &mut dyn FnMut(usize, f32),
-) -> Result<(ScoringNet, TrainReport), String> {
-    let layout = ScoreLayout {
-        view: data.view,
-        actions: data.actions,
-        spatial: scorer.spatial,
-    };
-    let model = Mlp::init(
-        &layout.dims(&scorer.hidden),
-        seed::derive(seed, "scorer/init"),
-        &Device::flex().autodiff(),
-    );
-    let agg = data.aggregation(&layout);
-    let (mlp, scale, report) = fit_aggregation(model, &agg, config, seed, progress)?;
-    Ok((ScoringNet::new(scorer.clone(), layout, scale, mlp), report))
-}
-
-/// A network input value: stored compactly, compared exactly, read as `f32`.
-pub trait RowValue: Copy + PartialEq + Send + Sync {
-    /// The value's exact bits, for hashing.
-    fn bits(self) -> u64;
-    fn value(self) -> f32;
-}
-
-impl RowValue for f32 {
-    fn bits(self) -> u64 {
-        u64::from(self.to_bits())
-    }
-    fn value(self) -> f32 {
-        self
-    }
-}
-
-/// A gray pixel: the platformer's observations are 8-bit luma over 255, so
-/// storing the byte loses nothing and takes a quarter of the memory.
-impl RowValue for u8 {
-    fn bits(self) -> u64 {
-        u64::from(self)
-    }
-    fn value(self) -> f32 {
-        f32::from(self) / 255.0
-    }
-}
-
-impl RowValue for u32 {
-    fn bits(self) -> u64 {
-        u64::from(self)
-    }
-    fn value(self) -> f32 {
-        self as f32
-    }
-}
-
-/// A fast, non-cryptographic hash of a row (rows are compared in full on a match).
-fn row_hash<T: RowValue>(row: &[T]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for v in row {
-        h = (h.rotate_left(5) ^ v.bits()).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-    h
-}
-
-/// Passes a `u64` hash through unchanged, for maps keyed by [`row_hash`].
-#[derive(Debug, Default, Clone, Copy)]
-struct PassThrough(u64);
-
-impl std::hash::Hasher for PassThrough {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0 << 8) | u64::from(b);
-        }
-    }
-    fn write_u64(&mut self, v: u64) {
-        self.0 = v;
-    }
-}
-
-/// The distinct network input rows of a dataset and, per step row, which one
-/// it is. Sub-regions repeat a lot (the same object seen from many places), so
-/// the network runs once per distinct row and the batch gathers its outputs:
-/// the same loss and gradients as running every row, for a fraction of the work.
-#[derive(Debug, Clone)]
-pub struct RowTable<T = f32> {
-    pub row_dim: usize,
-    /// `distinct x row_dim`.
-    pub rows: Vec<T>,
-    /// Per step row (step-major, `rows_per_step` per step): index into `rows`.
-    pub ids: Vec<u32>,
-}
-
-impl<T: RowValue> RowTable<T> {
-    pub fn build(values: &[T], row_dim: usize) -> Self {
-        let mut b = RowTableBuilder::new(row_dim);
-        for r in values.chunks(row_dim) {
-            b.push(r);
-        }
-        b.finish()
-    }
-
-    pub fn distinct(&self) -> usize {
-        self.rows.len() / self.row_dim.max(1)
-    }
-
-    pub fn row(&self, id: usize) -> &[T] {
-        &self.rows[id * self.row_dim..(id + 1) * self.row_dim]
-    }
-}
-
-/// Builds a [`RowTable`] row by row, so a large dataset never holds its repeated rows.
-#[derive(Debug)]
-pub struct RowTableBuilder<T: RowValue> {
-    table: RowTable<T>,
-    /// Row hash to the ids of the distinct rows with that hash.
-    seen: std::collections::HashMap<u64, Vec<u32>, std::hash::BuildHasherDefault<PassThrough>>,
-}
-
-impl<T: RowValue> RowTableBuilder<T> {
-    pub fn new(row_dim: usize) -> Self {
-        Self {
-            table: RowTable {
-                row_dim,
-                rows: Vec::new(),
-                ids: Vec::new(),
-            },
-            seen: Default::default(),
-        }
-    }
-
-    /// Appends one step row; returns its id (a new row gets the next one).
-    pub fn push(&mut self, row: &[T]) -> u32 {
-        let t = &mut self.table;
-        let same = self.seen.entry(row_hash(row)).or_default();
-        let found = same
-            .iter()
-            .copied()
-            .find(|&id| &t.rows[id as usize * t.row_dim..(id as usize + 1) * t.row_dim] == row);
-        let id = found.unwrap_or_else(|| {
-            t.rows.extend_from_slice(row);
-            let id = (t.rows.len() / t.row_dim - 1) as u32;
-            same.push(id);
-            id
-        });
-        t.ids.push(id);
-        id
-    }
-
-    /// Adds a row to the table without a step using it (yet); returns its id.
-    pub fn add(&mut self, row: &[T]) -> u32 {
-        let id = self.push(row);
-        self.table.ids.pop();
-        id
-    }
-
-    pub fn finish(self) -> RowTable<T> {
-        self.table
-    }
-}
-
 /// What the aggregation loss needs of a dataset: each step's network rows
 /// (deduplicated), the action taken, which trajectory owns which steps, and
 /// the trajectories' labels. Step `s` reads output column
@@ -450,37 +241,39 @@ impl<T: RowValue> AggregationData<T> {
     }
 
     /// Checks the parts agree, so a bad dataset fails here and not in a tensor op.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<()> {
         let steps = self.step_actions.len();
         if self.offsets.first() != Some(&0)
             || self.offsets.last() != Some(&steps)
             || self.offsets.windows(2).any(|w| w[0] > w[1])
             || self.offsets.len() != self.labels.len() + 1
         {
-            return Err("trajectory offsets do not match the steps and labels".into());
+            return Err(Error::data(
+                "trajectory offsets do not match the steps and labels",
+            ));
         }
         if self.table.ids.len() != steps * self.rows_per_step {
-            return Err("row ids do not match the steps".into());
+            return Err(Error::data("row ids do not match the steps"));
         }
         if self
             .step_actions
             .iter()
             .any(|&a| usize::from(a) >= self.actions)
         {
-            return Err("a step's action is out of range".into());
+            return Err(Error::data("a step's action is out of range"));
         }
         if self.labels.iter().any(|y| !y.is_finite()) {
-            return Err("a label is not finite".into());
+            return Err(Error::data("a label is not finite"));
         }
         if let Some(p) = self.pad {
             if p.row as usize >= self.table.distinct() {
-                return Err("the padding row is not in the table".into());
+                return Err(Error::data("the padding row is not in the table"));
             }
             if (0..self.trajectories()).any(|i| self.steps_of(i).len() > p.to) {
-                return Err(format!(
+                return Err(Error::data(format!(
                     "a trajectory has more than pad_to = {} steps",
                     p.to
-                ));
+                )));
             }
         }
         Ok(())
@@ -624,7 +417,7 @@ impl Prepare {
         match self {
             Prepare::Copy => row_dim,
             Prepare::Patches { channels } => {
-                let o = crate::cnn::conv_out(Self::side(channels, row_dim));
+                let o = crate::layer::conv_out(Self::side(channels, row_dim));
                 o * o * 9 * channels
             }
         }
@@ -634,7 +427,7 @@ impl Prepare {
         match self {
             Prepare::Copy => out.extend_from_slice(row),
             Prepare::Patches { channels } => {
-                crate::gemm::write_patches(row, channels, Self::side(channels, row.len()), out)
+                crate::im2col::write_patches(row, channels, Self::side(channels, row.len()), out)
             }
         }
     }
@@ -661,7 +454,7 @@ pub fn row_outputs<T: RowValue, M: RowNet>(
     net: &M,
     table: &RowTable<T>,
     device: &Device,
-) -> Vec<f32> {
+) -> Result<Vec<f32>> {
     const CHUNK: usize = 4096;
     let mut out = Vec::new();
     let (mut x, mut row) = (Vec::new(), Vec::new());
@@ -676,25 +469,20 @@ pub fn row_outputs<T: RowValue, M: RowNet>(
             prep.apply(&row, &mut x);
         }
         let t = Tensor::<2>::from_data(TensorData::new(x.clone(), [n, d]), device);
-        out.extend(
-            net.forward_rows(t)
-                .into_data()
-                .try_into_vec::<f32>()
-                .unwrap_or_default(),
-        );
+        out.extend(to_vec(net.forward_rows(t))?);
     }
-    out
+    Ok(out)
 }
 
 /// What the aggregation loop trains: a burn module by autodiff, or the
-/// scoring CNN's hand-written step ([`crate::score_grad`]).
-trait AggregationNet {
+/// scoring CNN's hand-written step ([`crate::platformer::net_grad`]).
+pub(crate) trait AggregationNet {
     fn prepare(&self) -> Prepare;
     /// One Adam step at `lr` on `batch`; the loss if `read` (reading a burn
     /// loss back syncs the device, so only when logging).
     fn step(&mut self, batch: HostBatch, config: &TrainConfig, lr: f64, read: bool) -> Option<f32>;
     /// The network's outputs (scaled units) for every distinct row of `table`.
-    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Vec<f32>;
+    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Result<Vec<f32>>;
 }
 
 struct BurnNet<M: RowNet> {
@@ -717,50 +505,10 @@ impl<M: RowNet> AggregationNet for BurnNet<M> {
         value
     }
 
-    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Vec<f32> {
+    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Result<Vec<f32>> {
         row_outputs(&self.model.valid(), table, &Device::flex())
     }
 }
-
-impl AggregationNet for crate::score_grad::ScoreGrad {
-    fn prepare(&self) -> Prepare {
-        Prepare::Patches {
-            channels: self.in_channels(),
-        }
-    }
-
-    fn step(&mut self, mut host: HostBatch, config: &TrainConfig, lr: f64, _: bool) -> Option<f32> {
-        let n = host.x_dims[0];
-        let x = std::mem::take(&mut host.x);
-        Some(crate::score_grad::ScoreGrad::step(
-            self,
-            &x,
-            n,
-            lr,
-            &mut |out| host.loss(out, config),
-        ))
-    }
-
-    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Vec<f32> {
-        let Ok(params) = self.export() else {
-            return vec![];
-        };
-        let mut net = crate::fast::FastScorer::new(&params);
-        const CHUNK: usize = 4096;
-        let (mut x, mut out, mut all) = (Vec::new(), Vec::new(), Vec::new());
-        for start in (0..table.distinct()).step_by(CHUNK) {
-            let n = CHUNK.min(table.distinct() - start);
-            x.clear();
-            for g in start..start + n {
-                x.extend(table.row(g).iter().map(|v| v.value()));
-            }
-            net.forward(&x, n, &mut out);
-            all.extend_from_slice(&out);
-        }
-        all
-    }
-}
-
 /// Fits `model` (on an autodiff device) to `data` with the aggregation loss;
 /// returns the trained network for inference and what training measured.
 /// `progress(iteration, running loss)` is called every `log_every` iterations.
@@ -770,7 +518,7 @@ pub fn fit_aggregation<T: RowValue, M: RowNet>(
     config: &TrainConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(M, f32, TrainReport), String> {
+) -> Result<(M, f32, TrainReport)> {
     let mut net = BurnNet {
         model,
         optim: AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init(),
@@ -779,31 +527,17 @@ pub fn fit_aggregation<T: RowValue, M: RowNet>(
     let (scale, report) = aggregation_loop(&mut net, data, config, seed, progress)?;
     Ok((net.model.valid(), scale, report))
 }
-
-/// [`fit_aggregation`] for the scoring CNN by its hand-written step.
-pub fn fit_aggregation_by_hand<T: RowValue>(
-    init: &crate::cnn::ScoreCnnParams,
-    data: &AggregationData<T>,
-    config: &TrainConfig,
-    seed: u64,
-    progress: &mut dyn FnMut(usize, f32),
-) -> Result<(crate::cnn::ScoreCnnParams, f32, TrainReport), String> {
-    let mut net = crate::score_grad::ScoreGrad::new(init);
-    let (scale, report) = aggregation_loop(&mut net, data, config, seed, progress)?;
-    Ok((net.export()?, scale, report))
-}
-
-fn aggregation_loop<T: RowValue, N: AggregationNet>(
+pub(crate) fn aggregation_loop<T: RowValue, N: AggregationNet>(
     net: &mut N,
     data: &AggregationData<T>,
     config: &TrainConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
-) -> Result<(f32, TrainReport), String> {
+) -> Result<(f32, TrainReport)> {
     config.validate()?;
     data.validate()?;
     if data.trajectories() == 0 {
-        return Err("the dataset has no trajectories".into());
+        return Err(Error::data("the dataset has no trajectories"));
     }
     let start = std::time::Instant::now();
     let scale = data.label_scale();
@@ -823,7 +557,7 @@ fn aggregation_loop<T: RowValue, N: AggregationNet>(
     // Batches are drawn and gathered on another thread while the network
     // trains on the previous one; one thread draws them all, in order, so the
     // sequence is the seed's alone.
-    std::thread::scope(|scope| {
+    std::thread::scope(|scope| -> Result<()> {
         let (tx, rx) = std::sync::mpsc::sync_channel::<HostBatch>(1);
         let train = &train;
         scope.spawn(move || {
@@ -846,16 +580,17 @@ fn aggregation_loop<T: RowValue, N: AggregationNet>(
                 curve.push((it + 1, running));
                 progress(it + 1, running);
                 if let Some(h) = &held {
-                    let rmse = fit(net.outputs(&h.table), h);
+                    let rmse = fit(net.outputs(&h.table)?, h);
                     holdout_curve.push((it + 1, start.elapsed().as_secs_f64(), rmse));
                 }
             }
         }
-    });
+        Ok(())
+    })?;
     let report = TrainReport {
         iterations: config.iterations,
         final_loss: running,
-        fit_rmse: fit(net.outputs(&data.table), data),
+        fit_rmse: fit(net.outputs(&data.table)?, data),
         seconds: start.elapsed().as_secs_f64(),
         curve,
         holdout_curve,
@@ -875,9 +610,9 @@ fn sign(v: f32) -> f32 {
 }
 
 /// One training batch as plain arrays, built off the training thread.
-struct HostBatch {
-    x: Vec<f32>,
-    x_dims: [usize; 2],
+pub(crate) struct HostBatch {
+    pub(crate) x: Vec<f32>,
+    pub(crate) x_dims: [usize; 2],
     pick: Vec<i64>,
     valid: Vec<f32>,
     valid_dims: [usize; 2],
@@ -987,7 +722,7 @@ impl HostBatch {
 
     /// [`Batch::loss`] and its gradient with respect to the outputs
     /// (`[distinct, outputs]`), on the host.
-    fn loss(&self, out: &[f32], config: &TrainConfig) -> (f32, Vec<f32>) {
+    pub(crate) fn loss(&self, out: &[f32], config: &TrainConfig) -> (f32, Vec<f32>) {
         let [n, w] = self.valid_dims;
         let inv = 1.0 / n as f32;
         let mut err: Vec<f32> = (0..n)
@@ -1083,139 +818,9 @@ impl Batch {
     }
 }
 
-/// A supervised loop's hyperparameters (the appendix gives Adam at 3e-4 and
-/// the batch sizes; the iteration and sample counts are ours), shared by the
-/// worlds' dynamics models, behaviour cloning and RUDDER. `K` picks the
-/// network's defaults.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields, bound = "")]
-pub struct SupervisedConfig<K: Defaults> {
-    pub iterations: usize,
-    pub batch: usize,
-    pub lr: f64,
-    /// Examples cut from the data; the last `holdout` share is kept for measuring.
-    pub samples: usize,
-    pub holdout: f64,
-    pub log_every: usize,
-    #[serde(skip)]
-    pub kind: std::marker::PhantomData<K>,
-}
-
-/// Default `(iterations, batch, samples)` of a supervised loop.
-pub trait Defaults: std::fmt::Debug + Clone + PartialEq {
-    const DEFAULTS: (usize, usize, usize);
-}
-
-impl<K: Defaults> Default for SupervisedConfig<K> {
-    fn default() -> Self {
-        let (iterations, batch, samples) = K::DEFAULTS;
-        Self {
-            iterations,
-            batch,
-            lr: 3e-4,
-            samples,
-            holdout: 0.05,
-            log_every: 500,
-            kind: std::marker::PhantomData,
-        }
-    }
-}
-
-impl<K: Defaults> SupervisedConfig<K> {
-    pub fn validate(&self) -> Result<(), String> {
-        if !(1..=MAX_ITERATIONS).contains(&self.iterations) {
-            return Err(format!("iterations = {} is out of range", self.iterations));
-        }
-        if !(1..=MAX_BATCH).contains(&self.batch) {
-            return Err(format!("batch = {} is out of range", self.batch));
-        }
-        if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("lr = {} must be a positive number", self.lr));
-        }
-        if !(2..=10_000_000).contains(&self.samples) {
-            return Err(format!(
-                "samples = {} is outside 2..=10000000",
-                self.samples
-            ));
-        }
-        if !(0.0..0.5).contains(&self.holdout) {
-            return Err(format!("holdout = {} is outside [0, 0.5)", self.holdout));
-        }
-        if self.log_every == 0 {
-            return Err("log_every must be >= 1".into());
-        }
-        Ok(())
-    }
-
-    pub(crate) fn split(&self, n: usize) -> usize {
-        let held = (n as f64 * self.holdout).round() as usize;
-        (n - held).max(1)
-    }
-}
-
-/// What a supervised loop measured; `holdout` is the task's own figure on
-/// the held-out examples (see each trainer).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-pub struct SupervisedReport {
-    pub iterations: usize,
-    pub final_loss: f32,
-    pub seconds: f64,
-    pub curve: Vec<(usize, f32)>,
-    pub holdout: serde_json::Value,
-}
-
-/// Adam over random minibatches of the first `train` examples.
-pub(crate) fn fit<M: Module, K: Defaults>(
-    mut model: M,
-    train: usize,
-    config: &SupervisedConfig<K>,
-    seed: u64,
-    loss: &dyn Fn(&M, &[usize]) -> Tensor<1>,
-    progress: &mut dyn FnMut(usize, f32),
-) -> (M, f32, Vec<(usize, f32)>) {
-    let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
-    let mut rng = seed::rng(seed);
-    let (mut running, mut curve) = (0.0, vec![]);
-    let mut idx = vec![0; config.batch];
-    for it in 0..config.iterations {
-        idx.iter_mut().for_each(|i| *i = rng.random_range(0..train));
-        let l = loss(&model, &idx);
-        if (it + 1) % config.log_every == 0 || it + 1 == config.iterations {
-            running = l.clone().into_scalar::<f32>();
-            curve.push((it + 1, running));
-            progress(it + 1, running);
-        }
-        let grads = GradientsParams::from_grads(l.backward(), &model);
-        model = optim.step(config.lr, model, grads);
-    }
-    (model.valid(), running, curve)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn row_tables_store_each_distinct_row_once_and_map_every_row_to_it() {
-        let rows: Vec<u8> = [
-            [1, 2, 3],
-            [4, 5, 6],
-            [1, 2, 3],
-            [0, 0, 0],
-            [4, 5, 6],
-            [3, 2, 1],
-        ]
-        .concat();
-        let t = RowTable::build(&rows, 3);
-        assert_eq!(t.distinct(), 4);
-        assert_eq!(t.ids, vec![0, 1, 0, 2, 1, 3]);
-        for (k, &id) in t.ids.iter().enumerate() {
-            assert_eq!(t.row(id as usize), &rows[k * 3..k * 3 + 3]);
-        }
-        // Floats compare by their bits: 0.0 and -0.0 are different inputs.
-        let f = RowTable::build(&[0.0f32, -0.0, 0.0], 1);
-        assert_eq!(f.ids, vec![0, 1, 0]);
-    }
 
     /// Trajectories of 2..=9 copies of one step, every label 90. `J = L s`
     /// cannot fit them all; padded to 10 steps, `J = L s + (10 - L) c`

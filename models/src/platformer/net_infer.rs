@@ -8,8 +8,9 @@
 //! from the same [`ScoreCnnParams`]/[`DynamicsCnnParams`], the results equal
 //! burn's forward pass to rounding (tests below).
 
-use crate::cnn::{ConvParams, DynamicsCnnParams, ScoreCnnParams, conv_out};
-use crate::mlp::LayerParams;
+use crate::layer::LayerParams;
+use crate::layer::{ConvParams, conv_out};
+use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams};
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -17,7 +18,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 /// Inputs per batch through the layers: small enough that im2col buffers stay in cache.
 const CHUNK: usize = 64;
 
-/// Side of a convolution's input as [`pad`] lays it out: one zero row and
+/// Side of a convolution's input as `pad` lays it out: one zero row and
 /// column before the image, and one after when the side is odd, so that every
 /// 3x3 stride-2 patch lies inside and its rows are contiguous.
 pub fn padded(side: usize) -> usize {
@@ -285,8 +286,8 @@ impl FastScorer {
         self.buf = s;
     }
 
-    /// As [`FastScorer::forward`], on sub-regions already [`pad`]ded
-    /// channels last (as [`crop_padded`] cuts them), with the caller's buffers
+    /// As [`FastScorer::forward`], on sub-regions already padded (`pad`)
+    /// channels last (as the planner's `crop_padded` cuts them), with the caller's buffers
     /// so that threads can share one network.
     pub fn forward_padded(&self, x: &[f32], n: usize, s: &mut Scratch, out: &mut Vec<f32>) {
         let (len, w, so) = (self.padded_len(), self.outputs(), conv_out(self.side));
@@ -384,7 +385,7 @@ impl FastScorer {
         let out = Arc::new(Mutex::new(vec![0.0; total * width]));
         let (net, maps, cells, output) =
             (self.clone(), Arc::new(maps), Arc::new(cells), out.clone());
-        crate::helper::for_each(
+        crate::parallel::for_each(
             total.div_ceil(GRID_CHUNK),
             Arc::new(move |i| {
                 let chunk = &cells[i * GRID_CHUNK..((i + 1) * GRID_CHUNK).min(total)];
@@ -596,8 +597,8 @@ impl FastDynamics {
         self.buf = s;
     }
 
-    /// As [`FastDynamics::trunk`], on crops already [`pad`]ded channels last
-    /// (as [`crop_padded`] cuts them), with the caller's buffers.
+    /// As [`FastDynamics::trunk`], on crops already padded (`pad`) channels last
+    /// (as the planner's `crop_padded` cuts them), with the caller's buffers.
     pub fn trunk_padded(&self, crops: &[f32], n: usize, s: &mut Scratch, out: &mut Vec<f32>) {
         let (c, len) = (self.trunk_len(), self.padded_len());
         let [cols, cur, next, ..] = s;
@@ -719,7 +720,7 @@ impl SplitHidden {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cnn::{DynamicsCnn, DynamicsCnnConfig, ScoreCnn, ScoreCnnConfig};
+    use crate::platformer::net::{DynamicsCnn, DynamicsCnnConfig, ScoreCnn, ScoreCnnConfig};
     use burn::prelude::*;
     use rand::Rng as _;
 

@@ -5,9 +5,15 @@
 //! (docs/performance.md); the gradients and the Adam update here are the
 //! same as burn's (tests check both), so `[scorer] trainer` picks either.
 
-use crate::cnn::{ScoreCnnConfig, ScoreCnnParams, conv_out};
-use crate::gemm::{conv_from_matrix, conv_matrix, patch_index};
-use crate::mlp::LayerParams;
+use super::net::{ScoreCnnConfig, ScoreCnnParams};
+use super::net_infer::FastScorer;
+use crate::aggregate::{
+    AggregationData, AggregationNet, HostBatch, Prepare, TrainConfig, TrainReport, aggregation_loop,
+};
+use crate::error::Result;
+use crate::im2col::{conv_from_matrix, conv_matrix, patch_index};
+use crate::layer::{LayerParams, conv_out};
+use crate::rows::{RowTable, RowValue};
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
 
@@ -180,7 +186,7 @@ impl ScoreGrad {
         }
     }
 
-    pub fn export(&self) -> Result<ScoreCnnParams, String> {
+    pub fn export(&self) -> Result<ScoreCnnParams> {
         let d = self.dims;
         let t = &self.params;
         let p = ScoreCnnParams {
@@ -208,7 +214,7 @@ impl ScoreGrad {
         self.dims.c
     }
 
-    /// Numbers per input row (the first layer's patches, [`crate::train::Prepare`]).
+    /// Numbers per input row (the first layer's patches, [`crate::aggregate::Prepare`]).
     pub fn row_len(&self) -> usize {
         self.dims.row_len()
     }
@@ -403,14 +409,61 @@ impl ScoreGrad {
     }
 }
 
+impl AggregationNet for ScoreGrad {
+    fn prepare(&self) -> Prepare {
+        Prepare::Patches {
+            channels: self.in_channels(),
+        }
+    }
+
+    fn step(&mut self, mut host: HostBatch, config: &TrainConfig, lr: f64, _: bool) -> Option<f32> {
+        let n = host.x_dims[0];
+        let x = std::mem::take(&mut host.x);
+        Some(ScoreGrad::step(self, &x, n, lr, &mut |out| {
+            host.loss(out, config)
+        }))
+    }
+
+    fn outputs<T: RowValue>(&self, table: &RowTable<T>) -> Result<Vec<f32>> {
+        let params = self.export()?;
+        let mut net = FastScorer::new(&params);
+        const CHUNK: usize = 4096;
+        let (mut x, mut out, mut all) = (Vec::new(), Vec::new(), Vec::new());
+        for start in (0..table.distinct()).step_by(CHUNK) {
+            let n = CHUNK.min(table.distinct() - start);
+            x.clear();
+            for g in start..start + n {
+                x.extend(table.row(g).iter().map(|v| v.value()));
+            }
+            net.forward(&x, n, &mut out);
+            all.extend_from_slice(&out);
+        }
+        Ok(all)
+    }
+}
+
+/// [`crate::aggregate::fit_aggregation`] for the scoring CNN by its hand-written step.
+pub fn fit_aggregation_by_hand<T: RowValue>(
+    init: &ScoreCnnParams,
+    data: &AggregationData<T>,
+    config: &TrainConfig,
+    seed: u64,
+    progress: &mut dyn FnMut(usize, f32),
+) -> Result<(ScoreCnnParams, f32, TrainReport)> {
+    let mut net = crate::platformer::net_grad::ScoreGrad::new(init);
+    let (scale, report) = aggregation_loop(&mut net, data, config, seed, progress)?;
+    Ok((net.export()?, scale, report))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gemm::ScoreNet;
-    use crate::train::{
-        AggregationData, FitLoss, Intercept, Pad, RowTableBuilder, TrainConfig, fit_aggregation,
-        fit_aggregation_by_hand,
+    use crate::aggregate::{
+        AggregationData, FitLoss, Intercept, Pad, TrainConfig, fit_aggregation,
     };
+    use crate::platformer::net_grad::fit_aggregation_by_hand;
+    use crate::platformer::net_train::ScoreNet;
+    use crate::rows::RowTableBuilder;
     use burn::prelude::*;
     use rand::Rng as _;
 

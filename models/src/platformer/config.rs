@@ -1,0 +1,264 @@
+//! The platformer experiment's config: one section per part of the
+//! pipeline, each defaulting to the paper's values or, where the authors'
+//! code differs from the text and measured better here, to theirs.
+
+use super::data;
+use super::net::DynamicsCnnConfig;
+use super::policy::PerfectFrames;
+use crate::aggregate::{FitLoss, Intercept, MAX_ITERATIONS, TrainConfig, Trainer};
+use crate::error::{Error, Result};
+use crate::plan::{DiscountOver, PlannerConfig};
+use crate::supervised::SupervisedConfig;
+use sap_datasets::label::LabelConfig;
+use sap_datasets::platformer::RunnerConfig;
+use sap_envs::Invalid;
+use sap_envs::level::Level;
+use sap_envs::platformer::{Platformer, PlatformerConfig};
+use serde::{Deserialize, Serialize};
+
+/// Everything one platformer run needs. Each section defaults to the paper's
+/// values, except the switches where the authors' code differs from the text
+/// and measured better here (exploration, labels, view, dynamics input and
+/// data, planner; docs/research-log.md); `--config paper` restores the text.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlatformerExperiment {
+    pub env: PlatformerConfig,
+    pub explore: RunnerConfig,
+    pub label: LabelConfig,
+    pub view: data::ViewConfig,
+    /// The scoring CNN's aggregation fit: the Mario appendix's Adam at 3e-4
+    /// and L1 weight 1e-4, with 1500 batches of 64 trajectories (the paper
+    /// gives a batch of 256 and no count; see `mario_scorer_training`).
+    pub scorer: TrainConfig,
+    pub dynamics_net: DynamicsCnnConfig,
+    pub dynamics: SupervisedConfig,
+    pub dynamics_data: data::DynamicsDataConfig,
+    pub bc: SupervisedConfig,
+    pub plan: PlannerConfig,
+    pub eval: EvalConfig,
+}
+
+impl Default for PlatformerExperiment {
+    fn default() -> Self {
+        Self {
+            env: Default::default(),
+            explore: Default::default(),
+            label: Default::default(),
+            view: Default::default(),
+            scorer: mario_scorer_training(),
+            // The authors' newest frame (the net's own default, the paper's
+            // stack, is what checkpoints without the field were trained on).
+            dynamics_net: DynamicsCnnConfig {
+                frames: sap_envs::platformer::Frames::Newest,
+                ..Default::default()
+            },
+            // The dynamics model: the appendix's batch of 64.
+            dynamics: SupervisedConfig::sized(20_000, 64, 200_000),
+            dynamics_data: Default::default(),
+            // Behaviour cloning: the scorer's batch of 256.
+            bc: SupervisedConfig::sized(6_000, 256, 150_000),
+            plan: mario_plan(),
+            eval: Default::default(),
+        }
+    }
+}
+
+/// The scorer's training on this world (`[scorer]`; the Mario appendix):
+/// Adam at 3e-4 without decay, L1 weight 1e-4. The paper gives no iteration
+/// count for Mario, and a batch of 256 trajectories. In equal time on this
+/// machine (12.5 minutes), 1500 batches of 64 fitted the 1-1 labels better
+/// than 500 of 256 (RMSE 303 against 364) and only that scorer planned past
+/// the first pipe of 1-1 (README, "SAP on the Mario-like world"), so the
+/// default takes more, smaller steps; `batch = 256` gives the paper's.
+pub fn mario_scorer_training() -> TrainConfig {
+    TrainConfig {
+        iterations: 1500,
+        batch: 64,
+        lr: 3e-4,
+        lr_decay_at: MAX_ITERATIONS,
+        lr_after: 3e-4,
+        lr_later: vec![],
+        l1_weight: 1e-4,
+        loss: FitLoss::L2,
+        intercept: Intercept::None,
+        log_every: 50,
+        holdout: 0.0,
+        trainer: Trainer::Burn,
+    }
+}
+
+/// The Mario appendix's MPC (128 random sequences, horizon 10, discount
+/// 0.95) as the authors' code runs it, which measured better here: the
+/// discount falls to 0.95 over the whole horizon and a sampled action repeats
+/// the previous one with probability 0.2. [`mario_plan_paper`] is the text's.
+pub fn mario_plan() -> PlannerConfig {
+    PlannerConfig {
+        repeat: 0.2,
+        discount_over: DiscountOver::Horizon,
+        ..mario_plan_paper()
+    }
+}
+
+/// The Mario appendix's MPC as its text gives it: discount 0.95 per step,
+/// independent actions.
+pub fn mario_plan_paper() -> PlannerConfig {
+    PlannerConfig {
+        horizon: 10,
+        samples: 128,
+        discount: 0.95,
+        survival_value: 0.0,
+        repeat: 0.0,
+        discount_over: DiscountOver::Step,
+    }
+}
+
+impl PlatformerExperiment {
+    pub fn validate(&self) -> Result<()> {
+        let section = Error::in_section::<()>;
+        section("env", self.env.validate())?;
+        section("explore", self.explore.validate())?;
+        section("label", self.label.validate())?;
+        section("scorer", self.scorer.validate())?;
+        section("dynamics_net", self.dynamics_net.validate())?;
+        section("dynamics", self.dynamics.validate())?;
+        section("dynamics_data", self.dynamics_data.validate())?;
+        section("bc", self.bc.validate())?;
+        section("plan", self.plan.validate())?;
+        section("eval", self.eval.validate())
+    }
+
+    pub fn world(&self, level: Level) -> Result<Platformer> {
+        Ok(Platformer::new(level, self.env.clone())?)
+    }
+}
+/// The evaluation's settings (`[eval]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EvalConfig {
+    pub methods: Vec<String>,
+    /// Episodes per method and level (issue: at least 30).
+    pub episodes: usize,
+    /// What learned scorers see under `-perfect` dynamics: `"frozen"` (the
+    /// decision's frame, re-cut where the engine moves the agent) or
+    /// `"real"` (each imagined step's rendered frame, as the authors' code).
+    pub perfect_frames: PerfectFrames,
+}
+
+impl Default for EvalConfig {
+    fn default() -> Self {
+        Self {
+            methods: ["sap", "mbhp", "sap-nospatial", "bc", "explore"]
+                .map(String::from)
+                .to_vec(),
+            episodes: 30,
+            perfect_frames: PerfectFrames::Frozen,
+        }
+    }
+}
+
+pub const MAX_EPISODES: usize = 100_000;
+
+impl EvalConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        for m in &self.methods {
+            Method::parse(m).map_err(|e| Invalid(e.to_string()))?;
+        }
+        if !(1..=MAX_EPISODES).contains(&self.episodes) {
+            return Err(Invalid(format!(
+                "episodes = {} is outside 1..={MAX_EPISODES}",
+                self.episodes
+            )));
+        }
+        Ok(())
+    }
+}
+/// A method name parsed: `sap`, `sap-nospatial` or `mbhp` planned with the
+/// learned dynamics, `-perfect` for the engine's, `-hN` for horizon `N`; or
+/// `bc`, `explore`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Method {
+    Mpc {
+        score: Score,
+        perfect: bool,
+        horizon: Option<usize>,
+    },
+    Clone,
+    Explore,
+}
+
+/// What a plan is scored by: SAP's scorer, its no-spatial ablation, or
+/// MBHP's prior (distance travelled).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Score {
+    Sap,
+    SapNospatial,
+    Mbhp,
+}
+
+impl Score {
+    pub const ALL: [Score; 3] = [Score::Sap, Score::SapNospatial, Score::Mbhp];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Score::Sap => "sap",
+            Score::SapNospatial => "sap-nospatial",
+            Score::Mbhp => "mbhp",
+        }
+    }
+}
+
+impl Method {
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "bc" => return Ok(Method::Clone),
+            "explore" => return Ok(Method::Explore),
+            _ => {}
+        }
+        let mut rest = name;
+        let mut horizon = None;
+        if let Some(i) = rest.rfind("-h")
+            && let Ok(h) = rest[i + 2..].parse::<usize>()
+        {
+            horizon = Some(h);
+            rest = &rest[..i];
+        }
+        let (base, perfect) = match rest.strip_suffix("-perfect") {
+            Some(b) => (b, true),
+            None => (rest, false),
+        };
+        let score = Score::ALL
+            .into_iter()
+            .find(|s| s.name() == base)
+            .ok_or_else(|| Error::Method {
+                name: name.into(),
+                known: "sap, sap-nospatial, mbhp with optional -perfect and -hN; bc; explore"
+                    .into(),
+            })?;
+        Ok(Method::Mpc {
+            score,
+            perfect,
+            horizon,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_network_shapes_are_config_errors() {
+        let mut e = PlatformerExperiment::default();
+        e.dynamics_net.horizon = 0;
+        assert!(
+            e.validate()
+                .expect_err("horizon")
+                .to_string()
+                .starts_with("[dynamics_net] horizon")
+        );
+        e.dynamics_net.horizon = 10;
+        e.dynamics_net.history = 7;
+        assert!(e.validate().is_err());
+    }
+}

@@ -1,0 +1,388 @@
+//! The HTTP API: one handler per route, the OpenAPI document, the static
+//! page, and [`router`], which assembles the whole service.
+
+use super::app::Explorer;
+use super::error::{ApiError, ErrorBody, LayoutProblem};
+use super::extract::{ApiJson, ApiPath, ApiQuery};
+use super::guard;
+use super::world::*;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::Serialize;
+use std::sync::Arc;
+use utoipa::{OpenApi, ToSchema};
+
+type State = axum::extract::State<Arc<Explorer>>;
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Health {
+    pub status: String,
+    pub worlds: Vec<String>,
+}
+
+#[utoipa::path(get, path = "/healthz", responses((status = 200, body = Health)))]
+async fn healthz(state: State) -> Json<Health> {
+    Json(Health {
+        status: "ok".into(),
+        worlds: state.worlds.iter().map(|w| w.info().name).collect(),
+    })
+}
+
+/// Every world with its actions, methods, score models and objects.
+#[utoipa::path(get, path = "/api/worlds", responses((status = 200, body = Vec<WorldInfo>)))]
+async fn worlds(state: State) -> Json<Vec<WorldInfo>> {
+    Json(state.worlds.iter().map(|w| w.info()).collect())
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ModelInfo {
+    pub world: String,
+    pub name: String,
+    /// `scorer` (heatmaps, object grids) or `method` (rollouts).
+    pub kind: String,
+}
+
+/// The loaded score networks and the rollout methods they make possible.
+#[utoipa::path(get, path = "/api/models", responses((status = 200, body = Vec<ModelInfo>)))]
+async fn models(state: State) -> Json<Vec<ModelInfo>> {
+    let mut out = vec![];
+    for w in &state.worlds {
+        let info = w.info();
+        for (kind, names) in [("scorer", &info.models), ("method", &info.methods)] {
+            out.extend(names.iter().map(|n| ModelInfo {
+                world: info.name.clone(),
+                name: n.clone(),
+                kind: kind.into(),
+            }));
+        }
+    }
+    Json(out)
+}
+
+#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct LevelsQuery {
+    /// Only this world's levels (all worlds when absent).
+    pub world: Option<String>,
+}
+
+#[utoipa::path(get, path = "/api/levels", params(LevelsQuery),
+    responses((status = 200, body = Vec<LevelSummary>), (status = 404, body = ErrorBody)))]
+async fn levels(
+    state: State,
+    ApiQuery(q): ApiQuery<LevelsQuery>,
+) -> Result<Json<Vec<LevelSummary>>, ApiError> {
+    Ok(Json(match q.world {
+        Some(w) => state.world(&w)?.levels(),
+        None => state.worlds.iter().flat_map(|w| w.levels()).collect(),
+    }))
+}
+
+/// Parses a layout (any legend the level parser reads) and keeps it under a
+/// server-made id; problems come back with their line and column (422).
+#[utoipa::path(post, path = "/api/levels", request_body = UploadRequest,
+    responses((status = 201, body = LevelSummary), (status = 422, body = ErrorBody),
+        (status = 413, body = ErrorBody), (status = 507, body = ErrorBody)))]
+async fn upload(
+    state: State,
+    ApiJson(req): ApiJson<UploadRequest>,
+) -> Result<impl IntoResponse, ApiError> {
+    let world = state.world(&req.world)?;
+    let s = state
+        .queued(move |_| world.upload(&req.name, &req.text))
+        .await?;
+    Ok((StatusCode::CREATED, Json(s)))
+}
+
+#[utoipa::path(get, path = "/api/levels/{id}", params(("id" = String, Path), WorldQuery),
+    responses((status = 200, body = LevelDetail), (status = 404, body = ErrorBody)))]
+async fn level(
+    state: State,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<WorldQuery>,
+) -> Result<Json<LevelDetail>, ApiError> {
+    Ok(Json(state.world(&q.world)?.level(&id)?))
+}
+
+/// The whole level drawn, everything where it starts.
+#[utoipa::path(get, path = "/api/levels/{id}/png", params(("id" = String, Path), WorldQuery),
+    responses((status = 200, content_type = "image/png", body = Vec<u8>),
+        (status = 404, body = ErrorBody)))]
+async fn level_png(
+    state: State,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<WorldQuery>,
+) -> Result<Response, ApiError> {
+    let world = state.world(&q.world)?;
+    let png = state.queued(move |_| world.level_png(&id)).await?;
+    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+/// A voxel world's level as boxes (the reacher's table, blocks, goal and
+/// start), for a 3D view such as `web/viser/`.
+#[utoipa::path(get, path = "/api/levels/{id}/voxels", params(("id" = String, Path), WorldQuery),
+    responses((status = 200, body = VoxelScene), (status = 404, body = ErrorBody)))]
+async fn level_voxels(
+    state: State,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<WorldQuery>,
+) -> Result<Json<VoxelScene>, ApiError> {
+    Ok(Json(state.world(&q.world)?.voxels(&id)?))
+}
+
+/// One-step scores of every action with the agent at every pixel of a frame.
+#[utoipa::path(post, path = "/api/scores/heatmap", request_body = FrameRequest,
+    responses((status = 200, body = ScoreMap), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn heatmap(
+    state: State,
+    ApiJson(req): ApiJson<FrameRequest>,
+) -> Result<Json<ScoreMap>, ApiError> {
+    let world = state.world(&req.world)?;
+    Ok(Json(state.queued(move |_| world.score_map(&req)).await?))
+}
+
+/// The paper's greedy-action map (Fig. 3c): the best one-step action at every pixel.
+#[utoipa::path(post, path = "/api/scores/greedy", request_body = FrameRequest,
+    responses((status = 200, body = ScoreMap), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn greedy(
+    state: State,
+    ApiJson(req): ApiJson<FrameRequest>,
+) -> Result<Json<ScoreMap>, ApiError> {
+    let world = state.world(&req.world)?;
+    let mut map = state.queued(move |_| world.score_map(&req)).await?;
+    map.scores = vec![];
+    Ok(Json(map))
+}
+
+/// The agent placed at a pixel: its eight sub-region scores per action.
+#[utoipa::path(post, path = "/api/scores/regions", request_body = RegionsRequest,
+    responses((status = 200, body = RegionScores), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn regions(
+    state: State,
+    ApiJson(req): ApiJson<RegionsRequest>,
+) -> Result<Json<RegionScores>, ApiError> {
+    let world = state.world(&req.frame.world)?;
+    Ok(Json(state.queued(move |_| world.regions(&req)).await?))
+}
+
+/// The agent in the 8 positions around an object, scored per action (the appendix figure).
+#[utoipa::path(get, path = "/api/scores/object-grid", params(ObjectGridQuery),
+    responses((status = 200, body = ObjectGrid), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn object_grid(
+    state: State,
+    ApiQuery(q): ApiQuery<ObjectGridQuery>,
+) -> Result<Json<ObjectGrid>, ApiError> {
+    let world = state.world(&q.world)?;
+    Ok(Json(
+        state
+            .queued(move |_| world.object_grid(&q.object, &q.model))
+            .await?,
+    ))
+}
+
+/// A seeded episode of a method in a level, with each decision's candidates.
+#[utoipa::path(post, path = "/api/rollouts", request_body = RolloutRequest,
+    responses((status = 200, body = RolloutBody), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn rollouts(
+    state: State,
+    ApiJson(req): ApiJson<RolloutRequest>,
+) -> Result<Json<RolloutBody>, ApiError> {
+    let world = state.world(&req.world)?;
+    let limits = state.limits.clone();
+    let rollout = state
+        .heavy(move |stop| world.rollout(&req, &limits, stop))
+        .await?;
+    Ok(Json(RolloutBody { rollout }))
+}
+
+#[utoipa::path(get, path = "/api/limits", responses((status = 200, body = Limits)))]
+async fn limits(state: State) -> Json<Limits> {
+    Json(state.limits.clone())
+}
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "SAP Explorer",
+        description = "Learned scores, greedy maps, object grids and MPC rollouts of SAP."
+    ),
+    paths(
+        healthz,
+        worlds,
+        models,
+        levels,
+        upload,
+        level,
+        level_png,
+        level_voxels,
+        heatmap,
+        greedy,
+        regions,
+        object_grid,
+        rollouts,
+        limits
+    ),
+    components(schemas(ErrorBody, LayoutProblem))
+)]
+struct ApiDoc;
+
+/// The document: each operation's own answers, and the errors every
+/// operation can give (a bad path or query, an unknown `Host`, a busy
+/// server; a missing world or level where one is named) and every body can
+/// (too large, not JSON, invalid); links from an upload to its level. A
+/// flattened request (`RegionsRequest`) is written as the one closed object it
+/// is, not as two that exclude each other.
+pub fn openapi_doc() -> serde_json::Value {
+    let mut doc = serde_json::to_value(ApiDoc::openapi()).unwrap_or_default();
+    let error = |what: &str| {
+        serde_json::json!({"description": what, "content": {"application/json":
+            {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}})
+    };
+    let paths = doc["paths"]
+        .as_object_mut()
+        .into_iter()
+        .flat_map(|p| p.values_mut());
+    for op in paths.flat_map(|item| {
+        item.as_object_mut()
+            .into_iter()
+            .flat_map(|i| i.values_mut())
+    }) {
+        let body = op.get("requestBody").is_some();
+        let named = body || op.get("parameters").is_some();
+        let Some(responses) = op["responses"].as_object_mut() else {
+            continue;
+        };
+        let mut add = |status: &str, what: &str| {
+            responses.entry(status).or_insert_with(|| error(what));
+        };
+        add("400", "A malformed path, query or body");
+        add("421", "A `Host` this server does not answer as");
+        add("500", "A failure inside the server");
+        add(
+            "503",
+            "Every worker busy, the request's deadline passed, or shutting down",
+        );
+        if named {
+            add("404", "No such world, level or loaded network");
+        }
+        if body {
+            add("413", "A body over `max_body_bytes`");
+            add("415", "A body that is not `application/json`");
+            add("422", "A well-formed body with an invalid value");
+        }
+    }
+    // An upload's answer names the level, for a client (or a stateful
+    // tester) to read, draw and explore next.
+    let link = |op: &str| {
+        serde_json::json!({"operationId": op, "parameters":
+            {"path.id": "$response.body#/id", "query.world": "$response.body#/world"}})
+    };
+    doc["paths"]["/api/levels"]["post"]["responses"]["201"]["links"] = serde_json::json!({
+        "level": link("level"), "picture": link("level_png"), "voxels": link("level_voxels")});
+    let named = doc["components"]["schemas"].clone();
+    let schemas = doc["components"]["schemas"].as_object_mut();
+    for schema in schemas.into_iter().flat_map(|s| s.values_mut()) {
+        let Some(parts) = schema.get("allOf").and_then(|a| a.as_array()).cloned() else {
+            continue;
+        };
+        let (mut properties, mut required) = (serde_json::Map::new(), vec![]);
+        for part in &parts {
+            let part = match part["$ref"].as_str() {
+                Some(r) => &named[r.rsplit('/').next().unwrap_or("")],
+                None => part,
+            };
+            properties.extend(part["properties"].as_object().cloned().unwrap_or_default());
+            required.extend(part["required"].as_array().cloned().unwrap_or_default());
+        }
+        let description = schema.get("description").cloned();
+        *schema = serde_json::json!({"type": "object", "properties": properties,
+            "required": required, "additionalProperties": false});
+        if let Some(d) = description {
+            schema["description"] = d;
+        }
+    }
+    doc
+}
+
+async fn openapi() -> Response {
+    Json(openapi_doc()).into_response()
+}
+
+async fn not_found() -> ApiError {
+    ApiError::not_found("no such route")
+}
+
+async fn method_not_allowed() -> ApiError {
+    ApiError::new(
+        StatusCode::METHOD_NOT_ALLOWED,
+        "method_not_allowed",
+        "this route does not take that method",
+    )
+}
+
+fn panic_response(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
+    ApiError::internal("the request failed inside the server").into_response()
+}
+
+/// The static page (no build step), compiled in so the binary serves it from anywhere.
+const PAGE: [(&str, &str, &str); 3] = [
+    (
+        "/",
+        "text/html; charset=utf-8",
+        include_str!("../../../web/index.html"),
+    ),
+    (
+        "/app.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/app.js"),
+    ),
+    (
+        "/style.css",
+        "text/css; charset=utf-8",
+        include_str!("../../../web/style.css"),
+    ),
+];
+
+/// The whole service.
+pub fn router(explorer: Arc<Explorer>) -> Router {
+    let body_limit = explorer.limits.max_body_bytes;
+    let mut r = Router::new()
+        .route("/healthz", get(healthz))
+        .route("/api/openapi.json", get(openapi))
+        .route("/api/worlds", get(worlds))
+        .route("/api/models", get(models))
+        .route("/api/limits", get(limits))
+        .route("/api/levels", get(levels).post(upload))
+        .route("/api/levels/{id}", get(level))
+        .route("/api/levels/{id}/png", get(level_png))
+        .route("/api/levels/{id}/voxels", get(level_voxels))
+        .route("/api/scores/heatmap", post(heatmap))
+        .route("/api/scores/greedy", post(greedy))
+        .route("/api/scores/regions", post(regions))
+        .route("/api/scores/object-grid", get(object_grid))
+        .route("/api/rollouts", post(rollouts));
+    for (path, mime, body) in PAGE {
+        r = r.route(
+            path,
+            get(move || async move { ([(header::CONTENT_TYPE, mime)], body) }),
+        );
+    }
+    r.fallback(not_found)
+        .method_not_allowed_fallback(method_not_allowed)
+        .layer(axum::extract::DefaultBodyLimit::max(body_limit))
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            panic_response,
+        ))
+        .layer(axum::middleware::from_fn_with_state(
+            explorer.clone(),
+            guard::guard,
+        ))
+        .with_state(explorer)
+}
