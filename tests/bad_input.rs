@@ -104,8 +104,8 @@ fn levels_check_reports_file_line_column_per_problem() {
         lines,
         vec![
             format!("{ragged}:2:3: ragged row: 2 columns, the first row has 4"),
-            format!("{glyphs}:1:2: unknown glyph '&' in VglcProcessed format"),
-            format!("{glyphs}:1:4: unknown glyph '~' in VglcProcessed format"),
+            format!("{glyphs}:1:2: unknown glyph '&' in the VGLC Processed format"),
+            format!("{glyphs}:1:4: unknown glyph '~' in the VGLC Processed format"),
         ]
     );
     assert!(!String::from_utf8_lossy(&out.stderr).contains("panicked"));

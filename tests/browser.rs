@@ -1,5 +1,7 @@
-//! The explorer page in real headless Chromium: `web/tests/browser.mjs`
-//! (Playwright) against `sap serve` on the shipped networks.
+//! The explorer page in real headless Chromium: `web/tests/browser.mjs` (what
+//! a person does, and the screenshots) and `web/tests/defects.mjs` (the fixed
+//! defects, one check each), with Playwright against `sap serve` on the
+//! shipped networks.
 //!
 //! It needs Debian's `chromium` and `npm install --prefix web/tests`; `.ci/run`
 //! installs both and sets `SAP_BROWSER_TESTS=1`, which makes their absence a
@@ -59,7 +61,27 @@ fn the_page_works_in_headless_chromium() {
         .env("CHROMIUM", &chromium)
         .output()
         .expect("node runs");
+    // The page's fixed defects, each checked as a person meets it.
+    let defects = Command::new("node")
+        .arg(web.join("tests/defects.mjs"))
+        .arg(&url)
+        .env("CHROMIUM", &chromium)
+        .output()
+        .expect("node runs");
     drop(server);
+    let (dso, dse) = (
+        String::from_utf8_lossy(&defects.stdout),
+        String::from_utf8_lossy(&defects.stderr),
+    );
+    println!("{dso}");
+    assert!(
+        defects.status.success(),
+        "defect checks failed:\n{dso}\n{dse}"
+    );
+    assert!(
+        dso.matches("\nok: ").count() >= 20,
+        "too few defect checks ran:\n{dso}"
+    );
     let (so, se) = (
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr),

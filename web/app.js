@@ -8,7 +8,16 @@ const MAX_VIEW_WIDTH = 960;
 const VIRIDIS = [[68, 1, 84], [72, 40, 120], [62, 74, 137], [49, 104, 142], [38, 130, 142],
   [31, 158, 137], [53, 183, 121], [110, 206, 88], [181, 222, 43], [253, 231, 37]];
 // Okabe-Ito colours for actions (colour-blind safe; the reacher has eight).
-const ACTION_COLOURS = ['#999999', '#0072B2', '#E69F00', '#009E73', '#CC79A7', '#56B4E9', '#F0E442', '#000000'];
+// The eighth (the reacher's) is Tol's wine, not black: the arrows are black.
+const ACTION_COLOURS = ['#999999', '#0072B2', '#E69F00', '#009E73', '#CC79A7', '#56B4E9', '#F0E442', '#882255'];
+// A rollout's drawing: the trail so far, the chosen plan, the other candidates, the compared method.
+const TRAIL = 'rgba(213,94,0,.7)';
+const CHOSEN = '#ffff00';
+const CANDIDATE = 'rgba(255,255,255,.55)';
+const COMPARED = '#56B4E9';
+
+// Problems of a refused upload listed on the page.
+const MAX_PROBLEMS_SHOWN = 5;
 
 // A score map's greedy action where the agent cannot be.
 const NO_ACTION = 255;
@@ -21,7 +30,14 @@ const ui = {
   // A Mario rollout's observations, one frame per state (a sheet of `observations.columns` a row).
   obsImg: null,
   placed: null, regions: null, timer: null, scale: MAX_SCALE,
+  // Bumped by every world, level or score request: an answer to an older one is dropped.
+  gen: 0,
+  // A URL's camera and rollout step, applied once the level's range is known.
+  wanted: {},
 };
+
+// Playback speeds: milliseconds per step.
+const SPEEDS = { '0.5': 120, '1': 60, '2': 30, '4': 15 };
 
 function viridis(t) {
   const x = Math.min(1, Math.max(0, t)) * (VIRIDIS.length - 1);
@@ -57,23 +73,31 @@ function readHash() {
   const p = new URLSearchParams(location.hash.slice(1));
   return Object.fromEntries(p.entries());
 }
+// Every control a view depends on; `run` and `t` restore a rollout and its step.
+const HASH_KEYS = ['model', 'layer', 'camera', 'slice', 'opacity', 'object', 'method', 'method2', 'seed',
+  'steps', 'samples', 'horizon', 'speed'];
 function writeHash() {
-  const p = new URLSearchParams({
-    world: ui.world.name, level: $('level').value, model: $('model').value, layer: $('layer').value,
-    camera: $('camera').value, method: $('method').value, seed: $('seed').value,
-  });
-  if (ui.world.slice) p.set('slice', $('slice').value);
+  const p = new URLSearchParams({ world: ui.world.name, level: $('level').value });
+  for (const k of HASH_KEYS) {
+    if (k === 'slice' && !ui.world.slice) continue;
+    if ($(k).value !== '') p.set(k, $(k).value);
+  }
   if (ui.placed) p.set('agent', ui.placed.join(','));
+  if (currentStep()) { p.set('run', '1'); p.set('t', $('time').value); }
   history.replaceState(null, '', '#' + p.toString());
 }
 
 // ---- level, frame and scores ----
-async function loadLevels(select) {
-  ui.levels = await api(`/api/levels?world=${ui.world.name}`);
+// The world's levels into the Level select; false if a newer request came first.
+async function loadLevels(select, gen = ++ui.gen) {
+  const levels = await api(`/api/levels?world=${ui.world.name}`);
+  if (gen !== ui.gen) return false;
+  ui.levels = levels;
   const sel = $('level');
   sel.innerHTML = '';
   for (const l of ui.levels) option(sel, l.id, `${l.name}${l.source === 'upload' ? ' (upload)' : ''}`);
-  if (select) sel.value = select;
+  if (select && ui.levels.some((l) => l.id === select)) sel.value = select;
+  return true;
 }
 
 function loadImage(src) {
@@ -86,15 +110,21 @@ function loadImage(src) {
 }
 
 async function selectLevel() {
+  const gen = ++ui.gen;
   const id = $('level').value;
-  ui.detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`);
-  ui.levelImg = await loadImage(ui.detail.png);
+  const detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`);
+  const img = await loadImage(detail.png);
+  if (gen !== ui.gen) return;
+  ui.detail = detail;
+  ui.levelImg = img;
   // Above a level's top the frame shows the level's own background (its top-left pixel).
   const probe = document.createElement('canvas').getContext('2d');
   probe.drawImage(ui.levelImg, 0, 0);
   ui.background = `rgb(${probe.getImageData(0, 0, 1, 1).data.slice(0, 3).join(',')})`;
   const cam = $('camera');
   cam.max = ui.detail.max_camera;
+  if (ui.wanted.camera !== undefined) cam.value = ui.wanted.camera;
+  delete ui.wanted.camera;
   if (+cam.value > ui.detail.max_camera) cam.value = 0;
   // Worlds without a camera show the whole level in the view.
   $('camera-label').hidden = ui.detail.max_camera <= 0;
@@ -127,10 +157,14 @@ async function refreshScores() {
   }
   status('scoring…');
   const t0 = performance.now();
+  const gen = ++ui.gen;
   try {
-    ui.map = await api('/api/scores/heatmap', frameBody());
+    const map = await api('/api/scores/heatmap', frameBody());
+    if (gen !== ui.gen) return;
+    ui.map = map;
     status(`scored ${ui.map.width}×${ui.map.height} positions × ${ui.map.action_names.length} actions in ${Math.round(performance.now() - t0)} ms`);
   } catch (e) {
+    if (gen !== ui.gen) return;
     ui.map = null;
     status(`error: ${e.message}`);
   }
@@ -200,6 +234,7 @@ function layerValues() {
 
 function draw() {
   const c = $('view');
+  c.setAttribute('aria-label', viewLabel());
   const ctx = c.getContext('2d');
   ctx.imageSmoothingEnabled = false;
   ctx.clearRect(0, 0, c.width, c.height);
@@ -232,9 +267,41 @@ function draw() {
     drawColourBar(vals);
   }
   // Without a score map (no score model), no legend of another world's actions.
-  if (!m) drawColourBar(null);
+  if (!m && !step) drawColourBar(null);
   if (ui.placed && ui.regions && !step) drawRegions(ctx);
-  if (step) drawStep(ctx, step, r);
+  if (step) {
+    drawStep(ctx, step, r);
+    drawRolloutLegend();
+  }
+}
+
+// While a rollout plays, the legend says what its lines and dots are.
+function drawRolloutLegend() {
+  const bar = $('bar');
+  bar.getContext('2d').clearRect(0, 0, bar.width, bar.height);
+  $('bar-min').textContent = '';
+  $('bar-max').textContent = '';
+  $('bar-label').textContent = 'rollout (Back to scores shows the score map again)';
+  const legend = $('legend');
+  legend.innerHTML = '';
+  const items = [[TRAIL, `${ui.rollout.method}: path so far`], [CHOSEN, 'chosen plan'], [CANDIDATE, 'other candidates']];
+  if (ui.rollout2) items.push([COMPARED, `${ui.rollout2.method} (compared)`]);
+  for (const [colour, text] of items) {
+    const s = document.createElement('span');
+    const swatch = document.createElement('i');
+    swatch.style.background = colour;
+    s.append(swatch, text);
+    legend.appendChild(s);
+  }
+}
+
+// What the view shows, for a screen reader.
+function viewLabel() {
+  if (!ui.detail) return 'Frame';
+  const step = currentStep();
+  const what = step ? `rollout step ${$('time').value} of ${ui.rollout.method}`
+    : `${$('layer').selectedOptions[0]?.textContent || 'scores'} of ${$('model').value || 'no model'}`;
+  return `${ui.world.name} level ${$('level').value}: ${what}. Arrow keys move a cursor, Enter places the agent.`;
 }
 
 // The score map's rectangle on the canvas: `rect` is in picture pixels.
@@ -294,6 +361,8 @@ function drawColourBar(vals) {
       const s = document.createElement('span');
       const swatch = document.createElement('i');
       swatch.style.background = ACTION_COLOURS[a];
+      // As the overlay draws it: at the chosen opacity.
+      swatch.style.opacity = String(+$('opacity').value / 100);
       s.append(swatch, n);
       legend.appendChild(s);
     });
@@ -324,11 +393,15 @@ function toObs(ev) {
 }
 
 function hover(ev) {
+  const at = ui.map && !currentStep() && toObs(ev);
+  if (!at) { $('tooltip').hidden = true; return; }
+  showTip(at[0], at[1], ev.offsetX, ev.offsetY);
+}
+
+// The tooltip of map cell (x, y), near (left, top) in CSS pixels of the view.
+function showTip(x, y, left, top) {
   const tip = $('tooltip');
   const m = ui.map;
-  const at = m && !currentStep() && toObs(ev);
-  if (!at) { tip.hidden = true; return; }
-  const [x, y] = at;
   const n = m.action_names.length;
   const i = y * m.width + x;
   const best = m.greedy[i];
@@ -336,8 +409,8 @@ function hover(ev) {
     tip.textContent = `(${x}, ${y})  inside a solid: the agent cannot be here`;
     tip.dataset.value = '';
     tip.hidden = false;
-    tip.style.left = `${ev.offsetX + 14}px`;
-    tip.style.top = `${ev.offsetY + 14}px`;
+    tip.style.left = `${left + 14}px`;
+    tip.style.top = `${top + 14}px`;
     return;
   }
   const layer = $('layer').value;
@@ -348,8 +421,31 @@ function hover(ev) {
   tip.dataset.x = x;
   tip.dataset.y = y;
   tip.hidden = false;
-  tip.style.left = `${ev.offsetX + 14}px`;
-  tip.style.top = `${ev.offsetY + 14}px`;
+  tip.style.left = `${left + 14}px`;
+  tip.style.top = `${top + 14}px`;
+}
+
+// The frame by keyboard: arrows move a cursor over the map (with Shift, ten
+// cells), Enter or Space places the agent there.
+function keyboard(ev) {
+  const m = ui.map;
+  if (!m || currentStep()) return;
+  if ((ev.key === 'Enter' || ev.key === ' ') && ui.cursor) {
+    ev.preventDefault();
+    placeAgent(...ui.cursor);
+    return;
+  }
+  const d = { ArrowLeft: [-1, 0], ArrowRight: [1, 0], ArrowUp: [0, -1], ArrowDown: [0, 1] }[ev.key];
+  if (!d) return;
+  ev.preventDefault();
+  const k = ev.shiftKey ? 10 : 1;
+  const [x0, y0] = ui.cursor || [Math.floor(m.width / 2), Math.floor(m.height / 2)];
+  const clamp = (v, n) => Math.max(0, Math.min(n - 1, v));
+  ui.cursor = [clamp(x0 + d[0] * k, m.width), clamp(y0 + d[1] * k, m.height)];
+  const c = $('view');
+  const css = c.getBoundingClientRect().width / c.width;
+  const [cx, cy] = mapToCanvas(ui.cursor[0] + 0.5, ui.cursor[1] + 0.5);
+  showTip(ui.cursor[0], ui.cursor[1], cx * css, cy * css);
 }
 
 async function placeAgent(x, y) {
@@ -364,15 +460,23 @@ async function placeAgent(x, y) {
   }
   const r = ui.regions;
   const best = r.totals.indexOf(Math.max(...r.totals));
-  let html = `<p>Agent at (${x}, ${y}). Score per sub-region (row by row around the agent):</p><table><tr><th>action</th>`;
-  for (let k = 0; k < r.corners.length; k++) html += `<th>${r.names ? r.names[k] : k}</th>`;
-  html += '<th>sum</th></tr>';
+  // The deciding sum first (a wide table scrolls, the sum stays in view); the
+  // columns are numbered as the frame numbers the sub-regions.
+  let html = `<p>Agent at (${x}, ${y}). Score per sub-region (numbered on the frame, row by row around the agent):</p><table><tr><th>action</th><th>sum</th>`;
+  for (let k = 0; k < r.corners.length; k++) html += `<th>${k + 1}${r.names ? `<br><small>${r.names[k]}</small>` : ''}</th>`;
+  html += '</tr>';
   r.scores.forEach((row, a) => {
-    html += `<tr><th>${r.action_names[a]}</th>${row.map((v) => `<td>${v.toFixed(3)}</td>`).join('')}` +
-      `<td class="${a === best ? 'best' : ''}">${r.totals[a].toFixed(3)}</td></tr>`;
+    html += `<tr><th>${r.action_names[a]}</th><td class="${a === best ? 'best' : ''}">${score(r.totals[a])}</td>` +
+      `${row.map((v) => `<td>${score(v)}</td>`).join('')}</tr>`;
   });
   $('regions').innerHTML = html + '</table>';
   draw();
+}
+
+// Three significant digits: the reacher's scores are thousandths, the platformer's hundreds.
+function score(v) {
+  if (v === 0 || !Number.isFinite(v)) return String(v);
+  return Math.abs(v) >= 1000 ? v.toFixed(0) : v.toPrecision(3);
 }
 
 function drawRegions(ctx) {
@@ -381,7 +485,16 @@ function drawRegions(ctx) {
   const side = r.side * mw / ui.map.width;
   ctx.strokeStyle = '#fff';
   ctx.lineWidth = 1;
-  r.corners.forEach(([x, y]) => ctx.strokeRect(...mapToCanvas(x, y), side, side));
+  ctx.font = '11px system-ui, sans-serif';
+  r.corners.forEach(([x, y], k) => {
+    const [cx, cy] = mapToCanvas(x, y);
+    ctx.strokeRect(cx, cy, side, side);
+    // The table's column number, in the corner.
+    ctx.fillStyle = 'rgba(0,0,0,.6)';
+    ctx.fillRect(cx + 1, cy + 1, 16, 13);
+    ctx.fillStyle = '#fff';
+    ctx.fillText(String(k + 1), cx + 3, cy + 11);
+  });
   const [x, y] = ui.placed;
   ctx.fillStyle = '#d55e00';
   ctx.beginPath();
@@ -400,14 +513,14 @@ function drawStep(ctx, step, r) {
   const d = step.decision;
   // Where the agent has been so far (in the gridworld: the cells it collected).
   const t0 = +$('time').value;
-  ctx.strokeStyle = 'rgba(213,94,0,.7)';
+  ctx.strokeStyle = TRAIL;
   ctx.lineWidth = 4;
   ctx.beginPath();
   ui.rollout.steps.slice(0, t0 + 1).forEach((s, i) => ctx[i ? 'lineTo' : 'moveTo'](...px([s.x, s.y])));
   ctx.stroke();
   if (d) {
     d.candidates.forEach((c, k) => {
-      ctx.strokeStyle = k === 0 ? '#ff0' : 'rgba(255,255,255,.55)';
+      ctx.strokeStyle = k === 0 ? CHOSEN : CANDIDATE;
       ctx.lineWidth = k === 0 ? 3 : 1;
       ctx.beginPath();
       ctx.moveTo(...px([step.x, step.y]));
@@ -424,7 +537,7 @@ function drawStep(ctx, step, r) {
   const t = +$('time').value;
   if (ui.rollout2) {
     const s2 = ui.rollout2.steps[Math.min(t, ui.rollout2.steps.length - 1)];
-    if (s2) agent(s2, '#56B4E9');
+    if (s2) agent(s2, COMPARED);
   }
   agent(step, '#d55e00');
   drawObservation(t);
@@ -445,6 +558,8 @@ function drawObservation(t) {
 }
 
 async function runRollout() {
+  // One rollout at a time: a second click while planning sends nothing.
+  if ($('run').disabled) return;
   stopPlaying();
   const body = (method) => {
     const b = { world: ui.world.name, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value };
@@ -452,8 +567,12 @@ async function runRollout() {
     for (const k of ['samples', 'horizon']) if ($(k).value) b[k] = +$(k).value;
     return b;
   };
-  $('rollout-info').textContent = 'planning…';
   const t0 = performance.now();
+  $('run').disabled = true;
+  const ticker = setInterval(() => {
+    $('rollout-info').textContent = `planning… ${Math.round((performance.now() - t0) / 1000)} s`;
+  }, 500);
+  $('rollout-info').textContent = 'planning…';
   try {
     const m2 = $('method2').value;
     const [a, b] = await Promise.all([api('/api/rollouts', body($('method').value)),
@@ -468,6 +587,9 @@ async function runRollout() {
   } catch (e) {
     $('rollout-info').textContent = `error: ${e.message}`;
     return;
+  } finally {
+    clearInterval(ticker);
+    $('run').disabled = false;
   }
   const result = (r) => (r.metric === 'distance' ? `${r.result.toFixed(0)} px`
     : r.metric === 'progress' ? `${r.result.toFixed(2)} m` : r.result.toFixed(3));
@@ -475,30 +597,45 @@ async function runRollout() {
   $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
     `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
   $('time').max = ui.rollout.steps.length - 1;
-  $('time').value = 0;
+  const at = ui.wanted.t;
+  delete ui.wanted.t;
+  $('time').value = at === undefined ? 0 : at;
   $('scrub').hidden = false;
   writeHash();
   draw();
   drawOverview();
-  play();
+  if (at === undefined) play();
 }
 
 function play() {
   stopPlaying();
+  const t = $('time');
+  // Play at the last step starts again from the first.
+  if (+t.value >= +t.max) t.value = 0;
   $('play').innerHTML = '&#10074;&#10074;';
+  $('play').setAttribute('aria-label', 'Pause');
   ui.timer = setInterval(() => {
-    const t = $('time');
-    if (+t.value >= +t.max) { stopPlaying(); return; }
+    if (+t.value >= +t.max) { stopPlaying(); writeHash(); return; }
     t.value = +t.value + 1;
     draw();
     if (ui.rolloutImg) drawOverview();
-  }, 60);
+  }, SPEEDS[$('speed').value] || 60);
+}
+
+// Back from a rollout to the score map of the frame the controls name.
+function leaveRollout() {
+  if ($('scrub').hidden) return;
+  stopPlaying();
+  $('scrub').hidden = true;
+  $('obs-wrap').hidden = true;
+  writeHash();
 }
 
 function stopPlaying() {
   if (ui.timer) clearInterval(ui.timer);
   ui.timer = null;
   $('play').innerHTML = '&#9654;';
+  $('play').setAttribute('aria-label', 'Play');
 }
 
 // ---- object grid ----
@@ -544,9 +681,15 @@ async function upload() {
       li.textContent = e.message;
       list.appendChild(li);
     }
-    for (const p of problems) {
+    // The first few, then how many more: a long list hides the first, which matters most.
+    for (const p of problems.slice(0, MAX_PROBLEMS_SHOWN)) {
       const li = document.createElement('li');
       li.textContent = p.field ? `${p.field}: ${p.message}` : `line ${p.line}, column ${p.col}: ${p.message}`;
+      list.appendChild(li);
+    }
+    if (problems.length > MAX_PROBLEMS_SHOWN) {
+      const li = document.createElement('li');
+      li.textContent = `… and ${problems.length - MAX_PROBLEMS_SHOWN} more`;
       list.appendChild(li);
     }
   }
@@ -572,7 +715,49 @@ function exportCsv() {
       rows.push([x, y, ...m.scores.slice(i * n, i * n + n), m.action_names[m.greedy[i]] || ''].join(','));
     }
   }
-  download(`scores-${m.level}-${m.camera}.csv`, new Blob([rows.join('\n')], { type: 'text/csv' }));
+  download(`${exportName()}.csv`, new Blob([rows.join('\n')], { type: 'text/csv' }));
+}
+
+// Export files are named by what they show.
+function exportName() {
+  const parts = ['sap', ui.world.name, $('level').value, $('model').value, `camera${$('camera').value}`];
+  if (ui.world.slice) parts.push(`x${$('slice').value}`);
+  return parts.join('-').replace(/[^A-Za-z0-9._-]+/g, '_');
+}
+
+// The view as a PNG with what reads it: the colour bar or legend, and the settings.
+function exportPng() {
+  const view = $('view');
+  const pad = 8;
+  const legend = [...$('legend').children].map((s) => [s.firstChild.style.background, s.textContent]);
+  const out = document.createElement('canvas');
+  out.width = Math.max(view.width, 480);
+  out.height = view.height + 80;
+  const ctx = out.getContext('2d');
+  ctx.fillStyle = '#fff';
+  ctx.fillRect(0, 0, out.width, out.height);
+  ctx.drawImage(view, 0, 0);
+  ctx.fillStyle = '#1d1d1f';
+  ctx.font = '12px system-ui, sans-serif';
+  let y = view.height + 16;
+  if ($('bar-min').textContent) {
+    ctx.fillText($('bar-min').textContent, pad, y + 10);
+    ctx.drawImage($('bar'), pad + 48, y);
+    ctx.fillText($('bar-max').textContent, pad + 48 + $('bar').width + 6, y + 10);
+    y += 28;
+  }
+  let x = pad;
+  for (const [colour, text] of legend) {
+    ctx.fillStyle = colour;
+    ctx.fillRect(x, y, 10, 10);
+    ctx.fillStyle = '#1d1d1f';
+    ctx.fillText(text, x + 14, y + 10);
+    x += 24 + ctx.measureText(text).width;
+  }
+  ctx.fillStyle = '#666';
+  ctx.fillText(`${$('bar-label').textContent}  |  ${exportName()}  |  show: ${$('layer').selectedOptions[0]?.textContent || ''}`,
+    pad, out.height - 10);
+  out.toBlob((b) => download(`${exportName()}.png`, b));
 }
 
 // ---- start ----
@@ -584,6 +769,8 @@ function fill(sel, values, keep) {
 
 // Everything that depends on the world: its models, actions, methods, objects and levels.
 async function selectWorld(name, h) {
+  const gen = ++ui.gen;
+  stopPlaying();
   ui.world = ui.worlds.find((w) => w.name === name) || ui.worlds[0];
   $('world').value = ui.world.name;
   const w = ui.world;
@@ -610,12 +797,16 @@ async function selectWorld(name, h) {
   $('rollout-info').textContent = '';
   $('up-text').value = '';
   $('up-errors').innerHTML = '';
-  await loadLevels(h.level);
-  for (const k of ['model', 'layer', 'camera', 'slice', 'method', 'seed']) if (h[k] !== undefined) $(k).value = h[k];
+  if (!(await loadLevels(h.level, gen))) return;
+  // The camera's range is the level's: it is set once the level is loaded.
+  if (h.camera !== undefined) ui.wanted.camera = h.camera;
+  if (h.t !== undefined) ui.wanted.t = h.t;
+  for (const k of HASH_KEYS) if (h[k] !== undefined && k !== 'camera') $(k).value = h[k];
   if (!$('method').value && w.methods.length) $('method').value = w.methods[0];
   if (!$('layer').value) $('layer').value = 'greedy';
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
   await selectLevel();
+  if (h.run && ui.world === w) await runRollout();
 }
 
 async function start() {
@@ -630,19 +821,28 @@ async function start() {
     $('rollout-info').textContent = '';
     selectLevel();
   };
-  $('model').onchange = refreshScores;
-  $('camera').onchange = () => refreshScores().then(drawOverview);
+  $('model').onchange = () => { leaveRollout(); refreshScores(); };
+  $('camera').onchange = () => { leaveRollout(); refreshScores().then(drawOverview); };
   $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
-  $('slice').onchange = refreshScores;
+  $('slice').onchange = () => { leaveRollout(); refreshScores(); };
   $('slice').oninput = () => { $('slice-value').textContent = $('slice').value; };
-  $('layer').onchange = () => { writeHash(); draw(); };
+  $('layer').onchange = () => { leaveRollout(); writeHash(); draw(); };
   $('opacity').oninput = draw;
+  $('opacity').onchange = writeHash;
+  $('object').onchange = writeHash;
+  for (const k of ['method', 'method2', 'seed', 'steps', 'samples', 'horizon']) $(k).onchange = writeHash;
+  $('speed').onchange = () => { writeHash(); if (ui.timer) play(); };
+  $('back').onclick = () => { leaveRollout(); draw(); drawOverview(); };
   $('view').onmousemove = hover;
   $('view').onmouseleave = () => { $('tooltip').hidden = true; };
   $('view').onclick = (ev) => {
-    const at = !currentStep() && toObs(ev);
+    // During a rollout a click on the frame goes back to its score map.
+    if (currentStep()) { leaveRollout(); draw(); drawOverview(); return; }
+    const at = toObs(ev);
     if (at) placeAgent(...at);
   };
+  $('view').onkeydown = keyboard;
+  $('view').onblur = () => { $('tooltip').hidden = true; };
   $('overview').onclick = (ev) => {
     const rect = $('overview').getBoundingClientRect();
     const p = picture();
@@ -665,15 +865,16 @@ async function start() {
   $('run').onclick = runRollout;
   $('play').onclick = () => (ui.timer ? stopPlaying() : play());
   $('time').oninput = () => { stopPlaying(); draw(); if (ui.rolloutImg) drawOverview(); };
+  $('time').onchange = writeHash;
   $('grid-run').onclick = objectGrid;
   $('up-send').onclick = upload;
   $('up-file').onchange = async () => {
     const f = $('up-file').files[0];
     if (f) { $('up-text').value = await f.text(); $('up-name').value = f.name.replace(/\.[^.]*$/, ''); }
   };
-  $('export-png').onclick = () => $('view').toBlob((b) => download('view.png', b));
+  $('export-png').onclick = exportPng;
   $('export-csv').onclick = exportCsv;
-  $('export-json').onclick = () => ui.map && download('scores.json', new Blob([JSON.stringify(ui.map)], { type: 'application/json' }));
+  $('export-json').onclick = () => ui.map && download(`${exportName()}.json`, new Blob([JSON.stringify(ui.map)], { type: 'application/json' }));
   const h = readHash();
   await selectWorld(h.world, h);
 }

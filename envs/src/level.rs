@@ -164,6 +164,18 @@ pub enum Format {
     MarioAi,
 }
 
+impl Format {
+    /// The format's name for people.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Canonical => "canonical",
+            Format::VglcProcessed => "VGLC Processed",
+            Format::VglcMultiLayer => "VGLC Multi-layer",
+            Format::MarioAi => "Mario-AI-Framework",
+        }
+    }
+}
+
 /// A parsed, validated level. Row 0 is the top.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Level {
@@ -432,6 +444,9 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
         return Err(problems);
     }
     let mut cells = Vec::with_capacity(rows.len() * width);
+    // Each unknown glyph is one problem, at its first place, with its count:
+    // a text in another format has the same few glyphs everywhere.
+    let mut unknown: Vec<(char, usize, usize)> = Vec::new();
     for &(line_no, row) in &rows {
         let len = row.chars().count();
         if len != width {
@@ -458,17 +473,29 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
             match cell {
                 Some(cell) => cells.push(cell),
                 None => {
-                    problems.push(problem(
-                        line_no,
-                        c + 1,
-                        format!("unknown glyph {glyph:?} in {format:?} format"),
-                    ));
+                    match unknown.iter_mut().find(|(g, _, _)| *g == glyph) {
+                        Some((_, _, seen)) => *seen += 1,
+                        None => {
+                            unknown.push((glyph, problems.len(), 1));
+                            problems.push(problem(
+                                line_no,
+                                c + 1,
+                                format!("unknown glyph {glyph:?} in the {} format", format.name()),
+                            ));
+                        }
+                    }
                     cells.push(Cell::EMPTY);
                 }
             }
         }
         if problems.len() >= MAX_PROBLEMS {
             break;
+        }
+    }
+    for &(_, at, seen) in &unknown {
+        if seen > 1 && at < problems.len() {
+            let more = seen - 1;
+            problems[at].message += &format!(" ({more} more in the text)");
         }
     }
     if !problems.is_empty() {
@@ -661,7 +688,17 @@ mod tests {
         let e = parse("--&-\nXXXX\n", "g", Some(Format::VglcProcessed)).expect_err("glyph");
         assert_eq!(
             e[0].to_string(),
-            "1:3: unknown glyph '&' in VglcProcessed format"
+            "1:3: unknown glyph '&' in the VGLC Processed format"
+        );
+        // A glyph repeated is one problem, at its first place, with its count.
+        let e = parse("-&&-\n&XX&\n-%--\n", "g", Some(Format::VglcProcessed)).expect_err("glyphs");
+        let lines: Vec<String> = e.iter().map(ToString::to_string).collect();
+        assert_eq!(
+            lines,
+            [
+                "1:2: unknown glyph '&' in the VGLC Processed format (3 more in the text)",
+                "3:2: unknown glyph '%' in the VGLC Processed format"
+            ]
         );
         assert_eq!(
             parse("\n\n", "e", None).expect_err("empty")[0].message,
