@@ -16,6 +16,33 @@ const CHOSEN = '#ffff00';
 const CANDIDATE = 'rgba(255,255,255,.55)';
 const COMPARED = '#56B4E9';
 
+// What each method is, in a line (a name's `-perfect` and `-hN` are added below).
+const METHOD_TEXT = {
+  sap: 'SAP: MPC maximising the learned per-region scores, with the learned dynamics',
+  'sap-nospatial': 'SAP without the spatial decomposition: one score per action for the whole view',
+  mbhp: 'MBHP: the same MPC maximising a hand-written prior (distance travelled, or towards the goal)',
+  rudder: 'RUDDER: MPC on the per-step rewards its LSTM redistributes from the return',
+  bc: 'behaviour cloning of the exploration data\'s best trajectories',
+  explore: 'the exploration policy that collected the training data',
+  random: 'uniformly random actions',
+  oracle: 'MPC with the hidden reward itself (an upper bound)',
+};
+function describeMethod(name) {
+  if (!name) return '';
+  let rest = name;
+  const extra = [];
+  const h = rest.match(/-h(\d+)$/);
+  if (h) { rest = rest.slice(0, h.index); extra.push(`horizon ${h[1]}`); }
+  if (rest.endsWith('-perfect')) { rest = rest.slice(0, -8); extra.push("with the world's own dynamics instead of the learned model"); }
+  const base = METHOD_TEXT[rest] || rest;
+  return extra.length ? `${base}; ${extra.join(', ')}` : base;
+}
+
+// What a score is, under the colour bar.
+const SCORE_TEXT = 'A score is the scorer\'s share of the terminal reward for taking that action with the agent at that ' +
+  'position (summed over the sub-regions of its view); higher is better. The colour bar spans this frame\'s range for the ' +
+  'action shown.';
+
 // Problems of a refused upload listed on the page.
 const MAX_PROBLEMS_SHOWN = 5;
 
@@ -537,7 +564,28 @@ function drawStep(ctx, step, r) {
   const t = +$('time').value;
   if (ui.rollout2) {
     const s2 = ui.rollout2.steps[Math.min(t, ui.rollout2.steps.length - 1)];
-    if (s2) agent(s2, COMPARED);
+    if (s2) {
+      const [x, y] = px([s2.x, s2.y]);
+      const c = ctx.canvas;
+      if (x >= 0 && x <= c.width && y >= 0 && y <= c.height) agent(s2, COMPARED);
+      else {
+        // Out of this screen: a marker at the edge, pointing where it is.
+        const [ex, ey] = [Math.max(10, Math.min(c.width - 10, x)), Math.max(10, Math.min(c.height - 10, y))];
+        ctx.fillStyle = COMPARED;
+        ctx.beginPath();
+        const dir = x > c.width ? 1 : x < 0 ? -1 : 0;
+        ctx.moveTo(ex + 8 * dir, ey);
+        ctx.lineTo(ex - 8 * dir, ey - 8);
+        ctx.lineTo(ex - 8 * dir, ey + 8);
+        ctx.fill();
+        ctx.font = '12px system-ui, sans-serif';
+        ctx.textAlign = dir > 0 ? 'right' : 'left';
+        const where = dir > 0 ? `${Math.round((x - ex) / ui.scale)} px ahead`
+          : dir < 0 ? `${Math.round((ex - x) / ui.scale)} px behind` : 'out of view';
+        ctx.fillText(`${ui.rollout2.method} ${where}`, ex - 12 * dir, ey + 22);
+        ctx.textAlign = 'left';
+      }
+    }
   }
   agent(step, '#d55e00');
   drawObservation(t);
@@ -642,21 +690,27 @@ function stopPlaying() {
 async function objectGrid() {
   try {
     const g = await api(`/api/scores/object-grid?world=${ui.world.name}&object=${$('object').value}&model=${$('model').value}`);
-    let html = '';
+    // One colour scale for every action, so the grids compare.
+    const all = g.scores.flat();
+    const [lo, hi] = [Math.min(...all), Math.max(...all)];
+    let html = '<div class="grids">';
     g.scores.forEach((row, a) => {
-      html += `<p>${g.action_names[a]}</p><table>`;
+      html += `<figure><figcaption>${g.action_names[a]}</figcaption><table class="grid3">`;
       for (let dy = -1; dy <= 1; dy++) {
         html += '<tr>';
         for (let dx = -1; dx <= 1; dx++) {
           const k = g.offsets.findIndex(([x, y]) => x === dx && y === dy);
-          if (k < 0) { html += `<td>${g.object}</td>`; continue; }
-          html += `<td class="${g.lowest[a] === k ? 'low' : ''}">${row[k].toFixed(3)}</td>`;
+          if (k < 0) { html += `<td class="object">${g.object}</td>`; continue; }
+          const [r, gr, b] = viridis((row[k] - lo) / ((hi - lo) || 1));
+          // Dark text on the light end of viridis, light text on the dark end.
+          const ink = (row[k] - lo) / ((hi - lo) || 1) > 0.6 ? '#000' : '#fff';
+          html += `<td class="${g.lowest[a] === k ? 'low' : ''}" style="background:rgb(${r},${gr},${b});color:${ink}">${score(row[k])}</td>`;
         }
         html += '</tr>';
       }
-      html += '</table>';
+      html += '</table></figure>';
     });
-    $('grid').innerHTML = html + '<p class="hint">Outlined: the lowest of the 8 positions.</p>';
+    $('grid').innerHTML = `${html}</div><p class="hint">The agent in the 8 positions around the object, per action, on one colour scale (${score(lo)} … ${score(hi)}); outlined: each action's lowest.</p>`;
   } catch (e) {
     $('grid').textContent = `error: ${e.message}`;
   }
@@ -803,6 +857,9 @@ async function selectWorld(name, h) {
   if (h.t !== undefined) ui.wanted.t = h.t;
   for (const k of HASH_KEYS) if (h[k] !== undefined && k !== 'camera') $(k).value = h[k];
   if (!$('method').value && w.methods.length) $('method').value = w.methods[0];
+  $('method-text').textContent = describeMethod($('method').value);
+  $('method2-text').textContent = describeMethod($('method2').value);
+  $('score-text').textContent = w.score_help || SCORE_TEXT;
   if (!$('layer').value) $('layer').value = 'greedy';
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
   await selectLevel();
@@ -842,6 +899,12 @@ async function start() {
     if (at) placeAgent(...at);
   };
   $('view').onkeydown = keyboard;
+  const explain = () => {
+    $('method-text').textContent = describeMethod($('method').value);
+    $('method2-text').textContent = describeMethod($('method2').value);
+  };
+  $('method').addEventListener('change', explain);
+  $('method2').addEventListener('change', explain);
   $('view').onblur = () => { $('tooltip').hidden = true; };
   $('overview').onclick = (ev) => {
     const rect = $('overview').getBoundingClientRect();

@@ -124,6 +124,22 @@ try {
     check(await page.locator('#scrub').isHidden(), 'Back to scores leaves the rollout');
   });
 
+  await attempt('meaning on the page', async () => {
+    check((await page.textContent('#score-text')).includes('higher is better'), 'the page says what a score is');
+    await page.selectOption('#method', 'mbhp-perfect');
+    const text = await page.textContent('#method-text');
+    check(text.includes('prior') && text.includes("world's own dynamics"), `each method says what it is (${text})`);
+    await page.selectOption('#method', 'sap');
+  });
+
+  await attempt('object grid', async () => {
+    await page.click('text=Object grid');
+    await page.click('#grid-run');
+    await page.locator('#grid table').first().waitFor();
+    const bg = await page.$$eval('#grid td:not(.object)', (t) => t.map((c) => getComputedStyle(c).backgroundColor));
+    check(bg.length === 40 && new Set(bg).size > 8, `the object grid is drawn as coloured 3x3s (${bg.length} cells, ${new Set(bg).size} colours)`);
+  });
+
   await attempt('exports', async () => {
     await page.click('text=Export');
     const [json] = await Promise.all([page.waitForEvent('download'), page.click('#export-json')]);
