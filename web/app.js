@@ -701,16 +701,20 @@ async function objectGrid() {
         for (let dx = -1; dx <= 1; dx++) {
           const k = g.offsets.findIndex(([x, y]) => x === dx && y === dy);
           if (k < 0) { html += `<td class="object">${g.object}</td>`; continue; }
-          const [r, gr, b] = viridis((row[k] - lo) / ((hi - lo) || 1));
-          // Dark text on the light end of viridis, light text on the dark end.
-          const ink = (row[k] - lo) / ((hi - lo) || 1) > 0.6 ? '#000' : '#fff';
-          html += `<td class="${g.lowest[a] === k ? 'low' : ''}" style="background:rgb(${r},${gr},${b});color:${ink}">${score(row[k])}</td>`;
+          html += `<td class="${g.lowest[a] === k ? 'low' : ''}" data-t="${(row[k] - lo) / ((hi - lo) || 1)}">${score(row[k])}</td>`;
         }
         html += '</tr>';
       }
       html += '</table></figure>';
     });
     $('grid').innerHTML = `${html}</div><p class="hint">The agent in the 8 positions around the object, per action, on one colour scale (${score(lo)} … ${score(hi)}); outlined: each action's lowest.</p>`;
+    // Colours through the DOM: the page's CSP refuses inline style attributes.
+    for (const td of $('grid').querySelectorAll('td[data-t]')) {
+      const t = +td.dataset.t;
+      td.style.background = `rgb(${viridis(t).join(',')})`;
+      // Dark text on the light end of viridis, light text on the dark end.
+      td.style.color = t > 0.6 ? '#000' : '#fff';
+    }
   } catch (e) {
     $('grid').textContent = `error: ${e.message}`;
   }
