@@ -73,6 +73,11 @@ try {
   await page.selectOption('#world', 'platformer');
   await page.waitForFunction(() => ui.world.name === 'platformer' && ui.map && ui.map.level === 'train');
 
+  await attempt('legend in view', async () => {
+    const box = await page.locator('#legend').boundingBox();
+    check(box && box.y + box.height <= 800, `at 1280x800 the action legend is above the fold (bottom at ${box && Math.round(box.y + box.height)} px)`);
+  });
+
   await attempt('action legend', async () => {
     const op = await page.$$eval('#legend i', (is) => is.map((i) => getComputedStyle(i).opacity));
     const want = String(+(await page.inputValue('#opacity')) / 100);
