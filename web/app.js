@@ -641,7 +641,8 @@ async function runRollout() {
   }
   const result = (r) => (r.metric === 'distance' ? `${r.result.toFixed(0)} px`
     : r.metric === 'progress' ? `${r.result.toFixed(2)} m` : r.result.toFixed(3));
-  const line = (r) => `${r.method}: ${r.metric} ${result(r)} in ${r.steps.length} steps (${r.terminated ? (r.metric === 'progress' ? 'reached the goal' : 'ended in the level') : 'time limit'})`;
+  const ending = (r) => r.ending || (r.terminated ? 'ended in the level' : 'time limit');
+  const line = (r) => `${r.method}: ${r.metric} ${result(r)} in ${r.steps.length} steps (${ending(r)})`;
   $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
     `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
   $('time').max = ui.rollout.steps.length - 1;

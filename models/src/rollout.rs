@@ -119,6 +119,9 @@ pub struct Rollout {
     pub metric: String,
     /// Whether the episode ended in the level (death or flag) rather than at the time limit.
     pub terminated: bool,
+    /// How it ended, in the world's words: `time limit`, `flag` or `died`
+    /// (the Mario worlds), `reached the goal` (the reacher).
+    pub ending: String,
     /// In voxel worlds (the reacher), the agent's voxel in every state,
     /// the last one after the last step: for a 3D view.
     #[serde(skip_serializing_if = "Vec::is_empty")]

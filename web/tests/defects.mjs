@@ -145,6 +145,25 @@ try {
     check(bg.length === 40 && new Set(bg).size > 8, `the object grid is drawn as coloured 3x3s (${bg.length} cells, ${new Set(bg).size} colours)`);
   });
 
+  // A rollout says how it ended: on a short level of one's own, MBHP reaches the flag.
+  await attempt('how a rollout ended', async () => {
+    const sky = '-'.repeat(10);
+    const text = `${Array(12).fill(sky).join('\n')}\n${'X'.repeat(10)}\n${'X'.repeat(10)}\n`;
+    const up = await (await fetch(new URL('/api/levels', url), {
+      method: 'POST', headers: { 'content-type': 'application/json' },
+      body: JSON.stringify({ world: 'platformer', name: 'short', text }),
+    })).json();
+    await page.evaluate(async (id) => { await loadLevels(id); await selectLevel(); }, up.id);
+    await page.selectOption('#method', 'mbhp-perfect');
+    await page.click('#run');
+    await page.waitForFunction(() => ui.rollout && ui.rollout.level === 'short');
+    const info = await page.textContent('#rollout-info');
+    check(info.includes('(flag)'), `a rollout says how it ended (${info.slice(0, 70)})`);
+    await page.click('#back');
+    await page.selectOption('#method', 'sap');
+    await page.evaluate(async () => { await loadLevels('train'); await selectLevel(); });
+  });
+
   await attempt('exports', async () => {
     await page.click('text=Export');
     const [json] = await Promise.all([page.waitForEvent('download'), page.click('#export-json')]);

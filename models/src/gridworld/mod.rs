@@ -464,6 +464,12 @@ pub fn rollout(
         result: t.terminal_reward,
         metric: "return".into(),
         terminated: t.terminated,
+        ending: if t.terminated {
+            "episode over"
+        } else {
+            "time limit"
+        }
+        .into(),
         voxels: vec![],
     })
 }

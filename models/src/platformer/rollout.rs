@@ -40,6 +40,12 @@ pub fn rollout<E: MarioWorld + Sight>(
 ) -> Result<(Rollout, Vec<E::State>)> {
     let mut agent = agent_for(&Method::parse(method)?, exp, env, models)?;
     let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &E::picture_position)?;
+    let flag = |s: &E::State| env.info(s).get("flag_get").and_then(|v| v.as_bool()) == Some(true);
+    let ending = match t.states.last() {
+        _ if !t.terminated => "time limit",
+        Some(s) if flag(s) => "flag",
+        _ => "died",
+    };
     let r = Rollout {
         method: method.to_string(),
         level: env.level_name(),
@@ -49,6 +55,7 @@ pub fn rollout<E: MarioWorld + Sight>(
         result: t.terminal_reward,
         metric: "distance".into(),
         terminated: t.terminated,
+        ending: ending.into(),
         voxels: vec![],
     };
     Ok((r, t.states))
@@ -79,6 +86,7 @@ mod tests {
         assert_eq!(r.level, "train");
         assert_eq!(r.steps.len(), 12);
         assert!(!r.terminated, "12 steps end at the time limit");
+        assert_eq!(r.ending, "time limit");
         assert!(
             r.result > 0.0 && r.end[0] > r.steps[0].x,
             "MBHP moves right"
@@ -108,5 +116,34 @@ mod tests {
         // A stopped rollout is an error, not a short episode.
         let stopped = rollout(&exp, &models, &mut env, "mbhp-perfect", (5, 3), &|| true);
         assert!(stopped.is_err());
+    }
+
+    /// A rollout says how it ended: running into a pit is a death, reaching
+    /// the exit the flag.
+    #[test]
+    fn a_rollout_says_whether_it_died_or_reached_the_flag() {
+        let world = |name: &str, bottom: &str| {
+            let sky = "-".repeat(bottom.len());
+            let text = format!("{}\n{bottom}\n{bottom}\n", vec![sky; 12].join("\n"));
+            let level =
+                sap_envs::level::parse(&text, name, Some(sap_envs::level::Format::VglcProcessed))
+                    .expect("a layout");
+            let (exp, _) = setup(300);
+            let env = exp.world(level).expect("world");
+            (exp, env)
+        };
+        let models = Models::default();
+        let ending = |(exp, mut env): (PlatformerExperiment, Platformer), method: &str| {
+            rollout(&exp, &models, &mut env, method, (1, 1), &|| false)
+                .expect("runs")
+                .0
+                .ending
+        };
+        let pit = format!("XXXXX{}", "-".repeat(35));
+        assert_eq!(ending(world("pit", &pit), "explore"), "died");
+        assert_eq!(
+            ending(world("short", &"X".repeat(10)), "mbhp-perfect"),
+            "flag"
+        );
     }
 }

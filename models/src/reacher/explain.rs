@@ -164,6 +164,12 @@ pub fn rollout(
         result: t.terminal_reward,
         metric: "progress".into(),
         terminated: t.terminated,
+        ending: if t.terminated {
+            "reached the goal"
+        } else {
+            "time limit"
+        }
+        .into(),
         voxels: t.states.iter().map(|s| s.hand.map(i32::from)).collect(),
     })
 }
