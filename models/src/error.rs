@@ -90,6 +90,27 @@ impl Error {
         }
     }
 
+    /// The one of `known` that `name` names (`name_of` gives each its name),
+    /// else an unknown method listing them: how every world parses its methods.
+    pub fn pick_method<M: Copy>(
+        known: &[M],
+        name_of: fn(M) -> &'static str,
+        name: &str,
+    ) -> Result<M> {
+        known
+            .iter()
+            .copied()
+            .find(|&m| name_of(m) == name)
+            .ok_or_else(|| Error::Method {
+                name: name.into(),
+                known: known
+                    .iter()
+                    .map(|&m| name_of(m))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
     /// A refusal of `section`'s.
     pub fn config(section: &'static str, problem: impl Into<String>) -> Self {
         Error::Config {

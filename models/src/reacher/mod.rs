@@ -116,13 +116,7 @@ impl Method {
     }
 
     pub fn parse(name: &str) -> Result<Self> {
-        Self::ALL
-            .into_iter()
-            .find(|m| m.name() == name)
-            .ok_or_else(|| Error::Method {
-                name: name.into(),
-                known: Self::ALL.map(Method::name).join(", "),
-            })
+        Error::pick_method(&Self::ALL, Method::name, name)
     }
 }
 /// The networks `sap train --env reacher` trains, and their files' stems.

@@ -226,6 +226,8 @@ mod tests {
     use super::*;
     use sap_envs::platformer::OBS;
     use sap_envs::platformer::{REGION_DIM, cut_view};
+    use sap_models::plan::{Plan, plan};
+    use sap_models::platformer::config::mario_plan_paper;
     use sap_models::platformer::net::{ScoreCnn, ScoreCnnConfig};
     use sap_models::platformer::planner::{FrozenDynamics, FrozenScorer, greedy_actions};
 
@@ -234,6 +236,22 @@ mod tests {
         (0..STACK * OBS * OBS)
             .map(|_| rng.random_range(0.0..1.0))
             .collect()
+    }
+
+    /// One decision of the fast planner and of the burn reference from the
+    /// same start and seed.
+    fn decisions(
+        cfg: &sap_models::plan::PlannerConfig,
+        fast: (&mut FrozenScorer, &mut FrozenDynamics),
+        slow: (&mut BurnScorer, &mut BurnDynamics),
+        start: Imagined,
+        seed: u64,
+    ) -> (Plan, Plan) {
+        let rng = || sap_envs::seed::rng(seed);
+        (
+            plan(cfg, 5, fast.0, fast.1, &start, &mut rng()),
+            plan(cfg, 5, slow.0, slow.1, &start, &mut rng()),
+        )
     }
 
     #[test]
@@ -269,31 +287,9 @@ mod tests {
         fd.set_frame(&obs);
         let mut bs = BurnScorer::new(&p, &obs);
         let mut bd = BurnDynamics::new(&dp, &obs);
-        let cfg = sap_models::plan::PlannerConfig {
-            horizon: 10,
-            samples: 128,
-            discount: 0.95,
-            survival_value: 0.0,
-            repeat: 0.0,
-            discount_over: Default::default(),
-        };
         let start = Imagined::new(40.0, 60.0, [1, 1, 3], [[1.0, 0.0]; 3]);
-        let fast = sap_models::plan::plan(
-            &cfg,
-            5,
-            &mut frozen,
-            &mut fd,
-            &start,
-            &mut sap_envs::seed::rng(9),
-        );
-        let slow = sap_models::plan::plan(
-            &cfg,
-            5,
-            &mut bs,
-            &mut bd,
-            &start,
-            &mut sap_envs::seed::rng(9),
-        );
+        let cfg = mario_plan_paper();
+        let (fast, slow) = decisions(&cfg, (&mut frozen, &mut fd), (&mut bs, &mut bd), start, 9);
         assert_eq!(fast.action, slow.action);
         assert_eq!(fast.sequences, slow.sequences);
         for (f, s) in fast.values.iter().zip(&slow.values) {
@@ -401,30 +397,8 @@ mod tests {
         fd.set_frame(&obs.data);
         let mut bs = BurnScorer::new(&sap.params, &obs.data);
         let mut bd = BurnDynamics::new(&dynamics.params, &obs.data);
-        let cfg = sap_models::plan::PlannerConfig {
-            horizon: 10,
-            samples: 128,
-            discount: 0.95,
-            survival_value: 0.0,
-            repeat: 0.0,
-            discount_over: Default::default(),
-        };
-        let fast = sap_models::plan::plan(
-            &cfg,
-            5,
-            &mut fs,
-            &mut fd,
-            &start,
-            &mut sap_envs::seed::rng(2),
-        );
-        let slow = sap_models::plan::plan(
-            &cfg,
-            5,
-            &mut bs,
-            &mut bd,
-            &start,
-            &mut sap_envs::seed::rng(2),
-        );
+        let cfg = mario_plan_paper();
+        let (fast, slow) = decisions(&cfg, (&mut fs, &mut fd), (&mut bs, &mut bd), start, 2);
         assert_eq!(fast.action, slow.action);
         let scale = slow.values.iter().fold(1.0f32, |m, v| m.max(v.abs()));
         for (f, s) in fast.values.iter().zip(&slow.values) {
@@ -488,9 +462,7 @@ mod tests {
             let start = states[0];
             let (mut fs, mut bs) = (FrozenScorer::new(&p), BurnScorer::new(&p, &obs));
             fs.set_frame(&obs);
-            let rng = || sap_envs::seed::rng(3);
-            let a = sap_models::plan::plan(&cfg, 5, &mut fs, &mut fast, &start, &mut rng());
-            let b = sap_models::plan::plan(&cfg, 5, &mut bs, &mut slow, &start, &mut rng());
+            let (a, b) = decisions(&cfg, (&mut fs, &mut fast), (&mut bs, &mut slow), start, 3);
             assert_eq!(
                 (a.action, &a.sequences),
                 (b.action, &b.sequences),
