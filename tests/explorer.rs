@@ -156,6 +156,159 @@ pub fn observations(rollout: &Value) -> Vec<Vec<u8>> {
         .collect()
 }
 
+/// A rollout's answer without its `id` (each answer is kept under its own).
+pub fn unkept(mut answer: Value) -> Value {
+    if let Some(r) = answer["rollout"].as_object_mut() {
+        r.remove("id");
+    }
+    answer
+}
+
+/// A packed score map's scores (NaN where the agent cannot be).
+pub fn unpack(map: &Value) -> Vec<f64> {
+    use base64::Engine as _;
+    let p = &map["packed"];
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(p["data"].as_str().expect("packed data"))
+        .expect("base64");
+    let (offset, scale) = (
+        p["offset"].as_f64().expect("offset"),
+        p["scale"].as_f64().expect("scale"),
+    );
+    bytes
+        .chunks(2)
+        .map(|c| match u16::from_le_bytes([c[0], c[1]]) {
+            u16::MAX => f64::NAN,
+            code => offset + scale * f64::from(code),
+        })
+        .collect()
+}
+
+/// A kept rollout's steps scored from their own frames: at a few steps the
+/// step's score map (asked by the rollout's `id`) has, at the agent's cell
+/// for the action taken, the summed score the rollout reported; so do the
+/// placed agent's regions there; the map's camera is the step's; the
+/// packed encoding carries the same scores in far fewer bytes; and a step
+/// past the end, a forgotten id or another level are refused. Returns the
+/// maps (floats) of the steps checked.
+pub async fn check_step_scores(
+    app: &axum::Router,
+    (world, level, other_level): (&str, &str, &str),
+    answer: &Value,
+) -> Vec<Value> {
+    let r = &answer["rollout"];
+    let id = r["id"].as_str().expect("a kept rollout's id");
+    let scored = &r["scored"];
+    let steps = r["steps"].as_array().expect("steps");
+    let cells = scored["cells"].as_array().expect("cells");
+    assert_eq!(cells.len(), steps.len() + 1, "a cell per state");
+    assert_eq!(scored["scores"].as_array().map(Vec::len), Some(steps.len()));
+    let frame = |step: usize, extra: Value| {
+        let mut f = json!({"world": world, "level": level, "model": scored["model"],
+            "rollout": {"id": id, "step": step}});
+        f.as_object_mut()
+            .expect("object")
+            .extend(extra.as_object().cloned().unwrap_or_default());
+        f
+    };
+    let mut maps = vec![];
+    for t in [0, steps.len() / 2, steps.len() - 1, steps.len()] {
+        let (s, map) = call(
+            app,
+            "POST",
+            "/api/scores/heatmap",
+            Some(frame(t, json!({}))),
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK, "step {t}: {map}");
+        let (w, h) = (
+            map["width"].as_i64().expect("w"),
+            map["height"].as_i64().expect("h"),
+        );
+        let scores: Vec<f64> = map["scores"]
+            .as_array()
+            .expect("scores")
+            .iter()
+            .map(|v| v.as_f64().unwrap_or(f64::NAN))
+            .collect();
+        let actions = map["action_names"].as_array().expect("names").len();
+        if let Some(st) = steps.get(t) {
+            assert_eq!(map["camera"], st["camera"], "step {t}'s own camera");
+            let cell = &cells[t];
+            let (x, y) = (cell[0].as_i64().expect("x"), cell[1].as_i64().expect("y"));
+            if (0..w).contains(&x) && (0..h).contains(&y) {
+                let a = st["action"].as_u64().expect("action") as usize;
+                let want = scored["scores"][t].as_f64().expect("score");
+                let got = scores[((y * w + x) as usize) * actions + a];
+                assert!(
+                    (got - want).abs() <= 1e-4 * want.abs().max(1.0),
+                    "step {t}: map {got} vs rollout {want}"
+                );
+                let (s, regions) = call(
+                    app,
+                    "POST",
+                    "/api/scores/regions",
+                    Some(frame(t, json!({"x": x, "y": y}))),
+                )
+                .await;
+                assert_eq!(s, StatusCode::OK, "{regions}");
+                let total = regions["totals"][a].as_f64().expect("total");
+                assert!(
+                    (total - want).abs() <= 1e-4 * want.abs().max(1.0),
+                    "step {t}: regions {total} vs {want}"
+                );
+            }
+        }
+        let (s, bytes, _) = raw(
+            app,
+            "POST",
+            "/api/scores/heatmap",
+            Some(frame(t, json!({"encoding": "q16"})).to_string()),
+            "application/json",
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK);
+        let packed: Value = serde_json::from_slice(&bytes).expect("JSON");
+        assert_eq!(packed["scores"], json!([]));
+        let half = packed["packed"]["scale"].as_f64().expect("scale") / 2.0 + 1e-6;
+        let decoded = unpack(&packed);
+        assert_eq!(decoded.len(), scores.len());
+        for (d, f) in decoded.iter().zip(&scores) {
+            assert!(
+                d.is_nan() == f.is_nan() && (f.is_nan() || (d - f).abs() <= half * 1.01),
+                "{d} vs {f}"
+            );
+        }
+        let (data, text) = (
+            packed["packed"]["data"].as_str().map_or(0, str::len),
+            map["scores"].to_string().len(),
+        );
+        assert!(data * 3 < text, "packed scores {data} bytes vs {text}");
+        assert!(bytes.len() < map.to_string().len());
+        maps.push(map);
+    }
+    let refused = [
+        (
+            frame(steps.len() + 1, json!({})),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
+        (
+            json!({"world": world, "level": level, "rollout": {"id": "r0", "step": 0}}),
+            StatusCode::NOT_FOUND,
+        ),
+        (
+            json!({"world": world, "level": other_level, "rollout": {"id": id, "step": 0}}),
+            StatusCode::UNPROCESSABLE_ENTITY,
+        ),
+    ];
+    for (body, status) in refused {
+        let (s, e) = call(app, "POST", "/api/scores/heatmap", Some(body.clone())).await;
+        assert_eq!(s, status, "{body}: {e}");
+        assert!(e["message"].is_string());
+    }
+    maps
+}
+
 fn error_code(v: &Value) -> &str {
     v["code"].as_str().unwrap_or_else(|| {
         let text = v.to_string();
@@ -301,7 +454,21 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
         assert_eq!(c[0]["path"].as_array().map(Vec::len), Some(3));
     }
     let (_, b) = call(&app, "POST", "/api/rollouts", Some(req)).await;
-    assert_eq!(a, b);
+    assert_ne!(a["rollout"]["id"], b["rollout"]["id"], "each is kept apart");
+    assert_eq!(unkept(a.clone()), unkept(b));
+    // Each step's frame is scored as the agent saw it (Mario drawn in, at
+    // the step's camera), not as the level's still scene.
+    let maps = check_step_scores(&app, ("platformer", "train", "caves"), &a).await;
+    let camera = &a["rollout"]["steps"][4]["camera"];
+    let (_, still) = call(
+        &app,
+        "POST",
+        "/api/scores/heatmap",
+        Some(json!({"level": "train", "camera": camera})),
+    )
+    .await;
+    assert_eq!(still["camera"], maps[1]["camera"]);
+    assert_ne!(still["scores"], maps[1]["scores"], "the step's own frame");
     // What the networks saw: the start state's observation, then one per step.
     let seen = observations(&a["rollout"]);
     assert_eq!(seen.len(), 9);
@@ -412,6 +579,41 @@ async fn uploads_are_validated_kept_across_restarts_and_plannable() {
     .await;
     assert_eq!(s, StatusCode::OK, "{r}");
     assert_eq!(r["rollout"]["level"], "mine");
+
+    // Deleting it: gone from the list, its routes and the next server; a
+    // shipped level is refused, and a second delete finds nothing.
+    let uri = format!("/api/levels/{id}?world=platformer");
+    let (s, body, _) = raw(&app2, "DELETE", &uri, None, "").await;
+    assert_eq!((s, body.len()), (StatusCode::NO_CONTENT, 0));
+    let (s, _) = call(&app2, "GET", &uri, None).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    let (s, e) = call(&app2, "DELETE", &uri, None).await;
+    assert_eq!((s, error_code(&e)), (StatusCode::NOT_FOUND, "not_found"));
+    let (s, e) = call(&app2, "DELETE", "/api/levels/train?world=platformer", None).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    let app3 = app(dir.path(), Limits::default());
+    let (_, levels) = call(&app3, "GET", "/api/levels", None).await;
+    let ids: Vec<&str> = levels
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter_map(|l| l["id"].as_str())
+        .collect();
+    assert!(
+        !ids.contains(&id.as_str()) && ids.contains(&"train"),
+        "{ids:?}"
+    );
+    let (s, up) = call(
+        &app3,
+        "POST",
+        "/api/levels",
+        Some(json!({"name": "mine again", "text": text})),
+    )
+    .await;
+    assert_eq!(
+        (s, up["id"].as_str()),
+        (StatusCode::CREATED, Some(id.as_str()))
+    );
 }
 
 fn floats(v: &Value) -> Vec<f64> {
@@ -561,7 +763,29 @@ async fn the_gridworld_is_served_through_the_same_routes() {
         assert_eq!(c[0]["path"][0], next, "step {i}");
     }
     let (_, b) = call(&one, "POST", "/api/rollouts", Some(req)).await;
-    assert_eq!(a, b, "the same seed, the same rollout");
+    assert_eq!(
+        unkept(a.clone()),
+        unkept(b),
+        "the same seed, the same rollout"
+    );
+    // At the end, what SAP collected is gone from the step's frame.
+    assert!(a["rollout"]["result"].as_f64() > Some(0.0), "SAP collects");
+    let maps = check_step_scores(&one, ("gridworld", "test-1", "test-2"), &a).await;
+    let (_, start) = call(
+        &one,
+        "POST",
+        "/api/scores/heatmap",
+        Some(json!({"world": "gridworld", "level": "test-1"})),
+    )
+    .await;
+    assert_eq!(
+        start["scores"], maps[0]["scores"],
+        "nothing collected at the start"
+    );
+    assert_ne!(
+        start["scores"], maps[3]["scores"],
+        "collected objects are gone"
+    );
 
     // Upload: problems with their line and column; then a layout never seen,
     // where SAP collects more than a random walk (4 seeds each).
@@ -1151,7 +1375,55 @@ async fn the_reacher_is_served_through_the_same_routes() {
         "{predicted} of {} moves as imagined",
         steps.len() - 1
     );
+    // Its steps scored from their frames: the side view cut at the hand.
+    let maps = check_step_scores(&app, ("reacher", &id, "A"), &body).await;
+    let slice = |m: &Value| m["rect"].clone();
+    assert_eq!(
+        slice(&maps[0]),
+        slice(&maps[3]),
+        "the same picture rectangle"
+    );
     let (_, random) = call(&app, "POST", "/api/rollouts", Some(run("random"))).await;
     let progress = random["rollout"]["result"].as_f64().expect("result");
     assert!(progress < 0.3, "random progress {progress} m");
+}
+
+/// Evaluation reports under the run folder: listed, served parsed, and
+/// nothing else (no such name, a file that is not a report, no folder).
+#[tokio::test]
+async fn reports_under_the_run_folder_are_listed_and_served() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let eval = dir.path().join("grid/eval");
+    std::fs::create_dir_all(&eval).expect("dir");
+    let row = json!({"env": "gridworld", "method": "sap", "level": "test-1", "split": "test",
+        "episodes": 10, "metric": "return", "mean": 1.25, "ci95_low": 0.5, "ci95_high": 2.0});
+    std::fs::write(eval.join("report.json"), json!({"rows": [row]}).to_string()).expect("write");
+    std::fs::create_dir_all(dir.path().join("bad")).expect("dir");
+    std::fs::write(dir.path().join("bad/report.json"), "{\"rows\": 3}").expect("write");
+    let with = router(Arc::new(
+        Explorer::new(vec![], Limits::default()).with_runs(dir.path().to_path_buf()),
+    ));
+    let (s, list) = call(&with, "GET", "/api/reports", None).await;
+    assert_eq!(s, StatusCode::OK);
+    let paths: Vec<&str> = list
+        .as_array()
+        .expect("list")
+        .iter()
+        .filter_map(|r| r["path"].as_str())
+        .collect();
+    assert_eq!(paths, ["bad", "grid/eval"]);
+    let (s, r) = call(&with, "GET", "/api/reports/report?path=grid/eval", None).await;
+    assert_eq!((s, r["rows"][0].clone()), (StatusCode::OK, row));
+    let (s, e) = call(&with, "GET", "/api/reports/report?path=bad", None).await;
+    assert_eq!(
+        (s, error_code(&e)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_request")
+    );
+    let (s, _) = call(&with, "GET", "/api/reports/report?path=../etc", None).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+    let without = router(Arc::new(Explorer::new(vec![], Limits::default())));
+    let (s, list) = call(&without, "GET", "/api/reports", None).await;
+    assert_eq!((s, list), (StatusCode::OK, json!([])));
+    let (s, _) = call(&without, "GET", "/api/reports/report?path=grid/eval", None).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
 }

@@ -652,7 +652,7 @@ fn http_get(addr: &str, path: &str) -> String {
 /// an MPC rollout answered with the picture its own screens make.
 #[tokio::test]
 async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
-    use crate::explorer::{call, models, raw};
+    use crate::explorer::{call, models, raw, unkept};
     use axum::http::StatusCode;
     use sap_server::explorer::nes::NesView;
     use sap_server::explorer::world::Limits;
@@ -832,9 +832,19 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     let start = sap_envs::Env::observe(&world, &world.start_state(3)).data;
     assert_eq!(seen[0], crate::explorer::newest_frame(&start));
     assert_ne!(seen[0], seen[40], "the camera moved on");
+    // Any step's frame is scored as the game showed it, at its camera.
+    let maps =
+        crate::explorer::check_step_scores(&app, ("nes", "smb-1-1", "smb-1-2"), &answer).await;
+    assert_ne!(maps[0]["scores"], maps[2]["scores"], "the screen moved on");
+    assert!(
+        maps[2]["rect"][0].as_f64() > Some(0.0),
+        "{}",
+        maps[2]["rect"]
+    );
     let (_, again) = call(&app, "POST", "/api/rollouts", Some(req)).await;
     assert_eq!(
-        again, answer,
+        unkept(again),
+        unkept(answer.clone()),
         "the same seed gives the same rollout and picture"
     );
 }

@@ -114,6 +114,9 @@ pub enum Command {
         /// Where uploaded layouts are kept (created if missing).
         #[arg(long, default_value = "runs/explorer-data")]
         data: PathBuf,
+        /// Where the page finds evaluation results: every `report.json` under it.
+        #[arg(long, default_value = "runs")]
+        runs: PathBuf,
         /// Platformer networks: a `sap train --env platformer` output folder; the shipped weights when omitted.
         #[arg(long)]
         models: Option<PathBuf>,
@@ -278,6 +281,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             addr,
             allow_hosts,
             data,
+            runs,
             models,
             gridworld_models,
             reacher_models,
@@ -285,7 +289,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             nes_models,
         } => serve::serve(
             (&addr, &allow_hosts),
-            &data,
+            (&data, &runs),
             [
                 models.as_deref(),
                 gridworld_models.as_deref(),

@@ -6,10 +6,11 @@ use sap_models::weights::WeightSource;
 use std::path::Path;
 
 /// Loads the worlds and runs the explorer until SIGTERM or Ctrl-C.
+/// `data` keeps uploads, `runs` holds the evaluation reports the page shows;
 /// `models`: the platformer's, the gridworld's and the reacher's networks' folders.
 pub fn serve(
     (addr, allow_hosts): (&str, &[String]),
-    data: &Path,
+    (data, runs): (&Path, &Path),
     models: [Option<&Path>; 3],
     nes: (Option<&Path>, Option<&Path>),
 ) -> Result<()> {
@@ -56,7 +57,7 @@ pub fn serve(
     if let Some(view) = nes_view(nes)? {
         worlds.push(std::sync::Arc::new(view));
     }
-    let explorer = Explorer::new(worlds, limits);
+    let explorer = Explorer::new(worlds, limits).with_runs(runs.to_path_buf());
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?

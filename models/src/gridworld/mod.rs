@@ -435,7 +435,8 @@ pub fn agent_for(
 }
 
 /// One recorded episode of `method` in `env` from `seed`, keeping `keep`
-/// candidates per decision; positions are cell centres in the picture's pixels.
+/// candidates per decision; positions are cell centres in the picture's
+/// pixels. Also returns the episode's states (the start and one per step).
 pub fn rollout(
     exp: &GridworldExperiment,
     models: &Models,
@@ -443,13 +444,13 @@ pub fn rollout(
     method: &str,
     (seed, keep): (u64, usize),
     stop: &dyn Fn() -> bool,
-) -> Result<Rollout> {
+) -> Result<(Rollout, Vec<GridState>)> {
     let mut agent = agent_for(Method::parse(method)?, exp, env, models)?;
     let picture = env.clone();
     let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &|s| {
         (picture.cell_centre(s.row.into(), s.col.into()), 0)
     })?;
-    Ok(Rollout {
+    let r = Rollout {
         method: method.to_string(),
         level: env.layout().name(),
         seed,
@@ -465,24 +466,38 @@ pub fn rollout(
         }
         .into(),
         voxels: vec![],
-    })
+    };
+    Ok((r, t.states))
 }
 
-/// One-step scores with the agent at every cell of the grid (nothing
-/// collected yet): `[row][col][action]`.
-pub fn score_grid(net: &ScoringNet, env: &Gridworld) -> Vec<f32> {
+/// `base` (what is collected by then) with the agent at `(row, col)`.
+fn placed(base: &GridState, row: u16, col: u16) -> GridState {
+    GridState {
+        row,
+        col,
+        ..base.clone()
+    }
+}
+
+/// One-step scores with the agent at every cell of the grid, the objects
+/// collected in `base` gone (none at an episode's start): `[row][col][action]`.
+pub fn score_grid(net: &ScoringNet, env: &Gridworld, base: &GridState) -> Vec<f32> {
     let n = env.config().size;
     let views: Vec<f32> = (0..n * n)
-        .flat_map(|i| env.view(&GridState::start(n, (i / n) as u16, (i % n) as u16)))
+        .flat_map(|i| env.view(&placed(base, (i / n) as u16, (i % n) as u16)))
         .collect();
     net.step_scores(&views)
 }
 
-/// Per action, each sub-region's score with the agent at `(row, col)`:
-/// `[action][region]` (regions in the world's window order).
-pub fn cell_region_scores(net: &ScoringNet, env: &Gridworld, row: u16, col: u16) -> Vec<Vec<f32>> {
-    let n = env.config().size;
-    net.by_action(&env.view(&GridState::start(n, row, col)))
+/// Per action, each sub-region's score with the agent at `(row, col)` of
+/// `base`: `[action][region]` (regions in the world's window order).
+pub fn cell_region_scores(
+    net: &ScoringNet,
+    env: &Gridworld,
+    base: &GridState,
+    (row, col): (u16, u16),
+) -> Vec<Vec<f32>> {
+    net.by_action(&env.view(&placed(base, row, col)))
 }
 
 /// Evaluates every configured method on the training layout (if asked) and on
@@ -612,28 +627,42 @@ mod tests {
         let rho = spearman(&learned, &hidden);
         assert!(rho >= 0.9, "unseen-layout Spearman {rho}");
 
-        // The explorer's score grid is the planner's scorer at every cell,
-        // and each cell's sub-region scores sum to it.
-        let grid = score_grid(&net, &unseen);
-        assert_eq!(grid.len(), 8 * 8 * 4);
+        // The explorer's score grid is the planner's scorer at every cell
+        // (with nothing collected, and with every object collected: then no
+        // cell's view shows one), and each cell's sub-region scores sum to it.
+        let start = GridState::start(8, 0, 0);
+        let cleared = GridState {
+            consumed: vec![u64::MAX; start.consumed.len()],
+            ..start.clone()
+        };
         let mut scorer = ViewScorer::new(unseen.clone(), net.clone()).expect("fits");
-        for (row, col) in [(0u16, 0u16), (3, 5), (7, 2)] {
-            let s = GridState::start(8, row, col);
-            let mut out = [0.0f32; 4];
-            crate::plan::Scorer::score(
-                &mut scorer,
-                &[s.clone(), s.clone(), s.clone(), s],
-                &[0, 1, 2, 3],
-                &mut out,
-            );
-            let regions = cell_region_scores(&net, &unseen, row, col);
-            for a in 0..4 {
-                let i = (usize::from(row) * 8 + usize::from(col)) * 4 + a;
-                assert!((grid[i] - out[a]).abs() < 1e-4, "{} vs {}", grid[i], out[a]);
-                assert_eq!(regions[a].len(), 9);
-                assert!((regions[a].iter().sum::<f32>() - grid[i]).abs() < 1e-4);
+        for base in [&start, &cleared] {
+            let grid = score_grid(&net, &unseen, base);
+            assert_eq!(grid.len(), 8 * 8 * 4);
+            for (row, col) in [(0u16, 0u16), (3, 5), (7, 2)] {
+                let s = placed(base, row, col);
+                let mut out = [0.0f32; 4];
+                crate::plan::Scorer::score(
+                    &mut scorer,
+                    &[s.clone(), s.clone(), s.clone(), s],
+                    &[0, 1, 2, 3],
+                    &mut out,
+                );
+                let regions = cell_region_scores(&net, &unseen, base, (row, col));
+                for a in 0..4 {
+                    let i = (usize::from(row) * 8 + usize::from(col)) * 4 + a;
+                    assert!((grid[i] - out[a]).abs() < 1e-4, "{} vs {}", grid[i], out[a]);
+                    assert_eq!(regions[a].len(), 9);
+                    assert!((regions[a].iter().sum::<f32>() - grid[i]).abs() < 1e-4);
+                }
             }
         }
+        let empty = score_grid(&net, &unseen, &cleared);
+        assert_ne!(
+            score_grid(&net, &unseen, &start),
+            empty,
+            "collected objects leave the views"
+        );
         // SAP's rollout on the unseen layout earns more than a random walk's.
         let models = Models {
             sap: Some(net),
@@ -645,6 +674,7 @@ mod tests {
                 .map(|seed| {
                     rollout(&exp, &models, env, m, (seed, 1), &|| false)
                         .expect("runs")
+                        .0
                         .result
                 })
                 .sum::<f32>()
@@ -661,8 +691,11 @@ mod tests {
         let exp = GridworldExperiment::default();
         let mut env = exp.world(LayoutId::Test(2)).expect("valid");
         let models = Models::default();
-        let r = rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| false).expect("oracle");
+        let (r, states) =
+            rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| false).expect("oracle");
         assert_eq!((r.steps.len(), r.metric.as_str()), (20, "return"));
+        assert_eq!(states.len(), 21, "the start and a state after each step");
+        assert_eq!(states[20].collected, r.result);
         assert!(!r.terminated, "gridworld episodes end by the time limit");
         for (i, s) in r.steps.iter().enumerate() {
             let d = s.decision.as_ref().expect("MPC decides every step");
@@ -686,11 +719,12 @@ mod tests {
         );
         let again = rollout(&exp, &models, &mut env, "oracle", (7, 3), &|| false);
         assert_eq!(
-            again.as_ref().ok(),
+            again.as_ref().ok().map(|a| &a.0),
             Some(&r),
             "the same seed, the same rollout"
         );
-        let random = rollout(&exp, &models, &mut env, "random", (7, 3), &|| false).expect("random");
+        let (random, _) =
+            rollout(&exp, &models, &mut env, "random", (7, 3), &|| false).expect("random");
         assert!(random.steps.iter().all(|s| s.decision.is_none()));
         assert!(
             rollout(&exp, &models, &mut env, "sap", (7, 3), &|| false).is_err(),

@@ -20,6 +20,8 @@ pub struct Explorer {
     pub(super) hosts: Vec<String>,
     /// Set at shutdown: every running job is told to stop.
     pub(super) stopping: Arc<AtomicBool>,
+    /// Where evaluation reports are looked for (`sap serve --runs`).
+    pub(super) runs: Option<std::path::PathBuf>,
 }
 
 impl std::fmt::Debug for Explorer {
@@ -41,6 +43,15 @@ impl Explorer {
             limits,
             hosts: vec![],
             stopping: Arc::default(),
+            runs: None,
+        }
+    }
+
+    /// Serves the evaluation reports under `dir`.
+    pub fn with_runs(self, dir: std::path::PathBuf) -> Self {
+        Self {
+            runs: Some(dir),
+            ..self
         }
     }
 

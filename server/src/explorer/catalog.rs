@@ -152,6 +152,26 @@ impl<W> Catalog<W> {
         self.add(&id, built, "upload")
     }
 
+    /// Deletes an upload, from the list and the store; shipped levels stay.
+    pub fn remove(&self, id: &str) -> Result<(), ApiError> {
+        let e = self.entry(id)?;
+        if e.summary.source != "upload" {
+            return Err(ApiError::invalid(format!(
+                "`{id}` is a shipped level; only uploads can be deleted"
+            )));
+        }
+        if let Some(store) = &self.store {
+            store
+                .remove(id)
+                .map_err(|err| ApiError::internal(format!("deleting upload `{id}`: {err}")))?;
+        }
+        self.levels
+            .write()
+            .map_err(|_| ApiError::internal("level list poisoned"))?
+            .retain(|e| e.summary.id != id);
+        Ok(())
+    }
+
     /// The level's picture as PNG, drawn by `draw` the first time.
     pub fn png(
         &self,

@@ -5,8 +5,10 @@
 
 use super::catalog::{Built, Catalog, problems};
 use super::error::ApiError;
+use super::kept::Kept;
 use super::store::Store;
 use super::world::*;
+use sap_envs::ContingentView as _;
 use sap_envs::gridworld::GridState;
 use sap_envs::gridworld::{
     ACTION_NAMES, Categories, GLYPHS, Gridworld, LayoutId, MOVES, RENDER_CELL, parse_layout,
@@ -24,6 +26,7 @@ pub struct GridworldView {
     categories: Arc<Categories>,
     models: Models,
     levels: Catalog<Gridworld>,
+    kept: Kept<GridState>,
 }
 
 impl std::fmt::Debug for GridworldView {
@@ -53,6 +56,7 @@ impl GridworldView {
             exp,
             categories,
             models,
+            kept: Kept::default(),
         };
         let shipped = std::iter::once(LayoutId::Train)
             .chain((1..=view.exp.eval.test_layouts as u32).map(LayoutId::Test));
@@ -75,6 +79,15 @@ impl GridworldView {
 
     fn scorer(&self, model: &str) -> Result<&ScoringNet, ApiError> {
         pick_model(model, &self.models.sap, &self.models.sap_nospatial)
+    }
+
+    /// What the frame shows besides the agent: the level at its start, or
+    /// at a kept rollout's step (the objects collected by then gone).
+    fn base(&self, req: &FrameRequest, env: &Gridworld) -> Result<GridState, ApiError> {
+        match &req.rollout {
+            Some(at) => Ok(self.kept.get(at, &req.level)?.states[at.step].clone()),
+            None => Ok(GridState::start(env.config().size, 0, 0)),
+        }
     }
 
     /// The grid's cells inside the picture (the padding border around them).
@@ -158,16 +171,22 @@ impl WorldView for GridworldView {
             .upload(name, text, |name| self.build(text, name))
     }
 
-    /// The agent at every cell, nothing collected yet; `camera` has no meaning here.
+    fn delete(&self, id: &str) -> Result<(), ApiError> {
+        self.levels.remove(id)
+    }
+
+    /// The agent at every cell, nothing collected yet (or what a rollout's
+    /// step had collected); `camera` has no meaning here.
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let net = self.scorer(&req.model)?;
         let e = self.levels.entry(&req.level)?;
+        let base = self.base(req, &e.env)?;
         let n = e.env.config().size;
         Ok(score_map(
             &req.level,
             &req.model,
             (n, n),
-            score_grid(net, &e.env),
+            score_grid(net, &e.env, &base),
             0,
             Self::rect(&e.env),
             names(),
@@ -189,7 +208,8 @@ impl WorldView for GridworldView {
                 "the agent's cell must be within 0..{n} on both axes"
             )));
         }
-        let scores = cell_region_scores(net, &e.env, req.y as u16, req.x as u16);
+        let base = self.base(&req.frame, &e.env)?;
+        let scores = cell_region_scores(net, &e.env, &base, (req.y as u16, req.x as u16));
         Ok(RegionScores {
             x: req.x,
             y: req.y,
@@ -227,17 +247,29 @@ impl WorldView for GridworldView {
         exp.plan = plan;
         let mut env = (*e.env).clone();
         env.set_episode_steps(steps).map_err(ApiError::invalid)?;
-        let mut r = rollout(
+        let (mut r, states) = rollout(
             &exp,
             &self.models,
             &mut env,
             &req.method,
             (req.seed, keep),
             stop,
-        );
-        if let Ok(r) = &mut r {
-            r.level = e.summary.name.clone();
-        }
-        rollout_answer(r)
+        )?;
+        r.level = e.summary.name.clone();
+        let cells = states
+            .iter()
+            .map(|s| [i32::from(s.col), i32::from(s.row)])
+            .collect();
+        let scored = self.models.sap.as_ref().map(|net| StepScores {
+            model: "sap".into(),
+            cells,
+            scores: r
+                .steps
+                .iter()
+                .zip(&states)
+                .map(|(step, s)| net.step_scores(&e.env.view(s))[step.action])
+                .collect(),
+        });
+        kept_rollout_answer(r, self.kept.keep(&req.level, states), scored)
     }
 }

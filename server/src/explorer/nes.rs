@@ -4,7 +4,10 @@
 //! the page draws the episode on.
 
 use super::error::ApiError;
-use super::platformer::{frame_score_map, mario_info, mario_rollout_answer, placed_regions};
+use super::kept::Kept;
+use super::platformer::{
+    MarioFrame, frame_score_map, mario_info, mario_rollout_answer, placed_regions, step_scorer,
+};
 use super::world::*;
 use sap_envs::Env;
 use sap_envs::nes::{NesConfig, NesMario, Rom, SCREEN_H, SCREEN_W, Stage, panorama};
@@ -32,6 +35,7 @@ pub struct NesView {
     models: Models,
     rom: Rom,
     stages: Vec<StageEntry>,
+    kept: Kept<MarioFrame>,
 }
 
 impl std::fmt::Debug for NesView {
@@ -68,6 +72,7 @@ impl NesView {
             models,
             rom,
             stages,
+            kept: Kept::default(),
         })
     }
 
@@ -90,15 +95,26 @@ impl NesView {
         pick_model(model, &self.models.sap, &self.models.sap_nospatial).map(|c| &c.params)
     }
 
-    /// The stage's first observation: what every episode starts from (Mario
-    /// included: the game draws him, and the planner's frozen frame has him too).
-    fn first_frame(&self, id: &str) -> Result<Vec<f32>, ApiError> {
-        let env = self.env(id)?;
-        Ok(env.observe(&env.start_state(0)).data)
+    /// The stage's first observation, what every episode starts from (Mario
+    /// included: the game draws him, and the planner's frozen frame has him
+    /// too), or a kept rollout's step; and the frame's rectangle in the
+    /// level's picture (a rollout's picture is its screens stitched).
+    fn frame(&self, req: &FrameRequest) -> Result<(Vec<f32>, i32, [f32; 4]), ApiError> {
+        let (obs, camera) = match &req.rollout {
+            Some(at) => {
+                self.entry(&req.level)?;
+                let f = &self.kept.get(at, &req.level)?.states[at.step];
+                (f.observation(), f.camera)
+            }
+            None => {
+                let env = self.env(&req.level)?;
+                (env.observe(&env.start_state(0)).data, 0)
+            }
+        };
+        let rect = [camera as f32, 0.0, SCREEN_W as f32, SCREEN_H as f32];
+        Ok((obs, camera, rect))
     }
 }
-
-const RECT: [f32; 4] = [0.0, 0.0, SCREEN_W as f32, SCREEN_H as f32];
 
 impl WorldView for NesView {
     fn info(&self) -> WorldInfo {
@@ -141,14 +157,22 @@ impl WorldView for NesView {
         ))
     }
 
+    fn delete(&self, id: &str) -> Result<(), ApiError> {
+        self.entry(id)?;
+        Err(ApiError::invalid(
+            "the real game's stages are fixed; only uploads can be deleted",
+        ))
+    }
+
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let params = self.scorer(&req.model)?;
-        frame_score_map(req, params, &self.first_frame(&req.level)?, 0, RECT)
+        let (obs, camera, rect) = self.frame(req)?;
+        frame_score_map(req, params, &obs, camera, rect)
     }
 
     fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError> {
         let params = self.scorer(&req.frame.model)?;
-        placed_regions(params, &self.first_frame(&req.frame.level)?, req.x, req.y)
+        placed_regions(params, &self.frame(&req.frame)?.0, req.x, req.y)
     }
 
     fn object_grid(&self, _object: &str, _model: &str) -> Result<ObjectGrid, ApiError> {
@@ -184,7 +208,8 @@ impl WorldView for NesView {
         )?;
         let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;
         let (width, height) = picture.dimensions();
-        let mut answer = mario_rollout_answer(r, &env, &states)?;
+        let scorer = step_scorer(&self.models);
+        let mut answer = mario_rollout_answer(&req.level, r, &env, &states, scorer, &self.kept)?;
         answer["picture"] = serde_json::json!({
             "png": png_data_url(picture)?,
             "width": width,

@@ -4,10 +4,11 @@
 
 use super::catalog::{Built, Catalog, problems};
 use super::error::ApiError;
+use super::kept::Kept;
 use super::store::Store;
 use super::world::*;
 use sap_datasets::levels;
-use sap_envs::Env;
+use sap_envs::MarioWorld;
 use sap_envs::level::{self, Level};
 use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W};
 use sap_models::platformer::config::PlatformerExperiment;
@@ -17,6 +18,7 @@ use sap_models::platformer::planner::FrozenScorer;
 use sap_models::platformer::rollout::rollout;
 use sap_models::platformer::visual::{AROUND, Object, ObjectGrid as Grid, ScoreMaps};
 use sap_models::rollout::Rollout;
+use std::sync::Arc;
 
 const WORLD: &str = "platformer";
 
@@ -24,6 +26,7 @@ pub struct PlatformerView {
     exp: PlatformerExperiment,
     models: Models,
     levels: Catalog<Platformer>,
+    kept: Kept<MarioFrame>,
 }
 
 impl std::fmt::Debug for PlatformerView {
@@ -39,6 +42,7 @@ impl PlatformerView {
             exp: PlatformerExperiment::default(),
             models,
             levels: Catalog::new(WORLD, store),
+            kept: Kept::default(),
         };
         for (name, _) in levels::SHIPPED {
             let level = levels::shipped(name)
@@ -67,13 +71,22 @@ impl PlatformerView {
         pick_model(model, &self.models.sap, &self.models.sap_nospatial).map(|c| &c.params)
     }
 
-    /// The still scene at a camera, the camera after clamping, and the
-    /// frame's rectangle in level pixels.
+    /// The still scene at a camera (or a kept rollout's step as the agent
+    /// saw it), the camera after clamping, and the frame's rectangle in level pixels.
     fn frame(&self, req: &FrameRequest) -> Result<(Vec<f32>, i32, [f32; 4]), ApiError> {
         let e = self.levels.entry(&req.level)?;
-        let (obs, camera) = e.env.level_scene(req.camera);
+        let (obs, camera) = match &req.rollout {
+            Some(at) => {
+                let f = &self.kept.get(at, &req.level)?.states[at.step];
+                (f.observation(), f.camera)
+            }
+            None => {
+                let (obs, camera) = e.env.level_scene(req.camera);
+                (obs.data, camera)
+            }
+        };
         let (x, y) = e.env.level_point(camera, -0.5, -0.5);
-        Ok((obs.data, camera, [x, y, SCREEN_W as f32, SCREEN_H as f32]))
+        Ok((obs, camera, [x, y, SCREEN_W as f32, SCREEN_H as f32]))
     }
 }
 
@@ -127,40 +140,126 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
     }
 }
 
+/// The scorer a Mario rollout's steps are scored with: SAP's, when loaded.
+pub fn step_scorer(models: &Models) -> Option<(&str, &ScoreCnnParams)> {
+    models.sap.as_ref().map(|c| ("sap", &c.params))
+}
+
 /// Frames per row of a rollout's observation sheet.
 const SHEET_COLUMNS: usize = 32;
 
-/// A Mario rollout's answer with `observations`: the newest frame of every
-/// state's observation (the 84x84 gray picture the networks see, enemies
-/// where they are at that step), as one PNG sheet of `columns` frames a row.
-pub fn mario_rollout_answer<E: Env>(
+/// What a Mario world keeps of a rollout's state: its observation as gray
+/// levels, a frame at a time (shared with the state before where it is the
+/// same: the stack moves by a frame a step), and the camera.
+#[derive(Debug)]
+pub struct MarioFrame {
+    frames: Vec<Arc<[u8]>>,
+    pub camera: i32,
+}
+
+impl MarioFrame {
+    /// The observation itself: both Mario worlds' values are `g / 255`.
+    pub fn observation(&self) -> Vec<f32> {
+        self.frames
+            .iter()
+            .flat_map(|f| f.iter().map(|&g| f32::from(g) / 255.0))
+            .collect()
+    }
+
+    fn newest(&self) -> &[u8] {
+        self.frames.last().map_or(&[], |f| f)
+    }
+}
+
+/// Every state's [`MarioFrame`].
+fn mario_frames<E: MarioWorld>(env: &E, states: &[E::State]) -> Vec<MarioFrame> {
+    let mut out: Vec<MarioFrame> = Vec::with_capacity(states.len());
+    for s in states {
+        let obs = env.observe(s).data;
+        let frames = obs
+            .chunks(OBS * OBS)
+            .map(|f| {
+                let gray: Vec<u8> = f.iter().map(|&v| (v * 255.0).round() as u8).collect();
+                let before = out.last().into_iter().flat_map(|m| &m.frames);
+                before
+                    .into_iter()
+                    .find(|b| ***b == *gray)
+                    .cloned()
+                    .unwrap_or_else(|| gray.into())
+            })
+            .collect();
+        out.push(MarioFrame {
+            frames,
+            camera: E::picture_position(s).1,
+        });
+    }
+    out
+}
+
+/// A Mario rollout's answer: the rollout, its `id` (its states kept in
+/// `kept`, so any step's frame can be scored), `observations` (the newest
+/// frame of every state's observation, the 84x84 gray picture the networks
+/// see, as one PNG sheet of `columns` frames a row) and, with a scorer,
+/// `scored` ([`StepScores`]). `level` is the level's id.
+pub fn mario_rollout_answer<E: MarioWorld>(
+    level: &str,
     r: Rollout,
     env: &E,
     states: &[E::State],
+    scorer: Option<(&str, &ScoreCnnParams)>,
+    kept: &Kept<MarioFrame>,
 ) -> Result<serde_json::Value, ApiError> {
-    let rows = states.len().div_ceil(SHEET_COLUMNS).max(1);
-    let columns = states.len().clamp(1, SHEET_COLUMNS);
+    let frames = mario_frames(env, states);
+    let rows = frames.len().div_ceil(SHEET_COLUMNS).max(1);
+    let columns = frames.len().clamp(1, SHEET_COLUMNS);
     let mut sheet = image::GrayImage::new((columns * OBS) as u32, (rows * OBS) as u32);
-    for (i, s) in states.iter().enumerate() {
-        let obs = env.observe(s).data;
-        let newest = &obs[obs.len() - OBS * OBS..];
+    for (i, f) in frames.iter().enumerate() {
         let (x0, y0) = ((i % SHEET_COLUMNS) * OBS, (i / SHEET_COLUMNS) * OBS);
-        for (k, &v) in newest.iter().enumerate() {
-            let gray = (v.clamp(0.0, 1.0) * 255.0).round() as u8;
+        for (k, &g) in f.newest().iter().enumerate() {
             sheet.put_pixel(
                 (x0 + k % OBS) as u32,
                 (y0 + k / OBS) as u32,
-                image::Luma([gray]),
+                image::Luma([g]),
             );
         }
     }
-    let mut answer = rollout_answer(Ok(r))?;
-    answer["observations"] = serde_json::json!({
+    let scored = scorer
+        .filter(|(_, p)| p.config.positions == AROUND.len())
+        .map(|(model, params)| {
+            let mut s = FrozenScorer::new(params);
+            let cells: Vec<[i32; 2]> = states
+                .iter()
+                .map(|st| {
+                    let (x, y) = env.obs_position(st);
+                    [x, y]
+                })
+                .collect();
+            let scores = r
+                .steps
+                .iter()
+                .zip(&frames)
+                .zip(&cells)
+                .map(|((step, f), &[x, y])| {
+                    s.set_frame(&f.observation());
+                    s.region_scores(x, y, ACTION_NAMES.len())[step.action]
+                        .iter()
+                        .sum()
+                })
+                .collect();
+            StepScores {
+                model: model.to_string(),
+                cells,
+                scores,
+            }
+        });
+    let observations = serde_json::json!({
         "png": png_data_url(sheet)?,
         "side": OBS,
         "columns": SHEET_COLUMNS,
-        "count": states.len(),
+        "count": frames.len(),
     });
+    let mut answer = kept_rollout_answer(r, kept.keep(level, frames), scored)?;
+    answer["observations"] = observations;
     Ok(answer)
 }
 
@@ -267,6 +366,10 @@ impl WorldView for PlatformerView {
         })
     }
 
+    fn delete(&self, id: &str) -> Result<(), ApiError> {
+        self.levels.remove(id)
+    }
+
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let params = self.scorer(&req.model)?;
         let (obs, camera, rect) = self.frame(req)?;
@@ -318,6 +421,7 @@ impl WorldView for PlatformerView {
             (req.seed, keep),
             stop,
         )?;
-        mario_rollout_answer(r, &env, &states)
+        let scorer = step_scorer(&self.models);
+        mario_rollout_answer(&req.level, r, &env, &states, scorer, &self.kept)
     }
 }

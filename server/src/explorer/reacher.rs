@@ -6,6 +6,7 @@
 
 use super::catalog::{Built, Catalog};
 use super::error::{ApiError, LayoutProblem};
+use super::kept::Kept;
 use super::store::Store;
 use super::world::*;
 use sap_envs::reacher::{ACTION_NAMES, CONFIGS, Reacher, SIDE_PX, parse_layout, signs};
@@ -19,6 +20,8 @@ pub struct ReacherView {
     exp: ReacherExperiment,
     nets: ReacherNets,
     levels: Catalog<Reacher>,
+    /// Each kept rollout's hand voxel per state.
+    kept: Kept<[i32; 3]>,
 }
 
 impl std::fmt::Debug for ReacherView {
@@ -64,6 +67,7 @@ impl ReacherView {
             exp: ReacherExperiment::default(),
             nets,
             levels: Catalog::new(WORLD, store),
+            kept: Kept::default(),
         };
         for (name, _) in CONFIGS {
             let env = view.exp.world(name)?;
@@ -96,9 +100,16 @@ impl ReacherView {
         pick_model(model, &self.nets.sap, &None)
     }
 
-    fn frame(env: &Reacher, slice: Option<i32>) -> Result<SideFrame, ApiError> {
+    /// The side view a request names: at its slice, else at a kept
+    /// rollout step's hand, else at the hand's start (the blocks never move,
+    /// so a step's frame is its slice).
+    fn frame(&self, env: &Reacher, req: &FrameRequest) -> Result<SideFrame, ApiError> {
         let n = env.config().side as i32;
-        match slice {
+        let hand = match &req.rollout {
+            Some(at) => Some(self.kept.get(at, &req.level)?.states[at.step][0]),
+            None => None,
+        };
+        match req.slice.or(hand) {
             Some(x) if !(0..n).contains(&x) => Err(ApiError::invalid(format!(
                 "slice = {x} is outside 0..{n} (voxels across the table)"
             ))),
@@ -173,12 +184,16 @@ impl WorldView for ReacherView {
             .upload(name, text, |name| self.build(text, name))
     }
 
+    fn delete(&self, id: &str) -> Result<(), ApiError> {
+        self.levels.remove(id)
+    }
+
     /// The hand at every free voxel of the slice (`null` scores inside the
     /// table and blocks); `camera` has no meaning here.
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let net = self.scorer(&req.model)?;
         let e = self.levels.entry(&req.level)?;
-        let frame = Self::frame(&e.env, req.slice)?;
+        let frame = self.frame(&e.env, req)?;
         let mut scores = side_scores(net, &e.env, &frame);
         let a = ACTION_NAMES.len();
         let solid: Vec<bool> = (0..frame.height)
@@ -207,7 +222,7 @@ impl WorldView for ReacherView {
     fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError> {
         let net = self.scorer(&req.frame.model)?;
         let e = self.levels.entry(&req.frame.level)?;
-        let frame = Self::frame(&e.env, req.frame.slice)?;
+        let frame = self.frame(&e.env, &req.frame)?;
         let (w, h) = (frame.width as i32, frame.height as i32);
         if !(0..w).contains(&req.x) || !(0..h).contains(&req.y) {
             return Err(ApiError::invalid(format!(
@@ -282,11 +297,25 @@ impl WorldView for ReacherView {
             &req.method,
             (req.seed, keep),
             stop,
-        );
-        if let Ok(r) = &mut r {
-            r.level = e.summary.name.clone();
-        }
-        rollout_answer(r)
+        )?;
+        r.level = e.summary.name.clone();
+        let frame = SideFrame::at_start(&e.env);
+        let scored = self.nets.sap.as_ref().map(|net| StepScores {
+            model: "sap".into(),
+            cells: r.voxels.iter().map(|v| frame.cell(v[1], v[2])).collect(),
+            scores: r
+                .steps
+                .iter()
+                .zip(&r.voxels)
+                .map(|(step, &hand)| {
+                    hand_region_scores(net, &e.env, hand)[step.action]
+                        .iter()
+                        .sum()
+                })
+                .collect(),
+        });
+        let id = self.kept.keep(&req.level, r.voxels.clone());
+        kept_rollout_answer(r, id, scored)
     }
 }
 

@@ -5,6 +5,7 @@ use super::app::Explorer;
 use super::error::{ApiError, ErrorBody, LayoutProblem};
 use super::extract::{ApiJson, ApiPath, ApiQuery};
 use super::guard;
+use super::reports::{self as report_files, ReportInfo};
 use super::world::*;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -106,6 +107,20 @@ async fn level(
     Ok(Json(state.world(&q.world)?.level(&id)?))
 }
 
+/// Deletes an uploaded level (its stored text too); shipped levels stay (422).
+#[utoipa::path(delete, path = "/api/levels/{id}", params(("id" = String, Path), WorldQuery),
+    responses((status = 204, description = "Deleted"), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn delete_level(
+    state: State,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<WorldQuery>,
+) -> Result<StatusCode, ApiError> {
+    let world = state.world(&q.world)?;
+    state.queued(move |_| world.delete(&id)).await?;
+    Ok(StatusCode::NO_CONTENT)
+}
+
 /// The whole level drawn, everything where it starts.
 #[utoipa::path(get, path = "/api/levels/{id}/png", params(("id" = String, Path), WorldQuery),
     responses((status = 200, content_type = "image/png", body = Vec<u8>),
@@ -132,7 +147,8 @@ async fn level_voxels(
     Ok(Json(state.world(&q.world)?.voxels(&id)?))
 }
 
-/// One-step scores of every action with the agent at every pixel of a frame.
+/// One-step scores of every action with the agent at every pixel of a frame
+/// (a level's, or a kept rollout step's: `rollout`), as floats or packed (`encoding`).
 #[utoipa::path(post, path = "/api/scores/heatmap", request_body = FrameRequest,
     responses((status = 200, body = ScoreMap), (status = 404, body = ErrorBody),
         (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
@@ -141,7 +157,9 @@ async fn heatmap(
     ApiJson(req): ApiJson<FrameRequest>,
 ) -> Result<Json<ScoreMap>, ApiError> {
     let world = state.world(&req.world)?;
-    Ok(Json(state.queued(move |_| world.score_map(&req)).await?))
+    let encoding = req.encoding;
+    let map = state.queued(move |_| world.score_map(&req)).await?;
+    Ok(Json(map.encoded(encoding)))
 }
 
 /// The paper's greedy-action map (Fig. 3c): the best one-step action at every pixel.
@@ -186,7 +204,9 @@ async fn object_grid(
     ))
 }
 
-/// A seeded episode of a method in a level, with each decision's candidates.
+/// A seeded episode of a method in a level, with each decision's candidates;
+/// its states are kept under the answer's `id` (the newest few rollouts'),
+/// so a score request can name any of its steps.
 #[utoipa::path(post, path = "/api/rollouts", request_body = RolloutRequest,
     responses((status = 200, body = RolloutBody), (status = 404, body = ErrorBody),
         (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
@@ -200,6 +220,44 @@ async fn rollouts(
         .heavy(move |stop| world.rollout(&req, &limits, stop))
         .await?;
     Ok(Json(RolloutBody { rollout }))
+}
+
+/// The evaluation reports (`report.json`) under the run folder `sap serve --runs` names.
+#[utoipa::path(get, path = "/api/reports", responses((status = 200, body = Vec<ReportInfo>)))]
+async fn reports(state: State) -> Json<Vec<ReportInfo>> {
+    Json(
+        state
+            .runs
+            .as_deref()
+            .map(report_files::list)
+            .unwrap_or_default(),
+    )
+}
+
+#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ReportQuery {
+    /// A listed report's `path`.
+    pub path: String,
+}
+
+/// One report: per method, level and split its mean and 95% interval.
+#[utoipa::path(get, path = "/api/reports/report", params(ReportQuery),
+    responses((status = 200, body = Object), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody)))]
+async fn report(
+    state: State,
+    ApiQuery(q): ApiQuery<ReportQuery>,
+) -> Result<Json<sap_models::eval::Report>, ApiError> {
+    let root = state
+        .runs
+        .clone()
+        .ok_or_else(|| ApiError::not_found("this server was started without a run folder"))?;
+    Ok(Json(
+        state
+            .queued(move |_| report_files::read(&root, &q.path))
+            .await?,
+    ))
 }
 
 #[utoipa::path(get, path = "/api/limits", responses((status = 200, body = Limits)))]
@@ -220,6 +278,7 @@ async fn limits(state: State) -> Json<Limits> {
         levels,
         upload,
         level,
+        delete_level,
         level_png,
         level_voxels,
         heatmap,
@@ -227,6 +286,8 @@ async fn limits(state: State) -> Json<Limits> {
         regions,
         object_grid,
         rollouts,
+        reports,
+        report,
         limits
     ),
     components(schemas(ErrorBody, LayoutProblem))
@@ -360,14 +421,16 @@ pub fn router(explorer: Arc<Explorer>) -> Router {
         .route("/api/models", get(models))
         .route("/api/limits", get(limits))
         .route("/api/levels", get(levels).post(upload))
-        .route("/api/levels/{id}", get(level))
+        .route("/api/levels/{id}", get(level).delete(delete_level))
         .route("/api/levels/{id}/png", get(level_png))
         .route("/api/levels/{id}/voxels", get(level_voxels))
         .route("/api/scores/heatmap", post(heatmap))
         .route("/api/scores/greedy", post(greedy))
         .route("/api/scores/regions", post(regions))
         .route("/api/scores/object-grid", get(object_grid))
-        .route("/api/rollouts", post(rollouts));
+        .route("/api/rollouts", post(rollouts))
+        .route("/api/reports", get(reports))
+        .route("/api/reports/report", get(report));
     for (path, mime, body) in PAGE {
         r = r.route(
             path,

@@ -171,6 +171,25 @@ impl Store {
     }
 }
 
+impl Store {
+    /// Deletes an upload's file (none there is no error: it is gone either way).
+    pub fn remove(&self, id: &str) -> std::io::Result<()> {
+        let path = self.dir.join(format!("{id}.txt"));
+        let mut usage = self.usage.lock().unwrap_or_else(|p| p.into_inner());
+        let size = match std::fs::metadata(&path) {
+            Ok(m) => m.len(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) => return Err(e),
+        };
+        std::fs::remove_file(&path)?;
+        if let Ok(d) = std::fs::File::open(&self.dir) {
+            let _ = d.sync_all();
+        }
+        *usage = (usage.0.saturating_sub(1), usage.1.saturating_sub(size));
+        Ok(())
+    }
+}
+
 fn is_upload(path: &Path) -> bool {
     path.extension().is_some_and(|e| e == "txt")
         && path
@@ -259,6 +278,13 @@ mod tests {
         save("b").expect("second");
         save("a").expect("a stored text again is no new upload");
         assert!(matches!(save("c"), Err(SaveError::Full(..))));
+        // A removed upload frees its place; removing it again is no error.
+        store.remove(&upload_id("reacher", "a")).expect("removes");
+        store
+            .remove(&upload_id("reacher", "a"))
+            .expect("gone already");
+        save("c").expect("room again");
+        assert_eq!(store.load().len(), 2);
         let small = Store::open(dir.path(), "small")
             .expect("open")
             .with_quota(Quota {

@@ -3,6 +3,7 @@
 //! and response types of the JSON API.
 
 use super::error::ApiError;
+pub use super::kept::StepRef;
 use sap_models::plan::PlannerConfig;
 use sap_models::platformer::planner::greedy_actions;
 use sap_models::rollout::Rollout;
@@ -165,9 +166,65 @@ pub struct FrameRequest {
     #[schema(pattern = "^(sap|sap-nospatial)$")]
     pub model: String,
     /// The reacher only: the x (voxels across the table) its side view
-    /// cuts at; the hand's start when absent.
+    /// cuts at; the hand's start (or, at a rollout's step, the hand's) when absent.
     #[serde(default)]
     pub slice: Option<i32>,
+    /// Scores that step of a kept rollout instead: the frame as the agent
+    /// saw it then (enemies and camera where they were; in the gridworld the
+    /// objects collected by then are gone); `camera` is the step's own.
+    #[serde(default)]
+    pub rollout: Option<StepRef>,
+    /// `floats` (the default: `scores` as JSON numbers) or `q16`: `scores`
+    /// left empty and `packed` carrying them in a quarter of the bytes.
+    #[serde(default)]
+    pub encoding: Encoding,
+}
+
+/// How a score map's scores are sent.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, ToSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Encoding {
+    #[default]
+    Floats,
+    Q16,
+}
+
+/// Scores quantised to 16 bits: score `i` is `offset + scale * code[i]`,
+/// where `code` is `data` decoded from base64 as little-endian `u16`s;
+/// [`NO_SCORE`] where the agent cannot be. The error is at most `scale / 2`.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Packed {
+    pub data: String,
+    pub offset: f32,
+    pub scale: f32,
+}
+
+/// A packed score's code where the agent cannot be.
+pub const NO_SCORE: u16 = u16::MAX;
+
+impl Packed {
+    /// `scores` (NaN where the agent cannot be) quantised over `[min, max]`.
+    pub fn new(scores: &[f32], min: f32, max: f32) -> Self {
+        use base64::Engine as _;
+        let top = f32::from(NO_SCORE - 1);
+        let scale = if max > min { (max - min) / top } else { 0.0 };
+        let mut bytes = Vec::with_capacity(scores.len() * 2);
+        for &v in scores {
+            let code = if v.is_nan() {
+                NO_SCORE
+            } else if scale > 0.0 {
+                ((v - min) / scale).round().clamp(0.0, top) as u16
+            } else {
+                0
+            };
+            bytes.extend(code.to_le_bytes());
+        }
+        Self {
+            data: base64::engine::general_purpose::STANDARD.encode(bytes),
+            offset: min,
+            scale,
+        }
+    }
 }
 
 /// One-step scores with the agent centred at every pixel of a frame.
@@ -190,6 +247,20 @@ pub struct ScoreMap {
     pub max: f32,
     /// The frame's rectangle in level pixels: left, top, width, height.
     pub rect: [f32; 4],
+    /// With `encoding: q16`, the scores (and `scores` is empty).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub packed: Option<Packed>,
+}
+
+impl ScoreMap {
+    /// Sends the scores as `encoding` says.
+    pub fn encoded(mut self, encoding: Encoding) -> Self {
+        if encoding == Encoding::Q16 {
+            self.packed = Some(Packed::new(&self.scores, self.min, self.max));
+            self.scores = vec![];
+        }
+        self
+    }
 }
 
 #[derive(Debug, Clone, Deserialize, ToSchema)]
@@ -341,6 +412,30 @@ pub fn png_data_url(image: impl Into<image::DynamicImage>) -> Result<String, Api
     Ok(format!("data:image/png;base64,{data}"))
 }
 
+/// Per state the agent's cell in its frame's score map and, per step, the
+/// summed score `model` gave the action taken there: what SAP's planner adds up.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepScores {
+    pub model: String,
+    pub cells: Vec<[i32; 2]>,
+    pub scores: Vec<f32>,
+}
+
+/// A rollout's answer with what links its steps to their frames: `id` (to
+/// score a step by) and, with a scorer, `scored`.
+pub fn kept_rollout_answer(
+    r: Rollout,
+    id: String,
+    scored: Option<StepScores>,
+) -> Result<serde_json::Value, ApiError> {
+    let mut answer = rollout_answer(Ok(r))?;
+    answer["id"] = id.into();
+    if let Some(scored) = scored {
+        answer["scored"] = serde_json::to_value(scored).map_err(ApiError::internal)?;
+    }
+    Ok(answer)
+}
+
 /// A world's rollout as the API's answer (a stopped run is 503 `timeout`,
 /// an unknown method or a missing network the request's problem).
 pub fn rollout_answer(
@@ -377,13 +472,19 @@ pub fn score_map(
         min,
         max,
         rect,
+        packed: None,
     }
 }
 
 /// The rollout itself is the world's own record (for the platformer: per
 /// step the agent's position, camera, action and the decision's candidates;
 /// for the real game also `picture`, the level as the rollout's screens
-/// showed it: `png` a data URL, `width` and `height` in level pixels).
+/// showed it: `png` a data URL, `width` and `height` in level pixels). Every
+/// world adds `id`, under which the server keeps the rollout's states for
+/// score requests (`rollout: {id, step}`; the newest rollouts' only, then
+/// 404), and, with SAP's scorer loaded, `scored`: per state the agent's
+/// `cells` in its frame's score map, and per step the summed `scores` of
+/// the action taken.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct RolloutBody {
     #[schema(value_type = Object)]
@@ -425,6 +526,8 @@ pub trait WorldView: Send + Sync {
     fn level_png(&self, id: &str) -> Result<Vec<u8>, ApiError>;
     /// Parses, stores and adds a layout; the same text again is the same level.
     fn upload(&self, name: &str, text: &str) -> Result<LevelSummary, ApiError>;
+    /// Deletes an upload (shipped levels stay).
+    fn delete(&self, id: &str) -> Result<(), ApiError>;
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError>;
     fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError>;
     fn object_grid(&self, object: &str, model: &str) -> Result<ObjectGrid, ApiError>;
