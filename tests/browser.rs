@@ -1,6 +1,7 @@
 //! The explorer page in real headless Chromium: `web/tests/browser.mjs` (what
-//! a person does, and the screenshots) and `web/tests/defects.mjs` (the fixed
-//! defects, one check each), with Playwright against `sap serve` on the
+//! a person does, and the screenshots), `web/tests/defects.mjs` (the fixed
+//! defects, one check each) and `web/tests/instrument.mjs` (the research
+//! views, each against the API), with Playwright against `sap serve` on the
 //! shipped networks.
 //!
 //! It needs Debian's `chromium` and `npm install --prefix web/tests`; `.ci/run`
@@ -43,8 +44,30 @@ fn the_page_works_in_headless_chromium() {
         .map_or_else(|| scratch.path().join("shots"), |d| root.join(d));
     // The real game joins when its ROM is installed (in CI it is).
     let nes = crate::nes::reference();
+    // An evaluation report for the page's results panel: its numbers are
+    // the test's own, the plot is what is checked.
+    let runs = scratch.path().join("runs/demo-eval");
+    std::fs::create_dir_all(&runs).expect("runs folder");
+    let rows: Vec<serde_json::Value> = [("train", "train"), ("caves", "test"), ("keep", "test")]
+        .iter()
+        .enumerate()
+        .flat_map(|(k, (level, split))| {
+            [("sap", 1.4), ("mbhp", 1.0), ("bc", 0.6)].map(|(method, f)| {
+                let mean = f * 500.0 * (k + 1) as f64;
+                serde_json::json!({"env": "platformer", "method": method, "level": level,
+                    "split": split, "episodes": 30, "metric": "distance", "mean": mean,
+                    "ci95_low": mean - 80.0, "ci95_high": mean + 80.0})
+            })
+        })
+        .collect();
+    std::fs::write(
+        runs.join("report.json"),
+        serde_json::json!({ "rows": rows }).to_string(),
+    )
+    .expect("report");
     let server = crate::common::Served::start(|c| {
         c.arg("--data").arg(scratch.path().join("data"));
+        c.arg("--runs").arg(scratch.path().join("runs"));
         if let Some((_, rom)) = &nes {
             c.arg("--rom").arg(rom);
         }
@@ -68,7 +91,40 @@ fn the_page_works_in_headless_chromium() {
         .env("CHROMIUM", &chromium)
         .output()
         .expect("node runs");
+    // The research views, each checked against the API.
+    let instrument = Command::new("node")
+        .arg(web.join("tests/instrument.mjs"))
+        .arg(&url)
+        .arg(&shots)
+        .env("CHROMIUM", &chromium)
+        .output()
+        .expect("node runs");
     drop(server);
+    let (iso, ise) = (
+        String::from_utf8_lossy(&instrument.stdout),
+        String::from_utf8_lossy(&instrument.stderr),
+    );
+    println!("{iso}");
+    assert!(
+        instrument.status.success(),
+        "research view checks failed:\n{iso}\n{ise}"
+    );
+    for check in [
+        "map is the API's scores of that step's frame",
+        "the plotted step scores are the API's",
+        "the difference map is the API's",
+        "the fixed scale holds",
+        "every row of the report is plotted",
+        "the deleted upload is gone",
+        "the page asks for packed maps",
+        "tiles are gray",
+    ] {
+        assert!(
+            iso.lines()
+                .any(|l| l.starts_with("ok: ") && l.contains(check)),
+            "no `{check}` check in:\n{iso}"
+        );
+    }
     let (dso, dse) = (
         String::from_utf8_lossy(&defects.stdout),
         String::from_utf8_lossy(&defects.stderr),
@@ -115,6 +171,9 @@ fn the_page_works_in_headless_chromium() {
         "gridworld-rollout",
         "reacher-greedy",
         "reacher-rollout",
+        "step-scores",
+        "side-by-side",
+        "evaluation-results",
     ] {
         let png = shots.join(format!("{shot}.png"));
         let len = std::fs::metadata(&png).map_or(0, |m| m.len());

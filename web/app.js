@@ -38,10 +38,13 @@ function describeMethod(name) {
   return extra.length ? `${base}; ${extra.join(', ')}` : base;
 }
 
+// The difference map's diverging palette (colour-blind safe): blue below zero, orange above.
+const DIVERGING = [[33, 102, 172], [247, 247, 247], [230, 97, 1]];
+
 // What a score is, under the colour bar.
 const SCORE_TEXT = 'A score is the scorer\'s share of the terminal reward for taking that action with the agent at that ' +
-  'position (summed over the sub-regions of its view); higher is better. The colour bar spans this frame\'s range for the ' +
-  'action shown.';
+  'position (summed over the sub-regions of its view), in the units of the terminal reward it was fitted to; higher is ' +
+  'better and its sign is its direction. The colour bar spans this frame\'s range for the action shown, or a range you fix.';
 
 // Problems of a refused upload listed on the page.
 const MAX_PROBLEMS_SHOWN = 5;
@@ -61,6 +64,12 @@ const ui = {
   gen: 0,
   // A URL's camera and rollout step, applied once the level's range is known.
   wanted: {},
+  // The compared score model's map of the same frame, and the difference.
+  map2: null,
+  // The per-step plot's series (for the page and its tests).
+  plot: null,
+  // A loaded evaluation report and where its rows were drawn.
+  report: null, reportDrawn: [],
 };
 
 // Playback speeds: milliseconds per step.
@@ -73,10 +82,11 @@ function viridis(t) {
   return VIRIDIS[i].map((v, k) => Math.round(v + f * (VIRIDIS[i + 1][k] - v)));
 }
 
-async function api(path, body) {
-  const opts = body === undefined ? {} :
+async function api(path, body, method) {
+  const opts = body === undefined ? { method: method || 'GET' } :
     { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(body) };
   const r = await fetch(path, opts);
+  if (r.status === 204) return null;
   const data = await r.json();
   if (!r.ok) {
     const e = new Error(data.message || r.statusText);
@@ -84,6 +94,19 @@ async function api(path, body) {
     throw e;
   }
   return data;
+}
+
+// A score map, asked for packed (a quarter of the bytes of floats), with its
+// scores decoded: NaN where the agent cannot be.
+async function scoreMap(body) {
+  const map = await api('/api/scores/heatmap', { ...body, encoding: 'q16' });
+  const bytes = Uint8Array.from(atob(map.packed.data), (c) => c.charCodeAt(0));
+  const codes = new Uint16Array(bytes.buffer);
+  const { offset, scale } = map.packed;
+  map.scores = Float32Array.from(codes, (c) => (c === 65535 ? NaN : offset + scale * c));
+  map.resolution = scale;
+  delete map.packed;
+  return map;
 }
 
 function status(text) { $('status').textContent = text; }
@@ -101,8 +124,8 @@ function readHash() {
   return Object.fromEntries(p.entries());
 }
 // Every control a view depends on; `run` and `t` restore a rollout and its step.
-const HASH_KEYS = ['model', 'layer', 'camera', 'slice', 'opacity', 'object', 'method', 'method2', 'seed',
-  'steps', 'samples', 'horizon', 'speed'];
+const HASH_KEYS = ['model', 'model2', 'layer', 'scale', 'scale-lo', 'scale-hi', 'camera', 'slice', 'opacity', 'object',
+  'method', 'method2', 'seed', 'steps', 'samples', 'horizon', 'speed'];
 function writeHash() {
   const p = new URLSearchParams({ world: ui.world.name, level: $('level').value });
   for (const k of HASH_KEYS) {
@@ -110,7 +133,11 @@ function writeHash() {
     if ($(k).value !== '') p.set(k, $(k).value);
   }
   if (ui.placed) p.set('agent', ui.placed.join(','));
-  if (currentStep()) { p.set('run', '1'); p.set('t', $('time').value); }
+  if (currentStep()) {
+    p.set('run', '1');
+    p.set('t', $('time').value);
+    if ($('step-scores').checked) p.set('stepscores', '1');
+  }
   history.replaceState(null, '', '#' + p.toString());
 }
 
@@ -144,6 +171,7 @@ async function selectLevel() {
   if (gen !== ui.gen) return;
   ui.detail = detail;
   ui.levelImg = img;
+  $('up-delete').hidden = detail.source !== 'upload';
   // Above a level's top the frame shows the level's own background (its top-left pixel).
   const probe = document.createElement('canvas').getContext('2d');
   probe.drawImage(ui.levelImg, 0, 0);
@@ -172,12 +200,25 @@ function frameBody() {
   return b;
 }
 
+// The body of a score request for the map shown: the frame the controls
+// name, or a rollout step's own frame.
+function scoreBody(map = ui.map) {
+  const b = frameBody();
+  if (map && map.step !== undefined) {
+    b.rollout = { id: ui.rollout.id, step: map.step };
+    // The reacher's step is cut at the hand's x.
+    delete b.slice;
+  }
+  return b;
+}
+
 async function refreshScores() {
   $('camera-value').textContent = $('camera').value;
   $('slice-value').textContent = $('slice').value;
   writeHash();
   if (!ui.world.models.length) {
     ui.map = null;
+    ui.map2 = null;
     status(`No score model is loaded: train one with \`sap train --env ${ui.world.name}\`.`);
     draw();
     return;
@@ -186,17 +227,59 @@ async function refreshScores() {
   const t0 = performance.now();
   const gen = ++ui.gen;
   try {
-    const map = await api('/api/scores/heatmap', frameBody());
+    const [map, map2] = await Promise.all([scoreMap(frameBody()), compared(frameBody())]);
     if (gen !== ui.gen) return;
     ui.map = map;
+    ui.map2 = map2;
     status(`scored ${ui.map.width}×${ui.map.height} positions × ${ui.map.action_names.length} actions in ${Math.round(performance.now() - t0)} ms`);
   } catch (e) {
     if (gen !== ui.gen) return;
     ui.map = null;
+    ui.map2 = null;
     status(`error: ${e.message}`);
   }
   if (ui.placed) await placeAgent(...ui.placed);
   draw();
+}
+
+// The compared model's map of the same frame, if one is chosen.
+function compared(body) {
+  const m2 = $('model2').value;
+  return m2 ? scoreMap({ ...body, model: m2 }) : Promise.resolve(null);
+}
+
+// At a paused rollout step, with "Scores of this step" on: that step's own
+// frame scored (as the agent saw it), drawn under the rollout.
+async function loadStepMap() {
+  if (!currentStep() || !$('step-scores').checked || ui.timer || !ui.rollout.id || !ui.world.models.length) return;
+  const t = +$('time').value;
+  if (ui.map && ui.map.step === t && ui.map.model === $('model').value &&
+    (ui.map2 ? ui.map2.model : '') === $('model2').value) return;
+  const gen = ++ui.gen;
+  const body = scoreBody({ step: t });
+  try {
+    const [map, map2] = await Promise.all([scoreMap(body), compared(body)]);
+    if (gen !== ui.gen) return;
+    map.step = t;
+    if (map2) map2.step = t;
+    ui.map = map;
+    ui.map2 = map2;
+  } catch (e) {
+    if (gen !== ui.gen) return;
+    status(`error: ${e.message}`);
+    return;
+  }
+  if (ui.placed) await placeAgent(...ui.placed);
+  draw();
+}
+
+// Whether the map in hand is the one the view shows: the level frame's when
+// no rollout plays, the step's own when its scores are asked for.
+function mapShown() {
+  const m = ui.map;
+  if (!m) return false;
+  if (!currentStep()) return m.step === undefined;
+  return $('step-scores').checked && m.step === +$('time').value;
 }
 
 function frameRect() {
@@ -240,8 +323,8 @@ function drawOverview() {
   ctx.strokeRect(r.x * s, r.y * s, r.w * s, r.h * s);
 }
 
-function layerValues() {
-  const m = ui.map;
+// One action's scores of a map (NaN where the agent cannot be) and their range.
+function layerValues(m) {
   const layer = $('layer').value;
   if (!m || layer === 'greedy') return null;
   const a = +layer;
@@ -250,56 +333,144 @@ function layerValues() {
   let lo = Infinity, hi = -Infinity;
   for (let i = 0; i < v.length; i++) {
     const x = m.scores[i * n + a];
-    // null: the agent cannot be there (the reacher's table and blocks).
-    v[i] = x === null ? NaN : x;
-    if (x === null) continue;
+    v[i] = x;
+    if (Number.isNaN(x)) continue;
     lo = Math.min(lo, x);
     hi = Math.max(hi, x);
   }
   return { v, lo, hi };
 }
 
+// The colour scale's ends: fixed by the person, else shared by the two
+// compared maps, else this frame's for the action shown.
+function colourRange(vals, vals2) {
+  if ($('scale').value === 'fixed') return [+$('scale-lo').value, +$('scale-hi').value];
+  if (vals2) return [Math.min(vals.lo, vals2.lo), Math.max(vals.hi, vals2.hi)];
+  return [vals.lo, vals.hi];
+}
+
+// Every action's range of the map: what "fix the scale" starts from.
+function allActionsRange(m) {
+  let lo = Infinity, hi = -Infinity;
+  for (const x of m.scores) if (!Number.isNaN(x)) { lo = Math.min(lo, x); hi = Math.max(hi, x); }
+  return [lo, hi];
+}
+
+// Per cell of two maps, the first's score minus the second's for the action
+// shown (greedy: 1 where their best actions differ, else 0).
+function difference(m, m2) {
+  const v = new Float32Array(m.width * m.height);
+  const layer = $('layer').value;
+  const n = m.action_names.length;
+  for (let i = 0; i < v.length; i++) {
+    if (m.greedy[i] === NO_ACTION) { v[i] = NaN; continue; }
+    v[i] = layer === 'greedy' ? Number(m.greedy[i] !== m2.greedy[i]) : m.scores[i * n + +layer] - m2.scores[i * n + +layer];
+  }
+  return v;
+}
+
+function diverging(t) {
+  const x = Math.min(1, Math.max(0, t)) * 2;
+  const i = Math.min(1, Math.floor(x));
+  const f = x - i;
+  return DIVERGING[i].map((v, k) => Math.round(v + f * (DIVERGING[i + 1][k] - v)));
+}
+
+// A map's overlay on `ctx`: `colour(i)` gives cell i's rgb, or null for none.
+function paintMap(ctx, m, frame, scale, colour, alpha = Math.round(2.55 * +$('opacity').value)) {
+  const off = document.createElement('canvas');
+  off.width = m.width;
+  off.height = m.height;
+  const octx = off.getContext('2d');
+  const img = octx.createImageData(m.width, m.height);
+  for (let i = 0; i < m.width * m.height; i++) {
+    const rgb = colour(i);
+    if (rgb) img.data.set([rgb[0], rgb[1], rgb[2], alpha], i * 4);
+  }
+  octx.putImageData(img, 0, 0);
+  const [x, y, w, h] = m.rect;
+  ctx.drawImage(off, (x - frame.x) * scale, (y - frame.y) * scale, w * scale, h * scale);
+}
+
+// The cell colours of a map: its score on the colour scale, or its greedy action.
+function mapColours(m, vals, range) {
+  return (i) => {
+    if (m.greedy[i] === NO_ACTION) return null; // transparent: the picture shows why
+    if (!vals) return hexRgb(ACTION_COLOURS[m.greedy[i]]);
+    return viridis((vals.v[i] - range[0]) / ((range[1] - range[0]) || 1));
+  };
+}
+
+// The picture under a frame: in gray while scores are drawn on it, so that
+// the overlay's colours are the palette's and not a blend with the tiles'.
+function drawPicture(ctx, r, scale, gray) {
+  const c = ctx.canvas;
+  ctx.imageSmoothingEnabled = false;
+  ctx.clearRect(0, 0, c.width, c.height);
+  ctx.fillStyle = ui.background;
+  ctx.fillRect(0, 0, c.width, c.height);
+  ctx.filter = gray ? 'grayscale(1)' : 'none';
+  ctx.drawImage(picture().img, r.x, r.y, r.w, r.h, 0, 0, r.w * scale, r.h * scale);
+  ctx.filter = 'none';
+}
+
 function draw() {
   const c = $('view');
   c.setAttribute('aria-label', viewLabel());
   const ctx = c.getContext('2d');
-  ctx.imageSmoothingEnabled = false;
   ctx.clearRect(0, 0, c.width, c.height);
   if (!ui.detail) return;
-  ctx.fillStyle = ui.background;
-  ctx.fillRect(0, 0, c.width, c.height);
   const step = currentStep();
   const r = viewRect(step);
-  ctx.drawImage(picture().img, r.x, r.y, r.w, r.h, 0, 0, c.width, c.height);
-  const m = ui.map;
-  if (m && !step) {
-    const off = document.createElement('canvas');
-    off.width = m.width;
-    off.height = m.height;
-    const octx = off.getContext('2d');
-    const img = octx.createImageData(m.width, m.height);
-    const alpha = Math.round(2.55 * +$('opacity').value);
-    const vals = layerValues();
-    for (let i = 0; i < m.width * m.height; i++) {
-      if (m.greedy[i] === NO_ACTION) continue; // transparent: the picture shows why
-      let rgb;
-      if (vals) rgb = viridis((vals.v[i] - vals.lo) / ((vals.hi - vals.lo) || 1));
-      else rgb = hexRgb(ACTION_COLOURS[m.greedy[i]]);
-      img.data.set([rgb[0], rgb[1], rgb[2], alpha], i * 4);
-    }
-    octx.putImageData(img, 0, 0);
-    const [mx, my, mw, mh] = mapRect(r);
-    ctx.drawImage(off, mx, my, mw, mh);
+  const m = mapShown() ? ui.map : null;
+  drawPicture(ctx, r, ui.scale, !!m);
+  const vals = m && layerValues(m);
+  const m2 = m && ui.map2 && ui.map2.step === m.step ? ui.map2 : null;
+  const vals2 = m2 && layerValues(m2);
+  const range = vals && colourRange(vals, vals2);
+  if (m) {
+    paintMap(ctx, m, r, ui.scale, mapColours(m, vals, range));
     if (!vals) drawArrows(ctx, m);
-    drawColourBar(vals);
   }
-  // Without a score map (no score model), no legend of another world's actions.
-  if (!m && !step) drawColourBar(null);
-  if (ui.placed && ui.regions && !step) drawRegions(ctx);
+  drawCompare(m, m2, vals2, range, r);
+  if (step && !m) drawRolloutLegend();
+  else drawColourBar(vals, range);
+  if (ui.placed && ui.regions && m) drawRegions(ctx);
   if (step) {
     drawStep(ctx, step, r);
-    drawRolloutLegend();
+    drawPlot();
   }
+}
+
+// Beside the view: the compared model's map on the same colour scale, and
+// the difference of the two (first minus second) on a diverging scale.
+function drawCompare(m, m2, vals2, range, r) {
+  $('compare').hidden = !m2;
+  ui.diff = null;
+  if (!m2) return;
+  const scale = Math.max(1, Math.round(ui.scale / 2));
+  for (const id of ['view2', 'diff']) {
+    const c = $(id);
+    c.width = r.w * scale;
+    c.height = r.h * scale;
+  }
+  const ctx2 = $('view2').getContext('2d');
+  drawPicture(ctx2, r, scale, true);
+  paintMap(ctx2, m2, r, scale, mapColours(m2, vals2, range));
+  const d = difference(m, m2);
+  ui.diff = d;
+  let big = 0;
+  for (const x of d) if (!Number.isNaN(x)) big = Math.max(big, Math.abs(x));
+  const ctxd = $('diff').getContext('2d');
+  drawPicture(ctxd, r, scale, true);
+  // Opaque: a difference is read by its colour alone.
+  paintMap(ctxd, m, r, scale, (i) => (Number.isNaN(d[i]) ? null : diverging(0.5 + d[i] / (2 * (big || 1)))), 255);
+  const greedy = $('layer').value === 'greedy';
+  const differing = greedy ? d.reduce((k, x) => k + (x === 1), 0) : 0;
+  $('view2-caption').textContent = `${m2.model}: the same frame, the same colour scale`;
+  $('diff-caption').textContent = greedy
+    ? `where the best actions differ (orange): ${differing} of ${d.length} positions`
+    : `${m.model} − ${m2.model}: blue below zero, orange above (±${score(big)})`;
 }
 
 // While a rollout plays, the legend says what its lines and dots are.
@@ -374,17 +545,18 @@ function drawArrows(ctx, m) {
   }
 }
 
-function drawColourBar(vals) {
+function drawColourBar(vals, range) {
   const bar = $('bar');
   const ctx = bar.getContext('2d');
   const legend = $('legend');
   legend.innerHTML = '';
+  const m = mapShown() ? ui.map : null;
   if (!vals) {
     ctx.clearRect(0, 0, bar.width, bar.height);
     $('bar-min').textContent = '';
     $('bar-max').textContent = '';
-    $('bar-label').textContent = ui.map ? 'greedy action per position' : '';
-    (ui.map ? ui.map.action_names : []).forEach((n, a) => {
+    $('bar-label').textContent = m ? `greedy action per position${m.step !== undefined ? ` at step ${m.step}` : ''}` : '';
+    (m ? m.action_names : []).forEach((n, a) => {
       const s = document.createElement('span');
       const swatch = document.createElement('i');
       swatch.style.background = ACTION_COLOURS[a];
@@ -400,9 +572,11 @@ function drawColourBar(vals) {
     ctx.fillStyle = `rgb(${r},${g},${b})`;
     ctx.fillRect(i, 0, 1, bar.height);
   }
-  $('bar-min').textContent = vals.lo.toFixed(2);
-  $('bar-max').textContent = vals.hi.toFixed(2);
-  $('bar-label').textContent = `step score of "${ui.map.action_names[+$('layer').value]}" with the agent at each position`;
+  $('bar-min').textContent = score(range[0]);
+  $('bar-max').textContent = score(range[1]);
+  const scope = $('scale').value === 'fixed' ? 'fixed scale' : ui.map2 && ui.map2.step === m.step ? 'scale shared by both models' : "this frame's range";
+  const when = m.step !== undefined ? ` at step ${m.step}` : '';
+  $('bar-label').textContent = `step score of "${m.action_names[+$('layer').value]}" with the agent at each position${when} (${scope})`;
 }
 
 // The map position under the mouse, or null outside the map.
@@ -420,7 +594,7 @@ function toObs(ev) {
 }
 
 function hover(ev) {
-  const at = ui.map && !currentStep() && toObs(ev);
+  const at = mapShown() && toObs(ev);
   if (!at) { $('tooltip').hidden = true; return; }
   showTip(at[0], at[1], ev.offsetX, ev.offsetY);
 }
@@ -443,8 +617,16 @@ function showTip(x, y, left, top) {
   const layer = $('layer').value;
   const a = layer === 'greedy' ? best : +layer;
   const value = m.scores[i * n + a];
-  tip.textContent = `(${x}, ${y})  ${m.action_names[a]}: ${value.toFixed(4)}\nbest: ${m.action_names[best]}`;
-  tip.dataset.value = value.toFixed(4);
+  let text = `(${x}, ${y})  ${m.action_names[a]}: ${value.toFixed(4)}\nbest: ${m.action_names[best]}`;
+  const m2 = ui.map2 && ui.map2.step === m.step ? ui.map2 : null;
+  if (m2) {
+    const v2 = m2.scores[i * n + a];
+    text += `\n${m2.model}: ${v2.toFixed(4)}, best ${m.action_names[m2.greedy[i]]}\ndifference: ${(value - v2).toFixed(4)}`;
+  }
+  tip.textContent = text;
+  // Exact, for what reads the page: the packed map's value, good to `resolution / 2`.
+  tip.dataset.value = String(value);
+  tip.dataset.resolution = String(m.resolution || 0);
   tip.dataset.x = x;
   tip.dataset.y = y;
   tip.hidden = false;
@@ -456,7 +638,7 @@ function showTip(x, y, left, top) {
 // cells), Enter or Space places the agent there.
 function keyboard(ev) {
   const m = ui.map;
-  if (!m || currentStep()) return;
+  if (!mapShown()) return;
   if ((ev.key === 'Enter' || ev.key === ' ') && ui.cursor) {
     ev.preventDefault();
     placeAgent(...ui.cursor);
@@ -479,7 +661,7 @@ async function placeAgent(x, y) {
   ui.placed = [x, y];
   writeHash();
   try {
-    ui.regions = await api('/api/scores/regions', { ...frameBody(), x, y });
+    ui.regions = await api('/api/scores/regions', { ...scoreBody(), x, y });
   } catch (e) {
     ui.regions = null;
     $('regions').textContent = `error: ${e.message}`;
@@ -489,7 +671,8 @@ async function placeAgent(x, y) {
   const best = r.totals.indexOf(Math.max(...r.totals));
   // The deciding sum first (a wide table scrolls, the sum stays in view); the
   // columns are numbered as the frame numbers the sub-regions.
-  let html = `<p>Agent at (${x}, ${y}). Score per sub-region (numbered on the frame, row by row around the agent):</p><table><tr><th>action</th><th>sum</th>`;
+  const when = ui.map && ui.map.step !== undefined ? ` in step ${ui.map.step}'s frame` : '';
+  let html = `<p>Agent at (${x}, ${y})${when}. Score per sub-region (numbered on the frame, row by row around the agent):</p><table><tr><th>action</th><th>sum</th>`;
   for (let k = 0; k < r.corners.length; k++) html += `<th>${k + 1}${r.names ? `<br><small>${r.names[k]}</small>` : ''}</th>`;
   html += '</tr>';
   r.scores.forEach((row, a) => {
@@ -590,7 +773,9 @@ function drawStep(ctx, step, r) {
   agent(step, '#d55e00');
   drawObservation(t);
   const action = ui.world.action_names[step.action];
-  $('time-value').textContent = `step ${t}: ${action}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}`;
+  const sc = ui.rollout.scored;
+  const scored = sc ? `, step score ${score(sc.scores[t])} (${sc.model})` : '';
+  $('time-value').textContent = `step ${t}: ${action}${scored}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}`;
 }
 
 // The agent's own view at step `t`, when the rollout carries one.
@@ -603,6 +788,100 @@ function drawObservation(t) {
   const i = Math.min(t, o.count - 1);
   c.drawImage(ui.obsImg, (i % o.columns) * o.side, Math.floor(i / o.columns) * o.side, o.side, o.side,
     0, 0, $('obs').width, $('obs').height);
+}
+
+// Per step of a rollout, what the plot shows: the executed step's summed
+// score, the chosen plan's value and the spread of all candidates' values,
+// the distance travelled and the predicted probability that the episode ends.
+function plotSeries(r) {
+  const d = (s, f) => (s.decision ? f(s.decision) : NaN);
+  const x0 = r.steps[0].x;
+  const strips = [];
+  if (r.scored) strips.push({ key: 'score', label: `step score (${r.scored.model})`, v: r.scored.scores.slice(0, r.steps.length) });
+  strips.push({
+    key: 'value', label: 'plan value: chosen (line), all candidates (band)',
+    v: r.steps.map((s) => d(s, (x) => x.candidates[0].value)),
+    lo: r.steps.map((s) => d(s, (x) => x.value_min)),
+    hi: r.steps.map((s) => d(s, (x) => x.value_max)),
+  });
+  strips.push({ key: 'distance', label: 'x travelled, picture px', v: r.steps.map((s) => s.x - x0) });
+  strips.push({
+    key: 'done', label: 'predicted P(episode ends) next step',
+    v: r.steps.map((s) => d(s, (x) => (x.candidates[0].done.length ? x.candidates[0].done[0] : NaN))),
+  });
+  return strips.filter((st) => st.v.some((x) => Number.isFinite(x)));
+}
+
+const PLOT_STRIP = 46;
+const PLOT_LEFT = 4;
+
+// The plot under the scrubber: a strip per series, the current step marked.
+function drawPlot() {
+  const c = $('plot');
+  const strips = ui.plot || [];
+  c.height = strips.length * PLOT_STRIP;
+  const ctx = c.getContext('2d');
+  ctx.clearRect(0, 0, c.width, c.height);
+  const n = ui.rollout.steps.length;
+  const w = c.width - PLOT_LEFT * 2;
+  const px = (t) => PLOT_LEFT + (n > 1 ? t / (n - 1) : 0.5) * w;
+  ctx.font = '10px system-ui, sans-serif';
+  strips.forEach((st, k) => {
+    const top = k * PLOT_STRIP + 12;
+    const h = PLOT_STRIP - 16;
+    const all = [...st.v, ...(st.lo || []), ...(st.hi || [])].filter(Number.isFinite);
+    const [lo, hi] = [Math.min(...all), Math.max(...all)];
+    const py = (v) => top + h - ((v - lo) / ((hi - lo) || 1)) * h;
+    ctx.fillStyle = '#666';
+    ctx.fillText(`${st.label}  [${score(lo)} … ${score(hi)}]`, PLOT_LEFT, top - 2);
+    ctx.strokeStyle = '#ddd';
+    ctx.strokeRect(PLOT_LEFT, top, w, h);
+    if (st.lo) {
+      ctx.fillStyle = 'rgba(86,180,233,.3)';
+      st.lo.forEach((v, t) => {
+        if (!Number.isFinite(v)) return;
+        ctx.fillRect(px(t) - 0.5, py(st.hi[t]), 1.5, Math.max(1, py(v) - py(st.hi[t])));
+      });
+    }
+    ctx.strokeStyle = '#0072B2';
+    ctx.lineWidth = 1.5;
+    ctx.beginPath();
+    let on = false;
+    st.v.forEach((v, t) => {
+      if (!Number.isFinite(v)) { on = false; return; }
+      ctx[on ? 'lineTo' : 'moveTo'](px(t), py(v));
+      on = true;
+    });
+    ctx.stroke();
+  });
+  const t = +$('time').value;
+  ctx.strokeStyle = '#d55e00';
+  ctx.lineWidth = 1;
+  ctx.beginPath();
+  ctx.moveTo(px(t), 0);
+  ctx.lineTo(px(t), c.height);
+  ctx.stroke();
+}
+
+// A click on the plot jumps to that step.
+function plotClick(ev) {
+  if (!ui.rollout) return;
+  const c = $('plot');
+  const rect = c.getBoundingClientRect();
+  const x = (ev.clientX - rect.left) / rect.width * c.width;
+  const n = ui.rollout.steps.length;
+  const t = Math.round((x - PLOT_LEFT) / (c.width - 2 * PLOT_LEFT) * (n - 1));
+  goToStep(Math.max(0, Math.min(n - 1, t)));
+}
+
+// Shows step `t`, paused, with its scores when they are asked for.
+function goToStep(t) {
+  stopPlaying();
+  $('time').value = t;
+  writeHash();
+  draw();
+  if (ui.rolloutImg) drawOverview();
+  loadStepMap();
 }
 
 async function runRollout() {
@@ -646,6 +925,7 @@ async function runRollout() {
   $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
     `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
   $('time').max = ui.rollout.steps.length - 1;
+  ui.plot = plotSeries(ui.rollout);
   const at = ui.wanted.t;
   delete ui.wanted.t;
   $('time').value = at === undefined ? 0 : at;
@@ -654,6 +934,7 @@ async function runRollout() {
   draw();
   drawOverview();
   if (at === undefined) play();
+  else loadStepMap();
 }
 
 function play() {
@@ -664,7 +945,7 @@ function play() {
   $('play').innerHTML = '&#10074;&#10074;';
   $('play').setAttribute('aria-label', 'Pause');
   ui.timer = setInterval(() => {
-    if (+t.value >= +t.max) { stopPlaying(); writeHash(); return; }
+    if (+t.value >= +t.max) { stopPlaying(); writeHash(); loadStepMap(); return; }
     t.value = +t.value + 1;
     draw();
     if (ui.rolloutImg) drawOverview();
@@ -678,6 +959,8 @@ function leaveRollout() {
   $('scrub').hidden = true;
   $('obs-wrap').hidden = true;
   writeHash();
+  // The map in hand was a step's: the level frame's comes back.
+  if (ui.map && ui.map.step !== undefined) refreshScores();
 }
 
 function stopPlaying() {
@@ -754,6 +1037,94 @@ async function upload() {
   }
 }
 
+// ---- evaluation results ----
+// The reports under the server's run folder, into the Report select.
+async function loadReports() {
+  const sel = $('report');
+  fill(sel, [], [['', '(choose a report)']]);
+  try {
+    const list = await api('/api/reports');
+    for (const r of list) option(sel, r.path, r.path || '(the run folder)');
+    $('report-hint').textContent = list.length ? '' :
+      'No report.json under the run folder (sap serve --runs DIR); load one from a file.';
+  } catch (e) {
+    $('report-hint').textContent = `error: ${e.message}`;
+  }
+}
+
+const REPORT_FIELDS = ['method', 'level', 'split', 'metric', 'mean', 'ci95_low', 'ci95_high'];
+
+// A report (a promise of one), checked and plotted.
+async function showReport(pending) {
+  try {
+    const report = await pending;
+    const rows = report && report.rows;
+    if (!Array.isArray(rows) || !rows.length || rows.some((r) => REPORT_FIELDS.some((k) => r[k] === undefined))) {
+      throw new Error(`not a report: it needs "rows", each with ${REPORT_FIELDS.join(', ')}`);
+    }
+    ui.report = report;
+    drawReport();
+  } catch (e) {
+    ui.report = null;
+    ui.reportDrawn = [];
+    $('report-info').textContent = `error: ${e.message}`;
+    $('report-plot').height = 0;
+  }
+}
+
+const REPORT_ROW = 16;
+const REPORT_LABEL = 120;
+
+// Per level (and split), each method's mean (dot) and 95% interval (line),
+// on that level's own scale: levels differ in what a good result is.
+function drawReport() {
+  const c = $('report-plot');
+  const groups = [];
+  for (const r of ui.report.rows) {
+    const key = `${r.level} (${r.split}), ${r.metric}`;
+    let g = groups.find((x) => x.key === key);
+    if (!g) groups.push(g = { key, rows: [] });
+    g.rows.push(r);
+  }
+  c.height = groups.reduce((h, g) => h + 18 + g.rows.length * REPORT_ROW, 4);
+  const ctx = c.getContext('2d');
+  ctx.clearRect(0, 0, c.width, c.height);
+  ctx.font = '11px system-ui, sans-serif';
+  const w = c.width - REPORT_LABEL - 8;
+  ui.reportDrawn = [];
+  let y = 4;
+  for (const g of groups) {
+    const lo = Math.min(...g.rows.map((r) => r.ci95_low));
+    const hi = Math.max(...g.rows.map((r) => r.ci95_high));
+    ctx.fillStyle = '#1d1d1f';
+    ctx.fillText(g.key, 2, y + 11);
+    ctx.fillStyle = '#666';
+    ctx.textAlign = 'right';
+    ctx.fillText(`scale ${score(lo)} … ${score(hi)}`, c.width - 4, y + 11);
+    ctx.textAlign = 'left';
+    y += 18;
+    const px = (v) => REPORT_LABEL + ((v - lo) / ((hi - lo) || 1)) * w;
+    for (const r of g.rows) {
+      const cy = y + REPORT_ROW / 2;
+      ctx.fillStyle = '#666';
+      ctx.fillText(`${r.method} ${score(r.mean)}`, 2, cy + 4);
+      ctx.strokeStyle = '#0072B2';
+      ctx.lineWidth = 2;
+      ctx.beginPath();
+      ctx.moveTo(px(r.ci95_low), cy);
+      ctx.lineTo(px(r.ci95_high), cy);
+      ctx.stroke();
+      ctx.fillStyle = '#d55e00';
+      ctx.beginPath();
+      ctx.arc(px(r.mean), cy, 3.5, 0, 2 * Math.PI);
+      ctx.fill();
+      ui.reportDrawn.push({ level: r.level, split: r.split, method: r.method, mean: r.mean, x: px(r.mean), x0: px(r.ci95_low), x1: px(r.ci95_high) });
+      y += REPORT_ROW;
+    }
+  }
+  $('report-info').textContent = `${ui.report.rows.length} rows: mean (dot) and 95% interval (line) per method; each level on its own scale.`;
+}
+
 // ---- export ----
 function download(name, blob) {
   const a = document.createElement('a');
@@ -761,6 +1132,24 @@ function download(name, blob) {
   a.download = name;
   a.click();
   setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+}
+
+// The current level, if it is an upload, deleted (its stored text too).
+async function deleteUpload() {
+  const id = $('level').value;
+  const list = $('up-errors');
+  list.innerHTML = '';
+  const li = document.createElement('li');
+  try {
+    await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`, undefined, 'DELETE');
+    li.className = 'ok';
+    li.textContent = `deleted ${id}`;
+    await loadLevels();
+    $('level').dispatchEvent(new Event('change'));
+  } catch (e) {
+    li.textContent = e.message;
+  }
+  list.appendChild(li);
 }
 
 function exportCsv() {
@@ -771,7 +1160,8 @@ function exportCsv() {
   for (let y = 0; y < m.height; y++) {
     for (let x = 0; x < m.width; x++) {
       const i = y * m.width + x;
-      rows.push([x, y, ...m.scores.slice(i * n, i * n + n), m.action_names[m.greedy[i]] || ''].join(','));
+      const v = Array.from(m.scores.slice(i * n, i * n + n), (x) => (Number.isNaN(x) ? '' : x));
+      rows.push([x, y, ...v, m.action_names[m.greedy[i]] || ''].join(','));
     }
   }
   download(`${exportName()}.csv`, new Blob([rows.join('\n')], { type: 'text/csv' }));
@@ -834,6 +1224,9 @@ async function selectWorld(name, h) {
   $('world').value = ui.world.name;
   const w = ui.world;
   fill($('model'), w.models.map((m) => [m, m]));
+  fill($('model2'), w.models.map((m) => [m, m]), [['', '(none)']]);
+  // Side by side needs a second score model (the gridworld ships SAP's no-spatial ablation).
+  $('model2-label').hidden = w.models.length < 2;
   fill($('layer'), w.action_names.map((n, a) => [a, `score: ${n}`]), [['greedy', 'greedy action (Fig. 3c)']]);
   fill($('method'), w.methods.map((m) => [m, m]));
   fill($('method2'), w.methods.map((m) => [m, m]), [['', '(none)']]);
@@ -849,6 +1242,7 @@ async function selectWorld(name, h) {
   $('up-text').placeholder = `Paste a layout. ${w.layout_help}.`;
   $('steps').value = Math.min(300, w.episode_steps);
   ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.obsImg = null; ui.placed = null; ui.regions = null; ui.map = null;
+  ui.map2 = null; ui.plot = null;
   $('obs-wrap').hidden = true;
   $('scrub').hidden = true;
   $('regions').textContent = '';
@@ -866,6 +1260,9 @@ async function selectWorld(name, h) {
   $('method2-text').textContent = describeMethod($('method2').value);
   $('score-text').textContent = w.score_help || SCORE_TEXT;
   if (!$('layer').value) $('layer').value = 'greedy';
+  if (!$('scale').value) $('scale').value = 'frame';
+  $('scale-range').hidden = $('scale').value !== 'fixed';
+  $('step-scores').checked = h.stepscores === '1';
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
   await selectLevel();
   if (h.run && ui.world === w) await runRollout();
@@ -877,18 +1274,42 @@ async function start() {
   $('world').onchange = () => selectWorld($('world').value, {});
   $('level').onchange = () => {
     ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.obsImg = null; ui.placed = null; ui.regions = null;
+    ui.plot = null;
     $('obs-wrap').hidden = true;
     $('scrub').hidden = true;
     $('regions').textContent = '';
     $('rollout-info').textContent = '';
     selectLevel();
   };
-  $('model').onchange = () => { leaveRollout(); refreshScores(); };
+  // At a step whose scores are shown, a model or Show change scores that
+  // step again; otherwise it goes back to the level's frame.
+  const stepScores = () => currentStep() && $('step-scores').checked;
+  const rescore = () => {
+    writeHash();
+    if (stepScores()) loadStepMap();
+    else { leaveRollout(); refreshScores(); }
+  };
+  $('model').onchange = rescore;
+  $('model2').onchange = rescore;
   $('camera').onchange = () => { leaveRollout(); refreshScores().then(drawOverview); };
   $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
   $('slice').onchange = () => { leaveRollout(); refreshScores(); };
   $('slice').oninput = () => { $('slice-value').textContent = $('slice').value; };
-  $('layer').onchange = () => { leaveRollout(); writeHash(); draw(); };
+  $('layer').onchange = () => { if (!stepScores()) leaveRollout(); writeHash(); draw(); };
+  $('scale').onchange = () => {
+    // Fixing starts from every action's range of the map in view.
+    if ($('scale').value === 'fixed' && ui.map) {
+      const [lo, hi] = allActionsRange(ui.map);
+      $('scale-lo').value = lo.toPrecision(4);
+      $('scale-hi').value = hi.toPrecision(4);
+    }
+    $('scale-range').hidden = $('scale').value !== 'fixed';
+    writeHash();
+    draw();
+  };
+  for (const k of ['scale-lo', 'scale-hi']) $(k).onchange = () => { writeHash(); draw(); };
+  $('step-scores').onchange = () => { writeHash(); if ($('step-scores').checked) loadStepMap(); else draw(); };
+  $('plot').onclick = plotClick;
   $('opacity').oninput = draw;
   $('opacity').onchange = writeHash;
   $('object').onchange = writeHash;
@@ -898,8 +1319,9 @@ async function start() {
   $('view').onmousemove = hover;
   $('view').onmouseleave = () => { $('tooltip').hidden = true; };
   $('view').onclick = (ev) => {
-    // During a rollout a click on the frame goes back to its score map.
-    if (currentStep()) { leaveRollout(); draw(); drawOverview(); return; }
+    // During a rollout a click on the frame places the agent in the step's
+    // frame when its scores are shown, else goes back to the level's map.
+    if (currentStep() && !mapShown()) { leaveRollout(); draw(); drawOverview(); return; }
     const at = toObs(ev);
     if (at) placeAgent(...at);
   };
@@ -918,10 +1340,7 @@ async function start() {
       // On a rollout's own picture: the first step whose screen is centred past the click.
       const at = (ev.clientX - rect.left) / rect.width * p.w - ui.detail.screen[0] / 2;
       const t = ui.rollout.steps.findIndex((s) => s.camera >= at);
-      stopPlaying();
-      $('time').value = t < 0 ? ui.rollout.steps.length - 1 : t;
-      draw();
-      drawOverview();
+      goToStep(t < 0 ? ui.rollout.steps.length - 1 : t);
       return;
     }
     const x = (ev.clientX - rect.left) / rect.width * ui.detail.pixel_width - ui.detail.screen[0] / 2;
@@ -931,8 +1350,12 @@ async function start() {
     refreshScores().then(drawOverview);
   };
   $('run').onclick = runRollout;
-  $('play').onclick = () => (ui.timer ? stopPlaying() : play());
-  $('time').oninput = () => { stopPlaying(); draw(); if (ui.rolloutImg) drawOverview(); };
+  $('play').onclick = () => {
+    if (!ui.timer) { play(); return; }
+    stopPlaying();
+    loadStepMap();
+  };
+  $('time').oninput = () => goToStep(+$('time').value);
   $('time').onchange = writeHash;
   $('grid-run').onclick = objectGrid;
   $('up-send').onclick = upload;
@@ -942,7 +1365,19 @@ async function start() {
   };
   $('export-png').onclick = exportPng;
   $('export-csv').onclick = exportCsv;
-  $('export-json').onclick = () => ui.map && download(`${exportName()}.json`, new Blob([JSON.stringify(ui.map)], { type: 'application/json' }));
+  $('export-json').onclick = () => {
+    if (!ui.map) return;
+    // Scores as the API's floats: null where the agent cannot be.
+    const scores = Array.from(ui.map.scores, (v) => (Number.isNaN(v) ? null : v));
+    download(`${exportName()}.json`, new Blob([JSON.stringify({ ...ui.map, scores })], { type: 'application/json' }));
+  };
+  $('up-delete').onclick = deleteUpload;
+  $('report').onchange = () => $('report').value && showReport(api(`/api/reports/report?path=${encodeURIComponent($('report').value)}`));
+  $('report-file').onchange = async () => {
+    const f = $('report-file').files[0];
+    if (f) showReport(f.text().then((t) => JSON.parse(t)));
+  };
+  loadReports();
   const h = readHash();
   await selectWorld(h.world, h);
 }

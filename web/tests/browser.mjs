@@ -15,6 +15,8 @@ if (!url || !levelFile || !shots) {
 }
 mkdirSync(shots, { recursive: true });
 
+// A tooltip's value against the API's float: equal to the packed map's resolution.
+const close = (tip, want) => Math.abs(+tip.value - want) <= +tip.resolution / 2 + 1e-6;
 const check = (ok, what) => {
   if (!ok) throw new Error(`failed: ${what}`);
   console.log(`ok: ${what}`);
@@ -69,9 +71,9 @@ try {
   const map = await res.json();
   const i = oy * map.width + ox;
   const n = map.action_names.length;
-  const want = map.scores[i * n + map.greedy[i]].toFixed(4);
+  const want = map.scores[i * n + map.greedy[i]];
   check(+shown.x === ox && +shown.y === oy, `tooltip at the hovered pixel (${shown.x}, ${shown.y})`);
-  check(shown.value === want, `tooltip value ${shown.value} equals the API's ${want}`);
+  check(close(shown, want), `tooltip value ${shown.value} equals the API's ${want} (to ${shown.resolution})`);
 
   // 3. One action's heatmap; then place the agent and see its sub-region scores.
   await page.selectOption('#layer', '1');
@@ -146,15 +148,15 @@ try {
     const t = document.getElementById('tooltip');
     return !t.hidden && +t.dataset.x === x && +t.dataset.y === y;
   }, [gx, gy]);
-  const gshown = await tip.evaluate((t) => t.dataset.value);
+  const gshown = await tip.evaluate((t) => ({ ...t.dataset }));
   const gres = await fetch(new URL('/api/scores/heatmap', url), {
     method: 'POST', headers: { 'content-type': 'application/json' },
     body: JSON.stringify({ world: 'gridworld', level: 'train', model: 'sap' }),
   });
   const gm = await gres.json();
   const gi = gy * gm.width + gx;
-  const gwant = gm.scores[gi * 4 + gm.greedy[gi]].toFixed(4);
-  check(gshown === gwant, `gridworld tooltip value ${gshown} equals the API's ${gwant}`);
+  const gwant = gm.scores[gi * 4 + gm.greedy[gi]];
+  check(close(gshown, gwant), `gridworld tooltip value ${gshown.value} equals the API's ${gwant}`);
   await shot('gridworld-greedy');
   await page.mouse.click(...at(gx, gy));
   await page.waitForFunction(() => ui.regions && ui.regions.corners.length === 9);
@@ -200,15 +202,15 @@ try {
     const t = document.getElementById('tooltip');
     return !t.hidden && +t.dataset.x === x && +t.dataset.y === y;
   }, [rx, ry]);
-  const rshown = await tip.evaluate((t) => t.dataset.value);
+  const rshown = await tip.evaluate((t) => ({ ...t.dataset }));
   const rres = await fetch(new URL('/api/scores/heatmap', url), {
     method: 'POST', headers: { 'content-type': 'application/json' },
     body: JSON.stringify({ world: 'reacher', level: 'A', model: 'sap', slice: 120 }),
   });
   const rm = await rres.json();
   const ri = ry * rm.width + rx;
-  const rwant = rm.scores[ri * 8 + rm.greedy[ri]].toFixed(4);
-  check(rshown === rwant, `reacher tooltip value ${rshown} equals the API's ${rwant}`);
+  const rwant = rm.scores[ri * 8 + rm.greedy[ri]];
+  check(close(rshown, rwant), `reacher tooltip value ${rshown.value} equals the API's ${rwant}`);
   await shot('reacher-greedy');
   await page.mouse.click(...rat);
   await page.waitForFunction(() => ui.regions && ui.regions.corners.length === 26);
