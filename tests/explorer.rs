@@ -590,7 +590,11 @@ async fn uploads_are_validated_kept_across_restarts_and_plannable() {
     let (s, e) = call(&app2, "DELETE", &uri, None).await;
     assert_eq!((s, error_code(&e)), (StatusCode::NOT_FOUND, "not_found"));
     let (s, e) = call(&app2, "DELETE", "/api/levels/train?world=platformer", None).await;
-    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{e}");
+    assert_eq!(
+        (s, error_code(&e)),
+        (StatusCode::FORBIDDEN, "fixed_level"),
+        "{e}"
+    );
     let app3 = app(dir.path(), Limits::default());
     let (_, levels) = call(&app3, "GET", "/api/levels", None).await;
     let ids: Vec<&str> = levels

@@ -381,12 +381,20 @@ fn json_request_bodies() {
             r#"{"world": "gridworld", "level": "test-1", "model": "sap"}"#,
         ),
         (
+            "/api/scores/heatmap",
+            r#"{"world": "gridworld", "level": "test-2", "rollout": {"id": "r1", "step": 3}, "encoding": "q16"}"#,
+        ),
+        (
             "/api/scores/greedy",
             r#"{"world": "gridworld", "level": "train", "camera": 3}"#,
         ),
         (
             "/api/scores/regions",
             r#"{"world": "gridworld", "level": "train", "x": 2, "y": 3}"#,
+        ),
+        (
+            "/api/scores/regions",
+            r#"{"world": "gridworld", "level": "test-2", "x": 2, "y": 3, "rollout": {"id": "r2", "step": 20}}"#,
         ),
         (
             "/api/rollouts",

@@ -100,10 +100,15 @@ async function api(path, body, method) {
 // scores decoded: NaN where the agent cannot be.
 async function scoreMap(body) {
   const map = await api('/api/scores/heatmap', { ...body, encoding: 'q16' });
-  const bytes = Uint8Array.from(atob(map.packed.data), (c) => c.charCodeAt(0));
-  const codes = new Uint16Array(bytes.buffer);
+  // Plain loops: typed-array `from` with a mapping function is several times slower here.
+  const bin = atob(map.packed.data);
   const { offset, scale } = map.packed;
-  map.scores = Float32Array.from(codes, (c) => (c === 65535 ? NaN : offset + scale * c));
+  const scores = new Float32Array(bin.length >> 1);
+  for (let i = 0; i < scores.length; i++) {
+    const code = bin.charCodeAt(2 * i) | (bin.charCodeAt(2 * i + 1) << 8);
+    scores[i] = code === 65535 ? NaN : offset + scale * code;
+  }
+  map.scores = scores;
   map.resolution = scale;
   delete map.packed;
   return map;

@@ -156,9 +156,7 @@ impl<W> Catalog<W> {
     pub fn remove(&self, id: &str) -> Result<(), ApiError> {
         let e = self.entry(id)?;
         if e.summary.source != "upload" {
-            return Err(ApiError::invalid(format!(
-                "`{id}` is a shipped level; only uploads can be deleted"
-            )));
+            return Err(ApiError::fixed_level(id));
         }
         if let Some(store) = &self.store {
             store

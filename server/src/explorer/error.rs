@@ -24,7 +24,7 @@ pub struct LayoutProblem {
 /// The body of every error response.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct ErrorBody {
-    /// Stable, machine-readable: `not_found`, `bad_request`, `invalid_layout`,
+    /// Stable, machine-readable: `not_found`, `bad_request`, `invalid_layout`, `fixed_level`,
     /// `payload_too_large`, `busy`, `timeout`, `internal`, ...
     pub code: String,
     pub message: String,
@@ -82,6 +82,15 @@ impl ApiError {
         );
         e.body.problems = problems;
         e
+    }
+
+    /// A shipped level (or one of the real game's stages) asked to be deleted.
+    pub fn fixed_level(id: &str) -> Self {
+        Self::new(
+            StatusCode::FORBIDDEN,
+            "fixed_level",
+            format!("`{id}` is not an upload; only uploads can be deleted"),
+        )
     }
 
     pub fn busy() -> Self {

@@ -159,9 +159,7 @@ impl WorldView for NesView {
 
     fn delete(&self, id: &str) -> Result<(), ApiError> {
         self.entry(id)?;
-        Err(ApiError::invalid(
-            "the real game's stages are fixed; only uploads can be deleted",
-        ))
+        Err(ApiError::fixed_level(id))
     }
 
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {

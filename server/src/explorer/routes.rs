@@ -107,10 +107,10 @@ async fn level(
     Ok(Json(state.world(&q.world)?.level(&id)?))
 }
 
-/// Deletes an uploaded level (its stored text too); shipped levels stay (422).
+/// Deletes an uploaded level (its stored text too); shipped levels stay (403).
 #[utoipa::path(delete, path = "/api/levels/{id}", params(("id" = String, Path), WorldQuery),
-    responses((status = 204, description = "Deleted"), (status = 404, body = ErrorBody),
-        (status = 422, body = ErrorBody)))]
+    responses((status = 204, description = "Deleted"), (status = 403, body = ErrorBody),
+        (status = 404, body = ErrorBody)))]
 async fn delete_level(
     state: State,
     ApiPath(id): ApiPath<String>,
