@@ -2,7 +2,7 @@
 // Chromium. Usage: node defects.mjs URL
 // Every check runs (one failing does not hide the others); exits non-zero
 // naming each one that failed.
-import { chromium } from 'playwright-core';
+import { attempt, check, finish, launch } from './harness.mjs';
 import { readFileSync } from 'node:fs';
 
 const [url] = process.argv.slice(2);
@@ -11,21 +11,7 @@ if (!url) {
   process.exit(2);
 }
 
-const failed = [];
-const check = (ok, what) => {
-  if (ok) console.log(`ok: ${what}`);
-  else { console.log(`FAILED: ${what}`); failed.push(what); }
-};
-// A check whose waiting timed out is a failure, not a crash of the script.
-const attempt = async (what, body) => {
-  try { await body(); } catch (e) { check(false, `${what} (${String(e.message).split('\n')[0]})`); }
-};
-
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
-    '--disable-component-update', '--disable-sync'],
-});
+const browser = await launch();
 const ready = (page) => page.waitForFunction(() => typeof ui !== 'undefined' && ui.map && ui.detail);
 try {
   const page = await browser.newPage({ viewport: { width: 1280, height: 800 }, acceptDownloads: true });
@@ -245,7 +231,4 @@ try {
 } finally {
   await browser.close();
 }
-if (failed.length) {
-  console.error(`${failed.length} failed:\n- ${failed.join('\n- ')}`);
-  process.exit(1);
-}
+finish();

@@ -5,7 +5,7 @@
 // under an overlay, deleting uploads, packed score maps).
 // Usage: node instrument.mjs URL [SCREENSHOT_DIR]
 // Every check runs; exits non-zero naming each one that failed.
-import { chromium } from 'playwright-core';
+import { attempt, check, finish, launch } from './harness.mjs';
 import { mkdirSync } from 'node:fs';
 
 const [url, shots] = process.argv.slice(2);
@@ -15,15 +15,6 @@ if (!url) {
 }
 if (shots) mkdirSync(shots, { recursive: true });
 
-const failed = [];
-const check = (ok, what) => {
-  if (ok) console.log(`ok: ${what}`);
-  else { console.log(`FAILED: ${what}`); failed.push(what); }
-};
-const attempt = async (what, body) => {
-  try { await body(); } catch (e) { check(false, `${what} (${String(e.message).split('\n')[0]})`); }
-};
-
 async function post(path, body) {
   const r = await fetch(new URL(path, url), {
     method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(body),
@@ -32,8 +23,8 @@ async function post(path, body) {
   return { status: r.status, bytes: text.length, body: JSON.parse(text) };
 }
 
-// The largest gap between the page's (packed) scores and the API's floats,
-// and the packed map's resolution; NaN in the page where the API has null.
+// The largest gap between the page's (packed) scores and the API's floats;
+// Infinity if the page has a score where the API has none (null).
 const gap = (page, api) => {
   let worst = 0;
   for (let i = 0; i < api.length; i++) {
@@ -43,11 +34,7 @@ const gap = (page, api) => {
   return worst;
 };
 
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
-  args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
-    '--disable-component-update', '--disable-sync'],
-});
+const browser = await launch();
 const ready = (page) => page.waitForFunction(() => typeof ui !== 'undefined' && ui.map && ui.detail && ui.map.step === undefined);
 // A fresh page at a view (a hash change alone would not reload it).
 const open = async (page, hash) => { await page.goto('about:blank'); await page.goto(`${url}${hash}`); };
@@ -72,7 +59,12 @@ try {
     await page.click('#play');
     await page.check('#step-scores');
     const k = await page.evaluate(() => Math.floor(ui.rollout.steps.length / 2));
-    await page.evaluate((t) => goToStep(t), k);
+    // Scrubbed as a person does: the slider moved to the step.
+    await page.evaluate((t) => {
+      const time = document.getElementById('time');
+      time.value = t;
+      time.dispatchEvent(new Event('input'));
+    }, k);
     await page.waitForFunction((t) => ui.map && ui.map.step === t, k);
     const seen = await page.evaluate(() => ({
       id: ui.rollout.id, scores: Array.from(ui.map.scores), greedy: Array.from(ui.map.greedy),
@@ -243,16 +235,13 @@ try {
 
   // Score maps travel packed: the reacher's in a quarter of the bytes.
   await attempt('packed score maps', async () => {
-    const sizes = [];
-    const listen = async (r) => {
-      if (r.url().endsWith('/api/scores/heatmap')) sizes.push([(r.request().postData() || ''), (await r.body()).length]);
-    };
-    page.on('response', listen);
-    await open(page, `#world=reacher&level=A`);
+    await page.goto('about:blank');
+    const first = page.waitForResponse((r) => r.url().endsWith('/api/scores/heatmap'));
+    await page.goto(`${url}#world=reacher&level=A`);
+    const answer = await first;
+    const [body, bytes] = [answer.request().postData() || '', (await answer.body()).length];
     await ready(page);
-    page.off('response', listen);
     const floats = await post('/api/scores/heatmap', { world: 'reacher', level: 'A', model: 'sap', slice: 100 });
-    const [body, bytes] = sizes[sizes.length - 1];
     check(body.includes('"encoding":"q16"') && bytes * 3 < floats.bytes, `the page asks for packed maps (${bytes} bytes, ${floats.bytes} as floats)`);
   });
 
@@ -274,7 +263,4 @@ try {
 } finally {
   await browser.close();
 }
-if (failed.length) {
-  console.log(`\n${failed.length} check(s) failed:\n- ${failed.join('\n- ')}`);
-  process.exit(1);
-}
+finish();
