@@ -230,6 +230,8 @@ try {
     await page.waitForFunction((i) => ![...document.getElementById('level').options].some((o) => o.value === i), id);
     const gone = await fetch(new URL(`/api/levels/${id}?world=gridworld`, url));
     check(gone.status === 404, `the deleted upload is gone from the list and the server (${gone.status})`);
+    // The page moves to another level, a shipped one.
+    await page.waitForFunction((i) => ui.detail && ui.detail.id !== i, id);
     check(await page.locator('#up-delete').isHidden(), 'a shipped level has no Delete button');
   });
 
