@@ -690,7 +690,14 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     assert_eq!(nes["objects"], json!([]));
     assert_eq!(
         nes["methods"],
-        json!(["sap", "sap-perfect", "mbhp", "mbhp-perfect", "explore"]),
+        json!([
+            "sap",
+            "sap-perfect",
+            "mbhp",
+            "mbhp-perfect",
+            "oracle",
+            "explore"
+        ]),
         "the methods of the loaded networks"
     );
     let (_, levels) = call(&app, "GET", "/api/levels?world=nes", None).await;

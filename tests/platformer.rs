@@ -282,6 +282,68 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
     }
     let md = std::fs::read_to_string(format!("{eval}/report.md")).expect("report.md");
     assert!(md.contains("sap-perfect-h4"), "{md}");
+    // Privileged BC: near-optimal data from the oracle, its own network in
+    // its own folder, evaluated beside the first folder's.
+    let (pdata, pmodels, peval) = (s.path("pdata"), s.path("pmodels"), s.path("peval"));
+    run(&["collect", "--policy", "privileged", "--out", &pdata]);
+    let collected = common::json(&format!("{pdata}/run.json"));
+    let explored = common::json(&format!("{data}/run.json"));
+    let mean = |r: &serde_json::Value| r["metrics"]["mean_distance"].as_f64().expect("mean");
+    assert!(
+        mean(&collected) > mean(&explored),
+        "{collected} vs {explored}"
+    );
+    run(&["train", "--data", &pdata, "--out", &pmodels]);
+    assert_eq!(
+        common::checkpoint(&pmodels, "bc-privileged")["net"],
+        "bc-privileged"
+    );
+    assert!(!Path::new(&format!("{pmodels}/exploration.json")).exists());
+    run(&[
+        "eval",
+        "--models",
+        &models,
+        "--models",
+        &pmodels,
+        "--level",
+        level.to_str().expect("utf-8"),
+        "--methods",
+        "bc,bc-privileged,oracle",
+        "--episodes",
+        "2",
+        "--out",
+        &peval,
+    ]);
+    let report = common::json(&format!("{peval}/report.json"));
+    let methods: Vec<&str> = report["rows"]
+        .as_array()
+        .expect("rows")
+        .iter()
+        .filter_map(|r| r["method"].as_str())
+        .collect();
+    assert_eq!(methods, ["bc", "bc-privileged", "oracle"]);
+    let e = common::sap_err(&[
+        "eval",
+        "--env",
+        "platformer",
+        "--models",
+        &models,
+        "--models",
+        &models,
+        "--out",
+        &peval,
+    ]);
+    assert!(e.contains("both hold"), "{e}");
+    let e = common::sap_err(&[
+        "collect",
+        "--env",
+        "gridworld",
+        "--policy",
+        "privileged",
+        "--out",
+        &peval,
+    ]);
+    assert!(e.contains("for the platformer"), "{e}");
     // A models folder without the requested network, and unknown methods, are clear errors.
     let e = common::sap_err(&[
         "eval",

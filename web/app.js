@@ -22,10 +22,11 @@ const METHOD_TEXT = {
   'sap-nospatial': 'SAP without the spatial decomposition: one score per action for the whole view',
   mbhp: 'MBHP: the same MPC maximising a hand-written prior (distance travelled, or towards the goal)',
   rudder: 'RUDDER: MPC on the per-step rewards its LSTM redistributes from the return',
-  bc: 'behaviour cloning of the exploration data\'s best trajectories',
+  bc: 'behaviour cloning of the exploration data',
+  'bc-privileged': 'privileged behaviour cloning: of near-optimal trajectories (MPC with the engine and the true reward)',
   explore: 'the exploration policy that collected the training data',
   random: 'uniformly random actions',
-  oracle: 'MPC with the hidden reward itself (an upper bound)',
+  oracle: 'MPC with the true reward itself, through the world\'s own dynamics (an upper bound)',
 };
 function describeMethod(name) {
   if (!name) return '';

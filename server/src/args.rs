@@ -45,6 +45,15 @@ pub struct Common {
     pub rom: Option<PathBuf>,
 }
 
+/// What `sap collect` collects with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum CollectPolicy {
+    /// The world's exploration policy (`[explore]`).
+    Explore,
+    /// Near-optimal MPC with the engine and the true reward (the platformer).
+    Privileged,
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum LevelFormat {
     Canonical,

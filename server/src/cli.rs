@@ -2,7 +2,7 @@
 //! commands (`gridworld`, `platformer`, `reacher`, `nes`) and the world-free
 //! ones (`config`, `bench`, `serve`, `levels`).
 
-use crate::args::{Common, LevelFormat, World};
+use crate::args::{CollectPolicy, Common, LevelFormat, World};
 use crate::{gridworld, levels, nes, platformer, reacher, serve};
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
@@ -26,6 +26,11 @@ pub enum Command {
     Collect {
         #[command(flatten)]
         common: Common,
+        /// What collects (platformer): the exploration policy of `[explore]`,
+        /// or `privileged`: near-optimal MPC with the engine and the true
+        /// reward, for privileged behaviour cloning (`[explore] trajectories` episodes).
+        #[arg(long, value_enum, default_value = "explore")]
+        policy: CollectPolicy,
     },
     /// Train SAP and the no-spatial ablation (and, on the platformer, the
     /// dynamics model and behaviour cloning) on collected trajectories.
@@ -44,9 +49,11 @@ pub enum Command {
     Eval {
         #[command(flatten)]
         common: Common,
-        /// A `sap train` output folder; the shipped weights when omitted.
+        /// A `sap train` output folder; the shipped weights when omitted. The
+        /// Mario worlds take it more than once: networks of several folders
+        /// evaluated together (say SAP's and privileged BC's).
         #[arg(long)]
-        models: Option<PathBuf>,
+        models: Vec<PathBuf>,
         /// Comma-separated methods (default: the config's).
         #[arg(long, value_delimiter = ',')]
         methods: Option<Vec<String>>,
@@ -212,9 +219,12 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     match cli.command {
-        Command::Collect { common } => match common.env {
+        Command::Collect { common, policy } => match common.env {
+            World::Platformer => platformer::collect(&common, policy),
+            _ if policy != CollectPolicy::Explore => {
+                bail!("--policy privileged is for the platformer")
+            }
             World::Gridworld => gridworld::collect(&common),
-            World::Platformer => platformer::collect(&common),
             World::Reacher => reacher::collect(&common),
             World::Nes => nes::collect(&common),
         },
@@ -232,12 +242,18 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             methods,
             episodes,
         } => {
-            let models = models.as_deref();
+            let one = || match models.as_slice() {
+                [] => Ok(None),
+                [dir] => Ok(Some(dir.as_path())),
+                _ => {
+                    bail!("--models once: only the Mario worlds evaluate several folders together")
+                }
+            };
             match common.env {
-                World::Gridworld => gridworld::eval(&common, models, methods, episodes),
-                World::Reacher => reacher::eval(&common, models, methods, episodes),
+                World::Gridworld => gridworld::eval(&common, one()?, methods, episodes),
+                World::Reacher => reacher::eval(&common, one()?, methods, episodes),
                 World::Platformer | World::Nes => {
-                    platformer::eval(&common, models, methods, episodes)
+                    platformer::eval(&common, &models, methods, episodes)
                 }
             }
         }

@@ -1,6 +1,6 @@
 //! `sap collect --env platformer` and `sap play`: the Mario-like world's commands.
 
-use crate::args::World;
+use crate::args::{CollectPolicy, World};
 use crate::args::{Common, DATA_FILE, bar, data_path, read_level};
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Context as _, Result, bail};
@@ -14,7 +14,8 @@ use sap_models::platformer as plat;
 use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::data::NesSteps;
 use sap_models::platformer::experiment::{
-    Models, NETS, Worlds, evaluate, evaluate_in, train_models, train_models_in,
+    Models, PRIVILEGED_BC, Worlds, default_nets, evaluate, evaluate_in, train_models,
+    train_models_in,
 };
 use sap_models::weights::WeightSource;
 use serde_json::json;
@@ -50,14 +51,21 @@ fn training_level(levels_given: &[PathBuf]) -> Result<Level> {
     }
 }
 
-pub fn collect(common: &Common) -> Result<()> {
+pub fn collect(common: &Common, policy: CollectPolicy) -> Result<()> {
     let exp = experiment(&common.config)?;
     let level = training_level(&common.level)?;
     let out = create_out(&common.out)?;
     let pb = bar(exp.explore.trajectories as u64, "collect");
-    let data =
-        plat::collect::collect_data(&exp, level, common.seed, &mut |i| pb.set_position(i as u64))
-            .map_err(anyhow::Error::msg)?;
+    let mut progress = |i: usize| pb.set_position(i as u64);
+    let data = match policy {
+        CollectPolicy::Explore => {
+            plat::collect::collect_data(&exp, level, common.seed, &mut progress)
+        }
+        CollectPolicy::Privileged => {
+            plat::collect::privileged_data(&exp, level, common.seed, &mut progress)
+        }
+    }
+    .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     write_collection(common, &exp, &out, &data, |s| {
         s.world.status == Status::Flag
@@ -111,7 +119,6 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         bail!("--level is not used by `sap train`: the data's header holds its level");
     }
     let path = data_path(data);
-    let nets = nets.unwrap_or_else(|| NETS.map(String::from).to_vec());
     let env = env_name(common.env);
     // Read before the output folder exists, so a bad --data leaves nothing behind.
     let dataset = if common.env == World::Nes {
@@ -119,6 +126,11 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     } else {
         Stored::Engine(Dataset::read(&path, env)?)
     };
+    let header = match &dataset {
+        Stored::Nes(d) => &d.header,
+        Stored::Engine(d) => &d.header,
+    };
+    let nets = nets.unwrap_or_else(|| default_nets(header));
     let out = create_out(&common.out)?;
     // One bar per network (two train at a time).
     let bars = indicatif::MultiProgress::new();
@@ -152,6 +164,10 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         ),
         ("dynamics", models.dynamics.as_ref().map(|c| &c.report)),
         ("bc", models.bc.as_ref().map(|c| &c.report)),
+        (
+            PRIVILEGED_BC,
+            models.bc_privileged.as_ref().map(|c| &c.report),
+        ),
     ] {
         if let Some(r) = r {
             let mut r = r.clone();
@@ -177,7 +193,7 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
 
 pub fn eval(
     common: &Common,
-    models_dir: Option<&Path>,
+    models_dirs: &[std::path::PathBuf],
     methods: Option<Vec<String>>,
     episodes: Option<usize>,
 ) -> Result<()> {
@@ -191,19 +207,33 @@ pub fn eval(
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
     let nes = common.env == World::Nes;
     let env = env_name(common.env);
-    let dir = match models_dir {
-        Some(d) => WeightSource::Dir(d.to_path_buf()),
-        None if nes => bail!("--env nes: give --models (a `sap train --env nes` output)"),
-        None => WeightSource::Shipped(plat::ENV),
+    let sources: Vec<WeightSource> = match models_dirs {
+        [] if nes => bail!("--env nes: give --models (a `sap train --env nes` output)"),
+        [] => vec![WeightSource::Shipped(plat::ENV)],
+        dirs => dirs.iter().map(|d| WeightSource::Dir(d.clone())).collect(),
     };
-    let models = Models::load(&dir, env).map_err(anyhow::Error::msg)?;
-    let train_level = [&models.sap, &models.sap_nospatial, &models.bc]
-        .into_iter()
-        .flatten()
-        .map(|c| c.level.clone())
-        .chain(models.dynamics.iter().map(|c| c.level.clone()))
-        .next()
-        .unwrap_or_default();
+    let labels = sources
+        .iter()
+        .map(|s| s.label())
+        .collect::<Vec<_>>()
+        .join(" + ");
+    let mut models = Models::default();
+    for source in &sources {
+        let more = Models::load(source, env).map_err(anyhow::Error::msg)?;
+        models = models.merge(more).map_err(anyhow::Error::msg)?;
+    }
+    let train_level = [
+        &models.sap,
+        &models.sap_nospatial,
+        &models.bc,
+        &models.bc_privileged,
+    ]
+    .into_iter()
+    .flatten()
+    .map(|c| c.level.clone())
+    .chain(models.dynamics.iter().map(|c| c.level.clone()))
+    .next()
+    .unwrap_or_default();
     // Levels (and the ROM) are read before the output folder exists.
     let targets = if nes {
         let names: Vec<String> = if common.level.is_empty() {
@@ -269,10 +299,7 @@ pub fn eval(
         "World `{env}`, seed {}, models: {} (trained on `{train_level}`). Metric: distance \
          (x_pos at the episode's end minus at its start), {} episodes per row, sticky actions p = {}. \
          The run's config is in `config.toml` beside this report.",
-        common.seed,
-        dir.label(),
-        exp.eval.episodes,
-        exp.env.sticky
+        common.seed, labels, exp.eval.episodes, exp.env.sticky
     );
     let title = if nes {
         "Super Mario Bros (NES) evaluation"
@@ -293,7 +320,7 @@ pub fn eval(
             seed: common.seed,
             git_revision: git_revision(),
             config: &exp,
-            metrics: json!({ "models": dir.label(), "rows": report.rows.len() }),
+            metrics: json!({ "models": labels, "rows": report.rows.len() }),
         },
     )
 }
@@ -381,20 +408,23 @@ pub fn reproduce(
         rom: None,
     };
     info!("collecting on {REPRODUCE_TRAIN}");
-    collect(&step("data", vec![file(REPRODUCE_TRAIN)]))?;
+    collect(
+        &step("data", vec![file(REPRODUCE_TRAIN)]),
+        CollectPolicy::Explore,
+    )?;
     info!("training");
     train(&step("models", vec![]), &out.join("data"), None)?;
-    let models = Some(out.join("models"));
+    let models = [out.join("models")];
     let all: Vec<PathBuf> = std::iter::once(REPRODUCE_TRAIN)
         .chain(REPRODUCE_TEST)
         .map(file)
         .collect();
     info!("evaluating");
-    eval(&step("eval", all), models.as_deref(), None, episodes)?;
+    eval(&step("eval", all), &models, None, episodes)?;
     info!("planning horizons");
     eval(
         &step("horizons", HORIZON_LEVELS.map(file).to_vec()),
-        models.as_deref(),
+        &models,
         Some(HORIZON_METHODS.map(String::from).to_vec()),
         episodes,
     )?;

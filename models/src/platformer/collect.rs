@@ -38,6 +38,39 @@ pub fn collect_data(
     Ok(collect_dataset(&mut env, &mut policy, n, header, progress)?)
 }
 
+/// Near-optimal trajectories of `level` for privileged behaviour cloning:
+/// the `oracle`, MPC with the engine itself as the dynamics and the true
+/// reward (the distance each step gains) as the score, acting in the world
+/// with its sticky actions on; `exp.explore.trajectories` episodes. The
+/// header names the planner.
+pub fn privileged_data(
+    exp: &PlatformerExperiment,
+    level: Level,
+    seed: u64,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Dataset<PlatformerState>> {
+    use super::config::{Method, Score};
+    exp.validate()?;
+    let name = level.name.clone();
+    let layout = level.to_canonical();
+    let mut env = exp.world(level)?;
+    let planner = Method::Mpc {
+        score: Score::Oracle,
+        perfect: true,
+        horizon: None,
+    };
+    let mut policy = super::experiment::agent_for(&planner, exp, &env, &Default::default())?;
+    let header = DatasetHeader {
+        env: ENV.into(),
+        level: name,
+        env_config: json!({ "env": exp.env, "layout": layout }),
+        policy: json!({ "privileged": "oracle", "plan": exp.plan }),
+        seed,
+    };
+    let n = exp.explore.trajectories;
+    Ok(collect_dataset(&mut env, &mut policy, n, header, progress)?)
+}
+
 /// The real game's world for `stage` under the `[env]` section's agent-step
 /// wrappers (frames per step, sticky actions, time limit); the rest of
 /// `[env]` is our engine's physics and does not apply to the NES.

@@ -175,7 +175,8 @@ impl EvalConfig {
 }
 /// A method name parsed: `sap`, `sap-nospatial` or `mbhp` planned with the
 /// learned dynamics, `-perfect` for the engine's, `-hN` for horizon `N`; or
-/// `bc`, `explore`.
+/// `bc` (cloning the exploration data), `bc-privileged` (cloning
+/// near-optimal trajectories, `sap collect --policy privileged`), `explore`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Method {
     Mpc {
@@ -183,27 +184,33 @@ pub enum Method {
         perfect: bool,
         horizon: Option<usize>,
     },
-    Clone,
+    Clone {
+        privileged: bool,
+    },
     Explore,
 }
 
-/// What a plan is scored by: SAP's scorer, its no-spatial ablation, or
-/// MBHP's prior (distance travelled).
+/// What a plan is scored by: SAP's scorer, its no-spatial ablation,
+/// MBHP's prior (+1 per rightward action), or the oracle's true reward (the
+/// distance each step gains, through the engine: an upper bound, and what
+/// privileged data is collected with).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Score {
     Sap,
     SapNospatial,
     Mbhp,
+    Oracle,
 }
 
 impl Score {
-    pub const ALL: [Score; 3] = [Score::Sap, Score::SapNospatial, Score::Mbhp];
+    pub const ALL: [Score; 4] = [Score::Sap, Score::SapNospatial, Score::Mbhp, Score::Oracle];
 
     pub fn name(self) -> &'static str {
         match self {
             Score::Sap => "sap",
             Score::SapNospatial => "sap-nospatial",
             Score::Mbhp => "mbhp",
+            Score::Oracle => "oracle",
         }
     }
 }
@@ -211,7 +218,8 @@ impl Score {
 impl Method {
     pub fn parse(name: &str) -> Result<Self> {
         match name {
-            "bc" => return Ok(Method::Clone),
+            "bc" => return Ok(Method::Clone { privileged: false }),
+            "bc-privileged" => return Ok(Method::Clone { privileged: true }),
             "explore" => return Ok(Method::Explore),
             _ => {}
         }
@@ -225,15 +233,17 @@ impl Method {
         }
         let (base, perfect) = match rest.strip_suffix("-perfect") {
             Some(b) => (b, true),
-            None => (rest, false),
+            // The oracle's reward is the engine's: it plans with the engine.
+            None => (rest, rest == "oracle"),
         };
         let score = Score::ALL
             .into_iter()
             .find(|s| s.name() == base)
             .ok_or_else(|| Error::Method {
                 name: name.into(),
-                known: "sap, sap-nospatial, mbhp with optional -perfect and -hN; bc; explore"
-                    .into(),
+                known:
+                    "sap, sap-nospatial, mbhp with optional -perfect and -hN; oracle; bc; bc-privileged; explore"
+                        .into(),
             })?;
         Ok(Method::Mpc {
             score,

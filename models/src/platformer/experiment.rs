@@ -44,6 +44,8 @@ pub struct Models {
     pub sap_nospatial: Option<NetCheckpoint<ScoreCnnParams>>,
     pub dynamics: Option<NetCheckpoint<DynamicsCnnParams>>,
     pub bc: Option<NetCheckpoint<ScoreCnnParams>>,
+    /// Behaviour cloning of near-optimal trajectories (the paper's privileged BC).
+    pub bc_privileged: Option<NetCheckpoint<ScoreCnnParams>>,
     pub exploration: Option<Exploration>,
 }
 
@@ -72,7 +74,25 @@ impl Exploration {
 pub const EXPLORATION_FILE: &str = "exploration.json";
 
 /// Checkpoint file names in a models folder, in training order (SAP's own two first).
-pub const NETS: [&str; 4] = ["sap", "dynamics", "sap-nospatial", "bc"];
+pub const NETS: [&str; 5] = ["sap", "dynamics", "sap-nospatial", "bc", PRIVILEGED_BC];
+
+/// The privileged behaviour cloning network's name (and its method's).
+pub const PRIVILEGED_BC: &str = "bc-privileged";
+
+/// The networks `sap train` trains on a dataset unless told: all but
+/// privileged BC on exploration data, only privileged BC on near-optimal data.
+pub fn default_nets(header: &sap_datasets::DatasetHeader) -> Vec<String> {
+    NETS.iter()
+        .filter(|&&n| (n == PRIVILEGED_BC) == is_privileged(header))
+        .map(|n| n.to_string())
+        .collect()
+}
+
+/// Whether a dataset holds near-optimal trajectories (`sap collect --policy
+/// privileged`) rather than exploration.
+pub fn is_privileged(header: &sap_datasets::DatasetHeader) -> bool {
+    header.policy.get("privileged").is_some()
+}
 
 impl Models {
     /// Loads whichever of the four checkpoints `source` holds (trained in
@@ -93,15 +113,43 @@ impl Models {
             sap_nospatial: NetCheckpoint::read(source, env, "sap-nospatial")?,
             dynamics: NetCheckpoint::read(source, env, "dynamics")?,
             bc: NetCheckpoint::read(source, env, "bc")?,
+            bc_privileged: NetCheckpoint::read(source, env, PRIVILEGED_BC)?,
             exploration,
         };
-        if m.sap.is_none() && m.sap_nospatial.is_none() && m.dynamics.is_none() && m.bc.is_none() {
+        if m.sap.is_none()
+            && m.sap_nospatial.is_none()
+            && m.dynamics.is_none()
+            && m.bc.is_none()
+            && m.bc_privileged.is_none()
+        {
             return Err(Error::data(format!(
                 "{}: no {env} checkpoints ({NETS:?}, as .safetensors or .json)",
                 source.label()
             )));
         }
         Ok(m)
+    }
+
+    /// These networks with `other`'s beside them (several `sap train`
+    /// folders evaluated together); a network both hold is refused, as it
+    /// would be ambiguous. The exploration record is the first one found.
+    pub fn merge(self, other: Models) -> Result<Self> {
+        fn one<T>(a: Option<T>, b: Option<T>, net: &str) -> Result<Option<T>> {
+            match (a, b) {
+                (Some(_), Some(_)) => Err(Error::data(format!(
+                    "two model folders both hold a `{net}` network"
+                ))),
+                (a, b) => Ok(a.or(b)),
+            }
+        }
+        Ok(Models {
+            sap: one(self.sap, other.sap, "sap")?,
+            sap_nospatial: one(self.sap_nospatial, other.sap_nospatial, "sap-nospatial")?,
+            dynamics: one(self.dynamics, other.dynamics, "dynamics")?,
+            bc: one(self.bc, other.bc, "bc")?,
+            bc_privileged: one(self.bc_privileged, other.bc_privileged, PRIVILEGED_BC)?,
+            exploration: self.exploration.or(other.exploration),
+        })
     }
 
     pub fn save(&self, dir: &Path) -> Result<()> {
@@ -116,6 +164,9 @@ impl Models {
             c.save(dir)?;
         }
         if let Some(c) = &self.bc {
+            c.save(dir)?;
+        }
+        if let Some(c) = &self.bc_privileged {
             c.save(dir)?;
         }
         if let Some(e) = &self.exploration {
@@ -235,6 +286,16 @@ pub fn train_models_in<W: MarioSteps>(
                 )))
             }
             _ => {
+                if (net == PRIVILEGED_BC) != is_privileged(&data.header) {
+                    return Err(Error::data(format!(
+                        "`{PRIVILEGED_BC}` trains on near-optimal data (`sap collect --policy privileged`) and `bc` on exploration data; this is {}",
+                        if is_privileged(&data.header) {
+                            "near-optimal data"
+                        } else {
+                            "exploration data"
+                        }
+                    )));
+                }
                 let d = data::clone_data(env, trajs, exp.bc.samples, s);
                 let total = exp.bc.iterations;
                 let (params, r) =
@@ -266,7 +327,8 @@ pub fn train_models_in<W: MarioSteps>(
         }
     });
     let mut m = Models {
-        exploration: Some(Exploration::of(data)),
+        // Near-optimal data is not the exploration row of the training level.
+        exploration: (!is_privileged(&data.header)).then(|| Exploration::of(data)),
         ..Default::default()
     };
     for (net, r) in done
@@ -277,6 +339,7 @@ pub fn train_models_in<W: MarioSteps>(
             ("sap", Trained::Score(c)) => m.sap = Some(c),
             ("sap-nospatial", Trained::Score(c)) => m.sap_nospatial = Some(c),
             ("bc", Trained::Score(c)) => m.bc = Some(c),
+            (PRIVILEGED_BC, Trained::Score(c)) => m.bc_privileged = Some(c),
             (_, Trained::Dynamics(c)) => m.dynamics = Some(c),
             _ => {}
         }
@@ -303,9 +366,14 @@ pub fn agent_for<E: MarioWorld>(
     };
     match method {
         Method::Explore => Ok(Agent::Explore(Runner::new(exp.explore.clone()))),
-        Method::Clone => Ok(Agent::Clone(Box::new(ClonePolicy::new(&need(
-            &models.bc, "bc",
-        )?)?))),
+        Method::Clone { privileged } => {
+            let (net, name) = if *privileged {
+                (&models.bc_privileged, PRIVILEGED_BC)
+            } else {
+                (&models.bc, "bc")
+            };
+            Ok(Agent::Clone(Box::new(ClonePolicy::new(&need(net, name)?)?)))
+        }
         Method::Mpc {
             score,
             perfect,
@@ -317,6 +385,7 @@ pub fn agent_for<E: MarioWorld>(
                     ScoreSource::Learned(Box::new(need(&models.sap_nospatial, "sap-nospatial")?))
                 }
                 Score::Mbhp => ScoreSource::Prior,
+                Score::Oracle => ScoreSource::TrueReward,
             };
             let dynamics = if *perfect {
                 DynamicsSource::Perfect(exp.eval.perfect_frames)
@@ -481,7 +550,14 @@ mod tests {
                 horizon: Some(12)
             }
         );
-        assert_eq!(Method::parse("bc").expect("ok"), Method::Clone);
+        assert_eq!(
+            Method::parse("bc").expect("ok"),
+            Method::Clone { privileged: false }
+        );
+        assert_eq!(
+            Method::parse("bc-privileged").expect("ok"),
+            Method::Clone { privileged: true }
+        );
         for bad in ["", "sap-", "sap-h", "magic", "sap-perfect-perfect", "bc-h8"] {
             assert!(Method::parse(bad).is_err(), "{bad}");
         }
@@ -607,6 +683,77 @@ mod tests {
         assert!(e.to_string().contains("no trained `bc`"), "{e}");
     }
 
+    /// Privileged data: MPC with the engine and the true reward goes much
+    /// further than the exploration policy; privileged BC trains on it (and
+    /// only on it), loads beside another folder's networks, and plays.
+    #[test]
+    fn privileged_data_is_near_optimal_and_clones_into_its_own_network() {
+        let mut exp = PlatformerExperiment::default();
+        exp.explore.trajectories = 3;
+        exp.env.max_steps = 400;
+        exp.bc.iterations = 3;
+        exp.bc.samples = 100;
+        let level = || sap_datasets::levels::shipped("train").expect("shipped");
+        let good = crate::platformer::collect::privileged_data(&exp, level(), 1, &mut |_| {})
+            .expect("collects");
+        let explored = crate::platformer::collect::collect_data(&exp, level(), 1, &mut |_| {})
+            .expect("collects");
+        let mean = |d: &Dataset<_>| {
+            d.trajectories
+                .iter()
+                .map(|t| t.terminal_reward)
+                .sum::<f32>()
+                / d.trajectories.len() as f32
+        };
+        assert!(
+            mean(&good) > 1.5 * mean(&explored).max(1.0),
+            "privileged {} vs exploration {}",
+            mean(&good),
+            mean(&explored)
+        );
+        assert!(is_privileged(&good.header) && !is_privileged(&explored.header));
+        assert_eq!(default_nets(&good.header), [PRIVILEGED_BC]);
+        let e =
+            train_models(&exp, &good, &["bc".into()], 0, &mut |_, _, _, _| {}).expect_err("not bc");
+        assert!(e.to_string().contains("near-optimal"), "{e}");
+        let e = train_models(
+            &exp,
+            &explored,
+            &[PRIVILEGED_BC.into()],
+            0,
+            &mut |_, _, _, _| {},
+        )
+        .expect_err("not on exploration data");
+        assert!(e.to_string().contains("exploration data"), "{e}");
+        let m = train_models(
+            &exp,
+            &good,
+            &default_nets(&good.header),
+            0,
+            &mut |_, _, _, _| {},
+        )
+        .expect("trains");
+        assert!(m.bc_privileged.is_some() && m.bc.is_none() && m.exploration.is_none());
+        let dir = tempfile::tempdir().expect("tmp");
+        m.save(dir.path()).expect("saves");
+        let back = Models::load(&WeightSource::Dir(dir.path().to_path_buf()), ENV).expect("loads");
+        let both = Models {
+            bc: back.bc_privileged.clone(),
+            ..Default::default()
+        }
+        .merge(back.clone())
+        .expect("merges");
+        assert!(both.bc.is_some() && both.bc_privileged.is_some());
+        assert!(
+            back.clone().merge(back.clone()).is_err(),
+            "one network twice is ambiguous"
+        );
+        exp.eval.methods = vec![PRIVILEGED_BC.into()];
+        let report = evaluate(&exp, &back, &[level()], "train", None, 1, &mut |_, _, _| {})
+            .expect("evaluates");
+        assert!(report.find(PRIVILEGED_BC, "train").is_some());
+    }
+
     #[test]
     fn a_short_training_run_produces_every_network() {
         let mut exp = PlatformerExperiment {
@@ -626,7 +773,8 @@ mod tests {
         let data = crate::platformer::collect::collect_data(&exp, level, 1, &mut |_| {})
             .expect("collects");
         let mut calls = 0;
-        let nets: Vec<String> = NETS.map(String::from).to_vec();
+        let nets = default_nets(&data.header);
+        assert_eq!(nets.len(), NETS.len() - 1, "all but privileged BC");
         let m = train_models(&exp, &data, &nets, 2, &mut |_, _, _, _| calls += 1).expect("trains");
         assert!(calls >= 4);
         let dir = tempfile::tempdir().expect("tmp");

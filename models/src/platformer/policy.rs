@@ -6,7 +6,7 @@
 
 use super::data::{ViewKind, WHOLE_DIM};
 use crate::error::{Error, Result};
-use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, plan};
+use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, TrueReward, plan};
 use crate::platformer::net::HISTORY;
 use crate::platformer::net::{DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use crate::platformer::net_infer::FastScorer;
@@ -38,6 +38,9 @@ pub enum ScoreSource {
     Learned(Box<ScoreCnnParams>),
     /// MBHP's prior.
     Prior,
+    /// The engine's own reward (the distance a step gains); plans only with
+    /// the engine's dynamics.
+    TrueReward,
 }
 
 /// Where predicted positions come from.
@@ -172,6 +175,8 @@ pub struct PlatformerMpc<E: MarioWorld = Platformer> {
     scorer: Option<FrozenScorer>,
     /// The scorer again, for scoring rendered frames ([`PerfectFrames::Real`]).
     real: Option<(FastScorer, ScoreCnnConfig)>,
+    /// The engine's reward, for the oracle.
+    oracle: Option<TrueReward<E>>,
     model: Model<E>,
     history: History<E>,
     /// The last decision and the imagined start it planned from, for callers that show plans.
@@ -200,7 +205,18 @@ impl<E: MarioWorld> PlatformerMpc<E> {
                 p.validate()?;
                 Some(p)
             }
-            ScoreSource::Prior => None,
+            ScoreSource::Prior | ScoreSource::TrueReward => None,
+        };
+        let oracle = match (scores, dynamics) {
+            (ScoreSource::TrueReward, DynamicsSource::Perfect(_)) => {
+                Some(TrueReward::new(world.without_sticky()))
+            }
+            (ScoreSource::TrueReward, DynamicsSource::Learned(_)) => {
+                return Err(Error::data(
+                    "the oracle's reward is the engine's: it plans with the engine's dynamics",
+                ));
+            }
+            _ => None,
         };
         let scorer = learned.map(|p| FrozenScorer::new(p));
         let real = match (learned, dynamics) {
@@ -222,6 +238,7 @@ impl<E: MarioWorld> PlatformerMpc<E> {
             config,
             scorer,
             real,
+            oracle,
             model,
             history: History::default(),
             last: None,
@@ -256,7 +273,9 @@ impl<E: MarioWorld> PlatformerMpc<E> {
             }
             Model::Engine(engine) => {
                 let engine: &mut dyn Dynamics<E::State> = engine.as_mut();
-                if let Some((net, config)) = &mut self.real {
+                if let Some(oracle) = &mut self.oracle {
+                    plan(&self.config, actions, oracle, engine, state, rng)
+                } else if let Some((net, config)) = &mut self.real {
                     let mut on = OnRealFrames {
                         env,
                         net,

@@ -110,8 +110,12 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
         methods.push("mbhp".into());
     }
     methods.push("mbhp-perfect".into());
+    methods.push("oracle".into());
     if m.bc.is_some() {
         methods.push("bc".into());
+    }
+    if m.bc_privileged.is_some() {
+        methods.push("bc-privileged".into());
     }
     methods.push("explore".into());
     WorldInfo {
