@@ -124,9 +124,11 @@ pub enum Command {
         /// Where the page finds evaluation results: every `report.json` under it.
         #[arg(long, default_value = "runs")]
         runs: PathBuf,
-        /// Platformer networks: a `sap train --env platformer` output folder; the shipped weights when omitted.
+        /// Platformer networks: a `sap train --env platformer` output folder
+        /// (repeat to serve several together, say SAP's and privileged
+        /// BC's); the shipped weights when omitted.
         #[arg(long)]
-        models: Option<PathBuf>,
+        models: Vec<PathBuf>,
         /// Gridworld scorers: a `sap train --env gridworld` output folder (default world); the shipped weights when omitted.
         #[arg(long)]
         gridworld_models: Option<PathBuf>,
@@ -306,11 +308,8 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         } => serve::serve(
             (&addr, &allow_hosts),
             (&data, &runs),
-            [
-                models.as_deref(),
-                gridworld_models.as_deref(),
-                reacher_models.as_deref(),
-            ],
+            &models,
+            [gridworld_models.as_deref(), reacher_models.as_deref()],
             (rom.as_deref(), nes_models.as_deref()),
         ),
         Command::Levels { command } => match command {

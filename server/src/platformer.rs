@@ -217,11 +217,7 @@ pub fn eval(
         .map(|s| s.label())
         .collect::<Vec<_>>()
         .join(" + ");
-    let mut models = Models::default();
-    for source in &sources {
-        let more = Models::load(source, env).map_err(anyhow::Error::msg)?;
-        models = models.merge(more).map_err(anyhow::Error::msg)?;
-    }
+    let models = Models::load_all(&sources, env).map_err(anyhow::Error::msg)?;
     let train_level = [
         &models.sap,
         &models.sap_nospatial,

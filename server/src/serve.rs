@@ -7,27 +7,31 @@ use std::path::Path;
 
 /// Loads the worlds and runs the explorer until SIGTERM or Ctrl-C.
 /// `data` keeps uploads, `runs` holds the evaluation reports the page shows;
-/// `models`: the platformer's, the gridworld's and the reacher's networks' folders.
+/// `models`: the platformer's networks' folders, then the gridworld's and
+/// the reacher's.
 pub fn serve(
     (addr, allow_hosts): (&str, &[String]),
     (data, runs): (&Path, &Path),
-    models: [Option<&Path>; 3],
+    models: &[std::path::PathBuf],
+    [grid_models, reacher_models]: [Option<&Path>; 2],
     nes: (Option<&Path>, Option<&Path>),
 ) -> Result<()> {
     use crate::explorer::{
         Explorer, gridworld::GridworldView, platformer::PlatformerView, reacher::ReacherView,
         store::Store, world::Limits,
     };
-    let [models, grid_models, reacher_models] = models;
     let limits = Limits::default();
     let store = |world: &str| {
         Store::open(data, world)
             .map(|s| s.with_quota(limits.uploads))
             .with_context(|| format!("cannot use {} for uploads", data.display()))
     };
-    let source = WeightSource::or_shipped(models, sap_models::platformer::ENV);
+    let sources: Vec<WeightSource> = match models {
+        [] => vec![WeightSource::Shipped(sap_models::platformer::ENV)],
+        dirs => dirs.iter().map(|d| WeightSource::Dir(d.clone())).collect(),
+    };
     let nets =
-        sap_models::platformer::experiment::Models::load(&source, sap_models::platformer::ENV)
+        sap_models::platformer::experiment::Models::load_all(&sources, sap_models::platformer::ENV)
             .unwrap_or_else(|e| {
                 tracing::warn!("no platformer networks ({e}); serving the methods that need none");
                 Default::default()

@@ -130,6 +130,13 @@ impl Models {
         Ok(m)
     }
 
+    /// The networks of several sources together (see [`Models::merge`]).
+    pub fn load_all(sources: &[WeightSource], env: &str) -> Result<Self> {
+        sources.iter().try_fold(Models::default(), |m, source| {
+            m.merge(Models::load(source, env)?)
+        })
+    }
+
     /// These networks with `other`'s beside them (several `sap train`
     /// folders evaluated together); a network both hold is refused, as it
     /// would be ambiguous. The exploration record is the first one found.
