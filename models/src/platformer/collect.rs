@@ -22,20 +22,10 @@ pub fn collect_data(
     seed: u64,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Dataset<PlatformerState>> {
-    exp.validate()?;
-    let name = level.name.clone();
-    let layout = level.to_canonical();
-    let mut env = exp.world(level)?;
-    let mut policy = Runner::new(exp.explore.clone());
-    let header = DatasetHeader {
-        env: ENV.into(),
-        level: name,
-        env_config: json!({ "env": exp.env, "layout": layout }),
-        policy: serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?,
-        seed,
-    };
-    let n = exp.explore.trajectories;
-    Ok(collect_dataset(&mut env, &mut policy, n, header, progress)?)
+    let policy = serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?;
+    collect_on(exp, level, (seed, policy), progress, |_| {
+        Ok(Runner::new(exp.explore.clone()))
+    })
 }
 
 /// Near-optimal trajectories of `level` for privileged behaviour cloning:
@@ -50,25 +40,40 @@ pub fn privileged_data(
     progress: &mut dyn FnMut(usize),
 ) -> Result<Dataset<PlatformerState>> {
     use super::config::{Method, Score};
-    exp.validate()?;
-    let name = level.name.clone();
-    let layout = level.to_canonical();
-    let mut env = exp.world(level)?;
     let planner = Method::Mpc {
         score: Score::Oracle,
         perfect: true,
         horizon: None,
     };
-    let mut policy = super::experiment::agent_for(&planner, exp, &env, &Default::default())?;
+    let policy = json!({ "privileged": "oracle", "plan": exp.plan });
+    collect_on(exp, level, (seed, policy), progress, |env| {
+        super::experiment::agent_for(&planner, exp, env, &Default::default())
+    })
+}
+
+/// `exp.explore.trajectories` episodes of the policy `make` builds, in
+/// `level`'s world; `policy` is what the header says of it.
+fn collect_on<P: sap_datasets::Policy<Platformer>>(
+    exp: &PlatformerExperiment,
+    level: Level,
+    (seed, policy): (u64, serde_json::Value),
+    progress: &mut dyn FnMut(usize),
+    make: impl FnOnce(&Platformer) -> Result<P>,
+) -> Result<Dataset<PlatformerState>> {
+    exp.validate()?;
+    let name = level.name.clone();
+    let layout = level.to_canonical();
+    let mut env = exp.world(level)?;
+    let mut agent = make(&env)?;
     let header = DatasetHeader {
         env: ENV.into(),
         level: name,
         env_config: json!({ "env": exp.env, "layout": layout }),
-        policy: json!({ "privileged": "oracle", "plan": exp.plan }),
+        policy,
         seed,
     };
     let n = exp.explore.trajectories;
-    Ok(collect_dataset(&mut env, &mut policy, n, header, progress)?)
+    Ok(collect_dataset(&mut env, &mut agent, n, header, progress)?)
 }
 
 /// The real game's world for `stage` under the `[env]` section's agent-step
