@@ -76,12 +76,14 @@ const ui = {
 // Playback speeds: milliseconds per step.
 const SPEEDS = { '0.5': 120, '1': 60, '2': 30, '4': 15 };
 
-function viridis(t) {
-  const x = Math.min(1, Math.max(0, t)) * (VIRIDIS.length - 1);
-  const i = Math.min(VIRIDIS.length - 2, Math.floor(x));
+// Piecewise-linear colour between evenly spaced stops, t in [0, 1].
+function ramp(stops, t) {
+  const x = Math.min(1, Math.max(0, t)) * (stops.length - 1);
+  const i = Math.min(stops.length - 2, Math.floor(x));
   const f = x - i;
-  return VIRIDIS[i].map((v, k) => Math.round(v + f * (VIRIDIS[i + 1][k] - v)));
+  return stops[i].map((v, k) => Math.round(v + f * (stops[i + 1][k] - v)));
 }
+const viridis = (t) => ramp(VIRIDIS, t);
 
 async function api(path, body, method) {
   const opts = body === undefined ? { method: method || 'GET' } :
@@ -375,12 +377,7 @@ function difference(m, m2) {
   return v;
 }
 
-function diverging(t) {
-  const x = Math.min(1, Math.max(0, t)) * 2;
-  const i = Math.min(1, Math.floor(x));
-  const f = x - i;
-  return DIVERGING[i].map((v, k) => Math.round(v + f * (DIVERGING[i + 1][k] - v)));
-}
+const diverging = (t) => ramp(DIVERGING, t);
 
 // A map's overlay on `ctx`: `colour(i)` gives cell i's rgb, or null for none.
 function paintMap(ctx, m, frame, scale, colour, alpha = Math.round(2.55 * +$('opacity').value)) {
