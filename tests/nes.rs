@@ -478,7 +478,7 @@ fn collect_train_and_eval_run_on_the_real_game() {
         "tiny.toml",
         "[explore]\ntrajectories = 6\n\n[scorer]\niterations = 4\nbatch = 4\n\n\
          [dynamics]\niterations = 4\nsamples = 200\n\n[bc]\niterations = 4\nsamples = 200\n\n\
-         [env]\nmax_steps = 40\n\n[plan]\nsamples = 8\nhorizon = 3\n",
+         [rudder]\niterations = 4\nbatch = 4\n\n[darla_dae]\niterations = 4\nsamples = 200\n\n[darla_vae]\niterations = 4\n\n[darla_bc]\niterations = 4\n\n[env]\nmax_steps = 40\n\n[plan]\nsamples = 8\nhorizon = 3\n",
     );
     let (data, models, eval) = (s.path("data"), s.path("models"), s.path("eval"));
     let run = |args: &[&str]| {

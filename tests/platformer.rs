@@ -234,7 +234,7 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         "tiny.toml",
         "[explore]\ntrajectories = 16\n\n[scorer]\niterations = 4\nbatch = 4\n\n\
          [dynamics]\niterations = 4\nsamples = 300\n\n[bc]\niterations = 4\nsamples = 300\n\n\
-         [env]\nmax_steps = 60\n",
+         [rudder]\niterations = 4\nbatch = 4\n\n[darla_dae]\niterations = 4\nsamples = 200\n\n[darla_vae]\niterations = 4\n\n[darla_bc]\niterations = 4\n\n[env]\nmax_steps = 60\n",
     );
     let (data, models, eval) = (s.path("data"), s.path("models"), s.path("eval"));
     let run = |args: &[&str]| {
@@ -243,8 +243,16 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         common::sap_ok(&a)
     };
     run(&["collect", "--out", &data]);
-    run(&["train", "--data", &data, "--out", &models]);
-    for net in ["sap", "sap-nospatial", "dynamics", "bc"] {
+    run(&[
+        "train",
+        "--data",
+        &data,
+        "--nets",
+        "sap,sap-nospatial,dynamics,bc,rudder,darla",
+        "--out",
+        &models,
+    ]);
+    for net in ["sap", "sap-nospatial", "dynamics", "bc", "rudder", "darla"] {
         let c = common::checkpoint(&models, net);
         assert_eq!(c["net"], net);
         assert_eq!(c["level"], "train");
@@ -264,7 +272,7 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         "--level",
         level.to_str().expect("utf-8"),
         "--methods",
-        "sap,mbhp,sap-perfect-h4,bc,explore",
+        "sap,mbhp,sap-perfect-h4,bc,rudder,darla,explore",
         "--episodes",
         "2",
         "--out",
@@ -272,7 +280,7 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
     ]);
     let report = common::json(&format!("{eval}/report.json"));
     let rows = report["rows"].as_array().expect("rows");
-    assert_eq!(rows.len(), 5);
+    assert_eq!(rows.len(), 7);
     for r in rows {
         assert_eq!(r["env"], "platformer");
         assert_eq!(r["level"], "caves");
@@ -282,6 +290,35 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
     }
     let md = std::fs::read_to_string(format!("{eval}/report.md")).expect("report.md");
     assert!(md.contains("sap-perfect-h4"), "{md}");
+    // DARLA's reconstructions: per level a row of 6 frames x (input, DAE, VAE).
+    let rec = s.path("rec");
+    let caves = level.to_str().expect("utf-8");
+    run(&[
+        "reconstruct",
+        "--models",
+        &models,
+        "--level",
+        "train",
+        "--level",
+        caves,
+        "--out",
+        &rec,
+    ]);
+    let png = image::open(format!("{rec}/reconstructions.png")).expect("a PNG");
+    assert_eq!((png.width(), png.height()), (6 * 3 * 108, 2 * 108));
+    let errors = common::json(&format!("{rec}/reconstructions.json"));
+    for l in ["train", "caves"] {
+        let e = &errors[l];
+        assert!(e["frames"].as_u64() > Some(10), "{errors}");
+        for k in ["dae_pixel_mse", "vae_pixel_mse"] {
+            assert!(
+                (0.0..1.0).contains(&e[k].as_f64().expect("mse")),
+                "{errors}"
+            );
+        }
+    }
+    let e = common::sap_err(&["reconstruct", "--models", &models, "--out", &rec]);
+    assert!(e.contains("use --env platformer"), "{e}");
     // Privileged BC: near-optimal data from the oracle, its own network in
     // its own folder, evaluated beside the first folder's.
     let (pdata, pmodels, peval) = (s.path("pdata"), s.path("pmodels"), s.path("peval"));

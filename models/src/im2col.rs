@@ -163,6 +163,18 @@ impl GemmConv {
     }
 }
 
+/// One [`GemmConv`] per convolution of a chain whose input has side `side`.
+pub fn gemm_chain(convs: &[ConvParams], mut side: usize, device: &Device) -> Vec<GemmConv> {
+    convs
+        .iter()
+        .map(|c| {
+            let g = GemmConv::new(c, side, device);
+            side = conv_out(side);
+            g
+        })
+        .collect()
+}
+
 /// Channels-first images `[n, c * side * side]` as pixel-major maps `[n, side*side, c]`.
 pub(crate) fn pixel_major(x: Tensor<2>, c: usize) -> Tensor<3> {
     let [n, d] = x.dims();

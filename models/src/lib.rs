@@ -8,7 +8,8 @@
 //!   convolution as a gather and one matrix product), [`rows`] (the
 //!   deduplicated input rows networks run on), [`parallel`] (the helper
 //!   thread that shares a batch), [`supervised`] (the Adam loop of the
-//!   dynamics models, behaviour cloning and RUDDER), [`error`] (the one
+//!   dynamics models, behaviour cloning and RUDDER), [`rudder`] (RUDDER's
+//!   LSTM and its MPC for any world's step features), [`error`] (the one
 //!   [`Error`](error::Error) of this crate's API).
 //! - SAP: [`aggregate`] (the aggregation fit: per-step scores summed over a
 //!   trajectory, fitted to its terminal reward), [`scorer`] (the MLP scorer
@@ -18,8 +19,9 @@
 //!   candidates, for the explorer), [`checkpoint`] and [`weights`] (files).
 //! - Worlds: [`gridworld`], [`platformer`] (our Mario engine and the real
 //!   game: the appendix's CNNs for training and inference, the frozen-frame
-//!   planner, labels and views, baselines) and [`reacher`] (the voxel
-//!   dynamics, RUDDER, the explanations the explorer draws). Each world's
+//!   planner, labels and views, baselines: RUDDER's CNN, DARLA) and
+//!   [`reacher`] (the voxel dynamics, RUDDER's features, the explanations
+//!   the explorer draws). Each world's
 //!   experiment type holds every default of its run, and each parses its
 //!   method names into its own `Method` once.
 
@@ -37,6 +39,7 @@ pub mod platformer;
 pub mod reacher;
 pub mod rollout;
 pub mod rows;
+pub mod rudder;
 pub mod scorer;
 pub mod supervised;
 pub mod weights;

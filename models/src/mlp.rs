@@ -37,6 +37,14 @@ impl Mlp {
         self.layers.iter().map(linear_export).collect()
     }
 
+    /// The first `layers` layers, each followed by its ReLU (a hidden code).
+    pub fn forward_to(&self, mut x: Tensor<2>, layers: usize) -> Tensor<2> {
+        for layer in self.layers.iter().take(layers) {
+            x = relu(layer.forward(x));
+        }
+        x
+    }
+
     /// `[rows, d_input] -> [rows, d_output]`.
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         let last = self.layers.len().saturating_sub(1);

@@ -27,6 +27,12 @@ pub trait Dynamics<S> {
     fn predict(&mut self, states: &[S], actions: &[usize]) -> Vec<(S, f32)>;
 }
 
+impl<S, D: Dynamics<S> + ?Sized> Dynamics<S> for Box<D> {
+    fn predict(&mut self, states: &[S], actions: &[usize]) -> Vec<(S, f32)> {
+        (**self).predict(states, actions)
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PlannerConfig {

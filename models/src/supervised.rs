@@ -3,6 +3,7 @@
 
 use crate::aggregate::{MAX_BATCH, MAX_ITERATIONS};
 use crate::error::Result;
+use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use rand::Rng as _;
@@ -24,6 +25,8 @@ pub struct SupervisedConfig {
     pub samples: usize,
     pub holdout: f64,
     pub log_every: usize,
+    /// Adam's L2 weight decay (0: none; Mario's RUDDER: 5e-3).
+    pub weight_decay: f64,
 }
 
 impl SupervisedConfig {
@@ -37,6 +40,7 @@ impl SupervisedConfig {
             samples,
             holdout: 0.05,
             log_every: 500,
+            weight_decay: 0.0,
         }
     }
 }
@@ -78,6 +82,12 @@ impl SupervisedConfig {
                 self.holdout
             )));
         }
+        if !(self.weight_decay.is_finite() && (0.0..1.0).contains(&self.weight_decay)) {
+            return Err(Invalid(format!(
+                "weight_decay = {} is outside [0, 1)",
+                self.weight_decay
+            )));
+        }
         if self.log_every == 0 {
             return Err(Invalid("log_every must be >= 1".into()));
         }
@@ -110,7 +120,13 @@ pub(crate) fn fit<M: Module>(
     loss: &dyn Fn(&M, &[usize]) -> Tensor<1>,
     progress: &mut dyn FnMut(usize, f32),
 ) -> (M, f32, Vec<(usize, f32)>) {
-    let mut optim = AdamConfig::new().with_beta_1(0.9).with_beta_2(0.999).init();
+    let decay =
+        (config.weight_decay > 0.0).then(|| WeightDecayConfig::new(config.weight_decay as f32));
+    let mut optim = AdamConfig::new()
+        .with_beta_1(0.9)
+        .with_beta_2(0.999)
+        .with_weight_decay(decay)
+        .init();
     let mut rng = seed::rng(seed);
     let (mut running, mut curve) = (0.0, vec![]);
     let mut idx = vec![0; config.batch];

@@ -40,8 +40,10 @@ pub enum Command {
         /// A `sap collect` output folder, or a trajectory file.
         #[arg(long)]
         data: PathBuf,
-        /// Comma-separated networks to train (platformer: sap,sap-nospatial,dynamics,bc;
-        /// reacher: sap,dynamics,rudder; default: all).
+        /// Comma-separated networks to train (platformer: sap, sap-nospatial,
+        /// dynamics, bc, bc-privileged, rudder, darla; default: the first four,
+        /// or bc-privileged on privileged data; reacher: sap, dynamics, rudder;
+        /// default: all).
         #[arg(long, value_delimiter = ',')]
         nets: Option<Vec<String>>,
     },
@@ -107,6 +109,15 @@ pub enum Command {
         /// `sap` or `sap-nospatial`.
         #[arg(long, default_value = "sap")]
         net: String,
+    },
+    /// DARLA's autoencoders on exploration frames of each `--level`
+    /// (platformer): writes OUT/reconstructions.png and OUT/reconstructions.json.
+    Reconstruct {
+        #[command(flatten)]
+        common: Common,
+        /// A `sap train` output folder holding `darla`.
+        #[arg(long)]
+        models: PathBuf,
     },
     /// Start the explorer (the browser UI and its JSON API) on the shipped
     /// weights, or on a `sap train` output; prints the URL.
@@ -278,6 +289,14 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             episodes,
         } => platformer::reproduce(&common, levels.as_deref(), episodes),
         Command::Objects { models, net } => platformer::objects(models.as_deref(), &net),
+        Command::Reconstruct { common, models } => {
+            if common.env != World::Platformer {
+                anyhow::bail!(
+                    "`sap reconstruct` shows DARLA on the platformer; use --env platformer"
+                );
+            }
+            platformer::reconstruct(&common, &models)
+        }
         Command::Config { env } => {
             print!("{}", crate::config::for_world(env)?);
             Ok(())

@@ -168,6 +168,8 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
             PRIVILEGED_BC,
             models.bc_privileged.as_ref().map(|c| &c.report),
         ),
+        ("rudder", models.rudder.as_ref().map(|c| &c.report)),
+        ("darla", models.darla.as_ref().map(|c| &c.report)),
     ] {
         if let Some(r) = r {
             let mut r = r.clone();
@@ -228,6 +230,8 @@ pub fn eval(
     .flatten()
     .map(|c| c.level.clone())
     .chain(models.dynamics.iter().map(|c| c.level.clone()))
+    .chain(models.rudder.iter().map(|c| c.level.clone()))
+    .chain(models.darla.iter().map(|c| c.level.clone()))
     .next()
     .unwrap_or_default();
     // Levels (and the ROM) are read before the output folder exists.
@@ -352,6 +356,89 @@ fn eval_levels(given: &[PathBuf]) -> Result<Vec<Level>> {
     } else {
         given.iter().map(|p| load_level(p)).collect::<Result<_>>()?
     })
+}
+
+/// Frames shown per level by `sap reconstruct`, and frames its errors average over.
+const SHOWN: usize = 6;
+const MEASURED: usize = 400;
+
+/// DARLA's autoencoders on exploration frames of each level: writes
+/// `reconstructions.png` (per level a row: each shown frame, its DAE and its
+/// VAE reconstruction) and `reconstructions.json` (mean squared pixel error
+/// of each autoencoder per level).
+pub fn reconstruct(common: &Common, models_dir: &Path) -> Result<()> {
+    use sap_models::platformer::darla::{FrozenDarla, PIXELS};
+    use sap_models::platformer::data::{WHOLE, WHOLE_DIM, clone_data};
+    let mut exp = experiment(&common.config)?;
+    let models = Models::load(&WeightSource::Dir(models_dir.to_path_buf()), plat::ENV)
+        .map_err(anyhow::Error::msg)?;
+    let darla = models
+        .darla
+        .ok_or_else(|| anyhow::anyhow!("{}: no `darla` checkpoint", models_dir.display()))?;
+    let net = FrozenDarla::new(&darla.params).map_err(anyhow::Error::msg)?;
+    let levels = eval_levels(&common.level)?;
+    let out = create_out(&common.out)?;
+    exp.explore.trajectories = 8;
+    let scale = 3u32;
+    let side = WHOLE as u32 * scale;
+    let mut sheet = image::GrayImage::new(side * 3 * SHOWN as u32, side * levels.len() as u32);
+    let mut errors = serde_json::Map::new();
+    for (row, level) in levels.iter().enumerate() {
+        let name = level.name.clone();
+        let data = plat::collect::collect_data(&exp, level.clone(), common.seed, &mut |_| {})
+            .map_err(anyhow::Error::msg)?;
+        let env = plat::collect::dataset_world(&data).map_err(anyhow::Error::msg)?;
+        let views = clone_data(&env, &data.trajectories, MEASURED, common.seed).views;
+        let frames: Vec<f32> = views
+            .chunks(WHOLE_DIM)
+            .flat_map(|v| {
+                v[WHOLE_DIM - PIXELS..]
+                    .iter()
+                    .map(|&b| f32::from(b) / 255.0)
+            })
+            .collect();
+        let [dae, vae] = net
+            .reconstruct_frames(&frames)
+            .map_err(anyhow::Error::msg)?;
+        let mse = |r: &[f32]| {
+            r.iter()
+                .zip(&frames)
+                .map(|(a, b)| f64::from(a - b).powi(2))
+                .sum::<f64>()
+                / frames.len().max(1) as f64
+        };
+        errors.insert(
+            name,
+            json!({"frames": frames.len() / PIXELS, "dae_pixel_mse": mse(&dae), "vae_pixel_mse": mse(&vae)}),
+        );
+        let n = frames.len() / PIXELS;
+        for k in 0..SHOWN.min(n) {
+            // Evenly through the drawn frames.
+            let f = k * n / SHOWN;
+            for (col, img) in [&frames, &dae, &vae].into_iter().enumerate() {
+                let pixels = &img[f * PIXELS..(f + 1) * PIXELS];
+                let x0 = (k * 3 + col) as u32 * side;
+                for (i, &v) in pixels.iter().enumerate() {
+                    let g = image::Luma([(v.clamp(0.0, 1.0) * 255.0).round() as u8]);
+                    let (x, y) = ((i % WHOLE) as u32 * scale, (i / WHOLE) as u32 * scale);
+                    for dy in 0..scale {
+                        for dx in 0..scale {
+                            sheet.put_pixel(x0 + x + dx, row as u32 * side + y + dy, g);
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let png = out.join("reconstructions.png");
+    sheet
+        .save(&png)
+        .with_context(|| format!("{}: cannot write", png.display()))?;
+    let text = serde_json::to_string_pretty(&errors)? + "\n";
+    std::fs::write(out.join("reconstructions.json"), text)
+        .with_context(|| format!("{}: cannot write reconstructions.json", out.display()))?;
+    info!(out = %out.display(), "reconstructed");
+    Ok(())
 }
 
 /// The training level and the unseen ones of `sap reproduce` (VGLC Processed names).

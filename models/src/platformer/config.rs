@@ -2,9 +2,11 @@
 //! pipeline, each defaulting to the paper's values or, where the authors'
 //! code differs from the text and measured better here, to theirs.
 
+use super::darla::DarlaConfig;
 use super::data;
 use super::net::DynamicsCnnConfig;
 use super::policy::PerfectFrames;
+use super::rudder::RudderCnnConfig;
 use crate::aggregate::{FitLoss, Intercept, MAX_ITERATIONS, TrainConfig, Trainer};
 use crate::error::{Error, Result};
 use crate::plan::{DiscountOver, PlannerConfig};
@@ -35,6 +37,18 @@ pub struct PlatformerExperiment {
     pub dynamics: SupervisedConfig,
     pub dynamics_data: data::DynamicsDataConfig,
     pub bc: SupervisedConfig,
+    /// RUDDER's network (`[rudder_net]`) and its training (`[rudder]`: the
+    /// appendix's batch 256, lr 2e-4, weight decay 5e-3).
+    pub rudder_net: RudderCnnConfig,
+    pub rudder: SupervisedConfig,
+    /// DARLA's networks (`[darla_net]`) and its three loops: the DAE
+    /// (`[darla_dae]`: batch 64, lr 1e-3; its `samples` are the frames drawn),
+    /// the VAE (`[darla_vae]`: batch 64, lr 1e-4) and the cloning head
+    /// (`[darla_bc]`: behaviour cloning's batch of 256).
+    pub darla_net: DarlaConfig,
+    pub darla_dae: SupervisedConfig,
+    pub darla_vae: SupervisedConfig,
+    pub darla_bc: SupervisedConfig,
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
 }
@@ -58,6 +72,18 @@ impl Default for PlatformerExperiment {
             dynamics_data: Default::default(),
             // Behaviour cloning: the scorer's batch of 256.
             bc: SupervisedConfig::sized(6_000, 256, 150_000),
+            rudder_net: RudderCnnConfig::default(),
+            rudder: mario_rudder_training(),
+            darla_net: DarlaConfig::default(),
+            darla_dae: SupervisedConfig {
+                lr: 1e-3,
+                ..SupervisedConfig::sized(10_000, 64, 150_000)
+            },
+            darla_vae: SupervisedConfig {
+                lr: 1e-4,
+                ..SupervisedConfig::sized(20_000, 64, 150_000)
+            },
+            darla_bc: SupervisedConfig::sized(6_000, 256, 150_000),
             plan: mario_plan(),
             eval: Default::default(),
         }
@@ -85,6 +111,21 @@ pub fn mario_scorer_training() -> TrainConfig {
         log_every: 50,
         holdout: 0.0,
         trainer: Trainer::Burn,
+    }
+}
+
+/// RUDDER's training on this world (`[rudder]`): the appendix's Adam at 2e-4
+/// with weight decay 5e-3, on batches of 32 trajectories rather than its 256.
+/// Its LSTM runs as many steps as a batch's longest trajectory (up to 1000
+/// here), so a batch of 256 long ones takes a minute on this machine and the
+/// appendix's batch averages about 11 s per step against 0.6 s for 32; the
+/// paper gives no step count, and 2000 steps of 32 take about 20 minutes.
+pub fn mario_rudder_training() -> SupervisedConfig {
+    SupervisedConfig {
+        lr: 2e-4,
+        weight_decay: 5e-3,
+        log_every: 50,
+        ..SupervisedConfig::sized(2_000, 32, 3_000)
     }
 }
 
@@ -124,6 +165,12 @@ impl PlatformerExperiment {
         section("dynamics", self.dynamics.validate())?;
         section("dynamics_data", self.dynamics_data.validate())?;
         section("bc", self.bc.validate())?;
+        section("rudder_net", self.rudder_net.validate())?;
+        section("rudder", self.rudder.validate())?;
+        section("darla_net", self.darla_net.validate())?;
+        section("darla_dae", self.darla_dae.validate())?;
+        section("darla_vae", self.darla_vae.validate())?;
+        section("darla_bc", self.darla_bc.validate())?;
         section("plan", self.plan.validate())?;
         section("eval", self.eval.validate())
     }
@@ -187,6 +234,8 @@ pub enum Method {
     Clone {
         privileged: bool,
     },
+    /// Behaviour cloning on DARLA's latent.
+    Darla,
     Explore,
 }
 
@@ -200,10 +249,18 @@ pub enum Score {
     SapNospatial,
     Mbhp,
     Oracle,
+    /// RUDDER's redistributed reward (its own MPC, learned dynamics only).
+    Rudder,
 }
 
 impl Score {
-    pub const ALL: [Score; 4] = [Score::Sap, Score::SapNospatial, Score::Mbhp, Score::Oracle];
+    pub const ALL: [Score; 5] = [
+        Score::Sap,
+        Score::SapNospatial,
+        Score::Mbhp,
+        Score::Oracle,
+        Score::Rudder,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -211,6 +268,7 @@ impl Score {
             Score::SapNospatial => "sap-nospatial",
             Score::Mbhp => "mbhp",
             Score::Oracle => "oracle",
+            Score::Rudder => "rudder",
         }
     }
 }
@@ -220,6 +278,7 @@ impl Method {
         match name {
             "bc" => return Ok(Method::Clone { privileged: false }),
             "bc-privileged" => return Ok(Method::Clone { privileged: true }),
+            "darla" => return Ok(Method::Darla),
             "explore" => return Ok(Method::Explore),
             _ => {}
         }
@@ -242,7 +301,7 @@ impl Method {
             .ok_or_else(|| Error::Method {
                 name: name.into(),
                 known:
-                    "sap, sap-nospatial, mbhp with optional -perfect and -hN; oracle; bc; bc-privileged; explore"
+                    "sap, sap-nospatial, mbhp with optional -perfect and -hN; rudder with optional -hN; oracle; bc; bc-privileged; darla; explore"
                         .into(),
             })?;
         Ok(Method::Mpc {

@@ -18,7 +18,7 @@ use sap_datasets::label::{LabelConfig, label};
 use sap_envs::Invalid;
 use sap_envs::nes::{self, NesStep};
 use sap_envs::platformer::{
-    Frames, Platformer, PlatformerState, REGION_DIM, RegionLayout, crop, cut_regions,
+    Frames, OBS, Platformer, PlatformerState, REGION_DIM, RegionLayout, STACK, crop, cut_regions,
 };
 use sap_envs::{Env, MarioWorld, seed};
 use serde::{Deserialize, Serialize};
@@ -487,6 +487,136 @@ pub fn clone_data<W: MarioSteps>(
             .iter()
             .map(|&(i, j)| applied_action(env, &trajectories[i], j) as u8)
             .collect(),
+    }
+}
+
+/// Mario RUDDER's sequences: per trajectory every `stride`-th step's crop of
+/// the newest frame around the agent (bytes) and the action applied there,
+/// and the distance the trajectory reached.
+#[derive(Debug, Clone, Default)]
+pub struct RudderSequences {
+    pub crop_len: usize,
+    pub crops: Vec<u8>,
+    pub actions: Vec<u8>,
+    /// Sequence `i` is steps `starts[i]..starts[i + 1]`.
+    pub starts: Vec<usize>,
+    pub returns: Vec<f32>,
+}
+
+impl RudderSequences {
+    pub fn len(&self) -> usize {
+        self.returns.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.returns.is_empty()
+    }
+
+    /// Sequence `i`'s crops and actions.
+    pub fn sequence(&self, i: usize) -> (&[u8], &[u8]) {
+        let (a, b) = (self.starts[i], self.starts[i + 1]);
+        (
+            &self.crops[a * self.crop_len..b * self.crop_len],
+            &self.actions[a..b],
+        )
+    }
+
+    /// Sequences `idx` padded to the longest: their real steps' crops
+    /// `[real, crop_len]`, where each padded slot (`[n * steps]`) reads its
+    /// crop's features from (`real` for the zero row past a sequence's end),
+    /// the action one-hots `[n, steps, actions]` and the real lengths. Only
+    /// real steps go through the CNN.
+    pub fn batch(&self, idx: &[usize], device: &burn::prelude::Device) -> RudderBatch {
+        use burn::prelude::{Int, Tensor, TensorData};
+        const ACTIONS: usize = 5;
+        let lens: Vec<usize> = idx
+            .iter()
+            .map(|&i| self.starts[i + 1] - self.starts[i])
+            .collect();
+        let (n, w) = (idx.len(), self.crop_len);
+        let steps = lens.iter().copied().max().unwrap_or(0).max(1);
+        let real: usize = lens.iter().sum();
+        let mut crops = Vec::with_capacity(real * w);
+        let mut slots = vec![real as i64; n * steps];
+        let mut hot = vec![0.0; n * steps * ACTIONS];
+        for (j, &i) in idx.iter().enumerate() {
+            let (c, a) = self.sequence(i);
+            for (t, &a) in a.iter().enumerate() {
+                slots[j * steps + t] = (crops.len() / w.max(1)) as i64;
+                crops.extend(c[t * w..(t + 1) * w].iter().map(|&b| f32::from(b) / 255.0));
+                hot[(j * steps + t) * ACTIONS + usize::from(a).min(ACTIONS - 1)] = 1.0;
+            }
+        }
+        RudderBatch {
+            crops: Tensor::from_data(TensorData::new(crops, [real, w]), device),
+            slots: Tensor::<1, Int>::from_data(TensorData::new(slots, [n * steps]), device),
+            actions: Tensor::from_data(TensorData::new(hot, [n, steps, ACTIONS]), device),
+            lens,
+        }
+    }
+}
+
+/// A batch of [`RudderSequences::batch`].
+#[derive(Debug)]
+pub struct RudderBatch {
+    pub crops: burn::prelude::Tensor<2>,
+    pub slots: burn::prelude::Tensor<1, burn::prelude::Int>,
+    pub actions: burn::prelude::Tensor<3>,
+    pub lens: Vec<usize>,
+}
+
+/// The newest frame of an observation (`[4, 84, 84]`), `side` square with its
+/// corner at `(x0, y0)`; pixels outside the frame read 0.
+pub fn crop_newest(obs: &[f32], (x0, y0): (i32, i32), side: usize, out: &mut [f32]) {
+    let plane = OBS * OBS;
+    let newest = &obs[(STACK - 1) * plane..STACK * plane];
+    for (dy, row) in out.chunks_mut(side).enumerate().take(side) {
+        let y = y0 + dy as i32;
+        for (dx, v) in row.iter_mut().enumerate() {
+            let x = x0 + dx as i32;
+            *v = if (0..OBS as i32).contains(&x) && (0..OBS as i32).contains(&y) {
+                newest[y as usize * OBS + x as usize]
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+/// [`RudderSequences`] of the first `samples` trajectories.
+pub fn rudder_data<W: MarioSteps>(
+    env: &W,
+    trajectories: &[Trajectory<W::Step>],
+    config: &crate::platformer::net::RudderCnnConfig,
+    samples: usize,
+) -> RudderSequences {
+    let (side, stride) = (config.side, config.lstm.stride.max(1));
+    let trajs = &trajectories[..trajectories.len().min(samples)];
+    let mut steps = vec![];
+    let mut starts = vec![0];
+    for (i, t) in trajs.iter().enumerate() {
+        steps.extend((0..t.len()).step_by(stride).map(|j| (i, j)));
+        starts.push(steps.len());
+    }
+    let crops = render_all(&steps, side * side, &|&(i, j), out| {
+        let t = &trajs[i];
+        let obs = env.observe(&t.states, j);
+        let mut v = vec![0.0; side * side];
+        let at = crop_corner(side, env.obs_position(&t.states[j]));
+        crop_newest(&obs, at, side, &mut v);
+        for (o, x) in out.iter_mut().zip(v) {
+            *o = byte(x);
+        }
+    });
+    RudderSequences {
+        crop_len: side * side,
+        crops,
+        actions: steps
+            .iter()
+            .map(|&(i, j)| applied_action(env, &trajs[i], j) as u8)
+            .collect(),
+        starts,
+        returns: trajs.iter().map(|t| t.terminal_reward).collect(),
     }
 }
 

@@ -13,7 +13,9 @@ pub use crate::checkpoint::{
 use crate::error::{CheckpointError, Error, Result};
 use crate::eval::{Report, ReportRow, Split, by_level_and_method, episode_returns, summarise};
 use crate::plan::PlannerConfig;
+use crate::platformer::darla::DarlaParams;
 use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams};
+use crate::platformer::rudder::{RudderCnnParams, RudderPolicy};
 use crate::supervised::SupervisedReport;
 use crate::weights::WeightSource;
 use sap_datasets::platformer::{Runner, Sight};
@@ -46,6 +48,10 @@ pub struct Models {
     pub bc: Option<NetCheckpoint<ScoreCnnParams>>,
     /// Behaviour cloning of near-optimal trajectories (the paper's privileged BC).
     pub bc_privileged: Option<NetCheckpoint<ScoreCnnParams>>,
+    /// RUDDER's CNN and LSTM.
+    pub rudder: Option<NetCheckpoint<RudderCnnParams>>,
+    /// DARLA's autoencoders and cloning head.
+    pub darla: Option<NetCheckpoint<DarlaParams>>,
     pub exploration: Option<Exploration>,
 }
 
@@ -74,15 +80,32 @@ impl Exploration {
 pub const EXPLORATION_FILE: &str = "exploration.json";
 
 /// Checkpoint file names in a models folder, in training order (SAP's own two first).
-pub const NETS: [&str; 5] = ["sap", "dynamics", "sap-nospatial", "bc", PRIVILEGED_BC];
+pub const NETS: [&str; 7] = [
+    "sap",
+    "dynamics",
+    "sap-nospatial",
+    "bc",
+    PRIVILEGED_BC,
+    RUDDER,
+    DARLA,
+];
+
+/// DARLA's network name (and its method's).
+pub const DARLA: &str = "darla";
+
+/// RUDDER's network name (and its method's).
+pub const RUDDER: &str = "rudder";
 
 /// The privileged behaviour cloning network's name (and its method's).
 pub const PRIVILEGED_BC: &str = "bc-privileged";
 
-/// The networks `sap train` trains on a dataset unless told: all but
-/// privileged BC on exploration data, only privileged BC on near-optimal data.
+/// The networks `sap train` trains on a dataset unless told: SAP's, its
+/// ablation's and BC on exploration data, only privileged BC on near-optimal
+/// data. RUDDER and DARLA train when named (`--nets`): together they take
+/// longer than the rest.
 pub fn default_nets(header: &sap_datasets::DatasetHeader) -> Vec<String> {
     NETS.iter()
+        .filter(|&&n| n != RUDDER && n != DARLA)
         .filter(|&&n| (n == PRIVILEGED_BC) == is_privileged(header))
         .map(|n| n.to_string())
         .collect()
@@ -95,7 +118,7 @@ pub fn is_privileged(header: &sap_datasets::DatasetHeader) -> bool {
 }
 
 impl Models {
-    /// Loads whichever of the four checkpoints `source` holds (trained in
+    /// Loads whichever of the [`NETS`] checkpoints `source` holds (trained in
     /// world `env`, the platformer or the NES); at least one.
     pub fn load(source: &WeightSource, env: &str) -> Result<Self> {
         let exploration =
@@ -114,6 +137,8 @@ impl Models {
             dynamics: NetCheckpoint::read(source, env, "dynamics")?,
             bc: NetCheckpoint::read(source, env, "bc")?,
             bc_privileged: NetCheckpoint::read(source, env, PRIVILEGED_BC)?,
+            rudder: NetCheckpoint::read(source, env, RUDDER)?,
+            darla: NetCheckpoint::read(source, env, DARLA)?,
             exploration,
         };
         if m.sap.is_none()
@@ -121,6 +146,8 @@ impl Models {
             && m.dynamics.is_none()
             && m.bc.is_none()
             && m.bc_privileged.is_none()
+            && m.rudder.is_none()
+            && m.darla.is_none()
         {
             return Err(Error::data(format!(
                 "{}: no {env} checkpoints ({NETS:?}, as .safetensors or .json)",
@@ -155,6 +182,8 @@ impl Models {
             dynamics: one(self.dynamics, other.dynamics, "dynamics")?,
             bc: one(self.bc, other.bc, "bc")?,
             bc_privileged: one(self.bc_privileged, other.bc_privileged, PRIVILEGED_BC)?,
+            rudder: one(self.rudder, other.rudder, RUDDER)?,
+            darla: one(self.darla, other.darla, DARLA)?,
             exploration: self.exploration.or(other.exploration),
         })
     }
@@ -174,6 +203,12 @@ impl Models {
             c.save(dir)?;
         }
         if let Some(c) = &self.bc_privileged {
+            c.save(dir)?;
+        }
+        if let Some(c) = &self.rudder {
+            c.save(dir)?;
+        }
+        if let Some(c) = &self.darla {
             c.save(dir)?;
         }
         if let Some(e) = &self.exploration {
@@ -292,6 +327,40 @@ pub fn train_models_in<W: MarioSteps>(
                     params,
                 )))
             }
+            RUDDER => {
+                let d = data::rudder_data(env, trajs, &exp.rudder_net, exp.rudder.samples);
+                let total = exp.rudder.iterations;
+                let (params, r) = super::rudder::train_rudder(
+                    &d,
+                    &exp.rudder_net,
+                    &exp.rudder,
+                    s,
+                    &mut |i, l| report(net, i, total, l),
+                )?;
+                Ok(Trained::Rudder(checkpoint(
+                    net,
+                    data,
+                    seed,
+                    &exp.rudder,
+                    r,
+                    params,
+                )))
+            }
+            DARLA => {
+                let d = data::clone_data(env, trajs, exp.darla_dae.samples, s);
+                let loops = [&exp.darla_dae, &exp.darla_vae, &exp.darla_bc];
+                let total = loops.iter().map(|l| l.iterations).sum();
+                let (params, r) =
+                    super::darla::train_darla(&d, &exp.darla_net, loops, s, &mut |i, l| {
+                        report(net, i, total, l)
+                    })?;
+                let train = serde_json::json!({
+                    "dae": exp.darla_dae, "vae": exp.darla_vae, "bc": exp.darla_bc,
+                });
+                Ok(Trained::Darla(checkpoint(
+                    net, data, seed, train, r, params,
+                )))
+            }
             _ => {
                 if (net == PRIVILEGED_BC) != is_privileged(&data.header) {
                     return Err(Error::data(format!(
@@ -348,6 +417,8 @@ pub fn train_models_in<W: MarioSteps>(
             ("bc", Trained::Score(c)) => m.bc = Some(c),
             (PRIVILEGED_BC, Trained::Score(c)) => m.bc_privileged = Some(c),
             (_, Trained::Dynamics(c)) => m.dynamics = Some(c),
+            (_, Trained::Rudder(c)) => m.rudder = Some(c),
+            (_, Trained::Darla(c)) => m.darla = Some(c),
             _ => {}
         }
     }
@@ -357,6 +428,8 @@ pub fn train_models_in<W: MarioSteps>(
 enum Trained {
     Score(NetCheckpoint<ScoreCnnParams>),
     Dynamics(NetCheckpoint<DynamicsCnnParams>),
+    Rudder(NetCheckpoint<RudderCnnParams>),
+    Darla(NetCheckpoint<DarlaParams>),
 }
 
 /// The policy a method names, built from the trained networks it needs.
@@ -381,11 +454,45 @@ pub fn agent_for<E: MarioWorld>(
             };
             Ok(Agent::Clone(Box::new(ClonePolicy::new(&need(net, name)?)?)))
         }
+        Method::Darla => {
+            let net = models
+                .darla
+                .as_ref()
+                .ok_or_else(|| Error::data(format!("no trained `{DARLA}` network")))?;
+            Ok(Agent::Clone(Box::new(ClonePolicy::darla(&net.params)?)))
+        }
         Method::Mpc {
             score,
             perfect,
             horizon,
         } => {
+            let config = PlannerConfig {
+                horizon: horizon.unwrap_or(exp.plan.horizon),
+                ..exp.plan.clone()
+            };
+            let learned_dynamics = || {
+                models
+                    .dynamics
+                    .as_ref()
+                    .map(|d| d.params.clone())
+                    .ok_or_else(|| Error::data("no trained `dynamics` network"))
+            };
+            if *score == Score::Rudder {
+                if *perfect {
+                    return Err(Error::data(
+                        "RUDDER plans with the learned dynamics only (no `rudder-perfect`)",
+                    ));
+                }
+                let net = models
+                    .rudder
+                    .as_ref()
+                    .ok_or_else(|| Error::data(format!("no trained `{RUDDER}` network")))?;
+                return Ok(Agent::Rudder(Box::new(RudderPolicy::new(
+                    config,
+                    &net.params,
+                    &learned_dynamics()?,
+                )?)));
+            }
             let scores = match *score {
                 Score::Sap => ScoreSource::Learned(Box::new(need(&models.sap, "sap")?)),
                 Score::SapNospatial => {
@@ -393,19 +500,12 @@ pub fn agent_for<E: MarioWorld>(
                 }
                 Score::Mbhp => ScoreSource::Prior,
                 Score::Oracle => ScoreSource::TrueReward,
+                Score::Rudder => unreachable!("planned above"),
             };
             let dynamics = if *perfect {
                 DynamicsSource::Perfect(exp.eval.perfect_frames)
             } else {
-                let d = models
-                    .dynamics
-                    .as_ref()
-                    .ok_or_else(|| Error::data("no trained `dynamics` network"))?;
-                DynamicsSource::Learned(Box::new(d.params.clone()))
-            };
-            let config = PlannerConfig {
-                horizon: horizon.unwrap_or(exp.plan.horizon),
-                ..exp.plan.clone()
+                DynamicsSource::Learned(Box::new(learned_dynamics()?))
             };
             // A plan longer than the dynamics model's step one-hot reads its
             // last step for the steps beyond (see `planner::history_inputs`).
@@ -776,12 +876,22 @@ mod tests {
         exp.dynamics.samples = 200;
         exp.bc.iterations = 3;
         exp.bc.samples = 200;
+        exp.rudder.iterations = 3;
+        exp.rudder.batch = 4;
+        exp.darla_dae.iterations = 3;
+        exp.darla_dae.samples = 200;
+        exp.darla_vae.iterations = 3;
+        exp.darla_bc.iterations = 3;
         let level = sap_datasets::levels::shipped("train").expect("shipped");
         let data = crate::platformer::collect::collect_data(&exp, level, 1, &mut |_| {})
             .expect("collects");
         let mut calls = 0;
-        let nets = default_nets(&data.header);
-        assert_eq!(nets.len(), NETS.len() - 1, "all but privileged BC");
+        assert_eq!(default_nets(&data.header).len(), NETS.len() - 3);
+        let nets: Vec<String> = NETS
+            .iter()
+            .filter(|&&n| n != PRIVILEGED_BC)
+            .map(|n| n.to_string())
+            .collect();
         let m = train_models(&exp, &data, &nets, 2, &mut |_, _, _, _| calls += 1).expect("trains");
         assert!(calls >= 4);
         let dir = tempfile::tempdir().expect("tmp");

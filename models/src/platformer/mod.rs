@@ -12,12 +12,13 @@
 //! - [`data`]: the networks' training data (labels, views, crops);
 //!   [`train`]: their trainers.
 //! - [`planner`]: MPC over a frozen frame; [`policy`]: the planning and
-//!   cloning agents.
+//!   cloning agents; [`rudder`] and [`darla`]: those two baselines' networks.
 //! - [`experiment`]: training and evaluation end to end, with checkpoints;
 //!   [`rollout`] and [`visual`]: what the explorer shows.
 
 pub mod collect;
 pub mod config;
+pub mod darla;
 pub mod data;
 pub mod experiment;
 pub mod net;
@@ -27,6 +28,7 @@ pub mod net_train;
 pub mod planner;
 pub mod policy;
 pub mod rollout;
+pub mod rudder;
 pub mod train;
 pub mod visual;
 

@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 use crate::layer::{
     ConvParams, LayerParams, check_linear, conv_out, linear_export, linear_init, linear_module,
 };
+use crate::rudder::{RudderConfig, RudderParams};
 use burn::nn::Linear;
 use burn::nn::conv::Conv2d;
 use burn::prelude::*;
@@ -170,6 +171,38 @@ impl ScoreCnnParams {
     }
 }
 
+/// Convolutions from `c_in` channels through each of `channels` in turn.
+fn conv_chain(rng: &mut seed::Rng, mut c_in: usize, channels: &[usize]) -> Vec<ConvParams> {
+    channels
+        .iter()
+        .map(|&c| {
+            let p = ConvParams::init(rng, c_in, c);
+            c_in = c;
+            p
+        })
+        .collect()
+}
+
+/// A loaded [`conv_chain`]: as many convolutions as `channels`, each's shape chaining.
+fn check_conv_chain(convs: &[ConvParams], mut c_in: usize, channels: &[usize]) -> Result<()> {
+    if convs.len() != channels.len() {
+        return Err(Error::data(format!(
+            "expected {} convolutions",
+            channels.len()
+        )));
+    }
+    for (i, (p, &want)) in convs.iter().zip(channels).enumerate() {
+        p.check(c_in, &format!("conv {i}"))?;
+        if p.c_out != want {
+            return Err(Error::data(format!(
+                "conv {i}: channels differ from the config"
+            )));
+        }
+        c_in = want;
+    }
+    Ok(())
+}
+
 /// The dynamics CNN's shape (appendix: a 4x30x30 crop through four convs of
 /// 8, 16, 32, 64 channels and a global max pool; the current and 3 previous
 /// actions one-hot, the 3 last position shifts and the planning step one-hot,
@@ -275,16 +308,7 @@ pub struct DynamicsCnnParams {
 impl DynamicsCnnParams {
     pub fn init(config: &DynamicsCnnConfig, seed: u64) -> Self {
         let mut rng = seed::rng(seed);
-        let mut c_in = config.in_channels;
-        let convs = config
-            .channels
-            .iter()
-            .map(|&c| {
-                let p = ConvParams::init(&mut rng, c_in, c);
-                c_in = c;
-                p
-            })
-            .collect();
+        let convs = conv_chain(&mut rng, config.in_channels, &config.channels);
         let e = config.encoder;
         DynamicsCnnParams {
             convs,
@@ -300,19 +324,7 @@ impl DynamicsCnnParams {
 
     pub fn validate(&self) -> Result<()> {
         let c = &self.config;
-        if self.convs.len() != 4 {
-            return Err(Error::data("expected four convolutions"));
-        }
-        let mut c_in = c.in_channels;
-        for (i, (p, &want)) in self.convs.iter().zip(&c.channels).enumerate() {
-            p.check(c_in, &format!("conv {i}"))?;
-            if p.c_out != want {
-                return Err(Error::data(format!(
-                    "conv {i}: channels differ from the config"
-                )));
-            }
-            c_in = want;
-        }
+        check_conv_chain(&self.convs, c.in_channels, &c.channels)?;
         let e = c.encoder;
         check_linear(&self.enc_actions, c.actions_len(), e, "enc_actions")?;
         check_linear(&self.enc_shifts, c.shifts_len(), e, "enc_shifts")?;
@@ -393,5 +405,111 @@ impl DynamicsCnn {
             shift: linear_export(&self.shift)?,
             done: linear_export(&self.done)?,
         })
+    }
+}
+
+/// Mario's five actions, one-hot beside RUDDER's CNN features.
+pub const RUDDER_ACTIONS: usize = 5;
+
+/// The appendix's RUDDER for Mario (`[rudder_net]`).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RudderCnnConfig {
+    /// Side of the newest frame's crop around the agent (the dynamics crop's).
+    pub side: usize,
+    /// The four convolutions' output channels (3x3, stride 2) after the 1 input channel.
+    pub channels: [usize; 4],
+    /// The layer after the convolutions: features per step.
+    pub features: usize,
+    /// The LSTM (64 units) and the down-sampling (every 2nd step).
+    pub lstm: RudderConfig,
+}
+
+impl Default for RudderCnnConfig {
+    fn default() -> Self {
+        Self {
+            side: 30,
+            channels: [3, 8, 16, 32],
+            features: 64,
+            lstm: RudderConfig {
+                hidden: 64,
+                stride: 2,
+            },
+        }
+    }
+}
+
+impl RudderCnnConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.lstm.validate()?;
+        if !(4..=84).contains(&self.side) {
+            return Err(Invalid(format!("side = {} is outside 4..=84", self.side)));
+        }
+        if self.channels.iter().any(|&c| !(1..=256).contains(&c))
+            || !(1..=1024).contains(&self.features)
+        {
+            return Err(Invalid(
+                "channels and features must be in 1..=256 and 1..=1024".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    pub fn crop_len(&self) -> usize {
+        self.side * self.side
+    }
+
+    /// The last convolution's output side.
+    fn last_side(&self) -> usize {
+        (0..4).fold(self.side, |s, _| conv_out(s))
+    }
+
+    fn flat(&self) -> usize {
+        self.channels[3] * self.last_side().pow(2)
+    }
+
+    /// What the LSTM reads per step: the CNN's features and the action one-hot.
+    pub fn step_len(&self) -> usize {
+        self.features + RUDDER_ACTIONS
+    }
+}
+
+/// Mario RUDDER's weights: the CNN, its feature layer, the LSTM.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RudderCnnParams {
+    pub config: RudderCnnConfig,
+    pub convs: Vec<ConvParams>,
+    pub fc: LayerParams,
+    pub lstm: RudderParams,
+}
+
+impl RudderCnnParams {
+    pub fn init(config: &RudderCnnConfig, seed: u64) -> Self {
+        let mut rng = seed::rng(seed);
+        let convs = conv_chain(&mut rng, 1, &config.channels);
+        Self {
+            convs,
+            fc: linear_init(&mut rng, config.flat(), config.features),
+            lstm: RudderParams::init(&config.lstm, config.step_len(), seed::derive(seed, "lstm")),
+            config: config.clone(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let c = &self.config;
+        c.validate()?;
+        check_conv_chain(&self.convs, 1, &c.channels)?;
+        check_linear(&self.fc, c.flat(), c.features, "fc")?;
+        self.lstm.validate()?;
+        if self.lstm.features != c.step_len() || self.lstm.config != c.lstm {
+            return Err(Error::data("the LSTM differs from the config"));
+        }
+        Ok(())
+    }
+}
+
+impl crate::checkpoint::Checked for RudderCnnParams {
+    fn check(&self) -> Result<()> {
+        self.validate()
     }
 }

@@ -10,7 +10,7 @@
 
 use crate::layer::LayerParams;
 use crate::layer::{ConvParams, conv_out};
-use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams};
+use crate::platformer::net::{DynamicsCnnParams, RudderCnnParams, ScoreCnnParams};
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -714,6 +714,40 @@ impl SplitHidden {
             hidden: hid,
             base: actions,
         }
+    }
+}
+
+/// Mario RUDDER's CNN for planning: four convolutions on one channel, then
+/// its feature layer with ReLU.
+#[derive(Debug, Clone)]
+pub struct FastRudderCnn {
+    convs: Vec<Conv>,
+    fc: Dense,
+    side: usize,
+}
+
+impl FastRudderCnn {
+    pub fn new(p: &RudderCnnParams) -> Self {
+        let last = p.convs.last().map_or(0, |c| c.c_out);
+        let side = (0..p.convs.len()).fold(p.config.side, |s, _| conv_out(s));
+        Self {
+            convs: p.convs.iter().map(Conv::new).collect(),
+            fc: Dense::from_chw(&p.fc, last, side),
+            side: p.config.side,
+        }
+    }
+
+    /// `n` crops (`side x side`, one channel) to `n x features`.
+    pub fn forward(&self, crops: &[f32], n: usize, out: &mut Vec<f32>) {
+        let (mut cols, mut cur, mut next) = (vec![], vec![], vec![]);
+        pad(crops, n, 1, self.side, true, &mut next);
+        let mut side = self.side;
+        for conv in &self.convs {
+            conv.forward(&next, n, side, &mut cols, &mut cur);
+            side = conv_out(side);
+            pad(&cur, n, conv.c_out, side, false, &mut next);
+        }
+        self.fc.forward(&cur, n, true, out);
     }
 }
 

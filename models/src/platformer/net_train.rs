@@ -6,7 +6,7 @@
 use super::net::{DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use crate::aggregate::{Prepare, RowNet};
 use crate::error::Result;
-use crate::im2col::{GemmConv, channels_first, pixel_major};
+use crate::im2col::{GemmConv, channels_first, gemm_chain, pixel_major};
 use crate::layer::{conv_out, linear_export, linear_module as linear};
 use burn::nn::Linear;
 use burn::prelude::*;
@@ -93,18 +93,8 @@ pub struct DynamicsNet {
 
 impl DynamicsNet {
     pub fn new(p: &DynamicsCnnParams, device: &Device) -> Self {
-        let mut side = p.config.side;
-        let convs = p
-            .convs
-            .iter()
-            .map(|c| {
-                let g = GemmConv::new(c, side, device);
-                side = conv_out(side);
-                g
-            })
-            .collect();
         DynamicsNet {
-            convs,
+            convs: gemm_chain(&p.convs, p.config.side, device),
             enc_actions: linear(&p.enc_actions, device),
             enc_shifts: linear(&p.enc_shifts, device),
             enc_step: linear(&p.enc_step, device),

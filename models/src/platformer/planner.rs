@@ -13,6 +13,7 @@ use crate::plan::{Dynamics, Scorer};
 use crate::platformer::net::{DynamicsCnnParams, HISTORY, SHIFT_SCALE, ScoreCnnParams};
 use crate::platformer::net_infer::{FastDynamics, FastScorer, Scratch, padded};
 use crate::rows::RowTableBuilder;
+use sap_envs::MarioWorld;
 use sap_envs::platformer::{Frames, OBS, RegionLayout, STACK};
 use std::cell::RefCell;
 use std::sync::{Arc, Mutex, PoisonError};
@@ -610,6 +611,53 @@ impl Dynamics<Imagined> for FrozenDynamics {
         let scratch = &mut self.scratch;
         net.heads_split(&trunks, codes, steps, shifts, scratch, shift_out, done_out);
         advance(states, actions, shift_out, done_out)
+    }
+}
+
+/// The recent history of the real agent that the dynamics model reads.
+#[derive(Debug, Clone)]
+pub(crate) struct History<E: MarioWorld> {
+    actions: [u8; HISTORY],
+    shifts: [[f32; 2]; HISTORY],
+    last: Option<E::State>,
+}
+
+impl<E: MarioWorld> Default for History<E> {
+    fn default() -> Self {
+        Self {
+            actions: [0; HISTORY],
+            shifts: [[0.0; 2]; HISTORY],
+            last: None,
+        }
+    }
+}
+
+impl<E: MarioWorld> History<E> {
+    /// Brings the history up to `state` (a new episode when its step is 0 or
+    /// does not follow the last one seen).
+    fn observe(&mut self, state: &E::State) {
+        match &self.last {
+            Some(last) if E::step_count(state) == E::step_count(last) + 1 => {
+                let d = E::frame_shift(last, state);
+                self.actions.rotate_right(1);
+                self.actions[0] = E::last_action(state) as u8;
+                self.shifts.rotate_right(1);
+                self.shifts[0] = d;
+            }
+            _ => {
+                self.actions = [0; HISTORY];
+                self.shifts = [[0.0; 2]; HISTORY];
+            }
+        }
+        self.last = Some(state.clone());
+    }
+
+    /// Brings the history up to `state` and returns the imagined agent
+    /// there: where plans over `state`'s frozen frame start.
+    pub(crate) fn start(&mut self, env: &E, state: &E::State) -> Imagined {
+        self.observe(state);
+        let (x, y) = env.obs_position(state);
+        Imagined::new(x as f32, y as f32, self.actions, self.shifts)
     }
 }
 

@@ -7,10 +7,9 @@
 use super::data::{ViewKind, WHOLE_DIM};
 use crate::error::{Error, Result};
 use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, TrueReward, plan};
-use crate::platformer::net::HISTORY;
 use crate::platformer::net::{DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
 use crate::platformer::net_infer::FastScorer;
-use crate::platformer::planner::{FrozenDynamics, FrozenScorer, Imagined};
+use crate::platformer::planner::{FrozenDynamics, FrozenScorer, History, Imagined};
 use rand::Rng as _;
 use sap_datasets::Policy;
 use sap_datasets::platformer::{Runner, Sight};
@@ -123,45 +122,6 @@ impl<E: MarioWorld> Scorer<E::State> for OnFrozenFrame<'_, E> {
     }
 }
 
-/// The recent history of the real agent that the dynamics model reads.
-#[derive(Debug, Clone)]
-struct History<E: MarioWorld> {
-    actions: [u8; HISTORY],
-    shifts: [[f32; 2]; HISTORY],
-    last: Option<E::State>,
-}
-
-impl<E: MarioWorld> Default for History<E> {
-    fn default() -> Self {
-        Self {
-            actions: [0; HISTORY],
-            shifts: [[0.0; 2]; HISTORY],
-            last: None,
-        }
-    }
-}
-
-impl<E: MarioWorld> History<E> {
-    /// Brings the history up to `state` (a new episode when its step is 0 or
-    /// does not follow the last one seen).
-    fn observe(&mut self, state: &E::State) {
-        match &self.last {
-            Some(last) if E::step_count(state) == E::step_count(last) + 1 => {
-                let d = E::frame_shift(last, state);
-                self.actions.rotate_right(1);
-                self.actions[0] = E::last_action(state) as u8;
-                self.shifts.rotate_right(1);
-                self.shifts[0] = d;
-            }
-            _ => {
-                self.actions = [0; HISTORY];
-                self.shifts = [[0.0; 2]; HISTORY];
-            }
-        }
-        self.last = Some(state.clone());
-    }
-}
-
 /// The dynamics a [`PlatformerMpc`] plans with.
 enum Model<E> {
     Learned(Box<FrozenDynamics>),
@@ -248,15 +208,8 @@ impl<E: MarioWorld> PlatformerMpc<E> {
     /// Plans from `state` (which must follow the previous call's state, or
     /// start an episode) and returns the decision.
     pub fn decide(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> Plan {
-        self.history.observe(state);
+        let start = self.history.start(env, state);
         let obs = env.observe(state);
-        let (x, y) = env.obs_position(state);
-        let start = Imagined::new(
-            x as f32,
-            y as f32,
-            self.history.actions,
-            self.history.shifts,
-        );
         let actions = env.spec().action_count();
         let mut prior = RightwardPrior;
         let scorer: &mut dyn Scorer<Imagined> = match &mut self.scorer {
@@ -349,6 +302,7 @@ impl<E: MarioWorld> Policy<E> for PlatformerMpc<E> {
 #[derive(Debug)]
 pub enum Agent<E: MarioWorld = Platformer> {
     Mpc(Box<PlatformerMpc<E>>),
+    Rudder(Box<super::rudder::RudderPolicy<E>>),
     Clone(Box<ClonePolicy>),
     Explore(Runner),
 }
@@ -357,6 +311,7 @@ impl<E: MarioWorld + Sight> Policy<E> for Agent<E> {
     fn begin_episode(&mut self, env: &E, rng: &mut Rng) {
         match self {
             Agent::Mpc(p) => p.begin_episode(env, rng),
+            Agent::Rudder(p) => p.begin_episode(),
             Agent::Clone(p) => p.begin_episode(env, rng),
             Agent::Explore(p) => p.begin_episode(env, rng),
         }
@@ -365,6 +320,7 @@ impl<E: MarioWorld + Sight> Policy<E> for Agent<E> {
     fn act(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> usize {
         match self {
             Agent::Mpc(p) => p.act(env, state, rng),
+            Agent::Rudder(p) => p.decide(env, state, rng).action,
             Agent::Clone(p) => p.act(env, state, rng),
             Agent::Explore(p) => p.act(env, state, rng),
         }
@@ -372,12 +328,19 @@ impl<E: MarioWorld + Sight> Policy<E> for Agent<E> {
 }
 
 /// Behaviour cloning: actions sampled from the cloned net's softmax (the
-/// paper: argmax gets stuck at the first pipe of 1-1).
+/// paper: argmax gets stuck at the first pipe of 1-1). The net reads the
+/// agent-centred view (`bc`, `bc-privileged`) or DARLA's latent of it.
 #[derive(Debug, Clone)]
 pub struct ClonePolicy {
-    net: FastScorer,
+    net: Cloned,
     view: Vec<f32>,
     out: Vec<f32>,
+}
+
+#[derive(Debug, Clone)]
+enum Cloned {
+    View(Box<FastScorer>),
+    Darla(Box<super::darla::FrozenDarla>),
 }
 
 impl ClonePolicy {
@@ -388,11 +351,21 @@ impl ClonePolicy {
                 "behaviour cloning needs the whole-view network",
             ));
         }
-        Ok(Self {
-            net: FastScorer::new(params),
+        Ok(Self::on(Cloned::View(Box::new(FastScorer::new(params)))))
+    }
+
+    /// Cloning on DARLA's frozen latent.
+    pub fn darla(params: &super::darla::DarlaParams) -> Result<Self> {
+        let net = super::darla::FrozenDarla::new(params)?;
+        Ok(Self::on(Cloned::Darla(Box::new(net))))
+    }
+
+    fn on(net: Cloned) -> Self {
+        Self {
+            net,
             view: vec![0.0; WHOLE_DIM],
             out: vec![],
-        })
+        }
     }
 
     /// The action probabilities at `state`.
@@ -400,7 +373,14 @@ impl ClonePolicy {
         let obs = env.observe(state);
         let (whole, at) = (RegionLayout::Window, env.obs_position(state));
         ViewKind::Whole.cut(&obs.data, whole, at, &mut self.view);
-        self.net.forward(&self.view, 1, &mut self.out);
+        match &mut self.net {
+            Cloned::View(net) => net.forward(&self.view, 1, &mut self.out),
+            Cloned::Darla(net) => {
+                // Our own network's f32 output; an empty answer samples the last action.
+                self.out = net.probabilities(&self.view).unwrap_or_default();
+                return self.out.clone();
+            }
+        }
         let m = self.out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let e: Vec<f32> = self.out.iter().map(|z| (z - m).exp()).collect();
         let sum: f32 = e.iter().sum();
@@ -418,7 +398,7 @@ impl<E: MarioWorld> Policy<E> for ClonePolicy {
             }
             u -= q;
         }
-        p.len() - 1
+        p.len().max(1) - 1
     }
 }
 

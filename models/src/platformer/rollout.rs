@@ -12,16 +12,26 @@ use sap_envs::MarioWorld;
 
 impl<E: MarioWorld + Sight> Explained<E> for Agent<E> {
     fn explain(&mut self, env: &E, state: &E::State, keep: usize) -> Option<Decision> {
-        let Agent::Mpc(mpc) = self else {
-            return None;
-        };
-        let (_, plan) = mpc.last.clone()?;
-        Some(Decision::from_plan(&plan, keep, |actions| {
-            mpc.imagine(state, actions)
-                .into_iter()
+        let in_picture = |path: Vec<([f32; 2], f32)>| {
+            path.into_iter()
                 .map(|([x, y], d)| (env.picture_point(state, x, y), d))
                 .unzip()
-        }))
+        };
+        match self {
+            Agent::Mpc(mpc) => {
+                let (_, plan) = mpc.last.clone()?;
+                Some(Decision::from_plan(&plan, keep, |actions| {
+                    in_picture(mpc.imagine(state, actions))
+                }))
+            }
+            Agent::Rudder(r) => {
+                let plan = r.last_plan()?.clone();
+                Some(Decision::from_plan(&plan, keep, |actions| {
+                    in_picture(r.imagine(actions))
+                }))
+            }
+            Agent::Clone(_) | Agent::Explore(_) => None,
+        }
     }
 }
 

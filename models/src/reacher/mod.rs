@@ -601,7 +601,7 @@ pub fn train_rudder(
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(rudder::RudderParams, SupervisedReport)> {
-    let sequences = rudder::RudderData::new(env, &data.trajectories);
+    let sequences = rudder::sequences(env, &data.trajectories);
     rudder::train_rudder(&sequences, &exp.rudder, &exp.rudder_train, seed, progress)
 }
 

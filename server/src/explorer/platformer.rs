@@ -108,6 +108,9 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
     }
     if m.dynamics.is_some() {
         methods.push("mbhp".into());
+        if m.rudder.is_some() {
+            methods.push("rudder".into());
+        }
     }
     methods.push("mbhp-perfect".into());
     methods.push("oracle".into());
@@ -116,6 +119,9 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
     }
     if m.bc_privileged.is_some() {
         methods.push("bc-privileged".into());
+    }
+    if m.darla.is_some() {
+        methods.push("darla".into());
     }
     methods.push("explore".into());
     WorldInfo {
