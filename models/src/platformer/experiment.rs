@@ -477,22 +477,6 @@ pub fn agent_for<E: MarioWorld>(
                     .map(|d| d.params.clone())
                     .ok_or_else(|| Error::data("no trained `dynamics` network"))
             };
-            if *score == Score::Rudder {
-                if *perfect {
-                    return Err(Error::data(
-                        "RUDDER plans with the learned dynamics only (no `rudder-perfect`)",
-                    ));
-                }
-                let net = models
-                    .rudder
-                    .as_ref()
-                    .ok_or_else(|| Error::data(format!("no trained `{RUDDER}` network")))?;
-                return Ok(Agent::Rudder(Box::new(RudderPolicy::new(
-                    config,
-                    &net.params,
-                    &learned_dynamics()?,
-                )?)));
-            }
             let scores = match *score {
                 Score::Sap => ScoreSource::Learned(Box::new(need(&models.sap, "sap")?)),
                 Score::SapNospatial => {
@@ -500,7 +484,23 @@ pub fn agent_for<E: MarioWorld>(
                 }
                 Score::Mbhp => ScoreSource::Prior,
                 Score::Oracle => ScoreSource::TrueReward,
-                Score::Rudder => unreachable!("planned above"),
+                // RUDDER carries its LSTM's memory through the plan: its own MPC.
+                Score::Rudder if *perfect => {
+                    return Err(Error::data(
+                        "RUDDER plans with the learned dynamics only (no `rudder-perfect`)",
+                    ));
+                }
+                Score::Rudder => {
+                    let net = models
+                        .rudder
+                        .as_ref()
+                        .ok_or_else(|| Error::data(format!("no trained `{RUDDER}` network")))?;
+                    return Ok(Agent::Rudder(Box::new(RudderPolicy::new(
+                        config,
+                        &net.params,
+                        &learned_dynamics()?,
+                    )?)));
+                }
             };
             let dynamics = if *perfect {
                 DynamicsSource::Perfect(exp.eval.perfect_frames)
@@ -665,8 +665,45 @@ mod tests {
             Method::parse("bc-privileged").expect("ok"),
             Method::Clone { privileged: true }
         );
-        for bad in ["", "sap-", "sap-h", "magic", "sap-perfect-perfect", "bc-h8"] {
+        assert_eq!(
+            Method::parse("rudder-h8").expect("ok"),
+            Method::Mpc {
+                score: Score::Rudder,
+                perfect: false,
+                horizon: Some(8)
+            }
+        );
+        assert_eq!(Method::parse("darla").expect("ok"), Method::Darla);
+        for bad in [
+            "",
+            "sap-",
+            "sap-h",
+            "magic",
+            "sap-perfect-perfect",
+            "bc-h8",
+            "darla-h8",
+        ] {
             assert!(Method::parse(bad).is_err(), "{bad}");
+        }
+        // RUDDER plans with the learned dynamics only, and needs its network.
+        let exp = PlatformerExperiment::default();
+        let env = exp
+            .world(sap_datasets::levels::shipped("train").expect("shipped"))
+            .expect("world");
+        let m = Models::default();
+        for (name, says) in [
+            ("rudder-perfect", "learned dynamics only"),
+            ("rudder", "`rudder`"),
+            ("darla", "`darla`"),
+        ] {
+            let method = Method::parse(name).expect("parses");
+            let e = agent_for(&method, &exp, &env, &m)
+                .err()
+                .map(|e| e.to_string());
+            assert!(
+                e.as_deref().is_some_and(|e| e.contains(says)),
+                "{name}: {e:?}"
+            );
         }
     }
 
