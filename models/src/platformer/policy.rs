@@ -375,11 +375,9 @@ impl ClonePolicy {
         ViewKind::Whole.cut(&obs.data, whole, at, &mut self.view);
         match &mut self.net {
             Cloned::View(net) => net.forward(&self.view, 1, &mut self.out),
-            Cloned::Darla(net) => {
-                // Our own network's f32 output; an empty answer samples the last action.
-                self.out = net.probabilities(&self.view).unwrap_or_default();
-                return self.out.clone();
-            }
+            // Already probabilities (our own network's f32 output, so an
+            // error cannot happen; an empty answer would act NOOP).
+            Cloned::Darla(net) => return net.probabilities(&self.view).unwrap_or_default(),
         }
         let m = self.out.iter().copied().fold(f32::NEG_INFINITY, f32::max);
         let e: Vec<f32> = self.out.iter().map(|z| (z - m).exp()).collect();

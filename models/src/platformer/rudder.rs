@@ -221,16 +221,15 @@ impl StepFeatures<Imagined> for FrameFeatures {
 
     fn write(&mut self, state: &Imagined, action: usize, out: &mut [f32]) {
         let at = state.pixel();
-        if !self.cache.contains_key(&at) {
-            let side = self.net.config.side;
-            crop_newest(&self.frame, crop_corner(side, at), side, &mut self.crop);
+        let (net, frame, crop) = (&self.net, &self.frame, &mut self.crop);
+        let f = self.cache.entry(at).or_insert_with(|| {
+            let side = net.config.side;
+            crop_newest(frame, crop_corner(side, at), side, crop);
             let mut f = vec![];
-            self.net.cnn.forward(&self.crop, 1, &mut f);
-            self.cache.insert(at, f);
-        }
-        if let Some(f) = self.cache.get(&at) {
-            self.net.write(f, action, out);
-        }
+            net.cnn.forward(crop, 1, &mut f);
+            f
+        });
+        net.write(f, action, out);
     }
 }
 
