@@ -502,3 +502,148 @@ fn configs_layer_from_the_command_line_past_a_folder_named_paper() {
         "the preset's fields"
     );
 }
+
+/// `sap rl` trains PPO with RND in the training level; its agent collects
+/// (`--policy rnd`, seeded) and is evaluated zero-shot as `ppo-rnd`.
+#[test]
+fn rl_trains_an_agent_that_collects_and_is_evaluated() {
+    let s = common::Scratch::new("rl-platformer");
+    let config = s.write(
+        "tiny.toml",
+        "[ppo]\nsteps = 512\nenvs = 4\nrollout = 64\nfeatures = 16\nhidden = 16\n\
+         norm_init_steps = 64\nlog_every = 1\n\n[explore]\ntrajectories = 6\n\n\
+         [env]\nmax_steps = 60\n",
+    );
+    let run = |args: &[&str]| {
+        let mut a = args.to_vec();
+        a.extend(["--env", "platformer", "--config", &config]);
+        common::sap_ok(&a)
+    };
+    let rl = s.path("rl");
+    run(&["rl", "--out", &rl]);
+    let c = common::checkpoint(&rl, "ppo-rnd");
+    assert_eq!(
+        (c["net"].as_str(), c["level"].as_str()),
+        (Some("ppo-rnd"), Some("train"))
+    );
+    assert_eq!(c["report"]["steps"], 512);
+    assert_eq!(c["report"]["updates"], 2);
+    let record = common::json(&format!("{rl}/run.json"));
+    assert_eq!(record["command"], "rl");
+    assert_eq!(record["metrics"]["last"]["steps"], 512);
+    assert!(
+        common::f(&record["metrics"]["last"], "intrinsic") > 0.0,
+        "{record}"
+    );
+
+    let collect = |dir: &str| {
+        let out = s.path(dir);
+        run(&["collect", "--policy", "rnd", "--models", &rl, "--out", &out]);
+        std::fs::read(Path::new(&out).join("trajectories.sapt")).expect("data")
+    };
+    assert_eq!(collect("a"), collect("b"), "same seed, same file");
+    let record = common::json(&format!("{}/run.json", s.path("a")));
+    assert_eq!(record["metrics"]["trajectories"], 6);
+    assert!(
+        common::f(&record["metrics"], "mean_distance") > 0.0,
+        "{record}"
+    );
+
+    let eval = s.path("eval");
+    run(&[
+        "eval",
+        "--models",
+        &rl,
+        "--level",
+        "train",
+        "--methods",
+        "ppo-rnd",
+        "--episodes",
+        "2",
+        "--out",
+        &eval,
+    ]);
+    let report = common::json(&format!("{eval}/report.json"));
+    assert_eq!(report["rows"][0]["method"], "ppo-rnd");
+    assert_eq!(report["rows"][0]["split"], "train");
+
+    let refused = |args: &[&str], says: &str| {
+        let e = common::sap_err(args);
+        assert!(e.contains(says), "{args:?}: {e}");
+    };
+    let out = s.path("refused");
+    refused(
+        &[
+            "collect",
+            "--env",
+            "platformer",
+            "--policy",
+            "rnd",
+            "--out",
+            &out,
+        ],
+        "--policy rnd needs --models",
+    );
+    refused(
+        &[
+            "collect",
+            "--env",
+            "platformer",
+            "--models",
+            &rl,
+            "--out",
+            &out,
+        ],
+        "--models is for --policy rnd",
+    );
+    refused(
+        &[
+            "collect",
+            "--env",
+            "platformer",
+            "--policy",
+            "rnd",
+            "--models",
+            &eval,
+            "--out",
+            &out,
+        ],
+        "no platformer checkpoints",
+    );
+    refused(
+        &[
+            "collect",
+            "--env",
+            "platformer",
+            "--level",
+            "mario-2-1",
+            "--policy",
+            "rnd",
+            "--models",
+            &rl,
+            "--out",
+            &out,
+        ],
+        "the agent was trained in `train`",
+    );
+    refused(
+        &["rl", "--env", "gridworld", "--out", &out],
+        "--env platformer",
+    );
+    refused(
+        &[
+            "rl",
+            "--env",
+            "platformer",
+            "--config",
+            &s.write("bad.toml", "[ppo]\nenvs = 0\n"),
+            "--out",
+            &out,
+        ],
+        "envs = 0",
+    );
+    assert!(
+        !Path::new(&out).exists(),
+        "a refused command writes nothing"
+    );
+}

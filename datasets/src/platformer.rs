@@ -55,6 +55,16 @@ impl Default for RunnerConfig {
 }
 
 impl RunnerConfig {
+    /// The epsilon-greedy noise of trajectory `i` of a collection.
+    pub fn epsilon(&self, i: usize) -> f32 {
+        let high = (i as f32) < self.high_share * self.trajectories as f32;
+        if high {
+            self.epsilon_high
+        } else {
+            self.epsilon_low
+        }
+    }
+
     pub fn validate(&self) -> Result<(), Invalid> {
         if !(1..=crate::explore::MAX_TRAJECTORIES).contains(&self.trajectories) {
             return Err(Invalid(format!(
@@ -187,8 +197,7 @@ impl Sight for NesMario {
 impl<E: Sight> Policy<E> for Runner {
     fn begin_episode(&mut self, _env: &E, rng: &mut Rng) {
         let c = &self.config;
-        let high = (self.episode as f32) < c.high_share * c.trajectories as f32;
-        self.epsilon = if high { c.epsilon_high } else { c.epsilon_low };
+        self.epsilon = c.epsilon(self.episode);
         self.episode += 1;
         self.notice = rng.random_range(c.notice_px[0]..=c.notice_px[1]);
         self.hold = rng.random_range(c.hold_steps[0]..=c.hold_steps[1]);

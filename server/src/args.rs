@@ -52,6 +52,8 @@ pub enum CollectPolicy {
     Explore,
     /// Near-optimal MPC with the engine and the true reward (the platformer).
     Privileged,
+    /// A PPO agent trained on RND curiosity (`sap rl`), epsilon-greedy.
+    Rnd,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]

@@ -26,11 +26,24 @@ pub enum Command {
     Collect {
         #[command(flatten)]
         common: Common,
-        /// What collects (platformer): the exploration policy of `[explore]`,
-        /// or `privileged`: near-optimal MPC with the engine and the true
-        /// reward, for privileged behaviour cloning (`[explore] trajectories` episodes).
+        /// What collects (platformer): the exploration policy of `[explore]`;
+        /// `privileged`: near-optimal MPC with the engine and the true
+        /// reward, for privileged behaviour cloning; `rnd`: a `sap rl` agent
+        /// (`--models`) acting epsilon-greedily under `[explore]`'s schedule.
+        /// `[explore] trajectories` episodes each.
         #[arg(long, value_enum, default_value = "explore")]
         policy: CollectPolicy,
+        /// `--policy rnd`: the `sap rl` output folder whose agent collects.
+        #[arg(long)]
+        models: Option<PathBuf>,
+    },
+    /// Train PPO with RND curiosity by interacting with the training level
+    /// (platformer, `[ppo]`): with the final sparse reward it is the paper's
+    /// RL-curiosity baseline (`ppo-rnd` in `sap eval`); with `[ppo] ext_coef = 0`
+    /// and a smaller budget, the exploration agent of `sap collect --policy rnd`.
+    Rl {
+        #[command(flatten)]
+        common: Common,
     },
     /// Train SAP and the no-spatial ablation (and, on the platformer, the
     /// dynamics model and behaviour cloning) on collected trajectories.
@@ -232,14 +245,22 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
     match cli.command {
-        Command::Collect { common, policy } => match common.env {
-            World::Platformer => platformer::collect(&common, policy),
-            _ if policy != CollectPolicy::Explore => {
-                bail!("--policy privileged is for the platformer")
+        Command::Collect {
+            common,
+            policy,
+            models,
+        } => match common.env {
+            World::Platformer => platformer::collect(&common, policy, models.as_deref()),
+            _ if policy != CollectPolicy::Explore || models.is_some() => {
+                bail!("--policy privileged or rnd and --models are for the platformer")
             }
             World::Gridworld => gridworld::collect(&common),
             World::Reacher => reacher::collect(&common),
             World::Nes => nes::collect(&common),
+        },
+        Command::Rl { common } => match common.env {
+            World::Platformer => platformer::rl(&common),
+            _ => bail!("`sap rl` trains in the platformer (--env platformer)"),
         },
         Command::Train { common, data, nets } => match common.env {
             World::Gridworld if nets.is_some() => {

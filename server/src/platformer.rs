@@ -51,9 +51,36 @@ fn training_level(levels_given: &[PathBuf]) -> Result<Level> {
     }
 }
 
-pub fn collect(common: &Common, policy: CollectPolicy) -> Result<()> {
+pub fn collect(common: &Common, policy: CollectPolicy, models: Option<&Path>) -> Result<()> {
     let exp = experiment(&common.config)?;
     let level = training_level(&common.level)?;
+    let agent = match (policy, models) {
+        (CollectPolicy::Rnd, Some(dir)) => {
+            let m = Models::load(&WeightSource::Dir(dir.to_path_buf()), plat::ENV)
+                .map_err(anyhow::Error::msg)?;
+            let agent = m.rl.ok_or_else(|| {
+                anyhow::anyhow!(
+                    "{}: no `{}` network (`sap rl`)",
+                    dir.display(),
+                    plat::rl::RL
+                )
+            })?;
+            // The paper's explorer collects in the level it was trained in.
+            if agent.level != level.name {
+                bail!(
+                    "{}: the agent was trained in `{}`, not `{}` (collect with --level {})",
+                    dir.display(),
+                    agent.level,
+                    level.name,
+                    agent.level
+                );
+            }
+            Some(agent)
+        }
+        (CollectPolicy::Rnd, None) => bail!("--policy rnd needs --models (a `sap rl` output)"),
+        (_, Some(_)) => bail!("--models is for --policy rnd"),
+        _ => None,
+    };
     let out = create_out(&common.out)?;
     let pb = bar(exp.explore.trajectories as u64, "collect");
     let mut progress = |i: usize| pb.set_position(i as u64);
@@ -64,12 +91,63 @@ pub fn collect(common: &Common, policy: CollectPolicy) -> Result<()> {
         CollectPolicy::Privileged => {
             plat::collect::privileged_data(&exp, level, common.seed, &mut progress)
         }
+        CollectPolicy::Rnd => match &agent {
+            Some(a) => plat::collect::rnd_data(&exp, level, common.seed, a, &mut progress),
+            None => bail!("--policy rnd needs --models"),
+        },
     }
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     write_collection(common, &exp, &out, &data, |s| {
         s.world.status == Status::Flag
     })
+}
+
+/// `sap rl`: PPO with RND in the training level; writes its checkpoint
+/// (`ppo-rnd`, the learning curve in its report) and the run record.
+pub fn rl(common: &Common) -> Result<()> {
+    let exp = experiment(&common.config)?;
+    let level = training_level(&common.level)?;
+    let out = create_out(&common.out)?;
+    let pb = bar(exp.ppo.steps, "ppo");
+    let mut progress = |l: &plat::ppo::PpoLog| {
+        pb.set_position(l.steps);
+        info!(
+            steps = l.steps,
+            episodes = l.episodes,
+            distance = l.episode_return,
+            intrinsic = l.intrinsic,
+            entropy = l.entropy,
+            seconds = l.seconds,
+            "ppo"
+        );
+    };
+    let c =
+        plat::rl::train_rl(&exp, &level, common.seed, &mut progress).map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    c.save(&out).map_err(anyhow::Error::msg)?;
+    let mut metrics = c.report.clone();
+    if let Some(o) = metrics.as_object_mut() {
+        let last = o
+            .get("curve")
+            .and_then(|v| v.as_array())
+            .and_then(|a| a.last())
+            .cloned();
+        o.remove("curve");
+        o.insert("last".into(), last.unwrap_or_default());
+    }
+    info!(report = %metrics, "trained");
+    write_run(
+        &out,
+        &RunRecord {
+            command: "rl",
+            env: plat::ENV,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics,
+        },
+    )
 }
 
 /// Writes a Mario backend's exploration data into `out` with its run record
@@ -232,6 +310,7 @@ pub fn eval(
     .chain(models.dynamics.iter().map(|c| c.level.clone()))
     .chain(models.rudder.iter().map(|c| c.level.clone()))
     .chain(models.darla.iter().map(|c| c.level.clone()))
+    .chain(models.rl.iter().map(|c| c.level.clone()))
     .next()
     .unwrap_or_default();
     // Levels (and the ROM) are read before the output folder exists.
@@ -494,6 +573,7 @@ pub fn reproduce(
     collect(
         &step("data", vec![file(REPRODUCE_TRAIN)]),
         CollectPolicy::Explore,
+        None,
     )?;
     info!("training");
     train(&step("models", vec![]), &out.join("data"), None)?;

@@ -49,9 +49,13 @@ pub fn write_run<C: Serialize, M: Serialize>(dir: &Path, record: &RunRecord<C, M
 }
 
 /// Configs shipped in `sap` (`models/presets/`), taken by `--config NAME`.
-pub const PRESETS: [(&str, &str); 2] = [
+pub const PRESETS: [(&str, &str); 3] = [
     ("authors", include_str!("../../models/presets/authors.toml")),
     ("paper", include_str!("../../models/presets/paper.toml")),
+    (
+        "rnd-explorer",
+        include_str!("../../models/presets/rnd-explorer.toml"),
+    ),
 ];
 
 /// Reads TOML config files laid over this world's defaults in order (a later
@@ -243,7 +247,8 @@ mod tests {
         assert_eq!(exp.env, default.env);
         let err = read_config::<PlatformerExperiment>(&["nowhere".into()]).expect_err("missing");
         assert!(
-            err.to_string().contains("shipped presets: authors, paper"),
+            err.to_string()
+                .contains("shipped presets: authors, paper, rnd-explorer"),
             "{err}"
         );
     }

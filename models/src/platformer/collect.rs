@@ -51,6 +51,26 @@ pub fn privileged_data(
     })
 }
 
+/// The paper's exploration data: a PPO agent trained on RND curiosity alone
+/// and stopped early (`sap rl` with `[ppo] ext_coef = 0`), acting
+/// epsilon-greedily under the `[explore]` schedule (the paper: 0.4, then 0.2),
+/// for `exp.explore.trajectories` episodes. The header names the agent.
+pub fn rnd_data(
+    exp: &PlatformerExperiment,
+    level: Level,
+    seed: u64,
+    agent: &crate::checkpoint::NetCheckpoint<crate::platformer::net::ScoreCnnParams>,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Dataset<PlatformerState>> {
+    let policy = json!({
+        "rnd": { "level": agent.level, "seed": agent.seed, "train": agent.train },
+        "explore": exp.explore,
+    });
+    collect_on(exp, level, (seed, policy), progress, |_| {
+        super::rl::EpsilonGreedy::new(&agent.params, exp.explore.clone())
+    })
+}
+
 /// `exp.explore.trajectories` episodes of the policy `make` builds, in
 /// `level`'s world; `policy` is what the header says of it.
 fn collect_on<P: sap_datasets::Policy<Platformer>>(

@@ -6,6 +6,7 @@ use super::darla::DarlaConfig;
 use super::data;
 use super::net::DynamicsCnnConfig;
 use super::policy::PerfectFrames;
+use super::ppo::PpoConfig;
 use super::rudder::RudderCnnConfig;
 use crate::aggregate::{FitLoss, Intercept, MAX_ITERATIONS, TrainConfig, Trainer};
 use crate::error::{Error, Result};
@@ -49,6 +50,8 @@ pub struct PlatformerExperiment {
     pub darla_dae: SupervisedConfig,
     pub darla_vae: SupervisedConfig,
     pub darla_bc: SupervisedConfig,
+    /// PPO with RND (`sap rl`), trained by interacting with the level.
+    pub ppo: PpoConfig,
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
 }
@@ -84,6 +87,7 @@ impl Default for PlatformerExperiment {
                 ..SupervisedConfig::sized(20_000, 64, 150_000)
             },
             darla_bc: SupervisedConfig::sized(6_000, 256, 150_000),
+            ppo: mario_ppo(),
             plan: mario_plan(),
             eval: Default::default(),
         }
@@ -129,6 +133,17 @@ pub fn mario_rudder_training() -> SupervisedConfig {
     }
 }
 
+/// PPO with RND on this world (`[ppo]`): the authors' RND settings, with a
+/// budget of 4e6 environment steps (the paper's RL baseline: 1e7), which
+/// fits in about 90 minutes of training on this machine beside other work
+/// (docs/results.md).
+pub fn mario_ppo() -> PpoConfig {
+    PpoConfig {
+        steps: 4_000_000,
+        ..PpoConfig::default()
+    }
+}
+
 /// The Mario appendix's MPC (128 random sequences, horizon 10, discount
 /// 0.95) as the authors' code runs it, which measured better here: the
 /// discount falls to 0.95 over the whole horizon and a sampled action repeats
@@ -171,6 +186,7 @@ impl PlatformerExperiment {
         section("darla_dae", self.darla_dae.validate())?;
         section("darla_vae", self.darla_vae.validate())?;
         section("darla_bc", self.darla_bc.validate())?;
+        section("ppo", self.ppo.validate())?;
         section("plan", self.plan.validate())?;
         section("eval", self.eval.validate())
     }
@@ -223,7 +239,8 @@ impl EvalConfig {
 /// A method name parsed: `sap`, `sap-nospatial` or `mbhp` planned with the
 /// learned dynamics, `-perfect` for the engine's, `-hN` for horizon `N`; or
 /// `bc` (cloning the exploration data), `bc-privileged` (cloning
-/// near-optimal trajectories, `sap collect --policy privileged`), `explore`.
+/// near-optimal trajectories, `sap collect --policy privileged`), `darla`,
+/// `ppo-rnd` (`sap rl`), `explore`.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Method {
     Mpc {
@@ -236,6 +253,8 @@ pub enum Method {
     },
     /// Behaviour cloning on DARLA's latent.
     Darla,
+    /// PPO with RND curiosity and the final sparse reward (`sap rl`).
+    Rl,
     Explore,
 }
 
@@ -279,6 +298,7 @@ impl Method {
             "bc" => return Ok(Method::Clone { privileged: false }),
             "bc-privileged" => return Ok(Method::Clone { privileged: true }),
             "darla" => return Ok(Method::Darla),
+            super::rl::RL => return Ok(Method::Rl),
             "explore" => return Ok(Method::Explore),
             _ => {}
         }
@@ -301,7 +321,7 @@ impl Method {
             .ok_or_else(|| Error::Method {
                 name: name.into(),
                 known:
-                    "sap, sap-nospatial, mbhp with optional -perfect and -hN; rudder with optional -hN; oracle; bc; bc-privileged; darla; explore"
+                    "sap, sap-nospatial, mbhp with optional -perfect and -hN; rudder with optional -hN; oracle; bc; bc-privileged; darla; ppo-rnd; explore"
                         .into(),
             })?;
         Ok(Method::Mpc {

@@ -15,6 +15,7 @@ use crate::eval::{Report, ReportRow, Split, by_level_and_method, episode_returns
 use crate::plan::PlannerConfig;
 use crate::platformer::darla::DarlaParams;
 use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams};
+use crate::platformer::rl::RL;
 use crate::platformer::rudder::{RudderCnnParams, RudderPolicy};
 use crate::supervised::SupervisedReport;
 use crate::weights::WeightSource;
@@ -52,6 +53,8 @@ pub struct Models {
     pub rudder: Option<NetCheckpoint<RudderCnnParams>>,
     /// DARLA's autoencoders and cloning head.
     pub darla: Option<NetCheckpoint<DarlaParams>>,
+    /// PPO with RND's policy (`sap rl`, trained in the level, not from data).
+    pub rl: Option<NetCheckpoint<ScoreCnnParams>>,
     pub exploration: Option<Exploration>,
 }
 
@@ -139,6 +142,7 @@ impl Models {
             bc_privileged: NetCheckpoint::read(source, env, PRIVILEGED_BC)?,
             rudder: NetCheckpoint::read(source, env, RUDDER)?,
             darla: NetCheckpoint::read(source, env, DARLA)?,
+            rl: NetCheckpoint::read(source, env, RL)?,
             exploration,
         };
         if m.sap.is_none()
@@ -148,9 +152,10 @@ impl Models {
             && m.bc_privileged.is_none()
             && m.rudder.is_none()
             && m.darla.is_none()
+            && m.rl.is_none()
         {
             return Err(Error::data(format!(
-                "{}: no {env} checkpoints ({NETS:?}, as .safetensors or .json)",
+                "{}: no {env} checkpoints ({NETS:?} or {RL:?}, as .safetensors or .json)",
                 source.label()
             )));
         }
@@ -184,6 +189,7 @@ impl Models {
             bc_privileged: one(self.bc_privileged, other.bc_privileged, PRIVILEGED_BC)?,
             rudder: one(self.rudder, other.rudder, RUDDER)?,
             darla: one(self.darla, other.darla, DARLA)?,
+            rl: one(self.rl, other.rl, RL)?,
             exploration: self.exploration.or(other.exploration),
         })
     }
@@ -209,6 +215,9 @@ impl Models {
             c.save(dir)?;
         }
         if let Some(c) = &self.darla {
+            c.save(dir)?;
+        }
+        if let Some(c) = &self.rl {
             c.save(dir)?;
         }
         if let Some(e) = &self.exploration {
@@ -453,6 +462,13 @@ pub fn agent_for<E: MarioWorld>(
                 (&models.bc, "bc")
             };
             Ok(Agent::Clone(Box::new(ClonePolicy::new(&need(net, name)?)?)))
+        }
+        Method::Rl => {
+            let net = models
+                .rl
+                .as_ref()
+                .ok_or_else(|| Error::data(format!("no trained `{RL}` network (`sap rl`)")))?;
+            Ok(Agent::Clone(Box::new(ClonePolicy::new(&net.params)?)))
         }
         Method::Darla => {
             let net = models

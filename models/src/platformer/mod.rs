@@ -12,7 +12,9 @@
 //! - [`data`]: the networks' training data (labels, views, crops);
 //!   [`train`]: their trainers.
 //! - [`planner`]: MPC over a frozen frame; [`policy`]: the planning and
-//!   cloning agents; [`rudder`] and [`darla`]: those two baselines' networks.
+//!   cloning agents; [`rudder`] and [`darla`]: those two baselines' networks;
+//!   [`ppo`]: PPO with RND for any world, [`rl`]: on Mario (the RL-curiosity
+//!   baseline and its epsilon-greedy exploration policy).
 //! - [`experiment`]: training and evaluation end to end, with checkpoints;
 //!   [`rollout`] and [`visual`]: what the explorer shows.
 
@@ -27,6 +29,8 @@ pub mod net_infer;
 pub mod net_train;
 pub mod planner;
 pub mod policy;
+pub mod ppo;
+pub mod rl;
 pub mod rollout;
 pub mod rudder;
 pub mod train;

@@ -374,7 +374,11 @@ impl ClonePolicy {
         let (whole, at) = (RegionLayout::Window, env.obs_position(state));
         ViewKind::Whole.cut(&obs.data, whole, at, &mut self.view);
         match &mut self.net {
-            Cloned::View(net) => net.forward(&self.view, 1, &mut self.out),
+            // PPO's network has its two values after the logits.
+            Cloned::View(net) => {
+                net.forward(&self.view, 1, &mut self.out);
+                self.out.truncate(env.spec().action_count());
+            }
             // Already probabilities (our own network's f32 output, so an
             // error cannot happen; an empty answer would act NOOP).
             Cloned::Darla(net) => return net.probabilities(&self.view).unwrap_or_default(),

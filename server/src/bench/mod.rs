@@ -275,6 +275,20 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
         "dynamics_train_steps_per_s".into(),
         json!(iterations as f64 / secs),
     );
+
+    // PPO with RND: environment steps per second of training (rollouts and
+    // updates) at `[ppo]`'s defaults, over four updates.
+    let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
+    let mut rl = exp.clone();
+    rl.ppo.steps = 4 * rl.ppo.batch() as u64;
+    rl.ppo.norm_init_steps = 0;
+    let secs = median_seconds(repeats.min(3), || {
+        std::hint::black_box(plat::rl::train_rl(&rl, &level, 0, &mut |_| {}).ok());
+    });
+    figures.insert(
+        "ppo_train_env_steps_per_s".into(),
+        json!(rl.ppo.steps as f64 / secs),
+    );
     Ok(())
 }
 

@@ -123,6 +123,9 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
     if m.darla.is_some() {
         methods.push("darla".into());
     }
+    if m.rl.is_some() {
+        methods.push(sap_models::platformer::rl::RL.into());
+    }
     methods.push("explore".into());
     WorldInfo {
         name: name.into(),
