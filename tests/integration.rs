@@ -14,4 +14,5 @@ mod platformer;
 mod python;
 mod reacher;
 mod schemathesis;
+mod shard;
 mod viser;

@@ -71,8 +71,25 @@ pub fn episode_returns<E: Env>(
     episodes: usize,
     seed: u64,
 ) -> Result<Vec<f32>, EnvError> {
-    (0..episodes)
-        .map(|i| run_episode(env, policy, seed::nth(seed, i as u64)).map(|t| t.terminal_reward))
+    let all: Vec<usize> = (0..episodes).collect();
+    returns_of(env, policy, &all, seed)
+}
+
+/// [`episode_returns`] of the episodes numbered `episodes` only (a shard's),
+/// each exactly as in the whole run: its own seed, and the policy told its
+/// number first (an exploration schedule follows it).
+pub fn returns_of<E: Env>(
+    env: &mut E,
+    policy: &mut dyn Policy<E>,
+    episodes: &[usize],
+    seed: u64,
+) -> Result<Vec<f32>, EnvError> {
+    episodes
+        .iter()
+        .map(|&i| {
+            policy.set_episode(i);
+            run_episode(env, policy, seed::nth(seed, i as u64)).map(|t| t.terminal_reward)
+        })
         .collect()
 }
 
@@ -85,11 +102,24 @@ pub fn by_level_and_method<M: Sync, L: Sync>(
     workers: usize,
     episodes: impl Fn(&M, &L) -> Result<Vec<f32>> + Sync,
 ) -> Result<Vec<Vec<Vec<f32>>>> {
-    let jobs: Vec<(&L, &M)> = levels
+    by_pair(methods, levels, workers, |m, l, _| episodes(m, l))
+}
+
+/// [`by_level_and_method`] telling each job its pair's number (level-major),
+/// by which a shard picks its episodes.
+pub fn by_pair<M: Sync, L: Sync>(
+    methods: &[M],
+    levels: &[L],
+    workers: usize,
+    episodes: impl Fn(&M, &L, usize) -> Result<Vec<f32>> + Sync,
+) -> Result<Vec<Vec<Vec<f32>>>> {
+    let jobs: Vec<(&L, &M, usize)> = levels
         .iter()
         .flat_map(|l| methods.iter().map(move |m| (l, m)))
+        .enumerate()
+        .map(|(k, (l, m))| (l, m, k))
         .collect();
-    let mut results = run_jobs(&jobs, workers, |&(l, m)| episodes(m, l)).into_iter();
+    let mut results = run_jobs(&jobs, workers, |&(l, m, k)| episodes(m, l, k)).into_iter();
     levels
         .iter()
         .map(|_| results.by_ref().take(methods.len()).collect())

@@ -15,7 +15,8 @@
 //!   trajectory, fitted to its terminal reward), [`scorer`] (the MLP scorer
 //!   and its no-spatial ablation), [`plan`] (random-shooting MPC over any
 //!   [`plan::Scorer`] and [`plan::Dynamics`]), [`eval`] (episodes, summaries,
-//!   reports), [`rollout`] (recorded episodes with each decision's
+//!   reports), [`shard`] (an evaluation split into shards and merged again),
+//!   [`rollout`] (recorded episodes with each decision's
 //!   candidates, for the explorer), [`checkpoint`] and [`weights`] (files).
 //! - Worlds: [`gridworld`], [`platformer`] (our Mario engine and the real
 //!   game: the appendix's CNNs for training and inference, the frozen-frame
@@ -41,5 +42,6 @@ pub mod rollout;
 pub mod rows;
 pub mod rudder;
 pub mod scorer;
+pub mod shard;
 pub mod supervised;
 pub mod weights;

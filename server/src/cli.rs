@@ -1,11 +1,12 @@
 //! The `sap` command line: the clap types and the dispatch to each world's
 //! commands (`gridworld`, `platformer`, `reacher`, `nes`) and the world-free
-//! ones (`config`, `bench`, `serve`, `levels`).
+//! ones (`config`, `bench`, `serve`, `levels`, `report`).
 
 use crate::args::{CollectPolicy, Common, LevelFormat, World};
-use crate::{gridworld, levels, nes, platformer, reacher, serve};
+use crate::{gridworld, levels, nes, platformer, reacher, report, serve};
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
+use sap_models::shard::Shard;
 use std::ffi::OsString;
 use std::path::PathBuf;
 
@@ -75,6 +76,16 @@ pub enum Command {
         /// Episodes per method and level.
         #[arg(long)]
         episodes: Option<usize>,
+        /// Run only shard K of N (0 <= K < N) of the (level, method, episode)
+        /// cells, with the seeds of the whole run, and write `partial.json`
+        /// for `sap report merge` (the gridworld and the Mario worlds).
+        #[arg(long, value_parser = parse_shard)]
+        shard: Option<Shard>,
+    },
+    /// Work with evaluation reports.
+    Report {
+        #[command(subcommand)]
+        command: ReportCommand,
     },
     /// Validate or convert level layouts (VGLC Processed, VGLC Multi-layer, Mario-AI-Framework, canonical).
     Levels {
@@ -192,6 +203,24 @@ pub enum Command {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum ReportCommand {
+    /// Merge the partial reports of `sap eval --shard K/N` runs into the
+    /// report the unsharded run writes (`report.json`, `report.md`).
+    Merge {
+        /// The shards' output folders (each holding `partial.json`).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn parse_shard(s: &str) -> Result<Shard, String> {
+    Shard::parse(s).map_err(|e| e.0)
+}
+
+#[derive(Debug, Subcommand)]
 pub enum LevelsCommand {
     /// Check layouts: prints `FILE:LINE:COL: message` per problem; exit 1 if any.
     Check {
@@ -275,6 +304,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             models,
             methods,
             episodes,
+            shard,
         } => {
             let one = || match models.as_slice() {
                 [] => Ok(None),
@@ -284,13 +314,19 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
                 }
             };
             match common.env {
-                World::Gridworld => gridworld::eval(&common, one()?, methods, episodes),
+                World::Gridworld => gridworld::eval(&common, one()?, methods, episodes, shard),
+                World::Reacher if shard.is_some() => {
+                    bail!("--shard is for the gridworld and the Mario worlds")
+                }
                 World::Reacher => reacher::eval(&common, one()?, methods, episodes),
                 World::Platformer | World::Nes => {
-                    platformer::eval(&common, &models, methods, episodes)
+                    platformer::eval(&common, &models, methods, episodes, shard)
                 }
             }
         }
+        Command::Report {
+            command: ReportCommand::Merge { dirs, out },
+        } => report::merge(&dirs, &out),
         Command::Play {
             env,
             level,

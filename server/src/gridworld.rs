@@ -2,16 +2,18 @@
 //! gridworld's pipeline, writing run folders.
 
 use crate::args::{Common, DATA_FILE, bar, data_path};
+use crate::report;
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use sap_datasets::Dataset;
 use sap_envs::gridworld::{GridState, Gridworld, LayoutId};
 use sap_models::checkpoint::{NOSPATIAL_FILE, SAP_FILE};
 use sap_models::gridworld::{self as grid, GridworldExperiment, Models};
 use sap_models::scorer::ScorerConfig;
+use sap_models::shard::{Shard, assemble};
 use sap_models::weights::WeightSource;
 use serde_json::json;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use tracing::{info, warn};
 
 fn experiment(common: &Common) -> Result<GridworldExperiment> {
@@ -159,6 +161,7 @@ pub fn eval(
     models_dir: Option<&Path>,
     methods: Option<Vec<String>>,
     episodes: Option<usize>,
+    shard: Option<Shard>,
 ) -> Result<()> {
     let mut exp = experiment(common)?;
     if let Some(m) = methods {
@@ -194,6 +197,11 @@ pub fn eval(
         }
     };
     if needs(&exp, &models) {
+        if shard.is_some() {
+            bail!(
+                "--shard: no suitable weights to evaluate; train them once (`sap train`) and give --models"
+            );
+        }
         let train_dir = create_out(&out.join("train"))?;
         info!(dir = %train_dir.display(), "no suitable weights: collecting and training on the fly");
         let data = collect_into(&exp, common.seed, &train_dir)?;
@@ -205,10 +213,17 @@ pub fn eval(
     }
     let layouts = exp.eval.test_layouts + usize::from(exp.eval.train_layout);
     let pb = bar((exp.eval.methods.len() * layouts) as u64, "eval");
-    let report = grid::evaluate(&exp, &models, common.seed, &mut |m, l| {
-        pb.inc(1);
-        pb.set_message(format!("{m} {l}"));
-    })
+    let shape = grid::eval_shape(&exp).map_err(anyhow::Error::msg)?;
+    let results = grid::evaluate_shard(
+        &exp,
+        &models,
+        common.seed,
+        shard.unwrap_or(Shard::WHOLE),
+        &mut |m, l| {
+            pb.inc(1);
+            pb.set_message(format!("{m} {l}"));
+        },
+    )
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     let notes = format!(
@@ -216,9 +231,18 @@ pub fn eval(
          Rows `all-test` pool the {} unseen layouts. The run's config is in `config.toml` beside this report.",
         common.seed, exp.eval.test_layouts
     );
-    report
-        .write(&out, "Gridworld evaluation", &notes)
-        .with_context(|| format!("{}: cannot write report", out.display()))?;
+    const TITLE: &str = "Gridworld evaluation";
+    if let Some(shard) = shard {
+        let dirs: Vec<PathBuf> = models_dir.map(Path::to_path_buf).into_iter().collect();
+        return report::write_shard(
+            &out,
+            (shard, shape, &results),
+            (grid::ENV, common.seed, &exp),
+            (&dirs, TITLE, notes),
+        );
+    }
+    let report = assemble(&shape, &results);
+    report::write_report(&out, &report, TITLE, &notes)?;
     for r in report
         .rows
         .iter()

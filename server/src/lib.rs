@@ -7,7 +7,8 @@
 //! [`cli`] holds the clap types and dispatches each command to a module of
 //! its own, which never imports `cli`: [`gridworld`], [`platformer`],
 //! [`reacher`] and [`nes`] (a world's `collect`, `train`, `eval`, ...),
-//! [`levels`], [`serve`] and [`bench`](mod@bench) (with the straightforward references
+//! [`levels`], [`serve`], [`report`] (sharded evaluations' partial reports
+//! and their merge) and [`bench`](mod@bench) (with the straightforward references
 //! the fast paths are measured against). They share [`args`] (the common
 //! flags, progress bars, reading a layout), [`run`] (run folders, layered
 //! TOML configs over a world's defaults) and [`config`] (`sap config`).
@@ -23,5 +24,6 @@ pub mod levels;
 pub mod nes;
 pub mod platformer;
 pub mod reacher;
+pub mod report;
 pub mod run;
 pub mod serve;

@@ -2,6 +2,7 @@
 
 use crate::args::{CollectPolicy, World};
 use crate::args::{Common, DATA_FILE, bar, data_path, read_level};
+use crate::report;
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Context as _, Result, bail};
 use sap_datasets::Dataset;
@@ -14,9 +15,9 @@ use sap_models::platformer as plat;
 use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::data::NesSteps;
 use sap_models::platformer::experiment::{
-    Models, PRIVILEGED_BC, Worlds, default_nets, evaluate, evaluate_in, train_models,
-    train_models_in,
+    Models, PRIVILEGED_BC, Worlds, default_nets, train_models, train_models_in,
 };
+use sap_models::shard::{Shape, Shard, assemble};
 use sap_models::weights::WeightSource;
 use serde_json::json;
 use std::io::Write;
@@ -276,6 +277,7 @@ pub fn eval(
     models_dirs: &[std::path::PathBuf],
     methods: Option<Vec<String>>,
     episodes: Option<usize>,
+    shard: Option<Shard>,
 ) -> Result<()> {
     let mut exp = experiment(&common.config)?;
     if let Some(m) = methods {
@@ -340,7 +342,8 @@ pub fn eval(
         pb.set_message(format!("{m} {l}"));
     };
     let rows = |levels: usize| (levels * exp.eval.methods.len()) as u64;
-    let report = match &targets {
+    let whole = shard.unwrap_or(Shard::WHOLE);
+    let (shape, results) = match &targets {
         Targets::Nes(names, stages, rom) => {
             pb.set_length(rows(names.len()));
             let make = |l: usize| plat::collect::nes_world(&exp, rom, stages[l]);
@@ -349,25 +352,30 @@ pub fn eval(
                 names,
                 make: &make,
             };
-            evaluate_in(
+            cells(
                 &exp,
                 &models,
                 &worlds,
                 &train_level,
-                None,
-                common.seed,
+                (common.seed, whole),
                 &mut progress,
             )
         }
         Targets::Engine(levels) => {
             pb.set_length(rows(levels.len()));
-            evaluate(
+            let names: Vec<String> = levels.iter().map(|l| l.name.clone()).collect();
+            let make = |l: usize| exp.world(levels[l].clone());
+            let worlds = Worlds {
+                env,
+                names: &names,
+                make: &make,
+            };
+            cells(
                 &exp,
                 &models,
-                levels,
+                &worlds,
                 &train_level,
-                None,
-                common.seed,
+                (common.seed, whole),
                 &mut progress,
             )
         }
@@ -385,9 +393,16 @@ pub fn eval(
     } else {
         "Platformer evaluation"
     };
-    report
-        .write(&out, title, &notes)
-        .with_context(|| format!("{}: cannot write report", out.display()))?;
+    if let Some(shard) = shard {
+        return report::write_shard(
+            &out,
+            (shard, shape, &results),
+            (env, common.seed, &exp),
+            (models_dirs, title, notes),
+        );
+    }
+    let report = assemble(&shape, &results);
+    report::write_report(&out, &report, title, &notes)?;
     for r in &report.rows {
         info!(method = %r.method, level = %r.level, mean = r.mean, ci95_low = r.ci95_low, ci95_high = r.ci95_high, "result");
     }
@@ -402,6 +417,21 @@ pub fn eval(
             metrics: json!({ "models": labels, "rows": report.rows.len() }),
         },
     )
+}
+
+/// The cells `shard` takes of an evaluation of `worlds` (with the whole
+/// run's seeds), and the evaluation's shape.
+fn cells<E: sap_envs::MarioWorld + sap_datasets::platformer::Sight>(
+    exp: &PlatformerExperiment,
+    models: &Models,
+    worlds: &Worlds<E>,
+    train_level: &str,
+    (seed, shard): (u64, Shard),
+    progress: &mut (dyn FnMut(&str, &str, usize) + Send),
+) -> sap_models::error::Result<(Shape, Vec<Vec<Vec<f32>>>)> {
+    let shape = plat::experiment::eval_shape(exp, worlds, train_level)?;
+    let results = plat::experiment::evaluate_shard(exp, models, worlds, seed, shard, progress)?;
+    Ok((shape, results))
 }
 
 /// The levels of an evaluation: layouts of our engine, or stages of the real game with its ROM.
@@ -583,13 +613,14 @@ pub fn reproduce(
         .map(file)
         .collect();
     info!("evaluating");
-    eval(&step("eval", all), &models, None, episodes)?;
+    eval(&step("eval", all), &models, None, episodes, None)?;
     info!("planning horizons");
     eval(
         &step("horizons", HORIZON_LEVELS.map(file).to_vec()),
         &models,
         Some(HORIZON_METHODS.map(String::from).to_vec()),
         episodes,
+        None,
     )?;
     let grids = object_grids(&WeightSource::Dir(out.join("models")), "sap")?;
     std::fs::write(

@@ -8,13 +8,12 @@ use crate::aggregate::{TrainConfig, TrainReport};
 use crate::checkpoint::{NOSPATIAL_FILE, SAP_FILE, ScorerCheckpoint};
 use crate::error::CheckpointError;
 use crate::error::{Error, Result};
-use crate::eval::{
-    MpcPolicy, Report, ReportRow, Split, by_level_and_method, episode_returns, summarise,
-};
+use crate::eval::{MpcPolicy, Split, by_pair, returns_of};
 use crate::plan::{EnvDynamics, PlannerConfig, TrueReward};
 use crate::rollout::{Decision, Explained, Rollout, imagine, record};
 use crate::scorer::{ScorerConfig, ScoringNet, ViewScorer};
 use crate::scorer::{ViewDataset, train_scorer};
+use crate::shard::{Layout, Shape, Shard};
 use crate::weights::WeightSource;
 use sap_datasets::{
     BiasedRandomWalk, Dataset, DatasetHeader, ExploreConfig, Policy, UniformRandom, collect_dataset,
@@ -500,73 +499,78 @@ pub fn cell_region_scores(
     net.by_action(&env.view(&placed(base, row, col)))
 }
 
-/// Evaluates every configured method on the training layout (if asked) and on
-/// `test_layouts` unseen layouts. Episodes share start states across methods
-/// (seeded by layout and episode index), so methods are compared on equal terms.
-/// Besides one row per layout, rows with level `all-test` pool the unseen layouts.
-pub fn evaluate(
-    exp: &GridworldExperiment,
-    models: &Models,
-    seed: u64,
-    progress: &mut (dyn FnMut(&str, &str) + Send),
-) -> Result<Report> {
-    exp.validate()?;
+/// The cells of an evaluation, and how their returns become its report:
+/// every configured method on the training layout (if asked) and on
+/// `test_layouts` unseen layouts; besides one row per layout, rows with level
+/// `all-test` pool the unseen layouts.
+pub fn eval_shape(exp: &GridworldExperiment) -> Result<Shape> {
+    let methods = exp
+        .eval
+        .methods
+        .iter()
+        .map(|m| Ok(Method::parse(m)?.name().to_string()))
+        .collect::<Result<Vec<_>>>()?;
+    Ok(Shape {
+        env: ENV.into(),
+        methods,
+        levels: eval_layouts(exp)
+            .into_iter()
+            .map(|(l, split)| (l.name(), split))
+            .collect(),
+        episodes: exp.eval.episodes,
+        metric: "return".into(),
+        layout: Layout::ByMethodPooled,
+    })
+}
+
+fn eval_layouts(exp: &GridworldExperiment) -> Vec<(LayoutId, Split)> {
     let cfg = &exp.eval;
-    let categories = Arc::new(sap_envs::gridworld::Categories::new(&exp.env));
     let mut layouts: Vec<(LayoutId, Split)> = vec![];
     if cfg.train_layout {
         layouts.push((LayoutId::Train, Split::Train));
     }
     layouts.extend((1..=cfg.test_layouts as u32).map(|k| (LayoutId::Test(k), Split::Test)));
+    layouts
+}
+
+/// The returns of the episodes `shard` takes, as `results[layout][method]`.
+/// Episodes share start states across methods (seeded by layout and episode
+/// index), so methods are compared on equal terms.
+pub fn evaluate_shard(
+    exp: &GridworldExperiment,
+    models: &Models,
+    seed: u64,
+    shard: Shard,
+    progress: &mut (dyn FnMut(&str, &str) + Send),
+) -> Result<Vec<Vec<Vec<f32>>>> {
+    exp.validate()?;
+    let cfg = &exp.eval;
+    let categories = Arc::new(sap_envs::gridworld::Categories::new(&exp.env));
+    let layouts = eval_layouts(exp);
     let methods = cfg
         .methods
         .iter()
         .map(|m| Method::parse(m))
         .collect::<Result<Vec<_>>>()?;
     let progress = std::sync::Mutex::new(progress);
-    let results = by_level_and_method(&methods, &layouts, 2, |&method, &(layout, _)| {
+    by_pair(&methods, &layouts, 2, |&method, &(layout, _), pair| {
+        let episodes = shard.episodes(pair, cfg.episodes);
+        if episodes.is_empty() {
+            return Ok(vec![]);
+        }
         let name = layout.name();
         if let Ok(mut p) = progress.lock() {
             p(method.name(), &name);
         }
         let mut env = Gridworld::with_categories(&exp.env, layout, categories.clone())?;
         let mut policy = agent_for(method, exp, &env, models)?;
-        Ok(episode_returns(
+        Ok(returns_of(
             &mut env,
             &mut policy,
-            cfg.episodes,
+            &episodes,
             seed::derive(seed, &format!("eval/{name}")),
         )?)
-    })?;
-    let mut report = Report::default();
-    for (m, method) in methods.iter().enumerate() {
-        let mut pooled = vec![];
-        for (&(layout, split), returns) in layouts.iter().zip(&results) {
-            let returns = &returns[m];
-            report.rows.push(ReportRow::new(
-                ENV,
-                method.name(),
-                &layout.name(),
-                split,
-                "return",
-                summarise(returns),
-            ));
-            if split == Split::Test {
-                pooled.extend_from_slice(returns);
-            }
-        }
-        if !pooled.is_empty() {
-            report.rows.push(ReportRow::new(
-                ENV,
-                method.name(),
-                "all-test",
-                Split::Test,
-                "return",
-                summarise(&pooled),
-            ));
-        }
-    }
-    Ok(report)
+    })
 }
 
 #[cfg(test)]

@@ -11,12 +11,13 @@ pub use crate::checkpoint::{
     Checked, NET_FORMAT as FORMAT, NET_FORMAT_VERSION as FORMAT_VERSION, NetCheckpoint,
 };
 use crate::error::{CheckpointError, Error, Result};
-use crate::eval::{Report, ReportRow, Split, by_level_and_method, episode_returns, summarise};
+use crate::eval::{Report, ReportRow, Split, by_pair, returns_of, summarise};
 use crate::plan::PlannerConfig;
 use crate::platformer::darla::DarlaParams;
 use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams};
 use crate::platformer::rl::RL;
 use crate::platformer::rudder::{RudderCnnParams, RudderPolicy};
+use crate::shard::{Layout, Shape, Shard, assemble};
 use crate::supervised::SupervisedReport;
 use crate::weights::WeightSource;
 use sap_datasets::platformer::{Runner, Sight};
@@ -581,7 +582,37 @@ pub fn evaluate_in<E: MarioWorld + Sight>(
     seed: u64,
     progress: &mut (dyn FnMut(&str, &str, usize) + Send),
 ) -> Result<Report> {
-    exp.validate()?;
+    let shape = eval_shape(exp, worlds, train_level)?;
+    let results = evaluate_shard(exp, models, worlds, seed, Shard::WHOLE, progress)?;
+    let mut report = assemble(&shape, &results);
+    // The data's row follows the training level's methods.
+    if let Some(d) = data_distance
+        && let Some(l) = shape.levels.iter().position(|(_, s)| *s == Split::Train)
+    {
+        report.rows.insert(
+            (l + 1) * shape.methods.len(),
+            ReportRow::new(
+                worlds.env,
+                "exploration-data",
+                &shape.levels[l].0,
+                Split::Train,
+                "distance",
+                summarise(d),
+            ),
+        );
+    }
+    Ok(report)
+}
+
+/// The cells of an evaluation of `worlds` and how they become its report.
+pub fn eval_shape<E>(
+    exp: &PlatformerExperiment,
+    worlds: &Worlds<E>,
+    train_level: &str,
+) -> Result<Shape> {
+    for m in &exp.eval.methods {
+        Method::parse(m)?;
+    }
     let split_of = |name: &str| {
         if name == train_level {
             Split::Train
@@ -589,6 +620,30 @@ pub fn evaluate_in<E: MarioWorld + Sight>(
             Split::Test
         }
     };
+    Ok(Shape {
+        env: worlds.env.into(),
+        methods: exp.eval.methods.clone(),
+        levels: worlds
+            .names
+            .iter()
+            .map(|n| (n.clone(), split_of(n)))
+            .collect(),
+        episodes: exp.eval.episodes,
+        metric: "distance".into(),
+        layout: Layout::ByLevel,
+    })
+}
+
+/// The distances of the episodes `shard` takes, as `results[level][method]`.
+pub fn evaluate_shard<E: MarioWorld + Sight>(
+    exp: &PlatformerExperiment,
+    models: &Models,
+    worlds: &Worlds<E>,
+    seed: u64,
+    shard: Shard,
+    progress: &mut (dyn FnMut(&str, &str, usize) + Send),
+) -> Result<Vec<Vec<Vec<f32>>>> {
+    exp.validate()?;
     let methods = exp
         .eval
         .methods
@@ -597,48 +652,25 @@ pub fn evaluate_in<E: MarioWorld + Sight>(
         .collect::<Result<Vec<_>>>()?;
     let levels: Vec<usize> = (0..worlds.names.len()).collect();
     let progress = std::sync::Mutex::new(progress);
-    let results = by_level_and_method(&methods, &levels, 2, |(m, method), &l| {
+    by_pair(&methods, &levels, 2, |(m, method), &l, pair| {
+        let episodes = shard.episodes(pair, exp.eval.episodes);
+        if episodes.is_empty() {
+            return Ok(vec![]);
+        }
         let name = &worlds.names[l];
         let mut env = (worlds.make)(l)?;
         let mut policy = agent_for(method, exp, &env, models)?;
-        let returns = episode_returns(
+        let returns = returns_of(
             &mut env,
             &mut policy,
-            exp.eval.episodes,
+            &episodes,
             seed::derive(seed, &format!("eval/{name}")),
         )?;
         if let Ok(mut p) = progress.lock() {
-            p(m, name, exp.eval.episodes);
+            p(m, name, episodes.len());
         }
         Ok(returns)
-    })?;
-    let mut report = Report::default();
-    for (name, returns) in worlds.names.iter().zip(results) {
-        let split = split_of(name);
-        for (&(m, _), returns) in methods.iter().zip(returns) {
-            report.rows.push(ReportRow::new(
-                worlds.env,
-                m,
-                name,
-                split,
-                "distance",
-                summarise(&returns),
-            ));
-        }
-        if split == Split::Train
-            && let Some(d) = data_distance
-        {
-            report.rows.push(ReportRow::new(
-                worlds.env,
-                "exploration-data",
-                name,
-                split,
-                "distance",
-                summarise(d),
-            ));
-        }
-    }
-    Ok(report)
+    })
 }
 
 #[cfg(test)]

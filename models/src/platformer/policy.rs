@@ -325,6 +325,12 @@ impl<E: MarioWorld + Sight> Policy<E> for Agent<E> {
             Agent::Explore(p) => p.act(env, state, rng),
         }
     }
+
+    fn set_episode(&mut self, i: usize) {
+        if let Agent::Explore(p) = self {
+            Policy::<E>::set_episode(p, i);
+        }
+    }
 }
 
 /// Behaviour cloning: actions sampled from the cloned net's softmax (the
