@@ -285,6 +285,7 @@ impl RunningStats {
         }
     }
 
+    /// The first element's spread (the intrinsic return's, a width-1 statistic).
     pub fn std(&self) -> f64 {
         self.var[0].sqrt()
     }
@@ -722,6 +723,8 @@ pub fn train_ppo<E: Env, V: RlView<E>>(
             .zip(&adv_int)
             .map(|(e, i)| config.ext_coef * e + config.int_coef * i)
             .collect();
+        // RND trains on the frames whitened with the statistics just updated,
+        // so their targets are recomputed rather than taken from `novelty`.
         let (frames_x, frames_t) = rnd.prepare(&buf.next_frames);
 
         // Epochs of clipped policy-gradient steps on shuffled minibatches.
