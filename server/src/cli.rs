@@ -1,9 +1,9 @@
 //! The `sap` command line: the clap types and the dispatch to each world's
 //! commands (`gridworld`, `platformer`, `reacher`, `nes`) and the world-free
-//! ones (`config`, `bench`, `serve`, `levels`, `report`).
+//! ones (`config`, `bench`, `serve`, `levels`, `grid`, `report`).
 
 use crate::args::{CollectPolicy, Common, LevelFormat, World};
-use crate::{gridworld, levels, nes, platformer, reacher, report, serve};
+use crate::{grid, gridworld, levels, nes, platformer, reacher, report, serve};
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
 use sap_models::shard::Shard;
@@ -81,6 +81,13 @@ pub enum Command {
         /// for `sap report merge` (the gridworld and the Mario worlds).
         #[arg(long, value_parser = parse_shard)]
         shard: Option<Shard>,
+    },
+    /// Expand an experiment grid (seeds x data settings x evaluations, a
+    /// TOML file) into its job list: one JSON line per `sap` command, with
+    /// what it needs, reads and writes, for any scheduler (docs/scale-out.md).
+    Grid {
+        /// The grid file.
+        file: PathBuf,
     },
     /// Work with evaluation reports.
     Report {
@@ -324,6 +331,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
                 }
             }
         }
+        Command::Grid { file } => grid::command(&file),
         Command::Report {
             command: ReportCommand::Merge { dirs, out },
         } => report::merge(&dirs, &out),

@@ -8,7 +8,7 @@
 //! its own, which never imports `cli`: [`gridworld`], [`platformer`],
 //! [`reacher`] and [`nes`] (a world's `collect`, `train`, `eval`, ...),
 //! [`levels`], [`serve`], [`report`] (sharded evaluations' partial reports
-//! and their merge) and [`bench`](mod@bench) (with the straightforward references
+//! and their merge), [`grid`] (an experiment grid as a job list) and [`bench`](mod@bench) (with the straightforward references
 //! the fast paths are measured against). They share [`args`] (the common
 //! flags, progress bars, reading a layout), [`run`] (run folders, layered
 //! TOML configs over a world's defaults) and [`config`] (`sap config`).
@@ -19,6 +19,7 @@ pub mod bench;
 pub mod cli;
 pub mod config;
 pub mod explorer;
+pub mod grid;
 pub mod gridworld;
 pub mod levels;
 pub mod nes;

@@ -1,7 +1,7 @@
 //! Sharded evaluations on disk: a shard's `partial.json`, and `sap report
 //! merge` building the report the unsharded run writes.
 
-use crate::run::{RunRecord, create_out, git_revision, write_run};
+use crate::run::{RunRecord, create_out, git_revision, write_atomic, write_run};
 use anyhow::{Context, Result, bail};
 use sap_models::eval::Report;
 use sap_models::shard::{Partial, RunKey, Shape, Shard, merge as merge_partials};
@@ -10,15 +10,6 @@ use std::path::{Path, PathBuf};
 
 /// The file a shard writes.
 pub const PARTIAL: &str = "partial.json";
-
-/// Writes `bytes` to `path` through a temporary file in the same folder, so
-/// a killed run leaves the old file or none, never half of one.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
-    let tmp = path.with_file_name(format!(".{}.tmp", name.unwrap_or_default()));
-    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
-}
 
 /// A report's `report.json` and `report.md`, each written atomically.
 pub fn write_report(dir: &Path, report: &Report, title: &str, notes: &str) -> Result<()> {
@@ -126,9 +117,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
     let (run, notes, report): (RunKey, String, Report) =
         merge_partials(&partials).map_err(anyhow::Error::msg)?;
     let out = create_out(out)?;
+    // `report.md` last: a merge folder with it is a finished merge.
+    write_atomic(&out.join("config.toml"), run.config.as_bytes())?;
     write_report(&out, &report, &run.title, &notes)?;
     let shards: Vec<String> = partials.iter().map(|p| p.shard.to_string()).collect();
-    write_atomic(&out.join("config.toml"), run.config.as_bytes())?;
     tracing::info!(rows = report.rows.len(), shards = %shards.join(" "), "merged");
     Ok(())
 }

@@ -37,15 +37,22 @@ pub fn create_out(dir: &Path) -> Result<PathBuf> {
     Ok(dir.to_path_buf())
 }
 
-/// Writes `run.json` and `config.toml` into `dir`.
+/// Writes `config.toml`, then `run.json` into `dir`, each atomically: a run
+/// folder with `run.json` is a finished run (what `sap grid`'s jobs check).
 pub fn write_run<C: Serialize, M: Serialize>(dir: &Path, record: &RunRecord<C, M>) -> Result<()> {
-    let json = serde_json::to_string_pretty(record)?;
-    std::fs::write(dir.join("run.json"), json + "\n")
-        .with_context(|| format!("{}: cannot write run.json", dir.display()))?;
     let toml = toml::to_string(record.config).context("config does not serialise as TOML")?;
-    std::fs::write(dir.join("config.toml"), toml)
-        .with_context(|| format!("{}: cannot write config.toml", dir.display()))?;
-    Ok(())
+    write_atomic(&dir.join("config.toml"), toml.as_bytes())?;
+    let json = serde_json::to_string_pretty(record)? + "\n";
+    write_atomic(&dir.join("run.json"), json.as_bytes())
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder, so
+/// a killed run leaves the old file or none, never half of one.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+    let tmp = path.with_file_name(format!(".{}.tmp", name.unwrap_or_default()));
+    std::fs::write(&tmp, bytes).with_context(|| format!("{}: cannot write", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("{}: cannot write", path.display()))
 }
 
 /// Configs shipped in `sap` (`models/presets/`), taken by `--config NAME`.
@@ -128,7 +135,7 @@ fn config_text(path: &Path) -> Result<String> {
 }
 
 /// A TOML error as `FILE:LINE:COL: message`.
-fn located(path: &Path, text: &str, e: &toml::de::Error) -> anyhow::Error {
+pub fn located(path: &Path, text: &str, e: &toml::de::Error) -> anyhow::Error {
     let (line, col) = e
         .span()
         .map(|s| {
