@@ -106,7 +106,10 @@ fn a_grid_runs_on_a_local_ray_cluster_with_retries_and_resumes() {
     // Shard 1 fails once, and is retried; the relative `out` is the driver's folder.
     let jobs_file = list("ok");
     let sap = flaky(&s, "sap-flaky", 1);
-    let first = summary(&driver(&python, &s, &jobs_file, &sap, "2"));
+    let out = driver(&python, &s, &jobs_file, &sap, "2");
+    let first = summary(&out);
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(log.contains("7/7 jobs done"), "no progress: {log}");
     assert_eq!(first["jobs"], 7, "{first}");
     assert_eq!(first["ran"], 7, "{first}");
     let tries = std::fs::read_to_string(s.path("sap-flaky.count")).expect("shard 1 ran");

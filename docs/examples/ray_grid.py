@@ -75,12 +75,15 @@ def run_job(job, sap, cwd, logs, *needs):
     return job["id"], time.monotonic() - start, "ran"
 
 
-def progress(done, total, start):
-    width = 30
-    filled = width * done // max(total, 1)
-    bar = "=" * filled + " " * (width - filled)
-    line = f"\r[{bar}] {done}/{total} jobs done, {time.monotonic() - start:7.1f} s"
-    print(line, end="", file=sys.stderr, flush=True)
+def progress(done, total, start, last=None):
+    """A bar on a terminal; a line per finished job in a log."""
+    seconds = time.monotonic() - start
+    if sys.stderr.isatty():
+        filled = 30 * done // max(total, 1)
+        bar = "=" * filled + " " * (30 - filled)
+        print(f"\r[{bar}] {done}/{total} jobs done, {seconds:7.1f} s", end="", file=sys.stderr, flush=True)
+    elif last is not None:
+        print(f"{done}/{total} jobs done, {seconds:.1f} s: {last}", file=sys.stderr, flush=True)
 
 
 def main():
@@ -121,8 +124,9 @@ def main():
         except ray.exceptions.RayError as e:
             failed = e
             break
-        progress(len(finished), len(jobs), start)
-    print(file=sys.stderr)
+        progress(len(finished), len(jobs), start, finished[-1][0])
+    if sys.stderr.isatty():
+        print(file=sys.stderr)
     if failed is not None:
         cause = getattr(failed, "cause", None) or failed
         print(f"error: {cause}", file=sys.stderr)

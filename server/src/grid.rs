@@ -13,6 +13,7 @@ use anyhow::{Context, Result, bail};
 use clap::ValueEnum;
 use sap_envs::nes::Stage;
 use sap_models::gridworld::GridworldExperiment;
+use sap_models::platformer::experiment::NETS;
 use sap_models::shard::MAX_SHARDS;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -443,6 +444,9 @@ fn setting<'a>(
                 bail!("nets needs groups of at least one network");
             }
             let all: Vec<&String> = g.iter().flatten().collect();
+            if let Some(n) = all.iter().find(|n| !NETS.contains(&n.as_str())) {
+                bail!("unknown network {n:?} in nets (expected one of {NETS:?})");
+            }
             if let Some((_, n)) = all.iter().enumerate().find(|(i, n)| all[..*i].contains(n)) {
                 bail!("network {n:?} is in two groups");
             }
