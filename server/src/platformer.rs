@@ -85,17 +85,13 @@ pub fn collect(common: &Common, policy: CollectPolicy, models: Option<&Path>) ->
     let out = create_out(&common.out)?;
     let pb = bar(exp.explore.trajectories as u64, "collect");
     let mut progress = |i: usize| pb.set_position(i as u64);
-    let data = match policy {
-        CollectPolicy::Explore => {
-            plat::collect::collect_data(&exp, level, common.seed, &mut progress)
-        }
-        CollectPolicy::Privileged => {
+    // `agent` is there exactly for `--policy rnd` (checked above).
+    let data = match (&agent, policy) {
+        (Some(a), _) => plat::collect::rnd_data(&exp, level, common.seed, a, &mut progress),
+        (None, CollectPolicy::Privileged) => {
             plat::collect::privileged_data(&exp, level, common.seed, &mut progress)
         }
-        CollectPolicy::Rnd => match &agent {
-            Some(a) => plat::collect::rnd_data(&exp, level, common.seed, a, &mut progress),
-            None => bail!("--policy rnd needs --models"),
-        },
+        (None, _) => plat::collect::collect_data(&exp, level, common.seed, &mut progress),
     }
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();

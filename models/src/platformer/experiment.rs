@@ -465,11 +465,8 @@ pub fn agent_for<E: MarioWorld>(
             Ok(Agent::Clone(Box::new(ClonePolicy::new(&need(net, name)?)?)))
         }
         Method::Rl => {
-            let net = models
-                .rl
-                .as_ref()
-                .ok_or_else(|| Error::data(format!("no trained `{RL}` network (`sap rl`)")))?;
-            Ok(Agent::Clone(Box::new(ClonePolicy::new(&net.params)?)))
+            let params = need(&models.rl, RL)?;
+            Ok(Agent::Clone(Box::new(ClonePolicy::new(&params)?)))
         }
         Method::Darla => {
             let net = models

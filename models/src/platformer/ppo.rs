@@ -1083,12 +1083,7 @@ mod tests {
             s.update(part);
         }
         for k in 0..2 {
-            let col: Vec<f64> = rows
-                .iter()
-                .skip(k)
-                .step_by(2)
-                .map(|&v| f64::from(v))
-                .collect();
+            let col: Vec<f64> = rows.chunks(2).map(|row| f64::from(row[k])).collect();
             let m = col.iter().sum::<f64>() / col.len() as f64;
             let v = col.iter().map(|x| (x - m).powi(2)).sum::<f64>() / col.len() as f64;
             assert!(
