@@ -337,7 +337,7 @@ async fn slow_clients_are_cut_off_and_shutdown_is_bounded() {
             .expect("send");
         let (_, took) = read_until_closed(&mut half, Duration::from_secs(10));
         assert!(took < Duration::from_secs(4), "held {took:?}");
-        // Half a body: a JSON error after the body deadline.
+        // Half a body: a JSON 408 after the body deadline.
         let mut slow = connect();
         slow.write_all(
             b"POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\ncontent-type: application/json\r\n\
@@ -346,8 +346,8 @@ async fn slow_clients_are_cut_off_and_shutdown_is_bounded() {
         .expect("send");
         let (answer, took) = read_until_closed(&mut slow, Duration::from_secs(10));
         assert!(took < Duration::from_secs(4), "held {took:?}");
-        assert!(answer.starts_with("HTTP/1.1 400"), "{answer}");
-        assert!(answer.contains(r#""code":"bad_request""#), "{answer}");
+        assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+        assert!(answer.contains(r#""code":"timeout""#), "{answer}");
         // A whole request still answers.
         let mut ok = connect();
         ok.write_all(b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nconnection: close\r\n\r\n")
@@ -368,4 +368,211 @@ async fn slow_clients_are_cut_off_and_shutdown_is_bounded() {
         "shutdown ended cleanly within its bound: {done:?}"
     );
     assert!(t.elapsed() < Duration::from_secs(4), "{:?}", t.elapsed());
+}
+
+/// A served gridworld on loopback with `limits`: its address and what stops it.
+async fn served(
+    limits: Limits,
+) -> (
+    std::net::SocketAddr,
+    tokio::sync::oneshot::Sender<()>,
+    tempfile::TempDir,
+) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let explorer = gridworld(dir.path(), limits);
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(async move {
+        serve(listener, &[], explorer, async {
+            let _ = stopped.await;
+        })
+        .await
+    });
+    (addr, stop, dir)
+}
+
+/// The status and JSON body of the one answer to `request`, and how long it took.
+fn answer_to(addr: std::net::SocketAddr, request: &[u8]) -> (u16, Value, Duration) {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.write_all(request).expect("send");
+    let (text, took) = read_until_closed(&mut s, Duration::from_secs(10));
+    let status = text
+        .get(9..12)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or_else(|| panic!("no status line: {text:?}"));
+    let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    let v = serde_json::from_str(body).unwrap_or_else(|_| panic!("not JSON: {text:?}"));
+    (status, v, took)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn what_hyper_refused_bare_is_answered_in_json() {
+    let (addr, _stop, _dir) = served(Limits::default()).await;
+    tokio::task::spawn_blocking(move || {
+        let long = format!("GET /{} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", "a".repeat(9000));
+        let many: String = (0..80).map(|i| format!("x-h{i}: 1\r\n")).collect();
+        let many = format!("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n{many}\r\n");
+        let cases: Vec<(&[u8], u16, &str)> = vec![
+            (b"GET /api/\xff HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", 400, "bad_request"),
+            (
+                b"POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 2\r\nContent-Length: 2\r\n\r\n{}",
+                400,
+                "bad_request",
+            ),
+            (
+                b"POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: gzip\r\n\r\n",
+                501,
+                "unknown_transfer_coding",
+            ),
+            (
+                b"POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: -1\r\n\r\n",
+                400,
+                "bad_request",
+            ),
+            (b"GET /healthz HTTP/2.0\r\nHost: 127.0.0.1\r\n\r\n", 505, "http_version"),
+            (long.as_bytes(), 414, "uri_too_long"),
+            (many.as_bytes(), 431, "headers_too_large"),
+            (
+                b"GET /healthz HTTP/1.1\r\nHost: 127.0.0.1\r\nHost: evil.example\r\n\r\n",
+                400,
+                "bad_request",
+            ),
+        ];
+        for (request, status, code) in cases {
+            let (got, body, _) = answer_to(addr, request);
+            let head = String::from_utf8_lossy(&request[..request.len().min(40)]).into_owned();
+            assert_eq!((got, body["code"].as_str()), (status, Some(code)), "{head:?}: {body}");
+        }
+        // Over the body limit, even asking to continue: 413 at once, no `100 Continue`.
+        let mut s = TcpStream::connect(addr).expect("connect");
+        s.write_all(
+            b"POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\ncontent-type: application/json\r\n\
+              Content-Length: 100000000\r\nExpect: 100-continue\r\n\r\n",
+        )
+        .expect("send");
+        let (text, took) = read_until_closed(&mut s, Duration::from_secs(10));
+        assert!(text.starts_with("HTTP/1.1 413"), "{text}");
+        assert!(!text.contains("100 Continue") && text.contains("payload_too_large"), "{text}");
+        assert!(took < Duration::from_secs(2), "{took:?}");
+        // A 200 KB name comes back as its first kilobyte.
+        let name = "n".repeat(200_000);
+        let body = format!(r#"{{"world": "{name}", "name": "x", "text": "x"}}"#);
+        let request = format!(
+            "POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\ncontent-type: application/json\r\n\
+             content-length: {}\r\n\r\n{body}",
+            body.len()
+        );
+        let (status, v, _) = answer_to(addr, request.as_bytes());
+        let message = v["message"].as_str().unwrap_or("");
+        assert_eq!(status, 404, "{v}");
+        assert!(message.len() < 1100 && message.contains("bytes in all"), "{} bytes", message.len());
+    })
+    .await
+    .expect("the checks pass");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_trickled_body_and_a_client_that_never_reads_are_cut() {
+    let limits = Limits {
+        body_timeout_secs: 1,
+        write_timeout_secs: 1,
+        ..Limits::default()
+    };
+    let (addr, _stop, _dir) = served(limits).await;
+    tokio::task::spawn_blocking(move || {
+        // One byte every 300 ms resets a per-read timer forever; the whole body has 1 s.
+        let mut s = TcpStream::connect(addr).expect("connect");
+        s.write_all(
+            b"POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\ncontent-type: application/json\r\n\
+              content-length: 1000\r\n\r\n",
+        )
+        .expect("send");
+        let t = Instant::now();
+        let mut closed = false;
+        while t.elapsed() < Duration::from_secs(6) {
+            if s.write_all(b" ").is_err() {
+                closed = true;
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(300));
+            s.set_nonblocking(true).expect("nonblocking");
+            let mut probe = [0u8; 512];
+            let got = s.read(&mut probe);
+            s.set_nonblocking(false).expect("blocking");
+            if let Ok(n) = got {
+                let text = String::from_utf8_lossy(&probe[..n]).into_owned();
+                assert!(text.starts_with("HTTP/1.1 408"), "{text}");
+                assert!(text.contains(r#""code":"timeout""#), "{text}");
+                closed = true;
+                break;
+            }
+        }
+        assert!(closed, "a trickle held the connection {:?}", t.elapsed());
+        assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+
+        // Hundreds of answers asked for and never read: cut once writes stall.
+        let socket = tokio::net::TcpSocket::new_v4().expect("socket");
+        socket.set_recv_buffer_size(4096).expect("small buffer");
+        let mut s = connect_with(socket, addr);
+        let one = b"GET /api/openapi.json HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n";
+        let asks = 400;
+        s.write_all(&one.repeat(asks)).expect("send");
+        std::thread::sleep(Duration::from_secs(4));
+        let (text, _) = read_until_closed(&mut s, Duration::from_secs(20));
+        let answered = text.matches("HTTP/1.1 200").count();
+        assert!(
+            answered < asks,
+            "all {asks} answers waited for a client that does not read"
+        );
+    })
+    .await
+    .expect("the checks pass");
+}
+
+/// A blocking stream from a socket set up by tokio (for its buffer size).
+fn connect_with(socket: tokio::net::TcpSocket, addr: std::net::SocketAddr) -> TcpStream {
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let stream = rt.block_on(socket.connect(addr)).expect("connect");
+    let std = stream.into_std().expect("std stream");
+    std.set_nonblocking(false).expect("blocking");
+    std
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_rollout_whose_client_left_frees_its_worker() {
+    let limits = Limits {
+        rollout_workers: 1,
+        rollout_queue_ms: 200,
+        ..Limits::default()
+    };
+    let (addr, _stop, _dir) = served(limits).await;
+    tokio::task::spawn_blocking(move || {
+        let rollout = |steps: u32, samples: usize| {
+            let body = json!({"world": "gridworld", "level": "train", "method": "sap",
+                "seed": 1, "max_steps": steps, "horizon": 16, "samples": samples})
+            .to_string();
+            format!(
+                "POST /api/rollouts HTTP/1.1\r\nHost: 127.0.0.1\r\ncontent-type: application/json\r\n\
+                 content-length: {}\r\nconnection: close\r\n\r\n{body}",
+                body.len()
+            )
+        };
+        // A rollout that would keep the one worker for over 10 s, asked for
+        // and abandoned after 300 ms: the next one finds the worker free.
+        let mut gone = TcpStream::connect(addr).expect("connect");
+        gone.write_all(rollout(2000, 512).as_bytes()).expect("send");
+        std::thread::sleep(Duration::from_millis(300));
+        drop(gone);
+        std::thread::sleep(Duration::from_millis(700));
+        let (status, v, _) = answer_to(addr, rollout(5, 8).as_bytes());
+        assert_eq!(status, 200, "the abandoned rollout still held its worker: {v}");
+    })
+    .await
+    .expect("the checks pass");
 }

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The explorer under a hostile client, on loopback, in bounded loops.
 
-    tests/reliability.py [--sap target/release/sap] [--kills 20] [--overload-secs 20]
+    tests/reliability.py [--sap target/release/sap] [--kills 20] [--overload-secs 20] [--only a,b]
 
 Starts `sap serve` on a free port with a scratch data folder and runs, in turn:
   race      20 concurrent uploads of one layout, 5 rounds: every answer 201
@@ -13,6 +13,14 @@ Starts `sap serve` on a free port with a scratch data folder and runs, in turn:
             server exits within its drain bound
   overload  rollouts at four times the workers, beside score maps and /healthz:
             statuses and latency percentiles of each
+  trickle   request bodies sent a byte every 2 s: each cut (408) near the body
+            deadline, however the bytes keep coming
+  nonreader answers asked for and never read: each connection closed near the
+            write deadline
+  abandon   long rollouts whose clients leave after 0.3 s: how soon a worker
+            takes a new rollout again
+  pictures  noisy 2048x32 platformer uploads with their pictures fetched: the
+            server's resident memory stays near the picture cache's bound
 Prints a JSON report (and writes it with --out). Exit status 1 if any check fails.
 Standard library only.
 """
@@ -231,6 +239,155 @@ def drain(sap, data):
     }
 
 
+def connection_lifetime(s, send, limit):
+    """Seconds until the server closes a connection after `send(socket)` (or `limit`)."""
+    c = socket.create_connection((s.host, s.port))
+    t = time.monotonic()
+    got = b""
+    try:
+        send(c)
+        c.settimeout(limit)
+        while time.monotonic() - t < limit:
+            chunk = c.recv(4096)
+            if not chunk:
+                break
+            got += chunk
+    except OSError:
+        pass
+    c.close()
+    return time.monotonic() - t, got
+
+
+def trickle(sap, data):
+    s = Server(sap, data)
+    bound = json.loads(s.request("GET", "/api/limits")[1])["body_timeout_secs"]
+    results = []
+
+    def one(_):
+        def send(c):
+            c.sendall(b"POST /api/levels HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                      b"content-type: application/json\r\ncontent-length: 100000\r\n\r\n")
+            c.settimeout(2)
+            for _ in range(60):
+                c.sendall(b" ")
+                try:
+                    if c.recv(4096, socket.MSG_PEEK):
+                        return
+                except socket.timeout:
+                    pass
+        results.append(connection_lifetime(s, send, 90))
+
+    threads = [threading.Thread(target=one, args=(i,)) for i in range(20)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    s.stop()
+    held = [took for took, _ in results]
+    answered_408 = sum(got.startswith(b"HTTP/1.1 408") for _, got in results)
+    check(max(held) < bound + 5, f"trickle: held {max(held):.1f} s, deadline {bound} s")
+    check(answered_408 == len(results), f"trickle: {answered_408} of {len(results)} answered 408")
+    return {"connections": len(results), "body_timeout_secs": bound,
+            "closed_after_secs_max": round(max(held), 2), "answered_408": answered_408}
+
+
+def nonreader(sap, data):
+    s = Server(sap, data)
+    bound = json.loads(s.request("GET", "/api/limits")[1])["write_timeout_secs"]
+    conns = []
+    for _ in range(8):
+        c = socket.socket()
+        c.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        c.connect((s.host, s.port))
+        c.sendall(b"GET /api/openapi.json HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n" * 400)
+        conns.append(c)
+    t0 = time.monotonic()
+    time.sleep(bound + 5)
+    answered = []
+    for c in conns:
+        c.settimeout(30)
+        got = b""
+        try:
+            while True:
+                chunk = c.recv(1 << 16)
+                if not chunk:
+                    break
+                got += chunk
+        except OSError:
+            pass
+        answered.append(got.count(b"HTTP/1.1 200"))
+        c.close()
+    s.stop()
+    cut = sum(n < 400 for n in answered)
+    check(cut == len(conns), f"nonreader: {cut} of {len(conns)} connections cut")
+    return {"connections": len(conns), "write_timeout_secs": bound,
+            "waited_secs": round(time.monotonic() - t0, 1),
+            "answers_before_the_cut_max": max(answered), "asked": 400}
+
+
+def abandon(sap, data):
+    s = Server(sap, data)
+    workers = json.loads(s.request("GET", "/api/limits")[1])["rollout_workers"]
+    body = json.dumps({"world": "gridworld", "level": "train", "method": "sap", "seed": 3,
+                       "max_steps": 2000, "horizon": 16, "samples": 512}).encode()
+    for _ in range(workers):
+        c = socket.create_connection((s.host, s.port))
+        c.sendall(b"POST /api/rollouts HTTP/1.1\r\nHost: 127.0.0.1\r\n"
+                  b"content-type: application/json\r\ncontent-length: %d\r\n\r\n" % len(body) + body)
+        time.sleep(0.3)
+        c.close()
+    t = time.monotonic()
+    small = {"world": "gridworld", "level": "train", "method": "sap", "max_steps": 5}
+    freed_after = None
+    while time.monotonic() - t < 30:
+        if s.request("POST", "/api/rollouts", small)[0] == 200:
+            freed_after = time.monotonic() - t
+            break
+        time.sleep(0.05)
+    statuses = {}
+    for _ in range(20):
+        st = str(s.request("POST", "/api/rollouts", small)[0])
+        statuses[st] = statuses.get(st, 0) + 1
+    s.stop()
+    check(freed_after is not None and freed_after < 2, f"abandon: workers freed after {freed_after}")
+    check(statuses == {"200": 20}, f"abandon: later rollouts {statuses}")
+    return {"abandoned": workers, "freed_after_secs": freed_after and round(freed_after, 2),
+            "later_rollouts": statuses}
+
+
+def rss_mib(pid):
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return None
+
+
+def pictures(sap, data):
+    s = Server(sap, data)
+    cap = json.loads(s.request("GET", "/api/limits")[1])["picture_cache_bytes_per_world"]
+    before = rss_mib(s.proc.pid)
+    statuses, sizes = {}, []
+    for i in range(110):
+        rng = random.Random(i)
+        rows = ["".join(rng.choice("-----S?") for _ in range(2048)) for _ in range(30)]
+        text = "\n".join(rows + ["X" * 2048] * 2) + "\n"
+        st, body, _ = s.request("POST", "/api/levels", {"world": "platformer", "name": f"noise{i}", "text": text})
+        statuses[str(st)] = statuses.get(str(st), 0) + 1
+        if st == 201:
+            level = json.loads(body)["id"]
+            st, png, _ = s.request("GET", f"/api/levels/{level}/png?world=platformer")
+            sizes.append(len(png))
+    after = rss_mib(s.proc.pid)
+    s.stop()
+    grew = after - before
+    check(statuses.get("201") == 110, f"pictures: uploads {statuses}")
+    check(grew < cap / 2**20 + 150, f"pictures: resident memory grew {grew:.0f} MiB")
+    return {"uploads": 110, "picture_bytes_mean": sum(sizes) // max(len(sizes), 1),
+            "picture_cache_mib": cap / 2**20, "rss_before_mib": round(before),
+            "rss_after_mib": round(after), "unbounded_would_be_mib": round(sum(sizes) / 2**20)}
+
+
 def overload(sap, data, secs):
     s = Server(sap, data)
     workers = json.loads(s.request("GET", "/api/limits")[1])["rollout_workers"]
@@ -286,7 +443,9 @@ def main():
     p.add_argument("--kills", type=int, default=20)
     p.add_argument("--overload-secs", type=float, default=20)
     p.add_argument("--out")
+    p.add_argument("--only", help="comma-separated sections to run (default: all)")
     a = p.parse_args()
+    only = set(a.only.split(",")) if a.only else None
     report = {}
     with tempfile.TemporaryDirectory() as scratch:
         for name, run in [
@@ -295,7 +454,13 @@ def main():
             ("slow", lambda d: slow(a.sap, d)),
             ("drain", lambda d: drain(a.sap, d)),
             ("overload", lambda d: overload(a.sap, d, a.overload_secs)),
+            ("trickle", lambda d: trickle(a.sap, d)),
+            ("nonreader", lambda d: nonreader(a.sap, d)),
+            ("abandon", lambda d: abandon(a.sap, d)),
+            ("pictures", lambda d: pictures(a.sap, d)),
         ]:
+            if only and name not in only:
+                continue
             data = os.path.join(scratch, name)
             os.makedirs(data)
             t = time.monotonic()

@@ -114,8 +114,8 @@ impl Explorer {
         permit: tokio::sync::OwnedSemaphorePermit,
         work: impl FnOnce(&dyn Fn() -> bool) -> Result<T, ApiError> + Send + 'static,
     ) -> Result<T, ApiError> {
-        let stop = Arc::new(AtomicBool::new(false));
-        let (flag, stopping) = (stop.clone(), self.stopping.clone());
+        let stop = StopOnDrop(Arc::new(AtomicBool::new(false)));
+        let (flag, stopping) = (stop.0.clone(), self.stopping.clone());
         let task = tokio::task::spawn_blocking(move || {
             let _permit = permit;
             work(&|| flag.load(Ordering::Relaxed) || stopping.load(Ordering::Relaxed))
@@ -125,7 +125,7 @@ impl Explorer {
             Ok(Ok(result)) => result,
             Ok(Err(e)) => Err(ApiError::internal(format!("the worker failed: {e}"))),
             Err(_) => {
-                stop.store(true, Ordering::Relaxed);
+                stop.0.store(true, Ordering::Relaxed);
                 Err(ApiError::new(
                     StatusCode::SERVICE_UNAVAILABLE,
                     "timeout",
@@ -133,6 +133,16 @@ impl Explorer {
                 ))
             }
         }
+    }
+}
+
+/// Tells the work to stop when the request stops waiting for it: at its
+/// deadline, or when its client goes away and hyper drops the request.
+struct StopOnDrop(Arc<AtomicBool>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
     }
 }
 

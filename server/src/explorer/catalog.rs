@@ -1,20 +1,73 @@
 //! The levels one world serves, shipped and uploaded: what every world's
 //! view shares (lookup, the upload flow with its checks and durable store,
 //! cached pictures), so a world only says how to build and draw its levels.
+//! The pictures are kept in memory up to [`PICTURE_CACHE_BYTES`] a world,
+//! the least recently asked for dropped first (and drawn again if asked
+//! again): the upload quota bounds the disk, this bounds the memory.
 
 use super::error::{ApiError, LayoutProblem};
 use super::store::{SaveError, Store, Stored, upload_id};
 use super::world::LevelSummary;
 use axum::http::StatusCode;
 use sap_envs::level::Problem;
-use std::sync::{Arc, OnceLock, RwLock};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, RwLock};
 
-/// One level: its summary, its world (built once) and its picture (drawn once).
+/// The level pictures one world keeps in memory, at most, bytes.
+pub const PICTURE_CACHE_BYTES: usize = 64 << 20;
+
+/// One level: its summary and its world (built once).
 #[derive(Debug)]
 pub struct Entry<W> {
     pub summary: LevelSummary,
     pub env: Arc<W>,
-    png: OnceLock<Vec<u8>>,
+}
+
+/// Level pictures by id, with when each was last asked for.
+#[derive(Debug, Default)]
+struct Pictures {
+    by_id: HashMap<String, (Arc<Vec<u8>>, u64)>,
+    bytes: usize,
+    clock: u64,
+}
+
+impl Pictures {
+    fn get(&mut self, id: &str) -> Option<Arc<Vec<u8>>> {
+        self.clock += 1;
+        let clock = self.clock;
+        self.by_id.get_mut(id).map(|(png, used)| {
+            *used = clock;
+            png.clone()
+        })
+    }
+
+    /// Keeps `png` (unless it alone is over `cap`), dropping the least recently used past `cap`.
+    fn put(&mut self, id: &str, png: Arc<Vec<u8>>, cap: usize) {
+        self.remove(id);
+        if png.len() > cap {
+            return;
+        }
+        while self.bytes + png.len() > cap {
+            let Some(oldest) = self
+                .by_id
+                .iter()
+                .min_by_key(|(_, (_, used))| *used)
+                .map(|(k, _)| k.clone())
+            else {
+                break;
+            };
+            self.remove(&oldest);
+        }
+        self.clock += 1;
+        self.bytes += png.len();
+        self.by_id.insert(id.to_string(), (png, self.clock));
+    }
+
+    fn remove(&mut self, id: &str) {
+        if let Some((png, _)) = self.by_id.remove(id) {
+            self.bytes -= png.len();
+        }
+    }
 }
 
 /// A level's world and size, as a world builds it from a layout.
@@ -32,6 +85,8 @@ pub struct Catalog<W> {
     world: &'static str,
     levels: RwLock<Vec<Arc<Entry<W>>>>,
     store: Option<Store>,
+    pictures: Mutex<Pictures>,
+    picture_cap: usize,
 }
 
 /// A parser's problems as the API's 422.
@@ -54,7 +109,22 @@ impl<W> Catalog<W> {
             world,
             levels: RwLock::new(vec![]),
             store,
+            pictures: Mutex::default(),
+            picture_cap: PICTURE_CACHE_BYTES,
         }
+    }
+
+    /// The same catalog keeping at most `bytes` of pictures.
+    pub fn with_picture_cap(self, bytes: usize) -> Self {
+        Self {
+            picture_cap: bytes,
+            ..self
+        }
+    }
+
+    /// Bytes of pictures held now.
+    pub fn picture_bytes(&self) -> usize {
+        self.pictures.lock().map_or(0, |p| p.bytes)
     }
 
     /// Adds a level (a second one with the same id is ignored).
@@ -75,7 +145,6 @@ impl<W> Catalog<W> {
             levels.push(Arc::new(Entry {
                 summary: summary.clone(),
                 env: Arc::new(built.env),
-                png: OnceLock::new(),
             }));
         }
         Ok(summary)
@@ -167,20 +236,55 @@ impl<W> Catalog<W> {
             .write()
             .map_err(|_| ApiError::internal("level list poisoned"))?
             .retain(|e| e.summary.id != id);
+        if let Ok(mut p) = self.pictures.lock() {
+            p.remove(id);
+        }
         Ok(())
     }
 
-    /// The level's picture as PNG, drawn by `draw` the first time.
+    /// The level's picture as PNG, drawn by `draw` unless it is in the cache.
     pub fn png(
         &self,
         id: &str,
         draw: impl FnOnce(&W) -> image::RgbImage,
     ) -> Result<Vec<u8>, ApiError> {
         let e = self.entry(id)?;
-        if let Some(png) = e.png.get() {
-            return Ok(png.clone());
+        let cached = self.pictures.lock().ok().and_then(|mut p| p.get(id));
+        if let Some(png) = cached {
+            return Ok(png.as_ref().clone());
         }
-        let png = super::world::png(draw(&e.env))?;
-        Ok(e.png.get_or_init(|| png).clone())
+        let png = Arc::new(super::world::png(draw(&e.env))?);
+        if let Ok(mut p) = self.pictures.lock() {
+            p.put(id, png.clone(), self.picture_cap);
+        }
+        Ok(png.as_ref().clone())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pictures_stay_under_the_cap_dropping_the_least_recently_used() {
+        let mut p = Pictures::default();
+        let png = |n: usize| Arc::new(vec![0u8; n]);
+        p.put("a", png(40), 100);
+        p.put("b", png(40), 100);
+        assert!(p.get("a").is_some(), "a is now the most recent");
+        p.put("c", png(40), 100);
+        assert_eq!(p.bytes, 80);
+        assert!(p.get("b").is_none(), "b was the least recently used");
+        assert!(p.get("a").is_some() && p.get("c").is_some());
+        p.put("huge", png(101), 100);
+        assert!(
+            p.get("huge").is_none(),
+            "a picture over the cap is not kept"
+        );
+        p.put("a", png(10), 100);
+        assert_eq!(p.bytes, 50, "a replaced, not added");
+        p.remove("a");
+        p.remove("c");
+        assert_eq!((p.bytes, p.by_id.len()), (0, 0));
     }
 }

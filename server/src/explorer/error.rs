@@ -39,13 +39,31 @@ pub struct ApiError {
     pub body: ErrorBody,
 }
 
+/// Longest message an answer (and its log line) carries: a message echoing
+/// a client's 200 KB name keeps only its start.
+pub const MAX_MESSAGE_BYTES: usize = 1024;
+
+/// `message` cut to [`MAX_MESSAGE_BYTES`] at a character boundary, saying how long it was.
+fn bounded(mut message: String) -> String {
+    if message.len() > MAX_MESSAGE_BYTES {
+        let total = message.len();
+        let mut cut = MAX_MESSAGE_BYTES;
+        while !message.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        message.truncate(cut);
+        message.push_str(&format!("... ({total} bytes in all)"));
+    }
+    message
+}
+
 impl ApiError {
     pub fn new(status: StatusCode, code: &str, message: impl Into<String>) -> Self {
         Self {
             status,
             body: ErrorBody {
                 code: code.into(),
-                message: message.into(),
+                message: bounded(message.into()),
                 problems: vec![],
             },
         }
@@ -192,5 +210,18 @@ mod tests {
             Error::config("plan", "horizon = 0").to_string(),
             "[plan] horizon = 0"
         );
+    }
+
+    #[test]
+    fn a_long_echo_is_cut_at_a_character_boundary() {
+        let name = "é".repeat(100_000);
+        let e = ApiError::not_found(format!("no level `{name}`"));
+        let m = &e.body.message;
+        assert!(m.len() < MAX_MESSAGE_BYTES + 40, "{} bytes", m.len());
+        assert!(
+            m.starts_with("no level `éé") && m.ends_with("(200011 bytes in all)"),
+            "{m}"
+        );
+        assert_eq!(ApiError::invalid("short").body.message, "short");
     }
 }

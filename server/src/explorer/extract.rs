@@ -21,14 +21,54 @@ fn rejection(status: StatusCode, text: String) -> ApiError {
     ApiError::new(status, code, text)
 }
 
+/// A body is read as JSON first, then typed: a number with no fraction
+/// (`7.0`, which JSON Schema counts as an integer) is read as that integer.
 impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
     type Rejection = ApiError;
 
     async fn from_request(req: Request, state: &S) -> Result<Self, ApiError> {
-        Json::<T>::from_request(req, state)
+        let Json(mut v) = Json::<serde_json::Value>::from_request(req, state)
             .await
-            .map(|Json(v)| ApiJson(v))
-            .map_err(|r| rejection(r.status(), r.body_text()))
+            .map_err(|r| rejection(r.status(), r.body_text()))?;
+        whole_numbers(&mut v);
+        serde_json::from_value(v)
+            .map(ApiJson)
+            .map_err(|e| rejection(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))
+    }
+}
+
+/// Every float in `v` that is a whole number in `i64`'s range, as an integer.
+fn whole_numbers(v: &mut serde_json::Value) {
+    use serde_json::Value;
+    match v {
+        Value::Number(n) if !n.is_i64() && !n.is_u64() => {
+            if let Some(f) = n.as_f64()
+                && f.fract() == 0.0
+                && f.abs() < 9.0e15
+            {
+                *v = Value::from(f as i64);
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(whole_numbers),
+        Value::Object(fields) => fields.values_mut().for_each(whole_numbers),
+        _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn whole_floats_read_as_integers_and_fractions_stay() {
+        let mut v = serde_json::json!({"seed": 7.0, "a": [1.5, -2.0, 3], "b": {"c": 1e300}});
+        whole_numbers(&mut v);
+        assert_eq!(
+            v,
+            serde_json::json!({"seed": 7, "a": [1.5, -2, 3], "b": {"c": 1e300}})
+        );
+        let seed: u64 = serde_json::from_value(v["seed"].clone()).expect("an integer");
+        assert_eq!(seed, 7);
     }
 }
 

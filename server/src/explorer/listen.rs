@@ -1,8 +1,10 @@
-//! The socket side: HTTP/1.1 connections with a deadline for each request's
-//! head and body, a cap on open connections, and a shutdown that stops all
-//! work and waits a bounded time for what is in flight.
+//! The socket side: HTTP/1.1 connections whose heads, bodies and writes are
+//! held to deadlines and whose heads are checked before hyper reads them
+//! ([`super::conn`]), a cap on open connections, and a shutdown that stops
+//! all work and waits a bounded time for what is in flight.
 
 use super::app::Explorer;
+use super::conn::{ConnLimits, Guarded};
 use super::routes::router;
 use hyper_util::rt::{TokioIo, TokioTimer};
 use hyper_util::server::graceful::GracefulShutdown;
@@ -28,12 +30,17 @@ pub async fn serve(
     println!("SAP Explorer at {url}");
     tracing::info!(%url, "serving");
     let limits = explorer.limits.clone();
-    let app = router(explorer.clone()).layer(tower_http::timeout::RequestBodyTimeoutLayer::new(
-        Duration::from_secs(limits.body_timeout_secs),
-    ));
+    let app = router(explorer.clone());
+    let conn = ConnLimits {
+        head: Duration::from_secs(limits.header_timeout_secs),
+        body: Duration::from_secs(limits.body_timeout_secs),
+        write: Duration::from_secs(limits.write_timeout_secs),
+        max_body: limits.max_body_bytes as u64,
+    };
     let mut http = hyper::server::conn::http1::Builder::new();
+    // hyper's own head deadline only backs up the guard's, which answers in JSON.
     http.timer(TokioTimer::new())
-        .header_read_timeout(Duration::from_secs(limits.header_timeout_secs));
+        .header_read_timeout(conn.head + Duration::from_secs(1));
     let open = Arc::new(Semaphore::new(limits.max_connections.max(1)));
     let graceful = GracefulShutdown::new();
     let stop = async {
@@ -60,11 +67,11 @@ pub async fn serve(
             tokio::spawn(refuse(stream));
             continue;
         };
-        let conn =
-            http.serve_connection(TokioIo::new(stream), TowerToHyperService::new(app.clone()));
-        let conn = graceful.watch(conn);
+        let io = TokioIo::new(Guarded::new(stream, conn));
+        let served = http.serve_connection(io, TowerToHyperService::new(app.clone()));
+        let served = graceful.watch(served);
         tokio::spawn(async move {
-            if let Err(err) = conn.await {
+            if let Err(err) = served.await {
                 tracing::debug!(%peer, %err, "connection ended");
             }
             drop(slot);

@@ -11,6 +11,7 @@
 
 mod app;
 pub mod catalog;
+pub mod conn;
 pub mod error;
 mod extract;
 pub mod gridworld;

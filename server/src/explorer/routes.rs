@@ -260,9 +260,27 @@ async fn report(
     ))
 }
 
-#[utoipa::path(get, path = "/api/limits", responses((status = 200, body = Limits)))]
-async fn limits(state: State) -> Json<Limits> {
-    Json(state.limits.clone())
+/// The server's limits, and what it keeps in memory that no setting changes.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct LimitsAnswer {
+    #[serde(flatten)]
+    pub limits: Limits,
+    /// Level pictures kept in memory per world, bytes (the least recently
+    /// asked for are dropped first, and drawn again when asked for).
+    pub picture_cache_bytes_per_world: usize,
+    /// Request heads, bytes (431 past it), and request targets (414 past it).
+    pub max_head_bytes: usize,
+    pub max_target_bytes: usize,
+}
+
+#[utoipa::path(get, path = "/api/limits", responses((status = 200, body = LimitsAnswer)))]
+async fn limits(state: State) -> Json<LimitsAnswer> {
+    Json(LimitsAnswer {
+        limits: state.limits.clone(),
+        picture_cache_bytes_per_world: super::catalog::PICTURE_CACHE_BYTES,
+        max_head_bytes: super::conn::MAX_HEAD_BYTES,
+        max_target_bytes: super::conn::MAX_TARGET_BYTES,
+    })
 }
 
 #[derive(OpenApi)]

@@ -42,8 +42,12 @@ pub struct Limits {
     /// How long a client may take to send a request's head (and how long an
     /// idle connection stays open), seconds.
     pub header_timeout_secs: u64,
-    /// How long a client may take to send a request's body, seconds.
+    /// How long a client may take to send a request's whole body (however
+    /// it trickles), seconds.
     pub body_timeout_secs: u64,
+    /// How long a write to a client may make no progress (a client that does
+    /// not read its answers) before the connection is closed, seconds.
+    pub write_timeout_secs: u64,
     /// How long shutdown waits for requests in flight (told to stop), seconds.
     pub drain_secs: u64,
     /// What each world's uploads may hold on disk.
@@ -67,6 +71,7 @@ impl Default for Limits {
             max_connections: 256,
             header_timeout_secs: 10,
             body_timeout_secs: 10,
+            write_timeout_secs: 30,
             drain_secs: 10,
             uploads: Default::default(),
         }
@@ -299,6 +304,7 @@ pub struct ObjectGridQuery {
     #[param(pattern = "^(platformer|gridworld|reacher|nes)$")]
     pub world: String,
     /// `koopa`, `goomba`, `pipe`, `ground` or `pit-edge` (the platformer's).
+    #[param(pattern = "^(koopa|goomba|pipe|ground|pit-edge)$")]
     pub object: String,
     #[serde(default = "default_model")]
     #[param(pattern = "^(sap|sap-nospatial)$")]
