@@ -112,6 +112,56 @@ fn a_gridworld_grid_runs_in_list_order_and_its_merged_shards_equal_the_whole_eva
         report(5, "whole"),
         "the seeds' runs are the same"
     );
+    // The two seeds' evaluations over seeds: each row the mean of the two.
+    let whole = |seed: u64| format!("{}/s{seed}/explore/whole", s.path("out"));
+    let out = s.path("seeds");
+    sap_ok(&[
+        "report",
+        "seeds",
+        &whole(0),
+        &whole(5),
+        "--out",
+        &out,
+        "--pair",
+        "sap:random",
+    ]);
+    let study = crate::common::json(&format!("{out}/report.json"));
+    assert_eq!(study["seeds"], serde_json::json!([0, 5]));
+    let each: Vec<serde_json::Value> = [0, 5]
+        .map(|seed| crate::common::json(&format!("{}/report.json", whole(seed))))
+        .to_vec();
+    let rows = study["rows"].as_array().expect("rows");
+    for row in each[0]["rows"].as_array().expect("rows") {
+        let (m, l) = (row["method"].as_str(), row["level"].as_str());
+        let find = |rows: &[serde_json::Value]| {
+            rows.iter()
+                .find(|r| r["method"].as_str() == m && r["level"].as_str() == l)
+                .map(|r| r["mean"].as_f64().expect("mean"))
+                .expect("the row")
+        };
+        let other = find(each[1]["rows"].as_array().expect("rows"));
+        let mean = find(rows);
+        let want = (row["mean"].as_f64().expect("mean") + other) / 2.0;
+        assert!((mean - want).abs() < 1e-9, "{m:?} {l:?}: {mean} vs {want}");
+    }
+    let paired = study["paired"].as_array().expect("pairs");
+    assert!(
+        paired
+            .iter()
+            .any(|p| p["a"] == "sap" && p["b"] == "random" && p["level"] == "mean"),
+        "{paired:?}"
+    );
+    assert!(bytes(format!("{out}/report.md")).contains("## Paired differences"));
+    // One seed's evaluation twice is not a study of two seeds.
+    let e = sap_err(&[
+        "report",
+        "seeds",
+        &whole(0),
+        &whole(0),
+        "--out",
+        &s.path("twice"),
+    ]);
+    assert!(e.contains("seed 0 is given twice"), "{e}");
 }
 
 #[test]

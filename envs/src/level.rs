@@ -441,6 +441,8 @@ pub fn parse(text: &str, name: &str, format: Option<Format>) -> Result<Level, Ve
         ));
     }
     if !problems.is_empty() {
+        // The header's problems may already fill the cap.
+        problems.truncate(MAX_PROBLEMS);
         return Err(problems);
     }
     let mut cells = Vec::with_capacity(rows.len() * width);
@@ -762,5 +764,16 @@ mod tests {
             parse(&bad, "b", None).expect_err("theme")[0].to_string(),
             "2:1: unknown theme `lava`"
         );
+    }
+
+    /// Found by coverage-guided fuzzing (`envs/fuzz`): twenty bad themes
+    /// filled the cap and a grid too wide added one more.
+    #[test]
+    fn header_problems_and_a_grid_too_large_stay_within_the_cap() {
+        let themes = "; theme: lava\n".repeat(MAX_PROBLEMS + 5);
+        let wide = "-".repeat(MAX_WIDTH + 1);
+        let text = format!("{CANONICAL_HEADER}\n{themes}{wide}\n");
+        let problems = parse(&text, "t", Some(Format::Canonical)).expect_err("too wide");
+        assert_eq!(problems.len(), MAX_PROBLEMS);
     }
 }

@@ -39,8 +39,14 @@ pub fn t975(df: usize) -> f64 {
 }
 
 pub fn summarise(values: &[f32]) -> Summary {
+    let values: Vec<f64> = values.iter().map(|&v| f64::from(v)).collect();
+    summarise_f64(&values)
+}
+
+/// [`summarise`] of values already in `f64` (per-seed means, say).
+pub fn summarise_f64(values: &[f64]) -> Summary {
     let n = values.len();
-    let mean = values.iter().map(|&v| f64::from(v)).sum::<f64>() / n.max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n.max(1) as f64;
     if n < 2 {
         return Summary {
             n,
@@ -49,11 +55,7 @@ pub fn summarise(values: &[f32]) -> Summary {
             ci95_high: mean,
         };
     }
-    let var = values
-        .iter()
-        .map(|&v| (f64::from(v) - mean).powi(2))
-        .sum::<f64>()
-        / (n - 1) as f64;
+    let var = values.iter().map(|&v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
     let half = t975(n - 1) * (var / n as f64).sqrt();
     Summary {
         n,
@@ -206,7 +208,7 @@ impl<E: Env> Policy<E> for MpcPolicy<E::State> {
     }
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {
     Train,

@@ -221,6 +221,29 @@ pub enum ReportCommand {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Aggregate one evaluation per seed (the same levels and methods) into
+    /// means over seeds with 95% intervals over seeds, the per-seed table and
+    /// paired differences (`report.json`, `report.md`).
+    Seeds {
+        /// The evaluations' folders (each holding `report.json` and `run.json`).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Paired differences `a - b` on the same seed, as `a:b` (repeatable);
+        /// pairs whose methods a report lacks are left out.
+        #[arg(long = "pair", value_parser = parse_pair,
+              default_values = ["sap:mbhp", "sap:sap-nospatial"])]
+        pairs: Vec<(String, String)>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+fn parse_pair(s: &str) -> Result<(String, String), String> {
+    match s.split_once(':') {
+        Some((a, b)) if !a.is_empty() && !b.is_empty() && a != b => Ok((a.into(), b.into())),
+        _ => Err(format!("`{s}`: a pair is two different methods, `a:b`")),
+    }
 }
 
 fn parse_shard(s: &str) -> Result<Shard, String> {
@@ -335,6 +358,9 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         Command::Report {
             command: ReportCommand::Merge { dirs, out },
         } => report::merge(&dirs, &out),
+        Command::Report {
+            command: ReportCommand::Seeds { dirs, pairs, out },
+        } => report::seeds(&dirs, &pairs, &out),
         Command::Play {
             env,
             level,
