@@ -183,6 +183,15 @@ fn bench_writes_named_figures_and_the_machine() {
         "gridworld_obs_steps_per_s",
         "gridworld_mpc_decision_ms",
         "gridworld_scorer_train_steps_per_s",
+        // A figure for each Mario trainer.
+        "scorer_train_trajectory_batches_per_s",
+        "scorer_train_trajectory_batches_per_s_by_hand",
+        "nospatial_train_trajectory_batches_per_s",
+        "nospatial_train_trajectory_batches_per_s_by_hand",
+        "dynamics_train_steps_per_s",
+        "bc_train_steps_per_s",
+        "rudder_train_steps_per_s",
+        "darla_train_steps_per_s",
     ] {
         assert!(f(&b, key) > 0.0, "{key} in {b}");
     }

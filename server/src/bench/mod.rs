@@ -193,7 +193,11 @@ fn mario_planning(
 /// - `scorer_train_trajectory_batches_per_s`: SAP's real step, the aggregation
 ///   loss on a batch of 256 labelled trajectories of exploration data;
 /// - the same two `_by_hand`: the hand-written step ([`sap_models::platformer::net_grad`]);
-/// - `dynamics_train_steps_per_s`: the dynamics CNN at batch 64 on real examples.
+/// - `nospatial_train_trajectory_batches_per_s` (and `_by_hand`): the
+///   no-spatial ablation's scorer, the same loss on the whole 36x36 view;
+/// - `dynamics_train_steps_per_s`: the dynamics CNN at batch 64 on real examples;
+/// - `bc_train_steps_per_s`, `rudder_train_steps_per_s`, `darla_train_steps_per_s`
+///   (DARLA's three loops in turn): each at its config's batch.
 fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()> {
     use sap_models::platformer::{self as plat, data, train as fit};
 
@@ -215,43 +219,75 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
     let dataset =
         plat::collect::collect_data(&exp, level, 0, &mut |_| {}).map_err(anyhow::Error::msg)?;
     let env = plat::collect::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
-    let agg = data::score_data(
-        &env,
-        &dataset.trajectories,
-        &exp.label,
-        (data::ViewKind::Regions, exp.view),
-        0,
-    )
-    .map_err(anyhow::Error::msg)?;
+    // SAP's scorer on sub-regions and its no-spatial ablation on the whole
+    // view, each by burn's autodiff (one core) and by hand (both cores).
     let iterations = 5;
     use sap_models::aggregate::{TrainConfig, Trainer};
-    for (trainer, name) in [
-        (Trainer::Burn, "scorer_train_trajectory_batches_per_s"),
-        (
-            Trainer::Hand,
-            "scorer_train_trajectory_batches_per_s_by_hand",
-        ),
+    for (kind, prefix) in [
+        (data::ViewKind::Regions, "scorer"),
+        (data::ViewKind::Whole, "nospatial"),
     ] {
-        let cfg = TrainConfig {
+        let agg = data::score_data(&env, &dataset.trajectories, &exp.label, (kind, exp.view), 0)
+            .map_err(anyhow::Error::msg)?;
+        for (trainer, suffix) in [(Trainer::Burn, ""), (Trainer::Hand, "_by_hand")] {
+            let cfg = TrainConfig {
+                iterations,
+                log_every: iterations,
+                trainer,
+                ..exp.scorer.clone()
+            };
+            let secs = median_seconds(repeats.min(3), || {
+                std::hint::black_box(
+                    fit::train_score_cnn(&agg, (kind, exp.view), &cfg, 0, &mut |_, _| {}).ok(),
+                );
+            });
+            figures.insert(
+                format!("{prefix}_train_trajectory_batches_per_s{suffix}"),
+                json!(iterations as f64 / secs),
+            );
+        }
+    }
+    // Behaviour cloning, RUDDER and DARLA (each burn on one core): their
+    // configs' batches, steps per second.
+    let clones = data::clone_data(&env, &dataset.trajectories, 5000, 0);
+    let supervised = |base: &sap_models::supervised::SupervisedConfig, iterations: usize| {
+        sap_models::supervised::SupervisedConfig {
             iterations,
             log_every: iterations,
-            trainer,
-            ..exp.scorer.clone()
-        };
-        let secs = median_seconds(repeats.min(3), || {
-            std::hint::black_box(
-                fit::train_score_cnn(
-                    &agg,
-                    (data::ViewKind::Regions, exp.view),
-                    &cfg,
-                    0,
-                    &mut |_, _| {},
-                )
-                .ok(),
-            );
-        });
-        figures.insert(name.into(), json!(iterations as f64 / secs));
-    }
+            ..base.clone()
+        }
+    };
+    let cfg = supervised(&exp.bc, 20);
+    let secs = median_seconds(repeats.min(3), || {
+        std::hint::black_box(fit::train_clone(&clones, &cfg, 0, &mut |_, _| {}).ok());
+    });
+    figures.insert("bc_train_steps_per_s".into(), json!(20.0 / secs));
+    let sequences = data::rudder_data(&env, &dataset.trajectories, &exp.rudder_net, 300);
+    let cfg = supervised(&exp.rudder, 5);
+    let secs = median_seconds(repeats.min(3), || {
+        std::hint::black_box(
+            plat::rudder::train_rudder(&sequences, &exp.rudder_net, &cfg, 0, &mut |_, _| {}).ok(),
+        );
+    });
+    figures.insert("rudder_train_steps_per_s".into(), json!(5.0 / secs));
+    let loops = [
+        supervised(&exp.darla_dae, 10),
+        supervised(&exp.darla_vae, 10),
+        supervised(&exp.darla_bc, 10),
+    ];
+    let secs = median_seconds(repeats.min(3), || {
+        std::hint::black_box(
+            plat::darla::train_darla(
+                &clones,
+                &exp.darla_net,
+                [&loops[0], &loops[1], &loops[2]],
+                0,
+                &mut |_, _| {},
+            )
+            .ok(),
+        );
+    });
+    figures.insert("darla_train_steps_per_s".into(), json!(30.0 / secs));
     let examples = data::dynamics_data(
         &env,
         &dataset.trajectories,

@@ -55,6 +55,16 @@ impl Refusal {
         Self::new(StatusCode::BAD_REQUEST, "bad_request", message)
     }
 
+    /// `what` did not arrive whole within `limit`.
+    fn late(what: &str, limit: Duration) -> Self {
+        let secs = limit.as_secs();
+        Self::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "timeout",
+            format!("{what} did not arrive whole within {secs} s"),
+        )
+    }
+
     /// The whole HTTP/1.1 answer, closing the connection.
     fn answer(&self) -> Vec<u8> {
         let body = serde_json::to_vec(&ErrorBody {
@@ -337,12 +347,7 @@ impl AsyncRead for Guarded {
                         continue;
                     }
                     if this.expired(cx) {
-                        let secs = this.limits.body.as_secs();
-                        this.refuse(&Refusal::new(
-                            StatusCode::REQUEST_TIMEOUT,
-                            "timeout",
-                            format!("the body did not arrive whole within {secs} s"),
-                        ));
+                        this.refuse(&Refusal::late("the body", this.limits.body));
                         continue;
                     }
                     if !ready!(this.fill(cx))? {
@@ -385,12 +390,7 @@ impl AsyncRead for Guarded {
                             // Idle past the head deadline: closed without a word.
                             this.phase = Phase::Closed;
                         } else {
-                            let secs = this.limits.head.as_secs();
-                            this.refuse(&Refusal::new(
-                                StatusCode::REQUEST_TIMEOUT,
-                                "timeout",
-                                format!("the request head did not arrive within {secs} s"),
-                            ));
+                            this.refuse(&Refusal::late("the request head", this.limits.head));
                         }
                         continue;
                     }
