@@ -310,3 +310,24 @@ fn bad_grids_are_refused_naming_the_problem() {
     let e = sap_err(&["grid", &s.path("missing.toml")]);
     assert!(e.contains("missing.toml: cannot read"), "{e}");
 }
+
+/// The grids the docs give expand to job lists as they are.
+#[test]
+fn the_documented_grids_expand() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/examples/grids");
+    let mut grids: Vec<_> = std::fs::read_dir(&dir)
+        .expect("the grids folder")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    grids.sort();
+    assert!(grids.len() >= 3, "{grids:?}");
+    for g in grids {
+        let jobs = jobs(&g.display().to_string());
+        assert!(
+            jobs.iter().any(|j| j.id.starts_with("eval/")),
+            "{}: no evaluation",
+            g.display()
+        );
+    }
+}
