@@ -86,7 +86,6 @@ pub struct Catalog<W> {
     levels: RwLock<Vec<Arc<Entry<W>>>>,
     store: Option<Store>,
     pictures: Mutex<Pictures>,
-    picture_cap: usize,
 }
 
 /// A parser's problems as the API's 422.
@@ -110,21 +109,7 @@ impl<W> Catalog<W> {
             levels: RwLock::new(vec![]),
             store,
             pictures: Mutex::default(),
-            picture_cap: PICTURE_CACHE_BYTES,
         }
-    }
-
-    /// The same catalog keeping at most `bytes` of pictures.
-    pub fn with_picture_cap(self, bytes: usize) -> Self {
-        Self {
-            picture_cap: bytes,
-            ..self
-        }
-    }
-
-    /// Bytes of pictures held now.
-    pub fn picture_bytes(&self) -> usize {
-        self.pictures.lock().map_or(0, |p| p.bytes)
     }
 
     /// Adds a level (a second one with the same id is ignored).
@@ -255,7 +240,7 @@ impl<W> Catalog<W> {
         }
         let png = Arc::new(super::world::png(draw(&e.env))?);
         if let Ok(mut p) = self.pictures.lock() {
-            p.put(id, png.clone(), self.picture_cap);
+            p.put(id, png.clone(), PICTURE_CACHE_BYTES);
         }
         Ok(png.as_ref().clone())
     }
