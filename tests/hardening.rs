@@ -301,7 +301,6 @@ fn read_until_closed(s: &mut TcpStream, limit: Duration) -> (String, Duration) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn slow_clients_are_cut_off_and_shutdown_is_bounded() {
-    let dir = tempfile::tempdir().expect("tempdir");
     let limits = Limits {
         header_timeout_secs: 1,
         body_timeout_secs: 1,
@@ -309,18 +308,7 @@ async fn slow_clients_are_cut_off_and_shutdown_is_bounded() {
         max_connections: 3,
         ..Limits::default()
     };
-    let explorer = gridworld(dir.path(), limits);
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
-        .await
-        .expect("bind");
-    let addr = listener.local_addr().expect("addr");
-    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(async move {
-        serve(listener, &[], explorer, async {
-            let _ = stopped.await;
-        })
-        .await
-    });
+    let (addr, stop, server, _dir) = served(limits).await;
     let check = tokio::task::spawn_blocking(move || {
         let connect = || TcpStream::connect(addr).expect("connect");
         // Past the cap, a connection is answered 503 in JSON and closed.
@@ -370,12 +358,14 @@ async fn slow_clients_are_cut_off_and_shutdown_is_bounded() {
     assert!(t.elapsed() < Duration::from_secs(4), "{:?}", t.elapsed());
 }
 
-/// A served gridworld on loopback with `limits`: its address and what stops it.
+/// A gridworld served on loopback with `limits` (uploads in a scratch folder):
+/// its address, what stops it and its task.
 async fn served(
     limits: Limits,
 ) -> (
     std::net::SocketAddr,
     tokio::sync::oneshot::Sender<()>,
+    tokio::task::JoinHandle<anyhow::Result<()>>,
     tempfile::TempDir,
 ) {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -385,13 +375,23 @@ async fn served(
         .expect("bind");
     let addr = listener.local_addr().expect("addr");
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
-    tokio::spawn(async move {
+    let server = tokio::spawn(async move {
         serve(listener, &[], explorer, async {
             let _ = stopped.await;
         })
         .await
     });
-    (addr, stop, dir)
+    (addr, stop, server, dir)
+}
+
+/// Runs the blocking `check` against [`served`] with `limits`.
+async fn against(limits: Limits, check: impl FnOnce(std::net::SocketAddr) + Send + 'static) {
+    let (addr, stop, server, _dir) = served(limits).await;
+    tokio::task::spawn_blocking(move || check(addr))
+        .await
+        .expect("the checks pass");
+    let _ = stop.send(());
+    let _ = server.await;
 }
 
 /// The status and JSON body of the one answer to `request`, and how long it took.
@@ -410,8 +410,7 @@ fn answer_to(addr: std::net::SocketAddr, request: &[u8]) -> (u16, Value, Duratio
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn what_hyper_refused_bare_is_answered_in_json() {
-    let (addr, _stop, _dir) = served(Limits::default()).await;
-    tokio::task::spawn_blocking(move || {
+    against(Limits::default(), move |addr| {
         let long = format!("GET /{} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n", "a".repeat(9000));
         let many: String = (0..80).map(|i| format!("x-h{i}: 1\r\n")).collect();
         let many = format!("GET / HTTP/1.1\r\nHost: 127.0.0.1\r\n{many}\r\n");
@@ -470,8 +469,7 @@ async fn what_hyper_refused_bare_is_answered_in_json() {
         assert_eq!(status, 404, "{v}");
         assert!(message.len() < 1100 && message.contains("bytes in all"), "{} bytes", message.len());
     })
-    .await
-    .expect("the checks pass");
+    .await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -481,8 +479,7 @@ async fn a_trickled_body_and_a_client_that_never_reads_are_cut() {
         write_timeout_secs: 1,
         ..Limits::default()
     };
-    let (addr, _stop, _dir) = served(limits).await;
-    tokio::task::spawn_blocking(move || {
+    against(limits, move |addr| {
         // One byte every 300 ms resets a per-read timer forever; the whole body has 1 s.
         let mut s = TcpStream::connect(addr).expect("connect");
         s.write_all(
@@ -528,8 +525,7 @@ async fn a_trickled_body_and_a_client_that_never_reads_are_cut() {
             "all {asks} answers waited for a client that does not read"
         );
     })
-    .await
-    .expect("the checks pass");
+    .await;
 }
 
 /// A blocking stream from a socket set up by tokio (for its buffer size).
@@ -551,8 +547,7 @@ async fn a_rollout_whose_client_left_frees_its_worker() {
         rollout_queue_ms: 200,
         ..Limits::default()
     };
-    let (addr, _stop, _dir) = served(limits).await;
-    tokio::task::spawn_blocking(move || {
+    against(limits, move |addr| {
         let rollout = |steps: u32, samples: usize| {
             let body = json!({"world": "gridworld", "level": "train", "method": "sap",
                 "seed": 1, "max_steps": steps, "horizon": 16, "samples": samples})
@@ -573,6 +568,5 @@ async fn a_rollout_whose_client_left_frees_its_worker() {
         let (status, v, _) = answer_to(addr, rollout(5, 8).as_bytes());
         assert_eq!(status, 200, "the abandoned rollout still held its worker: {v}");
     })
-    .await
-    .expect("the checks pass");
+    .await;
 }

@@ -187,7 +187,7 @@ pub fn over_seeds(
     }
     let key = |r: &ReportRow| (r.level.clone(), r.method.clone(), r.split);
     let mut keys: Vec<(String, String, Split)> = first.rows.iter().map(key).collect();
-    for (r, s) in reports.iter().zip(seeds).skip(1) {
+    for (r, s) in reports[1..].iter().zip(&seeds[1..]) {
         let mut theirs: Vec<_> = r.rows.iter().map(key).collect();
         let mut ours = keys.clone();
         theirs.sort();

@@ -346,14 +346,27 @@ impl AsyncRead for Guarded {
                         }
                         continue;
                     }
-                    if this.expired(cx) {
+                    let late = this
+                        .deadline
+                        .as_mut()
+                        .is_some_and(|d| d.as_mut().poll(cx).is_ready());
+                    if late {
                         this.refuse(&Refusal::late("the body", this.limits.body));
                         continue;
                     }
-                    if !ready!(this.fill(cx))? {
+                    // The body goes straight into hyper's buffer, copied once.
+                    let room = (out.remaining() as u64).min(*body) as usize;
+                    let mut direct = ReadBuf::new(out.initialize_unfilled_to(room));
+                    ready!(Pin::new(&mut this.io).poll_read(cx, &mut direct))?;
+                    let n = direct.filled().len();
+                    if n == 0 {
                         // The client closed mid-body: hyper sees the stream end.
                         this.phase = Phase::Closed;
+                        continue;
                     }
+                    *body -= n as u64;
+                    out.advance(n);
+                    return Poll::Ready(Ok(()));
                 }
                 Phase::Head => {
                     if let Some(end) = find_head_end(&this.buf) {
