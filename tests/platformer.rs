@@ -234,7 +234,8 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         "tiny.toml",
         "[explore]\ntrajectories = 16\n\n[scorer]\niterations = 4\nbatch = 4\n\n\
          [dynamics]\niterations = 4\nsamples = 300\n\n[bc]\niterations = 4\nsamples = 300\n\n\
-         [rudder]\niterations = 4\nbatch = 4\n\n[darla_dae]\niterations = 4\nsamples = 200\n\n[darla_vae]\niterations = 4\n\n[darla_bc]\niterations = 4\n\n[env]\nmax_steps = 60\n",
+         [rudder]\niterations = 4\nbatch = 4\n\n[darla_dae]\niterations = 4\nsamples = 200\n\n[darla_vae]\niterations = 4\n\n[darla_bc]\niterations = 4\n\n[env]\nmax_steps = 60\n\n\
+         [probe]\nepisodes = 1\nstates_per_episode = 3\n",
     );
     let (data, models, eval) = (s.path("data"), s.path("models"), s.path("eval"));
     let run = |args: &[&str]| {
@@ -319,6 +320,55 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
     }
     let e = common::sap_err(&["reconstruct", "--models", &models, "--out", &rec]);
     assert!(e.contains("use --env platformer"), "{e}");
+    // Score probes: every probed state, and per probe a report the seeds
+    // report and the explorer read, with the training level its own split.
+    let probed = s.path("probe");
+    let probe = |out: &str, methods: &str| {
+        vec![
+            "probe",
+            "--models",
+            &models,
+            "--level",
+            "train",
+            "--level",
+            caves,
+            "--methods",
+            methods,
+            "--out",
+            out,
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>()
+    };
+    let args = probe(&probed, "sap,sap-nospatial,bc,mbhp");
+    run(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let details = common::json(&format!("{probed}/probe.json"));
+    let levels = details["levels"].as_array().expect("levels");
+    assert_eq!(levels.len(), 2);
+    for l in levels {
+        let states = l["states"].as_array().expect("states");
+        assert_eq!(states.len(), 2 * 3, "visitors x episodes x states: {l}");
+        for st in states {
+            assert_eq!(st["outcomes"].as_array().map(Vec::len), Some(5));
+            assert_eq!(st["scores"]["bc"].as_array().map(Vec::len), Some(5));
+        }
+    }
+    for p in ["death", "progress"] {
+        let r = common::json(&format!("{probed}/{p}/report.json"));
+        for row in r["rows"].as_array().expect("rows") {
+            assert_eq!(row["metric"], format!("{p}-probe accuracy"));
+            let m = row["mean"].as_f64().unwrap_or(0.5);
+            assert!((0.0..=1.0).contains(&m), "{row}");
+        }
+        assert_eq!(common::row(&r, "mbhp", "train")["split"], "train");
+        assert_eq!(common::row(&r, "sap", "caves")["split"], "test");
+    }
+    let args = probe(&s.path("probe-bad"), "oracle");
+    let mut a: Vec<&str> = args.iter().map(String::as_str).collect();
+    a.extend(["--env", "platformer", "--config", &config]);
+    let e = common::sap_err(&a);
+    assert!(e.contains("`oracle` has no one-step score"), "{e}");
     // Privileged BC: near-optimal data from the oracle, its own network in
     // its own folder, evaluated beside the first folder's.
     let (pdata, pmodels, peval) = (s.path("pdata"), s.path("pmodels"), s.path("peval"));

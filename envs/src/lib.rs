@@ -238,6 +238,10 @@ pub trait MarioWorld: Env + Sized {
     /// Steps since the episode began.
     fn step_count(state: &Self::State) -> u32;
 
+    /// Whether the agent reached the flag (an episode that ends otherwise
+    /// before the time limit ended in a death).
+    fn reached_flag(state: &Self::State) -> bool;
+
     /// The same level without sticky actions: the "perfect dynamics"
     /// planner imagines exactly its own actions.
     fn without_sticky(&self) -> Self;

@@ -834,6 +834,10 @@ impl crate::MarioWorld for NesMario {
         state.step
     }
 
+    fn reached_flag(state: &NesState) -> bool {
+        state.flag
+    }
+
     fn without_sticky(&self) -> Self {
         let mut copy = self.clone();
         copy.config.sticky = 0.0;

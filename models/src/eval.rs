@@ -208,6 +208,9 @@ impl<E: Env> Policy<E> for MpcPolicy<E::State> {
     }
 }
 
+/// The level name of a row that averages a split's levels.
+pub const MEAN_LEVEL: &str = "mean";
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Split {

@@ -3,7 +3,7 @@
 //! ones (`config`, `bench`, `serve`, `levels`, `grid`, `report`).
 
 use crate::args::{CollectPolicy, Common, LevelFormat, World};
-use crate::{grid, gridworld, levels, nes, platformer, reacher, report, serve};
+use crate::{grid, gridworld, levels, nes, platformer, probe, reacher, report, serve};
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
 use sap_models::shard::Shard;
@@ -81,6 +81,22 @@ pub enum Command {
         /// for `sap report merge` (the gridworld and the Mario worlds).
         #[arg(long, value_parser = parse_shard)]
         shard: Option<Shard>,
+    },
+    /// Score probes (platformer, nes): from states the exploration policy
+    /// and the planner visit on each `--level`, hold every action a few agent
+    /// steps in the true world and ask whether each method's one-step score
+    /// ranks the survivor over the death and the larger gain over the smaller
+    /// (`[probe]`). Writes OUT/probe.json and OUT/{death,progress}/report.json.
+    Probe {
+        #[command(flatten)]
+        common: Common,
+        /// A `sap train` output folder (repeatable, as `sap eval`); the
+        /// shipped weights when omitted (platformer).
+        #[arg(long)]
+        models: Vec<PathBuf>,
+        /// Comma-separated methods whose scores are probed (default: `[probe] methods`).
+        #[arg(long, value_delimiter = ',')]
+        methods: Option<Vec<String>>,
     },
     /// Expand an experiment grid (seeds x data settings x evaluations, a
     /// TOML file) into its job list: one JSON line per `sap` command, with
@@ -354,6 +370,14 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
                 }
             }
         }
+        Command::Probe {
+            common,
+            models,
+            methods,
+        } => match common.env {
+            World::Platformer | World::Nes => probe::command(&common, &models, methods),
+            _ => bail!("`sap probe` probes the Mario worlds (--env platformer or nes)"),
+        },
         Command::Grid { file } => grid::command(&file),
         Command::Report {
             command: ReportCommand::Merge { dirs, out },

@@ -24,6 +24,7 @@ pub mod gridworld;
 pub mod levels;
 pub mod nes;
 pub mod platformer;
+pub mod probe;
 pub mod reacher;
 pub mod report;
 pub mod run;

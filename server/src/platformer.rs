@@ -285,52 +285,10 @@ pub fn eval(
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
     let nes = common.env == World::Nes;
     let env = env_name(common.env);
-    let sources: Vec<WeightSource> = match models_dirs {
-        [] if nes => bail!("--env nes: give --models (a `sap train --env nes` output)"),
-        [] => vec![WeightSource::Shipped(plat::ENV)],
-        dirs => dirs.iter().map(|d| WeightSource::Dir(d.clone())).collect(),
-    };
-    let labels = sources
-        .iter()
-        .map(|s| s.label())
-        .collect::<Vec<_>>()
-        .join(" + ");
-    let models = Models::load_all(&sources, env).map_err(anyhow::Error::msg)?;
-    let train_level = [
-        &models.sap,
-        &models.sap_nospatial,
-        &models.bc,
-        &models.bc_privileged,
-    ]
-    .into_iter()
-    .flatten()
-    .map(|c| c.level.clone())
-    .chain(models.dynamics.iter().map(|c| c.level.clone()))
-    .chain(models.rudder.iter().map(|c| c.level.clone()))
-    .chain(models.darla.iter().map(|c| c.level.clone()))
-    .chain(models.rl.iter().map(|c| c.level.clone()))
-    .next()
-    .unwrap_or_default();
+    let (models, labels) = models_of(common, models_dirs)?;
+    let train_level = models.train_level();
     // Levels (and the ROM) are read before the output folder exists.
-    let targets = if nes {
-        let names: Vec<String> = if common.level.is_empty() {
-            vec!["smb-1-1".into(), "smb-2-1".into()]
-        } else {
-            common
-                .level
-                .iter()
-                .map(|p| p.to_string_lossy().into_owned())
-                .collect()
-        };
-        let stages = names
-            .iter()
-            .map(|n| Stage::parse(n))
-            .collect::<Result<_, _>>()?;
-        let rom = Rom::read(&rom_path(common.rom.as_deref())?)?;
-        Targets::Nes(names, stages, rom)
-    } else {
-        Targets::Engine(eval_levels(&common.level)?)
-    };
+    let targets = targets(common)?;
     let out = create_out(&common.out)?;
     let pb = bar(0, "eval");
     let mut progress = |m: &str, l: &str, _| {
@@ -430,8 +388,50 @@ fn cells<E: sap_envs::MarioWorld + sap_datasets::platformer::Sight>(
     Ok((shape, results))
 }
 
+/// The networks of `--models` (folders trained together or apart; the
+/// shipped weights when none is given, except on the NES) and their label.
+pub(crate) fn models_of(common: &Common, dirs: &[PathBuf]) -> Result<(Models, String)> {
+    let sources: Vec<WeightSource> = match dirs {
+        [] if common.env == World::Nes => {
+            bail!("--env nes: give --models (a `sap train --env nes` output)")
+        }
+        [] => vec![WeightSource::Shipped(plat::ENV)],
+        dirs => dirs.iter().map(|d| WeightSource::Dir(d.clone())).collect(),
+    };
+    let labels = sources
+        .iter()
+        .map(|s| s.label())
+        .collect::<Vec<_>>()
+        .join(" + ");
+    let models = Models::load_all(&sources, env_name(common.env)).map_err(anyhow::Error::msg)?;
+    Ok((models, labels))
+}
+
+/// The `--level`s of an evaluation or a probe, read (with the ROM) before
+/// anything is written.
+pub(crate) fn targets(common: &Common) -> Result<Targets> {
+    if common.env != World::Nes {
+        return Ok(Targets::Engine(eval_levels(&common.level)?));
+    }
+    let names: Vec<String> = if common.level.is_empty() {
+        vec!["smb-1-1".into(), "smb-2-1".into()]
+    } else {
+        common
+            .level
+            .iter()
+            .map(|p| p.to_string_lossy().into_owned())
+            .collect()
+    };
+    let stages = names
+        .iter()
+        .map(|n| Stage::parse(n))
+        .collect::<Result<_, _>>()?;
+    let rom = Rom::read(&rom_path(common.rom.as_deref())?)?;
+    Ok(Targets::Nes(names, stages, rom))
+}
+
 /// The levels of an evaluation: layouts of our engine, or stages of the real game with its ROM.
-enum Targets {
+pub(crate) enum Targets {
     Engine(Vec<Level>),
     Nes(Vec<String>, Vec<Stage>, Rom),
 }
@@ -443,7 +443,7 @@ enum Stored {
 }
 
 /// The name reports and checkpoints give a Mario backend.
-fn env_name(world: World) -> &'static str {
+pub(crate) fn env_name(world: World) -> &'static str {
     if world == World::Nes {
         plat::NES_ENV
     } else {

@@ -3,7 +3,7 @@
 
 use crate::run::{RunRecord, create_out, git_revision, write_atomic, write_run};
 use anyhow::{Context, Result, bail};
-use sap_models::eval::{Report, ReportRow, Split, summarise_f64};
+use sap_models::eval::{MEAN_LEVEL, Report, ReportRow, Split, summarise_f64};
 use sap_models::shard::{Partial, RunKey, Shape, Shard, merge as merge_partials};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -163,9 +163,6 @@ pub struct SeedReport {
     pub paired: Vec<Paired>,
 }
 
-/// The level name of the mean over a split's levels (per seed, then over seeds).
-pub const MEAN_LEVEL: &str = "mean";
-
 /// Aggregates one eval report per seed (`reports[i]` of seed `seeds[i]`).
 /// Every report must hold the same (level, method, split) rows; `pairs` are
 /// `(a, b)` method names, each pair left out where a report lacks either.
@@ -196,7 +193,8 @@ pub fn over_seeds(
             bail!("seed {s}'s report has other rows than seed {}'s", seeds[0]);
         }
     }
-    // Each split's mean over its levels, per method, as one more level.
+    // Each split's mean over its levels, per method, as one more level
+    // (unless the reports carry their own, as the probes' do).
     let mut with_means = Vec::new();
     for split in [Split::Train, Split::Test] {
         let levels: std::collections::BTreeSet<&str> = keys
@@ -204,7 +202,7 @@ pub fn over_seeds(
             .filter(|k| k.2 == split)
             .map(|k| k.0.as_str())
             .collect();
-        if levels.len() > 1 {
+        if levels.len() > 1 && !levels.contains(MEAN_LEVEL) {
             let mut methods: Vec<&str> = vec![];
             for k in keys.iter().filter(|k| k.2 == split) {
                 if !methods.contains(&k.1.as_str()) {
@@ -218,19 +216,22 @@ pub fn over_seeds(
     }
     keys.extend(with_means);
     let value = |r: &Report, (level, method, split): &(String, String, Split)| -> f64 {
-        if level == MEAN_LEVEL {
-            let v: Vec<f64> = r
-                .rows
-                .iter()
-                .filter(|x| x.split == *split && x.method == *method)
-                .map(|x| x.mean)
-                .collect();
-            v.iter().sum::<f64>() / v.len().max(1) as f64
-        } else {
-            r.rows
-                .iter()
-                .find(|x| (&x.level, &x.method, x.split) == (level, method, *split))
-                .map_or(f64::NAN, |x| x.mean)
+        let found = r
+            .rows
+            .iter()
+            .find(|x| (&x.level, &x.method, x.split) == (level, method, *split));
+        match found {
+            Some(x) => x.mean,
+            None if level == MEAN_LEVEL => {
+                let v: Vec<f64> = r
+                    .rows
+                    .iter()
+                    .filter(|x| x.split == *split && x.method == *method)
+                    .map(|x| x.mean)
+                    .collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            }
+            None => f64::NAN,
         }
     };
     let mut rows = vec![];

@@ -642,6 +642,10 @@ impl crate::MarioWorld for Platformer {
         state.step
     }
 
+    fn reached_flag(state: &PlatformerState) -> bool {
+        state.world.status == Status::Flag
+    }
+
     fn without_sticky(&self) -> Self {
         let config = PlatformerConfig {
             sticky: 0.0,

@@ -7,6 +7,7 @@ use super::data;
 use super::net::DynamicsCnnConfig;
 use super::policy::PerfectFrames;
 use super::ppo::PpoConfig;
+use super::probe::ProbeConfig;
 use super::rudder::RudderCnnConfig;
 use crate::aggregate::{FitLoss, Intercept, MAX_ITERATIONS, TrainConfig, Trainer};
 use crate::error::{Error, Result};
@@ -54,6 +55,8 @@ pub struct PlatformerExperiment {
     pub ppo: PpoConfig,
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
+    /// The score probes (`sap probe`).
+    pub probe: ProbeConfig,
 }
 
 impl Default for PlatformerExperiment {
@@ -90,6 +93,7 @@ impl Default for PlatformerExperiment {
             ppo: mario_ppo(),
             plan: mario_plan(),
             eval: Default::default(),
+            probe: Default::default(),
         }
     }
 }
@@ -188,7 +192,8 @@ impl PlatformerExperiment {
         section("darla_bc", self.darla_bc.validate())?;
         section("ppo", self.ppo.validate())?;
         section("plan", self.plan.validate())?;
-        section("eval", self.eval.validate())
+        section("eval", self.eval.validate())?;
+        section("probe", self.probe.validate())
     }
 
     pub fn world(&self, level: Level) -> Result<Platformer> {

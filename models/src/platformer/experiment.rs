@@ -122,6 +122,26 @@ pub fn is_privileged(header: &sap_datasets::DatasetHeader) -> bool {
 }
 
 impl Models {
+    /// The level the networks were trained on (the first checkpoint's; empty
+    /// without one): the training split of an evaluation.
+    pub fn train_level(&self) -> String {
+        [
+            &self.sap,
+            &self.sap_nospatial,
+            &self.bc,
+            &self.bc_privileged,
+        ]
+        .into_iter()
+        .flatten()
+        .map(|c| c.level.clone())
+        .chain(self.dynamics.iter().map(|c| c.level.clone()))
+        .chain(self.rudder.iter().map(|c| c.level.clone()))
+        .chain(self.darla.iter().map(|c| c.level.clone()))
+        .chain(self.rl.iter().map(|c| c.level.clone()))
+        .next()
+        .unwrap_or_default()
+    }
+
     /// Loads whichever of the [`NETS`] checkpoints `source` holds (trained in
     /// world `env`, the platformer or the NES); at least one.
     pub fn load(source: &WeightSource, env: &str) -> Result<Self> {

@@ -30,6 +30,7 @@ pub mod net_train;
 pub mod planner;
 pub mod policy;
 pub mod ppo;
+pub mod probe;
 pub mod rl;
 pub mod rollout;
 pub mod rudder;

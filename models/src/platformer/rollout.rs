@@ -50,10 +50,9 @@ pub fn rollout<E: MarioWorld + Sight>(
 ) -> Result<(Rollout, Vec<E::State>)> {
     let mut agent = agent_for(&Method::parse(method)?, exp, env, models)?;
     let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &E::picture_position)?;
-    let flag = |s: &E::State| env.info(s).get("flag_get").and_then(|v| v.as_bool()) == Some(true);
     let ending = match t.states.last() {
         _ if !t.terminated => "time limit",
-        Some(s) if flag(s) => "flag",
+        Some(s) if E::reached_flag(s) => "flag",
         _ => "died",
     };
     let r = Rollout {

@@ -1,0 +1,507 @@
+//! Score probes: does a method's one-step score (the quantity the greedy map
+//! takes the argmax of) rank actions as the true world does? The paper reads
+//! its scores as "the agent intends to jump over obstacles and avoid
+//! dangerous monsters"; these turn that reading into two numbers per level.
+//!
+//! States are sampled from the episodes of some visiting policies (the
+//! exploration policy, a planner). From each, every action is held for a
+//! few agent steps in the world without sticky actions. The *death* probe
+//! asks, over the pairs of actions where exactly one dies, how often the
+//! survivor scores higher; the *progress* probe, over the pairs where both
+//! live and one gains more distance, how often that one does. Ties count
+//! one half, so a constant score is at chance (0.5).
+
+use super::config::{Method, PlatformerExperiment, Score};
+use super::experiment::{Models, Worlds, agent_for};
+use super::net::ScoreCnnParams;
+use super::planner::FrozenScorer;
+use super::policy::{Agent, ClonePolicy, RightwardPrior};
+use crate::checkpoint::NetCheckpoint;
+use crate::error::{Error, Result};
+use crate::eval::{MEAN_LEVEL, Report, ReportRow, Split, run_jobs, summarise_f64};
+use crate::plan::Scorer as _;
+use rand::seq::SliceRandom;
+use sap_datasets::Policy;
+use sap_datasets::explore::run_episode;
+use sap_datasets::platformer::Sight;
+use sap_envs::{Invalid, MarioWorld, seed};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// The probes' settings (`[probe]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProbeConfig {
+    /// Whose one-step scores are probed: `sap`, `sap-nospatial` (their
+    /// scorers), `mbhp` (its rightward prior), `bc` and the other cloned
+    /// policies (their logits).
+    pub methods: Vec<String>,
+    /// The policies whose visited states are probed: `explore` (the
+    /// exploration policy the data came from) and any planner (`sap`, ...).
+    pub visitors: Vec<String>,
+    /// Episodes each visitor runs per level.
+    pub episodes: usize,
+    /// States drawn from each of those episodes (all of a shorter one).
+    pub states_per_episode: usize,
+    /// Agent steps each action is held from a drawn state.
+    pub hold: usize,
+}
+
+impl Default for ProbeConfig {
+    fn default() -> Self {
+        Self {
+            methods: ["sap", "sap-nospatial", "bc", "mbhp"]
+                .map(String::from)
+                .to_vec(),
+            visitors: ["explore", "sap"].map(String::from).to_vec(),
+            episodes: 4,
+            states_per_episode: 25,
+            hold: 4,
+        }
+    }
+}
+
+/// Bounds that keep one probe run's work finite.
+pub const MAX_PROBE_STATES: usize = 10_000;
+pub const MAX_HOLD: usize = 100;
+
+impl ProbeConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        for m in &self.methods {
+            OneStep::check(m).map_err(|e| Invalid(e.to_string()))?;
+        }
+        for v in &self.visitors {
+            Method::parse(v).map_err(|e| Invalid(e.to_string()))?;
+        }
+        if self.methods.is_empty() || self.visitors.is_empty() {
+            return Err(Invalid("methods and visitors are not empty".into()));
+        }
+        let states = self.visitors.len() * self.episodes * self.states_per_episode;
+        if states == 0 || states > MAX_PROBE_STATES {
+            return Err(Invalid(format!(
+                "visitors x episodes x states_per_episode = {states} is outside 1..={MAX_PROBE_STATES}"
+            )));
+        }
+        if !(1..=MAX_HOLD).contains(&self.hold) {
+            return Err(Invalid(format!(
+                "hold = {} is outside 1..={MAX_HOLD}",
+                self.hold
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// What holding one action did from a probed state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Outcome {
+    pub died: bool,
+    /// Distance gained (level pixels), up to the death if it died.
+    pub gain: i32,
+}
+
+/// Holds each action for `hold` agent steps from `state` in `world` (which
+/// should be sticky-free: the probe asks about the action itself).
+pub fn outcomes<E: MarioWorld>(
+    world: &mut E,
+    state: &E::State,
+    hold: usize,
+) -> Result<Vec<Outcome>> {
+    let x0 = E::x_pos(state);
+    (0..world.spec().action_count())
+        .map(|a| {
+            world.set_state(state)?;
+            let mut ended = false;
+            for _ in 0..hold {
+                if world.advance(a)?.done() {
+                    ended = true;
+                    break;
+                }
+            }
+            let end = world.state().ok_or(sap_envs::EnvError::NotReset)?;
+            let (terminated, _) = world.status(end);
+            Ok(Outcome {
+                died: ended && terminated && !E::reached_flag(end),
+                gain: E::x_pos(end) - x0,
+            })
+        })
+        .collect()
+}
+
+/// The two questions a probe asks of a pair of actions.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Probe {
+    Death,
+    Progress,
+}
+
+impl Probe {
+    pub const ALL: [Probe; 2] = [Probe::Death, Probe::Progress];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Probe::Death => "death",
+            Probe::Progress => "progress",
+        }
+    }
+
+    /// Whether `a` is the better of the pair, when this probe counts the pair.
+    fn better(self, a: Outcome, b: Outcome) -> Option<bool> {
+        match self {
+            Probe::Death => (a.died != b.died).then_some(!a.died),
+            Probe::Progress => (!a.died && !b.died && a.gain != b.gain).then_some(a.gain > b.gain),
+        }
+    }
+
+    /// The share of the pairs this probe counts at one state whose better
+    /// action scores higher (ties one half); `None` without such a pair.
+    pub fn share(self, scores: &[f32], outcomes: &[Outcome]) -> Option<f64> {
+        let (mut right, mut pairs) = (0.0, 0usize);
+        for a in 0..outcomes.len() {
+            for b in a + 1..outcomes.len() {
+                let Some(a_better) = self.better(outcomes[a], outcomes[b]) else {
+                    continue;
+                };
+                let (hi, lo) = if a_better { (a, b) } else { (b, a) };
+                pairs += 1;
+                right += match scores[hi].total_cmp(&scores[lo]) {
+                    std::cmp::Ordering::Greater => 1.0,
+                    std::cmp::Ordering::Equal => 0.5,
+                    std::cmp::Ordering::Less => 0.0,
+                };
+            }
+        }
+        (pairs > 0).then(|| right / pairs as f64)
+    }
+}
+
+/// A method's one-step score of every action at a state.
+#[derive(Debug)]
+pub enum OneStep {
+    /// SAP's or the no-spatial scorer, summed over its sub-regions at the
+    /// agent's place on the state's own frame.
+    Scorer(Box<FrozenScorer>),
+    /// A cloned policy's action probabilities (ranked as its logits).
+    Clone(Box<ClonePolicy>),
+    /// MBHP's +1 for every rightward action.
+    Prior,
+}
+
+impl OneStep {
+    /// Refuses a method that has no one-step score (the oracle, RUDDER,
+    /// exploration, a horizon or perfect-dynamics variant).
+    fn check(method: &str) -> Result<Method> {
+        let m = Method::parse(method)?;
+        match m {
+            Method::Mpc {
+                score: Score::Sap | Score::SapNospatial | Score::Mbhp,
+                perfect: false,
+                horizon: None,
+            }
+            | Method::Clone { .. }
+            | Method::Rl
+            | Method::Darla => Ok(m),
+            _ => Err(Error::data(format!(
+                "`{method}` has no one-step score to probe (sap, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
+            ))),
+        }
+    }
+
+    pub fn new<E: MarioWorld>(
+        method: &str,
+        exp: &PlatformerExperiment,
+        env: &E,
+        models: &Models,
+    ) -> Result<Self> {
+        let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, name: &str| {
+            c.as_ref()
+                .map(|c| FrozenScorer::new(&c.params))
+                .ok_or_else(|| Error::data(format!("no trained `{name}` network")))
+        };
+        match Self::check(method)? {
+            Method::Mpc {
+                score: Score::Sap, ..
+            } => Ok(Self::Scorer(Box::new(need(&models.sap, "sap")?))),
+            Method::Mpc {
+                score: Score::SapNospatial,
+                ..
+            } => Ok(Self::Scorer(Box::new(need(
+                &models.sap_nospatial,
+                "sap-nospatial",
+            )?))),
+            Method::Mpc { .. } => Ok(Self::Prior),
+            m => match agent_for(&m, exp, env, models)? {
+                Agent::Clone(p) => Ok(Self::Clone(p)),
+                _ => Err(Error::data(format!("`{method}` is not a cloned policy"))),
+            },
+        }
+    }
+
+    pub fn scores<E: MarioWorld>(&mut self, env: &E, state: &E::State) -> Vec<f32> {
+        let actions = env.spec().action_count();
+        match self {
+            OneStep::Scorer(s) => {
+                s.set_frame(&env.observe(state).data);
+                let (x, y) = env.obs_position(state);
+                s.region_scores(x, y, actions)
+                    .iter()
+                    .map(|r| r.iter().sum())
+                    .collect()
+            }
+            OneStep::Clone(p) => p.probabilities(env, state),
+            OneStep::Prior => {
+                let all: Vec<usize> = (0..actions).collect();
+                let mut out = vec![0.0; actions];
+                RightwardPrior.score(&vec![(); actions], &all, &mut out);
+                out
+            }
+        }
+    }
+}
+
+/// One probed state: where it came from, what each action did, and each
+/// method's scores of the actions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Probed {
+    pub visitor: String,
+    pub episode: usize,
+    pub step: u32,
+    pub x_pos: i32,
+    pub outcomes: Vec<Outcome>,
+    pub scores: BTreeMap<String, Vec<f32>>,
+}
+
+/// The probed states of one level.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LevelProbe {
+    pub level: String,
+    pub split: Split,
+    pub states: Vec<Probed>,
+}
+
+/// Draws states from the visitors' episodes on `env` and probes them.
+pub fn probe_level<E: MarioWorld + Sight>(
+    exp: &PlatformerExperiment,
+    models: &Models,
+    env: &mut E,
+    seed: u64,
+) -> Result<Vec<Probed>> {
+    let c = &exp.probe;
+    let mut methods: Vec<(String, OneStep)> = c
+        .methods
+        .iter()
+        .map(|m| Ok((m.clone(), OneStep::new(m, exp, env, models)?)))
+        .collect::<Result<_>>()?;
+    let mut world = env.without_sticky();
+    let mut probed = vec![];
+    for visitor in &c.visitors {
+        let mut agent = agent_for(&Method::parse(visitor)?, exp, env, models)?;
+        let episodes = seed::derive(seed, &format!("probe/{visitor}"));
+        let mut pick = seed::rng(seed::derive(episodes, "pick"));
+        for i in 0..c.episodes {
+            Policy::<E>::set_episode(&mut agent, i);
+            let t = run_episode(env, &mut agent, seed::nth(episodes, i as u64))?;
+            // The states an action was taken in (the last one ends the episode).
+            let mut steps: Vec<usize> = (0..t.actions.len()).collect();
+            steps.shuffle(&mut pick);
+            steps.truncate(c.states_per_episode);
+            steps.sort_unstable();
+            for k in steps {
+                let s = &t.states[k];
+                probed.push(Probed {
+                    visitor: visitor.clone(),
+                    episode: i,
+                    step: E::step_count(s),
+                    x_pos: E::x_pos(s),
+                    outcomes: outcomes(&mut world, s, c.hold)?,
+                    scores: methods
+                        .iter_mut()
+                        .map(|(m, o)| (m.clone(), o.scores(env, s)))
+                        .collect(),
+                });
+            }
+        }
+    }
+    Ok(probed)
+}
+
+/// Probes every level of `worlds` (`workers` at a time); the level named
+/// `train_level` is the training split.
+pub fn probe<E: MarioWorld + Sight>(
+    exp: &PlatformerExperiment,
+    models: &Models,
+    worlds: &Worlds<E>,
+    train_level: &str,
+    seed: u64,
+    workers: usize,
+) -> Result<Vec<LevelProbe>> {
+    exp.probe
+        .validate()
+        .map_err(|e| Error::data(format!("[probe]: {e}")))?;
+    let jobs: Vec<usize> = (0..worlds.names.len()).collect();
+    run_jobs(&jobs, workers, |&l| {
+        let mut env = (worlds.make)(l)?;
+        Ok(LevelProbe {
+            level: worlds.names[l].clone(),
+            split: if worlds.names[l] == train_level {
+                Split::Train
+            } else {
+                Split::Test
+            },
+            states: probe_level(exp, models, &mut env, seed)?,
+        })
+    })
+    .into_iter()
+    .collect()
+}
+
+/// One probe's report: per level and method, the mean over states of each
+/// state's share, with a Student-t 95% interval over states (`episodes` is
+/// the states that had a counted pair); then a `mean` row per split over
+/// all of its levels' states.
+pub fn report(env: &str, levels: &[LevelProbe], methods: &[String], probe: Probe) -> Report {
+    let metric = format!("{}-probe accuracy", probe.name());
+    let shares = |states: &mut dyn Iterator<Item = &Probed>, m: &str| -> Vec<f64> {
+        states
+            .filter_map(|s| probe.share(s.scores.get(m)?, &s.outcomes))
+            .collect()
+    };
+    let mut rows = vec![];
+    for l in levels {
+        for m in methods {
+            let s = summarise_f64(&shares(&mut l.states.iter(), m));
+            rows.push(ReportRow::new(env, m, &l.level, l.split, &metric, s));
+        }
+    }
+    for split in [Split::Train, Split::Test] {
+        let of_split: Vec<&LevelProbe> = levels.iter().filter(|l| l.split == split).collect();
+        if of_split.len() < 2 {
+            continue;
+        }
+        for m in methods {
+            let mut all = of_split.iter().flat_map(|l| l.states.iter());
+            let s = summarise_f64(&shares(&mut all, m));
+            rows.push(ReportRow::new(env, m, MEAN_LEVEL, split, &metric, s));
+        }
+    }
+    Report { rows }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sap_envs::Env;
+    use sap_envs::level::{self, Format, Level};
+    use sap_envs::platformer::Platformer;
+
+    /// A level where the agent stands two tiles before a pit too wide to
+    /// jump: every rightward action held long enough dies, NOOP lives.
+    fn pit_level() -> Level {
+        let mut rows: Vec<String> = vec!["-".repeat(40); 13];
+        rows.push(format!(
+            "{}{}{}",
+            "X".repeat(5),
+            "-".repeat(14),
+            "X".repeat(21)
+        ));
+        let text = format!("{}\n{}\n", level::CANONICAL_HEADER, rows.join("\n"));
+        level::parse(&text, "pit", Some(Format::Canonical)).expect("layout")
+    }
+
+    fn pit() -> Platformer {
+        PlatformerExperiment::default()
+            .world(pit_level())
+            .expect("world")
+    }
+
+    #[test]
+    fn before_a_wide_pit_only_standing_still_survives_and_the_probes_say_so() {
+        let mut env = pit();
+        env.reset(0);
+        let start = env.state().cloned().expect("state");
+        let mut world = env.without_sticky();
+        let out = outcomes(&mut world, &start, 20).expect("outcomes");
+        assert_eq!(out.len(), 5);
+        assert!(!out[0].died && out[0].gain == 0, "NOOP stays: {out:?}");
+        assert!(
+            out[1..].iter().all(|o| o.died),
+            "every rightward action falls: {out:?}"
+        );
+        assert!(out[1..].iter().all(|o| o.gain > 0));
+
+        // The prior prefers every dying action: wrong on all four pairs.
+        let mut prior = OneStep::Prior;
+        let p = prior.scores(&env, &start);
+        assert_eq!(p, [0.0, 1.0, 1.0, 1.0, 1.0]);
+        assert_eq!(Probe::Death.share(&p, &out), Some(0.0));
+        // A cautious score is right on all of them; a constant one is chance.
+        let cautious = [1.0, 0.0, 0.0, 0.0, 0.0];
+        assert_eq!(Probe::Death.share(&cautious, &out), Some(1.0));
+        assert_eq!(Probe::Death.share(&[3.0; 5], &out), Some(0.5));
+        // No two survive, so progress has no pair here.
+        assert_eq!(Probe::Progress.share(&p, &out), None);
+
+        // A few steps only: nobody has reached the pit yet, and the gains
+        // differ, so progress ranks by gain.
+        let near = (1..20)
+            .map(|h| outcomes(&mut world, &start, h).expect("outcomes"))
+            .find(|o| o.iter().all(|o| !o.died) && o[1].gain > o[0].gain)
+            .expect("a hold short of the pit where running gains");
+        let by_gain: Vec<f32> = near.iter().map(|o| o.gain as f32).collect();
+        assert_eq!(Probe::Progress.share(&by_gain, &near), Some(1.0));
+        let against: Vec<f32> = by_gain.iter().map(|g| -g).collect();
+        assert_eq!(Probe::Progress.share(&against, &near), Some(0.0));
+    }
+
+    #[test]
+    fn a_probe_run_draws_seeded_states_and_reports_per_level_and_split() {
+        let mut exp = PlatformerExperiment::default();
+        exp.env.max_steps = 60;
+        exp.probe = ProbeConfig {
+            methods: vec!["mbhp".into()],
+            visitors: vec!["explore".into()],
+            episodes: 2,
+            states_per_episode: 5,
+            hold: 20,
+        };
+        let levels = [
+            pit_level(),
+            sap_datasets::levels::shipped("train").expect("level"),
+        ];
+        let names: Vec<String> = levels.iter().map(|l| l.name.clone()).collect();
+        let make = |l: usize| exp.world(levels[l].clone());
+        let worlds = Worlds {
+            env: "platformer",
+            names: &names,
+            make: &make,
+        };
+        let models = Models::default();
+        let a = probe(&exp, &models, &worlds, "pit", 7, 2).expect("probe");
+        assert_eq!(
+            a,
+            probe(&exp, &models, &worlds, "pit", 7, 1).expect("probe")
+        );
+        assert_ne!(
+            a,
+            probe(&exp, &models, &worlds, "pit", 8, 2).expect("probe")
+        );
+        assert_eq!(a[0].split, Split::Train);
+        assert_eq!(a[1].split, Split::Test);
+        for l in &a {
+            assert_eq!(l.states.len(), 10, "{}", l.level);
+        }
+        let r = report("platformer", &a, &exp.probe.methods, Probe::Death);
+        assert_eq!(r.rows.len(), 2, "one level per split: no mean rows");
+        let pit_row = r.find("mbhp", "pit").expect("row");
+        // Before the pit the prior always prefers the fall.
+        assert!(pit_row.episodes > 0);
+        assert!(pit_row.mean < 0.5, "{pit_row:?}");
+
+        exp.probe.methods = vec!["oracle".into()];
+        assert!(exp.probe.validate().is_err());
+        exp.probe.methods = vec!["mbhp".into()];
+        exp.probe.hold = 0;
+        assert!(exp.probe.validate().is_err());
+    }
+}

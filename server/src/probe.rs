@@ -1,0 +1,111 @@
+//! `sap probe`: whether the Mario methods' one-step scores rank actions as
+//! the true world does (`sap_models::platformer::probe`), per level.
+
+use crate::args::{Common, bar};
+use crate::platformer::{Targets, env_name, experiment, models_of, targets};
+use crate::report;
+use crate::run::{RunRecord, create_out, git_revision, write_atomic, write_run};
+use anyhow::Result;
+use sap_models::platformer::collect::nes_world;
+use sap_models::platformer::experiment::Worlds;
+use sap_models::platformer::probe::{LevelProbe, Probe, probe, report as probe_report};
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Writes `OUT/probe.json` (every probed state: what each action did and
+/// each method's scores), and per probe `OUT/death/` and `OUT/progress/`,
+/// each an evaluation-shaped folder (`report.json`, `report.md`, `run.json`)
+/// that `sap report seeds` and the explorer's report panel read.
+pub fn command(
+    common: &Common,
+    models_dirs: &[PathBuf],
+    methods: Option<Vec<String>>,
+) -> Result<()> {
+    let mut exp = experiment(&common.config)?;
+    if let Some(m) = methods {
+        exp.probe.methods = m;
+    }
+    exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
+    let env = env_name(common.env);
+    let (models, labels) = models_of(common, models_dirs)?;
+    let train_level = models.train_level();
+    let targets = targets(common)?;
+    let out = create_out(&common.out)?;
+    let pb = bar(0, "probe");
+    pb.set_message("sampling and probing states");
+    let workers = 2;
+    let levels: Vec<LevelProbe> = match &targets {
+        Targets::Engine(levels) => {
+            let names: Vec<String> = levels.iter().map(|l| l.name.clone()).collect();
+            let make = |l: usize| exp.world(levels[l].clone());
+            let worlds = Worlds {
+                env,
+                names: &names,
+                make: &make,
+            };
+            probe(&exp, &models, &worlds, &train_level, common.seed, workers)
+        }
+        Targets::Nes(names, stages, rom) => {
+            let make = |l: usize| nes_world(&exp, rom, stages[l]);
+            let worlds = Worlds {
+                env,
+                names,
+                make: &make,
+            };
+            probe(&exp, &models, &worlds, &train_level, common.seed, workers)
+        }
+    }
+    .map_err(anyhow::Error::msg)?;
+    pb.finish_and_clear();
+    let details =
+        json!({ "env": env, "models": labels, "train_level": train_level, "levels": levels });
+    write_atomic(
+        &out.join("probe.json"),
+        (serde_json::to_string(&details)? + "\n").as_bytes(),
+    )?;
+    let c = &exp.probe;
+    for p in Probe::ALL {
+        let r = probe_report(env, &levels, &c.methods, p);
+        let dir = create_out(&out.join(p.name()))?;
+        let notes = format!(
+            "World `{env}`, seed {}, models: {labels} (trained on `{train_level}`). From {} states \
+             per level ({} episodes of each of {} x {} states each), every action held {} agent steps \
+             without sticky actions. Each cell is the mean over states of the share of counted action \
+             pairs the method's one-step score ranks right ({}), ties one half, so 0.5 is chance; n \
+             is the states with a counted pair; the interval is Student-t over states.",
+            common.seed,
+            c.visitors.len() * c.episodes * c.states_per_episode,
+            c.episodes,
+            c.visitors.join(", "),
+            c.states_per_episode,
+            c.hold,
+            match p {
+                Probe::Death => "pairs where exactly one dies: the survivor should score higher",
+                Probe::Progress => "pairs where both live: the one that gains more should",
+            },
+        );
+        report::write_report(&dir, &r, &format!("The {} probe", p.name()), &notes)?;
+        write_run(
+            &dir,
+            &RunRecord {
+                command: "probe",
+                env,
+                seed: common.seed,
+                git_revision: git_revision(),
+                config: &exp,
+                metrics: json!({ "models": labels, "probe": p.name(), "rows": r.rows.len() }),
+            },
+        )?;
+    }
+    write_run(
+        &out,
+        &RunRecord {
+            command: "probe",
+            env,
+            seed: common.seed,
+            git_revision: git_revision(),
+            config: &exp,
+            metrics: json!({ "models": labels, "levels": levels.len() }),
+        },
+    )
+}
