@@ -55,7 +55,6 @@ pub struct PlatformerExperiment {
     pub ppo: PpoConfig,
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
-    /// The score probes (`sap probe`).
     pub probe: ProbeConfig,
 }
 

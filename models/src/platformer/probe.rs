@@ -28,7 +28,7 @@ use sap_envs::{Invalid, MarioWorld, seed};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
-/// The probes' settings (`[probe]`).
+/// The score probes' settings (`[probe]`, `sap probe`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ProbeConfig {
