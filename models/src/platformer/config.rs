@@ -7,7 +7,6 @@ use super::data;
 use super::net::DynamicsCnnConfig;
 use super::policy::PerfectFrames;
 use super::ppo::PpoConfig;
-use super::probe::ProbeConfig;
 use super::rudder::RudderCnnConfig;
 use crate::aggregate::{FitLoss, Intercept, MAX_ITERATIONS, TrainConfig, Trainer};
 use crate::error::{Error, Result};
@@ -240,6 +239,70 @@ impl EvalConfig {
         Ok(())
     }
 }
+/// The score probes' settings (`[probe]`, `sap probe`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ProbeConfig {
+    /// Whose one-step scores are probed: `sap`, `sap-nospatial` (their
+    /// scorers), `mbhp` (its rightward prior), `bc` and the other cloned
+    /// policies (their logits).
+    pub methods: Vec<String>,
+    /// The policies whose visited states are probed: `explore` (the
+    /// exploration policy the data came from) and any planner (`sap`, ...).
+    pub visitors: Vec<String>,
+    /// Episodes each visitor runs per level.
+    pub episodes: usize,
+    /// States drawn from each of those episodes (all of a shorter one).
+    pub states_per_episode: usize,
+    /// Agent steps each action is held from a drawn state.
+    pub hold: usize,
+}
+
+impl Default for ProbeConfig {
+    fn default() -> Self {
+        Self {
+            methods: ["sap", "sap-nospatial", "bc", "mbhp"]
+                .map(String::from)
+                .to_vec(),
+            visitors: ["explore", "sap"].map(String::from).to_vec(),
+            episodes: 4,
+            states_per_episode: 25,
+            hold: 4,
+        }
+    }
+}
+
+/// Bounds that keep one probe run's work finite.
+pub const MAX_PROBE_STATES: usize = 10_000;
+pub const MAX_HOLD: usize = 100;
+
+impl ProbeConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        for m in &self.methods {
+            Method::one_step(m).map_err(|e| Invalid(e.to_string()))?;
+        }
+        for v in &self.visitors {
+            Method::parse(v).map_err(|e| Invalid(e.to_string()))?;
+        }
+        if self.methods.is_empty() || self.visitors.is_empty() {
+            return Err(Invalid("methods and visitors are not empty".into()));
+        }
+        let states = self.visitors.len() * self.episodes * self.states_per_episode;
+        if states == 0 || states > MAX_PROBE_STATES {
+            return Err(Invalid(format!(
+                "visitors x episodes x states_per_episode = {states} is outside 1..={MAX_PROBE_STATES}"
+            )));
+        }
+        if !(1..=MAX_HOLD).contains(&self.hold) {
+            return Err(Invalid(format!(
+                "hold = {} is outside 1..={MAX_HOLD}",
+                self.hold
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// A method name parsed: `sap`, `sap-nospatial` or `mbhp` planned with the
 /// learned dynamics, `-perfect` for the engine's, `-hN` for horizon `N`; or
 /// `bc` (cloning the exploration data), `bc-privileged` (cloning
@@ -297,6 +360,26 @@ impl Score {
 }
 
 impl Method {
+    /// The method parsed, if it has a one-step score the probes can rank
+    /// (`sap probe`); refuses one without (the oracle, RUDDER,
+    /// exploration, a horizon or perfect-dynamics variant).
+    pub fn one_step(method: &str) -> Result<Method> {
+        let m = Method::parse(method)?;
+        match m {
+            Method::Mpc {
+                score: Score::Sap | Score::SapNospatial | Score::Mbhp,
+                perfect: false,
+                horizon: None,
+            }
+            | Method::Clone { .. }
+            | Method::Rl
+            | Method::Darla => Ok(m),
+            _ => Err(Error::data(format!(
+                "`{method}` has no one-step score to probe (sap, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
+            ))),
+        }
+    }
+
     pub fn parse(name: &str) -> Result<Self> {
         match name {
             "bc" => return Ok(Method::Clone { privileged: false }),

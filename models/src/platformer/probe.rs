@@ -24,73 +24,9 @@ use rand::seq::SliceRandom;
 use sap_datasets::Policy;
 use sap_datasets::explore::run_episode;
 use sap_datasets::platformer::Sight;
-use sap_envs::{Invalid, MarioWorld, seed};
+use sap_envs::{MarioWorld, seed};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-
-/// The score probes' settings (`[probe]`, `sap probe`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ProbeConfig {
-    /// Whose one-step scores are probed: `sap`, `sap-nospatial` (their
-    /// scorers), `mbhp` (its rightward prior), `bc` and the other cloned
-    /// policies (their logits).
-    pub methods: Vec<String>,
-    /// The policies whose visited states are probed: `explore` (the
-    /// exploration policy the data came from) and any planner (`sap`, ...).
-    pub visitors: Vec<String>,
-    /// Episodes each visitor runs per level.
-    pub episodes: usize,
-    /// States drawn from each of those episodes (all of a shorter one).
-    pub states_per_episode: usize,
-    /// Agent steps each action is held from a drawn state.
-    pub hold: usize,
-}
-
-impl Default for ProbeConfig {
-    fn default() -> Self {
-        Self {
-            methods: ["sap", "sap-nospatial", "bc", "mbhp"]
-                .map(String::from)
-                .to_vec(),
-            visitors: ["explore", "sap"].map(String::from).to_vec(),
-            episodes: 4,
-            states_per_episode: 25,
-            hold: 4,
-        }
-    }
-}
-
-/// Bounds that keep one probe run's work finite.
-pub const MAX_PROBE_STATES: usize = 10_000;
-pub const MAX_HOLD: usize = 100;
-
-impl ProbeConfig {
-    pub fn validate(&self) -> Result<(), Invalid> {
-        for m in &self.methods {
-            OneStep::check(m).map_err(|e| Invalid(e.to_string()))?;
-        }
-        for v in &self.visitors {
-            Method::parse(v).map_err(|e| Invalid(e.to_string()))?;
-        }
-        if self.methods.is_empty() || self.visitors.is_empty() {
-            return Err(Invalid("methods and visitors are not empty".into()));
-        }
-        let states = self.visitors.len() * self.episodes * self.states_per_episode;
-        if states == 0 || states > MAX_PROBE_STATES {
-            return Err(Invalid(format!(
-                "visitors x episodes x states_per_episode = {states} is outside 1..={MAX_PROBE_STATES}"
-            )));
-        }
-        if !(1..=MAX_HOLD).contains(&self.hold) {
-            return Err(Invalid(format!(
-                "hold = {} is outside 1..={MAX_HOLD}",
-                self.hold
-            )));
-        }
-        Ok(())
-    }
-}
 
 /// What holding one action did from a probed state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -189,25 +125,6 @@ pub enum OneStep {
 }
 
 impl OneStep {
-    /// Refuses a method that has no one-step score (the oracle, RUDDER,
-    /// exploration, a horizon or perfect-dynamics variant).
-    fn check(method: &str) -> Result<Method> {
-        let m = Method::parse(method)?;
-        match m {
-            Method::Mpc {
-                score: Score::Sap | Score::SapNospatial | Score::Mbhp,
-                perfect: false,
-                horizon: None,
-            }
-            | Method::Clone { .. }
-            | Method::Rl
-            | Method::Darla => Ok(m),
-            _ => Err(Error::data(format!(
-                "`{method}` has no one-step score to probe (sap, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
-            ))),
-        }
-    }
-
     pub fn new<E: MarioWorld>(
         method: &str,
         exp: &PlatformerExperiment,
@@ -219,7 +136,7 @@ impl OneStep {
                 .map(|c| FrozenScorer::new(&c.params))
                 .ok_or_else(|| Error::data(format!("no trained `{name}` network")))
         };
-        match Self::check(method)? {
+        match Method::one_step(method)? {
             Method::Mpc {
                 score: Score::Sap, ..
             } => Ok(Self::Scorer(Box::new(need(&models.sap, "sap")?))),
@@ -391,6 +308,7 @@ pub fn report(env: &str, levels: &[LevelProbe], methods: &[String], probe: Probe
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::platformer::config::ProbeConfig;
     use sap_envs::Env;
     use sap_envs::level::{self, Format, Level};
     use sap_envs::platformer::Platformer;
