@@ -293,6 +293,7 @@ impl Report {
                     .iter()
                     .map(
                         |l| match rows.iter().find(|r| r.method == m && r.level == *l) {
+                            Some(r) if r.episodes == 0 => "- (n=0)".into(),
                             Some(r) => format!(
                                 "{:.2} [{:.2}, {:.2}] (n={})",
                                 r.mean, r.ci95_low, r.ci95_high, r.episodes

@@ -221,6 +221,8 @@ pub fn over_seeds(
             .iter()
             .find(|x| (&x.level, &x.method, x.split) == (level, method, *split));
         match found {
+            // A probe's level where no state had a pair to count.
+            Some(x) if x.episodes == 0 => f64::NAN,
             Some(x) => x.mean,
             None if level == MEAN_LEVEL => {
                 let v: Vec<f64> = r
@@ -238,7 +240,7 @@ pub fn over_seeds(
     let mut per_seed = vec![];
     for k in &keys {
         let values: Vec<f64> = reports.iter().map(|r| value(r, k)).collect();
-        let s = summarise_f64(&values);
+        let s = summarise_f64(&finite(&values));
         let like = first
             .rows
             .iter()
@@ -251,7 +253,9 @@ pub fn over_seeds(
             .map_or(like.episodes, |x| x.episodes);
         let mut row = ReportRow::new(&like.env, &k.1, &k.0, k.2, &like.metric, s);
         row.episodes = episodes;
-        rows.push(row);
+        if s.n > 0 {
+            rows.push(row);
+        }
         per_seed.push(PerSeed {
             level: k.0.clone(),
             method: k.1.clone(),
@@ -269,8 +273,19 @@ pub fn over_seeds(
             let (va, vb): (Vec<f64>, Vec<f64>) =
                 reports.iter().map(|r| (value(r, k), value(r, &kb))).unzip();
             let diff: Vec<f64> = va.iter().zip(&vb).map(|(x, y)| x - y).collect();
-            let s = summarise_f64(&diff);
-            let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let s = summarise_f64(&finite(&diff));
+            if s.n == 0 {
+                continue;
+            }
+            let both = |v: &[f64]| -> f64 {
+                let kept: Vec<f64> = v
+                    .iter()
+                    .zip(&diff)
+                    .filter(|(_, d)| d.is_finite())
+                    .map(|(x, _)| *x)
+                    .collect();
+                kept.iter().sum::<f64>() / kept.len() as f64
+            };
             paired.push(Paired {
                 level: k.0.clone(),
                 split: k.2,
@@ -279,7 +294,7 @@ pub fn over_seeds(
                 mean: s.mean,
                 ci95_low: s.ci95_low,
                 ci95_high: s.ci95_high,
-                ratio_of_means: mean(&va) / mean(&vb),
+                ratio_of_means: both(&va) / both(&vb),
                 per_seed: diff,
             });
         }
@@ -311,7 +326,7 @@ impl SeedReport {
         let _ = writeln!(md, "| level | method | {} |", seeds.join(" | "));
         let _ = writeln!(md, "|---|---|{}", "---|".repeat(n));
         for p in &self.per_seed {
-            let v: Vec<String> = p.values.iter().map(|v| format!("{v:.2}")).collect();
+            let v: Vec<String> = p.values.iter().map(|v| cell(*v, 2)).collect();
             let _ = writeln!(md, "| {} | {} | {} |", p.level, p.method, v.join(" | "));
         }
         if !self.paired.is_empty() {
@@ -321,7 +336,7 @@ impl SeedReport {
                  | level | a - b | mean [95% CI over seeds] | a / b (means) | per seed |\n|---|---|---|---|---|"
             );
             for p in &self.paired {
-                let v: Vec<String> = p.per_seed.iter().map(|v| format!("{v:.1}")).collect();
+                let v: Vec<String> = p.per_seed.iter().map(|v| cell(*v, 1)).collect();
                 let _ = writeln!(
                     md,
                     "| {} | {} - {} | {:.2} [{:.2}, {:.2}] | {:.2}x | {} |",
@@ -338,6 +353,20 @@ impl SeedReport {
         }
         md
     }
+}
+
+/// A per-seed value, `-` where that seed has none.
+fn cell(v: f64, digits: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.digits$}")
+    } else {
+        "-".into()
+    }
+}
+
+/// The values a seed has (a probe's level can have none at some seed).
+fn finite(values: &[f64]) -> Vec<f64> {
+    values.iter().copied().filter(|v| v.is_finite()).collect()
 }
 
 /// `sap report seeds DIR... --out OUT`: each DIR an evaluation's folder
@@ -449,6 +478,39 @@ mod tests {
         assert_eq!(r.per_seed.len(), r.rows.len());
         let md = r.to_markdown("t");
         assert!(md.contains("| mean | sap - mbhp | 7.00 ["), "{md}");
+    }
+
+    #[test]
+    fn a_level_without_pairs_at_one_seed_is_left_out_of_that_seed_only() {
+        let mut reports = three_seeds();
+        let row = |r: &mut Report| {
+            r.rows
+                .iter_mut()
+                .find(|x| x.level == "a" && x.method == "sap")
+                .map(|x| x.episodes = 0)
+        };
+        row(&mut reports[1]).expect("a row");
+        let pairs = [("sap".to_string(), "mbhp".to_string())];
+        let r = over_seeds(&reports, &[0, 1, 2], &pairs).expect("aggregates");
+        let a = r.rows.iter().find(|x| x.level == "a" && x.method == "sap");
+        assert!(
+            (a.expect("a row").mean - 11.0).abs() < 1e-12,
+            "seeds 0 and 2: 10, 12"
+        );
+        let p = r.paired.iter().find(|p| p.level == "a").expect("paired");
+        assert!(
+            p.per_seed[1].is_nan() && (p.mean - 9.5).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert!((p.ratio_of_means - 11.0 / 1.5).abs() < 1e-12);
+        let md = r.to_markdown("t");
+        assert!(md.contains("| a | sap | 10.00 | - | 12.00 |"), "{md}");
+        // No seed has it: no row, rather than a zero.
+        for rep in &mut reports {
+            row(rep);
+        }
+        let r = over_seeds(&reports, &[0, 1, 2], &pairs).expect("aggregates");
+        assert!(!r.rows.iter().any(|x| x.level == "a" && x.method == "sap"));
     }
 
     #[test]

@@ -266,8 +266,8 @@ impl Default for ProbeConfig {
                 .to_vec(),
             visitors: ["explore", "sap"].map(String::from).to_vec(),
             episodes: 4,
-            states_per_episode: 25,
-            hold: 4,
+            states_per_episode: 100,
+            hold: 8,
         }
     }
 }
