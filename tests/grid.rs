@@ -307,6 +307,16 @@ fn bad_grids_are_refused_naming_the_problem() {
         "env = \"platformer\"\nout = \"o\"\n[[data]]\nname = \"d\"\nnets = [[\"sap\"]]\n[[eval]]\nname = \"e\"\nnets = [\"bc\"]\n",
         "eval \"e\": network \"bc\" is in none of the nets groups",
     );
+    refused(
+        "probeshards.toml",
+        "env = \"platformer\"\nout = \"o\"\n[[data]]\nname = \"d\"\n[[eval]]\nname = \"e\"\ncommand = \"probe\"\nshards = 2\n",
+        "eval \"e\": a probe is one job",
+    );
+    refused(
+        "probemethod.toml",
+        "env = \"platformer\"\nout = \"o\"\n[[data]]\nname = \"d\"\n[[eval]]\nname = \"e\"\ncommand = \"probe\"\nmethods = [\"oracle\"]\n",
+        "`oracle` has no one-step score",
+    );
     let e = sap_err(&["grid", &s.path("missing.toml")]);
     assert!(e.contains("missing.toml: cannot read"), "{e}");
 }
@@ -329,5 +339,26 @@ fn the_documented_grids_expand() {
             "{}: no evaluation",
             g.display()
         );
+    }
+}
+
+/// The seed study's probes: one `sap probe` per seed, of all four networks.
+#[test]
+fn a_probe_evaluation_is_one_sap_probe_job_of_the_seeds_networks() {
+    let g = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/examples/grids/mario-seeds.toml");
+    let jobs = jobs(&g.display().to_string());
+    let probes: Vec<&Job> = jobs.iter().filter(|j| j.argv[1] == "probe").collect();
+    assert_eq!(probes.len(), 5);
+    for p in probes {
+        assert!(
+            p.id.starts_with("eval/") && p.id.ends_with("/probe"),
+            "{}",
+            p.id
+        );
+        assert_eq!(p.needs.len(), 4, "{}", p.id);
+        assert!(p.done.ends_with("/probe/run.json"), "{}", p.done);
+        let methods = ["--methods", "sap,sap-nospatial,bc,mbhp"];
+        assert!(p.argv.windows(2).any(|w| w == methods), "{:?}", p.argv);
+        assert!(!p.argv.iter().any(|a| a == "--episodes"));
     }
 }

@@ -68,6 +68,10 @@ pub struct DataSetting {
 #[serde(deny_unknown_fields)]
 pub struct EvalSetting {
     pub name: String,
+    /// `eval` (default) or `probe` (Mario worlds: `sap probe` of the
+    /// networks, its `methods` the probed ones; one job, no shards).
+    #[serde(default)]
+    pub command: EvalCommand,
     /// Mario worlds: the levels (default: the world's).
     #[serde(default)]
     pub levels: Vec<PathBuf>,
@@ -85,6 +89,24 @@ pub struct EvalSetting {
     /// it takes only the groups holding them, and waits only for those
     /// (default: every group).
     pub nets: Option<Vec<String>>,
+}
+
+/// What an `[[eval]]` runs on the networks.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EvalCommand {
+    #[default]
+    Eval,
+    Probe,
+}
+
+impl EvalCommand {
+    fn name(self) -> &'static str {
+        match self {
+            EvalCommand::Eval => "eval",
+            EvalCommand::Probe => "probe",
+        }
+    }
 }
 
 fn one() -> usize {
@@ -152,7 +174,12 @@ fn check_name(what: &str, name: &str, seen: &mut Vec<String>) -> Result<()> {
 
 /// What the world's commands would refuse, refused now rather than on a
 /// cluster: the config layers (read and validated), methods, levels.
-fn check_config(world: World, layers: &[PathBuf], methods: Option<&Vec<String>>) -> Result<()> {
+fn check_config(
+    world: World,
+    layers: &[PathBuf],
+    methods: Option<&Vec<String>>,
+    command: EvalCommand,
+) -> Result<()> {
     let what = crate::run::config_name(layers);
     match world {
         World::Gridworld => {
@@ -164,8 +191,10 @@ fn check_config(world: World, layers: &[PathBuf], methods: Option<&Vec<String>>)
         }
         _ => {
             let mut exp = crate::platformer::experiment(layers)?;
-            if let Some(m) = methods {
-                exp.eval.methods = m.clone();
+            match (methods, command) {
+                (Some(m), EvalCommand::Eval) => exp.eval.methods = m.clone(),
+                (Some(m), EvalCommand::Probe) => exp.probe.methods = m.clone(),
+                (None, _) => {}
             }
             exp.validate().map_err(|e| anyhow::anyhow!("{what}: {e}"))
         }
@@ -251,6 +280,14 @@ pub fn expand(grid: &Grid, base: &Path) -> Result<Vec<Job>> {
         }
         if e.episodes == Some(0) {
             bail!("eval {:?}: episodes must be at least 1", e.name);
+        }
+        if e.command == EvalCommand::Probe
+            && (world == World::Gridworld || e.shards > 1 || e.episodes.is_some())
+        {
+            bail!(
+                "eval {:?}: a probe is one job of a Mario world's networks (no shards; its episodes are [probe]'s)",
+                e.name
+            );
         }
         for l in &e.levels {
             check_level(world, &resolve(base, l)).with_context(|| format!("eval {:?}", e.name))?;
@@ -346,7 +383,7 @@ pub fn expand(grid: &Grid, base: &Path) -> Result<Vec<Job>> {
                 let dir = root.join(&e.name);
                 let eval_id = format!("{}/{}", id("eval"), e.name);
                 let eval = |out: &Path| {
-                    let mut argv = run(&["eval"], layers, out);
+                    let mut argv = run(&[e.command.name()], layers, out);
                     argv.extend(flags("--models", models.iter().cloned()));
                     argv.extend(flags("--level", levels.iter().map(|l| s(l))));
                     argv.extend(flags("--methods", e.methods.as_ref().map(|m| m.join(","))));
@@ -418,7 +455,7 @@ fn setting<'a>(
             .collect()
     };
     let layers = resolved(&[&d.config]);
-    check_config(world, &layers, None)?;
+    check_config(world, &layers, None, EvalCommand::Eval)?;
     let mut collect = (vec![], vec![]);
     if let Some(l) = &d.level {
         if !mario {
@@ -462,7 +499,7 @@ fn setting<'a>(
             );
         }
         let layers = resolved(&[&d.config, &e.config]);
-        check_config(world, &layers, e.methods.as_ref())
+        check_config(world, &layers, e.methods.as_ref(), e.command)
             .with_context(|| format!("eval {:?}", e.name))?;
         let levels = e.levels.iter().map(|l| resolve(base, l)).collect();
         let taken = match (&e.nets, &d.nets) {
