@@ -9,7 +9,7 @@
 //! both and sets `SAP_NES_TESTS=1`, which makes their absence a failure.
 //! Elsewhere a machine without them prints that the test did not run.
 
-use sap_envs::nes::{Rom, Stage, jumping_run, run_frames};
+use sap_envs::nes::{Draw, Rom, Stage, jumping_run, run_frames};
 use sap_server::nes::gym_trace;
 use std::path::PathBuf;
 use std::process::Command;
@@ -72,7 +72,7 @@ fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
     };
     let frames = jumping_run(2000);
     let (theirs, their_fps) = gym_trace(&python, stage, &frames).expect("the reference runs");
-    let (ours, our_fps) = run_frames(&rom, stage, &frames).expect("the emulator runs");
+    let (ours, our_fps) = run_frames(&rom, stage, &frames, Draw::Off).expect("the emulator runs");
     assert_eq!(theirs.len(), frames.len());
     let first_diff = ours.iter().zip(&theirs).position(|(a, b)| a != b);
     let deaths = theirs.iter().filter(|r| r[2] == 1).count();
@@ -91,6 +91,177 @@ fn the_nes_backend_matches_gym_super_mario_bros_frame_by_frame() {
     assert!(
         theirs.iter().map(|r| r[0]).max() > Some(600),
         "the run gets past the first pipes"
+    );
+}
+
+/// A seeded run of RIGHT_ONLY actions, each held for 1-24 agent steps.
+fn held_actions(seed: u64, n: usize) -> Vec<usize> {
+    let mut x = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let (a, k) = ((next() % 5) as usize, 1 + (next() % 24) as usize);
+        out.extend(std::iter::repeat_n(a, k));
+    }
+    out.truncate(n);
+    out
+}
+
+/// Our console against tetanes-core's (cycle-accurate) on every stage the
+/// seed studies use: RAM after every frame and the picture after every frame
+/// an agent step looks at, drawing as the agent steps do (nothing, the tail,
+/// then the last two frames), through deaths and restarts.
+#[test]
+fn the_fast_console_matches_the_cycle_accurate_reference_frame_by_frame() {
+    use sap_envs::nes::reference::Tetanes;
+    use sap_envs::nes::{Console, Draw, Frames as _, action_buttons, gym_step};
+    let Some((_, path)) = reference() else {
+        return;
+    };
+    let rom = Rom::read(&path).expect("the shipped ROM is Super Mario Bros");
+    for (k, name) in ["smb-1-1", "smb-2-1", "smb-3-1", "smb-4-1", "smb-5-1"]
+        .iter()
+        .enumerate()
+    {
+        let stage = Stage::parse(name).expect("a stage");
+        let mut ours = Console::boot(&rom, stage).expect("boots");
+        let mut theirs = Tetanes::boot(&rom, stage).expect("boots");
+        let (ours_start, theirs_start) =
+            (ours.save().expect("saves"), theirs.save().expect("saves"));
+        let (mut ends, mut pictures) = (0, 0);
+        for (step, a) in held_actions(k as u64, 600).into_iter().enumerate() {
+            for (f, draw) in [Draw::Off, Draw::Tail, Draw::On, Draw::On]
+                .into_iter()
+                .enumerate()
+            {
+                let done = gym_step(&mut ours, action_buttons(a), draw).expect("runs");
+                let theirs_done = gym_step(&mut theirs, action_buttons(a), draw).expect("runs");
+                assert_eq!(
+                    done, theirs_done,
+                    "{name} step {step} frame {f}: episode end"
+                );
+                assert!(
+                    ours.wram() == theirs.wram(),
+                    "{name} step {step} frame {f}: RAM differs"
+                );
+                if draw == Draw::On {
+                    let differ = ours
+                        .screen()
+                        .iter()
+                        .zip(theirs.screen())
+                        .filter(|(a, b)| a != b)
+                        .count();
+                    assert_eq!(differ, 0, "{name} step {step} frame {f}: pixels differ");
+                    pictures += 1;
+                }
+                if done {
+                    ours.restore(&ours_start).expect("restores");
+                    theirs.restore(&theirs_start).expect("restores");
+                    ends += 1;
+                    break;
+                }
+            }
+        }
+        assert!(ends >= 1, "{name}: the run dies at least once ({ends})");
+        eprintln!("{name}: 600 steps, {ends} episode ends, {pictures} pictures equal");
+    }
+}
+
+/// The agent steps' observations (drawn only where looked at, a death
+/// inside a step drawn again) are those of every frame drawn.
+#[test]
+fn agent_steps_see_what_the_cycle_accurate_reference_draws() {
+    use sap_envs::Env as _;
+    use sap_envs::nes::reference::Tetanes;
+    use sap_envs::nes::{Draw, OBS, action_buttons, gray_frame, gym_step};
+    let Some((_, rom, stage)) = on_1_1() else {
+        return;
+    };
+    let mut env = without_sticky(&rom, stage);
+    let mut theirs = Tetanes::boot(&rom, stage).expect("boots");
+    let start = theirs.save().expect("saves");
+    let mut ends = 0;
+    for (step, a) in held_actions(7, 500).into_iter().enumerate() {
+        let s = env.step(a).expect("a step");
+        let (mut before, mut last) = (vec![0; OBS * OBS], vec![0; OBS * OBS]);
+        let mut done = false;
+        for f in 0..4 {
+            done = gym_step(&mut theirs, action_buttons(a), Draw::On).expect("runs");
+            if f == 2 {
+                gray_frame(theirs.screen(), &mut before);
+            }
+            if done || f == 3 {
+                gray_frame(theirs.screen(), &mut last);
+                if f < 2 {
+                    before.clone_from(&last);
+                }
+                break;
+            }
+        }
+        let want: Vec<u8> = last.iter().zip(&before).map(|(l, b)| *l.max(b)).collect();
+        let state = env.state().expect("a state");
+        assert_eq!(
+            state.frames[3 * OBS * OBS..],
+            want[..],
+            "step {step}: observation"
+        );
+        assert_eq!(s.terminated, done, "step {step}");
+        if s.terminated {
+            env.reset(0);
+            theirs.restore(&start).expect("restores");
+            ends += 1;
+        }
+    }
+    assert!(ends >= 2, "the run dies more than once ({ends})");
+}
+
+/// A world without pictures (the perfect-dynamics planner's) steps to the
+/// same positions, RAM and episode ends; only its observation frames go stale.
+#[test]
+fn a_world_without_pictures_moves_alike() {
+    use sap_envs::Env as _;
+    use sap_envs::MarioWorld as _;
+    let Some((_, rom, stage)) = on_1_1() else {
+        return;
+    };
+    let mut drawn = without_sticky(&rom, stage);
+    let mut blind = drawn.without_pictures();
+    blind.reset(0);
+    let (mut ends, mut stale) = (0, 0);
+    for (k, a) in held_actions(3, 300).into_iter().enumerate() {
+        let (s, t) = (
+            drawn.step(a).expect("a step"),
+            blind.step(a).expect("a step"),
+        );
+        let (p, q) = (
+            drawn.state().expect("a state"),
+            blind.state().expect("a state"),
+        );
+        assert_eq!(
+            (p.x_pos, p.y_pos, &p.ram, p.ended),
+            (q.x_pos, q.y_pos, &q.ram, q.ended),
+            "step {k}"
+        );
+        assert_eq!(
+            (s.reward, s.terminated),
+            (t.reward, t.terminated),
+            "step {k}"
+        );
+        stale += usize::from(p.frames != q.frames);
+        if s.terminated {
+            drawn.reset(0);
+            blind.reset(0);
+            ends += 1;
+        }
+    }
+    assert!(
+        ends >= 1 && stale > 250,
+        "{ends} ends, {stale} stale observations"
     );
 }
 
@@ -250,7 +421,7 @@ fn a_sequence_that_clears_1_1_reaches_the_flag_at_the_same_step_in_both() {
         .flat_map(|&a| [action_buttons(a); 4])
         .collect();
     let (theirs, _) = gym_trace(&python, stage, &frames).expect("the reference runs");
-    let (ours, _) = run_frames(&rom, stage, &frames).expect("the emulator runs");
+    let (ours, _) = run_frames(&rom, stage, &frames, Draw::Off).expect("the emulator runs");
     let end = |rows: &[[i64; 4]]| rows.iter().position(|r| r[2] == 1);
     let flag_frame = end(&theirs).expect("gym-super-mario-bros ends the episode");
     assert_eq!(theirs[flag_frame][3], 1, "at the flag, not a death");

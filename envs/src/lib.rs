@@ -221,7 +221,7 @@ pub trait ContingentView: Env {
 /// A Mario world (our engine or the NES game) as SAP's Mario experiment
 /// reads it: where the agent is drawn and how far it moved, so the trainers
 /// and the frozen-frame planner run unchanged on either backend.
-pub trait MarioWorld: Env + Sized {
+pub trait MarioWorld: Env + Send + Sized {
     /// The agent's centre in the 84x84 observation (column, row).
     fn obs_position(&self, state: &Self::State) -> (i32, i32);
 
@@ -245,6 +245,16 @@ pub trait MarioWorld: Env + Sized {
     /// The same level without sticky actions: the "perfect dynamics"
     /// planner imagines exactly its own actions.
     fn without_sticky(&self) -> Self;
+
+    /// The same world for a planner that reads only positions and episode
+    /// ends: a world whose steps draw their observations may skip them, and
+    /// its states then carry stale observation frames.
+    fn without_pictures(&self) -> Self;
+
+    /// How many copies of the world a perfect-dynamics planner steps at
+    /// once: more than one only where a step costs far more than starting a
+    /// thread.
+    const PLAN_THREADS: usize = 1;
 
     /// Where the explorer draws the agent of `state`: its centre in the
     /// level's picture (level pixels) and the camera's left edge.

@@ -244,36 +244,34 @@ pub fn plan<S: Clone>(
 /// The world itself as the dynamics ("perfect dynamics"): only `envs` advances a world.
 #[derive(Debug, Clone)]
 pub struct EnvDynamics<E> {
-    env: E,
+    /// One copy of the world per thread that steps a batch.
+    worlds: Vec<E>,
 }
 
 impl<E: Env> EnvDynamics<E> {
     pub fn new(env: E) -> Self {
-        Self { env }
+        Self { worlds: vec![env] }
     }
 
-    /// Steps a copy of the world from `state`; a finished state stays put.
-    fn step(&mut self, state: &E::State, action: usize) -> Result<(E::State, f32), EnvError> {
-        let (terminated, truncated) = self.env.status(state);
-        if terminated || truncated {
-            return Ok((state.clone(), 1.0));
-        }
-        self.env.set_state(state)?;
-        let out = self.env.advance(action)?;
-        let next = self.env.state().cloned().ok_or(EnvError::NotReset)?;
-        Ok((next, if out.done() { 1.0 } else { 0.0 }))
+    /// Steps each batch on all of `worlds` at once, each claiming the next
+    /// pair: for worlds whose step costs far more than starting a thread
+    /// (the NES emulator's ~1 ms). Each pair's result depends on it alone,
+    /// so the answer is the same on any number of copies.
+    pub fn on(worlds: Vec<E>) -> Self {
+        assert!(!worlds.is_empty(), "at least one world");
+        Self { worlds }
     }
 
     /// The world's true reward for each pair (the oracle's scores).
     fn rewards(&mut self, states: &[E::State], actions: &[usize], out: &mut [f32]) {
+        let env = &mut self.worlds[0];
         for ((s, &a), o) in states.iter().zip(actions).zip(out.iter_mut()) {
-            let done = self.env.status(s);
+            let done = env.status(s);
             *o = if done.0 || done.1 {
                 0.0
             } else {
-                self.env
-                    .set_state(s)
-                    .and_then(|_| self.env.advance(a))
+                env.set_state(s)
+                    .and_then(|_| env.advance(a))
                     .map(|x| x.reward)
                     .unwrap_or(0.0)
             };
@@ -281,14 +279,57 @@ impl<E: Env> EnvDynamics<E> {
     }
 }
 
-impl<E: Env> Dynamics<E::State> for EnvDynamics<E> {
+/// Steps a copy of the world from `state`; a finished state stays put, and
+/// a state the world refuses cannot continue: it is treated as ended.
+fn step_world<E: Env>(env: &mut E, state: &E::State, action: usize) -> (E::State, f32) {
+    let (terminated, truncated) = env.status(state);
+    if terminated || truncated {
+        return (state.clone(), 1.0);
+    }
+    let next = env.set_state(state).and_then(|()| {
+        let out = env.advance(action)?;
+        let next = env.state().cloned().ok_or(EnvError::NotReset)?;
+        Ok((next, if out.done() { 1.0 } else { 0.0 }))
+    });
+    next.unwrap_or_else(|_: EnvError| (state.clone(), 1.0))
+}
+
+impl<E: Env + Send> Dynamics<E::State> for EnvDynamics<E> {
     fn predict(&mut self, states: &[E::State], actions: &[usize]) -> Vec<(E::State, f32)> {
-        states
-            .iter()
-            .zip(actions)
-            // A state the world refuses cannot continue: treat it as ended.
-            .map(|(s, &a)| self.step(s, a).unwrap_or_else(|_| (s.clone(), 1.0)))
-            .collect()
+        if self.worlds.len() == 1 || states.len() < 2 {
+            let env = &mut self.worlds[0];
+            return states
+                .iter()
+                .zip(actions)
+                .map(|(s, &a)| step_world(env, s, a))
+                .collect();
+        }
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let mut done: Vec<(usize, (E::State, f32))> = std::thread::scope(|scope| {
+            let handles: Vec<_> = self
+                .worlds
+                .iter_mut()
+                .map(|env| {
+                    let next = &next;
+                    scope.spawn(move || {
+                        let mut mine = vec![];
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            if i >= states.len() {
+                                return mine;
+                            }
+                            mine.push((i, step_world(env, &states[i], actions[i])));
+                        }
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+                .collect()
+        });
+        done.sort_by_key(|(i, _)| *i);
+        done.into_iter().map(|(_, r)| r).collect()
     }
 }
 
@@ -312,6 +353,37 @@ impl<E: Env> Scorer<E::State> for TrueReward<E> {
 mod tests {
     use super::*;
     use sap_envs::seed;
+
+    /// The world stepped on two threads predicts what one copy does, in order.
+    #[test]
+    fn engine_dynamics_on_two_threads_predict_what_one_does() {
+        use crate::gridworld::GridworldExperiment;
+        use sap_envs::gridworld::LayoutId;
+        let exp = GridworldExperiment::default();
+        let world = || exp.world(LayoutId::Train).expect("the training layout");
+        let mut env = world();
+        env.reset(3);
+        let mut rng = seed::rng(1);
+        let mut states = vec![];
+        let mut actions = vec![];
+        for _ in 0..300 {
+            let a = rng.random_range(0..4);
+            states.push(env.state().cloned().expect("a state"));
+            actions.push(a);
+            if env
+                .step(a)
+                .map(|s| s.terminated || s.truncated)
+                .unwrap_or(true)
+            {
+                env.reset(rng.random());
+            }
+        }
+        let one = EnvDynamics::new(world()).predict(&states, &actions);
+        let two = EnvDynamics::on(vec![world(), world()]).predict(&states, &actions);
+        assert_eq!(one.len(), 300);
+        assert!(one == two, "two threads changed a prediction");
+        assert!(one.iter().any(|(_, d)| *d == 1.0) && one.iter().any(|(_, d)| *d == 0.0));
+    }
 
     /// A point on a line: action 0 moves -1, 1 stays, 2 moves +1.
     struct Line;

@@ -222,6 +222,9 @@ pub enum Command {
         /// A Python with gym-super-mario-bros 7.4.0, to time it beside the NES backend.
         #[arg(long)]
         gym_python: Option<String>,
+        /// Only these groups of figures (repeatable; default: all).
+        #[arg(long, value_enum)]
+        only: Vec<crate::bench::Group>,
     },
 }
 
@@ -421,6 +424,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             repeats,
             rom,
             gym_python,
+            only,
         } => crate::bench::command(
             &out,
             repeats,
@@ -428,6 +432,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
                 rom: sap_envs::nes::rom_path(rom.as_deref()).ok(),
                 python: gym_python,
             },
+            &only,
         ),
         Command::Serve {
             addr,

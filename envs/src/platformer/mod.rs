@@ -654,6 +654,11 @@ impl crate::MarioWorld for Platformer {
         Platformer::with_layout(self.layout.clone(), config)
     }
 
+    /// Steps never draw here (observations are rendered when asked for).
+    fn without_pictures(&self) -> Self {
+        Platformer::with_layout(self.layout.clone(), self.config.clone())
+    }
+
     fn picture_position(state: &PlatformerState) -> ([f32; 2], i32) {
         let b = &state.world.body;
         let centre = [(b.x / SUB + TILE / 2) as f32, (b.y / SUB + TILE / 2) as f32];

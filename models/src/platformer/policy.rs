@@ -190,8 +190,15 @@ impl<E: MarioWorld> PlatformerMpc<E> {
                 p.validate()?;
                 Model::Learned(Box::new(FrozenDynamics::new(p)))
             }
-            DynamicsSource::Perfect(_) => {
-                Model::Engine(Box::new(EnvDynamics::new(world.without_sticky())))
+            DynamicsSource::Perfect(frames) => {
+                // Scoring the frozen frame needs only where the engine puts
+                // the agent, not the pictures it would draw.
+                let copy = || match frames {
+                    PerfectFrames::Frozen => world.without_sticky().without_pictures(),
+                    PerfectFrames::Real => world.without_sticky(),
+                };
+                let worlds = (0..E::PLAN_THREADS.max(1)).map(|_| copy()).collect();
+                Model::Engine(Box::new(EnvDynamics::on(worlds)))
             }
         };
         Ok(Self {

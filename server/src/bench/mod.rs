@@ -24,6 +24,7 @@ use sap_models::platformer::net::{
     DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams,
 };
 use sap_models::platformer::planner::{FrozenDynamics, FrozenScorer, Imagined, greedy_actions};
+use sap_models::platformer::policy::{DynamicsSource, PerfectFrames, PlatformerMpc, ScoreSource};
 use sap_models::scorer::ViewScorer;
 use sap_models::scorer::{ViewDataset, train_scorer};
 use sap_models::weights::WeightSource;
@@ -339,21 +340,46 @@ fn nes_figures(
     figures: &mut Map<String, Value>,
     repeats: usize,
 ) -> Result<()> {
-    use sap_envs::nes::{NesConfig, NesMario, Rom, Stage, jumping_run, run_frames};
+    use sap_envs::nes::{Draw, NesConfig, NesMario, Rom, Stage, jumping_run, run_frames};
     let rom = Rom::read(rom)?;
     let stage = Stage::parse("smb-1-1")?;
     let frames = jumping_run(3000);
-    let mut rates = vec![];
-    for _ in 0..repeats.max(1) {
-        rates.push(run_frames(&rom, stage, &frames)?.1);
+    for (name, draw) in [
+        ("nes_frames_per_s", Draw::Off),
+        ("nes_drawn_frames_per_s", Draw::On),
+    ] {
+        let mut rates = vec![];
+        for _ in 0..repeats.max(1) {
+            rates.push(run_frames(&rom, stage, &frames, draw)?.1);
+        }
+        rates.sort_by(f64::total_cmp);
+        figures.insert(name.into(), json!(rates[rates.len() / 2]));
     }
-    rates.sort_by(f64::total_cmp);
-    figures.insert("nes_frames_per_s".into(), json!(rates[rates.len() / 2]));
     let mut env = NesMario::new(&rom, stage, NesConfig::default())?;
     figures.insert(
         "nes_obs_steps_per_s".into(),
         json!(env_steps_per_s(&mut env, 1000, true, repeats)),
     );
+    // Planning through the emulator as `sap eval` runs `mbhp-perfect`: MBHP's
+    // prior over 128 sequences of 10 agent steps, the emulator stepping them
+    // (without pictures, on both cores), from a state 25 steps (walking right)
+    // into 1-1, where the emulator's time is all there is.
+    let (_, _) = env.reset(0);
+    for _ in 0..25 {
+        env.step(1)?;
+    }
+    let state = env.state().cloned().context("reset gives a state")?;
+    let mut mpc = PlatformerMpc::new(
+        sap_models::platformer::config::mario_plan(),
+        &ScoreSource::Prior,
+        &DynamicsSource::Perfect(PerfectFrames::Frozen),
+        &env,
+    )?;
+    let mut rng = seed::rng(0);
+    let secs = median_seconds(repeats.max(1), || {
+        std::hint::black_box(mpc.decide(&env, &state, &mut rng));
+    });
+    figures.insert("nes_perfect_decision_ms".into(), json!(secs * 1e3));
     if let Some(py) = python {
         let (_, fps) = crate::nes::gym_trace(py, stage, &frames)?;
         figures.insert("gym_super_mario_bros_frames_per_s".into(), json!(fps));
@@ -369,10 +395,80 @@ pub struct NesBench {
     pub python: Option<String>,
 }
 
-pub fn run(out: &Path, models: &GridModels, repeats: usize, nes: &NesBench) -> Result<Value> {
+/// The groups of figures `sap bench --only` picks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Group {
+    /// The gridworld's world, planner and scorer training.
+    Gridworld,
+    /// The Mario-like world and planning with its networks.
+    Platformer,
+    /// Every trainer of the Mario networks.
+    Training,
+    /// The NES backend: frames, agent steps, planning through the emulator.
+    Nes,
+}
+
+pub fn run(
+    out: &Path,
+    models: &GridModels,
+    repeats: usize,
+    nes: &NesBench,
+    only: &[Group],
+) -> Result<Value> {
+    let wanted = |g: Group| only.is_empty() || only.contains(&g);
+    let mut figures = Map::new();
+    if wanted(Group::Gridworld) {
+        gridworld_figures(models, &mut figures, repeats)?;
+    }
+    if wanted(Group::Platformer) {
+        // The platformer on the shipped training level (a full-length layout).
+        let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
+        let mut platformer =
+            Platformer::new(level, PlatformerConfig::default()).map_err(anyhow::Error::msg)?;
+        figures.insert(
+            "platformer_steps_per_s".into(),
+            json!(env_steps_per_s(&mut platformer, 200_000, false, repeats)),
+        );
+        figures.insert(
+            "platformer_obs_steps_per_s".into(),
+            json!(env_steps_per_s(&mut platformer, 20_000, true, repeats)),
+        );
+
+        mario_planning(&mut platformer, &mut figures, repeats)?;
+    }
+    if wanted(Group::Training) {
+        mario_training(&mut figures, repeats)?;
+    }
+    if wanted(Group::Nes) {
+        match &nes.rom {
+            Some(rom) => nes_figures(rom, nes.python.as_deref(), &mut figures, repeats)?,
+            None => {
+                figures.insert(
+                    "nes_frames_per_s".into(),
+                    json!("not run: give --rom or SAP_SMB_ROM"),
+                );
+            }
+        }
+    }
+    figures.insert("machine".into(), machine());
+    let report = Value::Object(figures);
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("{}: cannot create output folder", out.display()))?;
+    let path = out.join("bench.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
+        .with_context(|| format!("{}: cannot write", path.display()))?;
+    Ok(report)
+}
+
+/// The gridworld's figures: the world with and without observations, one
+/// SAP decision through the world itself and scorer training.
+fn gridworld_figures(
+    models: &GridModels,
+    figures: &mut Map<String, Value>,
+    repeats: usize,
+) -> Result<()> {
     let exp = GridworldExperiment::default();
     let mut env = exp.world(LayoutId::Train).map_err(anyhow::Error::msg)?;
-    let mut figures = Map::new();
     figures.insert(
         "gridworld_steps_per_s".into(),
         json!(env_steps_per_s(&mut env, 200_000, false, repeats)),
@@ -381,22 +477,6 @@ pub fn run(out: &Path, models: &GridModels, repeats: usize, nes: &NesBench) -> R
         "gridworld_obs_steps_per_s".into(),
         json!(env_steps_per_s(&mut env, 20_000, true, repeats)),
     );
-
-    // The platformer on the shipped training level (a full-length layout).
-    let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
-    let mut platformer =
-        Platformer::new(level, PlatformerConfig::default()).map_err(anyhow::Error::msg)?;
-    figures.insert(
-        "platformer_steps_per_s".into(),
-        json!(env_steps_per_s(&mut platformer, 200_000, false, repeats)),
-    );
-    figures.insert(
-        "platformer_obs_steps_per_s".into(),
-        json!(env_steps_per_s(&mut platformer, 20_000, true, repeats)),
-    );
-
-    mario_planning(&mut platformer, &mut figures, repeats)?;
-    mario_training(&mut figures, repeats)?;
 
     // One SAP decision: exhaustive 4^4 sequences through the world itself.
     let net = models
@@ -445,29 +525,11 @@ pub fn run(out: &Path, models: &GridModels, repeats: usize, nes: &NesBench) -> R
         "gridworld_scorer_train_steps_per_s".into(),
         json!(iterations as f64 / secs),
     );
-
-    match &nes.rom {
-        Some(rom) => nes_figures(rom, nes.python.as_deref(), &mut figures, repeats)?,
-        None => {
-            figures.insert(
-                "nes_frames_per_s".into(),
-                json!("not run: give --rom or SAP_SMB_ROM"),
-            );
-        }
-    }
-
-    figures.insert("machine".into(), machine());
-    let report = Value::Object(figures);
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("{}: cannot create output folder", out.display()))?;
-    let path = out.join("bench.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&report)? + "\n")
-        .with_context(|| format!("{}: cannot write", path.display()))?;
-    Ok(report)
+    Ok(())
 }
 
 /// `sap bench`: every figure, on the shipped weights, into `out/bench.json`.
-pub fn command(out: &Path, repeats: usize, nes: &NesBench) -> Result<()> {
+pub fn command(out: &Path, repeats: usize, nes: &NesBench, only: &[Group]) -> Result<()> {
     if !(1..=MAX_REPEATS).contains(&repeats) {
         bail!("--repeats {repeats} is outside 1..={MAX_REPEATS}");
     }
@@ -478,7 +540,7 @@ pub fn command(out: &Path, repeats: usize, nes: &NesBench) -> Result<()> {
         true,
     )?;
     let out = create_out(out)?;
-    let report = run(&out, &models, repeats, nes)?;
+    let report = run(&out, &models, repeats, nes, only)?;
     info!(%report, "bench");
     crate::gridworld::record(&out, "bench", 0, &exp, report)
 }

@@ -29,15 +29,21 @@ use image::RgbImage;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use tetanes_core::control_deck::{Config, ControlDeck, HeadlessMode};
-use tetanes_core::input::{JoypadBtnState, Player};
-use tetanes_core::prelude::{NesRegion, RamState};
-use tetanes_core::video::VideoFilter;
+
+mod cpu;
+mod machine;
+mod ppu;
+pub mod reference;
+
+use machine::Machine;
 
 /// The environment variable that names the ROM when no flag does.
 pub const ROM_ENV: &str = "SAP_SMB_ROM";
 /// CPU cycles in one nes-py frame.
 pub const CYCLES_PER_FRAME: i64 = 29_781;
+/// How many cycles at the end of a frame [`Draw::Tail`] draws: more than any
+/// instruction (with the interrupt it may take) runs over a boundary.
+const TAIL_CYCLES: u64 = 200;
 pub const SCREEN_W: usize = 256;
 pub const SCREEN_H: usize = 240;
 /// Observation side and stack depth: the Mario-like world's.
@@ -299,42 +305,133 @@ impl MarioRam<'_> {
     }
 }
 
-/// The emulator with nes-py's frames and gym-super-mario-bros' stage set-up.
+/// What the stage set-up and gym-super-mario-bros' `step` need of a console:
+/// nes-py frames and the game's RAM. The fast core ([`Console`]) and the
+/// cycle-accurate reference ([`reference::Tetanes`]) both run them, so the
+/// parity tests compare the cores and nothing else.
+pub trait Frames {
+    /// One nes-py frame with `buttons` held, drawn as `draw` says (the game
+    /// runs the same either way).
+    fn run_frame(&mut self, buttons: u8, draw: Draw) -> Result<(), NesError>;
+    fn wram(&self) -> &[u8];
+    fn poke(&mut self, at: usize, value: u8);
+}
+
+/// How much of a frame to draw. A picture read after frame `f` holds the
+/// pixels of the last PPU frame's worth of dots, which reach back a few
+/// dots into frame `f - 1` (a frame after one that ran over its boundary is
+/// that much shorter), so the frame before a looked-at one draws its tail.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Draw {
+    Off,
+    Tail,
+    On,
+}
+
+fn write_stage(c: &mut impl Frames, stage: Stage) {
+    c.poke(0x75f, stage.world - 1);
+    c.poke(0x75c, stage.stage - 1);
+    c.poke(0x760, stage.area() - 1);
+}
+
+/// Skips the start screen and selects `stage`, as gym-super-mario-bros' reset.
+fn start_stage(c: &mut impl Frames, stage: Stage) -> Result<(), NesError> {
+    c.run_frame(START, Draw::On)?;
+    c.run_frame(0, Draw::On)?;
+    // Bounded: the game's clock starts within a few hundred frames.
+    let mut budget = 10_000;
+    while MarioRam(c.wram()).time() == 0 {
+        c.run_frame(START, Draw::On)?;
+        write_stage(c, stage);
+        c.run_frame(0, Draw::On)?;
+        c.poke(0x7a0, 0);
+        budget -= 1;
+        if budget == 0 {
+            return Err(NesError::Emulator("the game never started".into()));
+        }
+    }
+    let mut last = MarioRam(c.wram()).time();
+    while MarioRam(c.wram()).time() >= last {
+        last = MarioRam(c.wram()).time();
+        c.run_frame(START, Draw::On)?;
+        c.run_frame(0, Draw::On)?;
+        budget -= 1;
+        if budget == 0 {
+            return Err(NesError::Emulator("the game clock never ran".into()));
+        }
+    }
+    Ok(())
+}
+
+/// gym-super-mario-bros' single-stage `step` on one frame: returns whether
+/// the episode ended; if not, runs out the area-change timer and the frames
+/// in which Mario is busy, as it does (drawn when the step's frame is).
+pub fn gym_step(c: &mut impl Frames, buttons: u8, draw: Draw) -> Result<bool, NesError> {
+    c.run_frame(buttons, draw)?;
+    if MarioRam(c.wram()).done() {
+        return Ok(true);
+    }
+    let timer = c.wram()[0x6de];
+    if timer > 1 && timer < 255 {
+        c.poke(0x6de, 1);
+    }
+    let mut budget = 100_000;
+    while MarioRam(c.wram()).is_busy() || MarioRam(c.wram()).is_world_over() {
+        c.poke(0x7a0, 0);
+        c.run_frame(0, draw)?;
+        budget -= 1;
+        if budget == 0 {
+            return Err(NesError::Emulator("Mario stayed busy".into()));
+        }
+    }
+    Ok(false)
+}
+
+/// The game on our own console (`machine.rs`): nes-py's frames, exact CPU
+/// timing, pictures only when asked for.
 #[derive(Debug, Clone)]
 pub struct Console {
-    deck: ControlDeck,
-    /// Cycles the current frame still owes (at most 0 between frames: an
-    /// instruction that crosses the boundary is paid back by the next frame).
-    owed: i64,
+    machine: Machine,
+    /// The CPU cycle at which the current nes-py frame ends: frames are
+    /// counted from power-on, so an instruction that runs over the boundary
+    /// is paid back by the next frame and the boundary never drifts.
+    frame_end: u64,
     stage: Stage,
 }
 
-/// A console's saved state: the emulator's bytes and the frame boundary.
+/// A console's saved state: a few KiB, shared until restored.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ConsoleState {
-    bytes: Arc<Vec<u8>>,
-    owed: i64,
+    state: Arc<machine::State>,
+    frame_end: u64,
+}
+
+/// Each palette entry's gray level times 1024 (ITU-R 601 luma, as the Atari
+/// wrappers' gray), so a gray frame reads one number per pixel.
+fn luma_table() -> &'static [u32; 512] {
+    static TABLE: std::sync::OnceLock<[u32; 512]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let palette = tetanes_core::ppu::Ppu::NTSC_PALETTE;
+        std::array::from_fn(|i| {
+            let q = &palette[i * 3..i * 3 + 3];
+            306 * u32::from(q[0]) + 601 * u32::from(q[1]) + 117 * u32::from(q[2])
+        })
+    })
 }
 
 impl Console {
     /// Powers on with `rom`, skips the start screen and selects `stage`:
     /// the state every episode starts from.
     pub fn boot(rom: &Rom, stage: Stage) -> Result<Self, NesError> {
-        let config = Config::default()
-            .with_region(NesRegion::Ntsc)
-            .with_ram_state(RamState::AllZeros)
-            .with_sram_dir(None)
-            .with_headless_mode(HeadlessMode::NO_AUDIO)
-            .with_filter(VideoFilter::Pixellate);
-        let mut deck = ControlDeck::with_config(config);
-        deck.load_rom("super-mario-bros.nes", &mut rom.0.as_slice())
-            .map_err(|e| NesError::Emulator(e.to_string()))?;
+        let cart = Arc::new(machine::Cart::from_ines(&rom.0)?);
+        let machine = Machine::power_on(cart);
+        let frame_end = machine.state.cpu.cycles;
         let mut c = Console {
-            deck,
-            owed: 0,
+            machine,
+            frame_end,
             stage,
         };
-        c.skip_start_screen()?;
+        start_stage(&mut c, stage)?;
         Ok(c)
     }
 
@@ -343,143 +440,96 @@ impl Console {
     }
 
     pub fn ram(&self) -> MarioRam<'_> {
-        MarioRam(self.deck.wram())
+        MarioRam(&self.machine.state.ram)
     }
 
-    /// One nes-py frame with `buttons` held.
+    /// One nes-py frame with `buttons` held, drawn.
     pub fn frame(&mut self, buttons: u8) -> Result<(), NesError> {
-        self.deck.joypad_mut(Player::One).buttons =
-            JoypadBtnState::from_bits_truncate(u16::from(buttons));
-        self.owed += CYCLES_PER_FRAME;
-        while self.owed > 0 {
-            let before = self.deck.bus().cpu.cycle;
-            self.deck
-                .clock_instr()
-                .map_err(|e| NesError::Emulator(e.to_string()))?;
-            self.owed -= i64::from(self.deck.bus().cpu.cycle.wrapping_sub(before));
-        }
-        self.deck.bus_mut().clock_sync();
-        Ok(())
+        self.run_frame(buttons, Draw::On)
     }
 
-    fn poke(&mut self, at: usize, value: u8) {
-        self.deck.wram_mut()[at] = value;
-    }
-
-    fn write_stage(&mut self) {
-        self.poke(0x75f, self.stage.world - 1);
-        self.poke(0x75c, self.stage.stage - 1);
-        self.poke(0x760, self.stage.area() - 1);
-    }
-
-    fn skip_start_screen(&mut self) -> Result<(), NesError> {
-        self.frame(START)?;
-        self.frame(0)?;
-        // Bounded: the game's clock starts within a few hundred frames.
-        let mut budget = 10_000;
-        while self.ram().time() == 0 {
-            self.frame(START)?;
-            self.write_stage();
-            self.frame(0)?;
-            self.poke(0x7a0, 0);
-            budget -= 1;
-            if budget == 0 {
-                return Err(NesError::Emulator("the game never started".into()));
-            }
-        }
-        let mut last = self.ram().time();
-        while self.ram().time() >= last {
-            last = self.ram().time();
-            self.frame(START)?;
-            self.frame(0)?;
-            budget -= 1;
-            if budget == 0 {
-                return Err(NesError::Emulator("the game clock never ran".into()));
-            }
-        }
-        Ok(())
-    }
-
-    /// gym-super-mario-bros' single-stage `step` on one frame: returns
-    /// whether the episode ended; if not, runs out the area-change timer and
-    /// the frames in which Mario is busy, as it does.
+    /// gym-super-mario-bros' `step` on one frame (see [`gym_step`]).
     pub fn gym_step(&mut self, buttons: u8) -> Result<bool, NesError> {
-        self.frame(buttons)?;
-        if self.ram().done() {
-            return Ok(true);
-        }
-        let timer = self.deck.wram()[0x6de];
-        if timer > 1 && timer < 255 {
-            self.poke(0x6de, 1);
-        }
-        let mut budget = 100_000;
-        while self.ram().is_busy() || self.ram().is_world_over() {
-            self.poke(0x7a0, 0);
-            self.frame(0)?;
-            budget -= 1;
-            if budget == 0 {
-                return Err(NesError::Emulator("Mario stayed busy".into()));
-            }
-        }
-        Ok(false)
+        gym_step(self, buttons, Draw::On)
     }
 
     pub fn save(&self) -> Result<ConsoleState, NesError> {
-        let n = self
-            .deck
-            .serialized_state_len()
-            .map_err(|e| NesError::Emulator(e.to_string()))?;
-        let mut bytes = vec![0; n];
-        self.deck
-            .serialize_state_into(&mut bytes)
-            .map_err(|e| NesError::Emulator(e.to_string()))?;
         Ok(ConsoleState {
-            bytes: Arc::new(bytes),
-            owed: self.owed,
+            state: Arc::new(self.machine.state.clone()),
+            frame_end: self.frame_end,
         })
     }
 
+    /// Restores a saved state. The screen comes back blank, as tetanes-core's
+    /// does (the data were made with it): a picture read one frame later shows
+    /// palette colour 0 in the few dots the frame before would have drawn.
     pub fn restore(&mut self, state: &ConsoleState) -> Result<(), NesError> {
-        self.deck
-            .deserialize_state(&state.bytes)
-            .map_err(|e| NesError::Emulator(e.to_string()))?;
-        self.owed = state.owed;
+        self.machine.state.clone_from(&state.state);
+        self.machine.screen.fill(0);
+        self.frame_end = state.frame_end;
         Ok(())
     }
 
-    /// The picture the PPU last drew, RGB.
+    /// The picture as drawn so far, RGB (tetanes-core's palette).
     pub fn picture(&self) -> RgbImage {
-        let mut rgba = vec![0; SCREEN_W * SCREEN_H * 4];
-        let buffer = rgba.as_mut_slice().try_into().expect("one frame's RGBA");
-        self.deck.frame_buffer_into(buffer);
+        let palette = tetanes_core::ppu::Ppu::NTSC_PALETTE;
         let mut img = RgbImage::new(SCREEN_W as u32, SCREEN_H as u32);
-        for (p, q) in img.pixels_mut().zip(rgba.chunks_exact(4)) {
-            p.0 = [q[0], q[1], q[2]];
+        for (p, &c) in img.pixels_mut().zip(self.machine.screen.iter()) {
+            let i = usize::from(c) * 3;
+            p.0 = [palette[i], palette[i + 1], palette[i + 2]];
         }
         img
     }
 
-    /// The last drawn picture in gray, area-averaged to 84x84.
-    fn gray_frame(&mut self, out: &mut [u8]) {
-        let rgba = self.deck.frame_buffer();
-        let span = |i: usize, n: usize| (i * n / OBS, ((i + 1) * n / OBS).max(i * n / OBS + 1));
-        for oy in 0..OBS {
-            let (y0, y1) = span(oy, SCREEN_H);
-            for ox in 0..OBS {
-                let (x0, x1) = span(ox, SCREEN_W);
-                let mut sum = 0u32;
-                for y in y0..y1 {
-                    for x in x0..x1 {
-                        let q = &rgba[(y * SCREEN_W + x) * 4..];
-                        // ITU-R 601 luma in 1/1024ths, as the Atari wrappers' gray.
-                        sum +=
-                            306 * u32::from(q[0]) + 601 * u32::from(q[1]) + 117 * u32::from(q[2]);
-                    }
+    /// The picture in gray, area-averaged to 84x84.
+    fn gray_frame(&self, out: &mut [u8]) {
+        gray_frame(&self.machine.screen[..], out);
+    }
+
+    /// The picture as drawn so far: palette indices, as [`reference::Tetanes::screen`].
+    pub fn screen(&self) -> &[u16] {
+        &self.machine.screen[..]
+    }
+}
+
+/// A screen of palette indices in gray, area-averaged to `OBS` x `OBS`.
+pub fn gray_frame(screen: &[u16], out: &mut [u8]) {
+    let luma = luma_table();
+    let span = |i: usize, n: usize| (i * n / OBS, ((i + 1) * n / OBS).max(i * n / OBS + 1));
+    for oy in 0..OBS {
+        let (y0, y1) = span(oy, SCREEN_H);
+        for ox in 0..OBS {
+            let (x0, x1) = span(ox, SCREEN_W);
+            let mut sum = 0u32;
+            for y in y0..y1 {
+                for &c in &screen[y * SCREEN_W + x0..y * SCREEN_W + x1] {
+                    sum += luma[usize::from(c) & 511];
                 }
-                let n = ((y1 - y0) * (x1 - x0)) as u32 * 1024;
-                out[oy * OBS + ox] = ((sum + n / 2) / n) as u8;
             }
+            let n = ((y1 - y0) * (x1 - x0)) as u32 * 1024;
+            out[oy * OBS + ox] = ((sum + n / 2) / n) as u8;
         }
+    }
+}
+
+impl Frames for Console {
+    fn run_frame(&mut self, buttons: u8, draw: Draw) -> Result<(), NesError> {
+        self.machine.state.buttons = buttons;
+        self.frame_end += CYCLES_PER_FRAME as u64;
+        if draw == Draw::Tail {
+            self.machine.drawing = false;
+            self.machine.run_to(self.frame_end - TAIL_CYCLES)?;
+        }
+        self.machine.drawing = draw != Draw::Off;
+        self.machine.run_to(self.frame_end)
+    }
+
+    fn wram(&self) -> &[u8] {
+        &self.machine.state.ram
+    }
+
+    fn poke(&mut self, at: usize, value: u8) {
+        self.machine.state.ram[at] = value;
     }
 }
 
@@ -488,18 +538,20 @@ pub type FrameRow = [i64; 4];
 
 /// Runs controller bytes frame by frame from the start of `stage`, as
 /// gym-super-mario-bros' raw single-stage env steps them (restarting after
-/// each episode end); returns each frame's row and the frames per second.
+/// each episode end), drawn as `draw` says; returns each frame's row and the
+/// frames per second.
 pub fn run_frames(
     rom: &Rom,
     stage: Stage,
     frames: &[u8],
+    draw: Draw,
 ) -> Result<(Vec<FrameRow>, f64), NesError> {
     let mut console = Console::boot(rom, stage)?;
     let start = console.save()?;
     let mut rows = Vec::with_capacity(frames.len());
     let t = std::time::Instant::now();
     for &b in frames {
-        let done = console.gym_step(b)?;
+        let done = gym_step(&mut console, b, draw)?;
         let ram = console.ram();
         rows.push([
             i64::from(ram.x_pos()),
@@ -652,6 +704,9 @@ pub struct NesMario {
     y_start: i32,
     start_ram: Vec<u8>,
     state: Option<NesState>,
+    /// Whether steps draw their observation frames (see
+    /// [`MarioWorld::without_pictures`]).
+    pictures: bool,
 }
 
 impl NesMario {
@@ -679,6 +734,7 @@ impl NesMario {
             y_start,
             start_ram,
             state: None,
+            pictures: true,
         })
     }
 
@@ -716,20 +772,29 @@ impl NesMario {
         }
     }
 
-    /// One agent step from `state` (which the console must hold).
-    fn advance_state(&mut self, state: &mut NesState, action: usize) -> Result<Outcome, NesError> {
-        let action = if crate::seed::sticky(state.seed, state.step, self.config.sticky) {
-            usize::from(state.last_action)
-        } else {
-            action
-        };
-        let buttons = action_buttons(action);
-        let x0 = state.x_pos;
+    /// The frames of one agent step with `buttons` from `state` (which the
+    /// console holds): the pixel-wise max of its last two frames in gray.
+    /// Only those are drawn (and the tail of the one before them).
+    fn step_frames(&mut self, state: &mut NesState, buttons: u8) -> Result<Vec<u8>, NesError> {
         let mut last = vec![0u8; OBS * OBS];
         let mut before = vec![0u8; OBS * OBS];
         let frames = self.config.frames_per_step;
+        let draw = |f: u32| match frames - f {
+            1 | 2 => Draw::On,
+            3 => Draw::Tail,
+            _ => Draw::Off,
+        };
         for f in 0..frames {
-            let ended = self.console.gym_step(buttons)?;
+            let mut ended = gym_step(&mut self.console, buttons, draw(f))?;
+            if ended && draw(f) != Draw::On {
+                // The episode ended in a frame nobody was to look at: the
+                // step again from its start (the console held `state`), drawn.
+                self.console.restore(&state.console)?;
+                for _ in 0..f {
+                    gym_step(&mut self.console, buttons, Draw::On)?;
+                }
+                ended = gym_step(&mut self.console, buttons, Draw::On)?;
+            }
             if f + 2 == frames {
                 self.console.gray_frame(&mut before);
             }
@@ -745,8 +810,30 @@ impl NesMario {
         for (l, b) in last.iter_mut().zip(&before) {
             *l = (*l).max(*b);
         }
-        state.frames.drain(..OBS * OBS);
-        state.frames.extend_from_slice(&last);
+        Ok(last)
+    }
+
+    /// One agent step from `state` (which the console must hold).
+    fn advance_state(&mut self, state: &mut NesState, action: usize) -> Result<Outcome, NesError> {
+        let action = if crate::seed::sticky(state.seed, state.step, self.config.sticky) {
+            usize::from(state.last_action)
+        } else {
+            action
+        };
+        let buttons = action_buttons(action);
+        let x0 = state.x_pos;
+        if self.pictures {
+            let last = self.step_frames(state, buttons)?;
+            state.frames.drain(..OBS * OBS);
+            state.frames.extend_from_slice(&last);
+        } else {
+            for _ in 0..self.config.frames_per_step {
+                state.ended = gym_step(&mut self.console, buttons, Draw::Off)?;
+                if state.ended {
+                    break;
+                }
+            }
+        }
         let ram = self.console.ram();
         state.x_pos = ram.x_pos();
         state.y_pos = ram.y_pos();
@@ -843,6 +930,15 @@ impl crate::MarioWorld for NesMario {
         copy.config.sticky = 0.0;
         copy
     }
+
+    fn without_pictures(&self) -> Self {
+        let mut copy = self.clone();
+        copy.pictures = false;
+        copy
+    }
+
+    /// An agent step is ~1 ms of emulation.
+    const PLAN_THREADS: usize = 2;
 
     fn picture_position(state: &NesState) -> ([f32; 2], i32) {
         let ram = state.ram();
