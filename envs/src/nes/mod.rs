@@ -1,14 +1,17 @@
-//! The real Super Mario Bros as a second Mario backend, on the in-process NES
-//! emulator `tetanes-core` (headless, no audio), with gym-super-mario-bros
-//! 7.4.0's semantics, so the paper's own setting runs in the same system.
+//! The real Super Mario Bros as a second Mario backend, on our own in-process
+//! console (`machine.rs`, `cpu.rs`, `ppu.rs`; no audio), with
+//! gym-super-mario-bros 7.4.0's semantics, so the paper's own setting runs in
+//! the same system. tetanes-core, cycle-accurate and several times slower,
+//! is the reference the tests hold it to ([`reference`]) and its palette
+//! gives the colours.
 //!
 //! **Frames** ([`Console`]) are nes-py's: one frame is exactly 29,781 CPU
-//! cycles with the controller byte held (nes-py's bit order, which is also
-//! tetanes' button bits), counted across frames so the boundary never drifts
-//! by more than one instruction. The emulator is set up as nes-py's: NTSC (the
-//! shipped ROM's header says PAL, which tetanes would pick), power-on RAM all
-//! zeros, no save files. [`Console::boot`] skips the start screen and selects
-//! the stage as gym-super-mario-bros does, and [`Console::gym_step`] is its
+//! cycles with the controller byte held (nes-py's bit order, which is the
+//! pad's shift order), counted across frames so the boundary never drifts
+//! by more than one instruction. The console is set up as nes-py's: NTSC
+//! (the shipped ROM's header says PAL), power-on RAM all zeros.
+//! [`Console::boot`] skips the start screen and selects the stage as
+//! gym-super-mario-bros does, and [`Console::gym_step`] is its
 //! raw single-stage `step`: the frame, the episode end (dying, dead or the
 //! flag) and, when the episode goes on, the skipped area-change and "busy"
 //! frames. [`MarioRam`] reads the same RAM addresses for `info`.

@@ -355,6 +355,20 @@ fn nes_figures(
         rates.sort_by(f64::total_cmp);
         figures.insert(name.into(), json!(rates[rates.len() / 2]));
     }
+    // tetanes-core (the cycle-accurate reference our console is checked
+    // against, the backend before it) on the same frames, in the same run.
+    let mut reference = sap_envs::nes::reference::Tetanes::boot(&rom, stage)?;
+    let start = reference.save()?;
+    let t = Instant::now();
+    for &b in &frames {
+        if sap_envs::nes::gym_step(&mut reference, b, Draw::On)? {
+            reference.restore(&start)?;
+        }
+    }
+    figures.insert(
+        "tetanes_frames_per_s".into(),
+        json!(frames.len() as f64 / t.elapsed().as_secs_f64()),
+    );
     let mut env = NesMario::new(&rom, stage, NesConfig::default())?;
     figures.insert(
         "nes_obs_steps_per_s".into(),
