@@ -118,8 +118,8 @@ fn held_actions(seed: u64, n: usize) -> Vec<usize> {
 /// then the last two frames), through deaths and restarts.
 #[test]
 fn the_fast_console_matches_the_cycle_accurate_reference_frame_by_frame() {
-    use sap_envs::nes::reference::Tetanes;
     use sap_envs::nes::{Console, Draw, Frames as _, action_buttons, gym_step};
+    use sap_server::nes::Tetanes;
     let Some((_, path)) = reference() else {
         return;
     };
@@ -177,8 +177,8 @@ fn the_fast_console_matches_the_cycle_accurate_reference_frame_by_frame() {
 #[test]
 fn agent_steps_see_what_the_cycle_accurate_reference_draws() {
     use sap_envs::Env as _;
-    use sap_envs::nes::reference::Tetanes;
     use sap_envs::nes::{Draw, OBS, action_buttons, gray_frame, gym_step};
+    use sap_server::nes::Tetanes;
     let Some((_, rom, stage)) = on_1_1() else {
         return;
     };

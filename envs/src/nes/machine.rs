@@ -9,7 +9,6 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use super::NesError;
 use super::ppu::{Canvas, Mirroring, Ppu, Screen};
 
 /// The PPU's dot when the CPU's cycle counter reads zero (tetanes-core's
@@ -23,6 +22,16 @@ const ACCESS_DOTS: u64 = 2;
 /// CPU cycles the power-on reset takes before the first instruction.
 const RESET_CYCLES: u64 = 7;
 
+/// What can stop the console: a cartridge shorter than its header, or an
+/// opcode the CPU does not know (the game jumped somewhere it never goes).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Fault {
+    #[error("the ROM is shorter than its header says")]
+    ShortRom,
+    #[error("unknown opcode {op:#04x} at {pc:#06x}")]
+    Jammed { pc: u16, op: u8 },
+}
+
 /// The cartridge's memory: NROM, 32 KiB of program and 8 KiB of characters.
 #[derive(Debug)]
 pub struct Cart {
@@ -33,13 +42,11 @@ pub struct Cart {
 
 impl Cart {
     /// From an iNES image the caller has checked is NROM-256 with 8 KiB CHR.
-    pub fn from_ines(bytes: &[u8]) -> Result<Self, NesError> {
+    pub fn from_ines(bytes: &[u8]) -> Result<Self, Fault> {
         let trainer = if bytes[6] & 0x04 != 0 { 512 } else { 0 };
         let prg_at = 16 + trainer;
         let chr_at = prg_at + 0x8000;
-        let chr = bytes
-            .get(chr_at..chr_at + 0x2000)
-            .ok_or_else(|| NesError::Emulator("the ROM is shorter than its header says".into()))?;
+        let chr = bytes.get(chr_at..chr_at + 0x2000).ok_or(Fault::ShortRom)?;
         Ok(Cart {
             prg: bytes[prg_at..chr_at].to_vec(),
             chr: chr.to_vec(),
@@ -278,7 +285,7 @@ impl Machine {
 
     /// Runs whole instructions until `cycles` CPU cycles have passed since
     /// `start` (the last one may run over), then brings the PPU up to date.
-    pub fn run_to(&mut self, end: u64) -> Result<(), NesError> {
+    pub fn run_to(&mut self, end: u64) -> Result<(), Fault> {
         while self.state.cpu.cycles < end {
             self.instruction();
             self.sync_due();
@@ -287,9 +294,7 @@ impl Machine {
                 self.skip_idle(end);
             }
             if let Some((pc, op)) = self.state.jammed {
-                return Err(NesError::Emulator(format!(
-                    "unknown opcode {op:#04x} at {pc:#06x}"
-                )));
+                return Err(Fault::Jammed { pc, op });
             }
         }
         self.sync_to(self.dot() + END_DOTS);

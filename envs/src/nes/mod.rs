@@ -2,8 +2,8 @@
 //! console (`machine.rs`, `cpu.rs`, `ppu.rs`; no audio), with
 //! gym-super-mario-bros 7.4.0's semantics, so the paper's own setting runs in
 //! the same system. tetanes-core, cycle-accurate and several times slower,
-//! is the reference the tests hold it to ([`reference`]) and its palette
-//! gives the colours.
+//! is the reference the tests hold it to (the server's `nes.rs`) and its
+//! palette gives the colours.
 //!
 //! **Frames** ([`Console`]) are nes-py's: one frame is exactly 29,781 CPU
 //! cycles with the controller byte held (nes-py's bit order, which is the
@@ -36,7 +36,6 @@ use std::sync::Arc;
 mod cpu;
 mod machine;
 mod ppu;
-pub mod reference;
 
 use machine::Machine;
 
@@ -87,6 +86,8 @@ pub enum NesError {
     Stage(String),
     #[error("the emulator stopped: {0}")]
     Emulator(String),
+    #[error("the console stopped: {0}")]
+    Console(#[from] machine::Fault),
 }
 
 /// The ROM's path: `flag` if given, else [`ROM_ENV`].
@@ -124,6 +125,11 @@ impl Rom {
             return Err(bad("shorter than its header says"));
         }
         Ok(Rom(Arc::new(bytes)))
+    }
+
+    /// The iNES image.
+    pub fn bytes(&self) -> &[u8] {
+        &self.0
     }
 
     pub fn read(path: &Path) -> Result<Self, NesError> {
@@ -310,7 +316,7 @@ impl MarioRam<'_> {
 
 /// What the stage set-up and gym-super-mario-bros' `step` need of a console:
 /// nes-py frames and the game's RAM. The fast core ([`Console`]) and the
-/// cycle-accurate reference ([`reference::Tetanes`]) both run them, so the
+/// cycle-accurate reference (tetanes-core, in the server's `nes.rs`) both run them, so the
 /// parity tests compare the cores and nothing else.
 pub trait Frames {
     /// One nes-py frame with `buttons` held, drawn as `draw` says (the game
@@ -338,7 +344,7 @@ fn write_stage(c: &mut impl Frames, stage: Stage) {
 }
 
 /// Skips the start screen and selects `stage`, as gym-super-mario-bros' reset.
-fn start_stage(c: &mut impl Frames, stage: Stage) -> Result<(), NesError> {
+pub fn start_stage(c: &mut impl Frames, stage: Stage) -> Result<(), NesError> {
     c.run_frame(START, Draw::On)?;
     c.run_frame(0, Draw::On)?;
     // Bounded: the game's clock starts within a few hundred frames.
@@ -489,7 +495,7 @@ impl Console {
         gray_frame(&self.machine.screen[..], out);
     }
 
-    /// The picture as drawn so far: palette indices, as [`reference::Tetanes::screen`].
+    /// The picture as drawn so far: palette indices (tetanes-core's frame buffer's layout).
     pub fn screen(&self) -> &[u16] {
         &self.machine.screen[..]
     }
@@ -524,7 +530,7 @@ impl Frames for Console {
             self.machine.run_to(self.frame_end - TAIL_CYCLES)?;
         }
         self.machine.drawing = draw != Draw::Off;
-        self.machine.run_to(self.frame_end)
+        Ok(self.machine.run_to(self.frame_end)?)
     }
 
     fn wram(&self) -> &[u8] {

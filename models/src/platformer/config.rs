@@ -30,6 +30,7 @@ pub struct PlatformerExperiment {
     pub explore: RunnerConfig,
     pub label: LabelConfig,
     pub view: data::ViewConfig,
+    pub nospatial: NoSpatialConfig,
     /// The scoring CNN's aggregation fit: the Mario appendix's Adam at 3e-4
     /// and L1 weight 1e-4, with 1500 batches of 64 trajectories (the paper
     /// gives a batch of 256 and no count; see `mario_scorer_training`).
@@ -64,6 +65,7 @@ impl Default for PlatformerExperiment {
             explore: Default::default(),
             label: Default::default(),
             view: Default::default(),
+            nospatial: Default::default(),
             scorer: mario_scorer_training(),
             // The authors' newest frame (the net's own default, the paper's
             // stack, is what checkpoints without the field were trained on).
@@ -172,6 +174,12 @@ pub fn mario_plan_paper() -> PlannerConfig {
 }
 
 impl PlatformerExperiment {
+    /// The scoring CNN of a view kind under this config: SAP's on the
+    /// sub-regions, the no-spatial ablation's (`[nospatial]`) on the whole view.
+    pub fn score_net(&self, kind: data::ViewKind) -> super::net::ScoreCnnConfig {
+        super::train::score_cnn_config(kind, self.view, self.nospatial.hidden)
+    }
+
     pub fn validate(&self) -> Result<()> {
         let section = Error::in_section::<()>;
         section("env", self.env.validate())?;
@@ -190,6 +198,7 @@ impl PlatformerExperiment {
         section("darla_bc", self.darla_bc.validate())?;
         section("ppo", self.ppo.validate())?;
         section("plan", self.plan.validate())?;
+        section("nospatial", self.nospatial.validate())?;
         section("eval", self.eval.validate())?;
         section("probe", self.probe.validate())
     }
@@ -239,6 +248,34 @@ impl EvalConfig {
         Ok(())
     }
 }
+/// The no-spatial ablation's scorer (`[nospatial]`): the appendix's layers on
+/// the whole 36x36 view, one score per action.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NoSpatialConfig {
+    /// Units of its hidden layer: 128, SAP's own, gives it 168,125
+    /// parameters against SAP's 25,184; 18 gives it SAP's count (24,905).
+    pub hidden: usize,
+}
+
+impl Default for NoSpatialConfig {
+    fn default() -> Self {
+        Self { hidden: 128 }
+    }
+}
+
+impl NoSpatialConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        if !(1..=4096).contains(&self.hidden) {
+            return Err(Invalid(format!(
+                "hidden = {} is outside 1..=4096",
+                self.hidden
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// The score probes' settings (`[probe]`, `sap probe`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -322,10 +322,13 @@ pub fn train_models_in<W: MarioSteps>(
                 };
                 let agg = data::score_data(env, trajs, &exp.label, (kind, exp.view), s)?;
                 let total = exp.scorer.iterations;
-                let (params, r): (ScoreCnnParams, TrainReport) =
-                    fit::train_score_cnn(&agg, (kind, exp.view), &exp.scorer, s, &mut |i, l| {
-                        report(net, i, total, l)
-                    })?;
+                let (params, r): (ScoreCnnParams, TrainReport) = fit::train_score_cnn(
+                    &agg,
+                    &exp.score_net(kind),
+                    &exp.scorer,
+                    s,
+                    &mut |i, l| report(net, i, total, l),
+                )?;
                 Ok(Trained::Score(checkpoint(
                     net,
                     data,

@@ -19,8 +19,10 @@ use burn::tensor::activation::log_softmax;
 use sap_envs::seed;
 
 /// The scoring CNN for a view kind: the appendix's net on each sub-region, or
-/// the same layers on the whole 36x36 view with one score per action.
-pub fn score_cnn_config(kind: ViewKind, view: ViewConfig) -> ScoreCnnConfig {
+/// the same layers on the whole 36x36 view with one score per action and
+/// `whole_hidden` units in its hidden layer (the appendix's 128 leaves it 6.7
+/// times SAP's parameters; 18 matches them).
+pub fn score_cnn_config(kind: ViewKind, view: ViewConfig, whole_hidden: usize) -> ScoreCnnConfig {
     let regions = ScoreCnnConfig {
         frames: view.frames,
         layout: view.layout,
@@ -31,6 +33,7 @@ pub fn score_cnn_config(kind: ViewKind, view: ViewConfig) -> ScoreCnnConfig {
         ViewKind::Whole => ScoreCnnConfig {
             side: WHOLE,
             positions: 1,
+            hidden: whole_hidden,
             layout: Default::default(),
             ..regions
         },
@@ -41,16 +44,15 @@ pub fn score_cnn_config(kind: ViewKind, view: ViewConfig) -> ScoreCnnConfig {
 /// into the returned weights, so their outputs are in distance units.
 pub fn train_score_cnn(
     data: &AggregationData<u8>,
-    (kind, view): (ViewKind, ViewConfig),
+    cnn: &ScoreCnnConfig,
     config: &TrainConfig,
     seed: u64,
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(ScoreCnnParams, TrainReport)> {
-    let cnn = score_cnn_config(kind, view);
     if data.rows_per_step != cnn.positions || data.table.row_dim != cnn.input_len() {
         return Err(Error::data("the data was cut for another view"));
     }
-    let mut init = ScoreCnnParams::init(&cnn, seed::derive(seed, "scorer/init"));
+    let mut init = ScoreCnnParams::init(cnn, seed::derive(seed, "scorer/init"));
     // A zero last layer starts every trajectory's sum at 0 rather than at a
     // random sum of hundreds of rows, which the fit would first have to undo.
     init.out.weight.fill(0.0);
@@ -59,7 +61,7 @@ pub fn train_score_cnn(
         Trainer::Burn => {
             let model = ScoreNet::new(&init, &Device::flex().autodiff());
             let (net, scale, report) = fit_aggregation(model, data, config, seed, progress)?;
-            (net.export(&cnn)?, scale, report)
+            (net.export(cnn)?, scale, report)
         }
         Trainer::Hand => fit_aggregation_by_hand(&init, data, config, seed, progress)?,
     };
@@ -206,7 +208,7 @@ pub fn train_clone(
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(ScoreCnnParams, SupervisedReport)> {
     config.validate()?;
-    let cnn = score_cnn_config(ViewKind::Whole, ViewConfig::PAPER);
+    let cnn = score_cnn_config(ViewKind::Whole, ViewConfig::PAPER, 128);
     let n_all = data.actions.len();
     if n_all < 2 || data.views.len() != n_all * WHOLE_DIM {
         return Err(Error::data("behaviour cloning needs at least two examples"));
@@ -370,7 +372,7 @@ mod tests {
             };
             let (params, report) = train_score_cnn(
                 &data,
-                (ViewKind::Regions, ViewConfig::PAPER),
+                &score_cnn_config(ViewKind::Regions, ViewConfig::PAPER, 128),
                 &config,
                 5,
                 &mut |_, _| {},
@@ -403,7 +405,7 @@ mod tests {
             let config = synthetic_config(intercept);
             let (params, report) = train_score_cnn(
                 &data,
-                (ViewKind::Regions, ViewConfig::PAPER),
+                &score_cnn_config(ViewKind::Regions, ViewConfig::PAPER, 128),
                 &config,
                 5,
                 &mut |_, _| {},

@@ -239,7 +239,7 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
             };
             let secs = median_seconds(repeats.min(3), || {
                 std::hint::black_box(
-                    fit::train_score_cnn(&agg, (kind, exp.view), &cfg, 0, &mut |_, _| {}).ok(),
+                    fit::train_score_cnn(&agg, &exp.score_net(kind), &cfg, 0, &mut |_, _| {}).ok(),
                 );
             });
             figures.insert(
@@ -357,7 +357,7 @@ fn nes_figures(
     }
     // tetanes-core (the cycle-accurate reference our console is checked
     // against, the backend before it) on the same frames, in the same run.
-    let mut reference = sap_envs::nes::reference::Tetanes::boot(&rom, stage)?;
+    let mut reference = crate::nes::Tetanes::boot(&rom, stage)?;
     let start = reference.save()?;
     let t = Instant::now();
     for &b in &frames {
