@@ -8,9 +8,11 @@ use crate::run::{RunRecord, create_out, git_revision, write_atomic, write_run};
 use anyhow::Result;
 use sap_models::platformer::collect::nes_world;
 use sap_models::platformer::experiment::Worlds;
-use sap_models::platformer::probe::{LevelProbe, Probe, probe, report as probe_report};
+use sap_models::platformer::probe::{
+    LevelProbe, Probe, probe, region_report, report as probe_report,
+};
 use serde_json::json;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Writes `OUT/probe.json` (every probed state: what each action did and
 /// each method's scores), and per probe `OUT/death/` and `OUT/progress/`,
@@ -64,17 +66,30 @@ pub fn command(
         (serde_json::to_string(&details)? + "\n").as_bytes(),
     )?;
     let c = &exp.probe;
+    let record = |dir: &Path, metrics: serde_json::Value| {
+        write_run(
+            dir,
+            &RunRecord {
+                command: "probe",
+                env,
+                seed: common.seed,
+                git_revision: git_revision(),
+                config: &exp,
+                metrics,
+            },
+        )
+    };
+    let states = c.visitors.len() * c.episodes * c.states_per_episode;
     for p in Probe::ALL {
         let r = probe_report(env, &levels, &c.methods, p);
         let dir = create_out(&out.join(p.name()))?;
         let notes = format!(
-            "World `{env}`, seed {}, models: {labels} (trained on `{train_level}`). From {} states \
+            "World `{env}`, seed {}, models: {labels} (trained on `{train_level}`). From {states} states \
              per level ({} episodes of each of {} x {} states each), every action held {} agent steps \
              without sticky actions. Each cell is the mean over states of the share of counted action \
              pairs the method's one-step score ranks right ({}), ties one half, so 0.5 is chance; n \
              is the states with a counted pair; the interval is Student-t over states.",
             common.seed,
-            c.visitors.len() * c.episodes * c.states_per_episode,
             c.episodes,
             c.visitors.join(", "),
             c.states_per_episode,
@@ -85,27 +100,27 @@ pub fn command(
             },
         );
         report::write_report(&dir, &r, &format!("The {} probe", p.name()), &notes)?;
-        write_run(
+        record(
             &dir,
-            &RunRecord {
-                command: "probe",
-                env,
-                seed: common.seed,
-                git_revision: git_revision(),
-                config: &exp,
-                metrics: json!({ "models": labels, "probe": p.name(), "rows": r.rows.len() }),
-            },
+            json!({ "models": labels, "probe": p.name(), "rows": r.rows.len() }),
         )?;
     }
-    write_run(
-        &out,
-        &RunRecord {
-            command: "probe",
-            env,
-            seed: common.seed,
-            git_revision: git_revision(),
-            config: &exp,
-            metrics: json!({ "models": labels, "levels": levels.len() }),
-        },
-    )
+    let regions = region_report(env, &levels);
+    if !regions.rows.is_empty() {
+        let dir = create_out(&out.join("regions"))?;
+        let notes = format!(
+            "World `{env}`, seed {}, models: {labels} (trained on `{train_level}`). At each of the \
+             {states} probed states per level, SAP's planner decides, then decides again with one \
+             sub-region's score left out of every imagined step (the same sequences and tie-breaks). \
+             Each cell (`region-K`: the scorer's sub-region K) is the share of states where the \
+             chosen action changes; the interval is Student-t over states.",
+            common.seed,
+        );
+        report::write_report(&dir, &regions, "The region probe", &notes)?;
+        record(
+            &dir,
+            json!({ "models": labels, "probe": "regions", "rows": regions.rows.len() }),
+        )?;
+    }
+    record(&out, json!({ "models": labels, "levels": levels.len() }))
 }

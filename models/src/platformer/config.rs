@@ -293,6 +293,9 @@ pub struct ProbeConfig {
     pub states_per_episode: usize,
     /// Agent steps each action is held from a drawn state.
     pub hold: usize,
+    /// The region probe: at each drawn state, SAP's planner decides again
+    /// with each sub-region's score left out in turn (nine decisions a state).
+    pub regions: bool,
 }
 
 impl Default for ProbeConfig {
@@ -305,6 +308,7 @@ impl Default for ProbeConfig {
             episodes: 4,
             states_per_episode: 100,
             hold: 8,
+            regions: true,
         }
     }
 }

@@ -316,6 +316,8 @@ pub struct FrozenScorer {
     layout: RegionLayout,
     obs: Vec<f32>,
     table: CropTable,
+    /// A sub-region whose score is left out of every sum (the region probe).
+    dropped: Option<usize>,
 }
 
 impl FrozenScorer {
@@ -335,7 +337,19 @@ impl FrozenScorer {
             layout: params.config.layout,
             obs: vec![0.0; FRAME],
             table: CropTable::new(side, width, SCORER_CHUNK, run),
+            dropped: None,
         }
+    }
+
+    /// Leaves sub-region `region`'s score out of every step's sum (`None`:
+    /// all of them in), so a planner can be asked what it would do without it.
+    pub fn drop_region(&mut self, region: Option<usize>) {
+        self.dropped = region;
+    }
+
+    /// Sub-regions a step's score sums.
+    pub fn positions(&self) -> usize {
+        self.positions
     }
 
     /// The crops scored for an agent centred at `(x, y)`: the eight
@@ -380,6 +394,7 @@ impl FrozenScorer {
         self.corners(x, y)
             .iter()
             .enumerate()
+            .filter(|&(l, _)| Some(l) != self.dropped)
             .map(|(l, &q)| self.table.get(q)[action * self.positions + l])
             .sum()
     }

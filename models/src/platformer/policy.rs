@@ -216,6 +216,38 @@ impl<E: MarioWorld> PlatformerMpc<E> {
     /// start an episode) and returns the decision.
     pub fn decide(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> Plan {
         let start = self.history.start(env, state);
+        self.plan_from(env, state, start, rng)
+    }
+
+    /// Brings the dynamics' history up to `state` without planning: a state
+    /// of the same episode after the last one seen, or an episode's start.
+    pub fn follow(&mut self, env: &E, state: &E::State) {
+        self.history.start(env, state);
+    }
+
+    /// The last decision (made at `state`) again, with the learned scorer's
+    /// sub-region `region` left out of every imagined step's score: whether
+    /// the plan rests on that region. `None` when there was no decision or
+    /// no learned sub-region scorer; the last decision stays the last.
+    pub fn decide_without(
+        &mut self,
+        env: &E,
+        state: &E::State,
+        region: usize,
+        rng: &mut Rng,
+    ) -> Option<Plan> {
+        let last = self.last.clone()?;
+        let scorer = self.scorer.as_mut().filter(|s| region < s.positions())?;
+        scorer.drop_region(Some(region));
+        let p = self.plan_from(env, state, last.0, rng);
+        if let Some(s) = self.scorer.as_mut() {
+            s.drop_region(None);
+        }
+        self.last = Some(last);
+        Some(p)
+    }
+
+    fn plan_from(&mut self, env: &E, state: &E::State, start: Imagined, rng: &mut Rng) -> Plan {
         let obs = env.observe(state);
         let actions = env.spec().action_count();
         let mut prior = RightwardPrior;

@@ -13,9 +13,10 @@
 
 use super::config::{Method, PlatformerExperiment, Score};
 use super::experiment::{Models, Worlds, agent_for};
+use super::net::HISTORY;
 use super::net::ScoreCnnParams;
 use super::planner::FrozenScorer;
-use super::policy::{Agent, ClonePolicy, RightwardPrior};
+use super::policy::{Agent, ClonePolicy, PlatformerMpc, RightwardPrior};
 use crate::checkpoint::NetCheckpoint;
 use crate::error::{Error, Result};
 use crate::eval::{MEAN_LEVEL, Report, ReportRow, Split, run_jobs, summarise_f64};
@@ -187,6 +188,11 @@ pub struct Probed {
     pub x_pos: i32,
     pub outcomes: Vec<Outcome>,
     pub scores: BTreeMap<String, Vec<f32>>,
+    /// The region probe (`[probe] regions`): for each of SAP's sub-regions,
+    /// whether leaving its score out changes the action SAP's planner
+    /// chooses here (same sequences, same tie-breaks).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub region_changes: Vec<bool>,
 }
 
 /// The probed states of one level.
@@ -211,6 +217,15 @@ pub fn probe_level<E: MarioWorld + Sight>(
         .map(|m| Ok((m.clone(), OneStep::new(m, exp, env, models)?)))
         .collect::<Result<_>>()?;
     let mut world = env.without_sticky();
+    let mut regions = match (&models.sap, c.regions) {
+        (Some(sap), true) if sap.params.config.positions > 1 => {
+            match agent_for(&Method::parse("sap")?, exp, env, models)? {
+                Agent::Mpc(p) => Some(p),
+                _ => None,
+            }
+        }
+        _ => None,
+    };
     let mut probed = vec![];
     for visitor in &c.visitors {
         let mut agent = agent_for(&Method::parse(visitor)?, exp, env, models)?;
@@ -226,6 +241,13 @@ pub fn probe_level<E: MarioWorld + Sight>(
             steps.sort_unstable();
             for k in steps {
                 let s = &t.states[k];
+                let region_changes = match &mut regions {
+                    Some(mpc) => {
+                        let key = format!("probe/regions/{visitor}/{i}/{k}");
+                        region_changes(mpc, env, &t.states[..=k], seed::derive(seed, &key))
+                    }
+                    None => vec![],
+                };
                 probed.push(Probed {
                     visitor: visitor.clone(),
                     episode: i,
@@ -236,11 +258,70 @@ pub fn probe_level<E: MarioWorld + Sight>(
                         .iter_mut()
                         .map(|(m, o)| (m.clone(), o.scores(env, s)))
                         .collect(),
+                    region_changes,
                 });
             }
         }
     }
     Ok(probed)
+}
+
+/// Whether SAP's planner, deciding at the last of `states` (an episode's
+/// states up to there, which give the dynamics its history), chooses another
+/// action when each sub-region's score in turn is left out.
+fn region_changes<E: MarioWorld>(
+    mpc: &mut PlatformerMpc<E>,
+    env: &E,
+    states: &[E::State],
+    seed: u64,
+) -> Vec<bool> {
+    let Some((state, before)) = states.split_last() else {
+        return vec![];
+    };
+    for s in &before[before.len().saturating_sub(HISTORY)..] {
+        mpc.follow(env, s);
+    }
+    let chosen = mpc.decide(env, state, &mut seed::rng(seed)).action;
+    (0..)
+        .map_while(|r| mpc.decide_without(env, state, r, &mut seed::rng(seed)))
+        .map(|p| p.action != chosen)
+        .collect()
+}
+
+/// The region probe's report: per level and sub-region (`region-K` in the
+/// method column), the share of probed states where leaving that region's
+/// score out changes SAP's chosen action, with a Student-t 95% interval over
+/// states; then a `mean` row per split.
+pub fn region_report(env: &str, levels: &[LevelProbe]) -> Report {
+    let metric = "share of decisions that change without the region";
+    let regions = levels
+        .iter()
+        .flat_map(|l| l.states.iter().map(|s| s.region_changes.len()))
+        .max()
+        .unwrap_or(0);
+    let shares = |states: &mut dyn Iterator<Item = &Probed>, r: usize| -> Vec<f64> {
+        states
+            .filter_map(|s| s.region_changes.get(r).map(|&c| f64::from(u8::from(c))))
+            .collect()
+    };
+    let mut rows = vec![];
+    for r in 0..regions {
+        let name = format!("region-{r}");
+        for l in levels {
+            let s = summarise_f64(&shares(&mut l.states.iter(), r));
+            rows.push(ReportRow::new(env, &name, &l.level, l.split, metric, s));
+        }
+        for split in [Split::Train, Split::Test] {
+            let of_split: Vec<&LevelProbe> = levels.iter().filter(|l| l.split == split).collect();
+            if of_split.len() < 2 {
+                continue;
+            }
+            let mut all = of_split.iter().flat_map(|l| l.states.iter());
+            let s = summarise_f64(&shares(&mut all, r));
+            rows.push(ReportRow::new(env, &name, MEAN_LEVEL, split, metric, s));
+        }
+    }
+    Report { rows }
 }
 
 /// Probes every level of `worlds` (`workers` at a time); the level named
@@ -382,6 +463,7 @@ mod tests {
             episodes: 2,
             states_per_episode: 5,
             hold: 20,
+            regions: true,
         };
         let levels = [
             pit_level(),
@@ -421,5 +503,79 @@ mod tests {
         exp.probe.methods = vec!["mbhp".into()];
         exp.probe.hold = 0;
         assert!(exp.probe.validate().is_err());
+    }
+
+    /// A scorer whose every score comes from one sub-region: leaving any
+    /// other out never changes SAP's decision; leaving that one out does.
+    #[test]
+    fn the_region_probe_finds_the_one_region_that_scores() {
+        use super::super::data::ViewKind;
+        use super::super::net::{DynamicsCnnParams, ScoreCnnParams};
+        let mut exp = PlatformerExperiment::default();
+        exp.env.max_steps = 60;
+        exp.plan.samples = 32;
+        exp.probe = ProbeConfig {
+            methods: vec!["sap".into()],
+            visitors: vec!["explore".into()],
+            episodes: 1,
+            states_per_episode: 12,
+            hold: 4,
+            regions: true,
+        };
+        let mut sap = ScoreCnnParams::init(&exp.score_net(ViewKind::Regions), 11);
+        let (k, p) = (sap.out.d_output, sap.config.positions);
+        for (o, b) in sap.out.bias.iter_mut().enumerate() {
+            if o % p != 3 {
+                *b = 0.0;
+            }
+        }
+        for (j, w) in sap.out.weight.iter_mut().enumerate() {
+            if (j % k) % p != 3 {
+                *w = 0.0;
+            }
+        }
+        let models = Models {
+            sap: Some(NetCheckpoint::new(
+                "sap",
+                "platformer",
+                "train",
+                0,
+                (),
+                (),
+                sap,
+            )),
+            dynamics: Some(NetCheckpoint::new(
+                "dynamics",
+                "platformer",
+                "train",
+                0,
+                (),
+                (),
+                DynamicsCnnParams::init(&exp.dynamics_net, 5),
+            )),
+            ..Default::default()
+        };
+        let level = sap_datasets::levels::shipped("train").expect("level");
+        let names = vec![level.name.clone()];
+        let make = |_: usize| exp.world(level.clone());
+        let worlds = Worlds {
+            env: "platformer",
+            names: &names,
+            make: &make,
+        };
+        let a = probe(&exp, &models, &worlds, "train", 3, 1).expect("probe");
+        let states = &a[0].states;
+        assert_eq!(states.len(), 12);
+        assert!(states.iter().all(|s| s.region_changes.len() == p));
+        let changed = |r: usize| states.iter().filter(|s| s.region_changes[r]).count();
+        for r in (0..p).filter(|&r| r != 3) {
+            assert_eq!(changed(r), 0, "region {r}");
+        }
+        assert!(changed(3) > 0, "region 3 changes no decision");
+        let report = region_report("platformer", &a);
+        assert_eq!(report.rows.len(), p, "one level: no mean rows");
+        let row = report.find("region-3", "train").expect("row");
+        assert!(row.mean > 0.0 && row.episodes == 12, "{row:?}");
+        assert_eq!(report.find("region-0", "train").map(|r| r.mean), Some(0.0));
     }
 }
