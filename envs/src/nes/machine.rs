@@ -11,9 +11,10 @@ use serde::{Deserialize, Serialize};
 
 use super::ppu::{Canvas, Mirroring, Ppu, Screen};
 
-/// The PPU's dot when the CPU's cycle counter reads zero (tetanes-core's
-/// power-on phase, which the parity test pins).
-const DOT_OFFSET: u64 = 0;
+// The phases below are tetanes-core's (its PPU runs on a master clock 1.5
+// dots into each CPU cycle); the parity test against it pins every one.
+/// The dot (counted as three per CPU cycle from power-on) at which the
+/// PPU's first frame starts.
 const PPU_START: u64 = 1;
 /// How far past the CPU's count the PPU has drawn when a frame ends.
 const END_DOTS: u64 = 1;
@@ -140,7 +141,7 @@ impl Machine {
     /// The PPU's dot at the current CPU cycle.
     #[inline]
     pub fn dot(&self) -> u64 {
-        3 * self.state.cpu.cycles + DOT_OFFSET
+        3 * self.state.cpu.cycles
     }
 
     /// Runs the PPU's events up to now.

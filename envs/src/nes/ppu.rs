@@ -345,12 +345,9 @@ impl Ppu {
                 if !draw && i != 0 {
                     continue;
                 }
-                let o = &self.oam[usize::from(i) * 4..usize::from(i) * 4 + 4];
-                let o = if l == 0 {
-                    &self.carried[usize::from(i) * 4..][..4]
-                } else {
-                    o
-                };
+                // Line 0 draws the OAM bytes as they were on line 239.
+                let bytes = if l == 0 { &self.carried } else { &self.oam };
+                let o = &bytes[usize::from(i) * 4..][..4];
                 let attr = o[2];
                 let row = if attr & 0x80 != 0 {
                     height - 1 - row
