@@ -240,7 +240,7 @@ fn bad_grids_are_refused_naming_the_problem() {
     refused(
         "empty.toml",
         "env = \"gridworld\"\nout = \"o\"\ndata = []\neval = []\n",
-        "at least one seed, one [[data]] and one [[eval]]",
+        "at least one seed and one [[data]]",
     );
     refused(
         "seeds.toml",

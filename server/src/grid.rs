@@ -39,6 +39,8 @@ pub struct Grid {
     /// `nes`: the ROM every job reads (default: `$SAP_SMB_ROM` where the job runs).
     pub rom: Option<PathBuf>,
     pub data: Vec<DataSetting>,
+    /// None: a grid that only trains (its networks' fits are the result).
+    #[serde(default)]
     pub eval: Vec<EvalSetting>,
 }
 
@@ -257,8 +259,8 @@ pub fn expand(grid: &Grid, base: &Path) -> Result<Vec<Job>> {
                 grid.env
             )
         })?;
-    if grid.seeds.is_empty() || grid.data.is_empty() || grid.eval.is_empty() {
-        bail!("a grid needs at least one seed, one [[data]] and one [[eval]]");
+    if grid.seeds.is_empty() || grid.data.is_empty() {
+        bail!("a grid needs at least one seed and one [[data]]");
     }
     for (i, seed) in grid.seeds.iter().enumerate() {
         if grid.seeds[..i].contains(seed) {
