@@ -334,9 +334,12 @@ fn the_documented_grids_expand() {
     assert!(grids.len() >= 3, "{grids:?}");
     for g in grids {
         let jobs = jobs(&g.display().to_string());
+        // A grid evaluates what it trains, or (without [[eval]]) only trains.
+        let text = std::fs::read_to_string(&g).expect("the grid");
+        let kind = if text.contains("[[eval]]") { "eval/" } else { "train/" };
         assert!(
-            jobs.iter().any(|j| j.id.starts_with("eval/")),
-            "{}: no evaluation",
+            jobs.iter().any(|j| j.id.starts_with(kind)),
+            "{}: no {kind} job",
             g.display()
         );
     }
