@@ -336,7 +336,8 @@ fn the_documented_grids_expand() {
         let jobs = jobs(&g.display().to_string());
         // A grid evaluates what it trains, or (without [[eval]]) only trains.
         let text = std::fs::read_to_string(&g).expect("the grid");
-        let kind = if text.contains("[[eval]]") { "eval/" } else { "train/" };
+        let evaluates = text.lines().any(|l| l.trim_start().starts_with("[[eval]]"));
+        let kind = if evaluates { "eval/" } else { "train/" };
         assert!(
             jobs.iter().any(|j| j.id.starts_with(kind)),
             "{}: no {kind} job",
