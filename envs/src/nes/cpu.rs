@@ -321,48 +321,27 @@ impl Machine {
             0xe8 | 0xca | 0xc8 | 0x88 | 0xaa | 0xa8 | 0x8a | 0x98 | 0xba | 0x9a => {
                 self.tick();
                 let c = &mut self.state.cpu;
-                let v = match op {
-                    0xe8 => {
-                        c.x = c.x.wrapping_add(1);
-                        c.x
-                    }
-                    0xca => {
-                        c.x = c.x.wrapping_sub(1);
-                        c.x
-                    }
-                    0xc8 => {
-                        c.y = c.y.wrapping_add(1);
-                        c.y
-                    }
-                    0x88 => {
-                        c.y = c.y.wrapping_sub(1);
-                        c.y
-                    }
-                    0xaa => {
-                        c.x = c.a;
-                        c.x
-                    }
-                    0xa8 => {
-                        c.y = c.a;
-                        c.y
-                    }
-                    0x8a => {
-                        c.a = c.x;
-                        c.a
-                    }
-                    0x98 => {
-                        c.a = c.y;
-                        c.a
-                    }
-                    0xba => {
-                        c.x = c.s;
-                        c.x
-                    }
+                let (x, y, a) = (c.x, c.y, c.a);
+                match op {
+                    0xe8 => c.x = x.wrapping_add(1),
+                    0xca => c.x = x.wrapping_sub(1),
+                    0xc8 => c.y = y.wrapping_add(1),
+                    0x88 => c.y = y.wrapping_sub(1),
+                    0xaa => c.x = a,
+                    0xa8 => c.y = a,
+                    0x8a => c.a = x,
+                    0x98 => c.a = y,
+                    0xba => c.x = c.s,
+                    // TXS sets no flags.
                     _ => {
-                        // TXS sets no flags.
-                        c.s = c.x;
+                        c.s = x;
                         return;
                     }
+                }
+                let v = match op {
+                    0xe8 | 0xca | 0xaa | 0xba => c.x,
+                    0xc8 | 0x88 | 0xa8 => c.y,
+                    _ => c.a,
                 };
                 self.set_zn(v);
             }

@@ -439,14 +439,7 @@ pub fn run(
         let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
         let mut platformer =
             Platformer::new(level, PlatformerConfig::default()).map_err(anyhow::Error::msg)?;
-        figures.insert(
-            "platformer_steps_per_s".into(),
-            json!(env_steps_per_s(&mut platformer, 200_000, false, repeats)),
-        );
-        figures.insert(
-            "platformer_obs_steps_per_s".into(),
-            json!(env_steps_per_s(&mut platformer, 20_000, true, repeats)),
-        );
+        step_figures("platformer", &mut platformer, &mut figures, repeats);
 
         mario_planning(&mut platformer, &mut figures, repeats)?;
     }
@@ -474,6 +467,23 @@ pub fn run(
     Ok(report)
 }
 
+/// A world's steps per second without and with its observations.
+fn step_figures<E: Env>(
+    world: &str,
+    env: &mut E,
+    figures: &mut Map<String, Value>,
+    repeats: usize,
+) {
+    figures.insert(
+        format!("{world}_steps_per_s"),
+        json!(env_steps_per_s(env, 200_000, false, repeats)),
+    );
+    figures.insert(
+        format!("{world}_obs_steps_per_s"),
+        json!(env_steps_per_s(env, 20_000, true, repeats)),
+    );
+}
+
 /// The gridworld's figures: the world with and without observations, one
 /// SAP decision through the world itself and scorer training.
 fn gridworld_figures(
@@ -483,14 +493,7 @@ fn gridworld_figures(
 ) -> Result<()> {
     let exp = GridworldExperiment::default();
     let mut env = exp.world(LayoutId::Train).map_err(anyhow::Error::msg)?;
-    figures.insert(
-        "gridworld_steps_per_s".into(),
-        json!(env_steps_per_s(&mut env, 200_000, false, repeats)),
-    );
-    figures.insert(
-        "gridworld_obs_steps_per_s".into(),
-        json!(env_steps_per_s(&mut env, 20_000, true, repeats)),
-    );
+    step_figures("gridworld", &mut env, figures, repeats);
 
     // One SAP decision: exhaustive 4^4 sequences through the world itself.
     let net = models
