@@ -152,6 +152,45 @@ fn a_gridworld_grid_runs_in_list_order_and_its_merged_shards_equal_the_whole_eva
         "{paired:?}"
     );
     assert!(bytes(format!("{out}/report.md")).contains("## Paired differences"));
+    // Another study on the same seeds (here the sharded evaluation, equal to
+    // the whole one) pairs seed by seed: every difference is 0.
+    let sharded = |seed: u64| format!("{}/s{seed}/explore/sharded", s.path("out"));
+    let out = s.path("also");
+    sap_ok(&[
+        "report",
+        "seeds",
+        &whole(0),
+        &whole(5),
+        "--tag",
+        "again",
+        "--also",
+        &sharded(5),
+        &sharded(0),
+        "--out",
+        &out,
+        "--pair",
+        "sap@again:sap",
+    ]);
+    let study = crate::common::json(&format!("{out}/report.json"));
+    let paired = study["paired"].as_array().expect("pairs");
+    assert!(paired.len() >= 2, "{paired:?}");
+    for p in paired {
+        assert_eq!((&p["a"], &p["b"]), (&"sap@again".into(), &"sap".into()));
+        assert_eq!(p["mean"].as_f64(), Some(0.0), "{p:?}");
+    }
+    let e = sap_err(&[
+        "report",
+        "seeds",
+        &whole(0),
+        &whole(5),
+        "--tag",
+        "half",
+        "--also",
+        &sharded(0),
+        "--out",
+        &s.path("half"),
+    ]);
+    assert!(e.contains("`--tag half` has seeds [0]"), "{e}");
     // One seed's evaluation twice is not a study of two seeds.
     let e = sap_err(&[
         "report",

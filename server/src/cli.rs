@@ -252,6 +252,14 @@ pub enum ReportCommand {
         #[arg(long = "pair", value_parser = parse_pair,
               default_values = ["sap:mbhp", "sap:sap-nospatial"])]
         pairs: Vec<(String, String)>,
+        /// Another study's evaluations on the same seeds (a lever, a config
+        /// layer); its methods join as `method@TAG`, so `--pair sap@TAG:sap`
+        /// pairs the two seed by seed.
+        #[arg(long, num_args = 1.., requires = "tag")]
+        also: Vec<PathBuf>,
+        /// The other study's name (`--also`).
+        #[arg(long, requires = "also")]
+        tag: Option<String>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -386,8 +394,18 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             command: ReportCommand::Merge { dirs, out },
         } => report::merge(&dirs, &out),
         Command::Report {
-            command: ReportCommand::Seeds { dirs, pairs, out },
-        } => report::seeds(&dirs, &pairs, &out),
+            command:
+                ReportCommand::Seeds {
+                    dirs,
+                    pairs,
+                    also,
+                    tag,
+                    out,
+                },
+        } => {
+            let also = tag.map(|t| (t, also));
+            report::seeds(&dirs, also.as_ref(), &pairs, &out)
+        }
         Command::Play {
             env,
             level,

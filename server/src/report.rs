@@ -118,10 +118,21 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<()> {
     let (run, notes, report): (RunKey, String, Report) =
         merge_partials(&partials).map_err(anyhow::Error::msg)?;
     let out = create_out(out)?;
-    // `report.md` last: a merge folder with it is a finished merge.
-    write_atomic(&out.join("config.toml"), run.config.as_bytes())?;
-    write_report(&out, &report, &run.title, &notes)?;
     let shards: Vec<String> = partials.iter().map(|p| p.shard.to_string()).collect();
+    // The seed in `run.json`, as an unsharded evaluation's, so `sap report
+    // seeds` reads either; `report.md` last: with it the merge is finished.
+    let record = serde_json::json!({
+        "command": "report merge",
+        "seed": run.seed,
+        "git_revision": git_revision(),
+        "shards": shards,
+    });
+    write_atomic(&out.join("config.toml"), run.config.as_bytes())?;
+    write_atomic(
+        &out.join("run.json"),
+        (serde_json::to_string_pretty(&record)? + "\n").as_bytes(),
+    )?;
+    write_report(&out, &report, &run.title, &notes)?;
     tracing::info!(rows = report.rows.len(), shards = %shards.join(" "), "merged");
     Ok(())
 }
@@ -370,8 +381,54 @@ fn finite(values: &[f64]) -> Vec<f64> {
 }
 
 /// `sap report seeds DIR... --out OUT`: each DIR an evaluation's folder
-/// (`report.json` and the `run.json` that names its seed).
-pub fn seeds(dirs: &[PathBuf], pairs: &[(String, String)], out: &Path) -> Result<()> {
+/// (`report.json` and the `run.json` that names its seed). `also` (a tag and
+/// its folders) is another study on the same seeds: its rows join the same
+/// seed's as `method@TAG`, so a pair such as `sap@TAG:sap` compares the
+/// two studies seed by seed.
+pub fn seeds(
+    dirs: &[PathBuf],
+    also: Option<&(String, Vec<PathBuf>)>,
+    pairs: &[(String, String)],
+    out: &Path,
+) -> Result<()> {
+    let (mut reports, seeds) = read_seeded(dirs)?;
+    for (tag, dirs) in also {
+        if tag.is_empty() || tag.contains([':', '@', ' ']) {
+            bail!("`--tag {tag}`: a tag is a word without `:`, `@` or spaces");
+        }
+        let (theirs, their_seeds) = read_seeded(dirs)?;
+        let mut sorted = (seeds.clone(), their_seeds.clone());
+        sorted.0.sort_unstable();
+        sorted.1.sort_unstable();
+        if sorted.0 != sorted.1 {
+            bail!("`--tag {tag}` has seeds {their_seeds:?}, the study has {seeds:?}");
+        }
+        for (report, seed) in theirs.into_iter().zip(&their_seeds) {
+            let i = seeds.iter().position(|s| s == seed).expect("same seeds");
+            reports[i].rows.extend(report.rows.into_iter().map(|mut r| {
+                r.method = format!("{}@{tag}", r.method);
+                r
+            }));
+        }
+    }
+    let study = over_seeds(&reports, &seeds, pairs)?;
+    let out = create_out(out)?;
+    let json = serde_json::to_string_pretty(&study)? + "\n";
+    write_atomic(&out.join("report.json"), json.as_bytes())?;
+    write_atomic(
+        &out.join("report.md"),
+        study.to_markdown("Over seeds").as_bytes(),
+    )?;
+    tracing::info!(
+        seeds = seeds.len(),
+        rows = study.rows.len(),
+        "aggregated over seeds"
+    );
+    Ok(())
+}
+
+/// Each folder's `report.json` and the seed its `run.json` names.
+fn read_seeded(dirs: &[PathBuf]) -> Result<(Vec<Report>, Vec<u64>)> {
     let mut reports = vec![];
     let mut seeds = vec![];
     for d in dirs {
@@ -389,20 +446,7 @@ pub fn seeds(dirs: &[PathBuf], pairs: &[(String, String)], out: &Path) -> Result
         reports.push(report);
         seeds.push(seed);
     }
-    let study = over_seeds(&reports, &seeds, pairs)?;
-    let out = create_out(out)?;
-    let json = serde_json::to_string_pretty(&study)? + "\n";
-    write_atomic(&out.join("report.json"), json.as_bytes())?;
-    write_atomic(
-        &out.join("report.md"),
-        study.to_markdown("Over seeds").as_bytes(),
-    )?;
-    tracing::info!(
-        seeds = seeds.len(),
-        rows = study.rows.len(),
-        "aggregated over seeds"
-    );
-    Ok(())
+    Ok((reports, seeds))
 }
 
 #[cfg(test)]
