@@ -15,7 +15,7 @@ use sap_models::platformer as plat;
 use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::data::NesSteps;
 use sap_models::platformer::experiment::{
-    Models, PRIVILEGED_BC, Worlds, default_nets, train_models, train_models_in,
+    ENSEMBLE, Models, PRIVILEGED_BC, Worlds, default_nets, train_models, train_models_in,
 };
 use sap_models::shard::{Shape, Shard, assemble};
 use sap_models::weights::WeightSource;
@@ -245,11 +245,19 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         ),
         ("rudder", models.rudder.as_ref().map(|c| &c.report)),
         ("darla", models.darla.as_ref().map(|c| &c.report)),
+        (ENSEMBLE, models.sap_ensemble.as_ref().map(|c| &c.report)),
     ] {
         if let Some(r) = r {
             let mut r = r.clone();
-            if let Some(o) = r.as_object_mut() {
-                o.remove("curve");
+            // The ensemble's report is one per member.
+            let each = match r.as_array_mut() {
+                Some(members) => members.iter_mut().collect(),
+                None => vec![&mut r],
+            };
+            for m in each {
+                if let Some(o) = m.as_object_mut() {
+                    o.remove("curve");
+                }
             }
             info!(net = n, report = %r, "trained");
             metrics.insert(n.into(), r);

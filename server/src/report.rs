@@ -392,7 +392,7 @@ pub fn seeds(
     out: &Path,
 ) -> Result<()> {
     let (mut reports, seeds) = read_seeded(dirs)?;
-    for (tag, dirs) in also {
+    if let Some((tag, dirs)) = also {
         if tag.is_empty() || tag.contains([':', '@', ' ']) {
             bail!("`--tag {tag}`: a tag is a word without `:`, `@` or spaces");
         }

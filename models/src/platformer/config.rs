@@ -31,6 +31,7 @@ pub struct PlatformerExperiment {
     pub label: LabelConfig,
     pub view: data::ViewConfig,
     pub nospatial: NoSpatialConfig,
+    pub ensemble: EnsembleConfig,
     /// The scoring CNN's aggregation fit: the Mario appendix's Adam at 3e-4
     /// and L1 weight 1e-4, with 1500 batches of 64 trajectories (the paper
     /// gives a batch of 256 and no count; see `mario_scorer_training`).
@@ -66,6 +67,7 @@ impl Default for PlatformerExperiment {
             label: Default::default(),
             view: Default::default(),
             nospatial: Default::default(),
+            ensemble: Default::default(),
             scorer: mario_scorer_training(),
             // The authors' newest frame (the net's own default, the paper's
             // stack, is what checkpoints without the field were trained on).
@@ -185,6 +187,7 @@ impl PlatformerExperiment {
         section("env", self.env.validate())?;
         section("explore", self.explore.validate())?;
         section("label", self.label.validate())?;
+        section("ensemble", self.ensemble.validate())?;
         section("scorer", self.scorer.validate())?;
         section("dynamics_net", self.dynamics_net.validate())?;
         section("dynamics", self.dynamics.validate())?;
@@ -270,6 +273,39 @@ impl NoSpatialConfig {
             return Err(Invalid(format!(
                 "hidden = {} is outside 1..=4096",
                 self.hidden
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// The scorer ensemble (`[ensemble]`, the `sap-ensemble` network and
+/// method): SAP's scorer and `members - 1` more fitted to the same cut
+/// labels from other seeds (initial weights, batches); the method plans with
+/// the mean of their scores, which averages out what one fit learned by chance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct EnsembleConfig {
+    /// Scorers in the mean, SAP's own included (the network holds the rest).
+    pub members: usize,
+}
+
+impl Default for EnsembleConfig {
+    fn default() -> Self {
+        Self { members: 3 }
+    }
+}
+
+/// Most scorers one ensemble averages: each costs a scorer's training and
+/// multiplies the planner's scoring work.
+pub const MAX_MEMBERS: usize = 16;
+
+impl EnsembleConfig {
+    pub fn validate(&self) -> Result<(), Invalid> {
+        if !(2..=MAX_MEMBERS).contains(&self.members) {
+            return Err(Invalid(format!(
+                "members = {} is outside 2..={MAX_MEMBERS}",
+                self.members
             )));
         }
         Ok(())
@@ -373,6 +409,8 @@ pub enum Method {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Score {
     Sap,
+    /// The mean of SAP's scorer and the `sap-ensemble` network's.
+    SapEnsemble,
     SapNospatial,
     Mbhp,
     Oracle,
@@ -381,8 +419,9 @@ pub enum Score {
 }
 
 impl Score {
-    pub const ALL: [Score; 5] = [
+    pub const ALL: [Score; 6] = [
         Score::Sap,
+        Score::SapEnsemble,
         Score::SapNospatial,
         Score::Mbhp,
         Score::Oracle,
@@ -392,6 +431,7 @@ impl Score {
     pub fn name(self) -> &'static str {
         match self {
             Score::Sap => "sap",
+            Score::SapEnsemble => "sap-ensemble",
             Score::SapNospatial => "sap-nospatial",
             Score::Mbhp => "mbhp",
             Score::Oracle => "oracle",
@@ -408,7 +448,7 @@ impl Method {
         let m = Method::parse(method)?;
         match m {
             Method::Mpc {
-                score: Score::Sap | Score::SapNospatial | Score::Mbhp,
+                score: Score::Sap | Score::SapEnsemble | Score::SapNospatial | Score::Mbhp,
                 perfect: false,
                 horizon: None,
             }
@@ -416,7 +456,7 @@ impl Method {
             | Method::Rl
             | Method::Darla => Ok(m),
             _ => Err(Error::data(format!(
-                "`{method}` has no one-step score to probe (sap, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
+                "`{method}` has no one-step score to probe (sap, sap-ensemble, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
             ))),
         }
     }
@@ -449,7 +489,7 @@ impl Method {
             .ok_or_else(|| Error::Method {
                 name: name.into(),
                 known:
-                    "sap, sap-nospatial, mbhp with optional -perfect and -hN; rudder with optional -hN; oracle; bc; bc-privileged; darla; ppo-rnd; explore"
+                    "sap, sap-ensemble, sap-nospatial, mbhp with optional -perfect and -hN; rudder with optional -hN; oracle; bc; bc-privileged; darla; ppo-rnd; explore"
                         .into(),
             })?;
         Ok(Method::Mpc {

@@ -14,7 +14,7 @@ use crate::error::{CheckpointError, Error, Result};
 use crate::eval::{Report, ReportRow, Split, by_pair, returns_of, summarise};
 use crate::plan::PlannerConfig;
 use crate::platformer::darla::DarlaParams;
-use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams};
+use crate::platformer::net::{DynamicsCnnParams, ScoreCnnParams, ScoreEnsemble};
 use crate::platformer::rl::RL;
 use crate::platformer::rudder::{RudderCnnParams, RudderPolicy};
 use crate::shard::{Layout, Shape, Shard, assemble};
@@ -34,6 +34,12 @@ impl Checked for ScoreCnnParams {
     }
 }
 
+impl Checked for ScoreEnsemble {
+    fn check(&self) -> Result<()> {
+        self.validate()
+    }
+}
+
 impl Checked for DynamicsCnnParams {
     fn check(&self) -> Result<()> {
         self.validate()
@@ -46,6 +52,8 @@ impl Checked for DynamicsCnnParams {
 pub struct Models {
     pub sap: Option<NetCheckpoint<ScoreCnnParams>>,
     pub sap_nospatial: Option<NetCheckpoint<ScoreCnnParams>>,
+    /// The scorers that plan beside SAP's in `sap-ensemble`.
+    pub sap_ensemble: Option<NetCheckpoint<ScoreEnsemble>>,
     pub dynamics: Option<NetCheckpoint<DynamicsCnnParams>>,
     pub bc: Option<NetCheckpoint<ScoreCnnParams>>,
     /// Behaviour cloning of near-optimal trajectories (the paper's privileged BC).
@@ -84,7 +92,7 @@ impl Exploration {
 pub const EXPLORATION_FILE: &str = "exploration.json";
 
 /// Checkpoint file names in a models folder, in training order (SAP's own two first).
-pub const NETS: [&str; 7] = [
+pub const NETS: [&str; 8] = [
     "sap",
     "dynamics",
     "sap-nospatial",
@@ -92,7 +100,11 @@ pub const NETS: [&str; 7] = [
     PRIVILEGED_BC,
     RUDDER,
     DARLA,
+    ENSEMBLE,
 ];
+
+/// The scorer ensemble's network name (and its method's).
+pub const ENSEMBLE: &str = "sap-ensemble";
 
 /// DARLA's network name (and its method's).
 pub const DARLA: &str = "darla";
@@ -105,11 +117,11 @@ pub const PRIVILEGED_BC: &str = "bc-privileged";
 
 /// The networks `sap train` trains on a dataset unless told: SAP's, its
 /// ablation's and BC on exploration data, only privileged BC on near-optimal
-/// data. RUDDER and DARLA train when named (`--nets`): together they take
-/// longer than the rest.
+/// data. RUDDER, DARLA and the ensemble train when named (`--nets`): each
+/// takes longer than the rest.
 pub fn default_nets(header: &sap_datasets::DatasetHeader) -> Vec<String> {
     NETS.iter()
-        .filter(|&&n| n != RUDDER && n != DARLA)
+        .filter(|&&n| n != RUDDER && n != DARLA && n != ENSEMBLE)
         .filter(|&&n| (n == PRIVILEGED_BC) == is_privileged(header))
         .map(|n| n.to_string())
         .collect()
@@ -134,6 +146,7 @@ impl Models {
         .into_iter()
         .flatten()
         .map(|c| c.level.clone())
+        .chain(self.sap_ensemble.iter().map(|c| c.level.clone()))
         .chain(self.dynamics.iter().map(|c| c.level.clone()))
         .chain(self.rudder.iter().map(|c| c.level.clone()))
         .chain(self.darla.iter().map(|c| c.level.clone()))
@@ -158,6 +171,7 @@ impl Models {
         let m = Models {
             sap: NetCheckpoint::read(source, env, "sap")?,
             sap_nospatial: NetCheckpoint::read(source, env, "sap-nospatial")?,
+            sap_ensemble: NetCheckpoint::read(source, env, ENSEMBLE)?,
             dynamics: NetCheckpoint::read(source, env, "dynamics")?,
             bc: NetCheckpoint::read(source, env, "bc")?,
             bc_privileged: NetCheckpoint::read(source, env, PRIVILEGED_BC)?,
@@ -168,6 +182,7 @@ impl Models {
         };
         if m.sap.is_none()
             && m.sap_nospatial.is_none()
+            && m.sap_ensemble.is_none()
             && m.dynamics.is_none()
             && m.bc.is_none()
             && m.bc_privileged.is_none()
@@ -205,6 +220,7 @@ impl Models {
         Ok(Models {
             sap: one(self.sap, other.sap, "sap")?,
             sap_nospatial: one(self.sap_nospatial, other.sap_nospatial, "sap-nospatial")?,
+            sap_ensemble: one(self.sap_ensemble, other.sap_ensemble, ENSEMBLE)?,
             dynamics: one(self.dynamics, other.dynamics, "dynamics")?,
             bc: one(self.bc, other.bc, "bc")?,
             bc_privileged: one(self.bc_privileged, other.bc_privileged, PRIVILEGED_BC)?,
@@ -221,6 +237,9 @@ impl Models {
             c.save(dir)?;
         }
         if let Some(c) = &self.sap_nospatial {
+            c.save(dir)?;
+        }
+        if let Some(c) = &self.sap_ensemble {
             c.save(dir)?;
         }
         if let Some(c) = &self.dynamics {
@@ -338,6 +357,36 @@ pub fn train_models_in<W: MarioSteps>(
                     params,
                 )))
             }
+            // SAP's cut labels (its seed), fitted from other seeds.
+            ENSEMBLE => {
+                let s = seed::derive(seed, "sap");
+                let agg =
+                    data::score_data(env, trajs, &exp.label, (ViewKind::Regions, exp.view), s)?;
+                let extra = exp.ensemble.members - 1;
+                let total = exp.scorer.iterations * extra;
+                let mut members = Vec::with_capacity(extra);
+                let mut reports = Vec::with_capacity(extra);
+                for k in 1..=extra {
+                    let done = (k - 1) * exp.scorer.iterations;
+                    let (params, r) = fit::train_score_cnn(
+                        &agg,
+                        &exp.score_net(ViewKind::Regions),
+                        &exp.scorer,
+                        seed::derive(s, &format!("member/{k}")),
+                        &mut |i, l| report(net, done + i, total, l),
+                    )?;
+                    members.push(params);
+                    reports.push(r);
+                }
+                Ok(Trained::Ensemble(checkpoint(
+                    net,
+                    data,
+                    seed,
+                    &exp.scorer,
+                    reports,
+                    ScoreEnsemble { members },
+                )))
+            }
             "dynamics" => {
                 let d = data::dynamics_data(
                     env,
@@ -447,6 +496,7 @@ pub fn train_models_in<W: MarioSteps>(
         match (net, r?) {
             ("sap", Trained::Score(c)) => m.sap = Some(c),
             ("sap-nospatial", Trained::Score(c)) => m.sap_nospatial = Some(c),
+            (_, Trained::Ensemble(c)) => m.sap_ensemble = Some(c),
             ("bc", Trained::Score(c)) => m.bc = Some(c),
             (PRIVILEGED_BC, Trained::Score(c)) => m.bc_privileged = Some(c),
             (_, Trained::Dynamics(c)) => m.dynamics = Some(c),
@@ -460,6 +510,7 @@ pub fn train_models_in<W: MarioSteps>(
 
 enum Trained {
     Score(NetCheckpoint<ScoreCnnParams>),
+    Ensemble(NetCheckpoint<ScoreEnsemble>),
     Dynamics(NetCheckpoint<DynamicsCnnParams>),
     Rudder(NetCheckpoint<RudderCnnParams>),
     Darla(NetCheckpoint<DarlaParams>),
@@ -516,6 +567,7 @@ pub fn agent_for<E: MarioWorld>(
             };
             let scores = match *score {
                 Score::Sap => ScoreSource::Learned(Box::new(need(&models.sap, "sap")?)),
+                Score::SapEnsemble => ScoreSource::Ensemble(ensemble_of(models)?),
                 Score::SapNospatial => {
                     ScoreSource::Learned(Box::new(need(&models.sap_nospatial, "sap-nospatial")?))
                 }
@@ -551,6 +603,30 @@ pub fn agent_for<E: MarioWorld>(
             )?)))
         }
     }
+}
+
+/// SAP's scorer and the ensemble's other members, which must have been fitted
+/// to the same data (level and seed) and view.
+pub fn ensemble_of(models: &Models) -> Result<Vec<ScoreCnnParams>> {
+    let missing = |n: &str| Error::data(format!("`{ENSEMBLE}` needs a trained `{n}` network"));
+    let sap = models.sap.as_ref().ok_or_else(|| missing("sap"))?;
+    let rest = models
+        .sap_ensemble
+        .as_ref()
+        .ok_or_else(|| missing(ENSEMBLE))?;
+    if (&sap.level, sap.seed) != (&rest.level, rest.seed) {
+        return Err(Error::data(format!(
+            "`{ENSEMBLE}` was trained on {} at seed {}, `sap` on {} at seed {}: not one ensemble",
+            rest.level, rest.seed, sap.level, sap.seed
+        )));
+    }
+    let mut all = vec![sap.params.clone()];
+    all.extend(rest.params.members.iter().cloned());
+    ScoreEnsemble {
+        members: all.clone(),
+    }
+    .validate()?;
+    Ok(all)
 }
 
 /// Evaluates every method on every level, `episodes` each with paired
@@ -991,7 +1067,7 @@ mod tests {
         let data = crate::platformer::collect::collect_data(&exp, level, 1, &mut |_| {})
             .expect("collects");
         let mut calls = 0;
-        assert_eq!(default_nets(&data.header).len(), NETS.len() - 3);
+        assert_eq!(default_nets(&data.header).len(), NETS.len() - 4);
         let nets: Vec<String> = NETS
             .iter()
             .filter(|&&n| n != PRIVILEGED_BC)
@@ -1008,6 +1084,31 @@ mod tests {
             |c: &Option<NetCheckpoint<ScoreCnnParams>>| c.as_ref().map(|c| c.params.clone());
         assert_eq!(params(&back.sap), params(&m.sap));
         assert_eq!(params(&back.bc), params(&m.bc));
+        // The ensemble: `members - 1` scorers beside SAP's, each its own fit
+        // of the same labels, read back exactly; planning takes all three.
+        let extra = &back.sap_ensemble.as_ref().expect("ensemble").params.members;
+        assert_eq!(
+            extra,
+            &m.sap_ensemble.as_ref().expect("ensemble").params.members
+        );
+        assert_eq!(extra.len(), exp.ensemble.members - 1);
+        let sap = &m.sap.as_ref().expect("sap").params;
+        assert!(extra.iter().all(|p| p.config == sap.config && p != sap));
+        assert_ne!(extra[0], extra[1]);
+        assert_eq!(ensemble_of(&back).expect("an ensemble").len(), 3);
+        exp.eval.methods = vec!["sap-ensemble".into()];
+        let train = sap_datasets::levels::shipped("train").expect("shipped");
+        let report = evaluate(&exp, &back, &[train], "train", None, 1, &mut |_, _, _| {})
+            .expect("evaluates");
+        assert!(report.find("sap-ensemble", "train").is_some());
+        let other =
+            train_models(&exp, &data, &["sap".into()], 3, &mut |_, _, _, _| {}).expect("trains");
+        let mixed = Models {
+            sap_ensemble: back.sap_ensemble.clone(),
+            ..other
+        };
+        let e = ensemble_of(&mixed).expect_err("another seed's SAP");
+        assert!(e.to_string().contains("not one ensemble"), "{e}");
         assert_eq!(
             back.dynamics.map(|c| c.params),
             m.dynamics.as_ref().map(|c| c.params.clone())

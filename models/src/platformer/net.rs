@@ -110,6 +110,31 @@ impl ScoreCnnParams {
     }
 }
 
+/// Scorers fitted beside SAP's to the same labels from other seeds (the
+/// `sap-ensemble` network); planning averages them with SAP's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScoreEnsemble {
+    pub members: Vec<ScoreCnnParams>,
+}
+
+impl ScoreEnsemble {
+    /// At least one member, each valid, all of one shape and view.
+    pub fn validate(&self) -> Result<()> {
+        let Some(first) = self.members.first() else {
+            return Err(Error::data("an ensemble without members"));
+        };
+        for m in &self.members {
+            m.validate()?;
+            if m.config != first.config {
+                return Err(Error::data(
+                    "the ensemble's members differ in shape or view",
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// `[n, 4, 12, 12] -> [n, actions * positions]` (row `a * positions + l`).
 #[derive(Module, Debug)]
 pub struct ScoreCnn {

@@ -11,7 +11,7 @@
 use crate::parallel;
 use crate::plan::{Dynamics, Scorer};
 use crate::platformer::net::{DynamicsCnnParams, HISTORY, SHIFT_SCALE, ScoreCnnParams};
-use crate::platformer::net_infer::{FastDynamics, FastScorer, Scratch, padded};
+use crate::platformer::net_infer::{FastDynamics, FastScorer, GridMaps, Scratch, padded};
 use crate::rows::RowTableBuilder;
 use sap_envs::MarioWorld;
 use sap_envs::platformer::{Frames, OBS, RegionLayout, STACK};
@@ -306,10 +306,10 @@ impl std::ops::Deref for Corners {
     }
 }
 
-/// SAP's learned scores on a frozen observation.
+/// SAP's learned scores on a frozen observation (or an ensemble's mean).
 #[derive(Debug, Clone)]
 pub struct FrozenScorer {
-    net: Arc<FastScorer>,
+    nets: Vec<Arc<FastScorer>>,
     positions: usize,
     side: usize,
     frames: Frames,
@@ -322,15 +322,33 @@ pub struct FrozenScorer {
 
 impl FrozenScorer {
     pub fn new(params: &ScoreCnnParams) -> Self {
-        let net = Arc::new(FastScorer::new(params));
-        let width = net.outputs();
+        Self::mean_of(std::slice::from_ref(params))
+    }
+
+    /// The mean of several scorers of one shape and view (validated by the
+    /// caller, [`super::net::ScoreEnsemble::validate`]); one scores as itself.
+    pub fn mean_of(members: &[ScoreCnnParams]) -> Self {
+        let params = &members[0];
+        let nets: Vec<Arc<FastScorer>> = members
+            .iter()
+            .map(|p| Arc::new(FastScorer::new(p)))
+            .collect();
+        let width = nets[0].outputs();
         let side = params.config.side;
-        let shared = net.clone();
+        let shared = nets.clone();
         let run = Network(Arc::new(move |c, n, s, out| {
-            shared.forward_padded(c, n, s, out)
+            shared[0].forward_padded(c, n, s, out);
+            if shared.len() > 1 {
+                let mut each = Vec::new();
+                for net in &shared[1..] {
+                    net.forward_padded(c, n, s, &mut each);
+                    add(out, &each);
+                }
+                mean(out, shared.len());
+            }
         }));
         FrozenScorer {
-            net,
+            nets,
             positions: params.config.positions,
             side,
             frames: params.config.frames,
@@ -431,11 +449,14 @@ impl FrozenScorer {
         }
         // Every distinct crop that touches the frame, at once; which crops
         // repeat is found while the first layer runs over the frame.
-        let (table, net, obs) = (&mut self.table, &self.net, &self.obs);
+        let (table, nets, obs) = (&mut self.table, &self.nets, &self.obs);
         let (lo, span) = (table.lo, table.span);
         let ((rows, cells), maps) = std::thread::scope(|s| {
             let distinct = s.spawn(|| table.distinct(obs));
-            let maps = net.grid_maps(obs, OBS, (lo, span));
+            let maps: Vec<GridMaps> = nets
+                .iter()
+                .map(|n| n.grid_maps(obs, OBS, (lo, span)))
+                .collect();
             (
                 distinct
                     .join()
@@ -443,7 +464,15 @@ impl FrozenScorer {
                 maps,
             )
         });
-        let grid = net.score_grid(maps, cells);
+        let mut grids = nets
+            .iter()
+            .zip(maps)
+            .map(|(net, m)| net.score_grid(m, cells.clone()));
+        let mut grid = grids.next().expect("a scorer has a network");
+        if nets.len() > 1 {
+            grids.for_each(|g| add(&mut grid, &g));
+            mean(&mut grid, nets.len());
+        }
         table.fill(&rows, grid);
         let mut out = Vec::with_capacity(OBS * OBS * actions);
         for y in 0..OBS as i32 {
@@ -459,6 +488,21 @@ impl FrozenScorer {
             }
         }
         out
+    }
+}
+
+/// `acc += x`, element by element.
+fn add(acc: &mut [f32], x: &[f32]) {
+    for (a, v) in acc.iter_mut().zip(x) {
+        *a += v;
+    }
+}
+
+/// A sum of `n` members' scores as their mean.
+fn mean(sum: &mut [f32], n: usize) {
+    let n = n as f32;
+    for v in sum {
+        *v /= n;
     }
 }
 
@@ -682,9 +726,8 @@ mod tests {
     use crate::platformer::net::ScoreCnnConfig;
     use rand::Rng as _;
 
-    #[test]
-    fn the_score_map_equals_each_positions_scores_on_a_frame_that_repeats() {
-        // Sky with a few objects, as in a real frame: many crops repeat.
+    /// Sky with a few objects, as in a real frame: many crops repeat.
+    fn sky_frame() -> Vec<f32> {
         let mut rng = sap_envs::seed::rng(3);
         let tiles: Vec<f32> = (0..21 * 21)
             .map(|_| {
@@ -695,9 +738,14 @@ mod tests {
                 }
             })
             .collect();
-        let obs: Vec<f32> = (0..STACK * OBS * OBS)
+        (0..STACK * OBS * OBS)
             .map(|i| tiles[(i / OBS % OBS / 4) * 21 + i % OBS / 4])
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn the_score_map_equals_each_positions_scores_on_a_frame_that_repeats() {
+        let obs = sky_frame();
         let p = ScoreCnnParams::init(&ScoreCnnConfig::default(), 5);
         let mut frozen = FrozenScorer::new(&p);
         frozen.set_frame(&obs);
@@ -724,5 +772,46 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn an_ensemble_scores_the_mean_of_its_members() {
+        let obs = sky_frame();
+        let members: Vec<ScoreCnnParams> = (0..3)
+            .map(|k| ScoreCnnParams::init(&ScoreCnnConfig::default(), 10 + k))
+            .collect();
+        let mut mean = FrozenScorer::mean_of(&members);
+        mean.set_frame(&obs);
+        let map = mean.score_map(5);
+        let mut each: Vec<FrozenScorer> = members.iter().map(FrozenScorer::new).collect();
+        let maps: Vec<Vec<f32>> = each
+            .iter_mut()
+            .map(|s| {
+                s.set_frame(&obs);
+                s.score_map(5)
+            })
+            .collect();
+        let close = |got: f32, want: f32| (got - want).abs() <= 1e-5 * want.abs().max(1.0);
+        for (i, &got) in map.iter().enumerate() {
+            let want = maps.iter().map(|m| m[i]).sum::<f32>() / 3.0;
+            assert!(close(got, want), "map {i}: {got} vs {want}");
+        }
+        let mut spread = 0.0f32;
+        for (x, y) in [(10, 40), (42, 42), (70, 12)] {
+            let got = mean.region_scores(x, y, 5);
+            let all: Vec<_> = each.iter_mut().map(|s| s.region_scores(x, y, 5)).collect();
+            for a in 0..5 {
+                for l in 0..8 {
+                    let want = all.iter().map(|r| r[a][l]).sum::<f32>() / 3.0;
+                    assert!(close(got[a][l], want), "({x},{y}) a{a} l{l}");
+                    spread = spread.max((all[0][a][l] - all[1][a][l]).abs());
+                }
+            }
+        }
+        assert!(spread > 1e-3, "the members score alike: {spread}");
+        // One member scores as itself, to the bit.
+        let mut one = FrozenScorer::mean_of(&members[..1]);
+        one.set_frame(&obs);
+        assert_eq!(one.score_map(5), maps[0]);
     }
 }

@@ -7,7 +7,7 @@
 use super::data::{ViewKind, WHOLE_DIM};
 use crate::error::{Error, Result};
 use crate::plan::{Dynamics, EnvDynamics, Plan, PlannerConfig, Scorer, TrueReward, plan};
-use crate::platformer::net::{DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams};
+use crate::platformer::net::{DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams, ScoreEnsemble};
 use crate::platformer::net_infer::FastScorer;
 use crate::platformer::planner::{FrozenDynamics, FrozenScorer, History, Imagined};
 use rand::Rng as _;
@@ -35,6 +35,8 @@ impl<S> Scorer<S> for RightwardPrior {
 pub enum ScoreSource {
     /// A learned scoring CNN (SAP or the no-spatial ablation).
     Learned(Box<ScoreCnnParams>),
+    /// The mean score of several (`sap-ensemble`).
+    Ensemble(Vec<ScoreCnnParams>),
     /// MBHP's prior.
     Prior,
     /// The engine's own reward (the distance a step gains); plans only with
@@ -160,10 +162,17 @@ impl<E: MarioWorld> PlatformerMpc<E> {
         world: &E,
     ) -> Result<Self> {
         config.validate()?;
-        let learned = match scores {
+        let learned: Option<&[ScoreCnnParams]> = match scores {
             ScoreSource::Learned(p) => {
                 p.validate()?;
-                Some(p)
+                Some(std::slice::from_ref(p))
+            }
+            ScoreSource::Ensemble(members) => {
+                ScoreEnsemble {
+                    members: members.clone(),
+                }
+                .validate()?;
+                Some(members)
             }
             ScoreSource::Prior | ScoreSource::TrueReward => None,
         };
@@ -178,10 +187,15 @@ impl<E: MarioWorld> PlatformerMpc<E> {
             }
             _ => None,
         };
-        let scorer = learned.map(|p| FrozenScorer::new(p));
+        let scorer = learned.map(FrozenScorer::mean_of);
         let real = match (learned, dynamics) {
-            (Some(p), DynamicsSource::Perfect(PerfectFrames::Real)) => {
+            (Some([p]), DynamicsSource::Perfect(PerfectFrames::Real)) => {
                 Some((FastScorer::new(p), p.config.clone()))
+            }
+            (Some(_), DynamicsSource::Perfect(PerfectFrames::Real)) => {
+                return Err(Error::data(
+                    "an ensemble scores the frozen frame only (`[eval] perfect_frames = \"frozen\"`)",
+                ));
             }
             _ => None,
         };

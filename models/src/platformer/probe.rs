@@ -12,7 +12,7 @@
 //! one half, so a constant score is at chance (0.5).
 
 use super::config::{Method, PlatformerExperiment, Score};
-use super::experiment::{Models, Worlds, agent_for};
+use super::experiment::{Models, Worlds, agent_for, ensemble_of};
 use super::net::HISTORY;
 use super::net::ScoreCnnParams;
 use super::planner::FrozenScorer;
@@ -148,7 +148,18 @@ impl OneStep {
                 &models.sap_nospatial,
                 "sap-nospatial",
             )?))),
-            Method::Mpc { .. } => Ok(Self::Prior),
+            Method::Mpc {
+                score: Score::SapEnsemble,
+                ..
+            } => Ok(Self::Scorer(Box::new(FrozenScorer::mean_of(&ensemble_of(
+                models,
+            )?)))),
+            Method::Mpc {
+                score: Score::Mbhp, ..
+            } => Ok(Self::Prior),
+            Method::Mpc { .. } => Err(Error::data(format!(
+                "`{method}` has no one-step score to probe"
+            ))),
             m => match agent_for(&m, exp, env, models)? {
                 Agent::Clone(p) => Ok(Self::Clone(p)),
                 _ => Err(Error::data(format!("`{method}` is not a cloned policy"))),
