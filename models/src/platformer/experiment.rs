@@ -103,6 +103,23 @@ pub const NETS: [&str; 8] = [
     ENSEMBLE,
 ];
 
+/// The order the two training workers take networks in: longest first, so
+/// the last job to finish is a short one and neither core idles long (each
+/// job's seed is its own, so the order changes no weights). At the defaults
+/// on 3,000 trajectories here, alone: the no-spatial scorer about 11 minutes,
+/// the dynamics model 5, SAP's scorer 3; RUDDER about 20, behaviour cloning
+/// 10-25 beside other jobs.
+const TRAIN_ORDER: [&str; NETS.len()] = [
+    RUDDER,
+    "sap-nospatial",
+    "bc",
+    DARLA,
+    ENSEMBLE,
+    "dynamics",
+    "sap",
+    PRIVILEGED_BC,
+];
+
 /// The scorer ensemble's network name (and its method's).
 pub const ENSEMBLE: &str = "sap-ensemble";
 
@@ -464,7 +481,7 @@ pub fn train_models_in<W: MarioSteps>(
             }
         }
     };
-    let todo: Vec<&str> = NETS
+    let todo: Vec<&str> = TRAIN_ORDER
         .into_iter()
         .filter(|n| nets.iter().any(|m| m == n))
         .collect();
@@ -774,6 +791,15 @@ mod tests {
     use super::*;
     use crate::platformer::net::{DynamicsCnnConfig, ScoreCnnConfig};
     use sap_datasets::platformer::RunnerConfig;
+
+    #[test]
+    fn the_training_order_holds_every_network_once() {
+        let mut order = TRAIN_ORDER.to_vec();
+        let mut nets = NETS.to_vec();
+        order.sort_unstable();
+        nets.sort_unstable();
+        assert_eq!(order, nets);
+    }
 
     #[test]
     fn method_names_parse_into_scorer_dynamics_and_horizon() {
