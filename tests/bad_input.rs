@@ -27,6 +27,18 @@ fn unknown_and_out_of_range_fields_are_named() {
     );
     let e = sap_err(&["eval", "--methods", "sap,magic", "--out", &s.path("o")]);
     assert!(e.contains("unknown method `magic`"), "{e}");
+    // An ensemble of one is SAP itself: refused rather than trained.
+    let cfg = s.write("one.toml", "[ensemble]\nmembers = 1\n");
+    let e = sap_err(&[
+        "collect",
+        "--env",
+        "platformer",
+        "--config",
+        &cfg,
+        "--out",
+        &s.path("o"),
+    ]);
+    assert!(e.contains("[ensemble] members = 1 is outside 2..=16"), "{e}");
 }
 
 #[test]
