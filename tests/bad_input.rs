@@ -38,7 +38,10 @@ fn unknown_and_out_of_range_fields_are_named() {
         "--out",
         &s.path("o"),
     ]);
-    assert!(e.contains("[ensemble] members = 1 is outside 2..=16"), "{e}");
+    assert!(
+        e.contains("[ensemble] members = 1 is outside 2..=16"),
+        "{e}"
+    );
 }
 
 #[test]

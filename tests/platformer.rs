@@ -249,11 +249,36 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         "--data",
         &data,
         "--nets",
-        "sap,sap-nospatial,dynamics,bc,rudder,darla",
+        "sap,sap-nospatial,dynamics,bc,rudder,darla,sap-ensemble",
         "--out",
         &models,
     ]);
-    for net in ["sap", "sap-nospatial", "dynamics", "bc", "rudder", "darla"] {
+    let nets = [
+        "sap",
+        "sap-nospatial",
+        "dynamics",
+        "bc",
+        "rudder",
+        "darla",
+        "sap-ensemble",
+    ];
+    // Learning curves as they came: every network's log points, in order, to its total.
+    let curves = std::fs::read_to_string(format!("{models}/curves.jsonl")).expect("curves");
+    let points: Vec<serde_json::Value> = curves
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    for net in nets {
+        let its: Vec<u64> = points
+            .iter()
+            .filter(|p| p["net"] == net)
+            .map(|p| p["iteration"].as_u64().expect("iteration"))
+            .collect();
+        let total = points.iter().find(|p| p["net"] == net).expect(net)["total"].clone();
+        assert!(its.windows(2).all(|w| w[0] < w[1]), "{net}: {its:?}");
+        assert_eq!(its.last().copied(), total.as_u64(), "{net}");
+    }
+    for net in nets {
         let c = common::checkpoint(&models, net);
         assert_eq!(c["net"], net);
         assert_eq!(c["level"], "train");
@@ -265,6 +290,11 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         "train"
     );
     assert!(record["metrics"]["dynamics"]["holdout"]["shift_rmse_px"].is_number());
+    let members = record["metrics"]["sap-ensemble"]
+        .as_array()
+        .expect("one per member");
+    assert_eq!(members.len(), 2);
+    assert!(members.iter().all(|m| m["fit_rmse"].is_number()));
     let level = shipped_level("caves.txt");
     run(&[
         "eval",
@@ -273,7 +303,7 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         "--level",
         level.to_str().expect("utf-8"),
         "--methods",
-        "sap,mbhp,sap-perfect-h4,bc,rudder,darla,explore",
+        "sap,mbhp,sap-perfect-h4,bc,rudder,darla,explore,sap-ensemble",
         "--episodes",
         "2",
         "--out",
@@ -281,7 +311,7 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
     ]);
     let report = common::json(&format!("{eval}/report.json"));
     let rows = report["rows"].as_array().expect("rows");
-    assert_eq!(rows.len(), 7);
+    assert_eq!(rows.len(), 8);
     for r in rows {
         assert_eq!(r["env"], "platformer");
         assert_eq!(r["level"], "caves");

@@ -188,6 +188,9 @@ pub(crate) fn write_collection<S: serde::Serialize + serde::de::DeserializeOwned
     )
 }
 
+/// The learning curves `sap train` writes as it goes: one JSON line per log point.
+pub const CURVES: &str = "curves.jsonl";
+
 pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<()> {
     let exp = experiment(&common.config)?;
     if !common.level.is_empty() {
@@ -207,10 +210,28 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     };
     let nets = nets.unwrap_or_else(|| default_nets(header));
     let out = create_out(&common.out)?;
-    // One bar per network (two train at a time).
+    // One bar per network (two train at a time), and every log point as a
+    // line of `curves.jsonl` as it comes, so a killed run keeps its curves.
     let bars = indicatif::MultiProgress::new();
     let mut shown: Vec<(String, indicatif::ProgressBar)> = vec![];
+    let curves_path = out.join(CURVES);
+    let mut curves = std::fs::File::create(&curves_path)
+        .with_context(|| format!("{}: cannot write", curves_path.display()))?;
+    let started = std::time::Instant::now();
+    let mut warned = false;
     let mut progress = |net: &str, i: usize, total: usize, loss: f32| {
+        let line = json!({
+            "net": net,
+            "iteration": i,
+            "total": total,
+            "loss": loss,
+            "seconds": started.elapsed().as_secs_f64(),
+        });
+        if let Err(e) = writeln!(curves, "{line}")
+            && !std::mem::replace(&mut warned, true)
+        {
+            tracing::warn!(path = %curves_path.display(), "learning curves not written: {e}");
+        }
         let pb = match shown.iter().position(|(n, _)| n == net) {
             Some(k) => &shown[k].1,
             None => {
