@@ -371,7 +371,7 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         .map(String::from)
         .collect::<Vec<_>>()
     };
-    let args = probe(&probed, "sap,sap-nospatial,bc,mbhp");
+    let args = probe(&probed, "sap,sap-nospatial,bc,mbhp,sap-ensemble");
     run(&args.iter().map(String::as_str).collect::<Vec<_>>());
     let details = common::json(&format!("{probed}/probe.json"));
     let levels = details["levels"].as_array().expect("levels");
@@ -382,9 +382,26 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         for st in states {
             assert_eq!(st["outcomes"].as_array().map(Vec::len), Some(5));
             assert_eq!(st["scores"]["bc"].as_array().map(Vec::len), Some(5));
+            assert_eq!(
+                st["scores"]["sap-ensemble"].as_array().map(Vec::len),
+                Some(5)
+            );
         }
     }
-    for p in ["death", "progress"] {
+    // The reports again from probe.json alone: the same bytes, a lost one back.
+    let death = std::fs::read(format!("{probed}/death/report.json")).expect("death");
+    std::fs::remove_dir_all(format!("{probed}/death-moving")).expect("a moving-only report");
+    common::sap_ok(&["report", "probe", &probed]);
+    assert_eq!(
+        std::fs::read(format!("{probed}/death/report.json")).expect("death"),
+        death
+    );
+    let e = common::sap_err(&["report", "probe", &models]);
+    assert!(
+        e.contains("no probe.json (not a finished `sap probe` run)"),
+        "{e}"
+    );
+    for p in ["death", "progress", "death-moving"] {
         let r = common::json(&format!("{probed}/{p}/report.json"));
         for row in r["rows"].as_array().expect("rows") {
             assert_eq!(row["metric"], format!("{p}-probe accuracy"));

@@ -230,6 +230,12 @@ pub enum Command {
 
 #[derive(Debug, Subcommand)]
 pub enum ReportCommand {
+    /// Write a finished `sap probe` run's reports again from the states its
+    /// `probe.json` holds (every probe, in place), without running a world.
+    Probe {
+        /// The probe run's output folder.
+        dir: PathBuf,
+    },
     /// Merge the partial reports of `sap eval --shard K/N` runs into the
     /// report the unsharded run writes (`report.json`, `report.md`).
     Merge {
@@ -393,6 +399,9 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
         Command::Report {
             command: ReportCommand::Merge { dirs, out },
         } => report::merge(&dirs, &out),
+        Command::Report {
+            command: ReportCommand::Probe { dir },
+        } => probe::rederive(&dir),
         Command::Report {
             command:
                 ReportCommand::Seeds {

@@ -71,23 +71,35 @@ pub fn outcomes<E: MarioWorld>(
 pub enum Probe {
     Death,
     Progress,
+    /// The death probe over pairs of moving actions only (NOOP, action 0,
+    /// left out): standing still rarely dies, so a score that prefers any
+    /// movement loses the death probe whatever it knows of dangers; here
+    /// MBHP's prior ties every pair (0.5) and a score is above it only if it
+    /// tells the deadly move from the safe one.
+    #[serde(rename = "death-moving")]
+    DeathMoving,
 }
 
 impl Probe {
-    pub const ALL: [Probe; 2] = [Probe::Death, Probe::Progress];
+    pub const ALL: [Probe; 3] = [Probe::Death, Probe::Progress, Probe::DeathMoving];
 
     pub fn name(self) -> &'static str {
         match self {
             Probe::Death => "death",
             Probe::Progress => "progress",
+            Probe::DeathMoving => "death-moving",
         }
     }
 
-    /// Whether `a` is the better of the pair, when this probe counts the pair.
-    fn better(self, a: Outcome, b: Outcome) -> Option<bool> {
+    /// Whether action `a` is the better of the pair `(a, b)`, when this probe
+    /// counts the pair.
+    fn better(self, (a, oa): (usize, Outcome), (b, ob): (usize, Outcome)) -> Option<bool> {
         match self {
-            Probe::Death => (a.died != b.died).then_some(!a.died),
-            Probe::Progress => (!a.died && !b.died && a.gain != b.gain).then_some(a.gain > b.gain),
+            Probe::Death => (oa.died != ob.died).then_some(!oa.died),
+            Probe::DeathMoving => (a > 0 && b > 0 && oa.died != ob.died).then_some(!oa.died),
+            Probe::Progress => {
+                (!oa.died && !ob.died && oa.gain != ob.gain).then_some(oa.gain > ob.gain)
+            }
         }
     }
 
@@ -97,7 +109,7 @@ impl Probe {
         let (mut right, mut pairs) = (0.0, 0usize);
         for a in 0..outcomes.len() {
             for b in a + 1..outcomes.len() {
-                let Some(a_better) = self.better(outcomes[a], outcomes[b]) else {
+                let Some(a_better) = self.better((a, outcomes[a]), (b, outcomes[b])) else {
                     continue;
                 };
                 let (hi, lo) = if a_better { (a, b) } else { (b, a) };
@@ -449,8 +461,20 @@ mod tests {
         let cautious = [1.0, 0.0, 0.0, 0.0, 0.0];
         assert_eq!(Probe::Death.share(&cautious, &out), Some(1.0));
         assert_eq!(Probe::Death.share(&[3.0; 5], &out), Some(0.5));
-        // No two survive, so progress has no pair here.
+        // No two survive, so progress has no pair here; every move dies, so
+        // the moving-only death probe has none either.
         assert_eq!(Probe::Progress.share(&p, &out), None);
+        assert_eq!(Probe::DeathMoving.share(&cautious, &out), None);
+        // Among moves, two live and two die: four pairs, NOOP in none.
+        let mixed: Vec<Outcome> = [false, false, true, true, false]
+            .map(|died| Outcome { died, gain: 8 })
+            .to_vec();
+        let knows = [-9.0, 2.0, 0.0, 0.0, 1.0];
+        assert_eq!(Probe::DeathMoving.share(&knows, &mixed), Some(1.0));
+        assert_eq!(Probe::DeathMoving.share(&p, &mixed), Some(0.5));
+        let reckless = [9.0, 0.0, 2.0, 2.0, 0.0];
+        assert_eq!(Probe::DeathMoving.share(&reckless, &mixed), Some(0.0));
+        assert_eq!(Probe::Death.share(&reckless, &mixed), Some(2.0 / 6.0));
 
         // A few steps only: nobody has reached the pit yet, and the gains
         // differ, so progress ranks by gain.
