@@ -401,6 +401,16 @@ fn train_then_eval_writes_checkpoints_and_a_distance_report() {
         e.contains("no probe.json (not a finished `sap probe` run)"),
         "{e}"
     );
+    let cut = s.path("probe-cut");
+    std::fs::create_dir_all(&cut).expect("dir");
+    for f in ["run.json", "config.toml"] {
+        std::fs::copy(format!("{probed}/{f}"), format!("{cut}/{f}")).expect("copy");
+    }
+    let mut d = details.clone();
+    d["levels"][0]["states"][0]["scores"]["sap"] = serde_json::json!([1.0, 2.0]);
+    std::fs::write(format!("{cut}/probe.json"), d.to_string()).expect("write");
+    let e = common::sap_err(&["report", "probe", &cut]);
+    assert!(e.contains("`sap` scores 2 actions of 5"), "{e}");
     for p in ["death", "progress", "death-moving"] {
         let r = common::json(&format!("{probed}/{p}/report.json"));
         for row in r["rows"].as_array().expect("rows") {

@@ -176,6 +176,19 @@ pub fn rederive(dir: &Path) -> Result<()> {
     }
     let d: Details = serde_json::from_str(&read(DETAILS)?)
         .with_context(|| format!("{}: {DETAILS} is not a probe's states", dir.display()))?;
+    for l in &d.levels {
+        for (k, st) in l.states.iter().enumerate() {
+            if let Some((m, _)) = st.scores.iter().find(|(_, v)| v.len() != st.outcomes.len()) {
+                bail!(
+                    "{}: {DETAILS}: `{}` state {k}: `{m}` scores {} actions of {}",
+                    dir.display(),
+                    l.level,
+                    st.scores[m].len(),
+                    st.outcomes.len()
+                );
+            }
+        }
+    }
     let record: serde_json::Value = serde_json::from_str(&read("run.json")?)
         .with_context(|| format!("{}: run.json is not a run record", dir.display()))?;
     if record["command"] != "probe" {
