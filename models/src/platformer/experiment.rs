@@ -103,12 +103,10 @@ pub const NETS: [&str; 8] = [
     ENSEMBLE,
 ];
 
-/// The order the two training workers take networks in: longest first, so
-/// the last job to finish is a short one and neither core idles long (each
-/// job's seed is its own, so the order changes no weights). At the defaults
-/// on 3,000 trajectories here, alone: the no-spatial scorer about 11 minutes,
-/// the dynamics model 5, SAP's scorer 3; RUDDER about 20, behaviour cloning
-/// 10-25 beside other jobs.
+/// The order the two training workers take networks in: longest first at
+/// the defaults (docs/performance.md), so the last job to finish is a short
+/// one and neither core idles long; each job's seed is its own, so the
+/// order changes no weights.
 const TRAIN_ORDER: [&str; NETS.len()] = [
     RUDDER,
     "sap-nospatial",
