@@ -464,13 +464,15 @@ impl FrozenScorer {
                 maps,
             )
         });
-        let mut grids = nets
-            .iter()
-            .zip(maps)
-            .map(|(net, m)| net.score_grid(m, cells.clone()));
-        let mut grid = grids.next().expect("a scorer has a network");
+        let mut maps = maps.into_iter();
+        let first = maps.next().expect("a scorer has a network");
+        let mut extra = Vec::with_capacity(nets.len() - 1);
+        for (net, m) in nets[1..].iter().zip(maps.by_ref()) {
+            extra.push(net.score_grid(m, cells.clone()));
+        }
+        let mut grid = nets[0].score_grid(first, cells);
         if nets.len() > 1 {
-            grids.for_each(|g| add(&mut grid, &g));
+            extra.iter().for_each(|g| add(&mut grid, g));
             mean(&mut grid, nets.len());
         }
         table.fill(&rows, grid);
