@@ -1,7 +1,8 @@
 //! The explorer page in real headless Chromium: `web/tests/browser.mjs` (what
 //! a person does, and the screenshots), `web/tests/defects.mjs` (the fixed
-//! defects, one check each) and `web/tests/instrument.mjs` (the research
-//! views, each against the API), with Playwright against `sap serve` on the
+//! defects, one check each), `web/tests/instrument.mjs` (the research
+//! views, each against the API) and `web/tests/truth.mjs` (the paper's
+//! setting one click away, links that say what they show), with Playwright against `sap serve` on the
 //! shipped networks.
 //!
 //! It needs Debian's `chromium` and `npm install --prefix web/tests`; `.ci/run`
@@ -99,7 +100,36 @@ fn the_page_works_in_headless_chromium() {
         .env("CHROMIUM", &chromium)
         .output()
         .expect("node runs");
+    // The paper's setting and links that say what they show.
+    let truth = Command::new("node")
+        .arg(web.join("tests/truth.mjs"))
+        .arg(&url)
+        .arg(&shots)
+        .env("CHROMIUM", &chromium)
+        .output()
+        .expect("node runs");
     drop(server);
+    let (tso, tse) = (
+        String::from_utf8_lossy(&truth.stdout),
+        String::from_utf8_lossy(&truth.stderr),
+    );
+    println!("{tso}");
+    assert!(truth.status.success(), "truth checks failed:\n{tso}\n{tse}");
+    for check in [
+        "the paper's first",
+        "one click on the header's link",
+        "the drawn greedy actions are the API's",
+        "Back returns",
+        "follows a pasted link",
+        "a level that is gone says so",
+        "an unknown world says so",
+    ] {
+        assert!(
+            tso.lines()
+                .any(|l| l.starts_with("ok: ") && l.contains(check)),
+            "no `{check}` check in:\n{tso}"
+        );
+    }
     let (iso, ise) = (
         String::from_utf8_lossy(&instrument.stdout),
         String::from_utf8_lossy(&instrument.stderr),

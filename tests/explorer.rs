@@ -364,7 +364,31 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
         .iter()
         .filter_map(|l| l["id"].as_str())
         .collect();
-    assert_eq!(ids, ["train", "caves", "keep"]);
+    // The paper's layouts first (its training level is the page's default), then ours, then VGLC's Multi-layer.
+    assert_eq!(ids.len(), 15 + 3 + 13);
+    assert_eq!(&ids[..2], ["mario-1-1", "mario-1-2"]);
+    assert_eq!(&ids[15..19], ["train", "caves", "keep", "mario-multi-1-1"]);
+    let source = |id: &str| {
+        levels
+            .as_array()
+            .expect("list")
+            .iter()
+            .find(|l| l["id"] == id)
+            .expect("listed")["source"]
+            .clone()
+    };
+    assert_eq!(
+        [
+            source("mario-5-1"),
+            source("caves"),
+            source("mario-multi-8-3")
+        ],
+        [
+            json!("vglc-processed"),
+            json!("shipped"),
+            json!("vglc-multi-layer")
+        ]
+    );
     let (s, d) = call(&app, "GET", "/api/levels/train", None).await;
     assert_eq!(s, StatusCode::OK);
     let rows = d["rows"].as_array().expect("rows");
@@ -1430,4 +1454,38 @@ async fn reports_under_the_run_folder_are_listed_and_served() {
     assert_eq!((s, list), (StatusCode::OK, json!([])));
     let (s, _) = call(&without, "GET", "/api/reports/report?path=grid/eval", None).await;
     assert_eq!(s, StatusCode::NOT_FOUND);
+}
+
+/// A world the server knows but cannot serve (the real game without its ROM)
+/// is listed with what would enable it, and naming it says so instead of
+/// answering about another world.
+#[tokio::test]
+async fn an_unavailable_world_says_how_to_enable_it() {
+    let why = "it needs the Super Mario Bros ROM";
+    let app = router(Arc::new(
+        Explorer::new(vec![], Limits::default()).with_unavailable(vec![
+            sap_server::explorer::Unavailable {
+                name: "nes".into(),
+                why: why.into(),
+            },
+        ]),
+    ));
+    let (s, list) = call(&app, "GET", "/api/worlds/unavailable", None).await;
+    assert_eq!(
+        (s, list),
+        (StatusCode::OK, json!([{"name": "nes", "why": why}]))
+    );
+    let (s, e) = call(&app, "GET", "/api/levels?world=nes", None).await;
+    assert_eq!((s, error_code(&e)), (StatusCode::NOT_FOUND, "not_found"));
+    assert_eq!(
+        e["message"],
+        format!("world `nes` is not served here: {why}")
+    );
+    let (_, e) = call(&app, "GET", "/api/levels?world=zzz", None).await;
+    assert!(
+        e["message"]
+            .as_str()
+            .expect("message")
+            .starts_with("no world `zzz`")
+    );
 }

@@ -799,7 +799,7 @@ fn collect_train_and_eval_run_on_the_real_game() {
         .expect("exits");
     let e = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{e}");
-    assert!(e.contains("cannot load the NES networks"), "{e}");
+    assert!(e.contains("cannot load the real game's networks"), "{e}");
 }
 
 /// The body of `GET path` from a server at `addr` (`host:port`).
@@ -1025,4 +1025,68 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
         unkept(answer.clone()),
         "the same seed gives the same rollout and picture"
     );
+}
+
+/// `sap serve` with no ROM given finds the one an installed
+/// gym-super-mario-bros ships (through `python3` on PATH) and plans on the
+/// real game with the shipped real-game networks.
+#[test]
+fn serve_finds_an_installed_rom_and_plans_with_the_shipped_networks() {
+    let Some((python, _)) = reference() else {
+        return;
+    };
+    // A folder whose `python3` is the one that has gym-super-mario-bros.
+    let bin = tempfile::tempdir().expect("tempdir");
+    let python3 = bin.path().join("python3");
+    std::fs::write(
+        &python3,
+        format!("#!/bin/sh\nexec {} \"$@\"\n", which(&python).display()),
+    )
+    .expect("write");
+    std::fs::set_permissions(
+        &python3,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .expect("chmod");
+    let path = format!(
+        "{}:{}",
+        bin.path().display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let server = crate::common::Served::start(|c| {
+        c.env_remove(sap_envs::nes::ROM_ENV).env("PATH", &path);
+    });
+    let addr = server
+        .url
+        .trim_start_matches("http://")
+        .trim_end_matches('/');
+    let worlds: serde_json::Value =
+        serde_json::from_str(&http_get(addr, "/api/worlds")).expect("JSON");
+    let nes = worlds
+        .as_array()
+        .and_then(|w| w.iter().find(|w| w["name"] == "nes"))
+        .expect("the real game is served without --rom");
+    assert_eq!(nes["models"], serde_json::json!(["sap"]), "{nes}");
+    let methods = nes["methods"].as_array().expect("methods");
+    assert!(
+        ["sap", "mbhp"]
+            .iter()
+            .all(|m| methods.iter().any(|x| x == m)),
+        "{nes}"
+    );
+    let unavailable = http_get(addr, "/api/worlds/unavailable");
+    assert_eq!(unavailable.trim(), "[]");
+}
+
+/// `program` as run: a path as given, else the first match on PATH.
+fn which(program: &str) -> PathBuf {
+    if program.contains('/') {
+        return PathBuf::from(program);
+    }
+    std::env::var_os("PATH")
+        .iter()
+        .flat_map(std::env::split_paths)
+        .map(|d| d.join(program))
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| panic!("{program} is not on PATH"))
 }

@@ -559,10 +559,11 @@ fn collect_writes_seeded_trajectories_with_a_run_record() {
 }
 
 /// The shipped scorer's object grid: with the action `right`, the agent just
-/// left of a koopa scores lowest of the 8 positions (the paper's Fig. 3
-/// finding; the shipped weights' own result in docs/results.md).
+/// left of a goomba scores lowest of the 8 positions, and just below a koopa
+/// (the paper's Fig. 3 has it just left of the koopa: the shipped seed does
+/// not, 3 of the seed study's 5 do; docs/results.md, "The object grid").
 #[test]
-fn shipped_scorer_scores_walking_into_a_koopa_lowest() {
+fn shipped_scorer_object_grid_is_the_documented_one() {
     use sap_models::platformer::experiment::Models;
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
     let models = Models::load(
@@ -571,14 +572,16 @@ fn shipped_scorer_scores_walking_into_a_koopa_lowest() {
     )
     .expect("shipped weights");
     let sap = models.sap.expect("shipped scorer");
-    let grid = ObjectGrid::new(&sap.params, Object::Koopa).expect("grid");
     let right = 1;
-    assert_eq!(
-        AROUND[grid.lowest(right)],
-        (-1, 0),
-        "right scores {:?}",
-        grid.scores[right]
-    );
+    for (object, lowest) in [(Object::Goomba, (-1, 0)), (Object::Koopa, (0, 1))] {
+        let grid = ObjectGrid::new(&sap.params, object).expect("grid");
+        assert_eq!(
+            AROUND[grid.lowest(right)],
+            lowest,
+            "{object:?}: right scores {:?}",
+            grid.scores[right]
+        );
+    }
 }
 
 /// `--config paper --config FILE` layers the shipped preset and a file, and a

@@ -55,7 +55,7 @@ const NO_ACTION = 255;
 
 const $ = (id) => document.getElementById(id);
 const ui = {
-  world: null, worlds: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
+  world: null, worlds: [], unavailable: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
   // A rollout's own picture of the level (the real game has no other), drawn while it plays.
   rolloutImg: null,
   // A Mario rollout's observations, one frame per state (a sheet of `observations.columns` a row).
@@ -71,6 +71,8 @@ const ui = {
   plot: null,
   // A loaded evaluation report and where its rows were drawn.
   report: null, reportDrawn: [],
+  // The hash this page last wrote (a different one is a link to follow).
+  hash: '', hashed: false,
 };
 
 // Playback speeds: milliseconds per step.
@@ -118,6 +120,8 @@ async function scoreMap(body) {
 }
 
 function status(text) { $('status').textContent = text; }
+// What a followed link asked for and could not have; stays until the next link.
+function note(text) { $('link-note').textContent = text; $('link-note').hidden = !text; }
 
 function option(sel, value, text) {
   const o = document.createElement('option');
@@ -146,7 +150,30 @@ function writeHash() {
     p.set('t', $('time').value);
     if ($('step-scores').checked) p.set('stepscores', '1');
   }
-  history.replaceState(null, '', '#' + p.toString());
+  // A new world, level, layer or rollout is a step Back returns from; other controls refine the step.
+  const view = (q) => ['world', 'level', 'layer', 'run'].map((k) => q.get(k)).join('|');
+  const step = view(new URLSearchParams(ui.hash)) !== view(p);
+  ui.hash = p.toString();
+  if (step && ui.hashed) history.pushState(null, '', '#' + ui.hash);
+  else history.replaceState(null, '', '#' + ui.hash);
+  ui.hashed = true;
+}
+
+// A link pasted into this tab, a link on the page or Back/Forward: show that view.
+async function followHash() {
+  if (location.hash.slice(1) === ui.hash) return;
+  const h = readHash();
+  ui.hash = location.hash.slice(1);
+  await selectWorld(h.world, h);
+}
+
+// The paper's Fig. 3c: greedy actions on 5-1, the real game's where it is served.
+function fig3cLink() {
+  const nes = ui.worlds.some((w) => w.name === 'nes');
+  const view = nes ? { world: 'nes', level: 'smb-5-1' } : { world: 'platformer', level: 'mario-5-1' };
+  $('fig3c').href = '#' + new URLSearchParams({ ...view, layer: 'greedy' });
+  $('fig3c').title = nes ? "SAP's greedy action at every position of the real 5-1's first screen"
+    : "SAP's greedy action at every position of VGLC 5-1 (the real game's needs its ROM)";
 }
 
 // ---- level, frame and scores ----
@@ -157,10 +184,25 @@ async function loadLevels(select, gen = ++ui.gen) {
   ui.levels = levels;
   const sel = $('level');
   sel.innerHTML = '';
-  for (const l of ui.levels) option(sel, l.id, `${l.name}${l.source === 'upload' ? ' (upload)' : ''}`);
+  // One group per source, in the server's order (the paper's layouts first).
+  const groups = new Map();
+  for (const l of ui.levels) {
+    if (!groups.has(l.source)) {
+      const g = document.createElement('optgroup');
+      g.label = SOURCE_NAMES[l.source] || l.source;
+      groups.set(l.source, g);
+      sel.appendChild(g);
+    }
+    option(groups.get(l.source), l.id, l.name);
+  }
   if (select && ui.levels.some((l) => l.id === select)) sel.value = select;
+  else if (select) note(`The link's ${ui.world.name} level \`${select}\` is not here (a deleted upload?): showing ${sel.value}.`);
   return true;
 }
+const SOURCE_NAMES = {
+  'vglc-processed': "VGLC Processed (the paper's)", shipped: 'Ours', 'vglc-multi-layer': 'VGLC Multi-layer',
+  upload: 'Uploads', game: 'Super Mario Bros',
+};
 
 function loadImage(src) {
   return new Promise((ok, fail) => {
@@ -1224,6 +1266,14 @@ async function selectWorld(name, h) {
   const gen = ++ui.gen;
   stopPlaying();
   ui.world = ui.worlds.find((w) => w.name === name) || ui.worlds[0];
+  note('');
+  // A link's level and view belong to its world: another world starts afresh.
+  if (name && ui.world.name !== name) {
+    h = {};
+    const u = ui.unavailable.find((w) => w.name === name);
+    note(u ? `The link's world ${name} is not served here: ${u.why}. Showing ${ui.world.name}.`
+      : `The link's world ${name} does not exist: showing ${ui.world.name}.`);
+  }
   $('world').value = ui.world.name;
   const w = ui.world;
   fill($('model'), w.models.map((m) => [m, m]));
@@ -1272,8 +1322,18 @@ async function selectWorld(name, h) {
 }
 
 async function start() {
-  ui.worlds = await api('/api/worlds');
+  [ui.worlds, ui.unavailable] = await Promise.all([api('/api/worlds'), api('/api/worlds/unavailable')]);
   ui.worlds.forEach((w) => option($('world'), w.name, w.name));
+  for (const u of ui.unavailable) {
+    option($('world'), u.name, `${u.name} (not served here)`);
+    $('world').lastChild.disabled = true;
+    $('world').lastChild.title = u.why;
+  }
+  $('world-note').textContent = ui.unavailable.map((u) => `World ${u.name} is not served here: ${u.why}.`).join(' ');
+  $('world-note').hidden = !ui.unavailable.length;
+  fig3cLink();
+  window.addEventListener('hashchange', followHash);
+  window.addEventListener('popstate', followHash);
   $('world').onchange = () => selectWorld($('world').value, {});
   $('level').onchange = () => {
     ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.obsImg = null; ui.placed = null; ui.regions = null;

@@ -27,8 +27,8 @@ pub const SAFETENSORS: &str = "safetensors";
 pub enum WeightSource {
     /// A `sap train` output folder.
     Dir(PathBuf),
-    /// A world's shipped weights (`gridworld`, `platformer`, `reacher`),
-    /// compiled into the binary.
+    /// A world's shipped weights (`gridworld`, `platformer`, `reacher`,
+    /// `nes`: networks, not the game's ROM), compiled into the binary.
     Shipped(&'static str),
 }
 
@@ -45,6 +45,7 @@ shipped! {
     "gridworld": ["sap.safetensors", "sap-nospatial.safetensors"],
     "platformer": ["sap.safetensors", "dynamics.safetensors", "exploration.json"],
     "reacher": ["sap.safetensors", "dynamics.safetensors", "rudder.safetensors"],
+    "nes": ["sap.safetensors", "dynamics.safetensors", "exploration.json"],
 }
 
 /// A file the source holds: its name for messages and its bytes.

@@ -456,7 +456,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             &out,
             repeats,
             &crate::bench::NesBench {
-                rom: sap_envs::nes::rom_path(rom.as_deref()).ok(),
+                rom: crate::nes::RomSearch::run(rom.as_deref()).found,
                 python: gym_python,
             },
             &only,

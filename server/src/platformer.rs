@@ -8,7 +8,7 @@ use anyhow::{Context as _, Result, bail};
 use sap_datasets::Dataset;
 use sap_datasets::levels;
 use sap_envs::level::Level;
-use sap_envs::nes::{NesStep, Rom, Stage, rom_path};
+use sap_envs::nes::{NesStep, Rom, Stage};
 use sap_envs::platformer::PlatformerState;
 use sap_envs::platformer::{Platformer, Status, buttons};
 use sap_models::platformer as plat;
@@ -455,7 +455,7 @@ pub(crate) fn targets(common: &Common) -> Result<Targets> {
         .iter()
         .map(|n| Stage::parse(n))
         .collect::<Result<_, _>>()?;
-    let rom = Rom::read(&rom_path(common.rom.as_deref())?)?;
+    let rom = crate::nes::RomSearch::run(common.rom.as_deref()).rom()?;
     Ok(Targets::Nes(names, stages, rom))
 }
 

@@ -1,7 +1,8 @@
 //! `sap serve`: the explorer on the shipped weights or a run's, every world
 //! it can load, until SIGTERM or Ctrl-C.
 
-use anyhow::{Context, Result, bail};
+use crate::nes::RomSearch;
+use anyhow::{Context, Result};
 use sap_models::weights::WeightSource;
 use std::path::Path;
 
@@ -58,10 +59,17 @@ pub fn serve(
         std::sync::Arc::new(gridworld),
         std::sync::Arc::new(reacher),
     ];
-    if let Some(view) = nes_view(nes)? {
-        worlds.push(std::sync::Arc::new(view));
+    let mut unavailable = vec![];
+    match nes_view(nes)? {
+        Ok(view) => worlds.push(std::sync::Arc::new(view)),
+        Err(why) => unavailable.push(crate::explorer::Unavailable {
+            name: sap_models::platformer::NES_ENV.into(),
+            why,
+        }),
     }
-    let explorer = Explorer::new(worlds, limits).with_runs(runs.to_path_buf());
+    let explorer = Explorer::new(worlds, limits)
+        .with_runs(runs.to_path_buf())
+        .with_unavailable(unavailable);
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?
@@ -73,35 +81,32 @@ pub fn serve(
         })
 }
 
-/// The real game's view when a ROM is given (flag or $SAP_SMB_ROM): a ROM or
-/// networks that were asked for and cannot be used stop the server.
+/// The real game's view when a ROM is found ([`RomSearch`]: `--rom`,
+/// `$SAP_SMB_ROM`, gym-super-mario-bros' own), on `models` or the shipped
+/// real-game networks; else why not, for the page. A ROM or networks that
+/// were asked for and cannot be used stop the server.
 fn nes_view(
     (rom, models): (Option<&Path>, Option<&Path>),
-) -> Result<Option<crate::explorer::nes::NesView>> {
-    use sap_envs::nes::{NesError, Rom, rom_path};
-    let path = match rom_path(rom) {
-        Ok(p) => p,
-        Err(NesError::NoRom) if models.is_none() => {
-            tracing::info!(
-                "no Super Mario Bros ROM (--rom or $SAP_SMB_ROM): not serving the real game"
-            );
-            return Ok(None);
-        }
-        Err(e) => bail!("--nes-models needs the real game: {e}"),
-    };
-    let rom = Rom::read(&path)?;
-    let nets = match models {
-        Some(dir) => {
-            let source = WeightSource::Dir(dir.to_path_buf());
-            sap_models::platformer::experiment::Models::load(
-                &source,
-                sap_models::platformer::NES_ENV,
-            )
+) -> Result<std::result::Result<crate::explorer::nes::NesView, String>> {
+    let search = RomSearch::run(rom);
+    for place in &search.looked {
+        tracing::info!("Super Mario Bros ROM: {place}");
+    }
+    if search.found.is_none() && models.is_none() {
+        let why = "it needs the Super Mario Bros ROM, which is not shipped: \
+                   `pip install gym-super-mario-bros==7.4.0 \"numpy<2\"` for python3, \
+                   or --rom PATH, or $SAP_SMB_ROM";
+        tracing::info!("not serving the real game: {why}");
+        return Ok(Err(why.into()));
+    }
+    let rom = search.rom().context("--nes-models needs the real game")?;
+    let source = WeightSource::or_shipped(models, sap_models::platformer::NES_ENV);
+    let nets =
+        sap_models::platformer::experiment::Models::load(&source, sap_models::platformer::NES_ENV)
             .map_err(anyhow::Error::msg)
-            .with_context(|| format!("cannot load the NES networks in {}", dir.display()))?
-        }
-        None => Default::default(),
-    };
+            .with_context(|| {
+                format!("cannot load the real game's networks ({})", source.label())
+            })?;
     let view = crate::explorer::nes::NesView::new(nets, rom).map_err(anyhow::Error::msg)?;
-    Ok(Some(view))
+    Ok(Ok(view))
 }

@@ -16,7 +16,7 @@ if (!url || !levelFile || !shots) {
 mkdirSync(shots, { recursive: true });
 
 // A tooltip's value against the API's float: equal to the packed map's resolution.
-const close = (tip, want) => Math.abs(+tip.value - want) <= +tip.resolution / 2 + 1e-6;
+const close = (tip, want) => Math.abs(+tip.value - want) <= +tip.resolution / 2 + 2 ** -21 * Math.max(1, Math.abs(want));
 const check = (ok, what) => {
   if (!ok) throw new Error(`failed: ${what}`);
   console.log(`ok: ${what}`);

@@ -57,7 +57,7 @@ try {
 
   // 2-6 on the platformer.
   await page.selectOption('#world', 'platformer');
-  await page.waitForFunction(() => ui.world.name === 'platformer' && ui.map && ui.map.level === 'train');
+  await page.waitForFunction(() => ui.world.name === 'platformer' && ui.map && ui.map.level === 'mario-1-1');
 
   await attempt('legend in view', async () => {
     const box = await page.locator('#legend').boundingBox();

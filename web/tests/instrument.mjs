@@ -25,6 +25,8 @@ async function post(path, body) {
 
 // The largest gap between the page's (packed) scores and the API's floats;
 // Infinity if the page has a score where the API has none (null).
+// The packed map's own error: half its step, plus float32 rounding of values as large as `api`'s.
+const tolerance = (resolution, api) => resolution / 2 + 2 ** -21 * Math.max(1, ...api.filter((v) => v !== null).map(Math.abs));
 const gap = (page, api) => {
   let worst = 0;
   for (let i = 0; i < api.length; i++) {
@@ -75,7 +77,7 @@ try {
     const api = (await post('/api/scores/heatmap',
       { world: 'platformer', level: 'caves', model: 'sap', rollout: { id: seen.id, step: k } })).body;
     const g = gap(seen.scores, api.scores);
-    check(g <= seen.resolution / 2 + 1e-6 && seen.scores.length === api.scores.length,
+    check(g <= tolerance(seen.resolution, api.scores) && seen.scores.length === api.scores.length,
       `step ${k}'s map is the API's scores of that step's frame (largest gap ${g.toExponential(2)}, resolution ${seen.resolution.toExponential(2)})`);
     check(JSON.stringify(seen.greedy) === JSON.stringify(api.greedy), 'and its greedy actions are the API\'s');
     check(seen.camera === seen.stepCamera && api.camera === seen.stepCamera, `at the step's own camera (${seen.camera})`);
@@ -254,8 +256,8 @@ try {
       await page.waitForFunction(() => ui.map && ui.map.step === 25);
       const seen = await page.evaluate(() => ({ id: ui.rollout.id, scores: Array.from(ui.map.scores), resolution: ui.map.resolution, camera: ui.map.camera }));
       const api = (await post('/api/scores/heatmap', { world: 'nes', level: 'smb-1-1', model: 'sap', rollout: { id: seen.id, step: 25 } })).body;
-      check(gap(seen.scores, api.scores) <= seen.resolution / 2 + 1e-6 && seen.camera > 0,
-        `on the real game, step 25's map is the API's scores of that step's frame (camera ${seen.camera})`);
+      check(gap(seen.scores, api.scores) <= tolerance(seen.resolution, api.scores) && seen.camera > 0,
+        `on the real game, step 25's map is the API's scores of that step's frame (camera ${seen.camera}, largest gap ${gap(seen.scores, api.scores).toExponential(2)})`);
       await shot(page, 'nes-step-scores');
     });
   } else {

@@ -22,6 +22,15 @@ pub struct Explorer {
     pub(super) stopping: Arc<AtomicBool>,
     /// Where evaluation reports are looked for (`sap serve --runs`).
     pub(super) runs: Option<std::path::PathBuf>,
+    /// Worlds this server knows but cannot serve, and why (the real game without a ROM).
+    pub(super) unavailable: Vec<Unavailable>,
+}
+
+/// A world the server cannot serve here: what it needs and how to provide it.
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+pub struct Unavailable {
+    pub name: String,
+    pub why: String,
 }
 
 impl std::fmt::Debug for Explorer {
@@ -44,6 +53,15 @@ impl Explorer {
             hosts: vec![],
             stopping: Arc::default(),
             runs: None,
+            unavailable: vec![],
+        }
+    }
+
+    /// Names worlds that exist but are not served here, with what would enable each.
+    pub fn with_unavailable(self, unavailable: Vec<Unavailable>) -> Self {
+        Self {
+            unavailable,
+            ..self
         }
     }
 
@@ -68,6 +86,12 @@ impl Explorer {
             .find(|w| w.info().name == name)
             .cloned()
             .ok_or_else(|| {
+                if let Some(u) = self.unavailable.iter().find(|u| u.name == name) {
+                    return ApiError::not_found(format!(
+                        "world `{name}` is not served here: {}",
+                        u.why
+                    ));
+                }
                 let known: Vec<String> = self.worlds.iter().map(|w| w.info().name).collect();
                 ApiError::not_found(format!("no world `{name}` (known: {})", known.join(", ")))
             })

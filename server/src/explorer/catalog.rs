@@ -7,7 +7,7 @@
 
 use super::error::{ApiError, LayoutProblem};
 use super::store::{SaveError, Store, Stored, upload_id};
-use super::world::LevelSummary;
+use super::world::{LevelSummary, UPLOAD};
 use axum::http::StatusCode;
 use sap_envs::level::Problem;
 use std::collections::HashMap;
@@ -139,7 +139,7 @@ impl<W> Catalog<W> {
     /// with a warning: it must not stop the server.
     pub fn reload(&self, mut build: impl FnMut(&Stored) -> Result<Built<W>, ApiError>) {
         for s in self.store.as_ref().map(Store::load).unwrap_or_default() {
-            match build(&s).and_then(|b| self.add(&s.id, b, "upload")) {
+            match build(&s).and_then(|b| self.add(&s.id, b, UPLOAD)) {
                 Ok(_) => {}
                 Err(e) => {
                     let e = e.body.message;
@@ -203,13 +203,13 @@ impl<W> Catalog<W> {
                 SaveError::Io(_) => ApiError::internal(err.to_string()),
             })?;
         }
-        self.add(&id, built, "upload")
+        self.add(&id, built, UPLOAD)
     }
 
     /// Deletes an upload, from the list and the store; shipped levels stay.
     pub fn remove(&self, id: &str) -> Result<(), ApiError> {
         let e = self.entry(id)?;
-        if e.summary.source != "upload" {
+        if e.summary.source != UPLOAD {
             return Err(ApiError::fixed_level(id));
         }
         if let Some(store) = &self.store {

@@ -63,7 +63,7 @@ impl GridworldView {
         for layout in shipped {
             let env = Gridworld::with_categories(&view.exp.env, layout, view.categories.clone())?;
             view.levels
-                .add(&layout.name(), built(env, layout.name()), "shipped")?;
+                .add(&layout.name(), built(env, layout.name()), SHIPPED)?;
         }
         view.levels.reload(|s| view.build(&s.text, &s.name));
         Ok(view)

@@ -26,7 +26,7 @@ mod routes;
 pub mod store;
 pub mod world;
 
-pub use app::Explorer;
+pub use app::{Explorer, Unavailable};
 pub use extract::{ApiJson, ApiPath, ApiQuery};
 pub use guard::allowed_hosts;
 pub use listen::serve;

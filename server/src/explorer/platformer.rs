@@ -44,10 +44,20 @@ impl PlatformerView {
             levels: Catalog::new(WORLD, store),
             kept: Kept::default(),
         };
-        for (name, _) in levels::SHIPPED {
+        // The paper's setting first (its training level is the page's default), then ours.
+        let shipped = levels::VGLC_PROCESSED
+            .iter()
+            .map(|l| (l.name, VGLC_PROCESSED))
+            .chain(levels::SHIPPED.iter().map(|(n, _)| (*n, SHIPPED)))
+            .chain(
+                levels::VGLC_MULTI_LAYER
+                    .iter()
+                    .map(|l| (l.name, VGLC_MULTI_LAYER)),
+            );
+        for (name, source) in shipped {
             let level = levels::shipped(name)
                 .ok_or_else(|| anyhow::anyhow!("shipped level {name} parses"))?;
-            view.levels.add(name, view.build(level)?, "shipped")?;
+            view.levels.add(name, view.build(level)?, source)?;
         }
         view.levels.reload(|s| {
             let level = level::parse(&s.text, &s.name, None)

@@ -72,7 +72,7 @@ impl ReacherView {
         for (name, _) in CONFIGS {
             let env = view.exp.world(name)?;
             view.levels
-                .add(name, built(env, format!("configuration {name}")), "shipped")?;
+                .add(name, built(env, format!("configuration {name}")), SHIPPED)?;
         }
         view.levels.reload(|s| view.build(&s.text, &s.name));
         Ok(view)

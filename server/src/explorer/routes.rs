@@ -37,6 +37,13 @@ async fn worlds(state: State) -> Json<Vec<WorldInfo>> {
     Json(state.worlds.iter().map(|w| w.info()).collect())
 }
 
+/// Worlds this server knows but cannot serve here, each with what would enable it.
+#[utoipa::path(get, path = "/api/worlds/unavailable",
+    responses((status = 200, body = Vec<super::app::Unavailable>)))]
+async fn unavailable(state: State) -> Json<Vec<super::app::Unavailable>> {
+    Json(state.unavailable.clone())
+}
+
 #[derive(Debug, Serialize, ToSchema)]
 pub struct ModelInfo {
     pub world: String,
@@ -292,6 +299,7 @@ async fn limits(state: State) -> Json<LimitsAnswer> {
     paths(
         healthz,
         worlds,
+        unavailable,
         models,
         levels,
         upload,
@@ -436,6 +444,7 @@ pub fn router(explorer: Arc<Explorer>) -> Router {
         .route("/healthz", get(healthz))
         .route("/api/openapi.json", get(openapi))
         .route("/api/worlds", get(worlds))
+        .route("/api/worlds/unavailable", get(unavailable))
         .route("/api/models", get(models))
         .route("/api/limits", get(limits))
         .route("/api/levels", get(levels).post(upload))

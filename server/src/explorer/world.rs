@@ -105,12 +105,22 @@ pub struct WorldInfo {
     pub slice: Option<[i32; 3]>,
 }
 
+/// A level's `source`: one of ours, shipped.
+pub const SHIPPED: &str = "shipped";
+/// The paper's layouts: VGLC Processed (every enemy a goomba).
+pub const VGLC_PROCESSED: &str = "vglc-processed";
+/// VGLC Multi-layer, which keeps the enemies' kinds.
+pub const VGLC_MULTI_LAYER: &str = "vglc-multi-layer";
+/// A person's layout, kept by the server.
+pub const UPLOAD: &str = "upload";
+
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, ToSchema)]
 pub struct LevelSummary {
     pub id: String,
     pub world: String,
     pub name: String,
-    /// `shipped`, `upload` or `game` (the real game's stages).
+    /// `shipped` (ours), `vglc-processed`, `vglc-multi-layer`, `upload` or
+    /// `game` (the real game's stages).
     pub source: String,
     /// In tiles.
     pub width: usize,
