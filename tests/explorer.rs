@@ -1010,6 +1010,18 @@ async fn every_error_is_a_json_object_with_its_status() {
         assert_eq!((s, error_code(&v)), (status, code), "{method} {uri}: {v}");
         assert!(!v["message"].as_str().unwrap_or("").is_empty());
     }
+    // A model error names the models this world has, not another world's.
+    for (model, want) in [
+        ("x", "unknown score model `x` (loaded here: sap)"),
+        (
+            "sap-nospatial",
+            "no trained `sap-nospatial` network is loaded (loaded here: sap)",
+        ),
+    ] {
+        let body = json!({"level": "train", "model": model});
+        let (_, v) = call(&app, "POST", "/api/scores/heatmap", Some(body)).await;
+        assert_eq!(v["message"], want);
+    }
     let (s, bytes, _) = raw(
         &app,
         "POST",

@@ -73,6 +73,8 @@ const ui = {
   report: null, reportDrawn: [],
   // The hash this page last wrote (a different one is a link to follow).
   hash: '', hashed: false,
+  // Each world and score model's colour scale, and whose the controls show (`keepScale`).
+  scales: {}, scaleKey: null,
 };
 
 // Playback speeds: milliseconds per step.
@@ -87,10 +89,10 @@ function ramp(stops, t) {
 }
 const viridis = (t) => ramp(VIRIDIS, t);
 
-async function api(path, body, method) {
+async function api(path, body, method, signal) {
   const opts = body === undefined ? { method: method || 'GET' } :
     { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify(body) };
-  const r = await fetch(path, opts);
+  const r = await fetch(path, { ...opts, signal });
   if (r.status === 204) return null;
   const data = await r.json();
   if (!r.ok) {
@@ -304,7 +306,7 @@ async function loadStepMap() {
   if (!currentStep() || !$('step-scores').checked || ui.timer || !ui.rollout.id || !ui.world.models.length) return;
   const t = +$('time').value;
   if (ui.map && ui.map.step === t && ui.map.model === $('model').value &&
-    (ui.map2 ? ui.map2.model : '') === $('model2').value) return;
+    (ui.map2 ? ui.map2.model : '') === $('model2').value) { draw(); return; }
   const gen = ++ui.gen;
   const body = scoreBody({ step: t });
   try {
@@ -528,7 +530,10 @@ function drawRolloutLegend() {
   const legend = $('legend');
   legend.innerHTML = '';
   const items = [[TRAIL, `${ui.rollout.method}: path so far`], [CHOSEN, 'chosen plan'], [CANDIDATE, 'other candidates']];
-  if (ui.rollout2) items.push([COMPARED, `${ui.rollout2.method} (compared)`]);
+  if (ui.rollout2) {
+    items.push([COMPARED, `${ui.rollout2.method} (compared)`]);
+    items.push([PLOT_FIRST, `plot: ${ui.rollout.method}`], [PLOT_SECOND, `plot: ${ui.rollout2.method}`]);
+  }
   for (const [colour, text] of items) {
     const s = document.createElement('span');
     const swatch = document.createElement('i');
@@ -818,9 +823,11 @@ function drawStep(ctx, step, r) {
   agent(step, '#d55e00');
   drawObservation(t);
   const action = ui.world.action_names[step.action];
+  const t1 = Math.min(t, ui.rollout.steps.length - 1);
   const sc = ui.rollout.scored;
-  const scored = sc ? `, step score ${score(sc.scores[t])} (${sc.model})` : '';
-  $('time-value').textContent = `step ${t}: ${action}${scored}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}`;
+  const scored = sc ? `, step score ${score(sc.scores[t1])} (${sc.model})` : '';
+  const after = t > t1 ? ` (${ui.rollout.method} ended at step ${t1}; ${ui.rollout2.method} goes on)` : '';
+  $('time-value').textContent = `step ${t}${after}: ${action}${scored}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}`;
 }
 
 // The agent's own view at step `t`, when the rollout carries one.
@@ -838,27 +845,41 @@ function drawObservation(t) {
 // Per step of a rollout, what the plot shows: the executed step's summed
 // score, the chosen plan's value and the spread of all candidates' values,
 // the distance travelled and the predicted probability that the episode ends.
-function plotSeries(r) {
+// What a rollout's metric is, as the plot names its running sum.
+const METRIC_LABELS = {
+  distance: 'distance gained so far, picture px', return: 'return so far (the hidden rewards collected)',
+  progress: 'progress towards the goal so far, m',
+};
+
+// Per step of a rollout (and of the compared one, `v2`), what the plot shows:
+// the executed step's summed score, the chosen plan's value and the spread of
+// all candidates' values, the world's metric so far and the predicted
+// probability that the episode ends.
+function plotSeries(r, r2) {
   const d = (s, f) => (s.decision ? f(s.decision) : NaN);
-  const x0 = r.steps[0].x;
-  const strips = [];
-  if (r.scored) strips.push({ key: 'score', label: `step score (${r.scored.model})`, v: r.scored.scores.slice(0, r.steps.length) });
-  strips.push({
-    key: 'value', label: 'plan value: chosen (line), all candidates (band)',
-    v: r.steps.map((s) => d(s, (x) => x.candidates[0].value)),
-    lo: r.steps.map((s) => d(s, (x) => x.value_min)),
-    hi: r.steps.map((s) => d(s, (x) => x.value_max)),
+  const sofar = (q) => { let sum = 0; return q.steps.map((s) => (sum += s.reward)); };
+  const series = (q) => ({
+    score: q.scored ? q.scored.scores.slice(0, q.steps.length) : q.steps.map(() => NaN),
+    value: q.steps.map((s) => d(s, (x) => x.candidates[0].value)),
+    metric: sofar(q),
+    done: q.steps.map((s) => d(s, (x) => (x.candidates[0].done.length ? x.candidates[0].done[0] : NaN))),
   });
-  strips.push({ key: 'distance', label: 'x travelled, picture px', v: r.steps.map((s) => s.x - x0) });
-  strips.push({
-    key: 'done', label: 'predicted P(episode ends) next step',
-    v: r.steps.map((s) => d(s, (x) => (x.candidates[0].done.length ? x.candidates[0].done[0] : NaN))),
-  });
-  return strips.filter((st) => st.v.some((x) => Number.isFinite(x)));
+  const [a, b] = [series(r), r2 && series(r2)];
+  const strips = [
+    { key: 'score', label: `step score${r.scored ? ` (${r.scored.model})` : ''}` },
+    { key: 'value', label: 'plan value: chosen (line), all candidates (band)',
+      lo: r.steps.map((s) => d(s, (x) => x.value_min)), hi: r.steps.map((s) => d(s, (x) => x.value_max)) },
+    { key: 'metric', label: METRIC_LABELS[r.metric] || `${r.metric} so far` },
+    { key: 'done', label: 'predicted P(episode ends) next step' },
+  ].map((st) => ({ ...st, v: a[st.key], v2: b ? b[st.key] : null }));
+  return strips.filter((st) => [...st.v, ...(st.v2 || [])].some((x) => Number.isFinite(x)));
 }
 
 const PLOT_STRIP = 46;
 const PLOT_LEFT = 4;
+// The plot's lines: the rollout's, and the compared one's.
+const PLOT_FIRST = '#0072B2';
+const PLOT_SECOND = '#CC79A7';
 
 // The plot under the scrubber: a strip per series, the current step marked.
 function drawPlot() {
@@ -867,18 +888,19 @@ function drawPlot() {
   c.height = strips.length * PLOT_STRIP;
   const ctx = c.getContext('2d');
   ctx.clearRect(0, 0, c.width, c.height);
-  const n = ui.rollout.steps.length;
+  const n = Math.max(...[ui.rollout, ui.rollout2].filter(Boolean).map((r) => r.steps.length));
   const w = c.width - PLOT_LEFT * 2;
   const px = (t) => PLOT_LEFT + (n > 1 ? t / (n - 1) : 0.5) * w;
   ctx.font = '10px system-ui, sans-serif';
   strips.forEach((st, k) => {
     const top = k * PLOT_STRIP + 12;
     const h = PLOT_STRIP - 16;
-    const all = [...st.v, ...(st.lo || []), ...(st.hi || [])].filter(Number.isFinite);
+    const all = [...st.v, ...(st.v2 || []), ...(st.lo || []), ...(st.hi || [])].filter(Number.isFinite);
     const [lo, hi] = [Math.min(...all), Math.max(...all)];
     const py = (v) => top + h - ((v - lo) / ((hi - lo) || 1)) * h;
     ctx.fillStyle = '#666';
-    ctx.fillText(`${st.label}  [${score(lo)} … ${score(hi)}]`, PLOT_LEFT, top - 2);
+    const flat = lo === hi ? ', the same at every step' : '';
+    ctx.fillText(`${st.label}  [${score(lo)} … ${score(hi)}${flat}]`, PLOT_LEFT, top - 2);
     ctx.strokeStyle = '#ddd';
     ctx.strokeRect(PLOT_LEFT, top, w, h);
     if (st.lo) {
@@ -888,16 +910,20 @@ function drawPlot() {
         ctx.fillRect(px(t) - 0.5, py(st.hi[t]), 1.5, Math.max(1, py(v) - py(st.hi[t])));
       });
     }
-    ctx.strokeStyle = '#0072B2';
-    ctx.lineWidth = 1.5;
-    ctx.beginPath();
-    let on = false;
-    st.v.forEach((v, t) => {
-      if (!Number.isFinite(v)) { on = false; return; }
-      ctx[on ? 'lineTo' : 'moveTo'](px(t), py(v));
-      on = true;
-    });
-    ctx.stroke();
+    const line = (vs, colour) => {
+      ctx.strokeStyle = colour;
+      ctx.lineWidth = 1.5;
+      ctx.beginPath();
+      let on = false;
+      vs.forEach((v, t) => {
+        if (!Number.isFinite(v)) { on = false; return; }
+        ctx[on ? 'lineTo' : 'moveTo'](px(t), py(v));
+        on = true;
+      });
+      ctx.stroke();
+    };
+    line(st.v, PLOT_FIRST);
+    if (st.v2) line(st.v2, PLOT_SECOND);
   });
   const t = +$('time').value;
   ctx.strokeStyle = '#d55e00';
@@ -914,7 +940,7 @@ function plotClick(ev) {
   const c = $('plot');
   const rect = c.getBoundingClientRect();
   const x = (ev.clientX - rect.left) / rect.width * c.width;
-  const n = ui.rollout.steps.length;
+  const n = +$('time').max + 1;
   const t = Math.round((x - PLOT_LEFT) / (c.width - 2 * PLOT_LEFT) * (n - 1));
   goToStep(Math.max(0, Math.min(n - 1, t)));
 }
@@ -940,15 +966,24 @@ async function runRollout() {
     return b;
   };
   const t0 = performance.now();
+  // What it plans on: an answer for another world or level is not drawn.
+  const asked = `${ui.world.name}/${$('level').value}`;
+  const cancel = new AbortController();
+  ui.cancelRollout = () => cancel.abort();
   $('run').disabled = true;
+  $('cancel').hidden = false;
   const ticker = setInterval(() => {
     $('rollout-info').textContent = `planning… ${Math.round((performance.now() - t0) / 1000)} s`;
   }, 500);
   $('rollout-info').textContent = 'planning…';
   try {
     const m2 = $('method2').value;
-    const [a, b] = await Promise.all([api('/api/rollouts', body($('method').value)),
-      m2 ? api('/api/rollouts', body(m2)) : Promise.resolve(null)]);
+    const [a, b] = await Promise.all([api('/api/rollouts', body($('method').value), undefined, cancel.signal),
+      m2 ? api('/api/rollouts', body(m2), undefined, cancel.signal) : Promise.resolve(null)]);
+    if (asked !== `${ui.world.name}/${$('level').value}`) {
+      $('rollout-info').textContent = `The rollout on ${asked} is not drawn: the level changed while it planned.`;
+      return;
+    }
     ui.rollout = a.rollout;
     ui.rollout2 = b && b.rollout;
     // Of two rollouts' pictures, the one that saw further.
@@ -957,11 +992,13 @@ async function runRollout() {
     ui.rolloutImg = pics.length ? await loadImage(pics[0].png) : null;
     ui.obsImg = ui.rollout.observations ? await loadImage(ui.rollout.observations.png) : null;
   } catch (e) {
-    $('rollout-info').textContent = `error: ${e.message}`;
+    $('rollout-info').textContent = e.name === 'AbortError' ? 'cancelled (the server finishes the plan it started)' : `error: ${e.message}`;
     return;
   } finally {
     clearInterval(ticker);
     $('run').disabled = false;
+    $('cancel').hidden = true;
+    ui.cancelRollout = null;
   }
   const result = (r) => (r.metric === 'distance' ? `${r.result.toFixed(0)} px`
     : r.metric === 'progress' ? `${r.result.toFixed(2)} m` : r.result.toFixed(3));
@@ -969,8 +1006,9 @@ async function runRollout() {
   const line = (r) => `${r.method}: ${r.metric} ${result(r)} in ${r.steps.length} steps (${ending(r)})`;
   $('rollout-info').innerHTML = [ui.rollout, ui.rollout2].filter(Boolean).map(line).join('<br>') +
     `<br><small>${Math.round(performance.now() - t0)} ms</small>`;
-  $('time').max = ui.rollout.steps.length - 1;
-  ui.plot = plotSeries(ui.rollout);
+  // The scrubber reaches the end of the longer of the two; the shorter one stays at its last step.
+  $('time').max = Math.max(...[ui.rollout, ui.rollout2].filter(Boolean).map((r) => r.steps.length)) - 1;
+  ui.plot = plotSeries(ui.rollout, ui.rollout2);
   const at = ui.wanted.t;
   delete ui.wanted.t;
   $('time').value = at === undefined ? 0 : at;
@@ -1261,10 +1299,25 @@ function fill(sel, values, keep) {
   for (const [v, t] of values) option(sel, v, t);
 }
 
+// The colour scale belongs to a world's score model: scores of the platformer
+// and the reacher differ by orders of magnitude. Kept per world and model.
+function keepScale() {
+  if (ui.scaleKey) ui.scales[ui.scaleKey] = { scale: $('scale').value, lo: $('scale-lo').value, hi: $('scale-hi').value };
+}
+function restoreScale() {
+  ui.scaleKey = `${ui.world.name}/${$('model').value}`;
+  const sc = ui.scales[ui.scaleKey] || { scale: 'frame', lo: '', hi: '' };
+  $('scale').value = sc.scale;
+  $('scale-lo').value = sc.lo;
+  $('scale-hi').value = sc.hi;
+  $('scale-range').hidden = sc.scale !== 'fixed';
+}
+
 // Everything that depends on the world: its models, actions, methods, objects and levels.
 async function selectWorld(name, h) {
   const gen = ++ui.gen;
   stopPlaying();
+  keepScale();
   ui.world = ui.worlds.find((w) => w.name === name) || ui.worlds[0];
   note('');
   // A link's level and view belong to its world: another world starts afresh.
@@ -1303,11 +1356,13 @@ async function selectWorld(name, h) {
   $('rollout-info').textContent = '';
   $('up-text').value = '';
   $('up-errors').innerHTML = '';
+  restoreScale();
   if (!(await loadLevels(h.level, gen))) return;
   // The camera's range is the level's: it is set once the level is loaded.
   if (h.camera !== undefined) ui.wanted.camera = h.camera;
   if (h.t !== undefined) ui.wanted.t = h.t;
   for (const k of HASH_KEYS) if (h[k] !== undefined && k !== 'camera') $(k).value = h[k];
+  ui.scaleKey = `${w.name}/${$('model').value}`;
   if (!$('method').value && w.methods.length) $('method').value = w.methods[0];
   $('method-text').textContent = describeMethod($('method').value);
   $('method2-text').textContent = describeMethod($('method2').value);
@@ -1352,7 +1407,12 @@ async function start() {
     if (stepScores()) loadStepMap();
     else { leaveRollout(); refreshScores(); }
   };
-  $('model').onchange = rescore;
+  $('model').onchange = () => {
+    // Leaving a model keeps its scale; the new one gets its own.
+    keepScale();
+    restoreScale();
+    rescore();
+  };
   $('model2').onchange = rescore;
   $('camera').onchange = () => { leaveRollout(); refreshScores().then(drawOverview); };
   $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
@@ -1413,6 +1473,7 @@ async function start() {
     refreshScores().then(drawOverview);
   };
   $('run').onclick = runRollout;
+  $('cancel').onclick = () => ui.cancelRollout && ui.cancelRollout();
   $('play').onclick = () => {
     if (!ui.timer) { play(); return; }
     stopPlaying();

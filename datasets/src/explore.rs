@@ -152,29 +152,43 @@ pub fn run_episode_kept<E: Env, P: Policy<E> + ?Sized, T>(
     seed: u64,
     keep: &dyn Fn(&E::State) -> T,
 ) -> Result<Trajectory<T>, EnvError> {
+    run_episode_rewarded(env, policy, seed, keep).map(|(t, _)| t)
+}
+
+/// [`run_episode_kept`] with each step's reward too (their sum is the
+/// trajectory's terminal reward): what a recorded rollout plots step by step.
+pub fn run_episode_rewarded<E: Env, P: Policy<E> + ?Sized, T>(
+    env: &mut E,
+    policy: &mut P,
+    seed: u64,
+    keep: &dyn Fn(&E::State) -> T,
+) -> Result<(Trajectory<T>, Vec<f32>), EnvError> {
     let mut rng = seed::rng(seed::derive(seed, "policy"));
     env.reset(seed);
     policy.begin_episode(env, &mut rng);
     let mut states = vec![keep(env.state().ok_or(EnvError::NotReset)?)];
     let mut actions = Vec::new();
+    let mut rewards = Vec::new();
     let mut total = 0.0;
     loop {
         let state = env.state().ok_or(EnvError::NotReset)?;
         let action = policy.act(env, state, &mut rng);
         let out = env.advance(action)?;
         total += out.reward;
+        rewards.push(out.reward);
         actions.push(u16::try_from(action).map_err(|_| EnvError::InvalidAction {
             action,
             count: u16::MAX.into(),
         })?);
         states.push(keep(env.state().ok_or(EnvError::NotReset)?));
         if out.done() {
-            return Ok(Trajectory {
+            let t = Trajectory {
                 states,
                 actions,
                 terminal_reward: total,
                 terminated: out.terminated,
-            });
+            };
+            return Ok((t, rewards));
         }
     }
 }

@@ -6,7 +6,7 @@
 use crate::error::{Error, Result};
 use crate::plan::{Dynamics, Plan};
 use sap_datasets::Policy;
-use sap_datasets::explore::run_episode;
+use sap_datasets::explore::run_episode_rewarded;
 use sap_envs::Env;
 use sap_envs::seed::Rng;
 use serde::Serialize;
@@ -101,6 +101,9 @@ pub struct RolloutStep {
     /// The camera's left edge, picture pixels (0 in worlds without one).
     pub camera: i32,
     pub action: usize,
+    /// What the world paid for this step, in the rollout's `metric` (pixels
+    /// gained, a hidden reward, metres): the running sum is the metric so far.
+    pub reward: f32,
     /// For planning methods, the decision behind `action`.
     pub decision: Option<Decision>,
 }
@@ -157,7 +160,7 @@ pub fn record<E: Env>(
         stop,
         stopped: false,
     };
-    let t = run_episode(env, &mut recorder, seed)?;
+    let (t, rewards) = run_episode_rewarded(env, &mut recorder, seed, &|s: &E::State| s.clone())?;
     if recorder.stopped {
         return Err(Error::Stopped);
     }
@@ -166,13 +169,15 @@ pub fn record<E: Env>(
         .iter()
         .zip(&t.actions)
         .zip(recorder.decisions)
-        .map(|((s, &a), decision)| {
+        .zip(rewards)
+        .map(|(((s, &a), decision), reward)| {
             let ([x, y], camera) = locate(s);
             RolloutStep {
                 x,
                 y,
                 camera,
                 action: usize::from(a),
+                reward,
                 decision,
             }
         })

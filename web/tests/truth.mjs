@@ -94,6 +94,93 @@ try {
     }
   });
 
+  const rollout = async (hash) => {
+    await page.evaluate((h) => { location.hash = h; }, hash);
+    await page.waitForFunction(() => ui.map && ui.detail && ui.detail.id === document.getElementById('level').value);
+    await page.click('#run');
+    await page.waitForFunction(() => ui.rollout && !document.getElementById('scrub').hidden && !document.getElementById('run').disabled);
+    await page.click('#play');
+  };
+
+  // Defect 1: a rollout answered after the level changed is not drawn on the new level.
+  await attempt('a rollout for another level', async () => {
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&method=sap&steps=120'; });
+    await settled(page, 'platformer', 'mario-1-1');
+    await page.click('#run');
+    await page.selectOption('#level', 'mario-2-1');
+    await page.waitForFunction(() => !document.getElementById('run').disabled);
+    const s = await page.evaluate(() => ({ rollout: !!ui.rollout, scrub: !document.getElementById('scrub').hidden,
+      info: document.getElementById('rollout-info').textContent, hash: location.hash, level: ui.detail.id }));
+    check(!s.rollout && !s.scrub && s.info.includes('not drawn') && !s.hash.includes('run=1') && s.level === 'mario-2-1',
+      `a rollout planned on 1-1 is not drawn on 2-1, and the URL does not claim it (${JSON.stringify(s)})`);
+  });
+
+  // Defect 4: a fixed colour scale belongs to its world (and model).
+  await attempt('colour scale per world', async () => {
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&layer=1&scale=fixed&scale-lo=-3&scale-hi=5'; });
+    await settled(page, 'platformer', 'mario-1-1');
+    await page.selectOption('#world', 'reacher');
+    await page.waitForFunction(() => ui.world.name === 'reacher' && ui.map);
+    const there = await page.evaluate(() => [document.getElementById('scale').value, document.getElementById('scale-lo').value]);
+    await page.selectOption('#world', 'platformer');
+    await page.waitForFunction(() => ui.world.name === 'platformer' && ui.map);
+    const back = await page.evaluate(() => [document.getElementById('scale').value, document.getElementById('scale-lo').value, document.getElementById('scale-hi').value]);
+    check(there[0] === 'frame' && back.join() === 'fixed,-3,5',
+      `the platformer's fixed -3..5 does not follow to the reacher (${there}) and is there on return (${back})`);
+  });
+
+  // Defect 5: ticking "Scores of this step" again at the same paused step shows that step's map.
+  await attempt('re-ticking step scores', async () => {
+    await rollout('world=platformer&level=mario-2-1&method=sap&steps=30&layer=1');
+    await page.evaluate(() => goToStep(10));
+    await page.check('#step-scores');
+    await page.waitForFunction(() => ui.map && ui.map.step === 10);
+    await page.uncheck('#step-scores');
+    await page.check('#step-scores');
+    await page.waitForTimeout(300);
+    const label = await page.textContent('#bar-label');
+    const shown = await page.evaluate(() => mapShown());
+    check(shown && !label.startsWith('rollout'), `re-ticked at the same step the view shows the step's scores (${label})`);
+  });
+
+  // Defect 7 and 8: both methods' steps reachable and plotted; each world names its own quantity.
+  await attempt('a one-sided comparison', async () => {
+    await rollout('world=platformer&level=mario-1-1&method=explore&method2=sap&steps=300&seed=1');
+    const s = await page.evaluate(() => ({
+      n1: ui.rollout.steps.length, n2: ui.rollout2.steps.length, max: +document.getElementById('time').max,
+      second: ui.plot.filter((st) => st.v2 && st.v2.some(Number.isFinite)).map((st) => st.key),
+      labels: ui.plot.map((st) => st.label),
+    }));
+    check(s.n1 !== s.n2 && s.max === Math.max(s.n1, s.n2) - 1,
+      `the scrubber reaches the longer rollout's last step (${s.n1} and ${s.n2} steps, max ${s.max})`);
+    check(s.second.includes('metric') && s.second.includes('value'), `the plot draws the compared method's series too (${s.second})`);
+    check(s.labels.some((l) => l.startsWith('distance gained so far')), `the platformer's plot says distance in px (${s.labels})`);
+  });
+  for (const [world, level, label] of [['gridworld', 'train', 'return so far'], ['reacher', 'A', 'progress towards the goal so far, m']]) {
+    await attempt(`${world}'s plot`, async () => {
+      await rollout(`world=${world}&level=${level}&method=sap&steps=40&samples=16`);
+      const s = await page.evaluate(() => {
+        const m = ui.plot.find((st) => st.key === 'metric');
+        return { labels: ui.plot.map((st) => st.label), last: m && m.v[m.v.length - 1], result: ui.rollout.result };
+      });
+      check(s.labels.some((l) => l.startsWith(label)) && !s.labels.some((l) => l.includes('x travelled')),
+        `the ${world}'s plot names its own quantity (${s.labels})`);
+      check(Math.abs(s.last - s.result) <= 1e-3 * Math.max(1, Math.abs(s.result)),
+        `the ${world}'s metric so far ends at the rollout's result (${s.last} vs ${s.result})`);
+    });
+  }
+
+  // A long rollout can be cancelled.
+  await attempt('cancel', async () => {
+    await page.evaluate(() => { location.hash = 'world=reacher&level=C&method=sap&steps=300'; });
+    await settled(page, 'reacher', 'C');
+    await page.click('#run');
+    await page.waitForSelector('#cancel', { state: 'visible' });
+    await page.click('#cancel');
+    await page.waitForFunction(() => !document.getElementById('run').disabled, undefined, { timeout: 3000 });
+    check((await page.textContent('#rollout-info')).startsWith('cancelled'), 'Cancel stops waiting for a long rollout');
+  });
+
   check(errors.length === 0, `no page errors (${errors.join('; ')})`);
 } finally {
   await browser.close();

@@ -391,24 +391,32 @@ impl RolloutRequest {
     }
 }
 
-/// The score model a request names: SAP's or the no-spatial ablation's,
-/// a 404 when that network is not loaded.
+/// The score model a request names: SAP's or the no-spatial ablation's;
+/// an unknown name is a 422 and a network not loaded a 404, each naming the
+/// models this world has loaded.
 pub fn pick_model<'a, T>(
     model: &str,
     sap: &'a Option<T>,
     nospatial: &'a Option<T>,
 ) -> Result<&'a T, ApiError> {
-    let net = match model {
-        "sap" => sap,
-        "sap-nospatial" => nospatial,
-        other => {
-            return Err(ApiError::invalid(format!(
-                "unknown score model `{other}` (sap, sap-nospatial)"
-            )));
-        }
+    let nets = [("sap", sap), ("sap-nospatial", nospatial)];
+    let loaded: Vec<&str> = nets
+        .iter()
+        .filter(|(_, n)| n.is_some())
+        .map(|(name, _)| *name)
+        .collect();
+    let here = match loaded.as_slice() {
+        [] => "none is loaded here".to_string(),
+        names => format!("loaded here: {}", names.join(", ")),
     };
-    net.as_ref()
-        .ok_or_else(|| ApiError::not_found(format!("no trained `{model}` network is loaded")))
+    match nets.iter().find(|(name, _)| *name == model) {
+        None => Err(ApiError::invalid(format!(
+            "unknown score model `{model}` ({here})"
+        ))),
+        Some((_, net)) => net.as_ref().ok_or_else(|| {
+            ApiError::not_found(format!("no trained `{model}` network is loaded ({here})"))
+        }),
+    }
 }
 
 /// A picture as PNG bytes.
