@@ -1076,6 +1076,28 @@ fn serve_finds_an_installed_rom_and_plans_with_the_shipped_networks() {
     );
     let unavailable = http_get(addr, "/api/worlds/unavailable");
     assert_eq!(unavailable.trim(), "[]");
+    // Their model cards: trained on smb-1-1 at the real game's seed study's seed 0.
+    let models: serde_json::Value =
+        serde_json::from_str(&http_get(addr, "/api/models")).expect("JSON");
+    let card = |net: &str| {
+        models
+            .as_array()
+            .and_then(|m| {
+                m.iter()
+                    .find(|m| m["world"] == "nes" && m["kind"] == "network" && m["name"] == net)
+            })
+            .map(|m| m["card"].clone())
+            .unwrap_or_else(|| panic!("no card for {net}: {models}"))
+    };
+    for net in ["sap", "dynamics"] {
+        let c = card(net);
+        assert_eq!(
+            (&c["level"], &c["seed"]),
+            (&"smb-1-1".into(), &0.into()),
+            "{c}"
+        );
+        assert_eq!(c["data"]["trajectories"], 3000, "{c}");
+    }
 }
 
 /// `program` as run: a path as given, else the first match on PATH.

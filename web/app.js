@@ -55,7 +55,7 @@ const NO_ACTION = 255;
 
 const $ = (id) => document.getElementById(id);
 const ui = {
-  world: null, worlds: [], unavailable: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
+  world: null, worlds: [], unavailable: [], models: [], levels: [], detail: null, levelImg: null, map: null, rollout: null, rollout2: null,
   // A rollout's own picture of the level (the real game has no other), drawn while it plays.
   rolloutImg: null,
   // A Mario rollout's observations, one frame per state (a sheet of `observations.columns` a row).
@@ -1053,6 +1053,54 @@ function stopPlaying() {
   $('play').setAttribute('aria-label', 'Play');
 }
 
+// ---- model cards ----
+// Each of the world's networks: what it was trained on, with what budget, and how it fit.
+function drawCards() {
+  const box = $('cards');
+  box.innerHTML = '';
+  const cards = ui.models.filter((m) => m.kind === 'network' && m.world === ui.world.name).map((m) => m.card);
+  if (!cards.length) { box.textContent = 'No networks are loaded in this world.'; return; }
+  const n = (x, d = 1) => (typeof x === 'number' ? x.toLocaleString('en', { maximumFractionDigits: d }) : '?');
+  for (const c of cards) {
+    const fig = document.createElement('figure');
+    fig.className = 'card';
+    const data = c.data || {};
+    const policy = data.policy ? Object.entries(data.policy).filter(([k]) => k !== 'trajectories')
+      .map(([k, v]) => `${k} ${JSON.stringify(v)}`).join(', ') : 'not recorded';
+    const fit = c.fit || {};
+    const measured = c.measured || {};
+    const rmse = fit.fit_rmse ?? measured.fit_rmse;
+    const holdout = fit.holdout || measured.holdout;
+    const lines = [
+      `<b>${c.network}</b>: trained on ${c.level || 'a level its checkpoint does not name'}, seed ${c.seed ?? '?'}`,
+      `data: ${n(data.trajectories, 0)} trajectories${data.mean_distance ? `, mean distance ${n(data.mean_distance)} px` : ''}; policy: ${policy}`,
+      `budget: ${n(c.budget && c.budget.iterations, 0)} iterations × batch ${n(c.budget && c.budget.batch, 0)}, lr ${c.budget && c.budget.lr}`,
+      `fit: final loss ${n(fit.final_loss, 4)}${rmse !== undefined ? `, fit RMSE ${n(rmse, 3)}` : ''}${holdout ? `, hold-out ${Object.entries(holdout).map(([k, v]) => `${k} ${n(v, 3)}`).join(', ')}` : ''}`,
+      ...Object.entries(measured).filter(([k]) => k.startsWith('category_spearman')).map(([k, v]) => `${k.replace('category_spearman_', 'rank correlation with the hidden rewards, ')}: ${n(v, 3)}`),
+      `revision ${(c.revision || 'not recorded').slice(0, 12)}, config digest ${c.config_digest || 'not recorded'}; from ${c.source}`,
+    ];
+    fig.innerHTML = lines.map((l) => `<div>${l}</div>`).join('');
+    const curve = (fit.holdout_curve || fit.curve || []).filter((p) => Number.isFinite(p[1]));
+    if (curve.length > 1) {
+      const cv = document.createElement('canvas');
+      cv.width = 280; cv.height = 48;
+      cv.setAttribute('aria-label', `${c.network}: ${fit.holdout_curve ? 'hold-out' : 'training'} loss per iteration`);
+      const ctx = cv.getContext('2d');
+      const ys = curve.map((p) => p[1]);
+      const [lo, hi] = [Math.min(...ys), Math.max(...ys)];
+      const [x0, x1] = [curve[0][0], curve[curve.length - 1][0]];
+      ctx.strokeStyle = PLOT_FIRST;
+      ctx.beginPath();
+      curve.forEach(([x, y], i) => ctx[i ? 'lineTo' : 'moveTo'](2 + (x - x0) / ((x1 - x0) || 1) * 276, 44 - (y - lo) / ((hi - lo) || 1) * 40));
+      ctx.stroke();
+      const cap = document.createElement('figcaption');
+      cap.textContent = `${fit.holdout_curve ? 'hold-out' : 'training'} loss, iterations ${x0}–${x1}: ${n(ys[0], 4)} → ${n(ys[ys.length - 1], 4)}`;
+      fig.append(cv, cap);
+    }
+    box.appendChild(fig);
+  }
+}
+
 // ---- object grid ----
 async function objectGrid() {
   try {
@@ -1357,6 +1405,7 @@ async function selectWorld(name, h) {
   $('up-text').value = '';
   $('up-errors').innerHTML = '';
   restoreScale();
+  drawCards();
   if (!(await loadLevels(h.level, gen))) return;
   // The camera's range is the level's: it is set once the level is loaded.
   if (h.camera !== undefined) ui.wanted.camera = h.camera;
@@ -1377,7 +1426,7 @@ async function selectWorld(name, h) {
 }
 
 async function start() {
-  [ui.worlds, ui.unavailable] = await Promise.all([api('/api/worlds'), api('/api/worlds/unavailable')]);
+  [ui.worlds, ui.unavailable, ui.models] = await Promise.all([api('/api/worlds'), api('/api/worlds/unavailable'), api('/api/models')]);
   ui.worlds.forEach((w) => option($('world'), w.name, w.name));
   for (const u of ui.unavailable) {
     option($('world'), u.name, `${u.name} (not served here)`);

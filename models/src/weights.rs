@@ -41,11 +41,12 @@ macro_rules! shipped {
     };
 }
 
+// Each world's networks, and the run's record and config for its model cards.
 shipped! {
-    "gridworld": ["sap.safetensors", "sap-nospatial.safetensors"],
-    "platformer": ["sap.safetensors", "dynamics.safetensors", "exploration.json"],
-    "reacher": ["sap.safetensors", "dynamics.safetensors", "rudder.safetensors"],
-    "nes": ["sap.safetensors", "dynamics.safetensors", "exploration.json"],
+    "gridworld": ["sap.safetensors", "sap-nospatial.safetensors", "run.json", "config.toml"],
+    "platformer": ["sap.safetensors", "dynamics.safetensors", "exploration.json", "run.json", "config.toml"],
+    "reacher": ["sap.safetensors", "dynamics.safetensors", "rudder.safetensors", "run.json", "config.toml"],
+    "nes": ["sap.safetensors", "dynamics.safetensors", "exploration.json", "run.json", "config.toml"],
 }
 
 /// A file the source holds: its name for messages and its bytes.

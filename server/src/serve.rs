@@ -18,9 +18,10 @@ pub fn serve(
     nes: (Option<&Path>, Option<&Path>),
 ) -> Result<()> {
     use crate::explorer::{
-        Explorer, gridworld::GridworldView, platformer::PlatformerView, reacher::ReacherView,
-        store::Store, world::Limits,
+        Explorer, cards::cards, gridworld::GridworldView, platformer::PlatformerView,
+        reacher::ReacherView, store::Store, world::Limits,
     };
+    use sap_models::{gridworld as grid, platformer as plat, reacher as reach};
     let limits = Limits::default();
     let store = |world: &str| {
         Store::open(data, world)
@@ -37,6 +38,10 @@ pub fn serve(
                 tracing::warn!("no platformer networks ({e}); serving the methods that need none");
                 Default::default()
             });
+    let mut model_cards: Vec<_> = sources
+        .iter()
+        .flat_map(|s| cards(plat::ENV, s, &plat::experiment::NETS))
+        .collect();
     let platformer =
         PlatformerView::new(nets, Some(store("platformer")?)).map_err(anyhow::Error::msg)?;
     let source = WeightSource::or_shipped(grid_models, sap_models::gridworld::ENV);
@@ -45,6 +50,7 @@ pub fn serve(
             tracing::warn!("no gridworld scorers ({e:#}); serving the methods that need none");
             Default::default()
         });
+    model_cards.extend(cards(grid::ENV, &source, &["sap", "sap-nospatial"]));
     let gridworld =
         GridworldView::new(scorers, Some(store("gridworld")?)).map_err(anyhow::Error::msg)?;
     let source = WeightSource::or_shipped(reacher_models, sap_models::reacher::ENV);
@@ -53,6 +59,7 @@ pub fn serve(
             tracing::warn!("no reacher networks ({e:#}); serving the methods that need none");
             Default::default()
         });
+    model_cards.extend(cards(reach::ENV, &source, &["sap", "dynamics", "rudder"]));
     let reacher = ReacherView::new(nets, Some(store("reacher")?)).map_err(anyhow::Error::msg)?;
     let mut worlds: Vec<std::sync::Arc<dyn crate::explorer::world::WorldView>> = vec![
         std::sync::Arc::new(platformer),
@@ -61,7 +68,10 @@ pub fn serve(
     ];
     let mut unavailable = vec![];
     match nes_view(nes)? {
-        Ok(view) => worlds.push(std::sync::Arc::new(view)),
+        Ok((view, source)) => {
+            model_cards.extend(cards(plat::NES_ENV, &source, &plat::experiment::NETS));
+            worlds.push(std::sync::Arc::new(view));
+        }
         Err(why) => unavailable.push(crate::explorer::Unavailable {
             name: sap_models::platformer::NES_ENV.into(),
             why,
@@ -69,7 +79,8 @@ pub fn serve(
     }
     let explorer = Explorer::new(worlds, limits)
         .with_runs(runs.to_path_buf())
-        .with_unavailable(unavailable);
+        .with_unavailable(unavailable)
+        .with_cards(model_cards);
     tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?
@@ -87,7 +98,7 @@ pub fn serve(
 /// were asked for and cannot be used stop the server.
 fn nes_view(
     (rom, models): (Option<&Path>, Option<&Path>),
-) -> Result<std::result::Result<crate::explorer::nes::NesView, String>> {
+) -> Result<std::result::Result<(crate::explorer::nes::NesView, WeightSource), String>> {
     let search = RomSearch::run(rom);
     for place in &search.looked {
         tracing::info!("Super Mario Bros ROM: {place}");
@@ -108,5 +119,5 @@ fn nes_view(
                 format!("cannot load the real game's networks ({})", source.label())
             })?;
     let view = crate::explorer::nes::NesView::new(nets, rom).map_err(anyhow::Error::msg)?;
-    Ok(Ok(view))
+    Ok(Ok((view, source)))
 }

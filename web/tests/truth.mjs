@@ -102,6 +102,19 @@ try {
     await page.click('#play');
   };
 
+  // Defect 10: the page says what each network was trained on, as the API's cards do.
+  await attempt('model cards', async () => {
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1'; });
+    await settled(page, 'platformer', 'mario-1-1');
+    const api = await page.evaluate(async () => (await (await fetch('/api/models')).json())
+      .filter((m) => m.world === 'platformer' && m.kind === 'network').map((m) => m.card));
+    const text = await page.textContent('#cards');
+    const sap = api.find((c) => c.network === 'sap');
+    check(sap && text.includes(`sap: trained on ${sap.level}, seed ${sap.seed}`) && text.includes(sap.config_digest)
+      && text.includes(`${sap.data.trajectories.toLocaleString('en')} trajectories`) && api.every((c) => text.includes(`${c.network}: trained on`)),
+    `the model card panel shows each network's level, seed, data and config digest (${text.slice(0, 160)})`);
+  });
+
   // Defect 1: a rollout answered after the level changed is not drawn on the new level.
   await attempt('a rollout for another level', async () => {
     await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&method=sap&steps=120'; });

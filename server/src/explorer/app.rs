@@ -24,6 +24,8 @@ pub struct Explorer {
     pub(super) runs: Option<std::path::PathBuf>,
     /// Worlds this server knows but cannot serve, and why (the real game without a ROM).
     pub(super) unavailable: Vec<Unavailable>,
+    /// What each loaded network was trained on.
+    pub(super) cards: Vec<super::cards::ModelCard>,
 }
 
 /// A world the server cannot serve here: what it needs and how to provide it.
@@ -54,7 +56,13 @@ impl Explorer {
             stopping: Arc::default(),
             runs: None,
             unavailable: vec![],
+            cards: vec![],
         }
+    }
+
+    /// The model cards of the networks the worlds were loaded with.
+    pub fn with_cards(self, cards: Vec<super::cards::ModelCard>) -> Self {
+        Self { cards, ..self }
     }
 
     /// Names worlds that exist but are not served here, with what would enable each.

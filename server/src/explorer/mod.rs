@@ -10,6 +10,7 @@
 //! work is told to stop, as all work is when the server shuts down.
 
 mod app;
+pub mod cards;
 pub mod catalog;
 pub mod conn;
 pub mod error;

@@ -48,13 +48,25 @@ async fn unavailable(state: State) -> Json<Vec<super::app::Unavailable>> {
 pub struct ModelInfo {
     pub world: String,
     pub name: String,
-    /// `scorer` (heatmaps, object grids) or `method` (rollouts).
+    /// `scorer` (heatmaps, object grids), `method` (rollouts) or `network`
+    /// (every loaded checkpoint, dynamics models included).
     pub kind: String,
+    /// For scorers and networks: what it was trained on and how it fit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub card: Option<super::cards::ModelCard>,
 }
 
-/// The loaded score networks and the rollout methods they make possible.
+/// The loaded score networks, the rollout methods they make possible, and
+/// every loaded network with its model card.
 #[utoipa::path(get, path = "/api/models", responses((status = 200, body = Vec<ModelInfo>)))]
 async fn models(state: State) -> Json<Vec<ModelInfo>> {
+    let card = |world: &str, name: &str| {
+        state
+            .cards
+            .iter()
+            .find(|c| c.world == world && c.network == name)
+            .cloned()
+    };
     let mut out = vec![];
     for w in &state.worlds {
         let info = w.info();
@@ -63,9 +75,16 @@ async fn models(state: State) -> Json<Vec<ModelInfo>> {
                 world: info.name.clone(),
                 name: n.clone(),
                 kind: kind.into(),
+                card: (kind == "scorer").then(|| card(&info.name, n)).flatten(),
             }));
         }
     }
+    out.extend(state.cards.iter().map(|c| ModelInfo {
+        world: c.world.clone(),
+        name: c.network.clone(),
+        kind: "network".into(),
+        card: Some(c.clone()),
+    }));
     Json(out)
 }
 
