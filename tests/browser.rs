@@ -123,6 +123,20 @@ fn the_page_works_in_headless_chromium() {
         "follows a pasted link",
         "a level that is gone says so",
         "an unknown world says so",
+        "the model card panel shows",
+        "is not drawn on 2-1",
+        "does not follow to the reacher",
+        "re-ticked at the same step",
+        "reaches the longer rollout's last step",
+        "the compared method's series",
+        "gridworld's plot names its own quantity",
+        "reacher's metric so far ends at the rollout's result",
+        "Cancel stops waiting",
+        "negative steps and seed are named",
+        "placeholders fit",
+        "a typed name survives",
+        "Delete asks before deleting",
+        "Escape closes the tooltip",
     ] {
         assert!(
             tso.lines()

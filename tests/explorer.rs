@@ -1022,6 +1022,14 @@ async fn every_error_is_a_json_object_with_its_status() {
         let (_, v) = call(&app, "POST", "/api/scores/heatmap", Some(body)).await;
         assert_eq!(v["message"], want);
     }
+    // A mistyped field is named, in a person's words.
+    let body = json!({"level": "train", "method": "sap-perfect", "seed": -1});
+    let (s, v) = call(&app, "POST", "/api/rollouts", Some(body)).await;
+    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY);
+    assert_eq!(
+        v["message"],
+        "`seed`: invalid value: integer `-1`, expected a whole number >= 0"
+    );
     let (s, bytes, _) = raw(
         &app,
         "POST",

@@ -75,6 +75,8 @@ const ui = {
   hash: '', hashed: false,
   // Each world and score model's colour scale, and whose the controls show (`keepScale`).
   scales: {}, scaleKey: null,
+  // The upload form: whether its name was typed, and for which world.
+  nameTyped: false, uploadWorld: null,
 };
 
 // Playback speeds: milliseconds per step.
@@ -369,9 +371,12 @@ function drawOverview() {
   const shown = Math.min($('overview-wrap').clientWidth || c.width, OVERVIEW_H * p.w / p.h);
   c.style.width = `${shown}px`;
   c.style.height = `${shown * p.h / p.w}px`;
+  // The window the view shows: shaded, with a border 2 CSS pixels wide at any zoom.
   const r = viewRect(currentStep());
+  ctx.fillStyle = 'rgba(255,255,0,.25)';
+  ctx.fillRect(r.x * s, r.y * s, r.w * s, r.h * s);
   ctx.strokeStyle = '#ff0';
-  ctx.lineWidth = 2;
+  ctx.lineWidth = 2 * c.width / shown;
   ctx.strokeRect(r.x * s, r.y * s, r.w * s, r.h * s);
 }
 
@@ -958,6 +963,8 @@ function goToStep(t) {
 async function runRollout() {
   // One rollout at a time: a second click while planning sends nothing.
   if ($('run').disabled) return;
+  const bad = rangeProblems();
+  if (bad.length) { $('rollout-info').textContent = `Not run: ${bad.join(', ')}; the defaults are back in place.`; return; }
   stopPlaying();
   const body = (method) => {
     const b = { world: ui.world.name, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value };
@@ -1268,6 +1275,8 @@ function download(name, blob) {
 // The current level, if it is an upload, deleted (its stored text too).
 async function deleteUpload() {
   const id = $('level').value;
+  const name = $('level').selectedOptions[0]?.textContent || id;
+  if (!window.confirm(`Delete the upload "${name}" from the server? Links to it stop working.`)) return;
   const list = $('up-errors');
   list.innerHTML = '';
   const li = document.createElement('li');
@@ -1347,6 +1356,25 @@ function fill(sel, values, keep) {
   for (const [v, t] of values) option(sel, v, t);
 }
 
+// The rollout fields a link (or a person) can set, checked against their inputs'
+// bounds; an out-of-range value is named and replaced by its default.
+const BOUNDED = { seed: '0', steps: '300', samples: '', horizon: '' };
+function rangeProblems() {
+  const bad = [];
+  for (const [k, fallback] of Object.entries(BOUNDED)) {
+    const el = $(k);
+    if (el.value === '') continue;
+    const v = Number(el.value);
+    const lo = el.min === '' ? -Infinity : +el.min;
+    const hi = el.max === '' ? Infinity : +el.max;
+    if (!Number.isInteger(v) || v < lo || v > hi) {
+      bad.push(`${k}=${el.value} (a whole number from ${el.min || '-∞'} to ${el.max || '∞'})`);
+      el.value = k === 'steps' ? String(Math.min(300, ui.world.episode_steps)) : fallback;
+    }
+  }
+  return bad;
+}
+
 // The colour scale belongs to a world's score model: scores of the platformer
 // and the reacher differ by orders of magnitude. Kept per world and model.
 function keepScale() {
@@ -1404,6 +1432,8 @@ async function selectWorld(name, h) {
   $('rollout-info').textContent = '';
   $('up-text').value = '';
   $('up-errors').innerHTML = '';
+  // A level's name belongs to the world it was typed for.
+  if (ui.world !== ui.uploadWorld) { $('up-name').value = 'my level'; ui.nameTyped = false; ui.uploadWorld = ui.world; }
   restoreScale();
   drawCards();
   if (!(await loadLevels(h.level, gen))) return;
@@ -1411,6 +1441,8 @@ async function selectWorld(name, h) {
   if (h.camera !== undefined) ui.wanted.camera = h.camera;
   if (h.t !== undefined) ui.wanted.t = h.t;
   for (const k of HASH_KEYS) if (h[k] !== undefined && k !== 'camera') $(k).value = h[k];
+  const bad = rangeProblems();
+  if (bad.length) note(`The link's ${bad.join(', ')}: the defaults are used instead.`);
   ui.scaleKey = `${w.name}/${$('model').value}`;
   if (!$('method').value && w.methods.length) $('method').value = w.methods[0];
   $('method-text').textContent = describeMethod($('method').value);
@@ -1505,6 +1537,7 @@ async function start() {
   $('method').addEventListener('change', explain);
   $('method2').addEventListener('change', explain);
   $('view').onblur = () => { $('tooltip').hidden = true; };
+  document.addEventListener('keydown', (ev) => { if (ev.key === 'Escape') $('tooltip').hidden = true; });
   $('overview').onclick = (ev) => {
     const rect = $('overview').getBoundingClientRect();
     const p = picture();
@@ -1532,9 +1565,13 @@ async function start() {
   $('time').onchange = writeHash;
   $('grid-run').onclick = objectGrid;
   $('up-send').onclick = upload;
+  $('up-name').oninput = () => { ui.nameTyped = true; };
   $('up-file').onchange = async () => {
     const f = $('up-file').files[0];
-    if (f) { $('up-text').value = await f.text(); $('up-name').value = f.name.replace(/\.[^.]*$/, ''); }
+    if (!f) return;
+    $('up-text').value = await f.text();
+    // The file names the level unless the person already has.
+    if (!ui.nameTyped) $('up-name').value = f.name.replace(/\.[^.]*$/, '');
   };
   $('export-png').onclick = exportPng;
   $('export-csv').onclick = exportCsv;

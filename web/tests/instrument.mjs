@@ -228,6 +228,7 @@ try {
     await page.waitForFunction(() => ui.detail && ui.detail.source === 'upload');
     const id = await page.evaluate(() => ui.detail.id);
     check(await page.locator('#up-delete').isVisible(), 'an upload has a Delete button');
+    page.once('dialog', (d) => d.accept());
     await page.click('#up-delete');
     await page.waitForFunction((i) => ![...document.getElementById('level').options].some((o) => o.value === i), id);
     const gone = await fetch(new URL(`/api/levels/${id}?world=gridworld`, url));

@@ -194,6 +194,65 @@ try {
     check((await page.textContent('#rollout-info')).startsWith('cancelled'), 'Cancel stops waiting for a long rollout');
   });
 
+  // The smaller defects.
+  await attempt('link values out of range', async () => {
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&steps=-5&seed=-1'; });
+    await settled(page, 'platformer', 'mario-1-1');
+    const s = await page.evaluate(() => ({ note: document.getElementById('link-note').textContent,
+      steps: document.getElementById('steps').value, seed: document.getElementById('seed').value }));
+    check(s.note.includes('steps=-5') && s.note.includes('seed=-1') && +s.steps > 0 && s.seed === '0',
+      `a link's negative steps and seed are named and replaced (${JSON.stringify(s)})`);
+    const api = await page.evaluate(async () => (await (await fetch('/api/rollouts', { method: 'POST',
+      headers: { 'content-type': 'application/json' }, body: JSON.stringify({ world: 'platformer', level: 'mario-1-1', method: 'explore', seed: -1 }) })).json()).message);
+    check(api.startsWith('`seed`:') && api.includes('whole number >= 0'), `the API names the field of a negative seed (${api})`);
+  });
+
+  await attempt('placeholders', async () => {
+    const fits = await page.evaluate(() => ['samples', 'horizon'].map((id) => {
+      const el = document.getElementById(id);
+      const ctx = document.createElement('canvas').getContext('2d');
+      ctx.font = getComputedStyle(el).font;
+      return ctx.measureText(el.placeholder).width <= el.clientWidth - 4;
+    }));
+    check(fits.every(Boolean), `the Samples and Horizon placeholders fit their boxes (${fits})`);
+  });
+
+  await attempt('the upload name', async () => {
+    await page.click('#upload-panel summary');
+    await page.fill('#up-name', 'my castle');
+    await page.setInputFiles('#up-file', { name: 'other-name.txt', mimeType: 'text/plain', buffer: Buffer.from('----\n----\n') });
+    await page.waitForFunction(() => document.getElementById('up-text').value.length > 0);
+    const kept = await page.inputValue('#up-name');
+    await page.selectOption('#world', 'gridworld');
+    await page.waitForFunction(() => ui.world.name === 'gridworld' && ui.map);
+    const there = await page.inputValue('#up-name');
+    check(kept === 'my castle' && there === 'my level', `a typed name survives choosing a file (${kept}) and stays in its world (${there})`);
+  });
+
+  await attempt('Delete asks first', async () => {
+    const layout = await page.evaluate(async () => (await (await fetch('/api/levels/train?world=gridworld')).json()).rows.join('\n'));
+    const up = await page.evaluate(async (text) => (await (await fetch('/api/levels', { method: 'POST',
+      headers: { 'content-type': 'application/json' }, body: JSON.stringify({ world: 'gridworld', name: 'to keep', text: text.replace('.', '0') }) })).json()).id, layout);
+    await page.evaluate((id) => { location.hash = `world=gridworld&level=${id}`; }, up);
+    await settled(page, 'gridworld', up);
+    let asked = '';
+    page.once('dialog', (d) => { asked = d.message(); d.dismiss(); });
+    await page.click('#up-delete');
+    await page.waitForTimeout(500);
+    const still = await page.evaluate(async (id) => (await fetch(`/api/levels/${id}?world=gridworld`)).status, up);
+    check(asked.includes('to keep') && still === 200, `Delete asks before deleting, and a No keeps the level (${asked}, ${still})`);
+  });
+
+  await attempt('Escape', async () => {
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&layer=1'; });
+    await settled(page, 'platformer', 'mario-1-1');
+    const box = await page.locator('#view').boundingBox();
+    await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+    await page.waitForFunction(() => !document.getElementById('tooltip').hidden);
+    await page.keyboard.press('Escape');
+    check(await page.locator('#tooltip').isHidden(), 'Escape closes the tooltip');
+  });
+
   check(errors.length === 0, `no page errors (${errors.join('; ')})`);
 } finally {
   await browser.close();

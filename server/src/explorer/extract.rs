@@ -31,9 +31,22 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for ApiJson<T> {
             .await
             .map_err(|r| rejection(r.status(), r.body_text()))?;
         whole_numbers(&mut v);
-        serde_json::from_value(v)
+        serde_path_to_error::deserialize(v)
             .map(ApiJson)
-            .map_err(|e| rejection(StatusCode::UNPROCESSABLE_ENTITY, e.to_string()))
+            .map_err(|e| rejection(StatusCode::UNPROCESSABLE_ENTITY, field_message(&e)))
+    }
+}
+
+/// A typing error as a person reads it: the field first, and "a whole
+/// number >= 0" for serde's unsigned-integer types.
+fn field_message(e: &serde_path_to_error::Error<serde_json::Error>) -> String {
+    let mut text = e.inner().to_string();
+    for t in ["u64", "u32", "u16", "u8", "usize"] {
+        text = text.replace(&format!("expected {t}"), "expected a whole number >= 0");
+    }
+    match e.path().to_string().as_str() {
+        "." => text,
+        path => format!("`{path}`: {text}"),
     }
 }
 
