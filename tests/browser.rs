@@ -125,6 +125,7 @@ fn the_page_works_in_headless_chromium() {
         "an unknown world says so",
         "the model card panel shows",
         "is not drawn on 2-1",
+        "shows the creatures where they are",
         "does not follow to the reacher",
         "re-ticked at the same step",
         "reaches the longer rollout's last step",

@@ -75,6 +75,8 @@ const ui = {
   hash: '', hashed: false,
   // Each world and score model's colour scale, and whose the controls show (`keepScale`).
   scales: {}, scaleKey: null,
+  // Loaded rollout step screens, by `id/step` (the newest rollout's).
+  screens: new Map(),
   // The upload form: whether its name was typed, and for which world.
   nameTyped: false, uploadWorld: null,
 };
@@ -462,8 +464,29 @@ function drawPicture(ctx, r, scale, gray) {
   ctx.fillStyle = ui.background;
   ctx.fillRect(0, 0, c.width, c.height);
   ctx.filter = gray ? 'grayscale(1)' : 'none';
-  ctx.drawImage(picture().img, r.x, r.y, r.w, r.h, 0, 0, r.w * scale, r.h * scale);
+  // A rollout step is drawn on its own screen where the world keeps one:
+  // the level picture has every creature where it starts, not where it is.
+  const screen = currentStep() && stepScreen(+$('time').value);
+  if (screen) ctx.drawImage(screen, 0, 0, screen.width, screen.height, 0, 0, r.w * scale, r.h * scale);
+  else ctx.drawImage(picture().img, r.x, r.y, r.w, r.h, 0, 0, r.w * scale, r.h * scale);
   ctx.filter = 'none';
+}
+
+// Step `t`'s screen if loaded; else starts loading it (and the next few, for
+// playback) and redraws when it arrives, if the view is still at that step.
+function stepScreen(t) {
+  const r = ui.rollout;
+  if (!r || !r.screens || t >= r.steps.length) return null;
+  for (let k = t; k < Math.min(r.steps.length, t + 8); k++) {
+    const key = `${r.id}/${k}`;
+    if (ui.screens.has(key)) continue;
+    const img = new Image();
+    ui.screens.set(key, img);
+    img.onload = () => { if (ui.rollout === r && +$('time').value === k) draw(); };
+    img.src = `/api/rollouts/${encodeURIComponent(r.id)}/screens/${k}?world=${ui.world.name}&level=${encodeURIComponent(r.level)}`;
+  }
+  const img = ui.screens.get(`${r.id}/${t}`);
+  return img.complete && img.naturalWidth ? img : null;
 }
 
 function draw() {
@@ -993,6 +1016,7 @@ async function runRollout() {
     }
     ui.rollout = a.rollout;
     ui.rollout2 = b && b.rollout;
+    ui.screens.clear();
     // Of two rollouts' pictures, the one that saw further.
     const pics = [ui.rollout, ui.rollout2].filter((r) => r && r.picture).map((r) => r.picture);
     pics.sort((p, q) => q.width - p.width);

@@ -456,7 +456,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             &out,
             repeats,
             &crate::bench::NesBench {
-                rom: crate::nes::RomSearch::run(rom.as_deref()).found,
+                rom: crate::rom::RomSearch::run(rom.as_deref()).found,
                 python: gym_python,
             },
             &only,

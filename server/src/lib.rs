@@ -10,7 +10,7 @@
 //! [`levels`], [`serve`], [`report`] (sharded evaluations' partial reports
 //! and their merge), [`grid`] (an experiment grid as a job list) and [`bench`](mod@bench) (with the straightforward references
 //! the fast paths are measured against). They share [`args`] (the common
-//! flags, progress bars, reading a layout), [`run`] (run folders, layered
+//! flags, progress bars, reading a layout), [`rom`] (finding the real game's ROM), [`run`] (run folders, layered
 //! TOML configs over a world's defaults) and [`config`] (`sap config`).
 //! [`explorer`] is the HTTP API and the page.
 
@@ -27,5 +27,6 @@ pub mod platformer;
 pub mod probe;
 pub mod reacher;
 pub mod report;
+pub mod rom;
 pub mod run;
 pub mod serve;

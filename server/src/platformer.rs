@@ -455,7 +455,7 @@ pub(crate) fn targets(common: &Common) -> Result<Targets> {
         .iter()
         .map(|n| Stage::parse(n))
         .collect::<Result<_, _>>()?;
-    let rom = crate::nes::RomSearch::run(common.rom.as_deref()).rom()?;
+    let rom = crate::rom::RomSearch::run(common.rom.as_deref()).rom()?;
     Ok(Targets::Nes(names, stages, rom))
 }
 

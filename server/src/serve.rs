@@ -1,7 +1,7 @@
 //! `sap serve`: the explorer on the shipped weights or a run's, every world
 //! it can load, until SIGTERM or Ctrl-C.
 
-use crate::nes::RomSearch;
+use crate::rom::RomSearch;
 use anyhow::{Context, Result};
 use sap_models::weights::WeightSource;
 use std::path::Path;

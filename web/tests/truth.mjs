@@ -156,6 +156,43 @@ try {
     check(shown && !label.startsWith('rollout'), `re-ticked at the same step the view shows the step's scores (${label})`);
   });
 
+  // Defect 2: a rollout step's big frame shows every creature where it is at that step.
+  await attempt('creatures where they are', async () => {
+    await rollout('world=platformer&level=mario-1-1&method=sap&steps=80&seed=0');
+    const k = await page.evaluate(() => Math.min(60, ui.rollout.steps.length - 1));
+    await page.evaluate((t) => goToStep(t), k);
+    await page.waitForFunction((t) => ui.screens.get(`${ui.rollout.id}/${t}`)?.complete, k);
+    await page.waitForTimeout(200);
+    const s = await page.evaluate(async (t) => {
+      const view = document.getElementById('view');
+      const [w, h] = [view.width, view.height];
+      const r = viewRect(currentStep());
+      const paint = (img, sx, sy, sw, sh) => {
+        const c = document.createElement('canvas');
+        c.width = w; c.height = h;
+        const ctx = c.getContext('2d');
+        ctx.imageSmoothingEnabled = false;
+        ctx.drawImage(img, sx, sy, sw, sh, 0, 0, w, h);
+        return ctx.getImageData(0, 0, w, h).data;
+      };
+      const screen = await loadImage(`/api/rollouts/${ui.rollout.id}/screens/${t}?world=platformer&level=mario-1-1`);
+      const a = paint(screen, 0, 0, screen.width, screen.height);
+      const b = paint(ui.levelImg, r.x, r.y, r.w, r.h);
+      const v = view.getContext('2d').getImageData(0, 0, w, h).data;
+      let differ = 0, likeScreen = 0, likeStart = 0;
+      const same = (p, q, i) => p[i] === q[i] && p[i + 1] === q[i + 1] && p[i + 2] === q[i + 2];
+      for (let i = 0; i < a.length; i += 4) {
+        if (same(a, b, i)) continue;
+        differ++;
+        if (same(v, a, i)) likeScreen++;
+        if (same(v, b, i)) likeStart++;
+      }
+      return { differ, likeScreen, likeStart, step: t };
+    }, k);
+    check(s.differ > 0 && s.likeScreen > 0.8 * s.differ && s.likeStart < 0.2 * s.differ,
+      `at step ${s.step} the frame shows the creatures where they are, not where they start (${JSON.stringify(s)})`);
+  });
+
   // Defect 7 and 8: both methods' steps reachable and plotted; each world names its own quantity.
   await attempt('a one-sided comparison', async () => {
     await rollout('world=platformer&level=mario-1-1&method=explore&method2=sap&steps=300&seed=1');

@@ -207,7 +207,8 @@ impl WorldView for NesView {
         let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;
         let (width, height) = picture.dimensions();
         let scorer = step_scorer(&self.models);
-        let mut answer = mario_rollout_answer(&req.level, r, &env, &states, scorer, &self.kept)?;
+        let mut answer =
+            mario_rollout_answer(&req.level, r, &env, &states, scorer, (&self.kept, None))?;
         answer["picture"] = serde_json::json!({
             "png": png_data_url(picture)?,
             "width": width,

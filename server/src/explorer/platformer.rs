@@ -178,6 +178,8 @@ const SHEET_COLUMNS: usize = 32;
 pub struct MarioFrame {
     frames: Vec<Arc<[u8]>>,
     pub camera: i32,
+    /// The step's screen as the world drew it (PNG), where the world keeps one.
+    screen: Option<Vec<u8>>,
 }
 
 impl MarioFrame {
@@ -195,7 +197,11 @@ impl MarioFrame {
 }
 
 /// Every state's [`MarioFrame`].
-fn mario_frames<E: MarioWorld>(env: &E, states: &[E::State]) -> Vec<MarioFrame> {
+fn mario_frames<E: MarioWorld>(
+    env: &E,
+    states: &[E::State],
+    screen: Screen<'_, E>,
+) -> Result<Vec<MarioFrame>, ApiError> {
     let mut out: Vec<MarioFrame> = Vec::with_capacity(states.len());
     for s in states {
         let obs = env.observe(s).data;
@@ -214,10 +220,14 @@ fn mario_frames<E: MarioWorld>(env: &E, states: &[E::State]) -> Vec<MarioFrame> 
         out.push(MarioFrame {
             frames,
             camera: E::picture_position(s).1,
+            screen: screen.map(|draw| png(draw(s))).transpose()?,
         });
     }
-    out
+    Ok(out)
 }
+
+/// How a world draws a state's screen for [`MarioFrame::screen`], if it keeps one.
+pub type Screen<'a, E> = Option<&'a dyn Fn(&<E as sap_envs::Env>::State) -> image::RgbImage>;
 
 /// A Mario rollout's answer: the rollout, its `id` (its states kept in
 /// `kept`, so any step's frame can be scored), `observations` (the newest
@@ -230,9 +240,9 @@ pub fn mario_rollout_answer<E: MarioWorld>(
     env: &E,
     states: &[E::State],
     scorer: Option<(&str, &ScoreCnnParams)>,
-    kept: &Kept<MarioFrame>,
+    (kept, screen): (&Kept<MarioFrame>, Screen<'_, E>),
 ) -> Result<serde_json::Value, ApiError> {
-    let frames = mario_frames(env, states);
+    let frames = mario_frames(env, states, screen)?;
     let rows = frames.len().div_ceil(SHEET_COLUMNS).max(1);
     let columns = frames.len().clamp(1, SHEET_COLUMNS);
     let mut sheet = image::GrayImage::new((columns * OBS) as u32, (rows * OBS) as u32);
@@ -281,8 +291,11 @@ pub fn mario_rollout_answer<E: MarioWorld>(
         "columns": SHEET_COLUMNS,
         "count": frames.len(),
     });
+    let screens = screen.is_some();
     let mut answer = kept_rollout_answer(r, kept.keep(level, frames), scored)?;
     answer["observations"] = observations;
+    // The page draws each step on its own screen (`GET /api/rollouts/{id}/screens/{step}`).
+    answer["screens"] = screens.into();
     Ok(answer)
 }
 
@@ -445,6 +458,21 @@ impl WorldView for PlatformerView {
             stop,
         )?;
         let scorer = step_scorer(&self.models);
-        mario_rollout_answer(&req.level, r, &env, &states, scorer, &self.kept)
+        let draw = |s: &<Platformer as sap_envs::Env>::State| sap_envs::Env::render_state(&env, s);
+        mario_rollout_answer(
+            &req.level,
+            r,
+            &env,
+            &states,
+            scorer,
+            (&self.kept, Some(&draw)),
+        )
+    }
+
+    fn step_screen(&self, at: &super::kept::StepRef, level: &str) -> Result<Vec<u8>, ApiError> {
+        self.kept.get(at, level)?.states[at.step]
+            .screen
+            .clone()
+            .ok_or_else(|| ApiError::not_found(format!("rollout `{}` kept no screens", at.id)))
     }
 }

@@ -161,6 +161,25 @@ async fn level_png(
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
+/// A kept rollout step's screen as the world drew it: every creature where
+/// it was at that step (the level picture has them where they start).
+#[utoipa::path(get, path = "/api/rollouts/{id}/screens/{step}",
+    params(("id" = String, Path), ("step" = usize, Path), ScreenQuery),
+    responses((status = 200, content_type = "image/png", body = Vec<u8>),
+        (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
+async fn rollout_screen(
+    state: State,
+    ApiPath((id, step)): ApiPath<(String, usize)>,
+    ApiQuery(q): ApiQuery<ScreenQuery>,
+) -> Result<Response, ApiError> {
+    let world = state.world(&q.world)?;
+    let at = super::kept::StepRef { id, step };
+    let png = state
+        .queued(move |_| world.step_screen(&at, &q.level))
+        .await?;
+    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
 /// A voxel world's level as boxes (the reacher's table, blocks, goal and
 /// start), for a 3D view such as `web/viser/`.
 #[utoipa::path(get, path = "/api/levels/{id}/voxels", params(("id" = String, Path), WorldQuery),
@@ -331,6 +350,7 @@ async fn limits(state: State) -> Json<LimitsAnswer> {
         regions,
         object_grid,
         rollouts,
+        rollout_screen,
         reports,
         report,
         limits
@@ -475,6 +495,7 @@ pub fn router(explorer: Arc<Explorer>) -> Router {
         .route("/api/scores/regions", post(regions))
         .route("/api/scores/object-grid", get(object_grid))
         .route("/api/rollouts", post(rollouts))
+        .route("/api/rollouts/{id}/screens/{step}", get(rollout_screen))
         .route("/api/reports", get(reports))
         .route("/api/reports/report", get(report));
     for (path, mime, body) in PAGE {

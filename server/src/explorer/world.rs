@@ -523,6 +523,16 @@ pub struct WorldQuery {
     pub world: String,
 }
 
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct ScreenQuery {
+    #[serde(default = "default_world")]
+    #[param(pattern = "^(platformer|gridworld|reacher|nes)$")]
+    pub world: String,
+    /// The rollout's level.
+    pub level: String,
+}
+
 /// A reacher level as boxes of voxels, for a 3D view (`web/viser/`).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct VoxelScene {
@@ -568,4 +578,13 @@ pub trait WorldView: Send + Sync {
         limits: &Limits,
         stop: &dyn Fn() -> bool,
     ) -> Result<serde_json::Value, ApiError>;
+    /// A kept rollout step's screen as the world drew it (PNG): everything
+    /// where it was then. Only worlds whose level picture shows things where
+    /// they start keep one (the platformer).
+    fn step_screen(&self, _at: &super::kept::StepRef, _level: &str) -> Result<Vec<u8>, ApiError> {
+        Err(ApiError::not_found(format!(
+            "the {} keeps no screens of its rollouts",
+            self.info().name
+        )))
+    }
 }
