@@ -138,6 +138,10 @@ fn the_page_works_in_headless_chromium() {
         "a typed name survives",
         "Delete asks before deleting",
         "Escape closes the tooltip",
+        "frame is in view",
+        "does not wrap its control",
+        "the panel stays beside the frame",
+        "drawn at the width it is shown",
     ] {
         assert!(
             tso.lines()
@@ -219,6 +223,8 @@ fn the_page_works_in_headless_chromium() {
         "step-scores",
         "side-by-side",
         "evaluation-results",
+        "fig3c",
+        "model-cards",
     ] {
         let png = shots.join(format!("{shot}.png"));
         let len = std::fs::metadata(&png).map_or(0, |m| m.len());

@@ -240,11 +240,17 @@ async function selectLevel() {
   // Worlds without a camera show the whole level in the view.
   $('camera-label').hidden = ui.detail.max_camera <= 0;
   const c = $('view');
-  ui.scale = Math.max(1, Math.min(MAX_SCALE, Math.floor(MAX_VIEW_WIDTH / ui.detail.screen[0])));
+  // As large as fits the width and, down to twice the picture, the window's
+  // height below the controls: the agent, the ground and the status in view.
+  const top = $('frame').getBoundingClientRect().top + window.scrollY;
+  const fitHeight = Math.max(2, Math.floor((window.innerHeight - top - 8) / ui.detail.screen[1]));
+  ui.scale = Math.max(1, Math.min(MAX_SCALE, fitHeight, Math.floor(MAX_VIEW_WIDTH / ui.detail.screen[0])));
   c.width = ui.detail.screen[0] * ui.scale;
   c.height = ui.detail.screen[1] * ui.scale;
   c.style.width = `${c.width}px`;
   c.style.height = `${c.height}px`;
+  // The frame's column is the frame's width: side-by-side maps fit under it, beside the panel.
+  $('view-wrap').style.maxWidth = `${Math.max(c.width, 420)}px`;
   drawOverview();
   await refreshScores();
 }
@@ -523,7 +529,8 @@ function drawCompare(m, m2, vals2, range, r) {
   $('compare').hidden = !m2;
   ui.diff = null;
   if (!m2) return;
-  const scale = Math.max(1, Math.round(ui.scale / 2));
+  // Two maps side by side under the frame, each at most half its width.
+  const scale = Math.max(1, Math.min(Math.round(ui.scale / 2), Math.floor(($('view').width / 2 - 8) / r.w)));
   for (const id of ['view2', 'diff']) {
     const c = $(id);
     c.width = r.w * scale;
@@ -912,6 +919,8 @@ const PLOT_SECOND = '#CC79A7';
 // The plot under the scrubber: a strip per series, the current step marked.
 function drawPlot() {
   const c = $('plot');
+  // Drawn at the width it is shown at, so it is never stretched.
+  c.width = Math.max(200, Math.round(c.clientWidth || 420));
   const strips = ui.plot || [];
   c.height = strips.length * PLOT_STRIP;
   const ctx = c.getContext('2d');

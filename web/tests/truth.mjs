@@ -113,6 +113,10 @@ try {
     check(sap && text.includes(`sap: trained on ${sap.level}, seed ${sap.seed}`) && text.includes(sap.config_digest)
       && text.includes(`${sap.data.trajectories.toLocaleString('en')} trajectories`) && api.every((c) => text.includes(`${c.network}: trained on`)),
     `the model card panel shows each network's level, seed, data and config digest (${text.slice(0, 160)})`);
+    if (shots) {
+      await page.evaluate(() => { document.getElementById('cards-panel').open = true; });
+      await page.locator('#cards-panel').screenshot({ path: `${shots}/model-cards.png` });
+    }
   });
 
   // Defect 1: a rollout answered after the level changed is not drawn on the new level.
@@ -229,6 +233,42 @@ try {
     await page.click('#cancel');
     await page.waitForFunction(() => !document.getElementById('run').disabled, undefined, { timeout: 3000 });
     check((await page.textContent('#rollout-info')).startsWith('cancelled'), 'Cancel stops waiting for a long rollout');
+  });
+
+  // Defect 6: the layout at 1280x800 and 1024 px.
+  await attempt('the frame above the fold', async () => {
+    for (const world of served.filter((w) => w === 'platformer' || w === 'nes')) {
+      await page.evaluate((w) => { location.hash = `world=${w}`; }, world);
+      await page.waitForFunction((w) => ui.world.name === w && ui.map && ui.detail, world);
+      await page.evaluate(() => window.scrollTo(0, 0));
+      const box = await page.locator('#view').boundingBox();
+      check(box.y + box.height <= 800, `at 1280x800 the whole ${world} frame is in view (${Math.round(box.y)} to ${Math.round(box.y + box.height)} px)`);
+    }
+    const camera = await page.evaluate(() => {
+      const label = document.getElementById('camera-label');
+      const before = label.getBoundingClientRect().height;
+      document.getElementById('camera-value').textContent = '1234';
+      return [before, label.getBoundingClientRect().height];
+    });
+    check(camera[0] === camera[1], `a 4-digit camera value does not wrap its control (${camera})`);
+  });
+  await attempt('compare at 1024 px', async () => {
+    await page.setViewportSize({ width: 1024, height: 768 });
+    await rollout('world=gridworld&level=train&model=sap&model2=sap-nospatial&method=sap&method2=random&steps=20');
+    await page.evaluate(() => goToStep(5));
+    await page.check('#step-scores');
+    await page.waitForFunction(() => ui.map && ui.map.step === 5 && ui.map2);
+    await page.waitForFunction(() => !document.getElementById('compare').hidden);
+    const s = await page.evaluate(() => {
+      const frame = document.getElementById('view').getBoundingClientRect();
+      const aside = document.querySelector('aside').getBoundingClientRect();
+      const plot = document.getElementById('plot');
+      return { asideTop: Math.round(aside.top), frameBottom: Math.round(frame.bottom), beside: aside.left >= frame.right - 1,
+        plot: [plot.width, Math.round(plot.getBoundingClientRect().width)] };
+    });
+    check(s.beside && s.asideTop < s.frameBottom, `with Compare at 1024 px the panel stays beside the frame (${JSON.stringify(s)})`);
+    check(Math.abs(s.plot[0] - s.plot[1]) <= 1, `the per-step plot is drawn at the width it is shown (${s.plot})`);
+    await page.setViewportSize({ width: 1280, height: 800 });
   });
 
   // The smaller defects.
