@@ -142,6 +142,10 @@ fn the_page_works_in_headless_chromium() {
         "does not wrap its control",
         "the panel stays beside the frame",
         "drawn at the width it is shown",
+        "during a rollout the CSV is its steps",
+        "the JSON is that step's map",
+        "the PNG caption says what is shown",
+        "the CSV has both models and their difference",
     ] {
         assert!(
             tso.lines()

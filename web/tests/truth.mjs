@@ -3,6 +3,7 @@
 // Every check runs (one failing does not hide the others); exits non-zero
 // naming each one that failed.
 import { attempt, check, finish, launch } from './harness.mjs';
+import { readFileSync } from 'node:fs';
 
 const [url, shots] = process.argv.slice(2);
 if (!url) {
@@ -19,7 +20,7 @@ const view = (page) => page.evaluate(() => ({
   hash: location.hash,
 }));
 try {
-  const page = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  const page = await browser.newPage({ viewport: { width: 1280, height: 800 }, acceptDownloads: true });
   const errors = [];
   page.on('pageerror', (e) => errors.push(String(e)));
   page.setDefaultTimeout(60_000);
@@ -195,6 +196,39 @@ try {
     }, k);
     check(s.differ > 0 && s.likeScreen > 0.8 * s.differ && s.likeStart < 0.2 * s.differ,
       `at step ${s.step} the frame shows the creatures where they are, not where they start (${JSON.stringify(s)})`);
+  });
+
+  // Defect 9: exports are of the view: a rollout's steps, a step's own map, both compared models.
+  await attempt('exports of the view', async () => {
+    const save = async (id) => {
+      const [d] = await Promise.all([page.waitForEvent('download'), page.click(id)]);
+      return [d.suggestedFilename(), readFileSync(await d.path(), 'utf8')];
+    };
+    await rollout('world=platformer&level=mario-2-1&method=sap&steps=40&seed=2');
+    await page.evaluate(() => { goToStep(12); document.getElementById('export-panel').open = true; });
+    const [name, csv] = await save('#export-csv');
+    const lines = csv.trim().split('\n');
+    const steps = await page.evaluate(() => ui.rollout.steps.length);
+    check(lines[0].startsWith('method,step,x,y') && lines.length === steps + 1 && name.includes('step12') && !name.includes('camera0'),
+      `during a rollout the CSV is its steps (${lines.length - 1} of ${steps}), named ${name}`);
+    await page.check('#step-scores');
+    await page.waitForFunction(() => ui.map && ui.map.step === 12);
+    const [jname, json] = await save('#export-json');
+    const m = JSON.parse(json).map;
+    const camera = await page.evaluate(() => currentStep().camera);
+    check(m.step === 12 && m.camera === camera && jname.includes('step12'),
+      `at a step with its scores the JSON is that step's map (step ${m.step}, camera ${m.camera} of ${camera}), named ${jname}`);
+    const caption = await page.evaluate(() => exportCaption());
+    check(!caption.includes('Back to scores') && caption.includes('step 12'), `the PNG caption says what is shown, no page hint (${caption})`);
+  });
+  await attempt('exports when comparing', async () => {
+    await page.evaluate(() => { location.hash = 'world=gridworld&level=train&model=sap&model2=sap-nospatial&layer=0'; });
+    await settled(page, 'gridworld', 'train');
+    await page.waitForFunction(() => ui.map2 && !document.getElementById('compare').hidden);
+    const [d] = await Promise.all([page.waitForEvent('download'), page.click('#export-csv')]);
+    const head = readFileSync(await d.path(), 'utf8').split('\n')[0];
+    check(head.includes('sap-nospatial:') && head.includes('difference:') && d.suggestedFilename().includes('vs-sap-nospatial'),
+      `compared, the CSV has both models and their difference (${head.slice(0, 120)}), named ${d.suggestedFilename()}`);
   });
 
   // Defect 7 and 8: both methods' steps reachable and plotted; each world names its own quantity.
