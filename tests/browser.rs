@@ -146,6 +146,8 @@ fn the_page_works_in_headless_chromium() {
         "the JSON is that step's map",
         "the PNG caption says what is shown",
         "the CSV has both models and their difference",
+        "shows its hidden rewards beside SAP's",
+        "imagination error at step",
     ] {
         assert!(
             tso.lines()

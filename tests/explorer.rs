@@ -1509,3 +1509,42 @@ async fn an_unavailable_world_says_how_to_enable_it() {
             .starts_with("no world `zzz`")
     );
 }
+
+/// The gridworld's hidden rewards beside its shipped scorer's learned ones:
+/// the rank correlation the training run measured, every cell's category;
+/// a world without hidden rewards says so.
+#[tokio::test]
+async fn the_gridworld_shows_its_hidden_rewards_beside_the_learned_ones() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let app = app(dir.path(), Limits::default());
+    let (s, t) = call(
+        &app,
+        "GET",
+        "/api/scores/truth?world=gridworld&level=train&model=sap",
+        None,
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{t}");
+    let run = crate::common::json(&format!(
+        "{}/../models/weights/gridworld/run.json",
+        env!("CARGO_MANIFEST_DIR")
+    ));
+    let trained = crate::common::f(&run["metrics"]["sap"], "category_spearman_train");
+    assert!(
+        (crate::common::f(&t, "spearman") - trained).abs() < 1e-9,
+        "{t}"
+    );
+    assert_eq!(t["hidden"].as_array().map(Vec::len), Some(16));
+    assert_eq!(t["learned"].as_array().map(Vec::len), Some(16));
+    let cells = t["cells"].as_array().expect("cells");
+    assert_eq!(cells.len(), 64);
+    assert!(
+        cells
+            .iter()
+            .all(|c| c.is_null() || c.as_u64().is_some_and(|c| c < 16))
+            && cells.iter().any(Value::is_u64),
+        "{t}"
+    );
+    let (s, e) = call(&app, "GET", "/api/scores/truth?level=train", None).await;
+    assert_eq!((s, error_code(&e)), (StatusCode::NOT_FOUND, "not_found"));
+}

@@ -15,6 +15,8 @@ const TRAIL = 'rgba(213,94,0,.7)';
 const CHOSEN = '#ffff00';
 const CANDIDATE = 'rgba(255,255,255,.55)';
 const COMPARED = '#56B4E9';
+// Where the agent really went along the chosen plan (the dynamics' imagination is CHOSEN).
+const REAL = '#ffffff';
 
 // What each method is, in a line (a name's `-perfect` and `-hN` are added below).
 const METHOD_TEXT = {
@@ -221,6 +223,7 @@ function loadImage(src) {
 
 async function selectLevel() {
   const gen = ++ui.gen;
+  drawTruth();
   const id = $('level').value;
   const detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`);
   const img = await loadImage(detail.png);
@@ -564,7 +567,8 @@ function drawRolloutLegend() {
   $('bar-label').textContent = 'rollout (Back to scores shows the score map again)';
   const legend = $('legend');
   legend.innerHTML = '';
-  const items = [[TRAIL, `${ui.rollout.method}: path so far`], [CHOSEN, 'chosen plan'], [CANDIDATE, 'other candidates']];
+  const items = [[TRAIL, `${ui.rollout.method}: path so far`], [CHOSEN, 'chosen plan, as the dynamics imagined it'],
+    [REAL, 'where it really went (dashed)'], [CANDIDATE, 'other candidates']];
   if (ui.rollout2) {
     items.push([COMPARED, `${ui.rollout2.method} (compared)`]);
     items.push([PLOT_FIRST, `plot: ${ui.rollout.method}`], [PLOT_SECOND, `plot: ${ui.rollout2.method}`]);
@@ -822,6 +826,18 @@ function drawStep(ctx, step, r) {
       c.path.forEach((p) => ctx.lineTo(...px(p)));
       ctx.stroke();
     });
+    // Where the agent really went while it followed the chosen plan.
+    const real = imaginedVsReal(ui.rollout, Math.min(t0, ui.rollout.steps.length - 1));
+    if (real.length) {
+      ctx.strokeStyle = REAL;
+      ctx.lineWidth = 2;
+      ctx.setLineDash([4, 3]);
+      ctx.beginPath();
+      ctx.moveTo(...px([step.x, step.y]));
+      real.forEach((p) => ctx.lineTo(...px(p.real)));
+      ctx.stroke();
+      ctx.setLineDash([]);
+    }
   }
   const agent = (s, colour) => {
     ctx.fillStyle = colour;
@@ -880,6 +896,23 @@ function drawObservation(t) {
 // Per step of a rollout, what the plot shows: the executed step's summed
 // score, the chosen plan's value and the spread of all candidates' values,
 // the distance travelled and the predicted probability that the episode ends.
+// Along step t's chosen plan, where the dynamics model imagined the agent and
+// where it really went, for as long as the executed actions were the plan's
+// (sticky actions and re-planning part them): [{imagined, real, error}].
+function imaginedVsReal(r, t) {
+  const d = r.steps[t].decision;
+  if (!d) return [];
+  const c = d.candidates[0];
+  const out = [];
+  for (let k = 0; k < c.path.length; k++) {
+    if (r.steps[t + k]?.action !== c.actions[k]) break;
+    const next = t + k + 1 < r.steps.length ? r.steps[t + k + 1] : { x: r.end[0], y: r.end[1] };
+    const [ix, iy] = c.path[k];
+    out.push({ imagined: [ix, iy], real: [next.x, next.y], error: Math.hypot(ix - next.x, iy - next.y) });
+  }
+  return out;
+}
+
 // What a rollout's metric is, as the plot names its running sum.
 const METRIC_LABELS = {
   distance: 'distance gained so far, picture px', return: 'return so far (the hidden rewards collected)',
@@ -898,6 +931,10 @@ function plotSeries(r, r2) {
     value: q.steps.map((s) => d(s, (x) => x.candidates[0].value)),
     metric: sofar(q),
     done: q.steps.map((s) => d(s, (x) => (x.candidates[0].done.length ? x.candidates[0].done[0] : NaN))),
+    imagined: q.steps.map((s, t) => {
+      const real = imaginedVsReal(q, t);
+      return real.length ? real[0].error : NaN;
+    }),
   });
   const [a, b] = [series(r), r2 && series(r2)];
   const strips = [
@@ -906,6 +943,7 @@ function plotSeries(r, r2) {
       lo: r.steps.map((s) => d(s, (x) => x.value_min)), hi: r.steps.map((s) => d(s, (x) => x.value_max)) },
     { key: 'metric', label: METRIC_LABELS[r.metric] || `${r.metric} so far` },
     { key: 'done', label: 'predicted P(episode ends) next step' },
+    { key: 'imagined', label: "dynamics' error: imagined minus real position after the step, px" },
   ].map((st) => ({ ...st, v: a[st.key], v2: b ? b[st.key] : null }));
   return strips.filter((st) => [...st.v, ...(st.v2 || [])].some((x) => Number.isFinite(x)));
 }
@@ -1139,6 +1177,54 @@ function drawCards() {
     }
     box.appendChild(fig);
   }
+}
+
+// ---- truth beside the scores (the gridworld) ----
+async function drawTruth() {
+  const panel = $('truth-panel');
+  panel.hidden = ui.world.name !== 'gridworld' || !ui.world.models.length;
+  if (panel.hidden) return;
+  const [level, model] = [$('level').value, $('model').value];
+  let t;
+  try {
+    t = await api(`/api/scores/truth?world=gridworld&level=${encodeURIComponent(level)}&model=${model}`);
+  } catch (e) { $('truth-text').textContent = `error: ${e.message}`; return; }
+  if (level !== $('level').value || model !== $('model').value) return;
+  ui.truth = t;
+  const sc = $('truth-scatter');
+  const ctx = sc.getContext('2d');
+  ctx.clearRect(0, 0, sc.width, sc.height);
+  const span = (v) => [Math.min(...v), Math.max(...v)];
+  const [hx, hy] = [span(t.hidden), span(t.learned)];
+  const X = (v) => 30 + (v - hx[0]) / ((hx[1] - hx[0]) || 1) * (sc.width - 40);
+  const Y = (v) => sc.height - 24 - (v - hy[0]) / ((hy[1] - hy[0]) || 1) * (sc.height - 34);
+  ctx.strokeStyle = '#ccc';
+  ctx.strokeRect(30, 10, sc.width - 40, sc.height - 34);
+  ctx.fillStyle = '#666';
+  ctx.font = '10px system-ui, sans-serif';
+  ctx.fillText(`hidden reward ${score(hx[0])} … ${score(hx[1])}`, 30, sc.height - 8);
+  ctx.save(); ctx.translate(10, sc.height - 24); ctx.rotate(-Math.PI / 2);
+  ctx.fillText(`learned ${score(hy[0])} … ${score(hy[1])}`, 0, 0); ctx.restore();
+  t.hidden.forEach((h, c) => {
+    ctx.fillStyle = ACTION_COLOURS[c % ACTION_COLOURS.length];
+    ctx.beginPath(); ctx.arc(X(h), Y(t.learned[c]), 4, 0, 2 * Math.PI); ctx.fill();
+    ctx.fillStyle = '#333'; ctx.fillText(c.toString(16), X(h) + 5, Y(t.learned[c]) - 3);
+  });
+  // The cells, coloured by each value on its own diverging scale (zero white).
+  const cellMap = (id, values) => {
+    const c = $(id);
+    const k = Math.max(4, Math.floor(120 / t.width));
+    c.width = t.width * k; c.height = t.height * k;
+    const g = c.getContext('2d');
+    const big = Math.max(...values.map(Math.abs)) || 1;
+    t.cells.forEach((cat, i) => {
+      g.fillStyle = cat === null ? '#eee' : `rgb(${diverging(0.5 + values[cat] / (2 * big)).join(',')})`;
+      g.fillRect((i % t.width) * k, Math.floor(i / t.width) * k, k, k);
+    });
+  };
+  cellMap('truth-hidden', t.hidden);
+  cellMap('truth-learned', t.learned);
+  $('truth-text').textContent = `${t.model}: Spearman's rank correlation of learned and hidden rewards over the ${t.hidden.length} categories, ${t.spearman.toFixed(3)} (each category scored alone and noise-free, so the same in every layout; the cells are ${t.level}'s).`;
 }
 
 // ---- object grid ----
@@ -1543,6 +1629,7 @@ async function selectWorld(name, h) {
   if (ui.world !== ui.uploadWorld) { $('up-name').value = 'my level'; ui.nameTyped = false; ui.uploadWorld = ui.world; }
   restoreScale();
   drawCards();
+  $('truth-panel').hidden = true;
   if (!(await loadLevels(h.level, gen))) return;
   // The camera's range is the level's: it is set once the level is loaded.
   if (h.camera !== undefined) ui.wanted.camera = h.camera;
@@ -1592,6 +1679,7 @@ async function start() {
   const stepScores = () => currentStep() && $('step-scores').checked;
   const rescore = () => {
     writeHash();
+    drawTruth();
     if (stepScores()) loadStepMap();
     else { leaveRollout(); refreshScores(); }
   };

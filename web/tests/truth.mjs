@@ -305,6 +305,36 @@ try {
     await page.setViewportSize({ width: 1280, height: 800 });
   });
 
+  // View (b): the gridworld's hidden rewards beside SAP's learned ones.
+  await attempt('truth beside the scores', async () => {
+    await page.evaluate(() => { location.hash = 'world=gridworld&level=test-1&model=sap'; });
+    await settled(page, 'gridworld', 'test-1');
+    await page.waitForFunction(() => ui.truth && ui.truth.level === 'test-1');
+    const s = await page.evaluate(async () => {
+      const api = await (await fetch('/api/scores/truth?world=gridworld&level=test-1&model=sap')).json();
+      const card = ui.models.find((m) => m.world === 'gridworld' && m.kind === 'network' && m.name === 'sap').card;
+      return { api, text: document.getElementById('truth-text').textContent, visible: !document.getElementById('truth-panel').hidden,
+        trained: card.measured.category_spearman_train };
+    });
+    const rho = s.api.spearman;
+    check(s.visible && s.text.includes(rho.toFixed(3)) && s.api.hidden.length === s.api.learned.length && Math.abs(rho - s.trained) < 1e-9,
+      `the gridworld shows its hidden rewards beside SAP's (Spearman ${rho.toFixed(3)}, the training run's ${s.trained})`);
+  });
+  await attempt('view (c): imagination against the real path', async () => {
+    await rollout('world=platformer&level=mario-2-1&method=sap&steps=40&seed=3');
+    const s = await page.evaluate(() => {
+      const r = ui.rollout;
+      const strip = ui.plot.find((st) => st.key === 'imagined');
+      // The first step whose executed action was the chosen plan's first, from the API's numbers.
+      const t = r.steps.findIndex((st) => st.decision && st.decision.candidates[0].actions[0] === st.action);
+      const c = r.steps[t].decision.candidates[0];
+      const next = r.steps[t + 1] || { x: r.end[0], y: r.end[1] };
+      return { t, plotted: strip && strip.v[t], want: Math.hypot(c.path[0][0] - next.x, c.path[0][1] - next.y) };
+    });
+    check(s.t >= 0 && Math.abs(s.plotted - s.want) < 1e-9,
+      `the plot's imagination error at step ${s.t} is the chosen plan's imagined position minus the real one (${s.plotted} vs ${s.want})`);
+  });
+
   // The smaller defects.
   await attempt('link values out of range', async () => {
     await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&steps=-5&seed=-1'; });

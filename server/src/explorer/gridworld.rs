@@ -14,7 +14,8 @@ use sap_envs::gridworld::{
     ACTION_NAMES, Categories, GLYPHS, Gridworld, LayoutId, MOVES, RENDER_CELL, parse_layout,
 };
 use sap_models::gridworld::{
-    GridworldExperiment, Method, Models, cell_region_scores, rollout, score_grid,
+    GridworldExperiment, Method, Models, category_scores, cell_region_scores, rollout, score_grid,
+    spearman,
 };
 use sap_models::scorer::ScoringNet;
 use std::sync::Arc;
@@ -177,6 +178,32 @@ impl WorldView for GridworldView {
 
     /// The agent at every cell, nothing collected yet (or what a rollout's
     /// step had collected); `camera` has no meaning here.
+    fn truth(&self, level: &str, model: &str) -> Result<Truth, ApiError> {
+        let net = self.scorer(model)?;
+        let env = &self.levels.entry(level)?.env;
+        let cats = env.categories();
+        let learned = category_scores(net, env);
+        let hidden = cats.hidden_rewards().to_vec();
+        let (n, r) = (env.config().size, env.config().view_radius);
+        let start = GridState::start(n, 0, 0);
+        let cells = (0..n * n)
+            .map(|i| {
+                let c = env.category_at(&start, i / n + r, i % n + r);
+                (c < cats.objects()).then_some(c)
+            })
+            .collect();
+        Ok(Truth {
+            level: level.into(),
+            model: model.into(),
+            spearman: spearman(&learned, &hidden),
+            hidden,
+            learned,
+            cells,
+            width: n,
+            height: n,
+        })
+    }
+
     fn score_map(&self, req: &FrameRequest) -> Result<ScoreMap, ApiError> {
         let net = self.scorer(&req.model)?;
         let e = self.levels.entry(&req.level)?;

@@ -161,6 +161,18 @@ async fn level_png(
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
+/// The world's hidden rewards beside a scorer's learned ones (the gridworld).
+#[utoipa::path(get, path = "/api/scores/truth", params(TruthQuery),
+    responses((status = 200, body = Truth), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
+async fn truth(state: State, ApiQuery(q): ApiQuery<TruthQuery>) -> Result<Json<Truth>, ApiError> {
+    let world = state.world(&q.world)?;
+    Ok(Json(
+        state
+            .queued(move |_| world.truth(&q.level, &q.model))
+            .await?,
+    ))
+}
+
 /// A kept rollout step's screen as the world drew it: every creature where
 /// it was at that step (the level picture has them where they start).
 #[utoipa::path(get, path = "/api/rollouts/{id}/screens/{step}",
@@ -351,6 +363,7 @@ async fn limits(state: State) -> Json<LimitsAnswer> {
         object_grid,
         rollouts,
         rollout_screen,
+        truth,
         reports,
         report,
         limits
@@ -496,6 +509,7 @@ pub fn router(explorer: Arc<Explorer>) -> Router {
         .route("/api/scores/object-grid", get(object_grid))
         .route("/api/rollouts", post(rollouts))
         .route("/api/rollouts/{id}/screens/{step}", get(rollout_screen))
+        .route("/api/scores/truth", get(truth))
         .route("/api/reports", get(reports))
         .route("/api/reports/report", get(report));
     for (path, mime, body) in PAGE {

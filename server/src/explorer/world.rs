@@ -523,6 +523,36 @@ pub struct WorldQuery {
     pub world: String,
 }
 
+/// A scorer's learned rewards beside the world's hidden ones.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Truth {
+    pub level: String,
+    pub model: String,
+    /// Per object category: its hidden reward, and the scorer's learned
+    /// score of stepping onto it (minus stepping onto an empty cell, every
+    /// other sub-region empty, averaged over the moves).
+    pub hidden: Vec<f32>,
+    pub learned: Vec<f32>,
+    /// Spearman's rank correlation of the two.
+    pub spearman: f64,
+    /// The level's cells, row by row: each one's category (`null` where empty).
+    pub cells: Vec<Option<usize>>,
+    pub width: usize,
+    pub height: usize,
+}
+
+#[derive(Debug, Clone, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct TruthQuery {
+    #[serde(default = "default_world")]
+    #[param(pattern = "^(platformer|gridworld|reacher|nes)$")]
+    pub world: String,
+    pub level: String,
+    #[serde(default = "default_model")]
+    #[param(pattern = "^(sap|sap-nospatial)$")]
+    pub model: String,
+}
+
 #[derive(Debug, Clone, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct ScreenQuery {
@@ -581,6 +611,14 @@ pub trait WorldView: Send + Sync {
     /// A kept rollout step's screen as the world drew it (PNG): everything
     /// where it was then. Only worlds whose level picture shows things where
     /// they start keep one (the platformer).
+    /// The hidden rewards beside a scorer's learned ones, where a world
+    /// has a truth to show (the gridworld).
+    fn truth(&self, _level: &str, _model: &str) -> Result<Truth, ApiError> {
+        Err(ApiError::not_found(format!(
+            "the {} has no hidden rewards to show (the gridworld has)",
+            self.info().name
+        )))
+    }
     fn step_screen(&self, _at: &super::kept::StepRef, _level: &str) -> Result<Vec<u8>, ApiError> {
         Err(ApiError::not_found(format!(
             "the {} keeps no screens of its rollouts",
