@@ -148,6 +148,7 @@ fn the_page_works_in_headless_chromium() {
         "the CSV has both models and their difference",
         "shows its hidden rewards beside SAP's",
         "imagination error at step",
+        "a linked rollout says it is re-planned",
     ] {
         assert!(
             tso.lines()

@@ -492,7 +492,7 @@ function stepScreen(t) {
     const img = new Image();
     ui.screens.set(key, img);
     img.onload = () => { if (ui.rollout === r && +$('time').value === k) draw(); };
-    img.src = `/api/rollouts/${encodeURIComponent(r.id)}/screens/${k}?world=${ui.world.name}&level=${encodeURIComponent(r.level)}`;
+    img.src = `/api/rollouts/${encodeURIComponent(r.id)}/screens/${k}?world=${ui.world.name}&level=${encodeURIComponent(r.levelId)}`;
   }
   const img = ui.screens.get(`${r.id}/${t}`);
   return img.complete && img.naturalWidth ? img : null;
@@ -1030,7 +1030,7 @@ function goToStep(t) {
   loadStepMap();
 }
 
-async function runRollout() {
+async function runRollout(why = 'planning') {
   // One rollout at a time: a second click while planning sends nothing.
   if ($('run').disabled) return;
   const bad = rangeProblems();
@@ -1050,9 +1050,9 @@ async function runRollout() {
   $('run').disabled = true;
   $('cancel').hidden = false;
   const ticker = setInterval(() => {
-    $('rollout-info').textContent = `planning… ${Math.round((performance.now() - t0) / 1000)} s`;
+    $('rollout-info').textContent = `${why}… ${Math.round((performance.now() - t0) / 1000)} s`;
   }, 500);
-  $('rollout-info').textContent = 'planning…';
+  $('rollout-info').textContent = `${why}…`;
   try {
     const m2 = $('method2').value;
     const [a, b] = await Promise.all([api('/api/rollouts', body($('method').value), undefined, cancel.signal),
@@ -1063,6 +1063,8 @@ async function runRollout() {
     }
     ui.rollout = a.rollout;
     ui.rollout2 = b && b.rollout;
+    // The level's id as the server keeps the rollout under it (`level` is its name).
+    ui.rollout.levelId = $('level').value;
     ui.screens.clear();
     // Of two rollouts' pictures, the one that saw further.
     const pics = [ui.rollout, ui.rollout2].filter((r) => r && r.picture).map((r) => r.picture);
@@ -1648,7 +1650,8 @@ async function selectWorld(name, h) {
   $('step-scores').checked = h.stepscores === '1';
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
   await selectLevel();
-  if (h.run && ui.world === w) await runRollout();
+  // A link's rollout is planned again (seeded, so the same episode), and says so.
+  if (h.run && ui.world === w) await runRollout('re-planning the linked rollout (seeded: the same episode)');
 }
 
 async function start() {
@@ -1749,7 +1752,7 @@ async function start() {
     $('obs-wrap').hidden = true;
     refreshScores().then(drawOverview);
   };
-  $('run').onclick = runRollout;
+  $('run').onclick = () => runRollout();
   $('cancel').onclick = () => ui.cancelRollout && ui.cancelRollout();
   $('play').onclick = () => {
     if (!ui.timer) { play(); return; }

@@ -93,7 +93,10 @@ try {
     check(same(series.score, again.scored.scores.slice(0, seen.steps)), 'the plotted step scores are the API\'s');
     check(same(series.value, again.steps.map((s) => s.decision.candidates[0].value)), 'the plotted plan values are the API\'s');
     check(same(series.done, again.steps.map((s) => s.decision.candidates[0].done[0])), 'the plotted end probabilities are the API\'s');
-    check(same(series.distance, again.steps.map((s) => s.x - again.steps[0].x)), 'the plotted distance is the API\'s');
+    let sum = 0;
+    const sofar = again.steps.map((s) => (sum += s.reward));
+    check(same(series.metric, sofar) && Math.abs(sum - again.result) < 1e-3 * Math.max(1, again.result),
+      `the plotted distance is the API's, its rewards summed to its result (${sum} of ${again.result})`);
     const [cx, cy] = again.scored.cells[k];
     const a = again.steps[k].action;
     const atCell = api.scores[(cy * api.width + cx) * api.action_names.length + a];

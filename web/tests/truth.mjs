@@ -103,6 +103,17 @@ try {
     await page.click('#play');
   };
 
+  // Defect 3: a link's rollout is planned again, and the page says so.
+  await attempt('a linked rollout says it is re-planned', async () => {
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&method=sap&steps=150&run=1&t=3'; });
+    const said = await (await page.waitForFunction(() => {
+      const t = document.getElementById('rollout-info').textContent;
+      return t.startsWith('re-planning') && t;
+    }, undefined, { timeout: 10_000 })).jsonValue();
+    await page.waitForFunction(() => ui.rollout && +document.getElementById('time').value === 3);
+    check(said.includes('seeded'), `a linked rollout says it is re-planned (${said}), then shows the linked step`);
+  });
+
   // Defect 10: the page says what each network was trained on, as the API's cards do.
   await attempt('model cards', async () => {
     await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1'; });
