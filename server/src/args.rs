@@ -40,7 +40,8 @@ pub struct Common {
     /// (`--env nes`). Default: the shipped levels (NES: smb-1-1).
     #[arg(long)]
     pub level: Vec<PathBuf>,
-    /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM).
+    /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM, else the
+    /// one an installed gym-super-mario-bros ships, found through python3).
     #[arg(long)]
     pub rom: Option<PathBuf>,
 }

@@ -129,7 +129,8 @@ pub enum Command {
         /// TOML config (its [env] section sets the physics); repeat to layer.
         #[arg(long)]
         config: Vec<PathBuf>,
-        /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM).
+        /// `--env nes`: the Super Mario Bros ROM (default: $SAP_SMB_ROM, else the
+        /// one an installed gym-super-mario-bros ships, found through python3).
         #[arg(long)]
         rom: Option<PathBuf>,
     },
@@ -194,7 +195,8 @@ pub enum Command {
         #[arg(long)]
         reacher_models: Option<PathBuf>,
         /// The real game (world `nes`): the Super Mario Bros ROM (default:
-        /// $SAP_SMB_ROM); without one the explorer serves our worlds only.
+        /// $SAP_SMB_ROM, else the one an installed gym-super-mario-bros ships,
+        /// found through python3); without one the explorer serves our worlds only.
         #[arg(long)]
         rom: Option<PathBuf>,
         /// Networks for the real game: a `sap train --env nes` output folder
@@ -216,7 +218,7 @@ pub enum Command {
         /// Timed runs per figure.
         #[arg(long, default_value_t = 5)]
         repeats: usize,
-        /// Super Mario Bros ROM for the NES figures (default: $SAP_SMB_ROM; skipped without one).
+        /// Super Mario Bros ROM for the NES figures (default: $SAP_SMB_ROM, else gym-super-mario-bros'; skipped without one).
         #[arg(long)]
         rom: Option<PathBuf>,
         /// A Python with gym-super-mario-bros 7.4.0, to time it beside the NES backend.

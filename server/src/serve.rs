@@ -44,7 +44,7 @@ pub fn serve(
         .collect();
     let platformer =
         PlatformerView::new(nets, Some(store("platformer")?)).map_err(anyhow::Error::msg)?;
-    let source = WeightSource::or_shipped(grid_models, sap_models::gridworld::ENV);
+    let source = WeightSource::or_shipped(grid_models, grid::ENV);
     let scorers = sap_models::gridworld::Models::load(&source, &Default::default(), false)
         .unwrap_or_else(|e| {
             tracing::warn!("no gridworld scorers ({e:#}); serving the methods that need none");
@@ -53,7 +53,7 @@ pub fn serve(
     model_cards.extend(cards(grid::ENV, &source, &["sap", "sap-nospatial"]));
     let gridworld =
         GridworldView::new(scorers, Some(store("gridworld")?)).map_err(anyhow::Error::msg)?;
-    let source = WeightSource::or_shipped(reacher_models, sap_models::reacher::ENV);
+    let source = WeightSource::or_shipped(reacher_models, reach::ENV);
     let nets =
         sap_models::reacher::ReacherNets::load(&source, &Default::default()).unwrap_or_else(|e| {
             tracing::warn!("no reacher networks ({e:#}); serving the methods that need none");
@@ -73,7 +73,7 @@ pub fn serve(
             worlds.push(std::sync::Arc::new(view));
         }
         Err(why) => unavailable.push(crate::explorer::Unavailable {
-            name: sap_models::platformer::NES_ENV.into(),
+            name: plat::NES_ENV.into(),
             why,
         }),
     }
