@@ -17,6 +17,8 @@ const CANDIDATE = 'rgba(255,255,255,.55)';
 const COMPARED = '#56B4E9';
 // Where the agent really went along the chosen plan (the dynamics' imagination is CHOSEN).
 const REAL = '#ffffff';
+// A sub-region the chosen action rested on (attribution).
+const DECIDING = '#e7298a';
 
 // What each method is, in a line (a name's `-perfect` and `-hN` are added below).
 const METHOD_TEXT = {
@@ -81,6 +83,8 @@ const ui = {
   screens: new Map(),
   // The upload form: whether its name was typed, and for which world.
   nameTyped: false, uploadWorld: null,
+  // The death probe's labels of the greedy map shown (`/api/scores/deaths`).
+  deaths: null,
 };
 
 // Playback speeds: milliseconds per step.
@@ -158,6 +162,7 @@ function writeHash() {
     p.set('t', $('time').value);
     if ($('step-scores').checked) p.set('stepscores', '1');
   }
+  for (const k of ['deaths', 'attribution']) if (offered(k) && $(k).checked) p.set(k, '1');
   // A new world, level, layer or rollout is a step Back returns from; other controls refine the step.
   const view = (q) => ['world', 'level', 'layer', 'run'].map((k) => q.get(k)).join('|');
   const step = view(new URLSearchParams(ui.hash)) !== view(p);
@@ -166,6 +171,9 @@ function writeHash() {
   else history.replaceState(null, '', '#' + ui.hash);
   ui.hashed = true;
 }
+
+// Whether this world serves the view `name` (its toggle is shown).
+function offered(name) { return !!ui.world && ui.world.views.includes(name); }
 
 // A link pasted into this tab, a link on the page or Back/Forward: show that view.
 async function followHash() {
@@ -297,6 +305,7 @@ async function refreshScores() {
     ui.map = map;
     ui.map2 = map2;
     status(`scored ${ui.map.width}×${ui.map.height} positions × ${ui.map.action_names.length} actions in ${Math.round(performance.now() - t0)} ms`);
+    await loadDeaths();
   } catch (e) {
     if (gen !== ui.gen) return;
     ui.map = null;
@@ -305,6 +314,25 @@ async function refreshScores() {
   }
   if (ui.placed) await placeAgent(...ui.placed);
   draw();
+}
+
+// The death labels of the still map shown, when asked for on the greedy layer.
+function deathsWanted() {
+  const m = ui.map;
+  return offered('deaths') && $('deaths').checked && $('layer').value === 'greedy' && m && m.step === undefined;
+}
+function deathsFit(d, m) {
+  return d && m && d.level === m.level && d.model === m.model && d.camera === m.camera && m.step === undefined;
+}
+async function loadDeaths() {
+  if (!deathsWanted() || deathsFit(ui.deaths, ui.map)) return;
+  const m = ui.map;
+  try {
+    const d = await api('/api/scores/deaths', { ...frameBody(), camera: m.camera });
+    if (ui.map === m) ui.deaths = d;
+  } catch (e) {
+    status(`error: ${e.message}`);
+  }
 }
 
 // The compared model's map of the same frame, if one is chosen.
@@ -455,6 +483,11 @@ function paintMap(ctx, m, frame, scale, colour, alpha = Math.round(2.55 * +$('op
   ctx.drawImage(off, (x - frame.x) * scale, (y - frame.y) * scale, w * scale, h * scale);
 }
 
+// The death labels' colours: red where the map's action dies and another
+// would live, black where every action dies, nothing elsewhere.
+const DEATH_COLOURS = { 1: [213, 0, 0], 2: [0, 0, 0] };
+function deathColours(d) { return (i) => DEATH_COLOURS[d.labels[i]] || null; }
+
 // The cell colours of a map: its score on the colour scale, or its greedy action.
 function mapColours(m, vals, range) {
   return (i) => {
@@ -515,6 +548,7 @@ function draw() {
   if (m) {
     paintMap(ctx, m, r, ui.scale, mapColours(m, vals, range));
     if (!vals) drawArrows(ctx, m);
+    if (!vals && deathsWanted() && deathsFit(ui.deaths, m)) paintMap(ctx, m, r, ui.scale, deathColours(ui.deaths), 220);
   }
   drawCompare(m, m2, vals2, range, r);
   if (step && !m) drawRolloutLegend();
@@ -569,6 +603,9 @@ function drawRolloutLegend() {
   legend.innerHTML = '';
   const items = [[TRAIL, `${ui.rollout.method}: path so far`], [CHOSEN, 'chosen plan, as the dynamics imagined it'],
     [REAL, 'where it really went (dashed)'], [CANDIDATE, 'other candidates']];
+  if (ui.rollout.steps.some((s) => s.decision && s.decision.attribution)) {
+    items.push([DECIDING, 'sub-region the action rested on (attribution)']);
+  }
   if (ui.rollout2) {
     items.push([COMPARED, `${ui.rollout2.method} (compared)`]);
     items.push([PLOT_FIRST, `plot: ${ui.rollout.method}`], [PLOT_SECOND, `plot: ${ui.rollout2.method}`]);
@@ -654,6 +691,7 @@ function drawColourBar(vals, range) {
       s.append(swatch, n);
       legend.appendChild(s);
     });
+    if (m && deathsWanted() && deathsFit(ui.deaths, m)) legend.appendChild(deathsLegend(ui.deaths));
     return;
   }
   for (let i = 0; i < bar.width; i++) {
@@ -666,6 +704,19 @@ function drawColourBar(vals, range) {
   const scope = $('scale').value === 'fixed' ? 'fixed scale' : ui.map2 && ui.map2.step === m.step ? 'scale shared by both models' : "this frame's range";
   const when = m.step !== undefined ? ` at step ${m.step}` : '';
   $('bar-label').textContent = `step score of "${m.action_names[+$('layer').value]}" with the agent at each position${when} (${scope})`;
+}
+
+// What the death labels say, as shares of the places the agent can be.
+function deathsLegend(d) {
+  const [lives, dies, all] = d.counts;
+  const n = lives + dies + all || 1;
+  const pct = (k) => `${(100 * k / n).toFixed(1)}%`;
+  const s = document.createElement('span');
+  s.id = 'deaths-summary';
+  const swatch = (rgb) => { const i = document.createElement('i'); i.style.background = `rgb(${rgb})`; return i; };
+  s.append(swatch(DEATH_COLOURS[1]), `its action dies within ${d.hold} steps where another lives: ${pct(dies)}; `,
+    swatch(DEATH_COLOURS[2]), `every action dies: ${pct(all)} (of ${n} places)`);
+  return s;
 }
 
 // The map position under the mouse, or null outside the map.
@@ -871,6 +922,7 @@ function drawStep(ctx, step, r) {
       }
     }
   }
+  if (d && d.attribution && d.regions) drawAttribution(ctx, d, step, px);
   agent(step, '#d55e00');
   drawObservation(t);
   const action = ui.world.action_names[step.action];
@@ -878,7 +930,32 @@ function drawStep(ctx, step, r) {
   const sc = ui.rollout.scored;
   const scored = sc ? `, step score ${score(sc.scores[t1])} (${sc.model})` : '';
   const after = t > t1 ? ` (${ui.rollout.method} ended at step ${t1}; ${ui.rollout2.method} goes on)` : '';
-  $('time-value').textContent = `step ${t}${after}: ${action}${scored}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}`;
+  $('time-value').textContent = `step ${t}${after}: ${action}${scored}${d ? `, plan value ${d.candidates[0].value.toFixed(2)} (of ${d.samples}: ${d.value_min.toFixed(2)} … ${d.value_max.toFixed(2)})` : ''}${restsOn(d, step.action)}`;
+}
+
+// A step's sub-regions on the frame: the ones its action rested on outlined
+// boldly with the action taken without them, the others faintly.
+function drawAttribution(ctx, d, step, px) {
+  ctx.font = '11px system-ui, sans-serif';
+  d.regions.forEach(([x, y, w, h], k) => {
+    const [cx, cy] = px([x, y]);
+    const decided = d.attribution[k] !== step.action;
+    ctx.strokeStyle = decided ? DECIDING : 'rgba(255,255,255,.45)';
+    ctx.lineWidth = decided ? 3 : 1;
+    ctx.strokeRect(cx, cy, w * ui.scale, h * ui.scale);
+    if (decided) {
+      ctx.fillStyle = DECIDING;
+      ctx.fillText(`${k + 1}: ${ui.world.action_names[d.attribution[k]]}`, cx + 3, cy + 12);
+    }
+  });
+}
+
+// Which sub-regions step `d`'s action rested on, in words.
+function restsOn(d, action) {
+  if (!d || !d.attribution) return '';
+  const k = d.attribution.map((alt, r) => [alt, r]).filter(([alt]) => alt !== action);
+  return k.length ? `; rests on region${k.length > 1 ? 's' : ''} ${k.map(([alt, r]) => `${r + 1} (without it: ${ui.world.action_names[alt]})`).join(', ')}`
+    : '; no single region changes it';
 }
 
 // The agent's own view at step `t`, when the rollout carries one.
@@ -945,6 +1022,12 @@ function plotSeries(r, r2) {
     { key: 'done', label: 'predicted P(episode ends) next step' },
     { key: 'imagined', label: "dynamics' error: imagined minus real position after the step, px" },
   ].map((st) => ({ ...st, v: a[st.key], v2: b ? b[st.key] : null }));
+  if (r.steps.some((s) => s.decision && s.decision.attribution)) {
+    const grid = r.steps.map((s) => (s.decision && s.decision.attribution
+      ? s.decision.attribution.map((alt) => alt !== s.action) : null));
+    strips.push({ key: 'attribution', grid, label: `${r.method}: sub-regions the choice rested on (rows 1-${grid.find(Boolean)?.length}; filled: without it, another action)`,
+      v: grid.map((g) => (g ? g.filter(Boolean).length : NaN)) });
+  }
   return strips.filter((st) => [...st.v, ...(st.v2 || [])].some((x) => Number.isFinite(x)));
 }
 
@@ -978,6 +1061,10 @@ function drawPlot() {
     ctx.fillText(`${st.label}  [${score(lo)} … ${score(hi)}${flat}]`, PLOT_LEFT, top - 2);
     ctx.strokeStyle = '#ddd';
     ctx.strokeRect(PLOT_LEFT, top, w, h);
+    if (st.grid) {
+      drawGrid(ctx, st.grid, px, top, h, w / Math.max(1, n));
+      return;
+    }
     if (st.lo) {
       ctx.fillStyle = 'rgba(86,180,233,.3)';
       st.lo.forEach((v, t) => {
@@ -1007,6 +1094,18 @@ function drawPlot() {
   ctx.moveTo(px(t), 0);
   ctx.lineTo(px(t), c.height);
   ctx.stroke();
+}
+
+// The attribution strip: a row per sub-region, a column per step, filled
+// where leaving that region out changes the step's action.
+function drawGrid(ctx, grid, px, top, h, colWidth) {
+  const rows = grid.find(Boolean)?.length || 1;
+  const rh = h / rows;
+  ctx.fillStyle = DECIDING;
+  grid.forEach((g, t) => {
+    if (!g) return;
+    g.forEach((on, k) => { if (on) ctx.fillRect(px(t) - colWidth / 2, top + k * rh, Math.max(1, colWidth), Math.max(1, rh - 0.5)); });
+  });
 }
 
 // A click on the plot jumps to that step.
@@ -1042,6 +1141,8 @@ async function runRollout(why = 'planning') {
     for (const k of ['samples', 'horizon']) if ($(k).value) b[k] = +$(k).value;
     return b;
   };
+  // Attribution is asked of the first method only (the compared one may not plan over sub-regions).
+  const first = { ...body($('method').value), ...(offered('attribution') && $('attribution').checked ? { attribution: true } : {}) };
   const t0 = performance.now();
   // What it plans on: an answer for another world or level is not drawn.
   const asked = `${ui.world.name}/${$('level').value}`;
@@ -1055,7 +1156,7 @@ async function runRollout(why = 'planning') {
   $('rollout-info').textContent = `${why}…`;
   try {
     const m2 = $('method2').value;
-    const [a, b] = await Promise.all([api('/api/rollouts', body($('method').value), undefined, cancel.signal),
+    const [a, b] = await Promise.all([api('/api/rollouts', first, undefined, cancel.signal),
       m2 ? api('/api/rollouts', body(m2), undefined, cancel.signal) : Promise.resolve(null)]);
     if (asked !== `${ui.world.name}/${$('level').value}`) {
       $('rollout-info').textContent = `The rollout on ${asked} is not drawn: the level changed while it planned.`;
@@ -1611,6 +1712,11 @@ async function selectWorld(name, h) {
   $('objects-panel').hidden = !w.objects.length;
   $('upload-panel').hidden = !w.uploads;
   $('slice-label').hidden = !w.slice;
+  for (const k of ['deaths', 'attribution']) {
+    $(`${k}-label`).hidden = !offered(k);
+    $(k).checked = offered(k) && h[k] === '1';
+  }
+  ui.deaths = null;
   $('voxels-hint').hidden = !w.slice;
   if (w.slice) {
     const [lo, hi, at] = w.slice;
@@ -1697,7 +1803,9 @@ async function start() {
   $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
   $('slice').onchange = () => { leaveRollout(); refreshScores(); };
   $('slice').oninput = () => { $('slice-value').textContent = $('slice').value; };
-  $('layer').onchange = () => { if (!stepScores()) leaveRollout(); writeHash(); draw(); };
+  $('layer').onchange = () => { if (!stepScores()) leaveRollout(); writeHash(); loadDeaths().then(draw); };
+  $('deaths').onchange = () => { writeHash(); loadDeaths().then(draw); };
+  $('attribution').onchange = writeHash;
   $('scale').onchange = () => {
     // Fixing starts from every action's range of the map in view.
     if ($('scale').value === 'fixed' && ui.map) {

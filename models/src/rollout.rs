@@ -31,6 +31,15 @@ pub struct Decision {
     pub value_min: f32,
     pub value_mean: f32,
     pub value_max: f32,
+    /// Per sub-region of the scorer, the action the planner takes with that
+    /// region's score left out (same sequences): where it differs from the
+    /// chosen one, the choice rested on that region. Empty unless asked for.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub attribution: Vec<usize>,
+    /// With `attribution`, each sub-region's rectangle `[x, y, width,
+    /// height]` in the picture, in the same order.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub regions: Vec<[f32; 4]>,
 }
 
 impl Decision {
@@ -70,6 +79,8 @@ impl Decision {
                 .iter()
                 .copied()
                 .fold(f32::NEG_INFINITY, f32::max),
+            attribution: vec![],
+            regions: vec![],
         }
     }
 }

@@ -346,6 +346,68 @@ try {
       `the plot's imagination error at step ${s.t} is the chosen plan's imagined position minus the real one (${s.plotted} vs ${s.want})`);
   });
 
+  // View (a): which sub-regions each chosen action rested on, against the API's choices.
+  await attempt('view (a): attribution over time', async () => {
+    await rollout('world=platformer&level=mario-1-1&method=sap&steps=40&seed=2&attribution=1');
+    await page.click('#play');
+    const s = await page.evaluate(() => {
+      const r = ui.rollout;
+      const strip = ui.plot.find((st) => st.key === 'attribution');
+      const want = r.steps.map((st) => st.decision.attribution.map((alt) => alt !== st.action));
+      const t = want.findIndex((g) => g.some(Boolean));
+      return { steps: r.steps.length, every: r.steps.every((st) => st.decision.attribution.length === 8 && st.decision.regions.length === 8),
+        same: strip && JSON.stringify(strip.grid) === JSON.stringify(want), t, k: t >= 0 ? want[t].indexOf(true) : -1 };
+    });
+    check(s.every && s.same, `every decision carries 8 drop-one choices and the strip draws the API's (${JSON.stringify(s)})`);
+    check(s.t >= 0, `some step's action rests on a sub-region (${JSON.stringify(s)})`);
+    if (s.t >= 0) {
+      await page.evaluate((t) => goToStep(t), s.t);
+      const f = await page.evaluate(([t, k]) => {
+        const d = ui.rollout.steps[t].decision;
+        const vr = viewRect(ui.rollout.steps[t]);
+        const [x, y, , h] = d.regions[k];
+        const px = document.getElementById('view').getContext('2d')
+          .getImageData(Math.round((x - vr.x) * ui.scale), Math.round((y - vr.y + h / 2) * ui.scale), 1, 1).data;
+        return { text: document.getElementById('time-value').textContent, px: Array.from(px) };
+      }, [s.t, s.k]);
+      check(f.text.includes(`${s.k + 1} (without it:`),
+        `the step names the region its action rested on (${f.text})`);
+      check(f.px[0] > 180 && f.px[1] < 90 && f.px[2] > 90, `that region is outlined on the frame (${f.px})`);
+    }
+    const refused = await page.evaluate(async () => {
+      const r = await fetch('/api/rollouts', { method: 'POST', headers: { 'content-type': 'application/json' },
+        body: JSON.stringify({ world: 'gridworld', level: 'train', method: 'sap', attribution: true }) });
+      return [r.status, (await r.json()).message];
+    });
+    check(refused[0] === 422 && refused[1].includes('sub-region'), `a world without sub-regions refuses attribution (${refused})`);
+  });
+
+  // View (d): the death probe's labels on the greedy map.
+  await attempt("view (d): where the greedy map's action dies", async () => {
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&layer=greedy&camera=2560&deaths=1'; });
+    await page.waitForFunction(() => ui.map && ui.map.level === 'mario-1-1' && ui.deaths && ui.deaths.camera === ui.map.camera);
+    const s = await page.evaluate(async () => {
+      const m = ui.map;
+      const api = await (await fetch('/api/scores/deaths', { method: 'POST', headers: { 'content-type': 'application/json' },
+        body: JSON.stringify({ world: 'platformer', level: 'mario-1-1', model: 'sap', camera: m.camera }) })).json();
+      const i = api.labels.indexOf(1);
+      let px = [];
+      if (i >= 0) {
+        const [cx, cy] = mapToCanvas(i % m.width + 0.5, Math.floor(i / m.width) + 0.5);
+        px = Array.from(document.getElementById('view').getContext('2d').getImageData(Math.round(cx), Math.round(cy), 1, 1).data);
+      }
+      return { same: JSON.stringify(api.labels) === JSON.stringify(Array.from(ui.deaths.labels)), counts: api.counts, i, px,
+        legend: document.getElementById('deaths-summary')?.textContent || '', shown: !document.getElementById('deaths-label').hidden };
+    });
+    check(s.shown && s.same, `the page draws the API's death labels (${JSON.stringify(s.counts)})`);
+    check(s.i >= 0 && s.px[0] > 150 && s.px[1] < 70 && s.px[2] < 70, `a place where the map's action dies is red (${s.i}: ${s.px})`);
+    const n = s.counts[0] + s.counts[1] + s.counts[2];
+    check(s.legend.includes(`${(100 * s.counts[1] / n).toFixed(1)}%`), `the legend gives the share where it dies (${s.legend})`);
+    await page.evaluate(() => { location.hash = 'world=gridworld&level=train&layer=greedy'; });
+    await settled(page, 'gridworld', 'train');
+    check(await page.locator('#deaths-label').isHidden(), 'a world without death labels does not offer them');
+  });
+
   // The smaller defects.
   await attempt('link values out of range', async () => {
     await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-1&steps=-5&seed=-1'; });

@@ -281,6 +281,39 @@ impl Layout {
         (self.width_px() - SCREEN_W).max(0)
     }
 
+    /// The start world with the camera at `camera`, every creature where it
+    /// starts (as a still scene of the level draws them) and the player at
+    /// rest with its sprite's top-left at level pixel `(x, y)`: the world a
+    /// placed agent would be in. `None` where the player's body would be
+    /// inside something solid.
+    pub fn placed_world(
+        &self,
+        creatures: &Creatures,
+        camera: i32,
+        (x, y): (i32, i32),
+    ) -> Option<World> {
+        let cols = [
+            (x + HIT_X0).div_euclid(TILE),
+            (x + HIT_X1 - 1).div_euclid(TILE),
+        ];
+        let rows = [(y + 2).div_euclid(TILE), (y + TILE - 1).div_euclid(TILE)];
+        let mut world = self.start_world(creatures);
+        if cols
+            .iter()
+            .any(|&c| rows.iter().any(|&r| self.solid(&world, c, r)))
+        {
+            return None;
+        }
+        world.camera = camera.clamp(0, self.max_camera());
+        world.entities = self.all_things(&world, creatures);
+        world.next_spawn = self.spawns.len() as u32;
+        world.body = Body::standing(x * SUB, y * SUB);
+        let feet = y + TILE;
+        world.body.on_ground =
+            feet % TILE == 0 && cols.iter().any(|&c| self.solid(&world, c, feet / TILE));
+        Some(world)
+    }
+
     /// The tile at a cell in `world` (changed tiles first), `None` outside the level.
     pub fn tile(&self, world: &World, col: i32, row: i32) -> Option<Tile> {
         self.tile_after(&world.changes, col, row)

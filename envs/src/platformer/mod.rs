@@ -310,6 +310,21 @@ impl Platformer {
         (obs, camera)
     }
 
+    /// The state of [`Layout::placed_world`] with the agent's centre at
+    /// observation pixel `(x, y)` of the still scene at `camera` (the
+    /// explorer's placed agent, made real): `None` inside something solid.
+    pub fn placed_state(&self, camera: i32, x: i32, y: i32) -> Option<PlatformerState> {
+        let (lx, ly) = self.level_point(camera, x as f32, y as f32);
+        let corner = (lx.floor() as i32 - TILE / 2, ly.floor() as i32 - TILE / 2);
+        let world = self
+            .layout
+            .placed_world(&self.config.creatures, camera, corner)?;
+        Some(PlatformerState {
+            world,
+            ..self.start_state(0)
+        })
+    }
+
     /// The largest camera position: the screen's right edge at the level's end.
     pub fn max_camera(&self) -> i32 {
         (self.layout.width_px() - SCREEN_W).max(0)

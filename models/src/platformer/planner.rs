@@ -396,6 +396,11 @@ impl FrozenScorer {
         self.layout
     }
 
+    /// Side of a sub-region, observation pixels.
+    pub fn side(&self) -> usize {
+        self.side
+    }
+
     fn ensure(&mut self, centres: impl Iterator<Item = (i32, i32)>) {
         let corners: Vec<(i32, i32)> = centres
             .flat_map(|(x, y)| {

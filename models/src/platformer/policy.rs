@@ -143,6 +143,10 @@ pub struct PlatformerMpc<E: MarioWorld = Platformer> {
     history: History<E>,
     /// The last decision and the imagined start it planned from, for callers that show plans.
     pub last: Option<(Imagined, Plan)>,
+    /// With [`Self::attribute`] on, the action each decision would have
+    /// taken with each sub-region's score left out, the last decision's.
+    pub attribution: Vec<usize>,
+    attribute: bool,
 }
 
 impl<E: MarioWorld> std::fmt::Debug for PlatformerMpc<E> {
@@ -223,6 +227,8 @@ impl<E: MarioWorld> PlatformerMpc<E> {
             model,
             history: History::default(),
             last: None,
+            attribution: vec![],
+            attribute: false,
         })
     }
 
@@ -230,7 +236,52 @@ impl<E: MarioWorld> PlatformerMpc<E> {
     /// start an episode) and returns the decision.
     pub fn decide(&mut self, env: &E, state: &E::State, rng: &mut Rng) -> Plan {
         let start = self.history.start(env, state);
-        self.plan_from(env, state, start, rng)
+        let before = self.attribute.then(|| rng.clone());
+        let p = self.plan_from(env, state, start, rng);
+        if let Some(before) = before {
+            self.attribution = (0..)
+                .map_while(|r| self.decide_without(env, state, r, &mut before.clone()))
+                .map(|p| p.action)
+                .collect();
+        }
+        p
+    }
+
+    /// The scorer's sub-regions around the agent at `state`, as rectangles
+    /// `[x, y, width, height]` in the world's picture: where
+    /// [`Self::attribution`]'s regions are drawn. Empty without sub-regions.
+    pub fn region_boxes(&self, env: &E, state: &E::State) -> Vec<[f32; 4]> {
+        let Some(s) = self.scorer.as_ref().filter(|s| s.positions() > 1) else {
+            return vec![];
+        };
+        let (x, y) = env.obs_position(state);
+        let side = s.side() as f32;
+        s.layout()
+            .corners(x, y)
+            .iter()
+            .map(|&(cx, cy)| {
+                let [x0, y0] = env.picture_point(state, cx as f32, cy as f32);
+                let [x1, y1] = env.picture_point(state, cx as f32 + side, cy as f32 + side);
+                [x0, y0, x1 - x0, y1 - y0]
+            })
+            .collect()
+    }
+
+    /// Makes every decision also decide once per sub-region with that
+    /// region's score left out, on the same sampled sequences, and keep the
+    /// actions in [`Self::attribution`]: which regions the choice rests on.
+    /// Refused without a learned sub-region scorer (MBHP's prior, the
+    /// no-spatial scorer's single view, the oracle).
+    pub fn attribute(&mut self) -> Result<()> {
+        if self.scorer.as_ref().is_none_or(|s| s.positions() < 2) || self.real.is_some() {
+            return Err(Error::data(
+                "attribution leaves out one sub-region's score at a time: it needs a planner \
+                 with a learned sub-region scorer on the frozen frame (`sap`, `sap-perfect`, \
+                 `sap-ensemble`)",
+            ));
+        }
+        self.attribute = true;
+        Ok(())
     }
 
     /// Brings the dynamics' history up to `state` without planning: a state

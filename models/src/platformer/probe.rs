@@ -25,6 +25,7 @@ use rand::seq::SliceRandom;
 use sap_datasets::Policy;
 use sap_datasets::explore::run_episode;
 use sap_datasets::platformer::Sight;
+use sap_envs::platformer::Platformer;
 use sap_envs::{MarioWorld, seed};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -44,25 +45,88 @@ pub fn outcomes<E: MarioWorld>(
     state: &E::State,
     hold: usize,
 ) -> Result<Vec<Outcome>> {
-    let x0 = E::x_pos(state);
     (0..world.spec().action_count())
-        .map(|a| {
-            world.set_state(state)?;
-            let mut ended = false;
-            for _ in 0..hold {
-                if world.advance(a)?.done() {
-                    ended = true;
-                    break;
-                }
-            }
-            let end = world.state().ok_or(sap_envs::EnvError::NotReset)?;
-            let (terminated, _) = world.status(end);
-            Ok(Outcome {
-                died: ended && terminated && !E::reached_flag(end),
-                gain: E::x_pos(end) - x0,
-            })
-        })
+        .map(|a| held(world, state, a, hold))
         .collect()
+}
+
+/// What holding action `a` for `hold` agent steps from `state` did.
+fn held<E: MarioWorld>(world: &mut E, state: &E::State, a: usize, hold: usize) -> Result<Outcome> {
+    let x0 = E::x_pos(state);
+    world.set_state(state)?;
+    let mut ended = false;
+    for _ in 0..hold {
+        if world.advance(a)?.done() {
+            ended = true;
+            break;
+        }
+    }
+    let end = world.state().ok_or(sap_envs::EnvError::NotReset)?;
+    let (terminated, _) = world.status(end);
+    Ok(Outcome {
+        died: ended && terminated && !E::reached_flag(end),
+        gain: E::x_pos(end) - x0,
+    })
+}
+
+/// A pixel of [`greedy_deaths`]: holding the map's action from there lives.
+pub const LIVES: u8 = 0;
+/// It dies, and another action held as long lives: the map is wrong there.
+pub const DIES: u8 = 1;
+/// It dies, as every other action would.
+pub const ALL_DIE: u8 = 2;
+/// No label: no action there, or the agent cannot stand in that place.
+pub const UNLABELLED: u8 = 255;
+
+/// The death probe's labels on a greedy map of the still scene at `camera`
+/// (`greedy[y * width + x]`, 255 where it has no action): from the agent
+/// placed at rest at each pixel ([`Platformer::placed_state`]), whether
+/// holding the map's action for `hold` steps of the sticky-free world dies
+/// ([`DIES`], [`ALL_DIE`]) or not ([`LIVES`]). Both cores share the rows.
+pub fn greedy_deaths(
+    world: &Platformer,
+    camera: i32,
+    greedy: &[u8],
+    width: usize,
+    hold: usize,
+) -> Result<Vec<u8>> {
+    let label = |world: &mut Platformer, i: usize| -> Result<u8> {
+        let (x, y) = ((i % width) as i32, (i / width) as i32);
+        let Some(state) = (greedy[i] != UNLABELLED)
+            .then(|| world.placed_state(camera, x, y))
+            .flatten()
+        else {
+            return Ok(UNLABELLED);
+        };
+        if !held(world, &state, usize::from(greedy[i]), hold)?.died {
+            return Ok(LIVES);
+        }
+        let all = outcomes(world, &state, hold)?;
+        Ok(if all.iter().any(|o| !o.died) {
+            DIES
+        } else {
+            ALL_DIE
+        })
+    };
+    let half = greedy.len().div_ceil(2);
+    std::thread::scope(|scope| {
+        let parts: Vec<_> = [0..half, half..greedy.len()]
+            .into_iter()
+            .map(|range| {
+                let mut world = world.without_sticky();
+                scope.spawn(move || {
+                    range
+                        .map(|i| label(&mut world, i))
+                        .collect::<Result<Vec<u8>>>()
+                })
+            })
+            .collect();
+        let mut out = Vec::with_capacity(greedy.len());
+        for p in parts {
+            out.extend(p.join().unwrap_or_else(|e| std::panic::resume_unwind(e))?);
+        }
+        Ok(out)
+    })
 }
 
 /// The two questions a probe asks of a pair of actions.
@@ -410,12 +474,52 @@ pub fn report(env: &str, levels: &[LevelProbe], methods: &[String], probe: Probe
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::platformer::config::ProbeConfig;
     use sap_envs::Env;
     use sap_envs::level::{self, Format, Level};
     use sap_envs::platformer::Platformer;
+
+    /// SAP's networks (random, seeded) with every score from sub-region
+    /// `region` alone: leaving out any other region changes nothing.
+    pub(crate) fn one_region_models(exp: &PlatformerExperiment, region: usize) -> Models {
+        use super::super::data::ViewKind;
+        use super::super::net::{DynamicsCnnParams, ScoreCnnParams};
+        let mut sap = ScoreCnnParams::init(&exp.score_net(ViewKind::Regions), 11);
+        let (k, p) = (sap.out.d_output, sap.config.positions);
+        for (o, b) in sap.out.bias.iter_mut().enumerate() {
+            if o % p != region {
+                *b = 0.0;
+            }
+        }
+        for (j, w) in sap.out.weight.iter_mut().enumerate() {
+            if (j % k) % p != region {
+                *w = 0.0;
+            }
+        }
+        Models {
+            sap: Some(NetCheckpoint::new(
+                "sap",
+                "platformer",
+                "train",
+                0,
+                (),
+                (),
+                sap,
+            )),
+            dynamics: Some(NetCheckpoint::new(
+                "dynamics",
+                "platformer",
+                "train",
+                0,
+                (),
+                (),
+                DynamicsCnnParams::init(&exp.dynamics_net, 5),
+            )),
+            ..Default::default()
+        }
+    }
 
     /// A level where the agent stands two tiles before a pit too wide to
     /// jump: every rightward action held long enough dies, NOOP lives.
@@ -435,6 +539,46 @@ mod tests {
         PlatformerExperiment::default()
             .world(pit_level())
             .expect("world")
+    }
+
+    /// On the pit level's still scene, a map that always runs right dies
+    /// from the ground before the pit (standing would live), over the pit
+    /// whatever it does, and lives beyond it; inside the ground it has no label.
+    #[test]
+    fn greedy_death_labels_tell_the_avoidable_death_from_the_certain_one() {
+        let env = pit();
+        let width = sap_envs::platformer::OBS;
+        let greedy = vec![1u8; width * width];
+        let far = env.max_camera();
+        let labels = greedy_deaths(&env, 0, &greedy, width, 20).expect("labels");
+        let beyond = greedy_deaths(&env, far, &greedy, width, 20).expect("labels");
+        let world = &env.start_state(0).world;
+        let at = |camera: i32, col: i32, row: i32| {
+            let mut w = world.clone();
+            w.camera = camera;
+            let (x, y) = env.obs_point(&w, col * 16 + 8, row * 16 + 8);
+            assert!((0..width as i32).contains(&x) && (0..width as i32).contains(&y));
+            if let Some(s) = env.placed_state(camera, x, y) {
+                assert_eq!(env.obs_position(&s.world), (x, y), "placed where asked");
+            }
+            let map = if camera == 0 { &labels } else { &beyond };
+            map[y as usize * width + x as usize]
+        };
+        assert_eq!(at(0, 3, 12), DIES, "on the ground before the pit");
+        assert_eq!(at(0, 11, 6), ALL_DIE, "in the air over the pit");
+        assert_eq!(at(far, 30, 12), LIVES, "beyond the pit");
+        assert_eq!(at(0, 2, 13), UNLABELLED, "inside the ground");
+        let mut noop = greedy.clone();
+        noop.iter_mut().for_each(|a| *a = 0);
+        let standing = greedy_deaths(&env, 0, &noop, width, 20).expect("labels");
+        let i = labels.iter().position(|&l| l == DIES).expect("a death");
+        assert_eq!(standing[i], LIVES, "standing still where running dies");
+        let mut none = greedy;
+        none[i] = UNLABELLED;
+        assert_eq!(
+            greedy_deaths(&env, 0, &none, width, 20).expect("labels")[i],
+            UNLABELLED
+        );
     }
 
     #[test]
@@ -545,7 +689,6 @@ mod tests {
     #[test]
     fn the_region_probe_finds_the_one_region_that_scores() {
         use super::super::data::ViewKind;
-        use super::super::net::{DynamicsCnnParams, ScoreCnnParams};
         let mut exp = PlatformerExperiment::default();
         exp.env.max_steps = 60;
         exp.plan.samples = 32;
@@ -557,39 +700,8 @@ mod tests {
             hold: 4,
             regions: true,
         };
-        let mut sap = ScoreCnnParams::init(&exp.score_net(ViewKind::Regions), 11);
-        let (k, p) = (sap.out.d_output, sap.config.positions);
-        for (o, b) in sap.out.bias.iter_mut().enumerate() {
-            if o % p != 3 {
-                *b = 0.0;
-            }
-        }
-        for (j, w) in sap.out.weight.iter_mut().enumerate() {
-            if (j % k) % p != 3 {
-                *w = 0.0;
-            }
-        }
-        let models = Models {
-            sap: Some(NetCheckpoint::new(
-                "sap",
-                "platformer",
-                "train",
-                0,
-                (),
-                (),
-                sap,
-            )),
-            dynamics: Some(NetCheckpoint::new(
-                "dynamics",
-                "platformer",
-                "train",
-                0,
-                (),
-                (),
-                DynamicsCnnParams::init(&exp.dynamics_net, 5),
-            )),
-            ..Default::default()
-        };
+        let models = one_region_models(&exp, 3);
+        let p = exp.score_net(ViewKind::Regions).positions;
         let level = sap_datasets::levels::shipped("train").expect("level");
         let names = vec![level.name.clone()];
         let make = |_: usize| exp.world(level.clone());

@@ -20,9 +20,14 @@ impl<E: MarioWorld + Sight> Explained<E> for Agent<E> {
         match self {
             Agent::Mpc(mpc) => {
                 let (_, plan) = mpc.last.clone()?;
-                Some(Decision::from_plan(&plan, keep, |actions| {
+                let mut d = Decision::from_plan(&plan, keep, |actions| {
                     in_picture(mpc.imagine(state, actions))
-                }))
+                });
+                if !mpc.attribution.is_empty() {
+                    d.attribution = mpc.attribution.clone();
+                    d.regions = mpc.region_boxes(env, state);
+                }
+                Some(d)
             }
             Agent::Rudder(r) => {
                 let plan = r.last_plan()?.clone();
@@ -36,19 +41,30 @@ impl<E: MarioWorld + Sight> Explained<E> for Agent<E> {
 }
 
 /// Runs `method` for one episode of `env` from `seed`
-/// (as evaluation does), keeping up to `keep` candidates per decision;
-/// positions in level pixels. Also returns the episode's states (for a
-/// world that draws its picture from them). A `stop` that says so abandons
-/// the episode with an error.
+/// (as evaluation does), keeping up to `keep` candidates per decision and,
+/// with `attribute`, each decision's drop-one-region choices
+/// ([`super::policy::PlatformerMpc::attribute`]); positions in level pixels. Also returns
+/// the episode's states (for a world that draws its picture from them). A
+/// `stop` that says so abandons the episode with an error.
 pub fn rollout<E: MarioWorld + Sight>(
     exp: &PlatformerExperiment,
     models: &Models,
     env: &mut E,
     method: &str,
-    (seed, keep): (u64, usize),
+    (seed, keep, attribute): (u64, usize, bool),
     stop: &dyn Fn() -> bool,
 ) -> Result<(Rollout, Vec<E::State>)> {
     let mut agent = agent_for(&Method::parse(method)?, exp, env, models)?;
+    if attribute {
+        match &mut agent {
+            Agent::Mpc(mpc) => mpc.attribute()?,
+            _ => {
+                return Err(crate::error::Error::data(format!(
+                    "`{method}` does not plan over sub-region scores: nothing to attribute"
+                )));
+            }
+        }
+    }
     let (steps, end, t) = record(env, &mut agent, (seed, keep), stop, &E::picture_position)?;
     let ending = match t.states.last() {
         _ if !t.terminated => "time limit",
@@ -89,8 +105,15 @@ mod tests {
     fn a_rollout_records_each_decision_and_its_imagined_plans() {
         let (exp, mut env) = setup(12);
         let models = Models::default();
-        let (r, states) = rollout(&exp, &models, &mut env, "mbhp-perfect", (5, 3), &|| false)
-            .expect("mbhp-perfect needs no networks");
+        let (r, states) = rollout(
+            &exp,
+            &models,
+            &mut env,
+            "mbhp-perfect",
+            (5, 3, false),
+            &|| false,
+        )
+        .expect("mbhp-perfect needs no networks");
         assert_eq!(states.len(), 13, "the start and a state after each step");
         assert_eq!(r.level, "train");
         assert_eq!(r.steps.len(), 12);
@@ -118,13 +141,70 @@ mod tests {
             );
         }
         // The same seed gives the same rollout; unknown methods and missing nets are errors.
-        let again = rollout(&exp, &models, &mut env, "mbhp-perfect", (5, 3), &|| false);
+        let again = rollout(
+            &exp,
+            &models,
+            &mut env,
+            "mbhp-perfect",
+            (5, 3, false),
+            &|| false,
+        );
         assert_eq!(again.ok().map(|a| a.0), Some(r));
-        assert!(rollout(&exp, &models, &mut env, "sap", (5, 3), &|| false).is_err());
-        assert!(rollout(&exp, &models, &mut env, "nope", (5, 3), &|| false).is_err());
+        assert!(rollout(&exp, &models, &mut env, "sap", (5, 3, false), &|| false).is_err());
+        assert!(rollout(&exp, &models, &mut env, "nope", (5, 3, false), &|| false).is_err());
         // A stopped rollout is an error, not a short episode.
-        let stopped = rollout(&exp, &models, &mut env, "mbhp-perfect", (5, 3), &|| true);
+        let stopped = rollout(
+            &exp,
+            &models,
+            &mut env,
+            "mbhp-perfect",
+            (5, 3, false),
+            &|| true,
+        );
         assert!(stopped.is_err());
+    }
+
+    /// Attribution replans each decision without one sub-region at a time
+    /// and changes nothing else: with every score from region 3, only
+    /// leaving region 3 out ever changes the action.
+    #[test]
+    fn attribution_finds_the_region_every_choice_rests_on() {
+        let (exp, mut env) = setup(30);
+        let models = crate::platformer::probe::tests::one_region_models(&exp, 3);
+        let run = |env: &mut Platformer, attribute| {
+            rollout(&exp, &models, env, "sap", (2, 2, attribute), &|| false).expect("sap runs")
+        };
+        let (with, _) = run(&mut env, true);
+        let (without, _) = run(&mut env, false);
+        let mut changed = 0;
+        for (a, b) in with.steps.iter().zip(&without.steps) {
+            let (da, db) = (
+                a.decision.as_ref().expect("a"),
+                b.decision.as_ref().expect("b"),
+            );
+            assert_eq!(
+                da.candidates, db.candidates,
+                "attribution changed a decision"
+            );
+            assert!(db.attribution.is_empty(), "only when asked");
+            assert_eq!(da.attribution.len(), 8, "one choice per sub-region");
+            assert_eq!(da.regions.len(), 8);
+            let [x, y, w, h] = da.regions[0];
+            assert!(
+                w > 0.0 && h > 0.0 && x < a.x && y < a.y,
+                "region 1 above left of the agent"
+            );
+            for (r, &act) in da.attribution.iter().enumerate() {
+                if r != 3 {
+                    assert_eq!(act, a.action, "region {r} scores nothing");
+                }
+            }
+            changed += usize::from(da.attribution[3] != a.action);
+        }
+        assert_eq!(with.steps.len(), 30);
+        assert!(changed > 0, "region 3 decided nothing");
+        let mut no = |method| rollout(&exp, &models, &mut env, method, (2, 2, true), &|| false);
+        assert!(no("mbhp").is_err() && no("explore").is_err());
     }
 
     /// A rollout says how it ended: running into a pit is a death, reaching
@@ -143,7 +223,7 @@ mod tests {
         };
         let models = Models::default();
         let ending = |(exp, mut env): (PlatformerExperiment, Platformer), method: &str| {
-            rollout(&exp, &models, &mut env, method, (1, 1), &|| false)
+            rollout(&exp, &models, &mut env, method, (1, 1, false), &|| false)
                 .expect("runs")
                 .0
                 .ending

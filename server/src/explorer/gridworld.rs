@@ -139,6 +139,7 @@ impl WorldView for GridworldView {
                     .nth(self.exp.env.categories.min(GLYPHS.len()) - 1)
                     .unwrap_or('0')
             ),
+            views: vec![],
             slice: None,
         }
     }
@@ -268,6 +269,7 @@ impl WorldView for GridworldView {
         limits: &Limits,
         stop: &dyn Fn() -> bool,
     ) -> Result<serde_json::Value, ApiError> {
+        req.without_attribution(WORLD)?;
         let e = self.levels.entry(&req.level)?;
         let mut exp = self.exp.clone();
         let (plan, keep, steps) = req.capped(limits, &exp.plan, exp.env.episode_steps)?;

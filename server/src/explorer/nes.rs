@@ -201,7 +201,7 @@ impl WorldView for NesView {
             &self.models,
             &mut env,
             &req.method,
-            (req.seed, keep),
+            (req.seed, keep, req.attribution),
             stop,
         )?;
         let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;

@@ -15,6 +15,7 @@ use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
 use sap_models::platformer::net::ScoreCnnParams;
 use sap_models::platformer::planner::FrozenScorer;
+use sap_models::platformer::probe::greedy_deaths;
 use sap_models::platformer::rollout::rollout;
 use sap_models::platformer::visual::{AROUND, Object, ObjectGrid as Grid, ScoreMaps};
 use sap_models::rollout::Rollout;
@@ -160,6 +161,7 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
         layout_help: String::new(),
         uploads: true,
         slice: None,
+        views: vec!["attribution".into()],
     }
 }
 
@@ -364,6 +366,7 @@ impl WorldView for PlatformerView {
         WorldInfo {
             objects: Object::ALL.iter().map(|o| o.name().to_string()).collect(),
             layout_help: "A level in the VGLC, Mario-AI-Framework or canonical legend, a text row per tile row".into(),
+            views: vec!["attribution".into(), "deaths".into()],
             ..mario_info(WORLD, &self.models, self.exp.env.max_steps)
         }
     }
@@ -412,6 +415,38 @@ impl WorldView for PlatformerView {
         frame_score_map(req, params, &obs, camera, rect)
     }
 
+    fn deaths(&self, req: &DeathsRequest) -> Result<Deaths, ApiError> {
+        let f = &req.frame;
+        if f.rollout.is_some() {
+            return Err(ApiError::invalid(
+                "death labels place the agent in the level's still scene, not a rollout's step",
+            ));
+        }
+        let hold = req.hold.unwrap_or(self.exp.probe.hold);
+        if !(1..=MAX_HOLD).contains(&hold) {
+            return Err(ApiError::invalid(format!(
+                "hold = {hold} is outside 1..={MAX_HOLD}"
+            )));
+        }
+        let map = self.score_map(f)?;
+        let env = &self.levels.entry(&f.level)?.env;
+        let labels = greedy_deaths(env, map.camera, &map.greedy, map.width, hold)?;
+        let mut counts = [0; 4];
+        for &l in &labels {
+            counts[usize::from(l).min(3)] += 1;
+        }
+        Ok(Deaths {
+            level: map.level,
+            model: map.model,
+            camera: map.camera,
+            width: map.width,
+            height: map.height,
+            hold,
+            labels,
+            counts,
+        })
+    }
+
     fn regions(&self, req: &RegionsRequest) -> Result<RegionScores, ApiError> {
         let params = self.scorer(&req.frame.model)?;
         let (obs, _, _) = self.frame(&req.frame)?;
@@ -454,7 +489,7 @@ impl WorldView for PlatformerView {
             &self.models,
             &mut env,
             &req.method,
-            (req.seed, keep),
+            (req.seed, keep, req.attribution),
             stop,
         )?;
         let scorer = step_scorer(&self.models);

@@ -150,6 +150,7 @@ impl WorldView for ReacherView {
                 env.start_m,
                 env.goal_y_m
             ),
+            views: vec![],
             slice: Some([0, n - 1, env.voxel(env.start_m[0])]),
         }
     }
@@ -284,6 +285,7 @@ impl WorldView for ReacherView {
         limits: &Limits,
         stop: &dyn Fn() -> bool,
     ) -> Result<serde_json::Value, ApiError> {
+        req.without_attribution(WORLD)?;
         let e = self.levels.entry(&req.level)?;
         let mut exp = self.exp.clone();
         let (plan, keep, steps) = req.capped(limits, &exp.plan, exp.env.max_steps)?;

@@ -233,6 +233,19 @@ async fn greedy(
     Ok(Json(map))
 }
 
+/// The greedy map with the death probe's labels: from each pixel, does
+/// holding the map's action die within a few steps (our engine only).
+#[utoipa::path(post, path = "/api/scores/deaths", request_body = DeathsRequest,
+    responses((status = 200, body = Deaths), (status = 404, body = ErrorBody),
+        (status = 422, body = ErrorBody), (status = 503, body = ErrorBody)))]
+async fn deaths(
+    state: State,
+    ApiJson(req): ApiJson<DeathsRequest>,
+) -> Result<Json<Deaths>, ApiError> {
+    let world = state.world(&req.frame.world)?;
+    Ok(Json(state.queued(move |_| world.deaths(&req)).await?))
+}
+
 /// The agent placed at a pixel: its eight sub-region scores per action.
 #[utoipa::path(post, path = "/api/scores/regions", request_body = RegionsRequest,
     responses((status = 200, body = RegionScores), (status = 404, body = ErrorBody),
@@ -359,6 +372,7 @@ async fn limits(state: State) -> Json<LimitsAnswer> {
         level_voxels,
         heatmap,
         greedy,
+        deaths,
         regions,
         object_grid,
         rollouts,
@@ -376,7 +390,7 @@ struct ApiDoc;
 /// operation can give (a bad path or query, an unknown `Host`, a busy
 /// server; a missing world or level where one is named) and every body can
 /// (too large, not JSON, invalid); links from an upload to its level. A
-/// flattened request (`RegionsRequest`) is written as the one closed object it
+/// flattened request (`RegionsRequest`, `DeathsRequest`) is written as the one closed object it
 /// is, not as two that exclude each other.
 pub fn openapi_doc() -> serde_json::Value {
     let mut doc = serde_json::to_value(ApiDoc::openapi()).unwrap_or_default();
@@ -505,6 +519,7 @@ pub fn router(explorer: Arc<Explorer>) -> Router {
         .route("/api/levels/{id}/voxels", get(level_voxels))
         .route("/api/scores/heatmap", post(heatmap))
         .route("/api/scores/greedy", post(greedy))
+        .route("/api/scores/deaths", post(deaths))
         .route("/api/scores/regions", post(regions))
         .route("/api/scores/object-grid", get(object_grid))
         .route("/api/rollouts", post(rollouts))

@@ -103,6 +103,10 @@ pub struct WorldInfo {
     /// the slice's lowest and highest position and its default, voxels.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slice: Option<[i32; 3]>,
+    /// The views beyond every world's that this one serves: `attribution`
+    /// (a rollout's drop-one-region choices), `deaths` (the death probe's
+    /// labels on the greedy map).
+    pub views: Vec<String>,
 }
 
 /// A level's `source`: one of ours, shipped.
@@ -356,9 +360,24 @@ pub struct RolloutRequest {
     /// Candidates kept per decision, the chosen plan first.
     #[schema(minimum = 1, maximum = 16)]
     pub candidates: Option<usize>,
+    /// The Mario worlds' sub-region planners: each decision also made once
+    /// per sub-region with that region's score left out (each decision's
+    /// `attribution`); about nine times the planning.
+    #[serde(default)]
+    pub attribution: bool,
 }
 
 impl RolloutRequest {
+    /// Refuses `attribution` in a world whose planner has no sub-region scores to leave out.
+    pub fn without_attribution(&self, world: &str) -> Result<(), ApiError> {
+        if self.attribution {
+            return Err(ApiError::invalid(format!(
+                "attribution leaves out one Mario sub-region at a time; the {world} has none to leave out"
+            )));
+        }
+        Ok(())
+    }
+
     /// The request's planner and episode length within the server's caps,
     /// each defaulting to the world's (`plan`, `steps`): the planner, the
     /// candidates kept per decision and the episode's step limit.
@@ -523,6 +542,38 @@ pub struct WorldQuery {
     pub world: String,
 }
 
+/// A greedy map with the death probe's labels (`POST /api/scores/deaths`).
+#[derive(Debug, Clone, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DeathsRequest {
+    #[serde(flatten)]
+    pub frame: FrameRequest,
+    /// Agent steps the map's action is held from each pixel (`[probe] hold` when absent).
+    #[schema(minimum = 1, maximum = 32)]
+    pub hold: Option<usize>,
+}
+
+/// Most steps a death label holds an action: 32 steps from each of 7,056
+/// pixels (and all actions where one dies) stays under a second here.
+pub const MAX_HOLD: usize = 32;
+
+/// Where the greedy map's action dies: its labels, one per map pixel.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Deaths {
+    pub level: String,
+    pub model: String,
+    pub camera: i32,
+    pub width: usize,
+    pub height: usize,
+    pub hold: usize,
+    /// `[y][x]`: 0 the map's action lives, 1 it dies where another action
+    /// would live (the map is wrong there), 2 every action dies, 255 no label
+    /// (the agent cannot be there).
+    pub labels: Vec<u8>,
+    /// How many pixels have each label: `[lives, dies, all die, unlabelled]`.
+    pub counts: [usize; 4],
+}
+
 /// A scorer's learned rewards beside the world's hidden ones.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct Truth {
@@ -608,9 +659,6 @@ pub trait WorldView: Send + Sync {
         limits: &Limits,
         stop: &dyn Fn() -> bool,
     ) -> Result<serde_json::Value, ApiError>;
-    /// A kept rollout step's screen as the world drew it (PNG): everything
-    /// where it was then. Only worlds whose level picture shows things where
-    /// they start keep one (the platformer).
     /// The hidden rewards beside a scorer's learned ones, where a world
     /// has a truth to show (the gridworld).
     fn truth(&self, _level: &str, _model: &str) -> Result<Truth, ApiError> {
@@ -619,6 +667,18 @@ pub trait WorldView: Send + Sync {
             self.info().name
         )))
     }
+    /// The death probe's labels on the greedy map of a still scene: only a
+    /// world that can put its agent anywhere has them (our engine).
+    fn deaths(&self, _req: &DeathsRequest) -> Result<Deaths, ApiError> {
+        Err(ApiError::not_found(format!(
+            "the {} cannot place its agent at a pixel, so its greedy map has no death labels \
+             (the platformer's engine can)",
+            self.info().name
+        )))
+    }
+    /// A kept rollout step's screen as the world drew it (PNG): everything
+    /// where it was then. Only worlds whose level picture shows things where
+    /// they start keep one (the platformer).
     fn step_screen(&self, _at: &super::kept::StepRef, _level: &str) -> Result<Vec<u8>, ApiError> {
         Err(ApiError::not_found(format!(
             "the {} keeps no screens of its rollouts",
