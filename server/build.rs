@@ -47,7 +47,7 @@ fn main() {
         "models/weights",
         "server/src",
         "web/index.html",
-        "web/app.js",
+        "web/js",
         "web/style.css",
     ] {
         println!("cargo:rerun-if-changed={}", root.join(d).display());

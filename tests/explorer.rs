@@ -530,7 +530,43 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
     );
     let (s, page, mime) = raw(&app, "GET", "/", None, "").await;
     assert_eq!(s, StatusCode::OK);
-    assert!(mime.starts_with("text/html") && String::from_utf8_lossy(&page).contains("app.js"));
+    assert!(
+        mime.starts_with("text/html") && String::from_utf8_lossy(&page).contains("/js/main.js")
+    );
+    // Every module of the page is served, and each module it imports is one of them.
+    let web = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../web/js");
+    let mut files: Vec<_> = std::fs::read_dir(&web)
+        .expect("web/js")
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    files.sort();
+    assert!(files.len() > 5, "the page's modules: {files:?}");
+    for f in files {
+        let name = f
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or_default()
+            .to_string();
+        let (s, body, mime) = raw(&app, "GET", &format!("/js/{name}"), None, "").await;
+        assert_eq!(s, StatusCode::OK, "{name} is served");
+        assert!(mime.starts_with("text/javascript"), "{name}: {mime}");
+        assert_eq!(
+            body,
+            std::fs::read(&f).expect("module"),
+            "{name} as on disk"
+        );
+        for import in String::from_utf8_lossy(&body)
+            .lines()
+            .filter_map(|l| l.split(" from './").nth(1))
+        {
+            let target = import.trim_end_matches("';");
+            assert!(
+                web.join(target).exists(),
+                "{name} imports {target}, which is not a module"
+            );
+        }
+    }
 }
 
 #[tokio::test]

@@ -373,6 +373,7 @@ try {
       check(f.text.includes(`${s.k + 1} (without it:`),
         `the step names the region its action rested on (${f.text})`);
       check(f.px[0] > 180 && f.px[1] < 90 && f.px[2] > 90, `that region is outlined on the frame (${f.px})`);
+      if (shots) await page.screenshot({ path: `${shots}/attribution.png` });
     }
     const refused = await page.evaluate(async () => {
       const r = await fetch('/api/rollouts', { method: 'POST', headers: { 'content-type': 'application/json' },
@@ -403,6 +404,7 @@ try {
     check(s.i >= 0 && s.px[0] > 150 && s.px[1] < 70 && s.px[2] < 70, `a place where the map's action dies is red (${s.i}: ${s.px})`);
     const n = s.counts[0] + s.counts[1] + s.counts[2];
     check(s.legend.includes(`${(100 * s.counts[1] / n).toFixed(1)}%`), `the legend gives the share where it dies (${s.legend})`);
+    if (shots) await page.screenshot({ path: `${shots}/deaths.png` });
     await page.evaluate(() => { location.hash = 'world=gridworld&level=train&layer=greedy'; });
     await settled(page, 'gridworld', 'train');
     check(await page.locator('#deaths-label').isHidden(), 'a world without death labels does not offer them');

@@ -484,24 +484,58 @@ fn panic_response(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
     ApiError::internal("the request failed inside the server").into_response()
 }
 
-/// The static page (no build step), compiled in so the binary serves it from anywhere.
-const PAGE: [(&str, &str, &str); 3] = [
+/// The static page (no build step), compiled in so the binary serves it
+/// from anywhere: the HTML, its style and its ES modules (`web/js/`).
+pub const PAGE: [(&str, &str, &str); 14] = [
     (
         "/",
         "text/html; charset=utf-8",
         include_str!("../../../web/index.html"),
     ),
     (
-        "/app.js",
-        "text/javascript; charset=utf-8",
-        include_str!("../../../web/app.js"),
-    ),
-    (
         "/style.css",
         "text/css; charset=utf-8",
         include_str!("../../../web/style.css"),
     ),
+    ("/js/main.js", JS, include_str!("../../../web/js/main.js")),
+    ("/js/state.js", JS, include_str!("../../../web/js/state.js")),
+    ("/js/api.js", JS, include_str!("../../../web/js/api.js")),
+    ("/js/hash.js", JS, include_str!("../../../web/js/hash.js")),
+    (
+        "/js/scores.js",
+        JS,
+        include_str!("../../../web/js/scores.js"),
+    ),
+    ("/js/draw.js", JS, include_str!("../../../web/js/draw.js")),
+    (
+        "/js/pointer.js",
+        JS,
+        include_str!("../../../web/js/pointer.js"),
+    ),
+    (
+        "/js/rollout.js",
+        JS,
+        include_str!("../../../web/js/rollout.js"),
+    ),
+    ("/js/plot.js", JS, include_str!("../../../web/js/plot.js")),
+    (
+        "/js/panels.js",
+        JS,
+        include_str!("../../../web/js/panels.js"),
+    ),
+    (
+        "/js/reports.js",
+        JS,
+        include_str!("../../../web/js/reports.js"),
+    ),
+    (
+        "/js/export.js",
+        JS,
+        include_str!("../../../web/js/export.js"),
+    ),
 ];
+
+const JS: &str = "text/javascript; charset=utf-8";
 
 /// The whole service.
 pub fn router(explorer: Arc<Explorer>) -> Router {
