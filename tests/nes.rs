@@ -1010,6 +1010,34 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     let start = sap_envs::Env::observe(&world, &world.start_state(3)).data;
     assert_eq!(seen[0], crate::explorer::newest_frame(&start));
     assert_ne!(seen[0], seen[40], "the camera moved on");
+    // Each step on the console's own screen of it: the stage where the
+    // camera was (the stitched picture's columns there, but for what moved).
+    assert_eq!(r["screens"], json!(true), "{}", r["screens"]);
+    let id = r["id"].as_str().expect("a kept rollout");
+    let mut screens = vec![];
+    for k in [0, 39] {
+        let path = format!("/api/rollouts/{id}/screens/{k}?world=nes&level=smb-1-1");
+        let (s, png, mime) = raw(&app, "GET", &path, None, "").await;
+        assert_eq!((s, mime.as_str()), (StatusCode::OK, "image/png"), "{path}");
+        screens.push(image::load_from_memory(&png).expect("a PNG").to_rgb8());
+    }
+    assert_eq!(screens[1].dimensions(), (256, 240));
+    assert_ne!(screens[0], screens[1], "the screen moved on");
+    let camera = num(&steps[39]["camera"]) as u32;
+    let whole = crate::explorer::data_url_picture(&picture["png"]).to_rgb8();
+    let (mut same, mut all) = (0, 0);
+    for y in 32..240 {
+        for x in 0..256u32 {
+            if let Some(p) = whole.get_pixel_checked(camera + x, y) {
+                all += 1;
+                same += usize::from(p == screens[1].get_pixel(x, y));
+            }
+        }
+    }
+    assert!(
+        same * 100 >= all * 80,
+        "step 39's screen is the stage at its camera: {same} of {all} pixels"
+    );
     // Any step's frame is scored as the game showed it, at its camera.
     let maps =
         crate::explorer::check_step_scores(&app, ("nes", "smb-1-1", "smb-1-2"), &answer).await;

@@ -12,6 +12,13 @@ import { keepScale, loadDeaths, loadLevels, loadStepMap, mapShown, placeAgent, r
 import { $, ACTION_COLOURS, SCORE_TEXT, describeMethod, fill, hexRgb, note, option, status, ui } from './state.js';
 
 // Everything that depends on the world: its models, actions, methods, objects and levels.
+// The controls a link that leaves them out resets; the colour scale is
+// remembered per world and model instead (`restoreScale`).
+const LINK_DEFAULTED = ['seed', 'samples', 'horizon', 'opacity', 'speed'];
+function defaultOption(sel) {
+  return ([...sel.options].find((o) => o.defaultSelected) || sel.options[0]).value;
+}
+
 export async function selectWorld(name, h) {
   const gen = ++ui.gen;
   stopPlaying();
@@ -68,6 +75,9 @@ export async function selectWorld(name, h) {
   // The camera's range is the level's: it is set once the level is loaded.
   if (h.camera !== undefined) ui.wanted.camera = h.camera;
   if (h.t !== undefined) ui.wanted.t = h.t;
+  // A link is the whole view: a control it leaves out is at its default, not
+  // wherever this tab left it (the world's own controls are filled afresh above).
+  for (const k of LINK_DEFAULTED) if (h[k] === undefined) $(k).value = $(k).defaultValue ?? defaultOption($(k));
   for (const k of HASH_KEYS) if (h[k] !== undefined && k !== 'camera') $(k).value = h[k];
   const bad = rangeProblems();
   if (bad.length) note(`The link's ${bad.join(', ')}: the defaults are used instead.`);

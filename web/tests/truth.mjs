@@ -70,6 +70,15 @@ try {
     check(v.layer === '1' && v.note === '', `the tab follows a pasted link without a reload (${JSON.stringify(v)})`);
   });
 
+  await attempt('a link is the whole view', async () => {
+    await page.fill('#samples', '16');
+    await page.fill('#seed', '7');
+    await page.evaluate(() => { location.hash = 'world=platformer&level=mario-1-2'; });
+    await settled(page, 'platformer', 'mario-1-2');
+    const s = await page.evaluate(() => ['samples', 'seed'].map((id) => document.getElementById(id).value));
+    check(s[0] === '' && s[1] === '0', `controls a link leaves out are at their defaults, not this tab's (${s})`);
+  });
+
   await attempt('a link to a deleted upload', async () => {
     await page.evaluate(() => { location.hash = 'world=platformer&level=upload-0123456789abcdef'; });
     await settled(page, 'platformer', 'mario-1-1');

@@ -1,12 +1,13 @@
 //! The real game in the explorer: its 32 stages, score maps of a stage's
 //! first screen, and MPC rollouts. The game has no whole-level picture, so a
 //! rollout answers with one stitched from its own screens (`picture`), which
-//! the page draws the episode on.
+//! the page draws the overview on, and keeps each step's screen for its frame.
 
 use super::error::ApiError;
 use super::kept::Kept;
 use super::platformer::{
-    MarioFrame, frame_score_map, mario_info, mario_rollout_answer, placed_regions, step_scorer,
+    MarioFrame, frame_score_map, kept_screen, mario_info, mario_rollout_answer, placed_regions,
+    step_scorer,
 };
 use super::world::*;
 use sap_envs::Env;
@@ -207,13 +208,26 @@ impl WorldView for NesView {
         let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;
         let (width, height) = picture.dimensions();
         let scorer = step_scorer(&self.models);
-        let mut answer =
-            mario_rollout_answer(&req.level, r, &env, &states, scorer, (&self.kept, None))?;
+        // Each step on the console's own screen of it (drawn one blank frame
+        // on: the camera may be a pixel or two on), every creature where it was.
+        let draw = |s: &<NesMario as Env>::State| env.render_state(s);
+        let mut answer = mario_rollout_answer(
+            &req.level,
+            r,
+            &env,
+            &states,
+            scorer,
+            (&self.kept, Some(&draw)),
+        )?;
         answer["picture"] = serde_json::json!({
             "png": png_data_url(picture)?,
             "width": width,
             "height": height,
         });
         Ok(answer)
+    }
+
+    fn step_screen(&self, at: &super::kept::StepRef, level: &str) -> Result<Vec<u8>, ApiError> {
+        kept_screen(&self.kept, at, level)
     }
 }

@@ -228,6 +228,18 @@ fn mario_frames<E: MarioWorld>(
     Ok(out)
 }
 
+/// A kept Mario rollout step's screen (PNG), where its world kept one.
+pub fn kept_screen(
+    kept: &Kept<MarioFrame>,
+    at: &super::kept::StepRef,
+    level: &str,
+) -> Result<Vec<u8>, ApiError> {
+    kept.get(at, level)?.states[at.step]
+        .screen
+        .clone()
+        .ok_or_else(|| ApiError::not_found(format!("rollout `{}` kept no screens", at.id)))
+}
+
 /// How a world draws a state's screen for [`MarioFrame::screen`], if it keeps one.
 pub type Screen<'a, E> = Option<&'a dyn Fn(&<E as sap_envs::Env>::State) -> image::RgbImage>;
 
@@ -505,9 +517,6 @@ impl WorldView for PlatformerView {
     }
 
     fn step_screen(&self, at: &super::kept::StepRef, level: &str) -> Result<Vec<u8>, ApiError> {
-        self.kept.get(at, level)?.states[at.step]
-            .screen
-            .clone()
-            .ok_or_else(|| ApiError::not_found(format!("rollout `{}` kept no screens", at.id)))
+        kept_screen(&self.kept, at, level)
     }
 }

@@ -677,8 +677,9 @@ pub trait WorldView: Send + Sync {
         )))
     }
     /// A kept rollout step's screen as the world drew it (PNG): everything
-    /// where it was then. Only worlds whose level picture shows things where
-    /// they start keep one (the platformer).
+    /// where it was then. Only the Mario worlds keep one: their level
+    /// pictures show things where they start (the real game's, where they
+    /// first came into view).
     fn step_screen(&self, _at: &super::kept::StepRef, _level: &str) -> Result<Vec<u8>, ApiError> {
         Err(ApiError::not_found(format!(
             "the {} keeps no screens of its rollouts",
