@@ -2,11 +2,11 @@
 import { PLOT_FIRST, PLOT_SECOND, drawPlot } from './plot.js';
 import { currentStep, drawStep } from './rollout.js';
 import { deathsFit, deathsWanted, mapShown } from './scores.js';
-import { $, ACTION_COLOURS, CANDIDATE, CHOSEN, COMPARED, DECIDING, NO_ACTION, REAL, TRAIL, diverging, hexRgb, score, ui, viridis } from './state.js';
+import { $, ACTION_COLOURS, CANDIDATE, CHOSEN, COMPARED, DECIDING, NO_ACTION, REAL, TRAIL, diverging, hexRgb, score, ui, view, viridis } from './state.js';
 
 export function frameRect() {
   const d = ui.detail;
-  const camera = ui.map ? ui.map.camera : +$('camera').value;
+  const camera = ui.map ? ui.map.camera : +view.camera;
   return { x: camera, y: d.screen[2], w: d.screen[0], h: d.screen[1] };
 }
 
@@ -50,7 +50,7 @@ export function drawOverview() {
 
 // One action's scores of a map (NaN where the agent cannot be) and their range.
 export function layerValues(m) {
-  const layer = $('layer').value;
+  const layer = view.layer;
   if (!m || layer === 'greedy') return null;
   const a = +layer;
   const n = m.action_names.length;
@@ -69,7 +69,7 @@ export function layerValues(m) {
 // The colour scale's ends: fixed by the person, else shared by the two
 // compared maps, else this frame's for the action shown.
 export function colourRange(vals, vals2) {
-  if ($('scale').value === 'fixed') return [+$('scale-lo').value, +$('scale-hi').value];
+  if (view.scale === 'fixed') return [+view['scale-lo'], +view['scale-hi']];
   if (vals2) return [Math.min(vals.lo, vals2.lo), Math.max(vals.hi, vals2.hi)];
   return [vals.lo, vals.hi];
 }
@@ -85,7 +85,7 @@ export function allActionsRange(m) {
 // shown (greedy: 1 where their best actions differ, else 0).
 export function difference(m, m2) {
   const v = new Float32Array(m.width * m.height);
-  const layer = $('layer').value;
+  const layer = view.layer;
   const n = m.action_names.length;
   for (let i = 0; i < v.length; i++) {
     if (m.greedy[i] === NO_ACTION) { v[i] = NaN; continue; }
@@ -95,7 +95,7 @@ export function difference(m, m2) {
 }
 
 // A map's overlay on `ctx`: `colour(i)` gives cell i's rgb, or null for none.
-export function paintMap(ctx, m, frame, scale, colour, alpha = Math.round(2.55 * +$('opacity').value)) {
+export function paintMap(ctx, m, frame, scale, colour, alpha = Math.round(2.55 * +view.opacity)) {
   const off = document.createElement('canvas');
   off.width = m.width;
   off.height = m.height;
@@ -135,7 +135,7 @@ export function drawPicture(ctx, r, scale, gray) {
   ctx.filter = gray ? 'grayscale(1)' : 'none';
   // A rollout step is drawn on its own screen where the world keeps one:
   // the level picture has every creature where it starts, not where it is.
-  const screen = currentStep() && stepScreen(+$('time').value);
+  const screen = currentStep() && stepScreen(+view.time);
   if (screen) ctx.drawImage(screen, 0, 0, screen.width, screen.height, 0, 0, r.w * scale, r.h * scale);
   else ctx.drawImage(picture().img, r.x, r.y, r.w, r.h, 0, 0, r.w * scale, r.h * scale);
   ctx.filter = 'none';
@@ -151,7 +151,7 @@ export function stepScreen(t) {
     if (ui.screens.has(key)) continue;
     const img = new Image();
     ui.screens.set(key, img);
-    img.onload = () => { if (ui.rollout === r && +$('time').value === k) draw(); };
+    img.onload = () => { if (ui.rollout === r && +view.time === k) draw(); };
     img.src = `/api/rollouts/${encodeURIComponent(r.id)}/screens/${k}?world=${ui.world.name}&level=${encodeURIComponent(r.levelId)}`;
   }
   const img = ui.screens.get(`${r.id}/${t}`);
@@ -211,7 +211,7 @@ export function drawCompare(m, m2, vals2, range, r) {
   drawPicture(ctxd, r, scale, true);
   // Opaque: a difference is read by its colour alone.
   paintMap(ctxd, m, r, scale, (i) => (Number.isNaN(d[i]) ? null : diverging(0.5 + d[i] / (2 * (big || 1)))), 255);
-  const greedy = $('layer').value === 'greedy';
+  const greedy = view.layer === 'greedy';
   const differing = greedy ? d.reduce((k, x) => k + (x === 1), 0) : 0;
   $('view2-caption').textContent = `${m2.model}: the same frame, the same colour scale`;
   $('diff-caption').textContent = greedy
@@ -250,9 +250,9 @@ export function drawRolloutLegend() {
 export function viewLabel() {
   if (!ui.detail) return 'Frame';
   const step = currentStep();
-  const what = step ? `rollout step ${$('time').value} of ${ui.rollout.method}`
-    : `${$('layer').selectedOptions[0]?.textContent || 'scores'} of ${$('model').value || 'no model'}`;
-  return `${ui.world.name} level ${$('level').value}: ${what}. Arrow keys move a cursor, Enter places the agent.`;
+  const what = step ? `rollout step ${view.time} of ${ui.rollout.method}`
+    : `${$('layer').selectedOptions[0]?.textContent || 'scores'} of ${view.model || 'no model'}`;
+  return `${ui.world.name} level ${view.level}: ${what}. Arrow keys move a cursor, Enter places the agent.`;
 }
 
 // The score map's rectangle on the canvas: `rect` is in picture pixels.
@@ -310,7 +310,7 @@ export function drawColourBar(vals, range) {
       const swatch = document.createElement('i');
       swatch.style.background = ACTION_COLOURS[a];
       // As the overlay draws it: at the chosen opacity.
-      swatch.style.opacity = String(+$('opacity').value / 100);
+      swatch.style.opacity = String(+view.opacity / 100);
       s.append(swatch, n);
       legend.appendChild(s);
     });
@@ -324,9 +324,9 @@ export function drawColourBar(vals, range) {
   }
   $('bar-min').textContent = score(range[0]);
   $('bar-max').textContent = score(range[1]);
-  const scope = $('scale').value === 'fixed' ? 'fixed scale' : ui.map2 && ui.map2.step === m.step ? 'scale shared by both models' : "this frame's range";
+  const scope = view.scale === 'fixed' ? 'fixed scale' : ui.map2 && ui.map2.step === m.step ? 'scale shared by both models' : "this frame's range";
   const when = m.step !== undefined ? ` at step ${m.step}` : '';
-  $('bar-label').textContent = `step score of "${m.action_names[+$('layer').value]}" with the agent at each position${when} (${scope})`;
+  $('bar-label').textContent = `step score of "${m.action_names[+view.layer]}" with the agent at each position${when} (${scope})`;
 }
 
 // What the death labels say, as shares of the places the agent can be.

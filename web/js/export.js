@@ -1,7 +1,7 @@
 // Exports of what the view shows: CSV, JSON and a captioned PNG.
 import { currentStep } from './rollout.js';
 import { mapShown } from './scores.js';
-import { $, ui } from './state.js';
+import { $, ui, view } from './state.js';
 
 export function download(name, blob) {
   const a = document.createElement('a');
@@ -71,16 +71,16 @@ export function exportJson() {
 // Export files are named by what they show: the map's own camera (or a
 // rollout step), the compared model, the slice.
 export function exportName() {
-  const parts = ['sap', ui.world.name, $('level').value];
+  const parts = ['sap', ui.world.name, view.level];
   if (currentStep()) {
-    parts.push(ui.rollout.method, ...(ui.rollout2 ? ['vs', ui.rollout2.method] : []), `seed${ui.rollout.seed}`, `step${$('time').value}`);
-    if (mapShown()) parts.push($('model').value);
+    parts.push(ui.rollout.method, ...(ui.rollout2 ? ['vs', ui.rollout2.method] : []), `seed${ui.rollout.seed}`, `step${view.time}`);
+    if (mapShown()) parts.push(view.model);
   } else {
-    parts.push($('model').value);
+    parts.push(view.model);
     if (ui.map2) parts.push('vs', ui.map2.model);
-    parts.push(`camera${ui.map ? ui.map.camera : $('camera').value}`);
+    parts.push(`camera${ui.map ? ui.map.camera : view.camera}`);
   }
-  if (ui.world.slice) parts.push(`x${$('slice').value}`);
+  if (ui.world.slice) parts.push(`x${view.slice}`);
   return parts.join('-').replace(/[^A-Za-z0-9._-]+/g, '_');
 }
 
@@ -88,21 +88,21 @@ export function exportName() {
 export function exportCaption() {
   const show = $('layer').selectedOptions[0]?.textContent || '';
   const what = currentStep() && !mapShown()
-    ? `rollout of ${ui.rollout.method}${ui.rollout2 ? ` vs ${ui.rollout2.method}` : ''}, seed ${ui.rollout.seed}, step ${$('time').value}`
-    : `${$('model').value}${ui.map2 ? ` vs ${ui.map2.model}` : ''}: ${show}${currentStep() ? `, rollout step ${$('time').value}` : `, camera ${ui.map ? ui.map.camera : 0}`}`;
-  return `SAP Explorer: ${ui.world.name} ${$('level').value}, ${what}`;
+    ? `rollout of ${ui.rollout.method}${ui.rollout2 ? ` vs ${ui.rollout2.method}` : ''}, seed ${ui.rollout.seed}, step ${view.time}`
+    : `${view.model}${ui.map2 ? ` vs ${ui.map2.model}` : ''}: ${show}${currentStep() ? `, rollout step ${view.time}` : `, camera ${ui.map ? ui.map.camera : 0}`}`;
+  return `SAP Explorer: ${ui.world.name} ${view.level}, ${what}`;
 }
 
 // The view as a PNG with what reads it: the colour bar or legend, the
 // compared maps, and the settings (wrapped to the picture's width).
 export function exportPng() {
-  const view = $('view');
+  const canvas = $('view');
   const pad = 8;
   const legend = [...$('legend').children].map((s) => [s.firstChild.style.background, s.textContent]);
   const side = $('compare').hidden ? [] : [$('view2'), $('diff')];
   const sideW = side.reduce((w, c) => Math.max(w, c.width), 0);
   const out = document.createElement('canvas');
-  out.width = Math.max(view.width + (sideW ? sideW + pad : 0), 480);
+  out.width = Math.max(canvas.width + (sideW ? sideW + pad : 0), 480);
   const measure = out.getContext('2d');
   measure.font = '12px system-ui, sans-serif';
   const words = exportCaption().split(' ');
@@ -112,14 +112,14 @@ export function exportPng() {
     if (measure.measureText(next).width > out.width - 2 * pad && lines[lines.length - 1]) lines.push(w);
     else lines[lines.length - 1] = next;
   }
-  const body = Math.max(view.height, side.reduce((h, c) => h + c.height + pad, 0));
+  const body = Math.max(canvas.height, side.reduce((h, c) => h + c.height + pad, 0));
   out.height = body + 56 + 16 * lines.length;
   const ctx = out.getContext('2d');
   ctx.fillStyle = '#fff';
   ctx.fillRect(0, 0, out.width, out.height);
-  ctx.drawImage(view, 0, 0);
+  ctx.drawImage(canvas, 0, 0);
   let sy = 0;
-  for (const c of side) { ctx.drawImage(c, view.width + pad, sy); sy += c.height + pad; }
+  for (const c of side) { ctx.drawImage(c, canvas.width + pad, sy); sy += c.height + pad; }
   ctx.fillStyle = '#1d1d1f';
   ctx.font = '12px system-ui, sans-serif';
   let y = body + 16;

@@ -1,7 +1,7 @@
 // The view in the URL: written on every change, followed on `hashchange` and Back/Forward.
 import { selectWorld } from './main.js';
 import { currentStep } from './rollout.js';
-import { $, ui } from './state.js';
+import { $, put, ui, view } from './state.js';
 
 export function readHash() {
   const p = new URLSearchParams(location.hash.slice(1));
@@ -11,21 +11,21 @@ export function readHash() {
 export const HASH_KEYS = ['model', 'model2', 'layer', 'scale', 'scale-lo', 'scale-hi', 'camera', 'slice', 'opacity', 'object',
   'method', 'method2', 'seed', 'steps', 'samples', 'horizon', 'speed'];
 export function writeHash() {
-  const p = new URLSearchParams({ world: ui.world.name, level: $('level').value });
+  const p = new URLSearchParams({ world: ui.world.name, level: view.level });
   for (const k of HASH_KEYS) {
     if (k === 'slice' && !ui.world.slice) continue;
-    if ($(k).value !== '') p.set(k, $(k).value);
+    if (view[k] !== '') p.set(k, view[k]);
   }
   if (ui.placed) p.set('agent', ui.placed.join(','));
   if (currentStep()) {
     p.set('run', '1');
-    p.set('t', $('time').value);
-    if ($('step-scores').checked) p.set('stepscores', '1');
+    p.set('t', view.time);
+    if (view['step-scores']) p.set('stepscores', '1');
   }
-  for (const k of ['deaths', 'attribution']) if (offered(k) && $(k).checked) p.set(k, '1');
+  for (const k of ['deaths', 'attribution']) if (offered(k) && view[k]) p.set(k, '1');
   // A new world, level, layer or rollout is a step Back returns from; other controls refine the step.
-  const view = (q) => ['world', 'level', 'layer', 'run'].map((k) => q.get(k)).join('|');
-  const step = view(new URLSearchParams(ui.hash)) !== view(p);
+  const place = (q) => ['world', 'level', 'layer', 'run'].map((k) => q.get(k)).join('|');
+  const step = place(new URLSearchParams(ui.hash)) !== place(p);
   ui.hash = p.toString();
   if (step && ui.hashed) history.pushState(null, '', '#' + ui.hash);
   else history.replaceState(null, '', '#' + ui.hash);
@@ -46,8 +46,8 @@ export async function followHash() {
 // The paper's Fig. 3c: greedy actions on 5-1, the real game's where it is served.
 export function fig3cLink() {
   const nes = ui.worlds.some((w) => w.name === 'nes');
-  const view = nes ? { world: 'nes', level: 'smb-5-1' } : { world: 'platformer', level: 'mario-5-1' };
-  $('fig3c').href = '#' + new URLSearchParams({ ...view, layer: 'greedy' });
+  const fig = nes ? { world: 'nes', level: 'smb-5-1' } : { world: 'platformer', level: 'mario-5-1' };
+  $('fig3c').href = '#' + new URLSearchParams({ ...fig, layer: 'greedy' });
   $('fig3c').title = nes ? "SAP's greedy action at every position of the real 5-1's first screen"
     : "SAP's greedy action at every position of VGLC 5-1 (the real game's needs its ROM)";
 }
@@ -59,13 +59,13 @@ export function rangeProblems() {
   const bad = [];
   for (const [k, fallback] of Object.entries(BOUNDED)) {
     const el = $(k);
-    if (el.value === '') continue;
-    const v = Number(el.value);
+    if (view[k] === '') continue;
+    const v = Number(view[k]);
     const lo = el.min === '' ? -Infinity : +el.min;
     const hi = el.max === '' ? Infinity : +el.max;
     if (!Number.isInteger(v) || v < lo || v > hi) {
-      bad.push(`${k}=${el.value} (a whole number from ${el.min || '-∞'} to ${el.max || '∞'})`);
-      el.value = k === 'steps' ? String(Math.min(300, ui.world.episode_steps)) : fallback;
+      bad.push(`${k}=${view[k]} (a whole number from ${el.min || '-∞'} to ${el.max || '∞'})`);
+      put(k, k === 'steps' ? String(Math.min(300, ui.world.episode_steps)) : fallback);
     }
   }
   return bad;

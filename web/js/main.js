@@ -9,7 +9,7 @@ import { hover, keyboard, toObs } from './pointer.js';
 import { loadReports, showReport } from './reports.js';
 import { currentStep, goToStep, leaveRollout, play, runRollout, stopPlaying } from './rollout.js';
 import { keepScale, loadDeaths, loadLevels, loadStepMap, mapShown, placeAgent, refreshScores, restoreScale, selectLevel } from './scores.js';
-import { $, ACTION_COLOURS, SCORE_TEXT, describeMethod, fill, hexRgb, note, option, status, ui } from './state.js';
+import { $, ACTION_COLOURS, SCORE_TEXT, describeMethod, fill, hexRgb, note, option, put, status, ui, view, watchControls } from './state.js';
 
 // Everything that depends on the world: its models, actions, methods, objects and levels.
 // The controls a link that leaves them out resets; the colour scale is
@@ -32,7 +32,7 @@ export async function selectWorld(name, h) {
     note(u ? `The link's world ${name} is not served here: ${u.why}. Showing ${ui.world.name}.`
       : `The link's world ${name} does not exist: showing ${ui.world.name}.`);
   }
-  $('world').value = ui.world.name;
+  put('world', ui.world.name);
   const w = ui.world;
   fill($('model'), w.models.map((m) => [m, m]));
   fill($('model2'), w.models.map((m) => [m, m]), [['', '(none)']]);
@@ -47,16 +47,17 @@ export async function selectWorld(name, h) {
   $('slice-label').hidden = !w.slice;
   for (const k of ['deaths', 'attribution']) {
     $(`${k}-label`).hidden = !offered(k);
-    $(k).checked = offered(k) && h[k] === '1';
+    put(k, offered(k) && h[k] === '1');
   }
   ui.deaths = null;
   $('voxels-hint').hidden = !w.slice;
   if (w.slice) {
     const [lo, hi, at] = w.slice;
-    Object.assign($('slice'), { min: lo, max: hi, value: at });
+    Object.assign($('slice'), { min: lo, max: hi });
+    put('slice', at);
   }
   $('up-text').placeholder = `Paste a layout. ${w.layout_help}.`;
-  $('steps').value = Math.min(300, w.episode_steps);
+  put('steps', Math.min(300, w.episode_steps));
   ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.obsImg = null; ui.placed = null; ui.regions = null; ui.map = null;
   ui.map2 = null; ui.plot = null;
   $('obs-wrap').hidden = true;
@@ -77,19 +78,19 @@ export async function selectWorld(name, h) {
   if (h.t !== undefined) ui.wanted.t = h.t;
   // A link is the whole view: a control it leaves out is at its default, not
   // wherever this tab left it (the world's own controls are filled afresh above).
-  for (const k of LINK_DEFAULTED) if (h[k] === undefined) $(k).value = $(k).defaultValue ?? defaultOption($(k));
-  for (const k of HASH_KEYS) if (h[k] !== undefined && k !== 'camera') $(k).value = h[k];
+  for (const k of LINK_DEFAULTED) if (h[k] === undefined) put(k, $(k).defaultValue ?? defaultOption($(k)));
+  for (const k of HASH_KEYS) if (h[k] !== undefined && k !== 'camera') put(k, h[k]);
   const bad = rangeProblems();
   if (bad.length) note(`The link's ${bad.join(', ')}: the defaults are used instead.`);
-  ui.scaleKey = `${w.name}/${$('model').value}`;
-  if (!$('method').value && w.methods.length) $('method').value = w.methods[0];
-  $('method-text').textContent = describeMethod($('method').value);
-  $('method2-text').textContent = describeMethod($('method2').value);
+  ui.scaleKey = `${w.name}/${view.model}`;
+  if (!view.method && w.methods.length) put('method', w.methods[0]);
+  $('method-text').textContent = describeMethod(view.method);
+  $('method2-text').textContent = describeMethod(view.method2);
   $('score-text').textContent = w.score_help || SCORE_TEXT;
-  if (!$('layer').value) $('layer').value = 'greedy';
-  if (!$('scale').value) $('scale').value = 'frame';
-  $('scale-range').hidden = $('scale').value !== 'fixed';
-  $('step-scores').checked = h.stepscores === '1';
+  if (!view.layer) put('layer', 'greedy');
+  if (!view.scale) put('scale', 'frame');
+  $('scale-range').hidden = view.scale !== 'fixed';
+  put('step-scores', h.stepscores === '1');
   if (h.agent) ui.placed = h.agent.split(',').map(Number);
   await selectLevel();
   // A link's rollout is planned again (seeded, so the same episode), and says so.
@@ -97,6 +98,7 @@ export async function selectWorld(name, h) {
 }
 
 export async function start() {
+  watchControls();
   [ui.worlds, ui.unavailable, ui.models] = await Promise.all([api('/api/worlds'), api('/api/worlds/unavailable'), api('/api/models')]);
   ui.worlds.forEach((w) => option($('world'), w.name, w.name));
   for (const u of ui.unavailable) {
@@ -109,7 +111,7 @@ export async function start() {
   fig3cLink();
   window.addEventListener('hashchange', followHash);
   window.addEventListener('popstate', followHash);
-  $('world').onchange = () => selectWorld($('world').value, {});
+  $('world').onchange = () => selectWorld(view.world, {});
   $('level').onchange = () => {
     ui.rollout = null; ui.rollout2 = null; ui.rolloutImg = null; ui.obsImg = null; ui.placed = null; ui.regions = null;
     ui.plot = null;
@@ -121,7 +123,7 @@ export async function start() {
   };
   // At a step whose scores are shown, a model or Show change scores that
   // step again; otherwise it goes back to the level's frame.
-  const stepScores = () => currentStep() && $('step-scores').checked;
+  const stepScores = () => currentStep() && view['step-scores'];
   const rescore = () => {
     writeHash();
     drawTruth();
@@ -136,25 +138,25 @@ export async function start() {
   };
   $('model2').onchange = rescore;
   $('camera').onchange = () => { leaveRollout(); refreshScores().then(drawOverview); };
-  $('camera').oninput = () => { $('camera-value').textContent = $('camera').value; };
+  $('camera').oninput = () => { $('camera-value').textContent = view.camera; };
   $('slice').onchange = () => { leaveRollout(); refreshScores(); };
-  $('slice').oninput = () => { $('slice-value').textContent = $('slice').value; };
+  $('slice').oninput = () => { $('slice-value').textContent = view.slice; };
   $('layer').onchange = () => { if (!stepScores()) leaveRollout(); writeHash(); loadDeaths().then(draw); };
   $('deaths').onchange = () => { writeHash(); loadDeaths().then(draw); };
   $('attribution').onchange = writeHash;
   $('scale').onchange = () => {
     // Fixing starts from every action's range of the map in view.
-    if ($('scale').value === 'fixed' && ui.map) {
+    if (view.scale === 'fixed' && ui.map) {
       const [lo, hi] = allActionsRange(ui.map);
-      $('scale-lo').value = lo.toPrecision(4);
-      $('scale-hi').value = hi.toPrecision(4);
+      put('scale-lo', lo.toPrecision(4));
+      put('scale-hi', hi.toPrecision(4));
     }
-    $('scale-range').hidden = $('scale').value !== 'fixed';
+    $('scale-range').hidden = view.scale !== 'fixed';
     writeHash();
     draw();
   };
   for (const k of ['scale-lo', 'scale-hi']) $(k).onchange = () => { writeHash(); draw(); };
-  $('step-scores').onchange = () => { writeHash(); if ($('step-scores').checked) loadStepMap(); else draw(); };
+  $('step-scores').onchange = () => { writeHash(); if (view['step-scores']) loadStepMap(); else draw(); };
   $('plot').onclick = plotClick;
   $('opacity').oninput = draw;
   $('opacity').onchange = writeHash;
@@ -173,8 +175,8 @@ export async function start() {
   };
   $('view').onkeydown = keyboard;
   const explain = () => {
-    $('method-text').textContent = describeMethod($('method').value);
-    $('method2-text').textContent = describeMethod($('method2').value);
+    $('method-text').textContent = describeMethod(view.method);
+    $('method2-text').textContent = describeMethod(view.method2);
   };
   $('method').addEventListener('change', explain);
   $('method2').addEventListener('change', explain);
@@ -191,7 +193,7 @@ export async function start() {
       return;
     }
     const x = (ev.clientX - rect.left) / rect.width * ui.detail.pixel_width - ui.detail.screen[0] / 2;
-    $('camera').value = Math.max(0, Math.min(ui.detail.max_camera, Math.round(x)));
+    put('camera', Math.max(0, Math.min(ui.detail.max_camera, Math.round(x))));
     $('scrub').hidden = true;
     $('obs-wrap').hidden = true;
     refreshScores().then(drawOverview);
@@ -203,7 +205,7 @@ export async function start() {
     stopPlaying();
     loadStepMap();
   };
-  $('time').oninput = () => goToStep(+$('time').value);
+  $('time').oninput = () => goToStep(+view.time);
   $('time').onchange = writeHash;
   $('grid-run').onclick = objectGrid;
   $('up-send').onclick = upload;

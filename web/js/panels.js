@@ -2,7 +2,7 @@
 import { api } from './api.js';
 import { PLOT_FIRST } from './plot.js';
 import { loadLevels, selectLevel } from './scores.js';
-import { $, ACTION_COLOURS, MAX_PROBLEMS_SHOWN, diverging, score, ui, viridis } from './state.js';
+import { $, ACTION_COLOURS, MAX_PROBLEMS_SHOWN, diverging, score, ui, view, viridis } from './state.js';
 
 // Each of the world's networks: what it was trained on, with what budget, and how it fit.
 export function drawCards() {
@@ -55,12 +55,12 @@ export async function drawTruth() {
   const panel = $('truth-panel');
   panel.hidden = ui.world.name !== 'gridworld' || !ui.world.models.length;
   if (panel.hidden) return;
-  const [level, model] = [$('level').value, $('model').value];
+  const [level, model] = [view.level, view.model];
   let t;
   try {
     t = await api(`/api/scores/truth?world=gridworld&level=${encodeURIComponent(level)}&model=${model}`);
   } catch (e) { $('truth-text').textContent = `error: ${e.message}`; return; }
-  if (level !== $('level').value || model !== $('model').value) return;
+  if (level !== view.level || model !== view.model) return;
   ui.truth = t;
   const sc = $('truth-scatter');
   const ctx = sc.getContext('2d');
@@ -100,7 +100,7 @@ export async function drawTruth() {
 
 export async function objectGrid() {
   try {
-    const g = await api(`/api/scores/object-grid?world=${ui.world.name}&object=${$('object').value}&model=${$('model').value}`);
+    const g = await api(`/api/scores/object-grid?world=${ui.world.name}&object=${view.object}&model=${view.model}`);
     // One colour scale for every action, so the grids compare.
     const all = g.scores.flat();
     const [lo, hi] = [Math.min(...all), Math.max(...all)];
@@ -165,7 +165,7 @@ export async function upload() {
 
 // The current level, if it is an upload, deleted (its stored text too).
 export async function deleteUpload() {
-  const id = $('level').value;
+  const id = view.level;
   const name = $('level').selectedOptions[0]?.textContent || id;
   if (!window.confirm(`Delete the upload "${name}" from the server? Links to it stop working.`)) return;
   const list = $('up-errors');

@@ -1,6 +1,6 @@
 // The per-step plot under the scrubber: its series from a rollout, drawn strip by strip.
 import { goToStep } from './rollout.js';
-import { $, DECIDING, score, ui } from './state.js';
+import { $, DECIDING, score, ui, view } from './state.js';
 
 // Per step of a rollout, what the plot shows: the executed step's summed
 // score, the chosen plan's value and the spread of all candidates' values,
@@ -119,7 +119,7 @@ export function drawPlot() {
     line(st.v, PLOT_FIRST);
     if (st.v2) line(st.v2, PLOT_SECOND);
   });
-  const t = +$('time').value;
+  const t = +view.time;
   ctx.strokeStyle = '#d55e00';
   ctx.lineWidth = 1;
   ctx.beginPath();

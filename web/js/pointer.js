@@ -1,7 +1,7 @@
 // The mouse and the keyboard on the frame: the tooltip, the keyboard cursor.
 import { frameRect, mapRect, mapToCanvas } from './draw.js';
 import { mapShown, placeAgent } from './scores.js';
-import { $, NO_ACTION, ui } from './state.js';
+import { $, NO_ACTION, ui, view } from './state.js';
 
 // The map position under the mouse, or null outside the map.
 export function toObs(ev) {
@@ -38,7 +38,7 @@ export function showTip(x, y, left, top) {
     tip.style.top = `${top + 14}px`;
     return;
   }
-  const layer = $('layer').value;
+  const layer = view.layer;
   const a = layer === 'greedy' ? best : +layer;
   const value = m.scores[i * n + a];
   let text = `(${x}, ${y})  ${m.action_names[a]}: ${value.toFixed(4)}\nbest: ${m.action_names[best]}`;

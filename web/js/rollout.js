@@ -4,18 +4,18 @@ import { draw, drawOverview } from './draw.js';
 import { offered, rangeProblems, writeHash } from './hash.js';
 import { imaginedVsReal, plotSeries } from './plot.js';
 import { loadStepMap, refreshScores } from './scores.js';
-import { $, CANDIDATE, CHOSEN, COMPARED, DECIDING, REAL, SPEEDS, TRAIL, score, ui } from './state.js';
+import { $, CANDIDATE, CHOSEN, COMPARED, DECIDING, REAL, SPEEDS, TRAIL, put, score, ui, view } from './state.js';
 
 export function currentStep() {
   if (!ui.rollout || $('scrub').hidden) return null;
-  return ui.rollout.steps[Math.min(+$('time').value, ui.rollout.steps.length - 1)];
+  return ui.rollout.steps[Math.min(+view.time, ui.rollout.steps.length - 1)];
 }
 
 export function drawStep(ctx, step, r) {
   const px = (p) => [(p[0] - r.x) * ui.scale, (p[1] - r.y) * ui.scale];
   const d = step.decision;
   // Where the agent has been so far (in the gridworld: the cells it collected).
-  const t0 = +$('time').value;
+  const t0 = +view.time;
   ctx.strokeStyle = TRAIL;
   ctx.lineWidth = 4;
   ctx.beginPath();
@@ -49,7 +49,7 @@ export function drawStep(ctx, step, r) {
     ctx.arc(...px([s.x, s.y]), 7, 0, 2 * Math.PI);
     ctx.fill();
   };
-  const t = +$('time').value;
+  const t = +view.time;
   if (ui.rollout2) {
     const s2 = ui.rollout2.steps[Math.min(t, ui.rollout2.steps.length - 1)];
     if (s2) {
@@ -126,7 +126,7 @@ export function drawObservation(t) {
 // Shows step `t`, paused, with its scores when they are asked for.
 export function goToStep(t) {
   stopPlaying();
-  $('time').value = t;
+  put('time', t);
   writeHash();
   draw();
   if (ui.rolloutImg) drawOverview();
@@ -140,16 +140,16 @@ export async function runRollout(why = 'planning') {
   if (bad.length) { $('rollout-info').textContent = `Not run: ${bad.join(', ')}; the defaults are back in place.`; return; }
   stopPlaying();
   const body = (method) => {
-    const b = { world: ui.world.name, level: $('level').value, method, seed: +$('seed').value, max_steps: +$('steps').value };
+    const b = { world: ui.world.name, level: view.level, method, seed: +view.seed, max_steps: +view.steps };
     // Blank: the server's (the paper's) planner.
-    for (const k of ['samples', 'horizon']) if ($(k).value) b[k] = +$(k).value;
+    for (const k of ['samples', 'horizon']) if (view[k]) b[k] = +view[k];
     return b;
   };
   // Attribution is asked of the first method only (the compared one may not plan over sub-regions).
-  const first = { ...body($('method').value), ...(offered('attribution') && $('attribution').checked ? { attribution: true } : {}) };
+  const first = { ...body(view.method), ...(offered('attribution') && view.attribution ? { attribution: true } : {}) };
   const t0 = performance.now();
   // What it plans on: an answer for another world or level is not drawn.
-  const asked = `${ui.world.name}/${$('level').value}`;
+  const asked = `${ui.world.name}/${view.level}`;
   const cancel = new AbortController();
   ui.cancelRollout = () => cancel.abort();
   $('run').disabled = true;
@@ -159,17 +159,17 @@ export async function runRollout(why = 'planning') {
   }, 500);
   $('rollout-info').textContent = `${why}…`;
   try {
-    const m2 = $('method2').value;
+    const m2 = view.method2;
     const [a, b] = await Promise.all([api('/api/rollouts', first, undefined, cancel.signal),
       m2 ? api('/api/rollouts', body(m2), undefined, cancel.signal) : Promise.resolve(null)]);
-    if (asked !== `${ui.world.name}/${$('level').value}`) {
+    if (asked !== `${ui.world.name}/${view.level}`) {
       $('rollout-info').textContent = `The rollout on ${asked} is not drawn: the level changed while it planned.`;
       return;
     }
     ui.rollout = a.rollout;
     ui.rollout2 = b && b.rollout;
     // The level's id as the server keeps the rollout under it (`level` is its name).
-    ui.rollout.levelId = $('level').value;
+    ui.rollout.levelId = view.level;
     ui.screens.clear();
     // Of two rollouts' pictures, the one that saw further.
     const pics = [ui.rollout, ui.rollout2].filter((r) => r && r.picture).map((r) => r.picture);
@@ -196,7 +196,7 @@ export async function runRollout(why = 'planning') {
   ui.plot = plotSeries(ui.rollout, ui.rollout2);
   const at = ui.wanted.t;
   delete ui.wanted.t;
-  $('time').value = at === undefined ? 0 : at;
+  put('time', at === undefined ? 0 : at);
   $('scrub').hidden = false;
   writeHash();
   draw();
@@ -207,17 +207,17 @@ export async function runRollout(why = 'planning') {
 
 export function play() {
   stopPlaying();
-  const t = $('time');
+  const last = +$('time').max;
   // Play at the last step starts again from the first.
-  if (+t.value >= +t.max) t.value = 0;
+  if (+view.time >= last) put('time', 0);
   $('play').innerHTML = '&#10074;&#10074;';
   $('play').setAttribute('aria-label', 'Pause');
   ui.timer = setInterval(() => {
-    if (+t.value >= +t.max) { stopPlaying(); writeHash(); loadStepMap(); return; }
-    t.value = +t.value + 1;
+    if (+view.time >= last) { stopPlaying(); writeHash(); loadStepMap(); return; }
+    put('time', +view.time + 1);
     draw();
     if (ui.rolloutImg) drawOverview();
-  }, SPEEDS[$('speed').value] || 60);
+  }, SPEEDS[view.speed] || 60);
 }
 
 // Back from a rollout to the score map of the frame the controls name.

@@ -4,7 +4,7 @@ import { draw, drawOverview } from './draw.js';
 import { offered, writeHash } from './hash.js';
 import { drawTruth } from './panels.js';
 import { currentStep } from './rollout.js';
-import { $, MAX_SCALE, MAX_VIEW_WIDTH, note, option, score, status, ui } from './state.js';
+import { $, MAX_SCALE, MAX_VIEW_WIDTH, note, option, pull, put, score, status, ui, view } from './state.js';
 
 // The world's levels into the Level select; false if a newer request came first.
 export async function loadLevels(select, gen = ++ui.gen) {
@@ -24,8 +24,9 @@ export async function loadLevels(select, gen = ++ui.gen) {
     }
     option(groups.get(l.source), l.id, l.name);
   }
-  if (select && ui.levels.some((l) => l.id === select)) sel.value = select;
-  else if (select) note(`The link's ${ui.world.name} level \`${select}\` is not here (a deleted upload?): showing ${sel.value}.`);
+  pull('level');
+  if (select && ui.levels.some((l) => l.id === select)) put('level', select);
+  else if (select) note(`The link's ${ui.world.name} level \`${select}\` is not here (a deleted upload?): showing ${view.level}.`);
   return true;
 }
 export const SOURCE_NAMES = {
@@ -36,7 +37,7 @@ export const SOURCE_NAMES = {
 export async function selectLevel() {
   const gen = ++ui.gen;
   drawTruth();
-  const id = $('level').value;
+  const id = view.level;
   const detail = await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`);
   const img = await loadImage(detail.png);
   if (gen !== ui.gen) return;
@@ -47,11 +48,11 @@ export async function selectLevel() {
   const probe = document.createElement('canvas').getContext('2d');
   probe.drawImage(ui.levelImg, 0, 0);
   ui.background = `rgb(${probe.getImageData(0, 0, 1, 1).data.slice(0, 3).join(',')})`;
-  const cam = $('camera');
-  cam.max = ui.detail.max_camera;
-  if (ui.wanted.camera !== undefined) cam.value = ui.wanted.camera;
+  $('camera').max = ui.detail.max_camera;
+  pull('camera');
+  if (ui.wanted.camera !== undefined) put('camera', ui.wanted.camera);
   delete ui.wanted.camera;
-  if (+cam.value > ui.detail.max_camera) cam.value = 0;
+  if (+view.camera > ui.detail.max_camera) put('camera', 0);
   // Worlds without a camera show the whole level in the view.
   $('camera-label').hidden = ui.detail.max_camera <= 0;
   const c = $('view');
@@ -72,8 +73,8 @@ export async function selectLevel() {
 
 // The frame a score request is about (the reacher's side view adds its x slice).
 export function frameBody() {
-  const b = { world: ui.world.name, level: $('level').value, camera: +$('camera').value, model: $('model').value };
-  if (ui.world.slice) b.slice = +$('slice').value;
+  const b = { world: ui.world.name, level: view.level, camera: +view.camera, model: view.model };
+  if (ui.world.slice) b.slice = +view.slice;
   return b;
 }
 
@@ -90,8 +91,8 @@ export function scoreBody(map = ui.map) {
 }
 
 export async function refreshScores() {
-  $('camera-value').textContent = $('camera').value;
-  $('slice-value').textContent = $('slice').value;
+  $('camera-value').textContent = view.camera;
+  $('slice-value').textContent = view.slice;
   writeHash();
   if (!ui.world.models.length) {
     ui.map = null;
@@ -123,7 +124,7 @@ export async function refreshScores() {
 // The death labels of the still map shown, when asked for on the greedy layer.
 export function deathsWanted() {
   const m = ui.map;
-  return offered('deaths') && $('deaths').checked && $('layer').value === 'greedy' && m && m.step === undefined;
+  return offered('deaths') && view.deaths && view.layer === 'greedy' && m && m.step === undefined;
 }
 export function deathsFit(d, m) {
   return d && m && d.level === m.level && d.model === m.model && d.camera === m.camera && m.step === undefined;
@@ -141,17 +142,17 @@ export async function loadDeaths() {
 
 // The compared model's map of the same frame, if one is chosen.
 export function compared(body) {
-  const m2 = $('model2').value;
+  const m2 = view.model2;
   return m2 ? scoreMap({ ...body, model: m2 }) : Promise.resolve(null);
 }
 
 // At a paused rollout step, with "Scores of this step" on: that step's own
 // frame scored (as the agent saw it), drawn under the rollout.
 export async function loadStepMap() {
-  if (!currentStep() || !$('step-scores').checked || ui.timer || !ui.rollout.id || !ui.world.models.length) return;
-  const t = +$('time').value;
-  if (ui.map && ui.map.step === t && ui.map.model === $('model').value &&
-    (ui.map2 ? ui.map2.model : '') === $('model2').value) { draw(); return; }
+  if (!currentStep() || !view['step-scores'] || ui.timer || !ui.rollout.id || !ui.world.models.length) return;
+  const t = +view.time;
+  if (ui.map && ui.map.step === t && ui.map.model === view.model &&
+    (ui.map2 ? ui.map2.model : '') === view.model2) { draw(); return; }
   const gen = ++ui.gen;
   const body = scoreBody({ step: t });
   try {
@@ -176,7 +177,7 @@ export function mapShown() {
   const m = ui.map;
   if (!m) return false;
   if (!currentStep()) return m.step === undefined;
-  return $('step-scores').checked && m.step === +$('time').value;
+  return view['step-scores'] && m.step === +view.time;
 }
 
 export async function placeAgent(x, y) {
@@ -208,13 +209,13 @@ export async function placeAgent(x, y) {
 // The colour scale belongs to a world's score model: scores of the platformer
 // and the reacher differ by orders of magnitude. Kept per world and model.
 export function keepScale() {
-  if (ui.scaleKey) ui.scales[ui.scaleKey] = { scale: $('scale').value, lo: $('scale-lo').value, hi: $('scale-hi').value };
+  if (ui.scaleKey) ui.scales[ui.scaleKey] = { scale: view.scale, lo: view['scale-lo'], hi: view['scale-hi'] };
 }
 export function restoreScale() {
-  ui.scaleKey = `${ui.world.name}/${$('model').value}`;
+  ui.scaleKey = `${ui.world.name}/${view.model}`;
   const sc = ui.scales[ui.scaleKey] || { scale: 'frame', lo: '', hi: '' };
-  $('scale').value = sc.scale;
-  $('scale-lo').value = sc.lo;
-  $('scale-hi').value = sc.hi;
+  put('scale', sc.scale);
+  put('scale-lo', sc.lo);
+  put('scale-hi', sc.hi);
   $('scale-range').hidden = sc.scale !== 'fixed';
 }

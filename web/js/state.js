@@ -125,4 +125,34 @@ export function fill(sel, values, keep) {
   sel.innerHTML = '';
   for (const [v, t] of keep || []) option(sel, v, t);
   for (const [v, t] of values) option(sel, v, t);
+  if (sel.id in view) pull(sel.id);
+}
+
+// The view: every control's value, by the control's id. The page reads its
+// controls here and writes them through `put`; `hash.js` writes the URL
+// from it and a followed link back into it. Each control's own rules (a
+// range's bounds, a select's options) decide the value kept.
+export const VIEW_CONTROLS = ['world', 'level', 'model', 'model2', 'layer', 'scale', 'scale-lo', 'scale-hi', 'opacity',
+  'camera', 'slice', 'object', 'method', 'method2', 'seed', 'steps', 'samples', 'horizon', 'speed', 'time', 'step-scores',
+  'deaths', 'attribution'];
+export const view = {};
+// Control `id`'s value into the view (after a person or the page changed it).
+export function pull(id) {
+  const el = $(id);
+  view[id] = el.type === 'checkbox' ? el.checked : el.value;
+}
+// Sets control `id` and the view.
+export function put(id, value) {
+  const el = $(id);
+  if (el.type === 'checkbox') el.checked = !!value;
+  else el.value = value;
+  pull(id);
+}
+// Keeps the view in step with the controls: before any other listener, so
+// every handler reads the value just chosen.
+export function watchControls() {
+  for (const id of VIEW_CONTROLS) {
+    pull(id);
+    for (const ev of ['input', 'change']) $(id).addEventListener(ev, () => pull(id));
+  }
 }

@@ -55,7 +55,7 @@ try {
   const rollouts = [];
   for (let k = 0; k < Math.min(n, 3); k++) {
     rollouts.push(await page.evaluate(async (seed) => {
-      const set = (id, v) => { document.getElementById(id).value = v; };
+      const set = (id, v) => { const el = document.getElementById(id); el.value = v; el.dispatchEvent(new Event('change')); };
       set('method', 'sap'); set('method2', 'mbhp'); set('steps', 300); set('seed', seed);
       const before = ui.rollout;
       const t0 = performance.now();
@@ -71,7 +71,9 @@ try {
     const steps = [];
     for (let k = 0; k < n; k++) {
       steps.push(await page.evaluate(async (k) => {
-        document.getElementById('step-scores').checked = true;
+        const box = document.getElementById('step-scores');
+        box.checked = true;
+        box.dispatchEvent(new Event('input'));
         const t = Math.min(ui.rollout.steps.length - 1, 3 + 2 * k);
         const t0 = performance.now();
         goToStep(t);
