@@ -46,7 +46,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut chosen = [0usize; ACTION_NAMES.len()];
     let mut distances = vec![];
     for seed in 0..episodes.parse::<u64>()? {
-        let (r, _) = rollout(&exp, &models, &mut env, method, (seed, 1), &|| false)?;
+        let (r, _) = rollout(&exp, &models, &mut env, method, (seed, 1, false), &|| false)?;
         for s in &r.steps {
             chosen[s.action] += 1;
         }
