@@ -321,7 +321,7 @@ fn toml_configs() {
     use sap_server::args::World;
     for world in [World::Gridworld, World::Platformer, World::Reacher] {
         seeds.push(
-            sap_server::config::for_world(world)
+            sap_server::cli::config::for_world(world)
                 .expect("defaults")
                 .into_bytes(),
         );

@@ -10,7 +10,7 @@
 //! Elsewhere a machine without them prints that the test did not run.
 
 use sap_envs::nes::{Draw, Rom, Stage, jumping_run, run_frames};
-use sap_server::nes::gym_trace;
+use sap_server::cli::nes::gym_trace;
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -119,7 +119,7 @@ fn held_actions(seed: u64, n: usize) -> Vec<usize> {
 #[test]
 fn the_fast_console_matches_the_cycle_accurate_reference_frame_by_frame() {
     use sap_envs::nes::{Console, Draw, Frames as _, action_buttons, gym_step};
-    use sap_server::nes::Tetanes;
+    use sap_server::cli::nes::Tetanes;
     let Some((_, path)) = reference() else {
         return;
     };
@@ -178,7 +178,7 @@ fn the_fast_console_matches_the_cycle_accurate_reference_frame_by_frame() {
 fn agent_steps_see_what_the_cycle_accurate_reference_draws() {
     use sap_envs::Env as _;
     use sap_envs::nes::{Draw, OBS, action_buttons, gray_frame, gym_step};
-    use sap_server::nes::Tetanes;
+    use sap_server::cli::nes::Tetanes;
     let Some((_, rom, stage)) = on_1_1() else {
         return;
     };
@@ -1005,7 +1005,7 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     let stage = Stage::parse("smb-1-1").expect("1-1");
     let exp = sap_models::platformer::config::PlatformerExperiment::default();
     let world =
-        sap_models::platformer::collect::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
+        sap_models::platformer::world::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
             .expect("boots");
     let start = sap_envs::Env::observe(&world, &world.start_state(3)).data;
     assert_eq!(seen[0], crate::explorer::newest_frame(&start));

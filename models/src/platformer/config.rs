@@ -440,6 +440,9 @@ impl Score {
     }
 }
 
+/// The PPO network's name (and its method's).
+pub const RL: &str = "ppo-rnd";
+
 impl Method {
     /// The method parsed, if it has a one-step score the probes can rank
     /// (`sap probe`); refuses one without (the oracle, RUDDER,
@@ -466,7 +469,7 @@ impl Method {
             "bc" => return Ok(Method::Clone { privileged: false }),
             "bc-privileged" => return Ok(Method::Clone { privileged: true }),
             "darla" => return Ok(Method::Darla),
-            super::rl::RL => return Ok(Method::Rl),
+            RL => return Ok(Method::Rl),
             "explore" => return Ok(Method::Explore),
             _ => {}
         }

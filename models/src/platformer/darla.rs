@@ -453,9 +453,10 @@ impl FrozenDarla {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::platformer::collect::{collect_data, dataset_world};
+    use crate::platformer::collect::collect_data;
     use crate::platformer::config::PlatformerExperiment;
     use crate::platformer::data::clone_data;
+    use crate::platformer::world::dataset_world;
 
     /// A short run on exploration frames: the DAE reconstructs held-out
     /// frames far better than their mean frame would, the VAE (seen through

@@ -623,8 +623,9 @@ pub fn rudder_data<W: MarioSteps>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::platformer::collect::{collect_data, dataset_world};
+    use crate::platformer::collect::collect_data;
     use crate::platformer::config::PlatformerExperiment;
+    use crate::platformer::world::dataset_world;
     use sap_datasets::platformer::RunnerConfig;
 
     #[test]

@@ -308,7 +308,7 @@ pub fn train_models(
     seed: u64,
     progress: &mut TrainProgress,
 ) -> Result<Models> {
-    let env = super::collect::dataset_world(data)?;
+    let env = super::world::dataset_world(data)?;
     train_models_in(exp, &env, data, nets, seed, progress)
 }
 

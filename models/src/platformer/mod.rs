@@ -36,6 +36,7 @@ pub mod rollout;
 pub mod rudder;
 pub mod train;
 pub mod visual;
+pub mod world;
 
 pub const ENV: &str = "platformer";
 /// The real game's name (`sap_envs::nes`), trained and evaluated by the same code.

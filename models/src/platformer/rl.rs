@@ -21,8 +21,7 @@ use sap_envs::platformer::{Platformer, RegionLayout, STACK};
 use sap_envs::seed::{self, Rng};
 use sap_envs::{Env, MarioWorld};
 
-/// The PPO network's name (and its method's).
-pub const RL: &str = "ppo-rnd";
+pub use super::config::RL;
 
 /// Behaviour cloning's view as the policy's image, its newest frame as RND's.
 #[derive(Debug, Default)]

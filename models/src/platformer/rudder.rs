@@ -371,9 +371,10 @@ mod tests {
     /// episode through the planner's path predicts what training saw.
     #[test]
     fn rudder_learns_distances_and_plans_on_its_training_features() {
-        use crate::platformer::collect::{collect_data, dataset_world};
+        use crate::platformer::collect::collect_data;
         use crate::platformer::config::PlatformerExperiment;
         use crate::platformer::data::{applied_action, rudder_data};
+        use crate::platformer::world::dataset_world;
         let mut exp = PlatformerExperiment::default();
         exp.explore.trajectories = 80;
         exp.env.max_steps = 160;

@@ -13,11 +13,11 @@ use super::world::*;
 use sap_envs::Env;
 use sap_envs::nes::{NesConfig, NesMario, Rom, SCREEN_H, SCREEN_W, Stage, panorama};
 use sap_models::platformer::NES_ENV;
-use sap_models::platformer::collect::nes_world;
 use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::experiment::Models;
 use sap_models::platformer::net::ScoreCnnParams;
 use sap_models::platformer::rollout::rollout;
+use sap_models::platformer::world::nes_world;
 use std::sync::OnceLock;
 
 /// A stage's screen, 16 x 15 tiles of 16 pixels.

@@ -1,9 +1,22 @@
 //! The `sap` command line: the clap types and the dispatch to each world's
-//! commands (`gridworld`, `platformer`, `reacher`, `nes`) and the world-free
-//! ones (`config`, `bench`, `serve`, `levels`, `grid`, `report`).
+//! commands (`gridworld`, `platformer`, `reacher`, `nes`, `probe`) and the
+//! world-free ones (`config`, `bench`, `serve`, `levels`, `grid`, `report`),
+//! each family in a file (or folder) of its own here, apart from the
+//! explorer.
+
+pub mod bench;
+pub mod config;
+pub mod grid;
+pub mod gridworld;
+pub mod levels;
+pub mod nes;
+pub mod platformer;
+pub mod probe;
+pub mod reacher;
+pub mod report;
+pub mod serve;
 
 use crate::args::{CollectPolicy, Common, LevelFormat, World};
-use crate::{grid, gridworld, levels, nes, platformer, probe, reacher, report, serve};
 use anyhow::{Result, bail};
 use clap::{Parser, Subcommand};
 use sap_models::shard::Shard;
@@ -226,7 +239,7 @@ pub enum Command {
         gym_python: Option<String>,
         /// Only these groups of figures (repeatable; default: all).
         #[arg(long, value_enum)]
-        only: Vec<crate::bench::Group>,
+        only: Vec<bench::Group>,
     },
 }
 
@@ -445,7 +458,7 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             platformer::reconstruct(&common, &models)
         }
         Command::Config { env } => {
-            print!("{}", crate::config::for_world(env)?);
+            print!("{}", config::for_world(env)?);
             Ok(())
         }
         Command::Bench {
@@ -454,10 +467,10 @@ pub fn main_with(args: impl IntoIterator<Item = OsString>) -> Result<()> {
             rom,
             gym_python,
             only,
-        } => crate::bench::command(
+        } => bench::command(
             &out,
             repeats,
-            &crate::bench::NesBench {
+            &bench::NesBench {
                 rom: crate::rom::RomSearch::run(rom.as_deref()).found,
                 python: gym_python,
             },

@@ -219,7 +219,7 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
     let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
     let dataset =
         plat::collect::collect_data(&exp, level, 0, &mut |_| {}).map_err(anyhow::Error::msg)?;
-    let env = plat::collect::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
+    let env = plat::world::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
     // SAP's scorer on sub-regions and its no-spatial ablation on the whole
     // view, each by burn's autodiff (one core) and by hand (both cores).
     let iterations = 5;
@@ -357,7 +357,7 @@ fn nes_figures(
     }
     // tetanes-core (the cycle-accurate reference our console is checked
     // against, the backend before it) on the same frames, in the same run.
-    let mut reference = crate::nes::Tetanes::boot(&rom, stage)?;
+    let mut reference = super::nes::Tetanes::boot(&rom, stage)?;
     let start = reference.save()?;
     let t = Instant::now();
     for &b in &frames {
@@ -395,7 +395,7 @@ fn nes_figures(
     });
     figures.insert("nes_perfect_decision_ms".into(), json!(secs * 1e3));
     if let Some(py) = python {
-        let (_, fps) = crate::nes::gym_trace(py, stage, &frames)?;
+        let (_, fps) = super::nes::gym_trace(py, stage, &frames)?;
         figures.insert("gym_super_mario_bros_frames_per_s".into(), json!(fps));
     }
     Ok(())
@@ -559,5 +559,5 @@ pub fn command(out: &Path, repeats: usize, nes: &NesBench, only: &[Group]) -> Re
     let out = create_out(out)?;
     let report = run(&out, &models, repeats, nes, only)?;
     info!(%report, "bench");
-    crate::gridworld::record(&out, "bench", 0, &exp, report)
+    super::gridworld::record(&out, "bench", 0, &exp, report)
 }

@@ -1,8 +1,8 @@
 //! `sap collect | train | eval --env gridworld`: the hidden-reward
 //! gridworld's pipeline, writing run folders.
 
+use super::report;
 use crate::args::{Common, DATA_FILE, bar, data_path};
-use crate::report;
 use crate::run::{RunRecord, create_out, git_revision, read_config, write_run};
 use anyhow::{Result, bail};
 use sap_datasets::Dataset;

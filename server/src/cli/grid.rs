@@ -192,7 +192,7 @@ fn check_config(
             exp.validate().map_err(|e| anyhow::anyhow!("{what}: {e}"))
         }
         _ => {
-            let mut exp = crate::platformer::experiment(layers)?;
+            let mut exp = super::platformer::experiment(layers)?;
             match (methods, command) {
                 (Some(m), EvalCommand::Eval) => exp.eval.methods = m.clone(),
                 (Some(m), EvalCommand::Probe) => exp.probe.methods = m.clone(),
@@ -209,7 +209,7 @@ fn check_level(world: World, level: &Path) -> Result<()> {
         World::Nes => Stage::parse(&s(level))
             .map(|_| ())
             .map_err(anyhow::Error::msg),
-        _ => crate::platformer::load_level(level).map(|_| ()),
+        _ => super::platformer::load_level(level).map(|_| ()),
     }
 }
 
@@ -418,7 +418,7 @@ pub fn expand(grid: &Grid, base: &Path) -> Result<Vec<Job>> {
                         argv,
                         inputs: inputs.clone(),
                         outputs: vec![s(shard)],
-                        done: s(&shard.join(crate::report::PARTIAL)),
+                        done: s(&shard.join(super::report::PARTIAL)),
                         cpus: 2,
                     });
                 }

@@ -61,7 +61,7 @@ pub fn gym_trace(python: &str, stage: Stage, frames: &[u8]) -> Result<(Vec<Frame
 /// `sap collect --env nes --level smb-W-S`: the exploration data on a stage of
 /// the real game (default smb-1-1), all cores stepping emulators.
 pub fn collect(common: &Common) -> Result<()> {
-    let exp = crate::platformer::experiment(&common.config)?;
+    let exp = super::platformer::experiment(&common.config)?;
     let stage = match common.level.as_slice() {
         [] => Stage::parse("smb-1-1")?,
         [one] => Stage::parse(&one.to_string_lossy())?,
@@ -75,14 +75,14 @@ pub fn collect(common: &Common) -> Result<()> {
     })
     .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
-    crate::platformer::write_collection(common, &exp, &out, &data, |s| s.flag)
+    super::platformer::write_collection(common, &exp, &out, &data, |s| s.flag)
 }
 
 /// `sap play --env nes`: a fixed action sequence frame by frame from the
 /// start of a stage, one JSON line per frame (`frame`, `x_pos`, `y_pos`,
 /// `status`, `time`), as `sap play` prints for the Mario-like world.
 pub fn play(stage: &Path, rom: Option<&Path>, actions: &str) -> Result<()> {
-    let plan = crate::platformer::parse_actions(actions)?;
+    let plan = super::platformer::parse_actions(actions)?;
     let stage = Stage::parse(&stage.to_string_lossy())?;
     let rom = crate::rom::RomSearch::run(rom).rom()?;
     let mut console = Console::boot(&rom, stage)?;

@@ -1,17 +1,17 @@
 //! `sap probe`: whether the Mario methods' one-step scores rank actions as
 //! the true world does (`sap_models::platformer::probe`), per level.
 
+use super::platformer::{Targets, env_name, experiment, models_of, targets};
+use super::report;
 use crate::args::{Common, bar};
-use crate::platformer::{Targets, env_name, experiment, models_of, targets};
-use crate::report;
 use crate::run::{RunRecord, create_out, git_revision, write_atomic, write_run};
 use anyhow::{Context as _, Result, bail};
-use sap_models::platformer::collect::nes_world;
 use sap_models::platformer::config::PlatformerExperiment;
 use sap_models::platformer::experiment::Worlds;
 use sap_models::platformer::probe::{
     LevelProbe, Probe, probe, region_report, report as probe_report,
 };
+use sap_models::platformer::world::nes_world;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
