@@ -920,7 +920,8 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     assert_eq!(s, StatusCode::NOT_FOUND, "{err}");
     let no_net = json!({"world": "nes", "level": "smb-1-1", "method": "bc"});
     let (s, err) = call(&app, "POST", "/api/rollouts", Some(no_net)).await;
-    assert_eq!(s, StatusCode::UNPROCESSABLE_ENTITY, "{err}");
+    assert_eq!(s, StatusCode::NOT_FOUND, "{err}");
+    assert_eq!(err["message"], "no trained `bc` network", "{err}");
     // SAP with the learned dynamics, at the paper's 128 x 10: every decision's plans.
     let sap = json!({"world": "nes", "level": "smb-1-1", "method": "sap", "max_steps": 12});
     let (s, answer) = call(&app, "POST", "/api/rollouts", Some(sap)).await;

@@ -1,8 +1,9 @@
 //! The one error type of this crate's public API. Its variants say whose
 //! problem it is, so a caller answers without reading the message: the
 //! user's input ([`Error::Config`], [`Error::Invalid`], [`Error::Method`],
-//! [`Error::Data`]), a deadline ([`Error::Stopped`]), or our failure
-//! ([`Error::Tensor`], I/O).
+//! [`Error::UnknownNetwork`], [`Error::Data`]), a network that is not there
+//! ([`Error::MissingNetwork`]), a deadline ([`Error::Stopped`]), or our
+//! failure ([`Error::Internal`], [`Error::Tensor`], I/O).
 
 use sap_datasets::CollectError;
 use sap_envs::nes::NesError;
@@ -28,6 +29,15 @@ pub enum Error {
     /// another shape, too few examples.
     #[error("{0}")]
     Data(String),
+    /// A method needs a network that was not trained or not loaded.
+    #[error("no trained `{0}` network")]
+    MissingNetwork(String),
+    /// A network name the world does not train.
+    #[error("unknown network `{name}` (known: {known})")]
+    UnknownNetwork { name: String, known: String },
+    /// Our own failure, not the input's: encoding values of our own types.
+    #[error("internal: {0}")]
+    Internal(String),
     /// A rollout or a job was asked to stop before its end (a deadline).
     #[error("the rollout was stopped before its end")]
     Stopped,
@@ -80,6 +90,11 @@ impl Error {
     /// Data that does not fit, in words.
     pub fn data(message: impl Into<String>) -> Self {
         Error::Data(message.into())
+    }
+
+    /// Our own failure (a value of ours that would not encode), for `map_err`.
+    pub fn internal(e: impl std::fmt::Display) -> Self {
+        Error::Internal(e.to_string())
     }
 
     /// An I/O failure on `path`, for `map_err`.

@@ -160,7 +160,7 @@ pub fn encode(mut value: Value) -> Result<Vec<u8>> {
                 .map_err(|e| Error::data(format!("{name}: {e}")))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    safetensors::serialize(views, Some(metadata)).map_err(|e| Error::data(e.to_string()))
+    safetensors::serialize(views, Some(metadata)).map_err(Error::internal)
 }
 
 /// Safetensors bytes (as [`encode`] writes them) back to the checkpoint's JSON.

@@ -152,8 +152,8 @@ pub fn collect_data(
     let header = DatasetHeader {
         env: ENV.into(),
         level: LayoutId::Train.name(),
-        env_config: serde_json::to_value(&exp.env).map_err(|e| Error::data(e.to_string()))?,
-        policy: serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?,
+        env_config: serde_json::to_value(&exp.env).map_err(Error::internal)?,
+        policy: serde_json::to_value(&exp.explore).map_err(Error::internal)?,
         seed,
     };
     let n = exp.explore.trajectories;
@@ -419,7 +419,7 @@ pub fn agent_for(
     let learned = |net: &Option<ScoringNet>| -> Result<GridAgent> {
         let net = net
             .clone()
-            .ok_or_else(|| Error::data(format!("no trained model for `{}`", method.name())))?;
+            .ok_or_else(|| Error::MissingNetwork(method.name().into()))?;
         Ok(mpc(Box::new(ViewScorer::new(env.clone(), net)?)))
     };
     match method {

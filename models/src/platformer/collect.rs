@@ -23,7 +23,7 @@ pub fn collect_data(
     seed: u64,
     progress: &mut dyn FnMut(usize),
 ) -> Result<Dataset<PlatformerState>> {
-    let policy = serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?;
+    let policy = serde_json::to_value(&exp.explore).map_err(Error::internal)?;
     collect_on(exp, level, (seed, policy), progress, |_| {
         Ok(Runner::new(exp.explore.clone()))
     })
@@ -114,7 +114,7 @@ pub fn collect_nes(
         env: NES_ENV.into(),
         level: stage.name(),
         env_config: json!({ "env": world.config() }),
-        policy: serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?,
+        policy: serde_json::to_value(&exp.explore).map_err(Error::internal)?,
         seed,
     };
     let make = || Ok((world.clone(), Runner::new(exp.explore.clone())));

@@ -277,7 +277,7 @@ impl Models {
         }
         if let Some(e) = &self.exploration {
             let p = dir.join(EXPLORATION_FILE);
-            let text = serde_json::to_string(e).map_err(|e| Error::data(e.to_string()))?;
+            let text = serde_json::to_string(e).map_err(Error::internal)?;
             std::fs::write(&p, text).map_err(Error::io(&p))?;
         }
         Ok(())
@@ -324,9 +324,10 @@ pub fn train_models_in<W: MarioSteps>(
     exp.validate()?;
     for n in nets {
         if !NETS.contains(&n.as_str()) {
-            return Err(Error::data(format!(
-                "unknown network `{n}` (expected one of {NETS:?})"
-            )));
+            return Err(Error::UnknownNetwork {
+                name: n.clone(),
+                known: NETS.join(", "),
+            });
         }
     }
     if data.header.env != W::ENV {
@@ -506,7 +507,7 @@ pub fn train_models_in<W: MarioSteps>(
     };
     for (net, r) in done
         .into_inner()
-        .map_err(|_| Error::data("a training worker failed"))?
+        .map_err(|_| Error::internal("a training worker failed"))?
     {
         match (net, r?) {
             ("sap", Trained::Score(c)) => m.sap = Some(c),
@@ -541,7 +542,7 @@ pub fn agent_for<E: MarioWorld>(
     let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, n: &str| {
         c.as_ref()
             .map(|c| c.params.clone())
-            .ok_or_else(|| Error::data(format!("no trained `{n}` network")))
+            .ok_or_else(|| Error::MissingNetwork(n.to_string()))
     };
     match method {
         Method::Explore => Ok(Agent::Explore(Runner::new(exp.explore.clone()))),
@@ -561,7 +562,7 @@ pub fn agent_for<E: MarioWorld>(
             let net = models
                 .darla
                 .as_ref()
-                .ok_or_else(|| Error::data(format!("no trained `{DARLA}` network")))?;
+                .ok_or_else(|| Error::MissingNetwork(DARLA.into()))?;
             Ok(Agent::Clone(Box::new(ClonePolicy::darla(&net.params)?)))
         }
         Method::Mpc {
@@ -578,7 +579,7 @@ pub fn agent_for<E: MarioWorld>(
                     .dynamics
                     .as_ref()
                     .map(|d| d.params.clone())
-                    .ok_or_else(|| Error::data("no trained `dynamics` network"))
+                    .ok_or_else(|| Error::MissingNetwork("dynamics".into()))
             };
             let scores = match *score {
                 Score::Sap => ScoreSource::Learned(Box::new(need(&models.sap, "sap")?)),
@@ -598,7 +599,7 @@ pub fn agent_for<E: MarioWorld>(
                     let net = models
                         .rudder
                         .as_ref()
-                        .ok_or_else(|| Error::data(format!("no trained `{RUDDER}` network")))?;
+                        .ok_or_else(|| Error::MissingNetwork(RUDDER.into()))?;
                     return Ok(Agent::Rudder(Box::new(RudderPolicy::new(
                         config,
                         &net.params,
@@ -623,7 +624,7 @@ pub fn agent_for<E: MarioWorld>(
 /// SAP's scorer and the ensemble's other members, which must have been fitted
 /// to the same data (level and seed) and view.
 pub fn ensemble_of(models: &Models) -> Result<Vec<ScoreCnnParams>> {
-    let missing = |n: &str| Error::data(format!("`{ENSEMBLE}` needs a trained `{n}` network"));
+    let missing = |n: &str| Error::MissingNetwork(n.to_string());
     let sap = models.sap.as_ref().ok_or_else(|| missing("sap"))?;
     let rest = models
         .sap_ensemble

@@ -211,7 +211,7 @@ impl OneStep {
         let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, name: &str| {
             c.as_ref()
                 .map(|c| FrozenScorer::new(&c.params))
-                .ok_or_else(|| Error::data(format!("no trained `{name}` network")))
+                .ok_or_else(|| Error::MissingNetwork(name.to_string()))
         };
         match Method::one_step(method)? {
             Method::Mpc {

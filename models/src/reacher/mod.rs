@@ -296,8 +296,8 @@ pub fn collect_data(
     let header = DatasetHeader {
         env: ENV.into(),
         level: TRAIN_LEVEL.into(),
-        env_config: serde_json::to_value(&config).map_err(|e| Error::data(e.to_string()))?,
-        policy: serde_json::to_value(&exp.explore).map_err(|e| Error::data(e.to_string()))?,
+        env_config: serde_json::to_value(&config).map_err(Error::internal)?,
+        policy: serde_json::to_value(&exp.explore).map_err(Error::internal)?,
         seed,
     };
     Ok(collect_dataset(
@@ -442,19 +442,14 @@ impl ReacherNets {
         let Method::Plan { by, perfect } = method else {
             return Ok(());
         };
-        let name = method.name();
         if by == Planner::Sap && self.sap.is_none() {
-            return Err(Error::data(format!("`{name}` needs a trained SAP scorer")));
+            return Err(Error::MissingNetwork("sap".into()));
         }
         if by == Planner::Rudder && self.rudder.is_none() {
-            return Err(Error::data(format!(
-                "`{name}` needs a trained RUDDER network"
-            )));
+            return Err(Error::MissingNetwork("rudder".into()));
         }
         if !perfect && self.dynamics.is_none() {
-            return Err(Error::data(format!(
-                "`{name}` needs a trained dynamics model"
-            )));
+            return Err(Error::MissingNetwork("dynamics".into()));
         }
         Ok(())
     }
@@ -475,7 +470,7 @@ pub fn agent_for(
         Ok(match (perfect, &nets.dynamics) {
             (true, _) => Box::new(EnvDynamics::new(world.clone())),
             (false, Some(net)) => Box::new(LearnedDynamics::new(world.clone(), net.clone())?),
-            (false, None) => return Err(Error::data("no trained dynamics model")),
+            (false, None) => return Err(Error::MissingNetwork("dynamics".into())),
         })
     };
     let mpc = |scorer: Box<dyn Scorer<ReacherState>>,
@@ -491,14 +486,14 @@ pub fn agent_for(
         let net = nets
             .sap
             .as_ref()
-            .ok_or_else(|| Error::data("no trained SAP scorer"))?;
+            .ok_or_else(|| Error::MissingNetwork("sap".into()))?;
         Ok(Box::new(ViewScorer::new(env.clone(), net.clone())?))
     };
     let rudder = |perfect: bool| -> Result<Box<dyn Explained<Reacher>>> {
         let net = nets
             .rudder
             .clone()
-            .ok_or_else(|| Error::data("no trained RUDDER network"))?;
+            .ok_or_else(|| Error::MissingNetwork("rudder".into()))?;
         Ok(Box::new(RudderPolicy::new(
             exp.plan.clone(),
             env,
@@ -535,7 +530,7 @@ pub fn episode_steps(
         .map(|i| {
             run_episode(env, policy, seed::nth(seed, i as u64))
                 .map(|t| t.len() as f32)
-                .map_err(|e| Error::data(e.to_string()))
+                .map_err(Error::from)
         })
         .collect()
 }

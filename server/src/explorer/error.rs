@@ -128,8 +128,9 @@ impl ApiError {
     }
 }
 
-/// A library error as the API's answer: the user's input is 422, a deadline
-/// 503 `timeout`, a network or data failure of ours 500.
+/// A library error as the API's answer, by whose fault it is: the user's
+/// input is 422, a network this server has not loaded 404, a deadline 503
+/// `timeout`, a failure of ours 500.
 impl From<Error> for ApiError {
     fn from(e: Error) -> Self {
         let message = e.to_string();
@@ -137,10 +138,13 @@ impl From<Error> for ApiError {
             Error::Config { .. }
             | Error::Invalid(_)
             | Error::Method { .. }
+            | Error::UnknownNetwork { .. }
             | Error::Data(_)
             | Error::Env(_) => ApiError::invalid(message),
+            Error::MissingNetwork(_) => ApiError::not_found(message),
             Error::Stopped => ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "timeout", message),
-            Error::Nes(_)
+            Error::Internal(_)
+            | Error::Nes(_)
             | Error::Collect(_)
             | Error::Tensor(_)
             | Error::Checkpoint(_)
@@ -194,8 +198,27 @@ mod tests {
                 422,
                 "invalid_request",
             ),
+            (
+                Error::UnknownNetwork {
+                    name: "nope".into(),
+                    known: "sap".into(),
+                },
+                422,
+                "invalid_request",
+            ),
+            (
+                Error::data("a dataset of another world"),
+                422,
+                "invalid_request",
+            ),
+            (Error::MissingNetwork("bc".into()), 404, "not_found"),
             (Error::Stopped, 503, "timeout"),
             (Error::Tensor("dtype".into()), 500, "internal"),
+            (
+                Error::internal("a config that would not encode"),
+                500,
+                "internal",
+            ),
         ];
         for (e, status, code) in cases {
             let message = e.to_string();
