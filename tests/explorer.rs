@@ -1001,9 +1001,10 @@ async fn every_error_is_a_json_object_with_its_status() {
         (
             "POST",
             "/api/rollouts",
+            // A method whose network this server has not loaded: not the input's fault.
             Some(json!({"level": "train", "method": "sap"})),
-            StatusCode::UNPROCESSABLE_ENTITY,
-            "invalid_request",
+            StatusCode::NOT_FOUND,
+            "not_found",
         ),
         (
             "POST",
