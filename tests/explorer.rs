@@ -542,6 +542,7 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
         .collect();
     files.sort();
     assert!(files.len() > 5, "the page's modules: {files:?}");
+    let mut graph = Graph::new();
     for f in files {
         let name = f
             .file_name()
@@ -565,9 +566,31 @@ async fn the_api_serves_levels_scores_object_grids_and_rollouts() {
                 web.join(target).exists(),
                 "{name} imports {target}, which is not a module"
             );
+            graph
+                .entry(name.clone())
+                .or_default()
+                .push(target.to_string());
         }
     }
+    // The modules' imports flow one way: none reaches itself.
+    fn reaches(graph: &Graph, from: &str, to: &str, seen: &mut Vec<String>) -> bool {
+        graph.get(from).into_iter().flatten().any(|n| {
+            n == to
+                || (!seen.contains(n) && {
+                    seen.push(n.clone());
+                    reaches(graph, n, to, seen)
+                })
+        })
+    }
+    for m in graph.keys() {
+        assert!(
+            !reaches(&graph, m, m, &mut vec![]),
+            "{m} imports itself around a circle: {graph:?}"
+        );
+    }
 }
+
+type Graph = std::collections::BTreeMap<String, Vec<String>>;
 
 #[tokio::test]
 async fn uploads_are_validated_kept_across_restarts_and_plannable() {

@@ -1,7 +1,5 @@
 // Exports of what the view shows: CSV, JSON and a captioned PNG.
-import { currentStep } from './rollout.js';
-import { mapShown } from './scores.js';
-import { $, ui, view } from './state.js';
+import { $, currentStep, mapShown, ui, view } from './state.js';
 
 export function download(name, blob) {
   const a = document.createElement('a');

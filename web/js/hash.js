@@ -1,7 +1,5 @@
 // The view in the URL: written on every change, followed on `hashchange` and Back/Forward.
-import { selectWorld } from './main.js';
-import { currentStep } from './rollout.js';
-import { $, put, ui, view } from './state.js';
+import { $, currentStep, offered, put, ui, view } from './state.js';
 
 export function readHash() {
   const p = new URLSearchParams(location.hash.slice(1));
@@ -30,17 +28,6 @@ export function writeHash() {
   if (step && ui.hashed) history.pushState(null, '', '#' + ui.hash);
   else history.replaceState(null, '', '#' + ui.hash);
   ui.hashed = true;
-}
-
-// Whether this world serves the view `name` (its toggle is shown).
-export function offered(name) { return !!ui.world && ui.world.views.includes(name); }
-
-// A link pasted into this tab, a link on the page or Back/Forward: show that view.
-export async function followHash() {
-  if (location.hash.slice(1) === ui.hash) return;
-  const h = readHash();
-  ui.hash = location.hash.slice(1);
-  await selectWorld(h.world, h);
 }
 
 // The paper's Fig. 3c: greedy actions on 5-1, the real game's where it is served.

@@ -2,14 +2,14 @@
 import { api, loadImage } from './api.js';
 import { allActionsRange, draw, drawOverview, mapToCanvas, picture, viewRect } from './draw.js';
 import { exportCaption, exportCsv, exportJson, exportPng } from './export.js';
-import { HASH_KEYS, fig3cLink, followHash, offered, rangeProblems, readHash, writeHash } from './hash.js';
-import { deleteUpload, drawCards, drawTruth, objectGrid, upload } from './panels.js';
-import { plotClick } from './plot.js';
+import { HASH_KEYS, fig3cLink, rangeProblems, readHash, writeHash } from './hash.js';
+import { drawCards, drawTruth, objectGrid } from './panels.js';
 import { hover, keyboard, toObs } from './pointer.js';
 import { loadReports, showReport } from './reports.js';
-import { currentStep, goToStep, leaveRollout, play, runRollout, stopPlaying } from './rollout.js';
-import { keepScale, loadDeaths, loadLevels, loadStepMap, mapShown, placeAgent, refreshScores, restoreScale, selectLevel } from './scores.js';
-import { $, ACTION_COLOURS, SCORE_TEXT, describeMethod, fill, hexRgb, note, option, put, status, ui, view, watchControls } from './state.js';
+import { goToStep, leaveRollout, play, plotClick, runRollout, stopPlaying } from './rollout.js';
+import { keepScale, loadDeaths, loadLevels, loadStepMap, placeAgent, refreshScores, restoreScale, selectLevel } from './scores.js';
+import { $, ACTION_COLOURS, SCORE_TEXT, currentStep, describeMethod, fill, hexRgb, mapShown, note, offered, option, put, status, ui, view, watchControls } from './state.js';
+import { deleteUpload, upload } from './uploads.js';
 
 // Everything that depends on the world: its models, actions, methods, objects and levels.
 // The controls a link that leaves them out resets; the colour scale is
@@ -235,3 +235,11 @@ export async function start() {
 Object.assign(window, { ui, allActionsRange, currentStep, exportCaption, goToStep, hexRgb, ACTION_COLOURS, loadImage, loadLevels, loadStepMap, mapShown, mapToCanvas, selectLevel, viewRect });
 
 start().catch((e) => status(`error: ${e.message}`));
+
+// A link pasted into this tab, a link on the page or Back/Forward: show that view.
+export async function followHash() {
+  if (location.hash.slice(1) === ui.hash) return;
+  const h = readHash();
+  ui.hash = location.hash.slice(1);
+  await selectWorld(h.world, h);
+}

@@ -1,8 +1,7 @@
-// The side panels: model cards, the gridworld's truth, the object grid, uploads.
+// The side panels: model cards, the gridworld's truth, the object grid.
 import { api } from './api.js';
 import { PLOT_FIRST } from './plot.js';
-import { loadLevels, selectLevel } from './scores.js';
-import { $, ACTION_COLOURS, MAX_PROBLEMS_SHOWN, diverging, score, ui, view, viridis } from './state.js';
+import { $, ACTION_COLOURS, diverging, score, ui, view, viridis } from './state.js';
 
 // Each of the world's networks: what it was trained on, with what budget, and how it fit.
 export function drawCards() {
@@ -129,56 +128,4 @@ export async function objectGrid() {
   } catch (e) {
     $('grid').textContent = `error: ${e.message}`;
   }
-}
-
-export async function upload() {
-  const list = $('up-errors');
-  list.innerHTML = '';
-  try {
-    const s = await api('/api/levels', { world: ui.world.name, name: $('up-name').value, text: $('up-text').value });
-    await loadLevels(s.id);
-    const li = document.createElement('li');
-    li.className = 'ok';
-    li.textContent = `uploaded as ${s.id} (${s.width}×${s.height} tiles)`;
-    list.appendChild(li);
-    await selectLevel();
-  } catch (e) {
-    const problems = (e.body && e.body.problems) || [];
-    if (!problems.length) {
-      const li = document.createElement('li');
-      li.textContent = e.message;
-      list.appendChild(li);
-    }
-    // The first few, then how many more: a long list hides the first, which matters most.
-    for (const p of problems.slice(0, MAX_PROBLEMS_SHOWN)) {
-      const li = document.createElement('li');
-      li.textContent = p.field ? `${p.field}: ${p.message}` : `line ${p.line}, column ${p.col}: ${p.message}`;
-      list.appendChild(li);
-    }
-    if (problems.length > MAX_PROBLEMS_SHOWN) {
-      const li = document.createElement('li');
-      li.textContent = `… and ${problems.length - MAX_PROBLEMS_SHOWN} more`;
-      list.appendChild(li);
-    }
-  }
-}
-
-// The current level, if it is an upload, deleted (its stored text too).
-export async function deleteUpload() {
-  const id = view.level;
-  const name = $('level').selectedOptions[0]?.textContent || id;
-  if (!window.confirm(`Delete the upload "${name}" from the server? Links to it stop working.`)) return;
-  const list = $('up-errors');
-  list.innerHTML = '';
-  const li = document.createElement('li');
-  try {
-    await api(`/api/levels/${encodeURIComponent(id)}?world=${ui.world.name}`, undefined, 'DELETE');
-    li.className = 'ok';
-    li.textContent = `deleted ${id}`;
-    await loadLevels();
-    $('level').dispatchEvent(new Event('change'));
-  } catch (e) {
-    li.textContent = e.message;
-  }
-  list.appendChild(li);
 }

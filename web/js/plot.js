@@ -1,5 +1,4 @@
 // The per-step plot under the scrubber: its series from a rollout, drawn strip by strip.
-import { goToStep } from './rollout.js';
 import { $, DECIDING, score, ui, view } from './state.js';
 
 // Per step of a rollout, what the plot shows: the executed step's summed
@@ -138,15 +137,4 @@ export function drawGrid(ctx, grid, px, top, h, colWidth) {
     if (!g) return;
     g.forEach((on, k) => { if (on) ctx.fillRect(px(t) - colWidth / 2, top + k * rh, Math.max(1, colWidth), Math.max(1, rh - 0.5)); });
   });
-}
-
-// A click on the plot jumps to that step.
-export function plotClick(ev) {
-  if (!ui.rollout) return;
-  const c = $('plot');
-  const rect = c.getBoundingClientRect();
-  const x = (ev.clientX - rect.left) / rect.width * c.width;
-  const n = +$('time').max + 1;
-  const t = Math.round((x - PLOT_LEFT) / (c.width - 2 * PLOT_LEFT) * (n - 1));
-  goToStep(Math.max(0, Math.min(n - 1, t)));
 }

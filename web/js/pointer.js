@@ -1,7 +1,7 @@
 // The mouse and the keyboard on the frame: the tooltip, the keyboard cursor.
 import { frameRect, mapRect, mapToCanvas } from './draw.js';
-import { mapShown, placeAgent } from './scores.js';
-import { $, NO_ACTION, ui, view } from './state.js';
+import { placeAgent } from './scores.js';
+import { $, NO_ACTION, mapShown, ui, view } from './state.js';
 
 // The map position under the mouse, or null outside the map.
 export function toObs(ev) {

@@ -1,10 +1,9 @@
 // A level and its score maps: loading them (the still frame, a rollout step's own frame, the compared model, the death labels) and the placed agent.
 import { api, loadImage, scoreMap } from './api.js';
 import { draw, drawOverview } from './draw.js';
-import { offered, writeHash } from './hash.js';
+import { writeHash } from './hash.js';
 import { drawTruth } from './panels.js';
-import { currentStep } from './rollout.js';
-import { $, MAX_SCALE, MAX_VIEW_WIDTH, note, option, pull, put, score, status, ui, view } from './state.js';
+import { $, MAX_SCALE, MAX_VIEW_WIDTH, currentStep, deathsFit, deathsWanted, note, option, pull, put, score, status, ui, view } from './state.js';
 
 // The world's levels into the Level select; false if a newer request came first.
 export async function loadLevels(select, gen = ++ui.gen) {
@@ -121,14 +120,6 @@ export async function refreshScores() {
   draw();
 }
 
-// The death labels of the still map shown, when asked for on the greedy layer.
-export function deathsWanted() {
-  const m = ui.map;
-  return offered('deaths') && view.deaths && view.layer === 'greedy' && m && m.step === undefined;
-}
-export function deathsFit(d, m) {
-  return d && m && d.level === m.level && d.model === m.model && d.camera === m.camera && m.step === undefined;
-}
 export async function loadDeaths() {
   if (!deathsWanted() || deathsFit(ui.deaths, ui.map)) return;
   const m = ui.map;
@@ -169,15 +160,6 @@ export async function loadStepMap() {
   }
   if (ui.placed) await placeAgent(...ui.placed);
   draw();
-}
-
-// Whether the map in hand is the one the view shows: the level frame's when
-// no rollout plays, the step's own when its scores are asked for.
-export function mapShown() {
-  const m = ui.map;
-  if (!m) return false;
-  if (!currentStep()) return m.step === undefined;
-  return view['step-scores'] && m.step === +view.time;
 }
 
 export async function placeAgent(x, y) {

@@ -156,3 +156,30 @@ export function watchControls() {
     for (const ev of ['input', 'change']) $(id).addEventListener(ev, () => pull(id));
   }
 }
+
+export function currentStep() {
+  if (!ui.rollout || $('scrub').hidden) return null;
+  return ui.rollout.steps[Math.min(+view.time, ui.rollout.steps.length - 1)];
+}
+
+// Whether the map in hand is the one the view shows: the level frame's when
+// no rollout plays, the step's own when its scores are asked for.
+export function mapShown() {
+  const m = ui.map;
+  if (!m) return false;
+  if (!currentStep()) return m.step === undefined;
+  return view['step-scores'] && m.step === +view.time;
+}
+
+// The death labels of the still map shown, when asked for on the greedy layer.
+export function deathsWanted() {
+  const m = ui.map;
+  return offered('deaths') && view.deaths && view.layer === 'greedy' && m && m.step === undefined;
+}
+
+export function deathsFit(d, m) {
+  return d && m && d.level === m.level && d.model === m.model && d.camera === m.camera && m.step === undefined;
+}
+
+// Whether this world serves the view `name` (its toggle is shown).
+export function offered(name) { return !!ui.world && ui.world.views.includes(name); }

@@ -486,7 +486,7 @@ fn panic_response(_: Box<dyn std::any::Any + Send + 'static>) -> Response {
 
 /// The static page (no build step), compiled in so the binary serves it
 /// from anywhere: the HTML, its style and its ES modules (`web/js/`).
-pub const PAGE: [(&str, &str, &str); 14] = [
+pub const PAGE: [(&str, &str, &str); 15] = [
     (
         "/",
         "text/html; charset=utf-8",
@@ -527,6 +527,11 @@ pub const PAGE: [(&str, &str, &str); 14] = [
         "/js/reports.js",
         JS,
         include_str!("../../../web/js/reports.js"),
+    ),
+    (
+        "/js/uploads.js",
+        JS,
+        include_str!("../../../web/js/uploads.js"),
     ),
     (
         "/js/export.js",
