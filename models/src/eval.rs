@@ -208,6 +208,20 @@ impl<E: Env> Policy<E> for MpcPolicy<E::State> {
     }
 }
 
+/// Most episodes an evaluation runs per method and level, in every world.
+pub const MAX_EPISODES: usize = 100_000;
+
+/// An `[eval] episodes` value, refused outside `1..=MAX_EPISODES`.
+pub fn check_episodes(episodes: usize) -> Result<(), sap_envs::Invalid> {
+    if (1..=MAX_EPISODES).contains(&episodes) {
+        Ok(())
+    } else {
+        Err(sap_envs::Invalid(format!(
+            "episodes = {episodes} is outside 1..={MAX_EPISODES}"
+        )))
+    }
+}
+
 /// The level name of a row that averages a split's levels.
 pub const MEAN_LEVEL: &str = "mean";
 

@@ -89,7 +89,6 @@ impl Default for EvalConfig {
 }
 
 pub const MAX_TEST_LAYOUTS: usize = 1000;
-pub const MAX_EPISODES: usize = 100_000;
 
 /// Everything one gridworld run needs; each section defaults to the paper's values.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -123,12 +122,7 @@ impl GridworldExperiment {
                 ),
             ));
         }
-        if !(1..=MAX_EPISODES).contains(&e.episodes) {
-            return Err(Error::config(
-                "eval",
-                format!("episodes = {} is outside 1..={MAX_EPISODES}", e.episodes),
-            ));
-        }
+        Error::in_section("eval", crate::eval::check_episodes(e.episodes))?;
         for m in &e.methods {
             Method::parse(m).map_err(|err| Error::config("eval", err.to_string()))?;
         }

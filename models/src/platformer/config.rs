@@ -235,20 +235,12 @@ impl Default for EvalConfig {
     }
 }
 
-pub const MAX_EPISODES: usize = 100_000;
-
 impl EvalConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
         for m in &self.methods {
             Method::parse(m).map_err(|e| Invalid(e.to_string()))?;
         }
-        if !(1..=MAX_EPISODES).contains(&self.episodes) {
-            return Err(Invalid(format!(
-                "episodes = {} is outside 1..={MAX_EPISODES}",
-                self.episodes
-            )));
-        }
-        Ok(())
+        crate::eval::check_episodes(self.episodes)
     }
 }
 /// The no-spatial ablation's scorer (`[nospatial]`): the appendix's layers on

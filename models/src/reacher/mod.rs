@@ -246,12 +246,7 @@ impl ReacherExperiment {
             return Err(Error::config("scorer", "hidden widths must be in 1..=4096"));
         }
         let e = &self.eval;
-        if !(1..=100_000).contains(&e.episodes) {
-            return Err(Error::config(
-                "eval",
-                format!("episodes = {} is outside 1..=100000", e.episodes),
-            ));
-        }
+        Error::in_section("eval", crate::eval::check_episodes(e.episodes))?;
         for m in &e.methods {
             Method::parse(m).map_err(|err| Error::config("eval", err.to_string()))?;
         }
