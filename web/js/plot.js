@@ -1,9 +1,6 @@
 // The per-step plot under the scrubber: its series from a rollout, drawn strip by strip.
 import { $, DECIDING, score, ui, view } from './state.js';
 
-// Per step of a rollout, what the plot shows: the executed step's summed
-// score, the chosen plan's value and the spread of all candidates' values,
-// the distance travelled and the predicted probability that the episode ends.
 // Along step t's chosen plan, where the dynamics model imagined the agent and
 // where it really went, for as long as the executed actions were the plan's
 // (sticky actions and re-planning part them): [{imagined, real, error}].
