@@ -108,8 +108,27 @@ fn type_path(ty: &syn::Type) -> String {
         .join("::")
 }
 
+/// The module path of a source file in its crate: `models/src/gridworld/config.rs`
+/// is `gridworld::config`, `models/src/gridworld/mod.rs` is `gridworld`.
+fn module_path(file: &Path) -> String {
+    let parts: Vec<String> = file
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    let in_src = parts.iter().rposition(|p| p == "src").map_or(0, |i| i + 1);
+    let mut path: Vec<String> = parts[in_src..].to_vec();
+    if let Some(last) = path.last_mut() {
+        *last = last.trim_end_matches(".rs").to_string();
+    }
+    if path.last().is_some_and(|l| l == "mod" || l == "lib") {
+        path.pop();
+    }
+    path.join("::")
+}
+
 /// `(module, struct, doc, [(field, type, doc)])` of every named-field struct
-/// in the library crates; `module` is the file's stem (`mod.rs`: its folder).
+/// in the library crates; `module` is the file's module path in its crate
+/// (`gridworld::config`; `mod.rs` is its folder's).
 fn config_docs(root: &Path) -> String {
     let mut files = vec![];
     for d in ["envs/src", "datasets/src", "models/src"] {
@@ -124,18 +143,7 @@ fn config_docs(root: &Path) -> String {
         let Ok(file) = syn::parse_file(&text) else {
             continue;
         };
-        let stem = f
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let module = if stem == "mod" || stem == "lib" {
-            f.parent()
-                .and_then(|p| p.file_name())
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_default()
-        } else {
-            stem
-        };
+        let module = module_path(&f);
         for item in file.items {
             let syn::Item::Struct(st) = item else {
                 continue;

@@ -4,7 +4,7 @@
 use axum::body::Body;
 use axum::http::{Request, StatusCode, header};
 use http_body_util::BodyExt as _;
-use sap_models::platformer::experiment::{FORMAT, FORMAT_VERSION, Models, NetCheckpoint};
+use sap_models::platformer::models::{FORMAT, FORMAT_VERSION, Models, Net, NetCheckpoint, Trained};
 use sap_models::platformer::net::{ScoreCnnConfig, ScoreCnnParams};
 use sap_server::explorer::gridworld::GridworldView;
 use sap_server::explorer::platformer::PlatformerView;
@@ -20,20 +20,20 @@ use tower::ServiceExt as _;
 /// A scorer with seeded random weights: the API's job is to serve what the
 /// model says, whatever it learned.
 pub fn models() -> Models {
-    Models {
-        sap: Some(NetCheckpoint {
-            format: FORMAT.into(),
-            version: FORMAT_VERSION,
-            net: "sap".into(),
-            env: "platformer".into(),
-            level: "train".into(),
-            seed: 0,
-            train: json!({}),
-            report: json!({}),
-            params: ScoreCnnParams::init(&ScoreCnnConfig::default(), 3),
-        }),
-        ..Default::default()
-    }
+    let sap = NetCheckpoint {
+        format: FORMAT.into(),
+        version: FORMAT_VERSION,
+        net: "sap".into(),
+        env: "platformer".into(),
+        level: "train".into(),
+        seed: 0,
+        train: json!({}),
+        report: json!({}),
+        params: ScoreCnnParams::init(&ScoreCnnConfig::default(), 3),
+    };
+    Models::default()
+        .with(Net::Sap, Trained::Score(sap))
+        .expect("a scorer")
 }
 
 /// Both worlds, as `sap serve` has them: the platformer with [`models`],
@@ -41,8 +41,8 @@ pub fn models() -> Models {
 pub fn app(data: &Path, limits: Limits) -> axum::Router {
     let store = |w: &str| Some(Store::open(data, w).expect("store"));
     let view = PlatformerView::new(models(), store("platformer")).expect("view");
-    let exp = sap_models::gridworld::GridworldExperiment::default();
-    let scorers = sap_models::gridworld::Models::load(
+    let exp = sap_models::gridworld::config::GridworldExperiment::default();
+    let scorers = sap_models::gridworld::models::Models::load(
         &sap_models::weights::WeightSource::Shipped("gridworld"),
         &exp,
         true,
@@ -786,7 +786,7 @@ async fn the_gridworld_is_served_through_the_same_routes() {
     }
     // What SAP learned shows in the map: the score of moving into a cell
     // ranks that cell's hidden reward (the appendix's claim, on an unseen layout).
-    let exp = sap_models::gridworld::GridworldExperiment::default();
+    let exp = sap_models::gridworld::config::GridworldExperiment::default();
     let env = exp
         .world(sap_envs::gridworld::LayoutId::Test(1))
         .expect("test-1");
@@ -804,7 +804,7 @@ async fn the_gridworld_is_served_through_the_same_routes() {
             }
         }
     }
-    let rho = sap_models::gridworld::spearman(&learned, &hidden);
+    let rho = sap_models::gridworld::probe::spearman(&learned, &hidden);
     assert!(
         rho > 0.9,
         "Spearman of the served scores and hidden rewards: {rho}"
@@ -1259,7 +1259,7 @@ async fn busy_workers_shed_load_and_deadlines_stop_work() {
 
 /// The reacher alone, on its shipped networks, as `sap serve` has it.
 fn reacher_app(data: &Path) -> axum::Router {
-    let nets = sap_models::reacher::ReacherNets::load(
+    let nets = sap_models::reacher::models::Models::load(
         &sap_models::weights::WeightSource::Shipped("reacher"),
         &Default::default(),
     )

@@ -208,7 +208,7 @@ fn gridworld_layouts() {
                 0 => sap_envs::gridworld::LayoutId::Train,
                 k => sap_envs::gridworld::LayoutId::Test(k),
             };
-            let exp = sap_models::gridworld::GridworldExperiment::default();
+            let exp = sap_models::gridworld::config::GridworldExperiment::default();
             exp.world(l).expect("world").layout_text().into_bytes()
         })
         .collect();
@@ -313,9 +313,9 @@ fn trajectory_files() {
 
 #[test]
 fn toml_configs() {
-    use sap_models::gridworld::GridworldExperiment;
+    use sap_models::gridworld::config::GridworldExperiment;
     use sap_models::platformer::config::PlatformerExperiment;
-    use sap_models::reacher::ReacherExperiment;
+    use sap_models::reacher::config::ReacherExperiment;
     use sap_server::run::config_from_texts;
     let mut seeds = vec![];
     use sap_server::args::World;

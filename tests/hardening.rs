@@ -18,8 +18,8 @@ use std::time::{Duration, Instant};
 
 /// The gridworld alone (the quickest world to build), uploads kept under `data`.
 fn gridworld(data: &Path, limits: Limits) -> Explorer {
-    let exp = sap_models::gridworld::GridworldExperiment::default();
-    let scorers = sap_models::gridworld::Models::load(
+    let exp = sap_models::gridworld::config::GridworldExperiment::default();
+    let scorers = sap_models::gridworld::models::Models::load(
         &sap_models::weights::WeightSource::Shipped("gridworld"),
         &exp,
         true,

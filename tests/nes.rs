@@ -834,9 +834,10 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     };
     let rom = Rom::read(&path).expect("the shipped ROM is Super Mario Bros");
     // Seeded random networks: the API serves what they say, whatever it is.
-    let mut nets = models();
-    let scorer = nets.sap.clone().expect("a scorer");
-    nets.dynamics = Some(sap_models::platformer::experiment::NetCheckpoint {
+    use sap_models::platformer::models::{Net, NetCheckpoint, Trained};
+    let nets = models();
+    let scorer = nets.score(Net::Sap).cloned().expect("a scorer");
+    let dynamics = Trained::Dynamics(NetCheckpoint {
         net: "dynamics".into(),
         params: sap_models::platformer::net::DynamicsCnnParams::init(&Default::default(), 5),
         format: scorer.format,
@@ -847,6 +848,7 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
         train: json!({}),
         report: json!({}),
     });
+    let nets = nets.with(Net::Dynamics, dynamics).expect("dynamics");
     let view = NesView::new(nets, rom).expect("view");
     let app = router(std::sync::Arc::new(Explorer::new(
         vec![std::sync::Arc::new(view)],
@@ -1006,7 +1008,7 @@ async fn the_explorer_plans_on_the_real_game_and_draws_what_it_saw() {
     let stage = Stage::parse("smb-1-1").expect("1-1");
     let exp = sap_models::platformer::config::PlatformerExperiment::default();
     let world =
-        sap_models::platformer::world::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
+        sap_models::platformer::collect::nes_world(&exp, &Rom::read(&path).expect("ROM"), stage)
             .expect("boots");
     let start = sap_envs::Env::observe(&world, &world.start_state(3)).data;
     assert_eq!(seen[0], crate::explorer::newest_frame(&start));

@@ -564,14 +564,14 @@ fn collect_writes_seeded_trajectories_with_a_run_record() {
 /// not, 3 of the seed study's 5 do; docs/results.md, "The object grid").
 #[test]
 fn shipped_scorer_object_grid_is_the_documented_one() {
-    use sap_models::platformer::experiment::Models;
+    use sap_models::platformer::models::{Models, Net};
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
     let models = Models::load(
         &sap_models::weights::WeightSource::Shipped("platformer"),
         sap_models::platformer::ENV,
     )
     .expect("shipped weights");
-    let sap = models.sap.expect("shipped scorer");
+    let sap = models.score(Net::Sap).expect("shipped scorer");
     let right = 1;
     for (object, lowest) in [(Object::Goomba, (-1, 0)), (Object::Koopa, (0, 1))] {
         let grid = ObjectGrid::new(&sap.params, object).expect("grid");

@@ -14,7 +14,7 @@
 use sap_envs::platformer::ACTION_NAMES;
 use sap_envs::{Env, MarioWorld};
 use sap_models::platformer::config::PlatformerExperiment;
-use sap_models::platformer::experiment::Models;
+use sap_models::platformer::models::{Models, Net};
 use sap_models::platformer::planner::FrozenScorer;
 use sap_models::platformer::rollout::rollout;
 use std::path::Path;
@@ -71,7 +71,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             r.end[1],
         );
     }
-    if let Some(sap) = &models.sap {
+    if let Some(sap) = models.score(Net::Sap) {
         // What the scorer pays for each action where every episode starts.
         env.reset(0);
         let start = env.state().ok_or("no state after reset")?.clone();

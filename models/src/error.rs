@@ -112,18 +112,22 @@ impl Error {
         name_of: fn(M) -> &'static str,
         name: &str,
     ) -> Result<M> {
-        known
-            .iter()
-            .copied()
-            .find(|&m| name_of(m) == name)
-            .ok_or_else(|| Error::Method {
-                name: name.into(),
-                known: known
-                    .iter()
-                    .map(|&m| name_of(m))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-            })
+        pick(known, name_of, name).ok_or_else(|| Error::Method {
+            name: name.into(),
+            known: listed(known, name_of),
+        })
+    }
+
+    /// [`Error::pick_method`] for network names: how every world parses its networks.
+    pub fn pick_network<N: Copy>(
+        known: &[N],
+        name_of: fn(N) -> &'static str,
+        name: &str,
+    ) -> Result<N> {
+        pick(known, name_of, name).ok_or_else(|| Error::UnknownNetwork {
+            name: name.into(),
+            known: listed(known, name_of),
+        })
     }
 
     /// A refusal of `section`'s.
@@ -138,4 +142,15 @@ impl Error {
     pub fn in_section<T>(section: &'static str, result: Result<T, Invalid>) -> Result<T> {
         result.map_err(|problem| Error::Config { section, problem })
     }
+}
+
+/// The one of `known` that `name` names.
+fn pick<T: Copy>(known: &[T], name_of: fn(T) -> &'static str, name: &str) -> Option<T> {
+    known.iter().copied().find(|&t| name_of(t) == name)
+}
+
+/// The names of `known`, listed for an error.
+fn listed<T: Copy>(known: &[T], name_of: fn(T) -> &'static str) -> String {
+    let names: Vec<&str> = known.iter().map(|&t| name_of(t)).collect();
+    names.join(", ")
 }

@@ -26,6 +26,35 @@
 //!   experiment type holds every default of its run, and each parses its
 //!   method names into its own `Method` once.
 
+/// A world's `Method` read and written as its name (its `parse` and
+/// `Display`; with `name`, `Display` writes `name()`), so a config's method
+/// list is parsed once, when it is read.
+macro_rules! method_by_name {
+    ($method:ty, name) => {
+        impl std::fmt::Display for $method {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str(self.name())
+            }
+        }
+
+        method_by_name!($method);
+    };
+    ($method:ty) => {
+        impl TryFrom<String> for $method {
+            type Error = crate::error::Error;
+            fn try_from(name: String) -> crate::error::Result<Self> {
+                <$method>::parse(&name)
+            }
+        }
+
+        impl From<$method> for String {
+            fn from(m: $method) -> String {
+                m.to_string()
+            }
+        }
+    };
+}
+
 pub mod aggregate;
 pub mod checkpoint;
 pub mod error;
@@ -45,3 +74,59 @@ pub mod scorer;
 pub mod shard;
 pub mod supervised;
 pub mod weights;
+
+/// The worlds SAP runs in, by the one name every flag, file header, report
+/// and API request uses for each.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum World {
+    /// The hidden-reward gridworld.
+    Gridworld,
+    /// Our Mario-like engine.
+    Platformer,
+    /// The 3D blocked reacher.
+    Reacher,
+    /// The real Super Mario Bros on the NES emulator.
+    Nes,
+}
+
+impl World {
+    pub const ALL: [World; 4] = [
+        World::Gridworld,
+        World::Platformer,
+        World::Reacher,
+        World::Nes,
+    ];
+
+    pub const fn name(self) -> &'static str {
+        match self {
+            World::Gridworld => "gridworld",
+            World::Platformer => "platformer",
+            World::Reacher => "reacher",
+            World::Nes => "nes",
+        }
+    }
+}
+
+impl std::fmt::Display for World {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for World {
+    type Err = error::Error;
+    fn from_str(name: &str) -> error::Result<World> {
+        World::ALL
+            .into_iter()
+            .find(|w| w.name() == name)
+            .ok_or_else(|| {
+                error::Error::Invalid(sap_envs::Invalid(format!(
+                    "unknown world `{name}` (known: {})",
+                    World::ALL.map(World::name).join(", ")
+                )))
+            })
+    }
+}

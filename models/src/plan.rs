@@ -357,7 +357,7 @@ mod tests {
     /// The world stepped on two threads predicts what one copy does, in order.
     #[test]
     fn engine_dynamics_on_two_threads_predict_what_one_does() {
-        use crate::gridworld::GridworldExperiment;
+        use crate::gridworld::config::GridworldExperiment;
         use sap_envs::gridworld::LayoutId;
         let exp = GridworldExperiment::default();
         let world = || exp.world(LayoutId::Train).expect("the training layout");

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 /// A candidate action sequence of one decision and where the model imagined
 /// it would take the agent (picture pixels), step by step.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Candidate {
     pub actions: Vec<usize>,
     pub value: f32,
@@ -24,7 +24,7 @@ pub struct Candidate {
 
 /// What one MPC decision weighed: its best candidates (the chosen plan
 /// first) and a summary of all of them.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Decision {
     pub candidates: Vec<Candidate>,
     pub samples: usize,
@@ -104,7 +104,7 @@ pub fn imagine<S: Clone>(
         .unzip()
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct RolloutStep {
     /// The agent's centre before the step, picture pixels.
     pub x: f32,
@@ -119,7 +119,7 @@ pub struct RolloutStep {
     pub decision: Option<Decision>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Rollout {
     pub method: String,
     pub level: String,

@@ -9,20 +9,27 @@ use std::path::{Path, PathBuf};
 /// The exploration data's file name inside run folders.
 pub const DATA_FILE: &str = "trajectories.sapt";
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum World {
-    Gridworld,
-    Platformer,
-    Reacher,
-    /// The real Super Mario Bros on the NES emulator (`--level smb-W-S`, `--rom`).
-    Nes,
+pub use sap_models::World;
+
+/// `--env`: a [`World`] by name, each listed in `--help`.
+pub fn world_arg() -> impl clap::builder::TypedValueParser<Value = World> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser as _};
+    PossibleValuesParser::new(World::ALL.map(|w| {
+        let value = PossibleValue::new(w.name());
+        match w {
+            World::Nes => value
+                .help("The real Super Mario Bros on the NES emulator (`--level smb-W-S`, `--rom`)"),
+            _ => value,
+        }
+    }))
+    .try_map(|name| name.parse::<World>())
 }
 
 /// Flags every command shares, so scripts drive every world the same way.
 #[derive(Debug, Args)]
 pub struct Common {
     /// Which world.
-    #[arg(long, value_enum, default_value = "gridworld")]
+    #[arg(long, value_parser = world_arg(), default_value = "gridworld")]
     pub env: World,
     /// TOML experiment config, or a shipped preset (`paper`: the paper's text;
     /// `authors`: the SAP authors' code); repeat to layer them, later ones
@@ -130,4 +137,16 @@ pub fn read_level(
             .map(|p| format!("{}:{p}", path.display()))
             .collect()
     })
+}
+
+/// Method names given outside a config file (`--methods`, a grid's
+/// `methods`), parsed into the world's `Method`; `what` says where they came from.
+pub fn methods<M>(what: &str, names: Vec<String>) -> anyhow::Result<Vec<M>>
+where
+    M: TryFrom<String, Error = sap_models::error::Error>,
+{
+    names
+        .into_iter()
+        .map(|n| M::try_from(n).map_err(|e| anyhow::anyhow!("{what}: {e}")))
+        .collect()
 }

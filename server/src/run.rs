@@ -167,7 +167,7 @@ fn overlay(base: &mut toml::Table, top: toml::Table) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use sap_models::reacher::ReacherExperiment;
+    use sap_models::reacher::config::ReacherExperiment;
 
     fn read(text: &str) -> Result<ReacherExperiment> {
         let dir = tempfile::tempdir()?;

@@ -1,8 +1,10 @@
-//! Exploration data on the platformer: collected in our engine or on the
-//! real game.
+//! Exploration data on the platformer, collected in our engine or on the
+//! real game, and the worlds the pipeline builds for it: the real game's
+//! stage under `[env]`'s wrappers, and the world a dataset was collected in,
+//! rebuilt from its header.
 
+use super::agent::agent_for;
 use super::config::PlatformerExperiment;
-use super::world::nes_world;
 use super::{ENV, NES_ENV};
 use crate::error::{Error, Result};
 use sap_datasets::platformer::Runner;
@@ -10,8 +12,9 @@ use sap_datasets::platformer::Runner;
 use sap_datasets::platformer::RunnerConfig;
 use sap_datasets::{Dataset, DatasetHeader, collect_dataset, collect_parallel};
 use sap_envs::level::Level;
-use sap_envs::nes::{NesStep, Rom, Stage};
-use sap_envs::platformer::{Platformer, PlatformerState};
+use sap_envs::level::{self as levels, Format};
+use sap_envs::nes::{NesConfig, NesMario, NesStep, Rom, Stage};
+use sap_envs::platformer::{Platformer, PlatformerConfig, PlatformerState};
 use sap_envs::seed;
 use serde_json::json;
 
@@ -48,7 +51,7 @@ pub fn privileged_data(
     };
     let policy = json!({ "privileged": "oracle", "plan": exp.plan });
     collect_on(exp, level, (seed, policy), progress, |env| {
-        super::experiment::agent_for(&planner, exp, env, &Default::default())
+        agent_for(&planner, exp, env, &Default::default())
     })
 }
 
@@ -133,9 +136,33 @@ pub fn collect_nes(
     })
 }
 
+/// The real game's world for `stage` under the `[env]` section's agent-step
+/// wrappers (frames per step, sticky actions, time limit); the rest of
+/// `[env]` is our engine's physics and does not apply to the NES.
+pub fn nes_world(exp: &PlatformerExperiment, rom: &Rom, stage: Stage) -> Result<NesMario> {
+    let config = NesConfig {
+        frames_per_step: exp.env.frames_per_step,
+        sticky: exp.env.sticky,
+        max_steps: exp.env.max_steps,
+    };
+    Ok(NesMario::new(rom, stage, config)?)
+}
+
+/// Rebuilds the world a dataset was collected in, from its header.
+pub fn dataset_world(data: &Dataset<PlatformerState>) -> Result<Platformer> {
+    let c = &data.header.env_config;
+    let config: PlatformerConfig = serde_json::from_value(c["env"].clone())
+        .map_err(|e| Error::data(format!("dataset header: env config: {e}")))?;
+    let text = c["layout"]
+        .as_str()
+        .ok_or_else(|| Error::data("dataset header: no level layout"))?;
+    let level = levels::parse(text, &data.header.level, Some(Format::Canonical))
+        .map_err(|p| Error::data(format!("dataset header: level layout: {}", p[0])))?;
+    Ok(Platformer::new(level, config)?)
+}
+
 #[cfg(test)]
 mod tests {
-    use super::super::world::dataset_world;
     use super::*;
     use sap_envs::Env;
 

@@ -4,6 +4,7 @@
 
 use super::darla::DarlaConfig;
 use super::data;
+use super::models::Net;
 use super::net::DynamicsCnnConfig;
 use super::policy::PerfectFrames;
 use super::ppo::PpoConfig;
@@ -179,7 +180,7 @@ impl PlatformerExperiment {
     /// The scoring CNN of a view kind under this config: SAP's on the
     /// sub-regions, the no-spatial ablation's (`[nospatial]`) on the whole view.
     pub fn score_net(&self, kind: data::ViewKind) -> super::net::ScoreCnnConfig {
-        super::train::score_cnn_config(kind, self.view, self.nospatial.hidden)
+        super::fit::score_cnn_config(kind, self.view, self.nospatial.hidden)
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -214,7 +215,7 @@ impl PlatformerExperiment {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct EvalConfig {
-    pub methods: Vec<String>,
+    pub methods: Vec<Method>,
     /// Episodes per method and level (issue: at least 30).
     pub episodes: usize,
     /// What learned scorers see under `-perfect` dynamics: `"frozen"` (the
@@ -226,9 +227,8 @@ pub struct EvalConfig {
 impl Default for EvalConfig {
     fn default() -> Self {
         Self {
-            methods: ["sap", "mbhp", "sap-nospatial", "bc", "explore"]
-                .map(String::from)
-                .to_vec(),
+            methods: Method::list(&["sap", "mbhp", "sap-nospatial", "bc", "explore"])
+                .expect("known methods"),
             episodes: 30,
             perfect_frames: PerfectFrames::Frozen,
         }
@@ -237,9 +237,6 @@ impl Default for EvalConfig {
 
 impl EvalConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
-        for m in &self.methods {
-            Method::parse(m).map_err(|e| Invalid(e.to_string()))?;
-        }
         crate::eval::check_episodes(self.episodes)
     }
 }
@@ -311,10 +308,10 @@ pub struct ProbeConfig {
     /// Whose one-step scores are probed: `sap`, `sap-nospatial` (their
     /// scorers), `mbhp` (its rightward prior), `bc` and the other cloned
     /// policies (their logits).
-    pub methods: Vec<String>,
+    pub methods: Vec<Method>,
     /// The policies whose visited states are probed: `explore` (the
     /// exploration policy the data came from) and any planner (`sap`, ...).
-    pub visitors: Vec<String>,
+    pub visitors: Vec<Method>,
     /// Episodes each visitor runs per level.
     pub episodes: usize,
     /// States drawn from each of those episodes (all of a shorter one).
@@ -329,10 +326,8 @@ pub struct ProbeConfig {
 impl Default for ProbeConfig {
     fn default() -> Self {
         Self {
-            methods: ["sap", "sap-nospatial", "bc", "mbhp"]
-                .map(String::from)
-                .to_vec(),
-            visitors: ["explore", "sap"].map(String::from).to_vec(),
+            methods: Method::list(&["sap", "sap-nospatial", "bc", "mbhp"]).expect("known methods"),
+            visitors: Method::list(&["explore", "sap"]).expect("known methods"),
             episodes: 4,
             states_per_episode: 100,
             hold: 8,
@@ -348,10 +343,7 @@ pub const MAX_HOLD: usize = 100;
 impl ProbeConfig {
     pub fn validate(&self) -> Result<(), Invalid> {
         for m in &self.methods {
-            Method::one_step(m).map_err(|e| Invalid(e.to_string()))?;
-        }
-        for v in &self.visitors {
-            Method::parse(v).map_err(|e| Invalid(e.to_string()))?;
+            m.check_one_step().map_err(|e| Invalid(e.to_string()))?;
         }
         if self.methods.is_empty() || self.visitors.is_empty() {
             return Err(Invalid("methods and visitors are not empty".into()));
@@ -377,7 +369,8 @@ impl ProbeConfig {
 /// `bc` (cloning the exploration data), `bc-privileged` (cloning
 /// near-optimal trajectories, `sap collect --policy privileged`), `darla`,
 /// `ppo-rnd` (`sap rl`), `explore`.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
 pub enum Method {
     Mpc {
         score: Score,
@@ -432,16 +425,12 @@ impl Score {
     }
 }
 
-/// The PPO network's name (and its method's).
-pub const RL: &str = "ppo-rnd";
-
 impl Method {
-    /// The method parsed, if it has a one-step score the probes can rank
-    /// (`sap probe`); refuses one without (the oracle, RUDDER,
-    /// exploration, a horizon or perfect-dynamics variant).
-    pub fn one_step(method: &str) -> Result<Method> {
-        let m = Method::parse(method)?;
-        match m {
+    /// Whether the method has a one-step score the probes can rank (`sap
+    /// probe`); refuses one without (the oracle, RUDDER, exploration, a
+    /// horizon or perfect-dynamics variant).
+    pub fn check_one_step(&self) -> Result<()> {
+        match self {
             Method::Mpc {
                 score: Score::Sap | Score::SapEnsemble | Score::SapNospatial | Score::Mbhp,
                 perfect: false,
@@ -449,20 +438,26 @@ impl Method {
             }
             | Method::Clone { .. }
             | Method::Rl
-            | Method::Darla => Ok(m),
+            | Method::Darla => Ok(()),
             _ => Err(Error::data(format!(
-                "`{method}` has no one-step score to probe (sap, sap-ensemble, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
+                "`{self}` has no one-step score to probe (sap, sap-ensemble, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
             ))),
         }
     }
 
+    /// Several names parsed.
+    pub fn list(names: &[&str]) -> Result<Vec<Self>> {
+        names.iter().map(|n| Method::parse(n)).collect()
+    }
+
     pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "bc" => return Ok(Method::Clone { privileged: false }),
-            "bc-privileged" => return Ok(Method::Clone { privileged: true }),
-            "darla" => return Ok(Method::Darla),
-            RL => return Ok(Method::Rl),
-            "explore" => return Ok(Method::Explore),
+        // The methods that act with one network are named after it.
+        match name.parse::<Net>() {
+            Ok(Net::Bc) => return Ok(Method::Clone { privileged: false }),
+            Ok(Net::BcPrivileged) => return Ok(Method::Clone { privileged: true }),
+            Ok(Net::Darla) => return Ok(Method::Darla),
+            Ok(Net::PpoRnd) => return Ok(Method::Rl),
+            _ if name == "explore" => return Ok(Method::Explore),
             _ => {}
         }
         let mut rest = name;
@@ -494,6 +489,36 @@ impl Method {
         })
     }
 }
+
+/// The method's name, as [`Method::parse`] reads it.
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Method::Mpc {
+                score,
+                perfect,
+                horizon,
+            } => {
+                f.write_str(score.name())?;
+                // The oracle always plans with the engine.
+                if *perfect && *score != Score::Oracle {
+                    f.write_str("-perfect")?;
+                }
+                match horizon {
+                    Some(h) => write!(f, "-h{h}"),
+                    None => Ok(()),
+                }
+            }
+            Method::Clone { privileged: false } => f.write_str(Net::Bc.name()),
+            Method::Clone { privileged: true } => f.write_str(Net::BcPrivileged.name()),
+            Method::Darla => f.write_str(Net::Darla.name()),
+            Method::Rl => f.write_str(Net::PpoRnd.name()),
+            Method::Explore => f.write_str("explore"),
+        }
+    }
+}
+
+method_by_name!(Method);
 
 #[cfg(test)]
 mod tests {

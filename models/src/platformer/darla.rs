@@ -454,9 +454,9 @@ impl FrozenDarla {
 mod tests {
     use super::*;
     use crate::platformer::collect::collect_data;
+    use crate::platformer::collect::dataset_world;
     use crate::platformer::config::PlatformerExperiment;
     use crate::platformer::data::clone_data;
-    use crate::platformer::world::dataset_world;
 
     /// A short run on exploration frames: the DAE reconstructs held-out
     /// frames far better than their mean frame would, the VAE (seen through

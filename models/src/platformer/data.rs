@@ -624,8 +624,8 @@ pub fn rudder_data<W: MarioSteps>(
 mod tests {
     use super::*;
     use crate::platformer::collect::collect_data;
+    use crate::platformer::collect::dataset_world;
     use crate::platformer::config::PlatformerExperiment;
-    use crate::platformer::world::dataset_world;
     use sap_datasets::platformer::RunnerConfig;
 
     #[test]

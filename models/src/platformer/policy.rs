@@ -402,7 +402,7 @@ impl<E: MarioWorld> Policy<E> for PlatformerMpc<E> {
 }
 
 /// Any of the platformer's policies, as evaluation and the explorer build
-/// them from a method name (see [`super::experiment::agent_for`]).
+/// them from a method name (see [`super::agent::agent_for`]).
 #[derive(Debug)]
 pub enum Agent<E: MarioWorld = Platformer> {
     Mpc(Box<PlatformerMpc<E>>),

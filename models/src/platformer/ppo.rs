@@ -1,5 +1,6 @@
 //! PPO (Schulman et al. 2017) with random network distillation (Burda et al.
-//! 2018), for any world: the paper's "RL curiosity" baseline (curiosity plus
+//! 2018) on the appendix's small CNN, for any world an [`RlView`] turns into
+//! that CNN's input (both Mario backends): the paper's "RL curiosity" baseline (curiosity plus
 //! the final sparse reward, trained by interacting with the training level)
 //! and, trained on curiosity alone and stopped early, its exploration policy.
 //!
@@ -597,9 +598,7 @@ pub fn train_ppo<E: Env, V: RlView<E>>(
     seed: u64,
     progress: &mut dyn FnMut(&PpoLog),
 ) -> Result<(ScoreCnnParams, PpoReport)> {
-    config
-        .validate()
-        .map_err(|e| Error::data(format!("[ppo] {e}")))?;
+    Error::in_section("ppo", config.validate())?;
     let start = std::time::Instant::now();
     let envs = (0..config.envs)
         .map(|_| make())

@@ -11,13 +11,13 @@
 //! live and one gains more distance, how often that one does. Ties count
 //! one half, so a constant score is at chance (0.5).
 
+use super::agent::agent_for;
 use super::config::{Method, PlatformerExperiment, Score};
-use super::experiment::{Models, Worlds, agent_for, ensemble_of};
+use super::eval::Worlds;
+use super::models::{Models, Net};
 use super::net::HISTORY;
-use super::net::ScoreCnnParams;
 use super::planner::FrozenScorer;
 use super::policy::{Agent, ClonePolicy, PlatformerMpc, RightwardPrior};
-use crate::checkpoint::NetCheckpoint;
 use crate::error::{Error, Result};
 use crate::eval::{MEAN_LEVEL, Report, ReportRow, Split, run_jobs, summarise_f64};
 use crate::plan::Scorer as _;
@@ -203,33 +203,27 @@ pub enum OneStep {
 
 impl OneStep {
     pub fn new<E: MarioWorld>(
-        method: &str,
+        method: &Method,
         exp: &PlatformerExperiment,
         env: &E,
         models: &Models,
     ) -> Result<Self> {
-        let need = |c: &Option<NetCheckpoint<ScoreCnnParams>>, name: &str| {
-            c.as_ref()
-                .map(|c| FrozenScorer::new(&c.params))
-                .ok_or_else(|| Error::MissingNetwork(name.to_string()))
-        };
-        match Method::one_step(method)? {
+        method.check_one_step()?;
+        let need = |net: Net| models.need_score(net).map(|c| FrozenScorer::new(&c.params));
+        match method.clone() {
             Method::Mpc {
                 score: Score::Sap, ..
-            } => Ok(Self::Scorer(Box::new(need(&models.sap, "sap")?))),
+            } => Ok(Self::Scorer(Box::new(need(Net::Sap)?))),
             Method::Mpc {
                 score: Score::SapNospatial,
                 ..
-            } => Ok(Self::Scorer(Box::new(need(
-                &models.sap_nospatial,
-                "sap-nospatial",
-            )?))),
+            } => Ok(Self::Scorer(Box::new(need(Net::SapNospatial)?))),
             Method::Mpc {
                 score: Score::SapEnsemble,
                 ..
-            } => Ok(Self::Scorer(Box::new(FrozenScorer::mean_of(&ensemble_of(
-                models,
-            )?)))),
+            } => Ok(Self::Scorer(Box::new(FrozenScorer::mean_of(
+                &models.ensemble_of()?,
+            )))),
             Method::Mpc {
                 score: Score::Mbhp, ..
             } => Ok(Self::Prior),
@@ -301,10 +295,10 @@ pub fn probe_level<E: MarioWorld + Sight>(
     let mut methods: Vec<(String, OneStep)> = c
         .methods
         .iter()
-        .map(|m| Ok((m.clone(), OneStep::new(m, exp, env, models)?)))
+        .map(|m| Ok((m.to_string(), OneStep::new(m, exp, env, models)?)))
         .collect::<Result<_>>()?;
     let mut world = env.without_sticky();
-    let mut regions = match (&models.sap, c.regions) {
+    let mut regions = match (models.score(Net::Sap), c.regions) {
         (Some(sap), true) if sap.params.config.positions > 1 => {
             match agent_for(&Method::parse("sap")?, exp, env, models)? {
                 Agent::Mpc(p) => Some(p),
@@ -315,7 +309,7 @@ pub fn probe_level<E: MarioWorld + Sight>(
     };
     let mut probed = vec![];
     for visitor in &c.visitors {
-        let mut agent = agent_for(&Method::parse(visitor)?, exp, env, models)?;
+        let mut agent = agent_for(visitor, exp, env, models)?;
         let episodes = seed::derive(seed, &format!("probe/{visitor}"));
         let mut pick = seed::rng(seed::derive(episodes, "pick"));
         for i in 0..c.episodes {
@@ -336,7 +330,7 @@ pub fn probe_level<E: MarioWorld + Sight>(
                     None => vec![],
                 };
                 probed.push(Probed {
-                    visitor: visitor.clone(),
+                    visitor: visitor.to_string(),
                     episode: i,
                     step: E::step_count(s),
                     x_pos: E::x_pos(s),
@@ -421,9 +415,7 @@ pub fn probe<E: MarioWorld + Sight>(
     seed: u64,
     workers: usize,
 ) -> Result<Vec<LevelProbe>> {
-    exp.probe
-        .validate()
-        .map_err(|e| Error::data(format!("[probe]: {e}")))?;
+    Error::in_section("probe", exp.probe.validate())?;
     let jobs: Vec<usize> = (0..worlds.names.len()).collect();
     run_jobs(&jobs, workers, |&l| {
         let mut env = (worlds.make)(l)?;
@@ -445,7 +437,8 @@ pub fn probe<E: MarioWorld + Sight>(
 /// state's share, with a Student-t 95% interval over states (`episodes` is
 /// the states that had a counted pair); then a `mean` row per split over
 /// all of its levels' states.
-pub fn report(env: &str, levels: &[LevelProbe], methods: &[String], probe: Probe) -> Report {
+pub fn report(env: &str, levels: &[LevelProbe], methods: &[Method], probe: Probe) -> Report {
+    let methods: Vec<String> = methods.iter().map(|m| m.to_string()).collect();
     let metric = format!("{}-probe accuracy", probe.name());
     let shares = |states: &mut dyn Iterator<Item = &Probed>, m: &str| -> Vec<f64> {
         states
@@ -454,7 +447,7 @@ pub fn report(env: &str, levels: &[LevelProbe], methods: &[String], probe: Probe
     };
     let mut rows = vec![];
     for l in levels {
-        for m in methods {
+        for m in &methods {
             let s = summarise_f64(&shares(&mut l.states.iter(), m));
             rows.push(ReportRow::new(env, m, &l.level, l.split, &metric, s));
         }
@@ -464,7 +457,7 @@ pub fn report(env: &str, levels: &[LevelProbe], methods: &[String], probe: Probe
         if of_split.len() < 2 {
             continue;
         }
-        for m in methods {
+        for m in &methods {
             let mut all = of_split.iter().flat_map(|l| l.states.iter());
             let s = summarise_f64(&shares(&mut all, m));
             rows.push(ReportRow::new(env, m, MEAN_LEVEL, split, &metric, s));
@@ -477,6 +470,7 @@ pub fn report(env: &str, levels: &[LevelProbe], methods: &[String], probe: Probe
 pub(crate) mod tests {
     use super::*;
     use crate::platformer::config::ProbeConfig;
+    use crate::platformer::models::{NetCheckpoint, Trained};
     use sap_envs::Env;
     use sap_envs::level::{self, Format, Level};
     use sap_envs::platformer::Platformer;
@@ -498,27 +492,34 @@ pub(crate) mod tests {
                 *w = 0.0;
             }
         }
-        Models {
-            sap: Some(NetCheckpoint::new(
-                "sap",
-                "platformer",
-                "train",
-                0,
-                (),
-                (),
-                sap,
-            )),
-            dynamics: Some(NetCheckpoint::new(
-                "dynamics",
-                "platformer",
-                "train",
-                0,
-                (),
-                (),
-                DynamicsCnnParams::init(&exp.dynamics_net, 5),
-            )),
-            ..Default::default()
-        }
+        Models::default()
+            .with(
+                Net::Sap,
+                Trained::Score(NetCheckpoint::new(
+                    "sap",
+                    "platformer",
+                    "train",
+                    0,
+                    (),
+                    (),
+                    sap,
+                )),
+            )
+            .and_then(|m| {
+                m.with(
+                    Net::Dynamics,
+                    Trained::Dynamics(NetCheckpoint::new(
+                        "dynamics",
+                        "platformer",
+                        "train",
+                        0,
+                        (),
+                        (),
+                        DynamicsCnnParams::init(&exp.dynamics_net, 5),
+                    )),
+                )
+            })
+            .expect("the kinds match")
     }
 
     /// A level where the agent stands two tiles before a pit too wide to
@@ -637,8 +638,8 @@ pub(crate) mod tests {
         let mut exp = PlatformerExperiment::default();
         exp.env.max_steps = 60;
         exp.probe = ProbeConfig {
-            methods: vec!["mbhp".into()],
-            visitors: vec!["explore".into()],
+            methods: Method::list(&["mbhp"]).expect("a method"),
+            visitors: vec![Method::Explore],
             episodes: 2,
             states_per_episode: 5,
             hold: 20,
@@ -677,9 +678,9 @@ pub(crate) mod tests {
         assert!(pit_row.episodes > 0);
         assert!(pit_row.mean < 0.5, "{pit_row:?}");
 
-        exp.probe.methods = vec!["oracle".into()];
+        exp.probe.methods = Method::list(&["oracle"]).expect("a method");
         assert!(exp.probe.validate().is_err());
-        exp.probe.methods = vec!["mbhp".into()];
+        exp.probe.methods = Method::list(&["mbhp"]).expect("a method");
         exp.probe.hold = 0;
         assert!(exp.probe.validate().is_err());
     }
@@ -693,8 +694,8 @@ pub(crate) mod tests {
         exp.env.max_steps = 60;
         exp.plan.samples = 32;
         exp.probe = ProbeConfig {
-            methods: vec!["sap".into()],
-            visitors: vec!["explore".into()],
+            methods: Method::list(&["sap"]).expect("a method"),
+            visitors: vec![Method::Explore],
             episodes: 1,
             states_per_episode: 12,
             hold: 4,

@@ -8,6 +8,7 @@
 use super::ENV;
 use super::config::PlatformerExperiment;
 use super::data::{ViewKind, WHOLE, WHOLE_DIM};
+use super::models::Net;
 use super::net::ScoreCnnParams;
 use super::policy::ClonePolicy;
 use super::ppo::{PpoLog, RlView, train_ppo};
@@ -20,8 +21,6 @@ use sap_envs::level::Level;
 use sap_envs::platformer::{Platformer, RegionLayout, STACK};
 use sap_envs::seed::{self, Rng};
 use sap_envs::{Env, MarioWorld};
-
-pub use super::config::RL;
 
 /// Behaviour cloning's view as the policy's image, its newest frame as RND's.
 #[derive(Debug, Default)]
@@ -54,11 +53,11 @@ pub fn train_rl(
         &make,
         &mut MarioView,
         &exp.ppo,
-        seed::derive(seed, RL),
+        seed::derive(seed, Net::PpoRnd.name()),
         progress,
     )?;
     Ok(NetCheckpoint::new(
-        RL,
+        Net::PpoRnd.name(),
         ENV,
         &level.name,
         seed,

@@ -2,8 +2,9 @@
 //! rollouts): the shared recorder with the Mario agent, positions and
 //! imagined paths in the level's picture.
 
+use super::agent::agent_for;
 use super::config::{Method, PlatformerExperiment};
-use super::experiment::{Models, agent_for};
+use super::models::Models;
 use super::policy::Agent;
 use crate::error::Result;
 use crate::rollout::{Decision, Explained, Rollout, record};

@@ -372,9 +372,9 @@ mod tests {
     #[test]
     fn rudder_learns_distances_and_plans_on_its_training_features() {
         use crate::platformer::collect::collect_data;
+        use crate::platformer::collect::dataset_world;
         use crate::platformer::config::PlatformerExperiment;
         use crate::platformer::data::{applied_action, rudder_data};
-        use crate::platformer::world::dataset_world;
         let mut exp = PlatformerExperiment::default();
         exp.explore.trajectories = 80;
         exp.env.max_steps = 160;

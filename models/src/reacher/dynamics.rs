@@ -664,7 +664,9 @@ impl Dynamics<ReacherState> for LearnedDynamics {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::reacher::{ReacherExperiment, TRAIN_LEVEL, collect_data};
+    use crate::reacher::TRAIN_LEVEL;
+    use crate::reacher::collect::collect_data;
+    use crate::reacher::config::ReacherExperiment;
     use rand::Rng as _;
     use sap_envs::Env as _;
 

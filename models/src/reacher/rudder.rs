@@ -124,7 +124,9 @@ mod tests {
     /// redistributed rewards makes progress towards the goal.
     #[test]
     fn rudder_learns_to_predict_returns() {
-        use crate::reacher::{ReacherExperiment, TRAIN_LEVEL, collect_data};
+        use crate::reacher::TRAIN_LEVEL;
+        use crate::reacher::collect::collect_data;
+        use crate::reacher::config::ReacherExperiment;
         let mut exp = ReacherExperiment::default();
         exp.explore.trajectories = 200;
         exp.explore_steps = 80;

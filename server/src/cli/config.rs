@@ -13,21 +13,35 @@ type Struct = (&'static str, &'static str, &'static str, &'static [Field]);
 
 const STRUCTS: &[Struct] = include!(concat!(env!("OUT_DIR"), "/config_docs.rs"));
 
-/// The struct a field's type names, seen from `module`: `a::B` is `B` in
-/// module `a`; a bare `B` is the one in `module`, else the only one so named.
+/// The struct a field's type names, seen from module path `module`: `a::B`
+/// is `B` in the sibling module `a`, else in the only module `a` that has
+/// one; a bare `B` is the one in `module`, else the only one so named.
 fn resolve(module: &str, ty: &str) -> Option<&'static Struct> {
-    let (m, name) = match ty.rsplit_once("::") {
+    let (path, name) = match ty.rsplit_once("::") {
         Some((path, name)) => (path.rsplit("::").next(), name),
         None => (None, ty),
     };
     let named = || STRUCTS.iter().filter(move |s| s.1 == name);
-    match m {
-        Some(m) => named().find(|s| s.0 == m),
-        None => named().find(|s| s.0 == module).or_else(|| {
-            let mut it = named();
-            let first = it.next();
-            if it.next().is_some() { None } else { first }
-        }),
+    let only = |mut it: Box<dyn Iterator<Item = &'static Struct>>| {
+        let first = it.next();
+        if it.next().is_some() { None } else { first }
+    };
+    match path {
+        Some(m) => {
+            let sibling = match module.rsplit_once("::") {
+                Some((parent, _)) => format!("{parent}::{m}"),
+                None => m.to_string(),
+            };
+            let tail = format!("::{m}");
+            named().find(|s| s.0 == sibling).or_else(|| {
+                only(Box::new(
+                    named().filter(move |s| s.0 == m || s.0.ends_with(&tail)),
+                ))
+            })
+        }
+        None => named()
+            .find(|s| s.0 == module)
+            .or_else(|| only(Box::new(named()))),
     }
 }
 
@@ -130,31 +144,26 @@ pub fn render<C: Serialize>(config: &C, module: &str, name: &str, title: &str) -
 /// The default config of `world`, commented.
 pub fn for_world(world: crate::args::World) -> Result<String> {
     use crate::args::World;
-    let title = |w: &str| {
-        format!("sap config --env {w}: the defaults of every `sap` command in this world.")
-    };
+    let title =
+        format!("sap config --env {world}: the defaults of every `sap` command in this world.");
     match world {
         World::Gridworld => render(
-            &sap_models::gridworld::GridworldExperiment::default(),
-            "gridworld",
+            &sap_models::gridworld::config::GridworldExperiment::default(),
+            "gridworld::config",
             "GridworldExperiment",
-            &title("gridworld"),
+            &title,
         ),
         World::Platformer | World::Nes => render(
             &sap_models::platformer::config::PlatformerExperiment::default(),
-            "config",
+            "platformer::config",
             "PlatformerExperiment",
-            &title(if world == World::Nes {
-                "nes"
-            } else {
-                "platformer"
-            }),
+            &title,
         ),
         World::Reacher => render(
-            &sap_models::reacher::ReacherExperiment::default(),
-            "reacher",
+            &sap_models::reacher::config::ReacherExperiment::default(),
+            "reacher::config",
             "ReacherExperiment",
-            &title("reacher"),
+            &title,
         ),
     }
 }
@@ -183,11 +192,11 @@ mod tests {
     #[test]
     fn every_worlds_printed_defaults_parse_back_to_the_defaults() {
         use sap_models::{gridworld, platformer, reacher};
-        let g: gridworld::GridworldExperiment = parses_back(World::Gridworld);
+        let g: gridworld::config::GridworldExperiment = parses_back(World::Gridworld);
         assert_eq!(g, Default::default());
         let p: platformer::config::PlatformerExperiment = parses_back(World::Platformer);
         assert_eq!(p, Default::default());
-        let r: reacher::ReacherExperiment = parses_back(World::Reacher);
+        let r: reacher::config::ReacherExperiment = parses_back(World::Reacher);
         assert_eq!(r, Default::default());
     }
 
@@ -213,10 +222,10 @@ mod tests {
     #[test]
     fn types_resolve_by_module_then_by_name() {
         let eval = |m| resolve(m, "EvalConfig").map(|s| s.0);
-        assert_eq!(eval("gridworld"), Some("gridworld"));
+        assert_eq!(eval("gridworld::config"), Some("gridworld::config"));
         assert_eq!(
-            resolve("platformer", "config::EvalConfig").map(|s| s.0),
-            Some("config")
+            resolve("platformer::eval", "config::EvalConfig").map(|s| s.0),
+            Some("platformer::config")
         );
         // Three modules define one: a bare name from elsewhere is ambiguous.
         assert_eq!(eval("nowhere"), None);

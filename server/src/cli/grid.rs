@@ -10,10 +10,9 @@
 use crate::args::World;
 use crate::run::{located, read_config};
 use anyhow::{Context, Result, bail};
-use clap::ValueEnum;
 use sap_envs::nes::Stage;
-use sap_models::gridworld::GridworldExperiment;
-use sap_models::platformer::experiment::NETS;
+use sap_models::gridworld::config::GridworldExperiment;
+use sap_models::platformer::models::Net;
 use sap_models::shard::MAX_SHARDS;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -28,7 +27,7 @@ pub const MAX_JOBS: usize = 100_000;
 #[serde(deny_unknown_fields)]
 pub struct Grid {
     /// `gridworld`, `platformer` or `nes` (the worlds whose evaluation shards).
-    pub env: String,
+    pub env: World,
     /// Every job's folder is under it: `OUT/s{seed}/{data}/...`.
     pub out: PathBuf,
     #[serde(default = "default_seeds")]
@@ -187,15 +186,20 @@ fn check_config(
         World::Gridworld => {
             let mut exp: GridworldExperiment = read_config(layers)?;
             if let Some(m) = methods {
-                exp.eval.methods = m.clone();
+                exp.eval.methods = crate::args::methods(&format!("{what}: methods"), m.clone())?;
             }
             exp.validate().map_err(|e| anyhow::anyhow!("{what}: {e}"))
         }
         _ => {
             let mut exp = super::platformer::experiment(layers)?;
             match (methods, command) {
-                (Some(m), EvalCommand::Eval) => exp.eval.methods = m.clone(),
-                (Some(m), EvalCommand::Probe) => exp.probe.methods = m.clone(),
+                (Some(m), EvalCommand::Eval) => {
+                    exp.eval.methods = crate::args::methods(&format!("{what}: methods"), m.clone())?
+                }
+                (Some(m), EvalCommand::Probe) => {
+                    exp.probe.methods =
+                        crate::args::methods(&format!("{what}: methods"), m.clone())?
+                }
                 (None, _) => {}
             }
             exp.validate().map_err(|e| anyhow::anyhow!("{what}: {e}"))
@@ -250,15 +254,12 @@ struct Evaluation<'a> {
 
 /// The job list of `grid`, in an order that runs every job after its needs.
 pub fn expand(grid: &Grid, base: &Path) -> Result<Vec<Job>> {
-    let world = World::from_str(&grid.env, false)
-        .ok()
-        .filter(|w| *w != World::Reacher)
-        .with_context(|| {
-            format!(
-                "env {:?}: expected gridworld, platformer or nes (the reacher's evaluation does not shard)",
-                grid.env
-            )
-        })?;
+    let world = grid.env;
+    if world == World::Reacher {
+        bail!(
+            "env \"reacher\": expected gridworld, platformer or nes (the reacher's evaluation does not shard)"
+        );
+    }
     if grid.seeds.is_empty() || grid.data.is_empty() {
         bail!("a grid needs at least one seed and one [[data]]");
     }
@@ -328,7 +329,7 @@ pub fn expand(grid: &Grid, base: &Path) -> Result<Vec<Job>> {
                     .chain(cmd.iter().copied())
                     .map(String::from)
                     .collect();
-                argv.extend(["--env".into(), grid.env.clone()]);
+                argv.extend(["--env".into(), grid.env.to_string()]);
                 argv.extend(flags("--config", layers.iter().map(|p| s(p))));
                 argv.extend(["--seed".into(), seed.to_string(), "--out".into(), s(out)]);
                 argv.extend(rom.iter().cloned());
@@ -483,8 +484,8 @@ fn setting<'a>(
                 bail!("nets needs groups of at least one network");
             }
             let all: Vec<&String> = g.iter().flatten().collect();
-            if let Some(n) = all.iter().find(|n| !NETS.contains(&n.as_str())) {
-                bail!("unknown network {n:?} in nets (expected one of {NETS:?})");
+            for n in &all {
+                Net::trained(n).with_context(|| format!("nets: {n:?}"))?;
             }
             if let Some((_, n)) = all.iter().enumerate().find(|(i, n)| all[..*i].contains(n)) {
                 bail!("network {n:?} is in two groups");

@@ -8,7 +8,9 @@ use anyhow::{Result, bail};
 use sap_datasets::Dataset;
 use sap_envs::gridworld::{GridState, Gridworld, LayoutId};
 use sap_models::checkpoint::{NOSPATIAL_FILE, SAP_FILE};
-use sap_models::gridworld::{self as grid, GridworldExperiment, Models};
+use sap_models::gridworld::config::{GridworldExperiment, Method};
+use sap_models::gridworld::models::Models;
+use sap_models::gridworld::{self as grid, collect, eval, probe, train};
 use sap_models::scorer::ScorerConfig;
 use sap_models::shard::{Shard, assemble};
 use sap_models::weights::WeightSource;
@@ -69,7 +71,7 @@ pub fn collect(common: &Common) -> Result<()> {
 
 fn collect_into(exp: &GridworldExperiment, seed: u64, out: &Path) -> Result<Dataset<GridState>> {
     let pb = bar(exp.explore.trajectories as u64, "collect");
-    let data = grid::collect_data(exp, seed, &mut |i| pb.set_position(i as u64))
+    let data = collect::collect_data(exp, seed, &mut |i| pb.set_position(i as u64))
         .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     let path = out.join(DATA_FILE);
@@ -83,7 +85,7 @@ pub fn train(common: &Common, data: &Path) -> Result<()> {
     let path = data_path(data);
     let dataset = Dataset::<GridState>::read(&path, grid::ENV)?;
     let env =
-        grid::dataset_world(&dataset).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        collect::dataset_world(&dataset).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let out = create_out(&common.out)?;
     let metrics = train_into(&exp, &dataset, &env, common.seed, &out)?;
     record(&out, "train", common.seed, &exp, metrics)
@@ -106,7 +108,7 @@ fn train_into(
         };
         let method = if spatial { "sap" } else { "sap-nospatial" };
         let pb = bar(exp.train.iterations as u64, method);
-        let ckpt = grid::train_method(
+        let ckpt = train::train_method(
             data,
             train_env,
             &scorer,
@@ -120,12 +122,12 @@ fn train_into(
         .map_err(anyhow::Error::msg)?;
         pb.finish_and_clear();
         let net = ckpt.net();
-        let rho_train = grid::spearman(
-            &grid::category_scores(&net, train_env),
+        let rho_train = probe::spearman(
+            &probe::category_scores(&net, train_env),
             train_env.categories().hidden_rewards(),
         );
-        let (learned, hidden) = grid::layout_category_scores(&net, &unseen);
-        let rho_unseen = grid::spearman(&learned, &hidden);
+        let (learned, hidden) = probe::layout_category_scores(&net, &unseen);
+        let rho_unseen = probe::spearman(&learned, &hidden);
         info!(
             method,
             final_loss = ckpt.report.final_loss,
@@ -151,8 +153,10 @@ fn train_into(
 }
 
 fn needs(exp: &GridworldExperiment, m: &Models) -> bool {
-    exp.eval.methods.iter().any(|x| {
-        (x == "sap" && m.sap.is_none()) || (x == "sap-nospatial" && m.sap_nospatial.is_none())
+    exp.eval.methods.iter().any(|x| match x {
+        Method::Sap => m.sap.is_none(),
+        Method::SapNospatial => m.sap_nospatial.is_none(),
+        _ => false,
     })
 }
 
@@ -165,7 +169,7 @@ pub fn eval(
 ) -> Result<()> {
     let mut exp = experiment(common)?;
     if let Some(m) = methods {
-        exp.eval.methods = m;
+        exp.eval.methods = crate::args::methods("flags: --methods", m)?;
     }
     if let Some(n) = episodes {
         exp.eval.episodes = n;
@@ -205,7 +209,7 @@ pub fn eval(
         let train_dir = create_out(&out.join("train"))?;
         info!(dir = %train_dir.display(), "no suitable weights: collecting and training on the fly");
         let data = collect_into(&exp, common.seed, &train_dir)?;
-        let env = grid::dataset_world(&data).map_err(anyhow::Error::msg)?;
+        let env = collect::dataset_world(&data).map_err(anyhow::Error::msg)?;
         let metrics = train_into(&exp, &data, &env, common.seed, &train_dir)?;
         record(&train_dir, "train", common.seed, &exp, metrics)?;
         models = Models::load(&WeightSource::Dir(train_dir.clone()), &exp, false)?;
@@ -213,8 +217,8 @@ pub fn eval(
     }
     let layouts = exp.eval.test_layouts + usize::from(exp.eval.train_layout);
     let pb = bar((exp.eval.methods.len() * layouts) as u64, "eval");
-    let shape = grid::eval_shape(&exp).map_err(anyhow::Error::msg)?;
-    let results = grid::evaluate_shard(
+    let shape = eval::eval_shape(&exp).map_err(anyhow::Error::msg)?;
+    let results = eval::evaluate_shard(
         &exp,
         &models,
         common.seed,

@@ -130,7 +130,7 @@ pub enum Command {
     },
     /// Run a fixed action sequence in a platformer level, printing one JSON line per frame.
     Play {
-        #[arg(long, value_enum, default_value = "platformer")]
+        #[arg(long, value_parser = crate::args::world_arg(), default_value = "platformer")]
         env: World,
         /// The level layout (any format the level parser reads) or a shipped level name.
         #[arg(long)]
@@ -220,7 +220,7 @@ pub enum Command {
     /// Print a world's default config as TOML, each field with its doc comment
     /// (a starting point for `--config`).
     Config {
-        #[arg(long, value_enum, default_value = "gridworld")]
+        #[arg(long, value_parser = crate::args::world_arg(), default_value = "gridworld")]
         env: World,
     },
     /// Measure speed figures (medians after a warm-up); writes bench.json.

@@ -6,12 +6,12 @@ use super::report;
 use crate::args::{Common, bar};
 use crate::run::{RunRecord, create_out, git_revision, write_atomic, write_run};
 use anyhow::{Context as _, Result, bail};
+use sap_models::platformer::collect::nes_world;
 use sap_models::platformer::config::PlatformerExperiment;
-use sap_models::platformer::experiment::Worlds;
+use sap_models::platformer::eval::Worlds;
 use sap_models::platformer::probe::{
     LevelProbe, Probe, probe, region_report, report as probe_report,
 };
-use sap_models::platformer::world::nes_world;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 
@@ -30,7 +30,7 @@ pub fn command(
 ) -> Result<()> {
     let mut exp = experiment(&common.config)?;
     if let Some(m) = methods {
-        exp.probe.methods = m;
+        exp.probe.methods = crate::args::methods("flags: --methods", m)?;
     }
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
     let env = env_name(common.env);
@@ -119,7 +119,11 @@ fn write_reports(out: &Path, run: &ProbeRun, levels: &[LevelProbe]) -> Result<()
              is the states with a counted pair; the interval is Student-t over states.",
             run.seed,
             c.episodes,
-            c.visitors.join(", "),
+            c.visitors
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
             c.states_per_episode,
             c.hold,
             match p {

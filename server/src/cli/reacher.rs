@@ -8,7 +8,9 @@ use anyhow::{Result, bail};
 use sap_datasets::Dataset;
 use sap_envs::reacher::{ReacherConfig, ReacherState};
 use sap_models::checkpoint::{Checked, NetCheckpoint, ScorerCheckpoint};
-use sap_models::reacher::{self as reach, ReacherExperiment, ReacherNets};
+use sap_models::reacher::config::ReacherExperiment;
+use sap_models::reacher::models::{Models, Net};
+use sap_models::reacher::{self as reach, collect, eval, train};
 use sap_models::supervised::SupervisedReport;
 use sap_models::weights::WeightSource;
 use serde::Serialize;
@@ -56,7 +58,7 @@ pub fn collect(common: &Common) -> Result<()> {
     let exp = experiment(common)?;
     let out = create_out(&common.out)?;
     let pb = bar(exp.explore.trajectories as u64, "collect");
-    let data = reach::collect_data(&exp, common.seed, &mut |i| pb.set_position(i as u64))
+    let data = collect::collect_data(&exp, common.seed, &mut |i| pb.set_position(i as u64))
         .map_err(anyhow::Error::msg)?;
     pb.finish_and_clear();
     data.write(&out.join(DATA_FILE))?;
@@ -99,20 +101,17 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     let env = exp
         .world(&dataset.header.level)
         .map_err(anyhow::Error::msg)?;
-    let nets = nets.unwrap_or_else(|| reach::NETS.map(String::from).to_vec());
-    if let Some(n) = nets.iter().find(|n| !reach::NETS.contains(&n.as_str())) {
-        bail!(
-            "unknown network `{n}`; the reacher trains {}",
-            reach::NETS.join(", ")
-        );
-    }
+    let nets: Vec<Net> = match nets {
+        Some(names) => names.iter().map(|n| n.parse()).collect::<Result<_, _>>()?,
+        None => Net::ALL.to_vec(),
+    };
     let out = create_out(&common.out)?;
     let mut metrics = serde_json::Map::new();
     let level = dataset.header.level.as_str();
-    if nets.iter().any(|n| n == "sap") {
+    if nets.contains(&Net::Sap) {
         let pb = bar(exp.train.iterations as u64, "sap");
         let (net, report) =
-            reach::train_scorer(&dataset, &env, &exp, common.seed, &mut |it, loss| {
+            train::train_scorer(&dataset, &env, &exp, common.seed, &mut |it, loss| {
                 pb.set_position(it as u64);
                 pb.set_message(format!("sap {loss:.4}"));
             })
@@ -141,22 +140,22 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         .map_err(anyhow::Error::msg)?
         .save(&out, SAP_FILE)?;
     }
-    if nets.iter().any(|n| n == "dynamics") {
+    if nets.contains(&Net::Dynamics) {
         let m = train_net(
             "dynamics",
             &exp.dynamics_train,
             exp.dynamics_train.iterations,
-            |p| reach::train_dynamics(&dataset, &env, &exp, common.seed, p),
+            |p| train::train_dynamics(&dataset, &env, &exp, common.seed, p),
         )?
         .save(&out, level, common.seed)?;
         metrics.insert("dynamics".into(), m);
     }
-    if nets.iter().any(|n| n == "rudder") {
+    if nets.contains(&Net::Rudder) {
         let m = train_net(
             "rudder",
             &exp.rudder_train,
             exp.rudder_train.iterations,
-            |p| reach::train_rudder(&dataset, &env, &exp, common.seed, p),
+            |p| train::train_rudder(&dataset, &env, &exp, common.seed, p),
         )?
         .save(&out, level, common.seed)?;
         metrics.insert("rudder".into(), m);
@@ -231,16 +230,16 @@ pub fn eval(
 ) -> Result<()> {
     let mut exp = experiment(common)?;
     if let Some(m) = methods {
-        exp.eval.methods = m;
+        exp.eval.methods = crate::args::methods("flags: --methods", m)?;
     }
     if let Some(n) = episodes {
         exp.eval.episodes = n;
     }
     exp.validate().map_err(|e| anyhow::anyhow!("flags: {e}"))?;
     let source = WeightSource::or_shipped(models, reach::ENV);
-    let nets = ReacherNets::load(&source, &exp)?;
-    for m in &exp.eval.methods {
-        if let Err(e) = nets.check(reach::Method::parse(m)?) {
+    let nets = Models::load(&source, &exp)?;
+    for &m in &exp.eval.methods {
+        if let Err(e) = nets.check(m) {
             bail!("{e}: give --models DIR (a `sap train --env reacher` output)");
         }
     }
@@ -249,7 +248,7 @@ pub fn eval(
         (exp.eval.methods.len() * exp.eval.levels.len()) as u64,
         "eval",
     );
-    let report = reach::evaluate(&exp, &nets, common.seed, &|m, l, steps| {
+    let report = eval::evaluate(&exp, &nets, common.seed, &|m, l, steps| {
         pb.set_message(format!("{m} {l}"));
         pb.inc(1);
         // Rows take minutes each: log each one's result as it is done.

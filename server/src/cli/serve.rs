@@ -3,6 +3,7 @@
 
 use crate::rom::RomSearch;
 use anyhow::{Context, Result};
+use sap_models::World;
 use sap_models::weights::WeightSource;
 use std::path::Path;
 
@@ -33,34 +34,41 @@ pub fn serve(
         dirs => dirs.iter().map(|d| WeightSource::Dir(d.clone())).collect(),
     };
     let nets =
-        sap_models::platformer::experiment::Models::load_all(&sources, sap_models::platformer::ENV)
+        sap_models::platformer::models::Models::load_all(&sources, sap_models::platformer::ENV)
             .unwrap_or_else(|e| {
                 tracing::warn!("no platformer networks ({e}); serving the methods that need none");
                 Default::default()
             });
     let mut model_cards: Vec<_> = sources
         .iter()
-        .flat_map(|s| cards(plat::ENV, s, &plat::experiment::NETS))
+        .flat_map(|s| {
+            cards(
+                plat::ENV,
+                s,
+                &plat::models::Net::names(&plat::models::Net::TRAINED),
+            )
+        })
         .collect();
-    let platformer =
-        PlatformerView::new(nets, Some(store("platformer")?)).map_err(anyhow::Error::msg)?;
+    let platformer = PlatformerView::new(nets, Some(store(World::Platformer.name())?))
+        .map_err(anyhow::Error::msg)?;
     let source = WeightSource::or_shipped(grid_models, grid::ENV);
-    let scorers = sap_models::gridworld::Models::load(&source, &Default::default(), false)
+    let scorers = sap_models::gridworld::models::Models::load(&source, &Default::default(), false)
         .unwrap_or_else(|e| {
             tracing::warn!("no gridworld scorers ({e:#}); serving the methods that need none");
             Default::default()
         });
     model_cards.extend(cards(grid::ENV, &source, &["sap", "sap-nospatial"]));
-    let gridworld =
-        GridworldView::new(scorers, Some(store("gridworld")?)).map_err(anyhow::Error::msg)?;
+    let gridworld = GridworldView::new(scorers, Some(store(World::Gridworld.name())?))
+        .map_err(anyhow::Error::msg)?;
     let source = WeightSource::or_shipped(reacher_models, reach::ENV);
-    let nets =
-        sap_models::reacher::ReacherNets::load(&source, &Default::default()).unwrap_or_else(|e| {
+    let nets = sap_models::reacher::models::Models::load(&source, &Default::default())
+        .unwrap_or_else(|e| {
             tracing::warn!("no reacher networks ({e:#}); serving the methods that need none");
             Default::default()
         });
     model_cards.extend(cards(reach::ENV, &source, &["sap", "dynamics", "rudder"]));
-    let reacher = ReacherView::new(nets, Some(store("reacher")?)).map_err(anyhow::Error::msg)?;
+    let reacher =
+        ReacherView::new(nets, Some(store(World::Reacher.name())?)).map_err(anyhow::Error::msg)?;
     let mut worlds: Vec<std::sync::Arc<dyn crate::explorer::world::WorldView>> = vec![
         std::sync::Arc::new(platformer),
         std::sync::Arc::new(gridworld),
@@ -69,7 +77,11 @@ pub fn serve(
     let mut unavailable = vec![];
     match nes_view(nes)? {
         Ok((view, source)) => {
-            model_cards.extend(cards(plat::NES_ENV, &source, &plat::experiment::NETS));
+            model_cards.extend(cards(
+                plat::NES_ENV,
+                &source,
+                &plat::models::Net::names(&plat::models::Net::TRAINED),
+            ));
             worlds.push(std::sync::Arc::new(view));
         }
         Err(why) => unavailable.push(crate::explorer::Unavailable {
@@ -113,7 +125,7 @@ fn nes_view(
     let rom = search.rom().context("--nes-models needs the real game")?;
     let source = WeightSource::or_shipped(models, sap_models::platformer::NES_ENV);
     let nets =
-        sap_models::platformer::experiment::Models::load(&source, sap_models::platformer::NES_ENV)
+        sap_models::platformer::models::Models::load(&source, sap_models::platformer::NES_ENV)
             .map_err(anyhow::Error::msg)
             .with_context(|| {
                 format!("cannot load the real game's networks ({})", source.label())

@@ -51,7 +51,7 @@ pub fn cards(world: &str, source: &WeightSource, networks: &[&str]) -> Vec<Model
         serde_json::from_slice(&f.bytes).ok()
     };
     let run = json_file("run.json").unwrap_or(Value::Null);
-    let exploration = json_file(sap_models::platformer::experiment::EXPLORATION_FILE);
+    let exploration = json_file(sap_models::platformer::models::EXPLORATION_FILE);
     let digest = source
         .file("config.toml")
         .ok()

@@ -13,14 +13,14 @@ use sap_envs::gridworld::GridState;
 use sap_envs::gridworld::{
     ACTION_NAMES, Categories, GLYPHS, Gridworld, LayoutId, MOVES, RENDER_CELL, parse_layout,
 };
-use sap_models::gridworld::{
-    GridworldExperiment, Method, Models, category_scores, cell_region_scores, rollout, score_grid,
-    spearman,
-};
+use sap_models::gridworld::config::{GridworldExperiment, Method};
+use sap_models::gridworld::models::Models;
+use sap_models::gridworld::probe::{category_scores, spearman};
+use sap_models::gridworld::rollout::{cell_region_scores, rollout, score_grid};
 use sap_models::scorer::ScoringNet;
 use std::sync::Arc;
 
-const WORLD: &str = "gridworld";
+const WORLD: &str = sap_models::World::Gridworld.name();
 
 pub struct GridworldView {
     exp: GridworldExperiment,
@@ -79,7 +79,11 @@ impl GridworldView {
     }
 
     fn scorer(&self, model: &str) -> Result<&ScoringNet, ApiError> {
-        pick_model(model, &self.models.sap, &self.models.sap_nospatial)
+        pick_model(
+            model,
+            self.models.sap.as_ref(),
+            self.models.sap_nospatial.as_ref(),
+        )
     }
 
     /// What the frame shows besides the agent: the level at its start, or
@@ -268,7 +272,7 @@ impl WorldView for GridworldView {
         req: &RolloutRequest,
         limits: &Limits,
         stop: &dyn Fn() -> bool,
-    ) -> Result<serde_json::Value, ApiError> {
+    ) -> Result<RolloutAnswer, ApiError> {
         req.without_attribution(WORLD)?;
         let e = self.levels.entry(&req.level)?;
         let mut exp = self.exp.clone();
@@ -299,6 +303,10 @@ impl WorldView for GridworldView {
                 .map(|(step, s)| net.step_scores(&e.env.view(s))[step.action])
                 .collect(),
         });
-        kept_rollout_answer(r, self.kept.keep(&req.level, states), scored)
+        Ok(RolloutAnswer::new(
+            r,
+            self.kept.keep(&req.level, states),
+            scored,
+        ))
     }
 }

@@ -13,11 +13,11 @@ use super::world::*;
 use sap_envs::Env;
 use sap_envs::nes::{NesConfig, NesMario, Rom, SCREEN_H, SCREEN_W, Stage, panorama};
 use sap_models::platformer::NES_ENV;
+use sap_models::platformer::collect::nes_world;
 use sap_models::platformer::config::PlatformerExperiment;
-use sap_models::platformer::experiment::Models;
+use sap_models::platformer::models::{Models, Net};
 use sap_models::platformer::net::ScoreCnnParams;
 use sap_models::platformer::rollout::rollout;
-use sap_models::platformer::world::nes_world;
 use std::sync::OnceLock;
 
 /// A stage's screen, 16 x 15 tiles of 16 pixels.
@@ -93,7 +93,12 @@ impl NesView {
     }
 
     fn scorer(&self, model: &str) -> Result<&ScoreCnnParams, ApiError> {
-        pick_model(model, &self.models.sap, &self.models.sap_nospatial).map(|c| &c.params)
+        pick_model(
+            model,
+            self.models.score(Net::Sap),
+            self.models.score(Net::SapNospatial),
+        )
+        .map(|c| &c.params)
     }
 
     /// The stage's first observation, what every episode starts from (Mario
@@ -185,7 +190,7 @@ impl WorldView for NesView {
         req: &RolloutRequest,
         limits: &Limits,
         stop: &dyn Fn() -> bool,
-    ) -> Result<serde_json::Value, ApiError> {
+    ) -> Result<RolloutAnswer, ApiError> {
         let base = self.env(&req.level)?;
         let mut exp = self.exp.clone();
         let (plan, keep, steps) = req.capped(limits, &exp.plan, exp.env.max_steps as usize)?;
@@ -219,10 +224,10 @@ impl WorldView for NesView {
             scorer,
             (&self.kept, Some(&draw)),
         )?;
-        answer["picture"] = serde_json::json!({
-            "png": png_data_url(picture)?,
-            "width": width,
-            "height": height,
+        answer.picture = Some(Picture {
+            png: png_data_url(picture)?,
+            width,
+            height,
         });
         Ok(answer)
     }

@@ -12,7 +12,7 @@ use sap_envs::MarioWorld;
 use sap_envs::level::{self, Level};
 use sap_envs::platformer::{ACTION_NAMES, OBS, Platformer, SCREEN_H, SCREEN_W};
 use sap_models::platformer::config::PlatformerExperiment;
-use sap_models::platformer::experiment::Models;
+use sap_models::platformer::models::{Models, Net};
 use sap_models::platformer::net::ScoreCnnParams;
 use sap_models::platformer::planner::FrozenScorer;
 use sap_models::platformer::probe::greedy_deaths;
@@ -21,7 +21,7 @@ use sap_models::platformer::visual::{AROUND, Object, ObjectGrid as Grid, ScoreMa
 use sap_models::rollout::Rollout;
 use std::sync::Arc;
 
-const WORLD: &str = "platformer";
+const WORLD: &str = sap_models::World::Platformer.name();
 
 pub struct PlatformerView {
     exp: PlatformerExperiment,
@@ -79,7 +79,12 @@ impl PlatformerView {
     }
 
     fn scorer(&self, model: &str) -> Result<&ScoreCnnParams, ApiError> {
-        pick_model(model, &self.models.sap, &self.models.sap_nospatial).map(|c| &c.params)
+        pick_model(
+            model,
+            self.models.score(Net::Sap),
+            self.models.score(Net::SapNospatial),
+        )
+        .map(|c| &c.params)
     }
 
     /// The still scene at a camera (or a kept rollout's step as the agent
@@ -109,43 +114,36 @@ fn names() -> Vec<String> {
 /// the methods whose networks are loaded, its score models, its actions.
 pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
     let mut methods = vec![];
-    for (base, net) in [("sap", &m.sap), ("sap-nospatial", &m.sap_nospatial)] {
-        if net.is_some() {
-            if m.dynamics.is_some() {
-                methods.push(base.to_string());
-            }
-            methods.push(format!("{base}-perfect"));
+    let scorers = [Net::Sap, Net::SapNospatial];
+    for net in scorers.into_iter().filter(|&n| m.has(n)) {
+        if m.has(Net::Dynamics) {
+            methods.push(net.to_string());
         }
+        methods.push(format!("{net}-perfect"));
     }
-    if m.dynamics.is_some() {
+    if m.has(Net::Dynamics) {
         methods.push("mbhp".into());
-        if m.rudder.is_some() {
-            methods.push("rudder".into());
+        if m.has(Net::Rudder) {
+            methods.push(Net::Rudder.to_string());
         }
     }
     methods.push("mbhp-perfect".into());
     methods.push("oracle".into());
-    if m.bc.is_some() {
-        methods.push("bc".into());
-    }
-    if m.bc_privileged.is_some() {
-        methods.push("bc-privileged".into());
-    }
-    if m.darla.is_some() {
-        methods.push("darla".into());
-    }
-    if m.rl.is_some() {
-        methods.push(sap_models::platformer::rl::RL.into());
+    // The methods that act with one network are named after it.
+    for net in [Net::Bc, Net::BcPrivileged, Net::Darla, Net::PpoRnd] {
+        if m.has(net) {
+            methods.push(net.to_string());
+        }
     }
     methods.push("explore".into());
     WorldInfo {
         name: name.into(),
         action_names: names(),
         methods,
-        models: [("sap", &m.sap), ("sap-nospatial", &m.sap_nospatial)]
+        models: scorers
             .into_iter()
-            .filter(|(_, n)| n.is_some())
-            .map(|(s, _)| s.to_string())
+            .filter(|&n| m.has(n))
+            .map(|n| n.to_string())
             .collect(),
         objects: vec![],
         frame_side: OBS,
@@ -167,7 +165,7 @@ pub fn mario_info(name: &str, m: &Models, episode_steps: u32) -> WorldInfo {
 
 /// The scorer a Mario rollout's steps are scored with: SAP's, when loaded.
 pub fn step_scorer(models: &Models) -> Option<(&str, &ScoreCnnParams)> {
-    models.sap.as_ref().map(|c| ("sap", &c.params))
+    models.score(Net::Sap).map(|c| (Net::Sap.name(), &c.params))
 }
 
 /// Frames per row of a rollout's observation sheet.
@@ -255,7 +253,7 @@ pub fn mario_rollout_answer<E: MarioWorld>(
     states: &[E::State],
     scorer: Option<(&str, &ScoreCnnParams)>,
     (kept, screen): (&Kept<MarioFrame>, Screen<'_, E>),
-) -> Result<serde_json::Value, ApiError> {
+) -> Result<RolloutAnswer, ApiError> {
     let frames = mario_frames(env, states, screen)?;
     let rows = frames.len().div_ceil(SHEET_COLUMNS).max(1);
     let columns = frames.len().clamp(1, SHEET_COLUMNS);
@@ -299,18 +297,19 @@ pub fn mario_rollout_answer<E: MarioWorld>(
                 scores,
             }
         });
-    let observations = serde_json::json!({
-        "png": png_data_url(sheet)?,
-        "side": OBS,
-        "columns": SHEET_COLUMNS,
-        "count": frames.len(),
-    });
+    let observations = Sheet {
+        png: png_data_url(sheet)?,
+        side: OBS,
+        columns: SHEET_COLUMNS,
+        count: frames.len(),
+    };
     let screens = screen.is_some();
-    let mut answer = kept_rollout_answer(r, kept.keep(level, frames), scored)?;
-    answer["observations"] = observations;
-    // The page draws each step on its own screen (`GET /api/rollouts/{id}/screens/{step}`).
-    answer["screens"] = screens.into();
-    Ok(answer)
+    Ok(RolloutAnswer {
+        observations: Some(observations),
+        // The page draws each step on its own screen (`GET /api/rollouts/{id}/screens/{step}`).
+        screens: Some(screens),
+        ..RolloutAnswer::new(r, kept.keep(level, frames), scored)
+    })
 }
 
 /// The score map of a Mario observation `obs` (seen with the camera at
@@ -489,7 +488,7 @@ impl WorldView for PlatformerView {
         req: &RolloutRequest,
         limits: &Limits,
         stop: &dyn Fn() -> bool,
-    ) -> Result<serde_json::Value, ApiError> {
+    ) -> Result<RolloutAnswer, ApiError> {
         let e = self.levels.entry(&req.level)?;
         let mut exp = self.exp.clone();
         let (plan, keep, steps) = req.capped(limits, &exp.plan, exp.env.max_steps as usize)?;

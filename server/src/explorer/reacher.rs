@@ -10,15 +10,16 @@ use super::kept::Kept;
 use super::store::Store;
 use super::world::*;
 use sap_envs::reacher::{ACTION_NAMES, CONFIGS, Reacher, SIDE_PX, parse_layout, signs};
-use sap_models::reacher::explain::{SideFrame, hand_region_scores, rollout, side_scores};
-use sap_models::reacher::{Method, ReacherExperiment, ReacherNets};
+use sap_models::reacher::config::{Method, ReacherExperiment};
+use sap_models::reacher::models::Models;
+use sap_models::reacher::rollout::{SideFrame, hand_region_scores, rollout, side_scores};
 use sap_models::scorer::ScoringNet;
 
-const WORLD: &str = "reacher";
+const WORLD: &str = sap_models::World::Reacher.name();
 
 pub struct ReacherView {
     exp: ReacherExperiment,
-    nets: ReacherNets,
+    nets: Models,
     levels: Catalog<Reacher>,
     /// Each kept rollout's hand voxel per state.
     kept: Kept<[i32; 3]>,
@@ -62,7 +63,7 @@ fn region_name(d: [i32; 3]) -> String {
 impl ReacherView {
     /// Configurations `A`-`D` and, from `store`, every earlier upload; the
     /// networks must fit the default world (the server's is the default).
-    pub fn new(nets: ReacherNets, store: Option<Store>) -> anyhow::Result<Self> {
+    pub fn new(nets: Models, store: Option<Store>) -> anyhow::Result<Self> {
         let view = Self {
             exp: ReacherExperiment::default(),
             nets,
@@ -97,7 +98,7 @@ impl ReacherView {
     }
 
     fn scorer(&self, model: &str) -> Result<&ScoringNet, ApiError> {
-        pick_model(model, &self.nets.sap, &None)
+        pick_model(model, self.nets.sap.as_ref(), None)
     }
 
     /// The side view a request names: at its slice, else at a kept
@@ -284,7 +285,7 @@ impl WorldView for ReacherView {
         req: &RolloutRequest,
         limits: &Limits,
         stop: &dyn Fn() -> bool,
-    ) -> Result<serde_json::Value, ApiError> {
+    ) -> Result<RolloutAnswer, ApiError> {
         req.without_attribution(WORLD)?;
         let e = self.levels.entry(&req.level)?;
         let mut exp = self.exp.clone();
@@ -317,7 +318,7 @@ impl WorldView for ReacherView {
                 .collect(),
         });
         let id = self.kept.keep(&req.level, r.voxels.clone());
-        kept_rollout_answer(r, id, scored)
+        Ok(RolloutAnswer::new(r, id, scored))
     }
 }
 

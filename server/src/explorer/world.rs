@@ -162,7 +162,7 @@ pub struct UploadRequest {
 }
 
 pub fn default_world() -> String {
-    "platformer".into()
+    sap_models::World::Platformer.name().into()
 }
 
 pub fn default_model() -> String {
@@ -415,8 +415,8 @@ impl RolloutRequest {
 /// models this world has loaded.
 pub fn pick_model<'a, T>(
     model: &str,
-    sap: &'a Option<T>,
-    nospatial: &'a Option<T>,
+    sap: Option<&'a T>,
+    nospatial: Option<&'a T>,
 ) -> Result<&'a T, ApiError> {
     let nets = [("sap", sap), ("sap-nospatial", nospatial)];
     let loaded: Vec<&str> = nets
@@ -432,7 +432,7 @@ pub fn pick_model<'a, T>(
         None => Err(ApiError::invalid(format!(
             "unknown score model `{model}` ({here})"
         ))),
-        Some((_, net)) => net.as_ref().ok_or_else(|| {
+        Some((_, net)) => net.ok_or_else(|| {
             ApiError::not_found(format!("no trained `{model}` network is loaded ({here})"))
         }),
     }
@@ -457,34 +457,69 @@ pub fn png_data_url(image: impl Into<image::DynamicImage>) -> Result<String, Api
 
 /// Per state the agent's cell in its frame's score map and, per step, the
 /// summed score `model` gave the action taken there: what SAP's planner adds up.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// Per state the agent's `cells` in its frame's score map, and per step the
+/// summed `scores` of the action taken, by `model`.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 pub struct StepScores {
     pub model: String,
     pub cells: Vec<[i32; 2]>,
     pub scores: Vec<f32>,
 }
 
-/// A rollout's answer with what links its steps to their frames: `id` (to
-/// score a step by) and, with a scorer, `scored`.
-pub fn kept_rollout_answer(
-    r: Rollout,
-    id: String,
-    scored: Option<StepScores>,
-) -> Result<serde_json::Value, ApiError> {
-    let mut answer = rollout_answer(Ok(r))?;
-    answer["id"] = id.into();
-    if let Some(scored) = scored {
-        answer["scored"] = serde_json::to_value(scored).map_err(ApiError::internal)?;
-    }
-    Ok(answer)
+/// A rollout as the API answers it: the world's own record (for the
+/// platformer: per step the agent's position, camera, action and the
+/// decision's candidates) and what links its steps to their frames.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RolloutAnswer {
+    #[serde(flatten)]
+    pub rollout: Rollout,
+    /// Under which the server keeps the rollout's states for score requests
+    /// (`rollout: {id, step}`; the newest rollouts' only, then 404).
+    pub id: String,
+    /// With SAP's scorer loaded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scored: Option<StepScores>,
+    /// The Mario worlds: each step's agent-centred view, on one sheet.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub observations: Option<Sheet>,
+    /// The Mario worlds: whether each step has its own screen
+    /// (`GET /api/rollouts/{id}/screens/{step}`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub screens: Option<bool>,
+    /// The real game: the level as the rollout's screens showed it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub picture: Option<Picture>,
 }
 
-/// A world's rollout as the API's answer (a stopped run is 503 `timeout`,
-/// an unknown method or a missing network the request's problem).
-pub fn rollout_answer(
-    r: sap_models::error::Result<Rollout>,
-) -> Result<serde_json::Value, ApiError> {
-    serde_json::to_value(r?).map_err(|err| ApiError::internal(err.to_string()))
+impl RolloutAnswer {
+    pub fn new(rollout: Rollout, id: String, scored: Option<StepScores>) -> Self {
+        Self {
+            rollout,
+            id,
+            scored,
+            observations: None,
+            screens: None,
+            picture: None,
+        }
+    }
+}
+
+/// Square frames of `side` pixels, `columns` to a row, `count` in all.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Sheet {
+    /// A PNG data URL.
+    pub png: String,
+    pub side: usize,
+    pub columns: usize,
+    pub count: usize,
+}
+
+/// A picture of a level: `png` a data URL, `width` and `height` in level pixels.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct Picture {
+    pub png: String,
+    pub width: u32,
+    pub height: u32,
 }
 
 /// A score map's answer from its scores (`[y][x][action]`): the greedy
@@ -519,19 +554,10 @@ pub fn score_map(
     }
 }
 
-/// The rollout itself is the world's own record (for the platformer: per
-/// step the agent's position, camera, action and the decision's candidates;
-/// for the real game also `picture`, the level as the rollout's screens
-/// showed it: `png` a data URL, `width` and `height` in level pixels). Every
-/// world adds `id`, under which the server keeps the rollout's states for
-/// score requests (`rollout: {id, step}`; the newest rollouts' only, then
-/// 404), and, with SAP's scorer loaded, `scored`: per state the agent's
-/// `cells` in its frame's score map, and per step the summed `scores` of
-/// the action taken.
+/// The answer of `POST /api/rollouts`.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct RolloutBody {
-    #[schema(value_type = Object)]
-    pub rollout: serde_json::Value,
+    pub rollout: RolloutAnswer,
 }
 
 #[derive(Debug, Clone, Deserialize, IntoParams)]
@@ -658,7 +684,7 @@ pub trait WorldView: Send + Sync {
         req: &RolloutRequest,
         limits: &Limits,
         stop: &dyn Fn() -> bool,
-    ) -> Result<serde_json::Value, ApiError>;
+    ) -> Result<RolloutAnswer, ApiError>;
     /// The hidden rewards beside a scorer's learned ones, where a world
     /// has a truth to show (the gridworld).
     fn truth(&self, _level: &str, _model: &str) -> Result<Truth, ApiError> {

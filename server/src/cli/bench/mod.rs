@@ -17,9 +17,9 @@ use sap_envs::gridworld::LayoutId;
 use sap_envs::platformer::{Platformer, PlatformerConfig};
 use sap_envs::{Env, seed};
 use sap_models::aggregate::TrainConfig;
-use sap_models::gridworld::{GridworldExperiment, Models as GridModels};
+use sap_models::gridworld::{config::GridworldExperiment, models::Models as GridModels};
 use sap_models::plan::{EnvDynamics, plan};
-use sap_models::platformer::experiment::Models;
+use sap_models::platformer::models::{Models, Net};
 use sap_models::platformer::net::{
     DynamicsCnnConfig, DynamicsCnnParams, ScoreCnnConfig, ScoreCnnParams,
 };
@@ -108,7 +108,7 @@ fn mario_planning(
     .ok();
     let trained = shipped
         .as_ref()
-        .and_then(|m| Some((m.sap.clone()?, m.dynamics.clone()?)));
+        .and_then(|m| Some((m.score(Net::Sap)?.clone(), m.dynamics()?.clone())));
     let (scorer_params, dynamics_params) = match &trained {
         Some((s, d)) => (s.params.clone(), d.params.clone()),
         None => (
@@ -200,7 +200,7 @@ fn mario_planning(
 /// - `bc_train_steps_per_s`, `rudder_train_steps_per_s`, `darla_train_steps_per_s`
 ///   (DARLA's three loops in turn): each at its config's batch.
 fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()> {
-    use sap_models::platformer::{self as plat, data, train as fit};
+    use sap_models::platformer::{self as plat, data, fit};
 
     let steps = 50;
     for (by_hand, name) in [
@@ -219,7 +219,7 @@ fn mario_training(figures: &mut Map<String, Value>, repeats: usize) -> Result<()
     let level = levels::shipped(levels::TRAIN).context("the shipped training level parses")?;
     let dataset =
         plat::collect::collect_data(&exp, level, 0, &mut |_| {}).map_err(anyhow::Error::msg)?;
-    let env = plat::world::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
+    let env = plat::collect::dataset_world(&dataset).map_err(anyhow::Error::msg)?;
     // SAP's scorer on sub-regions and its no-spatial ablation on the whole
     // view, each by burn's autodiff (one core) and by hand (both cores).
     let iterations = 5;

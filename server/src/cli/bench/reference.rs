@@ -375,11 +375,12 @@ mod tests {
     fn a_decision_with_the_shipped_networks_equals_burn() {
         use sap_envs::Env;
         use sap_envs::platformer::Platformer;
-        use sap_models::platformer::experiment::Models;
+        use sap_models::platformer::models::{Models, Net};
         let source = sap_models::weights::WeightSource::Shipped("platformer");
         let models =
             Models::load(&source, sap_models::platformer::ENV).expect("the shipped weights load");
-        let (sap, dynamics) = (models.sap.expect("sap"), models.dynamics.expect("dynamics"));
+        let sap = models.score(Net::Sap).expect("sap").clone();
+        let dynamics = models.dynamics().expect("dynamics").clone();
         let level = sap_datasets::levels::shipped(sap_datasets::levels::TRAIN).expect("level");
         let mut env = Platformer::new(level, Default::default()).expect("env");
         let (mut obs, _) = env.reset(0);

@@ -9,7 +9,7 @@ use sap_datasets::Dataset;
 use sap_envs::platformer::Status;
 use sap_models::platformer as plat;
 use sap_models::platformer::config::PlatformerExperiment;
-use sap_models::platformer::experiment::Models;
+use sap_models::platformer::models::{Models, Net};
 use sap_models::weights::WeightSource;
 use serde_json::json;
 use std::path::Path;
@@ -22,12 +22,8 @@ pub fn collect(common: &Common, policy: CollectPolicy, models: Option<&Path>) ->
         (CollectPolicy::Rnd, Some(dir)) => {
             let m = Models::load(&WeightSource::Dir(dir.to_path_buf()), plat::ENV)
                 .map_err(anyhow::Error::msg)?;
-            let agent = m.rl.ok_or_else(|| {
-                anyhow::anyhow!(
-                    "{}: no `{}` network (`sap rl`)",
-                    dir.display(),
-                    plat::rl::RL
-                )
+            let agent = m.score(Net::PpoRnd).cloned().ok_or_else(|| {
+                anyhow::anyhow!("{}: no `{}` network (`sap rl`)", dir.display(), Net::PpoRnd)
             })?;
             // The paper's explorer collects in the level it was trained in.
             if agent.level != level.name {

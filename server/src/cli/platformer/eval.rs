@@ -11,7 +11,8 @@ use sap_envs::level::Level;
 use sap_envs::nes::{Rom, Stage};
 use sap_models::platformer as plat;
 use sap_models::platformer::config::PlatformerExperiment;
-use sap_models::platformer::experiment::{Models, Worlds};
+use sap_models::platformer::eval::Worlds;
+use sap_models::platformer::models::Models;
 use sap_models::shard::{Shape, Shard, assemble};
 use sap_models::weights::WeightSource;
 use serde_json::json;
@@ -27,7 +28,7 @@ pub fn eval(
 ) -> Result<()> {
     let mut exp = experiment(&common.config)?;
     if let Some(m) = methods {
-        exp.eval.methods = m;
+        exp.eval.methods = crate::args::methods("flags: --methods", m)?;
     }
     if let Some(n) = episodes {
         exp.eval.episodes = n;
@@ -50,7 +51,7 @@ pub fn eval(
     let (shape, results) = match &targets {
         Targets::Nes(names, stages, rom) => {
             pb.set_length(rows(names.len()));
-            let make = |l: usize| plat::world::nes_world(&exp, rom, stages[l]);
+            let make = |l: usize| plat::collect::nes_world(&exp, rom, stages[l]);
             let worlds = Worlds {
                 env,
                 names,
@@ -133,8 +134,8 @@ fn cells<E: sap_envs::MarioWorld + sap_datasets::platformer::Sight>(
     (seed, shard): (u64, Shard),
     progress: &mut (dyn FnMut(&str, &str, usize) + Send),
 ) -> sap_models::error::Result<(Shape, Vec<Vec<Vec<f32>>>)> {
-    let shape = plat::experiment::eval_shape(exp, worlds, train_level)?;
-    let results = plat::experiment::evaluate_shard(exp, models, worlds, seed, shard, progress)?;
+    let shape = plat::eval::eval_shape(exp, worlds, train_level)?;
+    let results = plat::eval::evaluate_shard(exp, models, worlds, seed, shard, progress)?;
     Ok((shape, results))
 }
 

@@ -9,7 +9,7 @@ use crate::args::{CollectPolicy, World};
 use crate::run::create_out;
 use anyhow::{Context as _, Result, bail};
 use sap_models::platformer as plat;
-use sap_models::platformer::experiment::Models;
+use sap_models::platformer::models::{Models, Net};
 use sap_models::weights::WeightSource;
 use serde_json::json;
 use std::path::{Path, PathBuf};
@@ -30,7 +30,7 @@ pub fn reconstruct(common: &Common, models_dir: &Path) -> Result<()> {
     let models = Models::load(&WeightSource::Dir(models_dir.to_path_buf()), plat::ENV)
         .map_err(anyhow::Error::msg)?;
     let darla = models
-        .darla
+        .darla()
         .ok_or_else(|| anyhow::anyhow!("{}: no `darla` checkpoint", models_dir.display()))?;
     let net = FrozenDarla::new(&darla.params).map_err(anyhow::Error::msg)?;
     let levels = eval_levels(&common.level)?;
@@ -44,7 +44,7 @@ pub fn reconstruct(common: &Common, models_dir: &Path) -> Result<()> {
         let name = level.name.clone();
         let data = plat::collect::collect_data(&exp, level.clone(), common.seed, &mut |_| {})
             .map_err(anyhow::Error::msg)?;
-        let env = plat::world::dataset_world(&data).map_err(anyhow::Error::msg)?;
+        let env = plat::collect::dataset_world(&data).map_err(anyhow::Error::msg)?;
         let views = clone_data(&env, &data.trajectories, MEASURED, common.seed).views;
         let frames: Vec<f32> = views
             .chunks(WHOLE_DIM)
@@ -195,16 +195,15 @@ pub fn objects(models_dir: Option<&Path>, net: &str) -> Result<()> {
 fn object_grids(dir: &WeightSource, net: &str) -> Result<serde_json::Value> {
     use sap_models::platformer::visual::{AROUND, Object, ObjectGrid};
     let models = Models::load(dir, plat::ENV).map_err(anyhow::Error::msg)?;
-    let params = match net {
-        "sap" => models.sap,
-        "sap-nospatial" => models.sap_nospatial,
-        other => bail!("--net {other}: expected sap or sap-nospatial"),
+    let params = match net.parse() {
+        Ok(n @ (Net::Sap | Net::SapNospatial)) => models.score(n),
+        _ => bail!("--net {net}: expected sap or sap-nospatial"),
     }
-    .map(|c| c.params)
+    .map(|c| &c.params)
     .ok_or_else(|| anyhow::anyhow!("{}: no `{net}` checkpoint", dir.label()))?;
     let mut out = serde_json::Map::new();
     for o in Object::ALL {
-        let g = ObjectGrid::new(&params, o).map_err(anyhow::Error::msg)?;
+        let g = ObjectGrid::new(params, o).map_err(anyhow::Error::msg)?;
         let right = 1;
         out.insert(
             o.name().into(),

@@ -9,9 +9,8 @@ use sap_datasets::Dataset;
 use sap_envs::nes::NesStep;
 use sap_envs::platformer::PlatformerState;
 use sap_models::platformer::data::NesSteps;
-use sap_models::platformer::experiment::{
-    ENSEMBLE, PRIVILEGED_BC, default_nets, train_models, train_models_in,
-};
+use sap_models::platformer::models::{Net, default_nets};
+use sap_models::platformer::train::{train_models, train_models_in};
 use serde_json::json;
 use std::io::Write;
 use std::path::Path;
@@ -37,7 +36,13 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         Stored::Nes(d) => &d.header,
         Stored::Engine(d) => &d.header,
     };
-    let nets = nets.unwrap_or_else(|| default_nets(header));
+    let nets = match nets {
+        Some(names) => names
+            .iter()
+            .map(|n| Net::trained(n))
+            .collect::<Result<Vec<_>, _>>()?,
+        None => default_nets(header),
+    };
     let out = create_out(&common.out)?;
     // One bar per network (two train at a time), and every log point as a
     // line of `curves.jsonl` as it comes, so a killed run keeps its curves.
@@ -48,7 +53,8 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         .with_context(|| format!("{}: cannot write", curves_path.display()))?;
     let started = std::time::Instant::now();
     let mut warned = false;
-    let mut progress = |net: &str, i: usize, total: usize, loss: f32| {
+    let mut progress = |net: Net, i: usize, total: usize, loss: f32| {
+        let net = net.name();
         let line = json!({
             "net": net,
             "iteration": i,
@@ -81,37 +87,20 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     models.save(&out).map_err(anyhow::Error::msg)?;
     let mut metrics = serde_json::Map::new();
-    for (n, r) in [
-        ("sap", models.sap.as_ref().map(|c| &c.report)),
-        (
-            "sap-nospatial",
-            models.sap_nospatial.as_ref().map(|c| &c.report),
-        ),
-        ("dynamics", models.dynamics.as_ref().map(|c| &c.report)),
-        ("bc", models.bc.as_ref().map(|c| &c.report)),
-        (
-            PRIVILEGED_BC,
-            models.bc_privileged.as_ref().map(|c| &c.report),
-        ),
-        ("rudder", models.rudder.as_ref().map(|c| &c.report)),
-        ("darla", models.darla.as_ref().map(|c| &c.report)),
-        (ENSEMBLE, models.sap_ensemble.as_ref().map(|c| &c.report)),
-    ] {
-        if let Some(r) = r {
-            let mut r = r.clone();
-            // The ensemble's report is one per member.
-            let each = match r.as_array_mut() {
-                Some(members) => members.iter_mut().collect(),
-                None => vec![&mut r],
-            };
-            for m in each {
-                if let Some(o) = m.as_object_mut() {
-                    o.remove("curve");
-                }
+    for (net, t) in models.iter() {
+        let mut r = t.report().clone();
+        // The ensemble's report is one per member.
+        let each = match r.as_array_mut() {
+            Some(members) => members.iter_mut().collect(),
+            None => vec![&mut r],
+        };
+        for m in each {
+            if let Some(o) = m.as_object_mut() {
+                o.remove("curve");
             }
-            info!(net = n, report = %r, "trained");
-            metrics.insert(n.into(), r);
         }
+        info!(net = net.name(), report = %r, "trained");
+        metrics.insert(net.name().into(), r);
     }
     write_run(
         &out,

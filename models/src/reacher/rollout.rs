@@ -2,7 +2,9 @@
 //! slice of the table, the 26 sub-region scores of a placed hand, and
 //! recorded rollouts whose plans are drawn in the side view.
 
-use super::{Method, ReacherExperiment, ReacherNets, agent_for};
+use super::agent::agent_for;
+use super::config::{Method, ReacherExperiment};
+use super::models::Models;
 use crate::error::Result;
 use crate::eval::MpcPolicy;
 use crate::rollout::{Decision, Explained, Rollout, imagine, record};
@@ -144,7 +146,7 @@ impl Explained<Reacher> for BiasedRandomWalk {
 /// pixels. The result is the progress along y in metres (the terminal reward).
 pub fn rollout(
     exp: &ReacherExperiment,
-    nets: &ReacherNets,
+    nets: &Models,
     env: &mut Reacher,
     method: &str,
     (seed, keep): (u64, usize),
@@ -251,7 +253,7 @@ mod tests {
         let mut env = exp.world("B").expect("B");
         let r = rollout(
             &exp,
-            &ReacherNets::default(),
+            &Models::default(),
             &mut env,
             "mbhp-perfect",
             (4, 3),
@@ -269,7 +271,7 @@ mod tests {
         }
         let random = rollout(
             &exp,
-            &ReacherNets::default(),
+            &Models::default(),
             &mut env,
             "random",
             (4, 3),
