@@ -13,7 +13,7 @@ fn malformed_config_names_file_line_and_column() {
 #[test]
 fn unknown_and_out_of_range_fields_are_named() {
     let s = Scratch::new("bad-fields");
-    let cfg = s.write("unknown.toml", "[train]\nlearning_rate = 0.1\n");
+    let cfg = s.write("unknown.toml", "[scorer]\nlearning_rate = 0.1\n");
     let e = sap_err(&["collect", "--config", &cfg, "--out", &s.path("o")]);
     assert!(
         e.contains("unknown.toml:2:1") && e.contains("learning_rate"),

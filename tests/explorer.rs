@@ -287,18 +287,17 @@ pub async fn check_step_scores(
         assert!(bytes.len() < map.to_string().len());
         maps.push(map);
     }
+    // A step the server does not have: past the rollout's end, of a rollout
+    // not kept, of a rollout of another level.
     let refused = [
-        (
-            frame(steps.len() + 1, json!({})),
-            StatusCode::UNPROCESSABLE_ENTITY,
-        ),
+        (frame(steps.len() + 1, json!({})), StatusCode::NOT_FOUND),
         (
             json!({"world": world, "level": level, "rollout": {"id": "r0", "step": 0}}),
             StatusCode::NOT_FOUND,
         ),
         (
             json!({"world": world, "level": other_level, "rollout": {"id": id, "step": 0}}),
-            StatusCode::UNPROCESSABLE_ENTITY,
+            StatusCode::NOT_FOUND,
         ),
     ];
     for (body, status) in refused {

@@ -6,7 +6,7 @@ use crate::common::{Scratch, sap_err, sap_ok};
 use std::path::Path;
 
 /// The gridworld at a few seconds per job.
-pub const GRID_TINY: &str = "[explore]\ntrajectories = 200\n[train]\niterations = 300\n\
+pub const GRID_TINY: &str = "[explore]\ntrajectories = 200\n[scorer]\niterations = 300\n\
                              lr_decay_at = 200\n[eval]\ntest_layouts = 2\nepisodes = 3\n";
 
 /// A job as `sap grid` prints it.

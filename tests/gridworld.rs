@@ -6,7 +6,7 @@ use crate::common::{Scratch, checkpoint, f, json, row, sap_ok};
 const TINY: &str = r#"
 [explore]
 trajectories = 200
-[train]
+[scorer]
 iterations = 300
 lr_decay_at = 200
 [eval]

@@ -8,8 +8,8 @@ fn collect_train_eval_writes_a_steps_report() {
     let s = common::Scratch::new("reacher-cli");
     let config = s.write(
         "small.toml",
-        "explore_steps = 100\n\n[explore]\ntrajectories = 200\n\n[train]\niterations = 200\n\
-         lr_decay_at = 200\n\n[dynamics_train]\niterations = 100\n\n[rudder_train]\niterations = 20\n\n[plan]\nsamples = 32\n\n\
+        "explore_steps = 100\n\n[explore]\ntrajectories = 200\n\n[scorer]\niterations = 200\n\
+         lr_decay_at = 200\n\n[dynamics]\niterations = 100\n\n[rudder]\niterations = 20\n\n[plan]\nsamples = 32\n\n\
          [eval]\nepisodes = 2\nmethods = [\"sap\", \"sap-perfect\", \"mbhp-perfect\", \"rudder-perfect\"]\n\n\
          [env]\nmax_steps = 300\n",
     );

@@ -44,6 +44,10 @@ fn schemathesis_finds_nothing() {
             "all",
         ])
         .args(["--max-examples", "100", "--seed", "0", "--no-color"])
+        // The heaviest request (a whole Mario rollout with attribution, nine
+        // decisions a step) takes seconds; the server bounds it (503 past its
+        // own limit), not schemathesis's 10-second default.
+        .args(["--request-timeout", "60", "--max-response-time", "60"])
         .current_dir(scratch.path())
         .output()
         .expect("schemathesis runs");

@@ -293,7 +293,7 @@ impl ViewDataset {
     }
 }
 
-/// `config` as a `[train]` section of a world whose scorer is this MLP: valid,
+/// `config` as the `[scorer]` fit of a world whose scorer is this MLP: valid,
 /// and stepped by burn (the hand-written step is the Mario CNN's).
 pub fn validate_training(config: &TrainConfig) -> Result<(), Invalid> {
     config.validate()?;

@@ -93,17 +93,42 @@ pub fn config_from_texts<C: serde::de::DeserializeOwned + serde::Serialize + Def
         let user: toml::Table = toml::from_str(text).map_err(|e| located(path, text, &e))?;
         overlay(&mut merged, user);
     }
-    merged.try_into().map_err(|e: toml::de::Error| {
-        // Each file alone again, for the line and column of a bad value.
-        for (path, text) in paths.iter().zip(texts) {
-            if let Err(own) = toml::from_str::<C>(text)
-                && own.span().is_some()
-            {
-                return located(path, text, &own);
+    merged
+        .try_into()
+        .map_err(|e: toml::de::Error| {
+            // Each file alone again, for the line and column of a bad value.
+            for (path, text) in paths.iter().zip(texts) {
+                if let Err(own) = toml::from_str::<C>(text)
+                    && own.span().is_some()
+                {
+                    return located(path, text, &own);
+                }
             }
-        }
-        anyhow::anyhow!("{}: {}", config_name(paths), e.message().trim())
-    })
+            anyhow::anyhow!("{}: {}", config_name(paths), e.message().trim())
+        })
+        .map_err(renamed_hint)
+}
+
+/// Sections renamed so that a word means one thing in every world (a
+/// network's shape is `[NAME_net]`, its training `[NAME]`): an old name, the new.
+const RENAMED: [(&str, &str); 3] = [
+    ("train", "scorer"),
+    ("dynamics_train", "dynamics"),
+    ("rudder_train", "rudder"),
+];
+
+/// `e`, saying where a renamed section went when that is what it refused.
+fn renamed_hint(e: anyhow::Error) -> anyhow::Error {
+    let text = e.to_string();
+    match RENAMED
+        .iter()
+        .find(|(old, _)| text.contains(&format!("unknown field `{old}`")))
+    {
+        Some((old, new)) => anyhow::anyhow!(
+            "{text} (`[{old}]` is now `[{new}]`: a network's shape is `[NAME_net]`, its training `[NAME]`)"
+        ),
+        None => e,
+    }
 }
 
 /// How errors name a run's configs: the files, or the defaults.
@@ -180,13 +205,13 @@ mod tests {
     /// reacher's entry weight (the paper's 2e-5) is not the generic 0.
     #[test]
     fn a_partial_section_keeps_the_worlds_defaults() {
-        let exp =
-            read("[train]\niterations = 10\n\n[env.window]\nskip_centre = false\n").expect("valid");
+        let exp = read("[scorer]\niterations = 10\n\n[env.window]\nskip_centre = false\n")
+            .expect("valid");
         let default = ReacherExperiment::default();
-        assert_eq!(exp.train.iterations, 10);
-        assert_eq!(exp.train.l1_weight, default.train.l1_weight);
-        assert!(default.train.l1_weight > 0.0);
-        assert_eq!(exp.train.lr_after, default.train.lr_after);
+        assert_eq!(exp.scorer.iterations, 10);
+        assert_eq!(exp.scorer.l1_weight, default.scorer.l1_weight);
+        assert!(default.scorer.l1_weight > 0.0);
+        assert_eq!(exp.scorer.lr_after, default.scorer.lr_after);
         assert!(!exp.env.window.skip_centre);
         assert_eq!(exp.env.window.block, default.env.window.block);
         assert_eq!(exp.explore, default.explore);
@@ -212,10 +237,12 @@ mod tests {
 
     #[test]
     fn config_errors_name_the_line_and_unknown_fields() {
-        let err = read("[train]\niterations = \"many\"\n").expect_err("a string");
+        let err = read("[scorer]\niterations = \"many\"\n").expect_err("a string");
         assert!(err.to_string().contains(":2:"), "{err}");
-        let err = read("[train]\nsteps = 3\n").expect_err("unknown");
+        let err = read("[scorer]\nsteps = 3\n").expect_err("unknown");
         assert!(err.to_string().contains("steps"), "{err}");
+        let err = read("[dynamics_train]\niterations = 3\n").expect_err("renamed");
+        assert!(err.to_string().contains("is now `[dynamics]`"), "{err}");
     }
 
     /// `--config authors` is the shipped preset: every switch of the

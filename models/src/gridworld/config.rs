@@ -82,8 +82,10 @@ pub const MAX_TEST_LAYOUTS: usize = 1000;
 pub struct GridworldExperiment {
     pub env: GridworldConfig,
     pub explore: ExploreConfig,
-    pub scorer: ScorerConfig,
-    pub train: TrainConfig,
+    /// SAP's scorer network (`spatial = false`: the no-spatial ablation's).
+    pub scorer_net: ScorerConfig,
+    /// The scorer's aggregation fit.
+    pub scorer: TrainConfig,
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
 }
@@ -93,10 +95,13 @@ impl GridworldExperiment {
         let section = Error::in_section::<()>;
         section("env", self.env.validate())?;
         section("explore", self.explore.validate())?;
-        section("train", crate::scorer::validate_training(&self.train))?;
+        section("scorer", crate::scorer::validate_training(&self.scorer))?;
         section("plan", self.plan.validate())?;
-        if self.scorer.hidden.iter().any(|&h| h == 0 || h > 4096) {
-            return Err(Error::config("scorer", "hidden widths must be in 1..=4096"));
+        if self.scorer_net.hidden.iter().any(|&h| h == 0 || h > 4096) {
+            return Err(Error::config(
+                "scorer_net",
+                "hidden widths must be in 1..=4096",
+            ));
         }
         let e = &self.eval;
         if !(1..=MAX_TEST_LAYOUTS).contains(&e.test_layouts) {

@@ -33,12 +33,12 @@ mod tests {
     fn sap_learns_the_hidden_reward_ranking() {
         let mut exp = GridworldExperiment::default();
         exp.explore.trajectories = 600;
-        exp.train.iterations = 3000;
-        exp.train.lr_decay_at = 2500;
+        exp.scorer.iterations = 3000;
+        exp.scorer.lr_decay_at = 2500;
         let data = collect_data(&exp, 1, &mut |_| {}).expect("collects");
         let env = dataset_world(&data).expect("the data's world");
-        let ckpt =
-            train_method(&data, &env, &exp.scorer, &exp.train, 1, &mut |_, _| {}).expect("trains");
+        let ckpt = train_method(&data, &env, &exp.scorer_net, &exp.scorer, 1, &mut |_, _| {})
+            .expect("trains");
         let net = ckpt.net();
         let rho = spearman(
             &category_scores(&net, &env),

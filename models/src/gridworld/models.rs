@@ -41,10 +41,11 @@ impl Models {
                     "trained for another world configuration than this run's [env]".into(),
                 ))?;
             }
-            if same_training && (ckpt.train != exp.train || ckpt.scorer.hidden != exp.scorer.hidden)
+            if same_training
+                && (ckpt.train != exp.scorer || ckpt.scorer.hidden != exp.scorer_net.hidden)
             {
                 Err(refuse(
-                    "trained with another [train] or [scorer] config than this run's".into(),
+                    "trained with another [scorer] or [scorer_net] config than this run's".into(),
                 ))?;
             }
             let net = ckpt.net();

@@ -133,17 +133,19 @@ pub struct ReacherExperiment {
     /// only, the data hardly holds a hand low just behind a block, and the
     /// scorer's guesses there stalled SAP for hundreds of steps.
     pub explore_start_spread_m: f32,
-    /// Appendix: one hidden layer of 128 units.
-    pub scorer: ScorerConfig,
-    /// Appendix: batch 128, entry weight 2e-5 (Adam at 1e-3, not 3e-4: see the default).
-    pub train: TrainConfig,
+    /// SAP's scorer network; appendix: one hidden layer of 128 units.
+    pub scorer_net: ScorerConfig,
+    /// The scorer's aggregation fit; appendix: batch 128, entry weight 2e-5
+    /// (Adam at 1e-3, not 3e-4: see the default).
+    pub scorer: TrainConfig,
     /// Appendix: three 3D convolutions of 16, 32, 64 channels, FC 64 encoders, FC 128.
-    pub dynamics: VoxelDynamicsConfig,
-    /// Appendix: Adam 3e-4, batch 64.
-    pub dynamics_train: SupervisedConfig,
+    pub dynamics_net: VoxelDynamicsConfig,
+    /// The dynamics model's fit; appendix: Adam 3e-4, batch 64.
+    pub dynamics: SupervisedConfig,
     /// The issue: an LSTM of 64 units.
-    pub rudder: RudderConfig,
-    pub rudder_train: SupervisedConfig,
+    pub rudder_net: RudderConfig,
+    /// RUDDER's fit.
+    pub rudder: SupervisedConfig,
     /// Appendix: horizon 8.
     pub plan: PlannerConfig,
     pub eval: EvalConfig,
@@ -159,14 +161,14 @@ impl Default for ReacherExperiment {
             },
             explore_steps: 200,
             explore_start_spread_m: 0.75,
-            scorer: ScorerConfig {
+            scorer_net: ScorerConfig {
                 spatial: true,
                 hidden: vec![128],
             },
             // The paper gives Adam at 3e-4 and no iteration count; 1e-3 and
             // then 1e-4 for the second half fits the labels far better in
             // the same time (see the README's reacher section).
-            train: TrainConfig {
+            scorer: TrainConfig {
                 iterations: 15000,
                 batch: 128,
                 lr: 1e-3,
@@ -176,13 +178,13 @@ impl Default for ReacherExperiment {
                 l1_weight: 2e-5,
                 ..Default::default()
             },
-            dynamics: VoxelDynamicsConfig::default(),
+            dynamics_net: VoxelDynamicsConfig::default(),
             // The appendix's batch of 64 (the iteration count is ours).
-            dynamics_train: SupervisedConfig::sized(3_000, 64, 400_000),
-            rudder: RudderConfig::default(),
+            dynamics: SupervisedConfig::sized(3_000, 64, 400_000),
+            rudder_net: RudderConfig::default(),
             // Batches of whole trajectories (the counts are ours; the paper
             // gives none for RUDDER).
-            rudder_train: SupervisedConfig::sized(400, 32, 100_000),
+            rudder: SupervisedConfig::sized(400, 32, 100_000),
             plan: PlannerConfig {
                 horizon: 8,
                 samples: 256,
@@ -201,11 +203,11 @@ impl ReacherExperiment {
         let section = Error::in_section::<()>;
         section("env", self.env.validate())?;
         section("explore", self.explore.validate())?;
-        section("train", crate::scorer::validate_training(&self.train))?;
+        section("scorer", crate::scorer::validate_training(&self.scorer))?;
+        section("dynamics_net", self.dynamics_net.validate())?;
         section("dynamics", self.dynamics.validate())?;
-        section("dynamics_train", self.dynamics_train.validate())?;
+        section("rudder_net", self.rudder_net.validate())?;
         section("rudder", self.rudder.validate())?;
-        section("rudder_train", self.rudder_train.validate())?;
         section("plan", self.plan.validate())?;
         if !(1..=self.env.max_steps).contains(&self.explore_steps) {
             return Err(Error::config(
@@ -220,8 +222,11 @@ impl ReacherExperiment {
             "explore_start_spread_m",
             self.explore_world_config().validate(),
         )?;
-        if self.scorer.hidden.iter().any(|&h| h == 0 || h > 4096) {
-            return Err(Error::config("scorer", "hidden widths must be in 1..=4096"));
+        if self.scorer_net.hidden.iter().any(|&h| h == 0 || h > 4096) {
+            return Err(Error::config(
+                "scorer_net",
+                "hidden widths must be in 1..=4096",
+            ));
         }
         let e = &self.eval;
         Error::in_section("eval", crate::eval::check_episodes(e.episodes))?;

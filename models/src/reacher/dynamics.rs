@@ -727,7 +727,7 @@ mod tests {
         let all = transitions(&data.trajectories);
         let config = SupervisedConfig {
             iterations: 500,
-            ..ReacherExperiment::default().dynamics_train
+            ..ReacherExperiment::default().dynamics
         };
         let t = std::time::Instant::now();
         let (params, report) = train_dynamics(

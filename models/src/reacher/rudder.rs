@@ -137,7 +137,7 @@ mod tests {
             iterations: 150,
             batch: 16,
             holdout: 0.2,
-            ..ReacherExperiment::default().rudder_train
+            ..ReacherExperiment::default().rudder
         };
         let (params, report) =
             train_rudder(&seqs, &RudderConfig::default(), &train, 5, &mut |_, _| {})

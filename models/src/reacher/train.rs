@@ -62,17 +62,17 @@ pub fn train_scorer(
     let layout = ScoreLayout {
         view: env.view_shape(),
         actions: env.spec().action_count(),
-        spatial: exp.scorer.spatial,
+        spatial: exp.scorer_net.spatial,
     };
     let agg = aggregation(env, &data.trajectories, &layout);
     let model = Mlp::init(
-        &layout.dims(&exp.scorer.hidden),
+        &layout.dims(&exp.scorer_net.hidden),
         seed::derive(seed, "reacher/scorer/init"),
         &Device::flex().autodiff(),
     );
-    let (mlp, scale, report) = fit_aggregation(model, &agg, &exp.train, seed, progress)?;
+    let (mlp, scale, report) = fit_aggregation(model, &agg, &exp.scorer, seed, progress)?;
     Ok((
-        ScoringNet::new(exp.scorer.clone(), layout, scale, mlp),
+        ScoringNet::new(exp.scorer_net.clone(), layout, scale, mlp),
         report,
     ))
 }
@@ -86,7 +86,7 @@ pub fn train_rudder(
     progress: &mut dyn FnMut(usize, f32),
 ) -> Result<(rudder::RudderParams, SupervisedReport)> {
     let sequences = rudder::sequences(env, &data.trajectories);
-    rudder::train_rudder(&sequences, &exp.rudder, &exp.rudder_train, seed, progress)
+    rudder::train_rudder(&sequences, &exp.rudder_net, &exp.rudder, seed, progress)
 }
 
 /// Trains the dynamics model on `data` (collected in `env`).
@@ -100,8 +100,8 @@ pub fn train_dynamics(
     dynamics::train_dynamics(
         env,
         &dynamics::transitions(&data.trajectories),
+        &exp.dynamics_net,
         &exp.dynamics,
-        &exp.dynamics_train,
         seed,
         progress,
     )

@@ -203,8 +203,8 @@ mod tests {
     #[test]
     fn fields_and_sections_carry_their_doc_comments() {
         let text = for_world(World::Gridworld).expect("renders");
-        // `ScorerConfig::hidden`'s doc, just above its key in `[scorer]`.
-        let at = text.find("[scorer]").expect("scorer section");
+        // `ScorerConfig::hidden`'s doc, just above its key in `[scorer_net]`.
+        let at = text.find("[scorer_net]").expect("scorer_net section");
         let hidden = text[at..].find("hidden = [32, 16]").expect("hidden") + at;
         assert!(text[at..hidden].contains("# Hidden layer widths"), "{text}");
         let text = for_world(World::Platformer).expect("renders");

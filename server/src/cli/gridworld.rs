@@ -104,15 +104,15 @@ fn train_into(
     for (spatial, file) in [(true, SAP_FILE), (false, NOSPATIAL_FILE)] {
         let scorer = ScorerConfig {
             spatial,
-            ..exp.scorer.clone()
+            ..exp.scorer_net.clone()
         };
         let method = if spatial { "sap" } else { "sap-nospatial" };
-        let pb = bar(exp.train.iterations as u64, method);
+        let pb = bar(exp.scorer.iterations as u64, method);
         let ckpt = train::train_method(
             data,
             train_env,
             &scorer,
-            &exp.train,
+            &exp.scorer,
             seed,
             &mut |it, loss| {
                 pb.set_position(it as u64);

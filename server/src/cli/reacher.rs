@@ -109,7 +109,7 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
     let mut metrics = serde_json::Map::new();
     let level = dataset.header.level.as_str();
     if nets.contains(&Net::Sap) {
-        let pb = bar(exp.train.iterations as u64, "sap");
+        let pb = bar(exp.scorer.iterations as u64, "sap");
         let (net, report) =
             train::train_scorer(&dataset, &env, &exp, common.seed, &mut |it, loss| {
                 pb.set_position(it as u64);
@@ -133,7 +133,7 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
             reach::ENV,
             env_config,
             &net,
-            &exp.train,
+            &exp.scorer,
             common.seed,
             report,
         )
@@ -141,22 +141,16 @@ pub fn train(common: &Common, data: &Path, nets: Option<Vec<String>>) -> Result<
         .save(&out, SAP_FILE)?;
     }
     if nets.contains(&Net::Dynamics) {
-        let m = train_net(
-            "dynamics",
-            &exp.dynamics_train,
-            exp.dynamics_train.iterations,
-            |p| train::train_dynamics(&dataset, &env, &exp, common.seed, p),
-        )?
+        let m = train_net("dynamics", &exp.dynamics, exp.dynamics.iterations, |p| {
+            train::train_dynamics(&dataset, &env, &exp, common.seed, p)
+        })?
         .save(&out, level, common.seed)?;
         metrics.insert("dynamics".into(), m);
     }
     if nets.contains(&Net::Rudder) {
-        let m = train_net(
-            "rudder",
-            &exp.rudder_train,
-            exp.rudder_train.iterations,
-            |p| train::train_rudder(&dataset, &env, &exp, common.seed, p),
-        )?
+        let m = train_net("rudder", &exp.rudder, exp.rudder.iterations, |p| {
+            train::train_rudder(&dataset, &env, &exp, common.seed, p)
+        })?
         .save(&out, level, common.seed)?;
         metrics.insert("rudder".into(), m);
     }

@@ -98,14 +98,15 @@ impl<T> Kept<T> {
                     at.id, self.budget
                 ))
             })?;
+        // Not a step this server has: the rollout is of another level, or shorter.
         if r.level != level {
-            return Err(ApiError::invalid(format!(
+            return Err(ApiError::not_found(format!(
                 "rollout `{}` is of level `{}`, not `{level}`",
                 at.id, r.level
             )));
         }
         if at.step >= r.states.len() {
-            return Err(ApiError::invalid(format!(
+            return Err(ApiError::not_found(format!(
                 "rollout `{}` has steps 0..={}, not {}",
                 at.id,
                 r.states.len() - 1,

@@ -176,7 +176,7 @@ async fn truth(state: State, ApiQuery(q): ApiQuery<TruthQuery>) -> Result<Json<T
 /// A kept rollout step's screen as the world drew it: every creature where
 /// it was at that step (the level picture has them where they start).
 #[utoipa::path(get, path = "/api/rollouts/{id}/screens/{step}",
-    params(("id" = String, Path), ("step" = usize, Path), ScreenQuery),
+    params(("id" = String, Path), ("step" = usize, Path, maximum = 2147483647), ScreenQuery),
     responses((status = 200, content_type = "image/png", body = Vec<u8>),
         (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
 async fn rollout_screen(

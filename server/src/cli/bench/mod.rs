@@ -533,10 +533,10 @@ fn gridworld_figures(
     let cfg = TrainConfig {
         iterations,
         log_every: iterations,
-        ..exp.train.clone()
+        ..exp.scorer.clone()
     };
     let secs = median_seconds(repeats, || {
-        std::hint::black_box(train_scorer(&views, &exp.scorer, &cfg, 0, &mut |_, _| {}).ok());
+        std::hint::black_box(train_scorer(&views, &exp.scorer_net, &cfg, 0, &mut |_, _| {}).ok());
     });
     figures.insert(
         "gridworld_scorer_train_steps_per_s".into(),
