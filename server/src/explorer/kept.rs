@@ -83,8 +83,9 @@ impl<T> Kept<T> {
         id
     }
 
-    /// The kept rollout a step names (404 once it is dropped), checked to be
-    /// of `level` and to have that step (422).
+    /// The kept rollout a step names, checked to be of `level` and to have
+    /// that step: 404 for a step this server does not keep (the rollout
+    /// dropped, of another level, or shorter).
     pub fn get(&self, at: &StepRef, level: &str) -> Result<Arc<Recording<T>>, ApiError> {
         let shelf = self.shelf.lock().unwrap_or_else(|p| p.into_inner());
         let r = shelf
@@ -131,17 +132,18 @@ mod tests {
             step,
         };
         assert_eq!(kept.get(&at(&a, 3), "train").expect("kept").states[3], 0);
+        // Past the end, or of another level: not a step kept here.
         assert_eq!(
             kept.get(&at(&a, 4), "train")
                 .err()
                 .map(|e| e.status.as_u16()),
-            Some(422)
+            Some(404)
         );
         assert_eq!(
             kept.get(&at(&a, 0), "caves")
                 .err()
                 .map(|e| e.status.as_u16()),
-            Some(422)
+            Some(404)
         );
         // A third does not fit beside both: the oldest goes.
         let c = kept.keep("caves", vec![2; 4]);
