@@ -127,6 +127,22 @@ mod tests {
             }
         );
         assert_eq!(Method::parse("darla").expect("ok"), Method::Darla);
+        // Every name reads back as the method it names (the oracle always
+        // plans with the engine: `oracle-perfect` is written `oracle`).
+        let mut names: Vec<String> = ["bc", "bc-privileged", "darla", "ppo-rnd", "explore"]
+            .map(String::from)
+            .to_vec();
+        for score in Score::ALL {
+            for suffix in ["", "-perfect", "-h8", "-perfect-h12"] {
+                names.push(format!("{}{suffix}", score.name()));
+            }
+        }
+        for name in &names {
+            let m = Method::parse(name).expect("parses");
+            assert_eq!(Method::parse(&m.to_string()).expect("again"), m, "{name}");
+            let canonical = name.replace("oracle-perfect", "oracle");
+            assert_eq!(m.to_string(), canonical, "{name}");
+        }
         for bad in [
             "",
             "sap-",

@@ -300,7 +300,12 @@ pub fn probe_level<E: MarioWorld + Sight>(
     let mut world = env.without_sticky();
     let mut regions = match (models.score(Net::Sap), c.regions) {
         (Some(sap), true) if sap.params.config.positions > 1 => {
-            match agent_for(&Method::parse("sap")?, exp, env, models)? {
+            let sap = Method::Mpc {
+                score: Score::Sap,
+                perfect: false,
+                horizon: None,
+            };
+            match agent_for(&sap, exp, env, models)? {
                 Agent::Mpc(p) => Some(p),
                 _ => None,
             }
