@@ -5,7 +5,7 @@
 //! [`ConvParams`].
 
 use crate::error::Result;
-use crate::layer::{ConvParams, conv_out, to_vec};
+use crate::layer::{ConvParams, ConvStack, conv_out, to_vec};
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
@@ -58,40 +58,6 @@ pub fn write_patches(image: &[f32], c: usize, side: usize, out: &mut Vec<f32>) {
     }
 }
 
-/// A convolution's weights (`[c_out, c_in, 3, 3]`) as the matrix of its
-/// patch product: `[9 * c_in, c_out]`, row `tap * c_in + c`.
-pub(crate) fn conv_matrix(p: &ConvParams) -> Vec<f32> {
-    let (ci, co) = (p.c_in, p.c_out);
-    let mut w = vec![0.0; 9 * ci * co];
-    for o in 0..co {
-        for c in 0..ci {
-            for tap in 0..9 {
-                w[(tap * ci + c) * co + o] = p.weight[(o * ci + c) * 9 + tap];
-            }
-        }
-    }
-    w
-}
-
-/// The inverse of [`conv_matrix`].
-pub(crate) fn conv_from_matrix(w: &[f32], bias: &[f32], ci: usize) -> ConvParams {
-    let co = bias.len();
-    let mut weight = vec![0.0; co * ci * 9];
-    for o in 0..co {
-        for c in 0..ci {
-            for tap in 0..9 {
-                weight[(o * ci + c) * 9 + tap] = w[(tap * ci + c) * co + o];
-            }
-        }
-    }
-    ConvParams {
-        c_in: ci,
-        c_out: co,
-        weight,
-        bias: bias.to_vec(),
-    }
-}
-
 /// A 3x3, stride-2, padding-1 convolution on pixel-major maps `[n, side*side, c_in]`.
 #[derive(Module, Debug)]
 pub struct GemmConv {
@@ -106,7 +72,7 @@ impl GemmConv {
         let (ci, co) = (p.c_in, p.c_out);
         GemmConv {
             weight: Param::from_tensor(Tensor::from_data(
-                TensorData::new(conv_matrix(p), [9 * ci, co]),
+                TensorData::new(p.tap_major(), [9 * ci, co]),
                 device,
             )),
             bias: Param::from_tensor(Tensor::from_data(
@@ -155,7 +121,7 @@ impl GemmConv {
 
     pub fn export(&self) -> Result<ConvParams> {
         let ci = self.weight.val().dims()[0] / 9;
-        Ok(conv_from_matrix(
+        Ok(ConvParams::from_tap_major(
             &to_vec(self.weight.val())?,
             &to_vec(self.bias.val())?,
             ci,
@@ -163,26 +129,69 @@ impl GemmConv {
     }
 }
 
-/// One [`GemmConv`] per convolution of a chain whose input has side `side`.
-pub fn gemm_chain(convs: &[ConvParams], mut side: usize, device: &Device) -> Vec<GemmConv> {
-    convs
-        .iter()
-        .map(|c| {
-            let g = GemmConv::new(c, side, device);
-            side = conv_out(side);
-            g
-        })
-        .collect()
+/// [`GemmConv`]s on pixel-major maps: the training path's convolutions.
+#[derive(Module, Debug)]
+pub struct GemmStack {
+    convs: Vec<GemmConv>,
+    c_in: usize,
+}
+
+impl GemmStack {
+    fn chain(&self, mut x: Tensor<3>, skip: usize) -> Tensor<3> {
+        for c in &self.convs[skip..] {
+            x = c.forward(x);
+        }
+        x
+    }
+
+    /// [`ConvStack::flat`] from the first layer's patches, gathered while
+    /// the batch was built (`[n * out*out, 9 * c_in]`, see [`write_patches`]).
+    pub fn flat_patches(&self, patches: Tensor<2>, n: usize) -> Tensor<2> {
+        let h1 = self.convs[0].forward_patches(patches, n);
+        channels_first(self.chain(h1, 1))
+    }
+
+    pub fn in_channels(&self) -> usize {
+        self.c_in
+    }
+}
+
+impl ConvStack for GemmStack {
+    fn new(convs: &[&ConvParams], c_in: usize, mut side: usize, device: &Device) -> Self {
+        let convs = convs
+            .iter()
+            .map(|c| {
+                let g = GemmConv::new(c, side, device);
+                side = conv_out(side);
+                g
+            })
+            .collect();
+        GemmStack { convs, c_in }
+    }
+
+    fn flat(&self, x: Tensor<2>) -> Tensor<2> {
+        channels_first(self.chain(pixel_major(x, self.c_in), 0))
+    }
+
+    fn pooled(&self, x: Tensor<2>) -> Tensor<2> {
+        self.chain(pixel_major(x, self.c_in), 0)
+            .max_dim(1)
+            .flatten(1, 2)
+    }
+
+    fn export(&self) -> Result<Vec<ConvParams>> {
+        self.convs.iter().map(GemmConv::export).collect()
+    }
 }
 
 /// Channels-first images `[n, c * side * side]` as pixel-major maps `[n, side*side, c]`.
-pub(crate) fn pixel_major(x: Tensor<2>, c: usize) -> Tensor<3> {
+fn pixel_major(x: Tensor<2>, c: usize) -> Tensor<3> {
     let [n, d] = x.dims();
     x.reshape([n, c, d / c]).swap_dims(1, 2)
 }
 
 /// Pixel-major maps back to channels-first rows, the order the FC layer's weights use.
-pub(crate) fn channels_first(x: Tensor<3>) -> Tensor<2> {
+fn channels_first(x: Tensor<3>) -> Tensor<2> {
     let [n, p, c] = x.dims();
     x.swap_dims(1, 2).reshape([n, c * p])
 }

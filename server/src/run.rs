@@ -111,10 +111,11 @@ pub fn config_from_texts<C: serde::de::DeserializeOwned + serde::Serialize + Def
 
 /// Sections renamed so that a word means one thing in every world (a
 /// network's shape is `[NAME_net]`, its training `[NAME]`): an old name, the new.
-const RENAMED: [(&str, &str); 3] = [
+const RENAMED: [(&str, &str); 4] = [
     ("train", "scorer"),
     ("dynamics_train", "dynamics"),
     ("rudder_train", "rudder"),
+    ("nospatial", "nospatial_net"),
 ];
 
 /// `e`, saying where a renamed section went when that is what it refused.
@@ -243,6 +244,15 @@ mod tests {
         assert!(err.to_string().contains("steps"), "{err}");
         let err = read("[dynamics_train]\niterations = 3\n").expect_err("renamed");
         assert!(err.to_string().contains("is now `[dynamics]`"), "{err}");
+        let dir = tempfile::tempdir().expect("dir");
+        let path = dir.path().join("p.toml");
+        std::fs::write(&path, "[nospatial]\nhidden = 18\n").expect("write");
+        let err = read_config::<sap_models::platformer::config::PlatformerExperiment>(&[path])
+            .expect_err("renamed");
+        assert!(
+            err.to_string().contains("is now `[nospatial_net]`"),
+            "{err}"
+        );
     }
 
     /// `--config authors` is the shipped preset: every switch of the

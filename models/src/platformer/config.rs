@@ -31,7 +31,7 @@ pub struct PlatformerExperiment {
     pub explore: RunnerConfig,
     pub label: LabelConfig,
     pub view: data::ViewConfig,
-    pub nospatial: NoSpatialConfig,
+    pub nospatial_net: NoSpatialConfig,
     pub ensemble: EnsembleConfig,
     /// The scoring CNN's aggregation fit: the Mario appendix's Adam at 3e-4
     /// and L1 weight 1e-4, with 1500 batches of 64 trajectories (the paper
@@ -67,7 +67,7 @@ impl Default for PlatformerExperiment {
             explore: Default::default(),
             label: Default::default(),
             view: Default::default(),
-            nospatial: Default::default(),
+            nospatial_net: Default::default(),
             ensemble: Default::default(),
             scorer: mario_scorer_training(),
             // The authors' newest frame (the net's own default, the paper's
@@ -178,9 +178,9 @@ pub fn mario_plan_paper() -> PlannerConfig {
 
 impl PlatformerExperiment {
     /// The scoring CNN of a view kind under this config: SAP's on the
-    /// sub-regions, the no-spatial ablation's (`[nospatial]`) on the whole view.
+    /// sub-regions, the no-spatial ablation's (`[nospatial_net]`) on the whole view.
     pub fn score_net(&self, kind: data::ViewKind) -> super::net::ScoreCnnConfig {
-        super::fit::score_cnn_config(kind, self.view, self.nospatial.hidden)
+        super::fit::score_cnn_config(kind, self.view, self.nospatial_net.hidden)
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -202,7 +202,7 @@ impl PlatformerExperiment {
         section("darla_bc", self.darla_bc.validate())?;
         section("ppo", self.ppo.validate())?;
         section("plan", self.plan.validate())?;
-        section("nospatial", self.nospatial.validate())?;
+        section("nospatial_net", self.nospatial_net.validate())?;
         section("eval", self.eval.validate())?;
         section("probe", self.probe.validate())
     }
@@ -240,7 +240,7 @@ impl EvalConfig {
         crate::eval::check_episodes(self.episodes)
     }
 }
-/// The no-spatial ablation's scorer (`[nospatial]`): the appendix's layers on
+/// The no-spatial ablation's scorer (`[nospatial_net]`): the appendix's layers on
 /// the whole 36x36 view, one score per action.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

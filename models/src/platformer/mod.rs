@@ -34,6 +34,8 @@ pub mod models;
 pub mod net;
 pub mod net_grad;
 pub mod net_infer;
+#[cfg(test)]
+mod net_paths;
 pub mod net_train;
 pub mod planner;
 pub mod policy;

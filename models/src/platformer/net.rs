@@ -1,18 +1,21 @@
-//! The appendix's Mario networks in burn: the scoring CNN on one 4x12x12
-//! sub-region and the dynamics CNN on a 4x30x30 crop plus history vectors.
+//! The appendix's Mario networks, defined once: the scoring CNN on one
+//! 4x12x12 sub-region, the dynamics CNN on a 4x30x30 crop plus history
+//! vectors, and RUDDER's CNN.
 //!
-//! Their weights are plain arrays ([`ScoreCnnParams`], [`DynamicsCnnParams`]):
-//! what checkpoints store, what the training modules of [`super::net_train`]
-//! and the inference of [`super::net_infer`] load.
+//! Each has a config (its shapes) and plain-array weights
+//! ([`ScoreCnnParams`], [`DynamicsCnnParams`], [`RudderCnnParams`]): what
+//! checkpoints store and every path loads. The burn layers are written once
+//! over either convolution path ([`ConvStack`]); the hand-written step
+//! ([`super::net_grad`]) and the inference ([`super::net_infer`]) read the
+//! same weights, and `net_paths` tests that all of them agree.
 
-use crate::aggregate::RowNet;
 use crate::error::{Error, Result};
 use crate::layer::{
-    ConvParams, LayerParams, check_linear, conv_out, linear_export, linear_init, linear_module,
+    ConvParams, ConvStack, LayerParams, check_conv_chain, check_linear, conv_chain, conv_out,
+    linear_export, linear_init, linear_module,
 };
 use crate::rudder::{RudderConfig, RudderParams};
 use burn::nn::Linear;
-use burn::nn::conv::Conv2d;
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use sap_envs::Invalid;
@@ -68,9 +71,15 @@ impl ScoreCnnConfig {
         self.actions * self.positions
     }
 
-    fn flat(&self) -> usize {
-        let s = conv_out(conv_out(self.side));
-        self.channels[1] * s * s
+    /// Sides of the input and of each convolution's output.
+    pub fn sides(&self) -> [usize; 3] {
+        let o1 = conv_out(self.side);
+        [self.side, o1, conv_out(o1)]
+    }
+
+    /// Values the FC layer reads: the last convolution's maps.
+    pub fn flat(&self) -> usize {
+        self.channels[1] * self.sides()[2].pow(2)
     }
 }
 
@@ -135,54 +144,50 @@ impl ScoreEnsemble {
     }
 }
 
-/// `[n, 4, 12, 12] -> [n, actions * positions]` (row `a * positions + l`).
+/// The scoring CNN in burn over either convolution path ([`ConvStack`]):
+/// channels-first sub-regions `[n, 4 * 12 * 12] -> [n, actions * positions]`
+/// (row `a * positions + l`).
 #[derive(Module, Debug)]
-pub struct ScoreCnn {
-    c1: Conv2d,
-    c2: Conv2d,
+pub struct ScoreCnn<S> {
+    pub(crate) convs: S,
     fc: Linear,
     out: Linear,
 }
 
-impl ScoreCnn {
+impl<S: ConvStack> ScoreCnn<S> {
     pub fn new(p: &ScoreCnnParams, device: &Device) -> Self {
+        let c = &p.config;
         ScoreCnn {
-            c1: p.c1.module(device),
-            c2: p.c2.module(device),
+            convs: S::new(&[&p.c1, &p.c2], c.in_channels, c.side, device),
             fc: linear_module(&p.fc, device),
             out: linear_module(&p.out, device),
         }
     }
 
-    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
-        let x = relu(self.c1.forward(x));
-        let x = relu(self.c2.forward(x));
-        let x: Tensor<2> = x.flatten(1, 3);
-        self.out.forward(relu(self.fc.forward(x)))
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        self.head(self.convs.flat(x))
     }
 
-    /// The input's channels and side, read from the weights.
-    fn input_shape(&self, row_dim: usize) -> [usize; 2] {
-        let c = self.c1.weight.val().dims()[1];
-        [c, ((row_dim / c.max(1)) as f64).sqrt().round() as usize]
+    /// The layers after the convolutions, on their flattened maps.
+    pub(crate) fn head(&self, flat: Tensor<2>) -> Tensor<2> {
+        self.out.forward(relu(self.fc.forward(flat)))
     }
 
     pub fn export(&self, config: &ScoreCnnConfig) -> Result<ScoreCnnParams> {
-        Ok(ScoreCnnParams {
+        let [c1, c2]: [ConvParams; 2] = self
+            .convs
+            .export()?
+            .try_into()
+            .map_err(|_| Error::Internal("the scoring CNN has two convolutions".into()))?;
+        let p = ScoreCnnParams {
             config: config.clone(),
-            c1: ConvParams::export(&self.c1)?,
-            c2: ConvParams::export(&self.c2)?,
+            c1,
+            c2,
             fc: linear_export(&self.fc)?,
             out: linear_export(&self.out)?,
-        })
-    }
-}
-
-impl RowNet for ScoreCnn {
-    fn forward_rows(&self, x: Tensor<2>) -> Tensor<2> {
-        let [n, d] = x.dims();
-        let [c, side] = self.input_shape(d);
-        self.forward(x.reshape([n, c, side, side]))
+        };
+        p.validate()?;
+        Ok(p)
     }
 }
 
@@ -194,38 +199,6 @@ impl ScoreCnnParams {
         self.out.bias.iter_mut().for_each(|b| *b *= k);
         self
     }
-}
-
-/// Convolutions from `c_in` channels through each of `channels` in turn.
-fn conv_chain(rng: &mut seed::Rng, mut c_in: usize, channels: &[usize]) -> Vec<ConvParams> {
-    channels
-        .iter()
-        .map(|&c| {
-            let p = ConvParams::init(rng, c_in, c);
-            c_in = c;
-            p
-        })
-        .collect()
-}
-
-/// A loaded [`conv_chain`]: as many convolutions as `channels`, each's shape chaining.
-fn check_conv_chain(convs: &[ConvParams], mut c_in: usize, channels: &[usize]) -> Result<()> {
-    if convs.len() != channels.len() {
-        return Err(Error::data(format!(
-            "expected {} convolutions",
-            channels.len()
-        )));
-    }
-    for (i, (p, &want)) in convs.iter().zip(channels).enumerate() {
-        p.check(c_in, &format!("conv {i}"))?;
-        if p.c_out != want {
-            return Err(Error::data(format!(
-                "conv {i}: channels differ from the config"
-            )));
-        }
-        c_in = want;
-    }
-    Ok(())
 }
 
 /// The dynamics CNN's shape (appendix: a 4x30x30 crop through four convs of
@@ -360,9 +333,11 @@ impl DynamicsCnnParams {
     }
 }
 
+/// The dynamics CNN in burn over either convolution path ([`ConvStack`]):
+/// `(crops [n, 4 * 30 * 30], actions, shifts, step) -> (shift [n, 2], done logit [n, 1])`.
 #[derive(Module, Debug)]
-pub struct DynamicsCnn {
-    convs: Vec<Conv2d>,
+pub struct DynamicsCnn<S> {
+    convs: S,
     enc_actions: Linear,
     enc_shifts: Linear,
     enc_step: Linear,
@@ -371,10 +346,11 @@ pub struct DynamicsCnn {
     done: Linear,
 }
 
-impl DynamicsCnn {
+impl<S: ConvStack> DynamicsCnn<S> {
     pub fn new(p: &DynamicsCnnParams, device: &Device) -> Self {
+        let convs: Vec<&ConvParams> = p.convs.iter().collect();
         DynamicsCnn {
-            convs: p.convs.iter().map(|c| c.module(device)).collect(),
+            convs: S::new(&convs, p.config.in_channels, p.config.side, device),
             enc_actions: linear_module(&p.enc_actions, device),
             enc_shifts: linear_module(&p.enc_shifts, device),
             enc_step: linear_module(&p.enc_step, device),
@@ -384,20 +360,14 @@ impl DynamicsCnn {
         }
     }
 
-    /// The conv trunk: `[n, 4, 30, 30] -> [n, 64]` (global max pool).
-    pub fn trunk(&self, crops: Tensor<4>) -> Tensor<2> {
-        let mut x = crops;
-        for c in &self.convs {
-            x = relu(c.forward(x));
-        }
-        let x: Tensor<3> = x.flatten(2, 3);
-        x.max_dim(2).flatten(1, 2)
+    /// The conv trunk: crops to `[n, 64]` (a global max pool).
+    pub fn trunk(&self, crops: Tensor<2>) -> Tensor<2> {
+        self.convs.pooled(crops)
     }
 
-    /// `(shift [n, 2], done logit [n, 1])`.
     pub fn forward(
         &self,
-        crops: Tensor<4>,
+        crops: Tensor<2>,
         actions: Tensor<2>,
         shifts: Tensor<2>,
         step: Tensor<2>,
@@ -416,20 +386,18 @@ impl DynamicsCnn {
     }
 
     pub fn export(&self, config: &DynamicsCnnConfig) -> Result<DynamicsCnnParams> {
-        Ok(DynamicsCnnParams {
+        let p = DynamicsCnnParams {
             config: config.clone(),
-            convs: self
-                .convs
-                .iter()
-                .map(ConvParams::export)
-                .collect::<Result<_, _>>()?,
+            convs: self.convs.export()?,
             enc_actions: linear_export(&self.enc_actions)?,
             enc_shifts: linear_export(&self.enc_shifts)?,
             enc_step: linear_export(&self.enc_step)?,
             fc: linear_export(&self.fc)?,
             shift: linear_export(&self.shift)?,
             done: linear_export(&self.done)?,
-        })
+        };
+        p.validate()?;
+        Ok(p)
     }
 }
 
@@ -485,11 +453,11 @@ impl RudderCnnConfig {
     }
 
     /// The last convolution's output side.
-    fn last_side(&self) -> usize {
+    pub fn last_side(&self) -> usize {
         (0..4).fold(self.side, |s, _| conv_out(s))
     }
 
-    fn flat(&self) -> usize {
+    pub fn flat(&self) -> usize {
         self.channels[3] * self.last_side().pow(2)
     }
 

@@ -11,8 +11,8 @@ use crate::aggregate::{
     AggregationData, AggregationNet, HostBatch, Prepare, TrainConfig, TrainReport, aggregation_loop,
 };
 use crate::error::Result;
-use crate::im2col::{conv_from_matrix, conv_matrix, patch_index};
-use crate::layer::{LayerParams, conv_out};
+use crate::im2col::patch_index;
+use crate::layer::{ConvParams, LayerParams, channels_last_rows};
 use crate::rows::{RowTable, RowValue};
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
@@ -90,13 +90,13 @@ struct Dims {
 
 impl Dims {
     fn of(c: &ScoreCnnConfig) -> Self {
-        let o1 = conv_out(c.side);
+        let [_, o1, o2] = c.sides();
         Dims {
             c: c.in_channels,
             a: c.channels[0],
             b: c.channels[1],
             o1,
-            o2: conv_out(o1),
+            o2,
             hidden: c.hidden,
             outputs: c.outputs(),
         }
@@ -110,20 +110,6 @@ impl Dims {
     fn flat(&self) -> usize {
         self.o2 * self.o2 * self.b
     }
-}
-
-/// The FC layer's rows from channels-first (`c, y, x`) to pixel-major
-/// (`y, x, c`) order, or back.
-fn reorder_fc(w: &[f32], channels: usize, plane: usize, d_out: usize, to_pixels: bool) -> Vec<f32> {
-    let mut out = vec![0.0; w.len()];
-    for c in 0..channels {
-        for s in 0..plane {
-            let (chw, hwc) = (c * plane + s, s * channels + c);
-            let (from, to) = if to_pixels { (chw, hwc) } else { (hwc, chw) };
-            out[to * d_out..(to + 1) * d_out].copy_from_slice(&w[from * d_out..(from + 1) * d_out]);
-        }
-    }
-    out
 }
 
 /// One slice of a batch's activations, kept for its backward pass.
@@ -162,11 +148,11 @@ impl ScoreGrad {
         let dims = Dims::of(&p.config);
         let plane = dims.o2 * dims.o2;
         let params: Tensors = [
-            conv_matrix(&p.c1),
+            p.c1.tap_major(),
             p.c1.bias.clone(),
-            conv_matrix(&p.c2),
+            p.c2.tap_major(),
             p.c2.bias.clone(),
-            reorder_fc(&p.fc.weight, dims.b, plane, dims.hidden, true),
+            channels_last_rows(&p.fc.weight, dims.b, plane, dims.hidden, false),
             p.fc.bias.clone(),
             p.out.weight.clone(),
             p.out.bias.clone(),
@@ -191,12 +177,12 @@ impl ScoreGrad {
         let t = &self.params;
         let p = ScoreCnnParams {
             config: self.config.clone(),
-            c1: conv_from_matrix(&t[0], &t[1], d.c),
-            c2: conv_from_matrix(&t[2], &t[3], d.a),
+            c1: ConvParams::from_tap_major(&t[0], &t[1], d.c),
+            c2: ConvParams::from_tap_major(&t[2], &t[3], d.a),
             fc: LayerParams {
                 d_input: d.flat(),
                 d_output: d.hidden,
-                weight: reorder_fc(&t[4], d.b, d.o2 * d.o2, d.hidden, false),
+                weight: channels_last_rows(&t[4], d.b, d.o2 * d.o2, d.hidden, true),
                 bias: t[5].clone(),
             },
             out: LayerParams {
@@ -217,6 +203,14 @@ impl ScoreGrad {
     /// Numbers per input row (the first layer's patches, [`crate::aggregate::Prepare`]).
     pub fn row_len(&self) -> usize {
         self.dims.row_len()
+    }
+
+    /// The outputs of `n` rows of first-layer patches: the forward pass alone.
+    #[cfg(test)]
+    pub(crate) fn forward(&self, x: &[f32], n: usize) -> Vec<f32> {
+        let mut s = Pass::default();
+        self.forward_part(x, n, &mut s);
+        s.out
     }
 
     fn forward_part(&self, x: &[f32], n: usize, s: &mut Pass) {

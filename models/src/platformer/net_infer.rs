@@ -6,10 +6,9 @@
 //! thousands of times per decision on a few hundred inputs each, where a
 //! tensor library's per-operation overhead dominates the arithmetic. Loaded
 //! from the same [`ScoreCnnParams`]/[`DynamicsCnnParams`], the results equal
-//! burn's forward pass to rounding (tests below).
+//! burn's forward pass to rounding (`net_paths`).
 
-use crate::layer::LayerParams;
-use crate::layer::{ConvParams, conv_out};
+use crate::layer::{ConvParams, LayerParams, channels_last_rows, conv_out};
 use crate::platformer::net::{DynamicsCnnParams, RudderCnnParams, ScoreCnnParams};
 use ndarray::linalg::general_mat_mul;
 use ndarray::{ArrayView2, ArrayViewMut2};
@@ -67,23 +66,11 @@ struct Conv {
 
 impl Conv {
     fn new(p: &ConvParams) -> Self {
-        let k = p.c_in * 9;
-        let mut w = vec![0.0; k * p.c_out];
-        let mut w_tap = vec![0.0; k * p.c_out];
-        for o in 0..p.c_out {
-            for c in 0..p.c_in {
-                for tap in 0..9 {
-                    let v = p.weight[o * k + c * 9 + tap];
-                    w[(c * 9 + tap) * p.c_out + o] = v;
-                    w_tap[(tap * p.c_in + c) * p.c_out + o] = v;
-                }
-            }
-        }
         Conv {
             c_in: p.c_in,
             c_out: p.c_out,
-            w,
-            w_tap,
+            w: p.channel_major(),
+            w_tap: p.tap_major(),
             bias: p.bias.clone(),
         }
     }
@@ -205,16 +192,10 @@ impl Dense {
     /// Reorders the input rows from channels-first flattening (`c, y, x`) to
     /// channels-last (`y, x, c`), as the convs here leave their outputs.
     fn from_chw(p: &LayerParams, channels: usize, side: usize) -> Self {
-        let mut d = Self::new(p);
-        let plane = side * side;
-        for c in 0..channels {
-            for s in 0..plane {
-                let (from, to) = (c * plane + s, s * channels + c);
-                d.w[to * d.d_out..(to + 1) * d.d_out]
-                    .copy_from_slice(&p.weight[from * d.d_out..(from + 1) * d.d_out]);
-            }
+        Dense {
+            w: channels_last_rows(&p.weight, channels, side * side, p.d_output, false),
+            ..Self::new(p)
         }
-        d
     }
 
     fn forward(&self, x: &[f32], n: usize, relu: bool, out: &mut Vec<f32>) {
@@ -239,7 +220,7 @@ pub struct FastScorer {
 
 impl FastScorer {
     pub fn new(p: &ScoreCnnParams) -> Self {
-        let s2 = conv_out(conv_out(p.config.side));
+        let s2 = p.config.sides()[2];
         let c1 = Conv::new(&p.c1);
         let taps: [&[usize]; 4] = [&[0, 1, 2, 3, 4, 5, 6, 7, 8], &[0, 1, 2], &[0, 3, 6], &[0]];
         let (k9, oc) = (c1.c_in * 9, c1.c_out);
@@ -728,11 +709,10 @@ pub struct FastRudderCnn {
 
 impl FastRudderCnn {
     pub fn new(p: &RudderCnnParams) -> Self {
-        let last = p.convs.last().map_or(0, |c| c.c_out);
-        let side = (0..p.convs.len()).fold(p.config.side, |s, _| conv_out(s));
+        let c = &p.config;
         Self {
             convs: p.convs.iter().map(Conv::new).collect(),
-            fc: Dense::from_chw(&p.fc, last, side),
+            fc: Dense::from_chw(&p.fc, c.channels[3], c.last_side()),
             side: p.config.side,
         }
     }
@@ -754,8 +734,7 @@ impl FastRudderCnn {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::platformer::net::{DynamicsCnn, DynamicsCnnConfig, ScoreCnn, ScoreCnnConfig};
-    use burn::prelude::*;
+    use crate::platformer::net::{DynamicsCnnConfig, ScoreCnnConfig};
     use rand::Rng as _;
 
     fn random(n: usize, seed: u64) -> Vec<f32> {
@@ -767,37 +746,8 @@ mod tests {
         assert_eq!(a.len(), b.len());
         let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-3);
         for (i, (x, y)) in a.iter().zip(b).enumerate() {
-            assert!((x - y).abs() <= 1e-4 * scale, "#{i}: fast {x} vs burn {y}");
+            assert!((x - y).abs() <= 1e-4 * scale, "#{i}: {x} vs {y}");
         }
-    }
-
-    fn tensor4(v: &[f32], shape: [usize; 4], d: &Device) -> Tensor<4> {
-        Tensor::from_data(TensorData::new(v.to_vec(), shape), d)
-    }
-
-    fn tensor2(v: &[f32], shape: [usize; 2], d: &Device) -> Tensor<2> {
-        Tensor::from_data(TensorData::new(v.to_vec(), shape), d)
-    }
-
-    fn data(t: Tensor<2>) -> Vec<f32> {
-        t.into_data().try_into_vec::<f32>().expect("f32")
-    }
-
-    #[test]
-    fn fast_scorer_equals_burn() {
-        let d = Device::flex();
-        let config = ScoreCnnConfig::default();
-        let p = ScoreCnnParams::init(&config, 3);
-        p.validate().expect("valid");
-        let n = 37;
-        let x = random(n * config.input_len(), 4);
-        let burn = data(ScoreCnn::new(&p, &d).forward(tensor4(&x, [n, 4, 12, 12], &d)));
-        let mut fast = FastScorer::new(&p);
-        let mut out = vec![];
-        fast.forward(&x, n, &mut out);
-        close(&out, &burn);
-        // Exported weights round-trip.
-        assert_eq!(ScoreCnn::new(&p, &d).export(&config).expect("export"), p);
     }
 
     #[test]
@@ -836,40 +786,18 @@ mod tests {
         close(&grid, &each);
     }
 
+    /// The split hidden layer gives the heads of the whole one on one-hot
+    /// histories (`net_paths` checks the whole one against burn).
     #[test]
-    fn fast_dynamics_equals_burn() {
-        let d = Device::flex();
+    fn the_split_hidden_layer_gives_the_same_heads() {
         let c = DynamicsCnnConfig::default();
         let p = DynamicsCnnParams::init(&c, 5);
-        p.validate().expect("valid");
         let n = 9;
         let crops = random(n * c.crop_len(), 6);
-        let acts = random(n * c.actions_len(), 7);
         let shifts = random(n * c.shifts_len(), 8);
-        let step = random(n * c.horizon, 9);
-        let net = DynamicsCnn::new(&p, &d);
-        let (s, done) = net.forward(
-            tensor4(&crops, [n, 4, 30, 30], &d),
-            tensor2(&acts, [n, c.actions_len()], &d),
-            tensor2(&shifts, [n, c.shifts_len()], &d),
-            tensor2(&step, [n, c.horizon], &d),
-        );
         let mut fast = FastDynamics::new(&p);
         let (mut trunk, mut fs, mut fd) = (vec![], vec![], vec![]);
         fast.trunk(&crops, n, &mut trunk);
-        close(
-            &trunk,
-            &data(net.trunk(tensor4(&crops, [n, 4, 30, 30], &d))),
-        );
-        let inputs = DynamicsInputs {
-            actions: &acts,
-            shifts: &shifts,
-            step: &step,
-        };
-        fast.heads(&trunk, &inputs, n, &mut fs, &mut fd);
-        close(&fs, &data(s));
-        close(&fd, &data(done));
-        // The split hidden layer gives the same heads on one-hot histories.
         let mut rng = sap_envs::seed::rng(11);
         let (mut hot, mut step_hot, mut codes, mut steps) = (vec![], vec![], vec![], vec![]);
         for _ in 0..n {
@@ -905,6 +833,5 @@ mod tests {
         );
         close(&ss, &fs);
         close(&sd, &fd);
-        assert_eq!(net.export(&c).expect("export"), p);
     }
 }

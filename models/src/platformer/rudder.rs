@@ -11,8 +11,8 @@ pub use super::net::{RudderCnnConfig, RudderCnnParams};
 use super::net_infer::FastRudderCnn;
 use super::planner::{FrozenDynamics, History, Imagined, crop_corner};
 use crate::error::{Error, Result};
-use crate::im2col::{GemmConv, channels_first, gemm_chain, pixel_major};
-use crate::layer::{linear_export, linear_module};
+use crate::im2col::GemmStack;
+use crate::layer::{ConvStack, linear_export, linear_module};
 use crate::plan::{Dynamics, Plan, PlannerConfig};
 use crate::rudder::{FrozenRudder, Padded, RudderMpc, RudderNet, StepFeatures, holdout};
 use crate::supervised::{SupervisedConfig, SupervisedReport, fit};
@@ -28,7 +28,7 @@ use std::sync::Arc;
 /// `(crops [n * steps, side * side], actions [n, steps, 5]) -> [n, steps]`.
 #[derive(Module, Debug)]
 pub struct RudderCnnNet {
-    convs: Vec<GemmConv>,
+    convs: GemmStack,
     fc: Linear,
     lstm: RudderNet,
 }
@@ -36,21 +36,27 @@ pub struct RudderCnnNet {
 impl RudderCnnNet {
     pub fn new(p: &RudderCnnParams, device: &Device) -> Self {
         Self {
-            convs: gemm_chain(&p.convs, p.config.side, device),
+            convs: GemmStack::new(
+                &p.convs.iter().collect::<Vec<_>>(),
+                1,
+                p.config.side,
+                device,
+            ),
             fc: linear_module(&p.fc, device),
             lstm: RudderNet::new(&p.lstm, device),
         }
+    }
+
+    /// Crops `[n, side * side]` to the CNN's features `[n, features]`.
+    pub fn features(&self, crops: Tensor<2>) -> Tensor<2> {
+        relu(self.fc.forward(self.convs.flat(crops)))
     }
 
     /// `b`'s real crops through the CNN, placed in their padded slots, with
     /// the action one-hots through the LSTM.
     pub fn forward(&self, b: RudderBatch) -> Tensor<2> {
         let [n, steps, _] = b.actions.dims();
-        let mut x = pixel_major(b.crops, 1);
-        for c in &self.convs {
-            x = c.forward(x);
-        }
-        let f = relu(self.fc.forward(channels_first(x)));
+        let f = self.features(b.crops);
         let [_, width] = f.dims();
         let zero = Tensor::zeros([1, width], &f.device());
         let f: Tensor<3> = Tensor::cat(vec![f, zero], 0)
@@ -62,11 +68,7 @@ impl RudderCnnNet {
     pub fn export(&self, config: &RudderCnnConfig) -> Result<RudderCnnParams> {
         let p = RudderCnnParams {
             config: config.clone(),
-            convs: self
-                .convs
-                .iter()
-                .map(GemmConv::export)
-                .collect::<Result<_, _>>()?,
+            convs: self.convs.export()?,
             fc: linear_export(&self.fc)?,
             lstm: self.lstm.export(&config.lstm, config.step_len())?,
         };

@@ -8,21 +8,20 @@
 
 use crate::checkpoint::Checked;
 use crate::error::{Error, Result};
-use crate::layer::LayerParams;
 use crate::layer::{
-    check_linear, conv_out, finite, linear_export, linear_init, linear_module, to_vec, uniform,
+    ConvParams, LayerParams, channels_last_rows, check_conv_chain, check_linear, conv_chain,
+    conv_out, linear_export, linear_init, linear_module,
 };
 use crate::plan::Dynamics;
 use crate::supervised::{SupervisedConfig, SupervisedReport, fit};
-use burn::module::Param;
+use burn::nn::Linear;
 use burn::nn::conv::Conv3d;
-use burn::nn::{Linear, PaddingConfig3d};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
 use sap_datasets::Trajectory;
 use sap_envs::Invalid;
 use sap_envs::reacher::{ACTION_NAMES, Reacher, ReacherState, signs};
-use sap_envs::seed::{self, Rng};
+use sap_envs::seed;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -31,7 +30,7 @@ const ACTIONS: usize = ACTION_NAMES.len();
 /// The last three moves, three axes each.
 const MOVES_LEN: usize = 9;
 /// Taps of a 3x3x3 kernel.
-const TAPS: usize = 27;
+const TAPS: usize = ConvParams::<3>::TAPS;
 
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -72,77 +71,13 @@ impl VoxelDynamicsConfig {
     }
 }
 
-/// One 3x3x3, stride-2, padding-1 convolution: `weight` is `[c_out, c_in, 3, 3, 3]`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Conv3Params {
-    pub c_in: usize,
-    pub c_out: usize,
-    pub weight: Vec<f32>,
-    pub bias: Vec<f32>,
-}
-
-impl Conv3Params {
-    fn init(rng: &mut Rng, c_in: usize, c_out: usize) -> Self {
-        let fan_in = c_in * TAPS;
-        Self {
-            c_in,
-            c_out,
-            weight: uniform(rng, c_out * fan_in, fan_in),
-            bias: uniform(rng, c_out, fan_in),
-        }
-    }
-
-    fn module(&self, device: &Device) -> Conv3d {
-        let w = TensorData::new(self.weight.clone(), [self.c_out, self.c_in, 3, 3, 3]);
-        Conv3d {
-            weight: Param::from_tensor(Tensor::from_data(w, device)),
-            bias: Some(Param::from_tensor(Tensor::from_data(
-                TensorData::new(self.bias.clone(), [self.c_out]),
-                device,
-            ))),
-            stride: [2, 2, 2],
-            kernel_size: [3, 3, 3],
-            dilation: [1, 1, 1],
-            groups: 1,
-            padding: PaddingConfig3d::Explicit(1, 1, 1),
-        }
-    }
-
-    fn export(conv: &Conv3d) -> Result<Self> {
-        let [c_out, c_in, ..] = conv.weight.val().dims();
-        Ok(Self {
-            c_in,
-            c_out,
-            weight: to_vec(conv.weight.val())?,
-            bias: match &conv.bias {
-                Some(b) => to_vec(b.val())?,
-                None => vec![0.0; c_out],
-            },
-        })
-    }
-
-    fn check(&self, c_in: usize, c_out: usize, what: &str) -> Result<()> {
-        if self.c_in != c_in
-            || self.c_out != c_out
-            || self.weight.len() != c_out * c_in * TAPS
-            || self.bias.len() != c_out
-        {
-            return Err(Error::data(format!(
-                "{what}: expected {c_in} -> {c_out} channels"
-            )));
-        }
-        finite(&self.weight, what)?;
-        finite(&self.bias, what)
-    }
-}
-
 /// The dynamics network's weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct VoxelDynamicsParams {
     pub config: VoxelDynamicsConfig,
     /// Side of the input cube (the world's window).
     pub side: usize,
-    pub convs: Vec<Conv3Params>,
+    pub convs: Vec<ConvParams<3>>,
     pub enc_view: LayerParams,
     pub enc_action: LayerParams,
     pub enc_moves: LayerParams,
@@ -154,16 +89,7 @@ pub struct VoxelDynamicsParams {
 impl VoxelDynamicsParams {
     pub fn init(config: &VoxelDynamicsConfig, side: usize, seed: u64) -> Self {
         let mut rng = seed::rng(seed);
-        let mut c_in = 1;
-        let convs = config
-            .channels
-            .iter()
-            .map(|&c| {
-                let p = Conv3Params::init(&mut rng, c_in, c);
-                c_in = c;
-                p
-            })
-            .collect();
+        let convs = conv_chain(&mut rng, 1, &config.channels);
         let e = config.encoder;
         Self {
             convs,
@@ -186,14 +112,7 @@ impl VoxelDynamicsParams {
                 self.side
             )));
         }
-        if self.convs.len() != 3 {
-            return Err(Error::data("expected three convolutions"));
-        }
-        let mut c_in = 1;
-        for (i, (p, &want)) in self.convs.iter().zip(&c.channels).enumerate() {
-            p.check(c_in, want, &format!("conv {i}"))?;
-            c_in = want;
-        }
+        check_conv_chain(&self.convs, 1, &c.channels)?;
         let e = c.encoder;
         check_linear(&self.enc_view, c.flat_len(self.side), e, "enc_view")?;
         check_linear(&self.enc_action, ACTIONS, e, "enc_action")?;
@@ -256,7 +175,7 @@ impl VoxelDynamicsNet {
             convs: self
                 .convs
                 .iter()
-                .map(Conv3Params::export)
+                .map(ConvParams::<3>::export)
                 .collect::<Result<_, _>>()?,
             enc_view: linear_export(&self.enc_view)?,
             enc_action: linear_export(&self.enc_action)?,
@@ -448,31 +367,10 @@ pub struct FrozenVoxelDynamics {
 impl FrozenVoxelDynamics {
     pub fn new(params: &VoxelDynamicsParams) -> Result<Self> {
         params.validate()?;
-        let conv_weights = params
-            .convs
-            .iter()
-            .map(|c| {
-                let mut w = vec![0.0; c.weight.len()];
-                for o in 0..c.c_out {
-                    for i in 0..c.c_in {
-                        for k in 0..TAPS {
-                            w[(i * TAPS + k) * c.c_out + o] = c.weight[(o * c.c_in + i) * TAPS + k];
-                        }
-                    }
-                }
-                w
-            })
-            .collect();
+        let conv_weights = params.convs.iter().map(ConvParams::channel_major).collect();
         let o = conv_out(conv_out(conv_out(params.side)));
         let (cells, ch, e) = (o * o * o, params.config.channels[2], params.config.encoder);
-        let mut view_weights = vec![0.0; cells * ch * e];
-        for c in 0..ch {
-            for p in 0..cells {
-                let from = (c * cells + p) * e;
-                let to = (p * ch + c) * e;
-                view_weights[to..to + e].copy_from_slice(&params.enc_view.weight[from..from + e]);
-            }
-        }
+        let view_weights = channels_last_rows(&params.enc_view.weight, ch, cells, e, false);
         let action_codes = (0..ACTIONS)
             .map(|a| {
                 let w = &params.enc_action.weight[a * e..(a + 1) * e];
@@ -551,7 +449,7 @@ impl FrozenVoxelDynamics {
 /// A 3x3x3, stride-2, padding-1 convolution with ReLU on a channels-last
 /// `side^3 x c_in` map; `w` is `[c_in][tap][c_out]`. Zero inputs are
 /// skipped: the first layer's voxels are mostly empty space.
-fn conv3_channels_last(c: &Conv3Params, w: &[f32], x: &[f32], side: usize) -> Vec<f32> {
+fn conv3_channels_last(c: &ConvParams<3>, w: &[f32], x: &[f32], side: usize) -> Vec<f32> {
     let o = conv_out(side);
     let (ci, co) = (c.c_in, c.c_out);
     let mut out = Vec::with_capacity(o * o * o * co);
@@ -664,6 +562,7 @@ impl Dynamics<ReacherState> for LearnedDynamics {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::layer::to_vec;
     use crate::reacher::TRAIN_LEVEL;
     use crate::reacher::collect::collect_data;
     use crate::reacher::config::ReacherExperiment;

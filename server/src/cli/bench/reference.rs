@@ -10,6 +10,7 @@ use rand::Rng as _;
 use sap_envs::platformer::{Frames, REGION_DIM, RegionLayout, STACK, crop, cut_regions};
 use sap_envs::seed;
 use sap_models::aggregate::RowNet as _;
+use sap_models::layer::Conv2dStack;
 use sap_models::plan::{Dynamics, Scorer};
 use sap_models::platformer::net::{
     DynamicsCnn, DynamicsCnnParams, HISTORY, ScoreCnn, ScoreCnnConfig, ScoreCnnParams,
@@ -26,7 +27,7 @@ fn frozen(obs: &[f32], frames: Frames) -> Vec<f32> {
 
 #[derive(Debug)]
 pub struct BurnScorer {
-    pub net: ScoreCnn,
+    pub net: ScoreCnn<Conv2dStack>,
     pub positions: usize,
     pub layout: RegionLayout,
     pub obs: Vec<f32>,
@@ -54,7 +55,7 @@ impl Scorer<Imagined> for BurnScorer {
             let (x, y) = s.pixel();
             cut_regions(&self.obs, self.layout, x, y, v);
         }
-        let t = Tensor::<4>::from_data(TensorData::new(views, [n * 8, 4, 12, 12]), &self.device);
+        let t = Tensor::<2>::from_data(TensorData::new(views, [n * 8, REGION_DIM]), &self.device);
         let scores: Vec<f32> = self
             .net
             .forward(t)
@@ -77,7 +78,7 @@ impl Scorer<Imagined> for BurnScorer {
 
 #[derive(Debug)]
 pub struct BurnDynamics {
-    pub net: DynamicsCnn,
+    pub net: DynamicsCnn<Conv2dStack>,
     pub actions: usize,
     pub horizon: usize,
     pub side: usize,
@@ -122,7 +123,7 @@ impl Dynamics<Imagined> for BurnDynamics {
         }
         let d = &self.device;
         let t2 = |v: Vec<f32>, w: usize| Tensor::<2>::from_data(TensorData::new(v, [n, w]), d);
-        let crops = Tensor::<4>::from_data(TensorData::new(crops, [n, STACK, side, side]), d);
+        let crops = t2(crops, len);
         let (sh, done) = self
             .net
             .forward(crops, t2(one_hot, na), t2(shifts, ns), t2(step, nh));
@@ -259,13 +260,13 @@ mod tests {
         let config = ScoreCnnConfig::default();
         let p = ScoreCnnParams::init(&config, 1);
         let obs = frame(2);
-        let net = ScoreCnn::new(&p, &Device::flex());
+        let net = ScoreCnn::<Conv2dStack>::new(&p, &Device::flex());
         let mut frozen = FrozenScorer::new(&p);
         frozen.set_frame(&obs);
         for (x, y) in [(40, 40), (0, 0), (83, 5), (-30, 90), (200, -7)] {
             let mut view = vec![0.0; 8 * REGION_DIM];
             cut_view(&obs, x, y, &mut view);
-            let t = Tensor::<4>::from_data(TensorData::new(view, [8, 4, 12, 12]), &Device::flex());
+            let t = Tensor::<2>::from_data(TensorData::new(view, [8, REGION_DIM]), &Device::flex());
             let out: Vec<f32> = net.forward(t).into_data().try_into_vec().expect("f32");
             let scores = frozen.region_scores(x, y, 5);
             for a in 0..5 {
