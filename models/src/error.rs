@@ -1,7 +1,7 @@
 //! The one error type of this crate's public API. Its variants say whose
 //! problem it is, so a caller answers without reading the message: the
 //! user's input ([`Error::Config`], [`Error::Invalid`], [`Error::Method`],
-//! [`Error::UnknownNetwork`], [`Error::Data`]), a network that is not there
+//! [`Error::UnknownNetwork`], [`Error::Unsupported`], [`Error::Data`]), a network that is not there
 //! ([`Error::MissingNetwork`]), a deadline ([`Error::Stopped`]), or our
 //! failure ([`Error::Internal`], [`Error::Tensor`], I/O).
 
@@ -25,6 +25,10 @@ pub enum Error {
     /// A method name the world does not evaluate.
     #[error("unknown method `{name}` (known: {known})")]
     Method { name: String, known: String },
+    /// A method asked for what it does not do: a one-step probe of a
+    /// planner, attribution without sub-region scores, `rudder-perfect`.
+    #[error("{0}")]
+    Unsupported(String),
     /// Data that does not fit: a dataset of another world, weights of
     /// another shape, too few examples.
     #[error("{0}")]
@@ -90,6 +94,11 @@ impl Error {
     /// Data that does not fit, in words.
     pub fn data(message: impl Into<String>) -> Self {
         Error::Data(message.into())
+    }
+
+    /// A method asked for what it does not do, in words.
+    pub fn unsupported(message: impl Into<String>) -> Self {
+        Error::Unsupported(message.into())
     }
 
     /// Our own failure (a value of ours that would not encode), for `map_err`.

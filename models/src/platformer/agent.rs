@@ -53,7 +53,7 @@ pub fn agent_for<E: MarioWorld>(
                 Score::Oracle => ScoreSource::TrueReward,
                 // RUDDER carries its LSTM's memory through the plan: its own MPC.
                 Score::Rudder if *perfect => {
-                    return Err(Error::data(
+                    return Err(Error::unsupported(
                         "RUDDER plans with the learned dynamics only (no `rudder-perfect`)",
                     ));
                 }
@@ -160,19 +160,22 @@ mod tests {
             .world(sap_datasets::levels::shipped("train").expect("shipped"))
             .expect("world");
         let m = Models::default();
-        for (name, says) in [
-            ("rudder-perfect", "learned dynamics only"),
-            ("rudder", "`rudder`"),
-            ("darla", "`darla`"),
+        for (name, says, unsupported) in [
+            ("rudder-perfect", "learned dynamics only", true),
+            ("rudder", "`rudder`", false),
+            ("darla", "`darla`", false),
         ] {
             let method = Method::parse(name).expect("parses");
-            let e = agent_for(&method, &exp, &env, &m)
-                .err()
-                .map(|e| e.to_string());
+            let e = agent_for(&method, &exp, &env, &m).err();
+            let text = e.as_ref().map(|e| e.to_string());
             assert!(
-                e.as_deref().is_some_and(|e| e.contains(says)),
-                "{name}: {e:?}"
+                text.as_deref().is_some_and(|e| e.contains(says)),
+                "{name}: {text:?}"
             );
+            // Asking a method for what it does not do, or for a network not loaded.
+            let kind = matches!(e, Some(Error::Unsupported(_)));
+            assert_eq!(kind, unsupported, "{name}: {e:?}");
+            assert_eq!(matches!(e, Some(Error::MissingNetwork(_))), !unsupported);
         }
     }
 }

@@ -439,7 +439,7 @@ impl Method {
             | Method::Clone { .. }
             | Method::Rl
             | Method::Darla => Ok(()),
-            _ => Err(Error::data(format!(
+            _ => Err(Error::unsupported(format!(
                 "`{self}` has no one-step score to probe (sap, sap-ensemble, sap-nospatial, mbhp, bc, bc-privileged, darla, ppo-rnd)"
             ))),
         }

@@ -185,7 +185,7 @@ impl<E: MarioWorld> PlatformerMpc<E> {
                 Some(TrueReward::new(world.without_sticky()))
             }
             (ScoreSource::TrueReward, DynamicsSource::Learned(_)) => {
-                return Err(Error::data(
+                return Err(Error::unsupported(
                     "the oracle's reward is the engine's: it plans with the engine's dynamics",
                 ));
             }
@@ -197,7 +197,7 @@ impl<E: MarioWorld> PlatformerMpc<E> {
                 Some((FastScorer::new(p), p.config.clone()))
             }
             (Some(_), DynamicsSource::Perfect(PerfectFrames::Real)) => {
-                return Err(Error::data(
+                return Err(Error::unsupported(
                     "an ensemble scores the frozen frame only (`[eval] perfect_frames = \"frozen\"`)",
                 ));
             }
@@ -274,7 +274,7 @@ impl<E: MarioWorld> PlatformerMpc<E> {
     /// no-spatial scorer's single view, the oracle).
     pub fn attribute(&mut self) -> Result<()> {
         if self.scorer.as_ref().is_none_or(|s| s.positions() < 2) || self.real.is_some() {
-            return Err(Error::data(
+            return Err(Error::unsupported(
                 "attribution leaves out one sub-region's score at a time: it needs a planner \
                  with a learned sub-region scorer on the frozen frame (`sap`, `sap-perfect`, \
                  `sap-ensemble`)",

@@ -227,12 +227,14 @@ impl OneStep {
             Method::Mpc {
                 score: Score::Mbhp, ..
             } => Ok(Self::Prior),
-            Method::Mpc { .. } => Err(Error::data(format!(
+            Method::Mpc { .. } => Err(Error::unsupported(format!(
                 "`{method}` has no one-step score to probe"
             ))),
             m => match agent_for(&m, exp, env, models)? {
                 Agent::Clone(p) => Ok(Self::Clone(p)),
-                _ => Err(Error::data(format!("`{method}` is not a cloned policy"))),
+                _ => Err(Error::unsupported(format!(
+                    "`{method}` is not a cloned policy"
+                ))),
             },
         }
     }

@@ -60,7 +60,7 @@ pub fn rollout<E: MarioWorld + Sight>(
         match &mut agent {
             Agent::Mpc(mpc) => mpc.attribute()?,
             _ => {
-                return Err(crate::error::Error::data(format!(
+                return Err(crate::error::Error::unsupported(format!(
                     "`{method}` does not plan over sub-region scores: nothing to attribute"
                 )));
             }

@@ -139,6 +139,7 @@ impl From<Error> for ApiError {
             | Error::Invalid(_)
             | Error::Method { .. }
             | Error::UnknownNetwork { .. }
+            | Error::Unsupported(_)
             | Error::Data(_)
             | Error::Env(_) => ApiError::invalid(message),
             Error::MissingNetwork(_) => ApiError::not_found(message),
@@ -203,6 +204,11 @@ mod tests {
                     name: "nope".into(),
                     known: "sap".into(),
                 },
+                422,
+                "invalid_request",
+            ),
+            (
+                Error::unsupported("no `rudder-perfect`"),
                 422,
                 "invalid_request",
             ),
