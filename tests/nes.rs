@@ -220,6 +220,54 @@ fn agent_steps_see_what_the_cycle_accurate_reference_draws() {
     assert!(ends >= 2, "the run dies more than once ({ends})");
 }
 
+/// A kept step's screen (the explorer's) is the picture the console shows at
+/// the end of that step, here the cycle-accurate reference's, to the pixel;
+/// the one-blank-frame picture of the state alone shows a frame later.
+#[test]
+fn a_steps_screen_is_the_consoles_picture_at_its_end() {
+    use sap_envs::Env as _;
+    use sap_envs::nes::{Draw, action_buttons, gym_step, picture_of};
+    use sap_server::cli::nes::Tetanes;
+    let Some((_, rom, stage)) = on_1_1() else {
+        return;
+    };
+    let mut env = without_sticky(&rom, stage);
+    let mut theirs = Tetanes::boot(&rom, stage).expect("boots");
+    let mut before = env.state().expect("a state").clone();
+    let (mut steps, mut late_differs) = (0, 0);
+    for (step, a) in held_actions(3, 200).into_iter().enumerate() {
+        let s = env.step(a).expect("a step");
+        for _ in 0..4 {
+            if gym_step(&mut theirs, action_buttons(a), Draw::On).expect("runs") {
+                break;
+            }
+        }
+        let after = env.state().expect("a state").clone();
+        let screen = env
+            .render_step(&before, &after)
+            .expect("the step re-runs onto its state");
+        assert!(
+            screen == picture_of(theirs.screen()),
+            "step {step}: the screen is not the console's at the step's end"
+        );
+        late_differs += usize::from(env.render_state(&after) != screen);
+        assert!(
+            env.render_step(&after, &after).is_none(),
+            "a state is not its own step"
+        );
+        steps += 1;
+        if s.terminated {
+            break;
+        }
+        before = after;
+    }
+    assert!(steps >= 50, "{steps} steps checked");
+    assert!(
+        late_differs * 2 > steps,
+        "the picture a frame later differs on most steps ({late_differs} of {steps}), so this check can tell"
+    );
+}
+
 /// A world without pictures (the perfect-dynamics planner's) steps to the
 /// same positions, RAM and episode ends; only its observation frames go stale.
 #[test]

@@ -481,13 +481,7 @@ impl Console {
 
     /// The picture as drawn so far, RGB (tetanes-core's palette).
     pub fn picture(&self) -> RgbImage {
-        let palette = tetanes_core::ppu::Ppu::NTSC_PALETTE;
-        let mut img = RgbImage::new(SCREEN_W as u32, SCREEN_H as u32);
-        for (p, &c) in img.pixels_mut().zip(self.machine.screen.iter()) {
-            let i = usize::from(c) * 3;
-            p.0 = [palette[i], palette[i + 1], palette[i + 2]];
-        }
-        img
+        picture_of(&self.machine.screen[..])
     }
 
     /// The picture in gray, area-averaged to 84x84.
@@ -499,6 +493,17 @@ impl Console {
     pub fn screen(&self) -> &[u16] {
         &self.machine.screen[..]
     }
+}
+
+/// A screen of palette indices (`SCREEN_W x SCREEN_H`) in RGB, tetanes-core's palette.
+pub fn picture_of(screen: &[u16]) -> RgbImage {
+    let palette = tetanes_core::ppu::Ppu::NTSC_PALETTE;
+    let mut img = RgbImage::new(SCREEN_W as u32, SCREEN_H as u32);
+    for (p, &c) in img.pixels_mut().zip(screen) {
+        let i = usize::from(c) * 3;
+        p.0 = [palette[i], palette[i + 1], palette[i + 2]];
+    }
+    img
 }
 
 /// A screen of palette indices in gray, area-averaged to `OBS` x `OBS`.
@@ -820,6 +825,25 @@ impl NesMario {
             *l = (*l).max(*b);
         }
         Ok(last)
+    }
+
+    /// The console's own picture at the end of the step from `before` to
+    /// `after`: that step's frames re-run on a copy, drawn (a saved state
+    /// holds no frame buffer, and one blank frame after `after` shows the
+    /// camera a frame later). `None` unless the re-run lands on `after`'s RAM.
+    pub fn render_step(&self, before: &NesState, after: &NesState) -> Option<RgbImage> {
+        if after.step != before.step + 1 {
+            return None;
+        }
+        let mut c = self.console.clone();
+        c.restore(&before.console).ok()?;
+        let buttons = action_buttons(usize::from(after.last_action));
+        for _ in 0..self.config.frames_per_step {
+            if gym_step(&mut c, buttons, Draw::On).ok()? {
+                break;
+            }
+        }
+        (c.ram().0 == after.ram.as_slice()).then(|| c.picture())
     }
 
     /// One agent step from `state` (which the console must hold).

@@ -213,9 +213,13 @@ impl WorldView for NesView {
         let picture = panorama(&env, &states).map_err(|e| ApiError::internal(e.to_string()))?;
         let (width, height) = picture.dimensions();
         let scorer = step_scorer(&self.models);
-        // Each step on the console's own screen of it (drawn one blank frame
-        // on: the camera may be a pixel or two on), every creature where it was.
-        let draw = |s: &<NesMario as Env>::State| env.render_state(s);
+        // Each step on the console's own screen at its end, every creature
+        // where it was; the first (a reset, no step to re-run) one blank frame on.
+        let draw = |before: Option<&_>, s: &<NesMario as Env>::State| {
+            before
+                .and_then(|b| env.render_step(b, s))
+                .unwrap_or_else(|| env.render_state(s))
+        };
         let mut answer = mario_rollout_answer(
             &req.level,
             r,

@@ -203,7 +203,7 @@ fn mario_frames<E: MarioWorld>(
     screen: Screen<'_, E>,
 ) -> Result<Vec<MarioFrame>, ApiError> {
     let mut out: Vec<MarioFrame> = Vec::with_capacity(states.len());
-    for s in states {
+    for (i, s) in states.iter().enumerate() {
         let obs = env.observe(s).data;
         let frames = obs
             .chunks(OBS * OBS)
@@ -220,7 +220,9 @@ fn mario_frames<E: MarioWorld>(
         out.push(MarioFrame {
             frames,
             camera: E::picture_position(s).1,
-            screen: screen.map(|draw| png(draw(s))).transpose()?,
+            screen: screen
+                .map(|draw| png(draw(i.checked_sub(1).map(|p| &states[p]), s)))
+                .transpose()?,
         });
     }
     Ok(out)
@@ -238,8 +240,14 @@ pub fn kept_screen(
         .ok_or_else(|| ApiError::not_found(format!("rollout `{}` kept no screens", at.id)))
 }
 
-/// How a world draws a state's screen for [`MarioFrame::screen`], if it keeps one.
-pub type Screen<'a, E> = Option<&'a dyn Fn(&<E as sap_envs::Env>::State) -> image::RgbImage>;
+/// How a world draws a state's screen for [`MarioFrame::screen`], if it keeps
+/// one: from the state and the one before it (the real game re-runs that step).
+pub type Screen<'a, E> = Option<
+    &'a dyn Fn(
+        Option<&<E as sap_envs::Env>::State>,
+        &<E as sap_envs::Env>::State,
+    ) -> image::RgbImage,
+>;
 
 /// A Mario rollout's answer: the rollout, its `id` (its states kept in
 /// `kept`, so any step's frame can be scored), `observations` (the newest
@@ -504,7 +512,9 @@ impl WorldView for PlatformerView {
             stop,
         )?;
         let scorer = step_scorer(&self.models);
-        let draw = |s: &<Platformer as sap_envs::Env>::State| sap_envs::Env::render_state(&env, s);
+        let draw = |_: Option<&_>, s: &<Platformer as sap_envs::Env>::State| {
+            sap_envs::Env::render_state(&env, s)
+        };
         mario_rollout_answer(
             &req.level,
             r,
