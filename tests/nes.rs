@@ -313,6 +313,45 @@ fn a_world_without_pictures_moves_alike() {
     );
 }
 
+/// The perfect-dynamics planner's batch, stepped on both threads with its
+/// repeated pairs stepped once, predicts what one copy stepping every pair
+/// in turn does: the states a plan's sequences reach from one start.
+#[test]
+fn the_planner_steps_a_batch_as_one_world_steps_each_pair() {
+    use sap_envs::Env as _;
+    use sap_envs::MarioWorld as _;
+    use sap_models::plan::{Dynamics as _, EnvDynamics};
+    let Some((_, rom, stage)) = on_1_1() else {
+        return;
+    };
+    let mut blind = without_sticky(&rom, stage).without_pictures();
+    let mut states = vec![];
+    for a in held_actions(5, 60) {
+        let s = blind.step(a).expect("a step");
+        states.push(blind.state().expect("a state").clone());
+        if s.terminated {
+            break;
+        }
+    }
+    let start = states[states.len() / 2].clone();
+    // 128 sequences of 3 steps from a state midway, as the planner samples them.
+    let sequences: Vec<Vec<usize>> = (0..128u64)
+        .map(|k| held_actions(k + 11, 3).into_iter().take(3).collect())
+        .collect();
+    let mut one = EnvDynamics::new(blind.clone());
+    let mut two = EnvDynamics::on(vec![blind.clone(), blind.clone()]);
+    let mut batch = vec![start; 128];
+    for t in 0..3 {
+        let actions: Vec<usize> = sequences.iter().map(|s| s[t]).collect();
+        let a = one.predict(&batch, &actions);
+        let b = two.predict(&batch, &actions);
+        assert!(a == b, "step {t}: the batch on two threads differs");
+        batch = a.into_iter().map(|(s, _)| s).collect();
+    }
+    let ends: std::collections::BTreeSet<i32> = batch.iter().map(|s| s.x_pos).collect();
+    assert!(ends.len() > 3, "the sequences reach {} places", ends.len());
+}
+
 #[test]
 fn the_nes_world_keeps_the_env_contract_and_its_wrappers() {
     use sap_envs::Env as _;

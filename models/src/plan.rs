@@ -279,6 +279,28 @@ impl<E: Env> EnvDynamics<E> {
     }
 }
 
+/// The pairs to step: the first of each set of equal `(state, action)`
+/// pairs, and for every pair the place of its set's first in that list.
+/// Sampled sequences share their first actions (a batch starts from one
+/// state) and paths can meet; a pair's result depends on it alone, so
+/// stepping each set once changes no answer, only the work (a quarter fewer
+/// emulator steps at 128 sequences of 5 actions).
+fn distinct_pairs<S: PartialEq>(states: &[S], actions: &[usize]) -> (Vec<usize>, Vec<usize>) {
+    let mut unique: Vec<usize> = Vec::with_capacity(states.len());
+    let first = (0..states.len())
+        .map(|i| {
+            let same = unique
+                .iter()
+                .position(|&j| actions[j] == actions[i] && states[j] == states[i]);
+            same.unwrap_or_else(|| {
+                unique.push(i);
+                unique.len() - 1
+            })
+        })
+        .collect();
+    (unique, first)
+}
+
 /// Steps a copy of the world from `state`; a finished state stays put, and
 /// a state the world refuses cannot continue: it is treated as ended.
 fn step_world<E: Env>(env: &mut E, state: &E::State, action: usize) -> (E::State, f32) {
@@ -304,21 +326,22 @@ impl<E: Env + Send> Dynamics<E::State> for EnvDynamics<E> {
                 .map(|(s, &a)| step_world(env, s, a))
                 .collect();
         }
+        let (unique, first) = distinct_pairs(states, actions);
         let next = std::sync::atomic::AtomicUsize::new(0);
         let mut done: Vec<(usize, (E::State, f32))> = std::thread::scope(|scope| {
             let handles: Vec<_> = self
                 .worlds
                 .iter_mut()
                 .map(|env| {
-                    let next = &next;
+                    let (next, unique) = (&next, &unique);
                     scope.spawn(move || {
                         let mut mine = vec![];
                         loop {
-                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                            if i >= states.len() {
+                            let u = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(&i) = unique.get(u) else {
                                 return mine;
-                            }
-                            mine.push((i, step_world(env, &states[i], actions[i])));
+                            };
+                            mine.push((u, step_world(env, &states[i], actions[i])));
                         }
                     })
                 })
@@ -328,8 +351,9 @@ impl<E: Env + Send> Dynamics<E::State> for EnvDynamics<E> {
                 .flat_map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
                 .collect()
         });
-        done.sort_by_key(|(i, _)| *i);
-        done.into_iter().map(|(_, r)| r).collect()
+        done.sort_by_key(|(u, _)| *u);
+        let results: Vec<(E::State, f32)> = done.into_iter().map(|(_, r)| r).collect();
+        first.into_iter().map(|u| results[u].clone()).collect()
     }
 }
 
@@ -354,7 +378,8 @@ mod tests {
     use super::*;
     use sap_envs::seed;
 
-    /// The world stepped on two threads predicts what one copy does, in order.
+    /// The world stepped on two threads predicts what one copy does, in order,
+    /// with repeated pairs among the batch.
     #[test]
     fn engine_dynamics_on_two_threads_predict_what_one_does() {
         use crate::gridworld::config::GridworldExperiment;
@@ -378,11 +403,31 @@ mod tests {
                 env.reset(rng.random());
             }
         }
+        // Every pair again, in another order: the threads step each once.
+        for i in (0..300).rev().step_by(3) {
+            states.push(states[i].clone());
+            actions.push(actions[i]);
+        }
         let one = EnvDynamics::new(world()).predict(&states, &actions);
         let two = EnvDynamics::on(vec![world(), world()]).predict(&states, &actions);
-        assert_eq!(one.len(), 300);
+        assert_eq!(one.len(), 400);
         assert!(one == two, "two threads changed a prediction");
         assert!(one.iter().any(|(_, d)| *d == 1.0) && one.iter().any(|(_, d)| *d == 0.0));
+    }
+
+    /// Equal pairs are stepped once; a pair of an equal state with another
+    /// action, or another state with an equal action, is its own.
+    #[test]
+    fn equal_pairs_are_stepped_once() {
+        let states = [5, 7, 5, 5, 7, 9];
+        let actions = [0, 1, 0, 1, 1, 0];
+        let (unique, first) = distinct_pairs(&states, &actions);
+        assert_eq!(unique, vec![0, 1, 3, 5]);
+        assert_eq!(first, vec![0, 1, 0, 2, 1, 3]);
+        for (i, &u) in first.iter().enumerate() {
+            let j = unique[u];
+            assert!(states[j] == states[i] && actions[j] == actions[i]);
+        }
     }
 
     /// A point on a line: action 0 moves -1, 1 stays, 2 moves +1.
