@@ -334,7 +334,8 @@ fn the_planner_steps_a_batch_as_one_world_steps_each_pair() {
         }
     }
     let start = states[states.len() / 2].clone();
-    // 128 sequences of 3 steps from a state midway, as the planner samples them.
+    // 128 sequences of 3 held actions from a state midway: most repeat another,
+    // as the planner's samples share their first steps.
     let sequences: Vec<Vec<usize>> = (0..128u64)
         .map(|k| held_actions(k + 11, 3).into_iter().take(3).collect())
         .collect();

@@ -403,7 +403,7 @@ mod tests {
                 env.reset(rng.random());
             }
         }
-        // Every pair again, in another order: the threads step each once.
+        // A third of the pairs again, in reverse order: repeats the threads step once.
         for i in (0..300).rev().step_by(3) {
             states.push(states[i].clone());
             actions.push(actions[i]);
